@@ -1,0 +1,87 @@
+# Tessera: out-of-core tiled raster processing and a satellite stereo pipeline.
+#
+# One library target per module (tessera::core, tessera::raster,
+# tessera::geometry, tessera::stereo); the `tessera` command in apps/ ends up
+# at build/bin/tessera. Dependencies are found once here and attached to the
+# module that needs them, PUBLIC or PRIVATE, in the module's own CMakeLists.
+cmake_minimum_required(VERSION 3.22)
+project(Tessera VERSION 0.1.0 LANGUAGES CXX
+        DESCRIPTION "Out-of-core tiled raster processing and satellite stereo")
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+
+option(TESSERA_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(TESSERA_BUILD_BENCHMARKS "Build the Google Benchmark micro-benchmarks" ON)
+option(TESSERA_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+# SIMD dispatch of the hot kernels. AUTO picks AVX2/AVX-512 at run time when
+# the CPU has them; PORTABLE forces the plain C++ path everywhere (CI builds
+# both and checks that the results are bit-identical).
+set(TESSERA_SIMD "AUTO" CACHE STRING "SIMD dispatch: AUTO or PORTABLE")
+set_property(CACHE TESSERA_SIMD PROPERTY STRINGS AUTO PORTABLE)
+
+if(TESSERA_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(GNUInstallDirs)
+include(TesseraModule)
+include(CMakePackageConfigHelpers)
+
+# --- dependencies (all from Debian 12 packages) -----------------------------
+find_package(PkgConfig REQUIRED)
+find_package(TBB REQUIRED)
+find_package(Boost 1.74 REQUIRED)
+pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
+find_package(GDAL REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc features2d calib3d imgcodecs)
+find_package(Ceres REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+
+# Warnings for our own code only.
+set(TESSERA_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter)
+
+add_subdirectory(core)
+foreach(_module raster geometry stereo)
+  # TODO(bootstrap): every module exists once the first issues land; then
+  # this becomes plain add_subdirectory calls.
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${_module}/CMakeLists.txt)
+    add_subdirectory(${_module})
+  endif()
+endforeach()
+add_subdirectory(apps)
+
+if(TESSERA_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(TESSERA_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()
+
+# --- install and export --------------------------------------------------------
+# find_package(Tessera) loads tessera::core (needs TBB, Boost, zstd only);
+# find_package(Tessera COMPONENTS raster geometry stereo) loads the others.
+set(TESSERA_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/Tessera)
+configure_package_config_file(cmake/TesseraConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/TesseraConfig.cmake
+  INSTALL_DESTINATION ${TESSERA_CMAKE_DIR})
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/TesseraConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/TesseraConfig.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/TesseraConfigVersion.cmake
+        DESTINATION ${TESSERA_CMAKE_DIR})

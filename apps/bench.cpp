@@ -1,0 +1,104 @@
+#include "bench.hpp"
+
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <thread>
+
+#include "commands.hpp"
+#include "tessera/core/error.hpp"
+#include "tessera/core/units.hpp"
+
+namespace tessera::app {
+
+namespace {
+std::map<std::string, BenchCase>& registry() {
+  static std::map<std::string, BenchCase> cases;
+  return cases;
+}
+}  // namespace
+
+// The bench_<topic>.cpp files; each registers its cases.
+void register_engine_bench_cases();
+
+void register_bench_case(BenchCase c) {
+  TESSERA_ASSERT(!registry().count(c.kernel), "bench case registered twice: ", c.kernel);
+  registry().emplace(c.kernel, std::move(c));
+}
+
+double peak_rss_mib() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return static_cast<double>(usage.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
+}
+
+void register_bench_command(CLI::App& app) {
+  register_engine_bench_cases();
+
+  auto* cmd = app.add_subcommand("bench", "Benchmark one implementation of one kernel; prints one JSON line");
+  auto args = std::make_shared<BenchArgs>();
+  auto budget = std::make_shared<std::string>("256M");
+  std::string kernels;
+  for (const auto& [name, c] : registry()) kernels += (kernels.empty() ? "" : ", ") + name;
+  cmd->add_option("kernel", args->kernel, "Kernel to benchmark: " + kernels)->required();
+  cmd->add_option("--impl", args->impl, "Implementation (default: the case's first)");
+  cmd->add_option("--size", args->size, "Image side in pixels")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--tile", args->tile, "Tile side in pixels")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--threads", args->threads, "Worker threads (0 = all cores)")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
+  cmd->add_option("--budget", *budget, "Memory budget (e.g. 128M)")->capture_default_str();
+  cmd->add_flag("--files", args->files, "Stream from and to files rather than memory");
+  cmd->add_option("--disparities", args->disparities, "Disparity range (matchers)")
+      ->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--work-dir", args->work_dir, "Folder for the benchmark's files (default: a temporary folder)");
+
+  cmd->callback([args, budget]() {
+    auto it = registry().find(args->kernel);
+    if (it == registry().end()) {
+      std::string names;
+      for (const auto& [name, c] : registry()) names += (names.empty() ? "" : ", ") + name;
+      fail_input("unknown bench kernel '", args->kernel, "': available are ", names);
+    }
+    const BenchCase& c = it->second;
+    if (args->impl.empty()) args->impl = c.impls.front();
+    if (std::find(c.impls.begin(), c.impls.end(), args->impl) == c.impls.end()) {
+      std::string names;
+      for (const auto& n : c.impls) names += (names.empty() ? "" : ", ") + n;
+      fail_input("kernel '", c.kernel, "' has no implementation '", args->impl, "': available are ", names);
+    }
+    args->budget_bytes = parse_byte_size(*budget);
+    const int threads = args->threads > 0 ? args->threads : static_cast<int>(std::thread::hardware_concurrency());
+    args->threads = threads;
+    namespace fs = std::filesystem;
+    fs::path created;
+    if (args->work_dir.empty()) {
+      created = fs::temp_directory_path() / ("tessera-bench-" + std::to_string(::getpid()));
+      fs::create_directories(created);
+      args->work_dir = created.string();
+    }
+    BenchResult r;
+    try {
+      r = c.run(*args);
+    } catch (...) {
+      if (!created.empty()) fs::remove_all(created);
+      throw;
+    }
+    if (!created.empty()) fs::remove_all(created);
+    nlohmann::json line = {{"kernel", c.kernel},
+                           {"impl", args->impl},
+                           {"size", args->size},
+                           {"tile", args->tile},
+                           {"threads", threads},
+                           {"budget_mb", static_cast<double>(args->budget_bytes) / double(MiB)},
+                           {"seconds", r.seconds},
+                           {"mpix_per_s", r.seconds > 0 ? r.megapixels / r.seconds : 0.0},
+                           {"peak_rss_mb", peak_rss_mib()}};
+    for (auto& [k, v] : r.extra.items()) line[k] = v;
+    std::cout << line.dump() << std::endl;
+  });
+}
+
+}  // namespace tessera::app

@@ -1,0 +1,26 @@
+// The `tessera` command's subcommands. Each topic registers its subcommands
+// on the top-level CLI11 app from its own file (<topic>_commands.cpp); main.cpp
+// calls every register_* function listed here. A subcommand is thin: parse
+// and validate options, call the library, print a summary, and report any
+// error as "tessera <cmd>: <message>" with a non-zero exit (main.cpp).
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <cstdint>
+#include <string>
+
+namespace tessera::app {
+
+// Options shared by every streaming command: the memory budget (parsed with
+// parse_byte_size, e.g. "512M") and the number of worker threads (0 = all cores).
+struct EngineFlags {
+  std::string memory = "512M";
+  int threads = 0;
+  std::int64_t memory_bytes() const;
+};
+void add_engine_flags(CLI::App& cmd, EngineFlags& flags);
+
+// tessera bench KERNEL ... (bench.cpp)
+void register_bench_command(CLI::App& app);
+
+}  // namespace tessera::app

@@ -1,0 +1,9 @@
+# tessera::core: the streaming tile engine. Depends on TBB, Boost.Interprocess
+# (header-only) and zstd only: never GDAL, OpenCV or Ceres.
+tessera_add_module(core SOURCES
+  src/error.cpp
+  src/rect.cpp
+  src/pixel_type.cpp
+  src/units.cpp
+)
+target_link_libraries(tessera_core PUBLIC TBB::tbb Boost::boost PRIVATE PkgConfig::ZSTD)

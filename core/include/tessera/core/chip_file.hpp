@@ -1,0 +1,121 @@
+// ChipFile: a raster stored in one memory-mapped file, read and written by
+// tile windows (Boost.Interprocess file mappings).
+//
+// File layout (all integers little-endian):
+//   bytes 0..127   header: magic "TESSCHIP", format version (1), pixel type,
+//                  bands, width, height, block width, block height, nodata
+//                  flag + value, metadata length, data offset, file size, and
+//                  a checksum of the header fields;
+//   then           metadata: UTF-8 "key=value\n" lines (georeferencing, RPC
+//                  coefficients, ... as the raster module hands them over);
+//   data offset    (4096-aligned) pixel blocks, band-major: band b, block row
+//                  by, block column bx at
+//                  data_offset + ((b * block_rows + by) * block_cols + bx) * block_bytes,
+//                  each block block_width x block_height pixels, row-major;
+//                  edge blocks are stored full-size (padding never read).
+// A tile window therefore maps one contiguous byte range per band (its block
+// rows) and touches only the blocks it meets; each read/write maps the range,
+// copies, and unmaps, so resident pages follow the tiles in flight rather than
+// the chip size.
+//
+// open() validates the header (magic, version, type, sizes, checksum) and the
+// file size; a truncated or corrupt file throws InputError naming the file and
+// the field. create() writes to "<path>.partial-<pid>" and commit() publishes it
+// under <path> by rename; a ChipFile destroyed without commit() removes its
+// temporary file, so a failed run never leaves a half-written chip under the
+// final name.
+//
+// Thread safety: read() and write() may be called concurrently from several
+// threads on one ChipFile; concurrent writes must touch disjoint pixels.
+#pragma once
+
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "tessera/core/raster_source.hpp"
+
+namespace tessera {
+
+using Metadata = std::vector<std::pair<std::string, std::string>>;
+
+// Value of key in md, or nullopt.
+std::optional<std::string> find_metadata(const Metadata& md, const std::string& key);
+
+struct ChipInfo {
+  i64 width = 0;
+  i64 height = 0;
+  int bands = 1;
+  PixelType type = PixelType::F32;
+  i64 block_width = 256;
+  i64 block_height = 256;
+  std::optional<double> nodata;
+  Metadata metadata;
+
+  RasterInfo raster_info() const { return RasterInfo{width, height, bands, type, nodata}; }
+  Rect extent() const { return Rect{0, 0, width, height}; }
+};
+
+class ChipFile final : public RasterSource, public RasterSink {
+ public:
+  enum class Access { ReadOnly, ReadWrite };
+
+  // Opens an existing chip. Throws InputError if missing, truncated or corrupt.
+  static std::unique_ptr<ChipFile> open(const std::filesystem::path& path, Access access = Access::ReadOnly);
+  // Creates a new chip (pixels zero) under a temporary name; call commit().
+  // Throws InputError on invalid info (sizes, bands, block sizes) or I/O failure.
+  static std::unique_ptr<ChipFile> create(const std::filesystem::path& path, const ChipInfo& info);
+
+  ~ChipFile() override;
+  ChipFile(const ChipFile&) = delete;
+  ChipFile& operator=(const ChipFile&) = delete;
+
+  const ChipInfo& chip_info() const { return info_; }
+  const std::filesystem::path& path() const { return path_; }
+  bool committed() const { return !pending_; }
+
+  // Flushes and renames the temporary file to path(). Idempotent.
+  void commit();
+
+  // RasterSource / RasterSink.
+  RasterInfo info() const override { return info_.raster_info(); }
+  void read(int band, const Rect& window, const AnyView& dst) const override;
+  void write(int band, const AnyView& src) override;
+  bool readable() const override { return true; }
+  std::string describe() const override { return path_.string(); }
+
+  // Typed conveniences: the window is the view's rect.
+  template <class T>
+  void read(int band, View<T> dst) const { read(band, dst.rect(), AnyView::of(dst)); }
+  template <class T>
+  void write(int band, View<const T> src) { write(band, AnyView::of(src)); }
+  template <class T>
+  Image<T> read_image(int band, const Rect& window) const {
+    Image<T> img(window);
+    read(band, img.view());
+    return img;
+  }
+
+  // Bytes a window touches per band, rounded to whole block rows (what a
+  // read or write maps); the engine counts this against the memory budget.
+  i64 mapped_bytes(const Rect& window) const;
+
+ private:
+  struct Impl;
+  ChipFile(std::filesystem::path path, std::filesystem::path file_path, ChipInfo info, bool writable, bool pending);
+  void transfer(int band, const Rect& window, const AnyView& view, bool to_file) const;
+
+  std::filesystem::path path_;       // final name
+  std::filesystem::path file_path_;  // where the bytes are now (temporary until commit)
+  ChipInfo info_;
+  bool writable_;
+  bool pending_;
+  i64 data_offset_ = 0;
+  i64 block_cols_ = 0, block_rows_ = 0, block_bytes_ = 0;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace tessera

@@ -23,6 +23,9 @@ set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
 option(TESSERA_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(TESSERA_BUILD_BENCHMARKS "Build the Google Benchmark micro-benchmarks" ON)
+# Core only: the streaming engine alone (TBB, Boost, zstd), for projects that
+# embed it without GDAL, OpenCV or Ceres on the machine.
+option(TESSERA_CORE_ONLY "Build only tessera::core and its tests" OFF)
 option(TESSERA_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 # SIMD dispatch of the hot kernels. AUTO picks AVX2/AVX-512 at run time when
 # the CPU has them; PORTABLE forces the plain C++ path everywhere (CI builds
@@ -45,31 +48,35 @@ find_package(PkgConfig REQUIRED)
 find_package(TBB REQUIRED)
 find_package(Boost 1.74 REQUIRED)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
-find_package(GDAL REQUIRED)
-find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc features2d calib3d imgcodecs)
-find_package(Ceres REQUIRED)
-find_package(CLI11 REQUIRED)
-find_package(nlohmann_json 3 REQUIRED)
+if(NOT TESSERA_CORE_ONLY)
+  find_package(GDAL REQUIRED)
+  find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+  find_package(OpenCV REQUIRED COMPONENTS core imgproc features2d calib3d imgcodecs)
+  find_package(Ceres REQUIRED)
+  find_package(CLI11 REQUIRED)
+  find_package(nlohmann_json 3 REQUIRED)
+endif()
 
 # Warnings for our own code only.
-set(TESSERA_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter)
+set(TESSERA_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter -Wno-missing-field-initializers)
 
 add_subdirectory(core)
-foreach(_module raster geometry stereo)
-  # TODO(bootstrap): every module exists once the first issues land; then
-  # this becomes plain add_subdirectory calls.
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${_module}/CMakeLists.txt)
-    add_subdirectory(${_module})
-  endif()
-endforeach()
-add_subdirectory(apps)
+if(NOT TESSERA_CORE_ONLY)
+  foreach(_module raster geometry stereo)
+    # TODO(bootstrap): every module exists once the first issues land; then
+    # this becomes plain add_subdirectory calls.
+    if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${_module}/CMakeLists.txt)
+      add_subdirectory(${_module})
+    endif()
+  endforeach()
+  add_subdirectory(apps)
+endif()
 
 if(TESSERA_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
-if(TESSERA_BUILD_BENCHMARKS)
+if(TESSERA_BUILD_BENCHMARKS AND NOT TESSERA_CORE_ONLY)
   add_subdirectory(benchmarks)
 endif()
 

@@ -5,5 +5,12 @@ tessera_add_module(core SOURCES
   src/rect.cpp
   src/pixel_type.cpp
   src/units.cpp
+  src/tile_grid.cpp
+  src/budget.cpp
+  src/kernel.cpp
+  src/raster_source.cpp
+  src/chip_file.cpp
+  src/stream.cpp
+  src/tile_store.cpp
 )
 target_link_libraries(tessera_core PUBLIC TBB::tbb Boost::boost PRIVATE PkgConfig::ZSTD)

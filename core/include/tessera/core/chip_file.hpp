@@ -13,10 +13,10 @@
 //                  data_offset + ((b * block_rows + by) * block_cols + bx) * block_bytes,
 //                  each block block_width x block_height pixels, row-major;
 //                  edge blocks are stored full-size (padding never read).
-// A tile window therefore maps one contiguous byte range per band (its block
-// rows) and touches only the blocks it meets; each read/write maps the range,
-// copies, and unmaps, so resident pages follow the tiles in flight rather than
-// the chip size.
+// A tile window therefore maps one contiguous byte range per block row and
+// band and touches only the blocks it meets; each read/write maps a block row
+// of the window, copies, and unmaps, so resident pages follow the tiles in
+// flight rather than the chip size.
 //
 // open() validates the header (magic, version, type, sizes, checksum) and the
 // file size; a truncated or corrupt file throws InputError naming the file and
@@ -86,6 +86,7 @@ class ChipFile final : public RasterSource, public RasterSink {
   void write(int band, const AnyView& src) override;
   bool readable() const override { return true; }
   std::string describe() const override { return path_.string(); }
+  i64 access_bytes(const Rect& window) const override { return mapped_bytes(window); }
 
   // Typed conveniences: the window is the view's rect.
   template <class T>
@@ -99,8 +100,8 @@ class ChipFile final : public RasterSource, public RasterSink {
     return img;
   }
 
-  // Bytes a window touches per band, rounded to whole block rows (what a
-  // read or write maps); the engine counts this against the memory budget.
+  // Bytes a read or write of this window holds mapped at once (one block row
+  // of the blocks it meets); the engine counts this against the memory budget.
   i64 mapped_bytes(const Rect& window) const;
 
  private:

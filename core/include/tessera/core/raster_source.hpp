@@ -40,6 +40,9 @@ class RasterSource {
   virtual RasterInfo info() const = 0;
   virtual void read(int band, const Rect& window, const AnyView& dst) const = 0;
   virtual bool concurrent_reads() const { return true; }
+  // Memory a read of this window holds while it runs (e.g. the mapped pages
+  // of a chip file), per band; the engine counts it against the budget.
+  virtual i64 access_bytes(const Rect& window) const { return 0; }
   // A name for error messages (a file path, "memory", ...).
   virtual std::string describe() const = 0;
 };
@@ -52,6 +55,8 @@ class RasterSink {
   virtual bool concurrent_writes() const { return true; }
   virtual bool readable() const { return false; }
   virtual void read(int band, const Rect& window, const AnyView& dst) const;  // default: InternalError
+  // As RasterSource::access_bytes, for a write of this window.
+  virtual i64 access_bytes(const Rect& window) const { return 0; }
   virtual std::string describe() const = 0;
 };
 
@@ -72,6 +77,7 @@ class ImageRaster final : public RasterSource, public RasterSink {
   const Image<T>& band(int b) const { return bands_.at(static_cast<std::size_t>(b)); }
 
  private:
+  View<const T> band_view(int band) const;
   std::vector<Image<T>> bands_;
   std::optional<double> nodata_;
 };

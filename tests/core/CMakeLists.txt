@@ -1,0 +1,10 @@
+tessera_add_test(core_tests
+  SOURCES
+    basics_test.cpp
+    tile_grid_test.cpp
+    chip_file_test.cpp
+    tile_store_test.cpp
+    stream_test.cpp
+    budget_test.cpp
+  LIBS tessera::core)
+target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../common)

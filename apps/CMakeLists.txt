@@ -3,6 +3,8 @@
 # registered in main.cpp.
 add_executable(tessera
   main.cpp
+  bench.cpp
+  bench_engine.cpp
 )
 target_compile_options(tessera PRIVATE ${TESSERA_WARNINGS})
 target_compile_definitions(tessera PRIVATE TESSERA_VERSION="${PROJECT_VERSION}")

@@ -31,3 +31,9 @@ foreach(_module IN LISTS _modules)
     add_subdirectory(${_module})
   endif()
 endforeach()
+
+# find_package(Tessera) from an outside project against the install tree.
+add_test(NAME install_consumer
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install_consumer/run.sh ${CMAKE_BINARY_DIR}
+                 ${CMAKE_CURRENT_SOURCE_DIR}/install_consumer)
+set_tests_properties(install_consumer PROPERTIES TIMEOUT 600)

@@ -178,8 +178,13 @@ std::unique_ptr<ChipFile> ChipFile::create(const fs::path& path, const ChipInfo&
     errno = saved;
     throw_errno(what, tmp);
   };
-  // Sparse: blocks are allocated as they are written.
   if (::ftruncate(fd, h.file_size) != 0) close_fail("cannot size chip file");
+  // Allocate the blocks now, in one extent operation: otherwise every first
+  // write to a page of the mapping allocates file blocks inside a page fault.
+  // Filesystems without fallocate keep a sparse file, which also works.
+  if (::fallocate(fd, 0, 0, h.file_size) != 0 && errno != EOPNOTSUPP && errno != ENOSYS) {
+    if (errno == ENOSPC) close_fail("not enough disk space for the chip");
+  }
   if (::pwrite(fd, &h, sizeof h, 0) != static_cast<ssize_t>(sizeof h)) close_fail("cannot write chip header");
   if (!md.empty() && ::pwrite(fd, md.data(), md.size(), kHeaderBytes) != static_cast<ssize_t>(md.size()))
     close_fail("cannot write chip metadata");
@@ -309,10 +314,16 @@ void ChipFile::transfer(int band, const Rect& window, const AnyView& view, bool 
     std::unique_ptr<bip::mapped_region> region;
     try {
       region = std::make_unique<bip::mapped_region>(impl_->mapping, to_file ? bip::read_write : bip::read_only,
-                                                    offset, static_cast<std::size_t>(size), nullptr, MAP_POPULATE);
+                                                    offset, static_cast<std::size_t>(size), nullptr,
+                                                    to_file ? 0 : MAP_POPULATE);
     } catch (const bip::interprocess_exception& e) {
       fail_input(path_.string(), ": cannot map window ", to_string(window), ": ", e.what());
     }
+#ifdef MADV_POPULATE_WRITE
+    // MAP_POPULATE maps pages read-only; prefault them writable in one call
+    // (Linux >= 5.14) instead of one write fault per page. Best effort.
+    if (to_file) ::madvise(region->get_address(), region->get_size(), MADV_POPULATE_WRITE);
+#endif
     auto* base = static_cast<unsigned char*>(region->get_address());
     for (i64 bx = bx0; bx <= bx1; ++bx) {
       const Rect block{bx * bw, by * bh, bw, bh};

@@ -1,0 +1,126 @@
+// `tessera bench engine`: the streaming engine's overhead on a cheap kernel.
+//
+//   --impl tessera   y = 1.5 x + 2 streamed from a chip file to a chip file
+//                    through core::stream() under --budget (input made before
+//                    the clock starts; the output's commit, an fdatasync, is
+//                    timed apart as "commit_seconds");
+//   --impl inmemory  the same arithmetic as a plain parallel loop over the
+//                    same number of pixels held in RAM (warm), the ceiling.
+#include <oneapi/tbb/blocked_range.h>
+#include <oneapi/tbb/parallel_for.h>
+#include <oneapi/tbb/task_arena.h>
+
+#include <chrono>
+#include <filesystem>
+#include <vector>
+
+#include "bench.hpp"
+#include "tessera/core/chip_file.hpp"
+#include "tessera/core/stream.hpp"
+
+namespace tessera::app {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+constexpr float kScale = 1.5f, kOffset = 2.0f;
+
+float input_value(i64 x, i64 y) { return static_cast<float>((x * 7 + y * 13) % 4096); }
+
+BenchResult bench_streamed(const BenchArgs& a) {
+  namespace fs = std::filesystem;
+  const fs::path dir = a.work_dir;
+  ChipInfo info;
+  info.width = info.height = a.size;
+  info.type = PixelType::F32;
+  auto in = ChipFile::create(dir / "engine_in.chip", info);
+  StreamOptions opt;
+  opt.tile_width = opt.tile_height = a.tile;
+  opt.threads = a.threads;
+  opt.memory_budget = a.budget_bytes;
+
+  KernelSpec gen_spec;
+  gen_spec.name = "fill";
+  gen_spec.outputs = {OutputPort{"in", PixelType::F32}};
+  auto gen = make_kernel(gen_spec, [](const TileContext&, const TileInputs&, const TileOutputs& out,
+                                      std::span<std::byte>) {
+    const View<float> v = out.get<float>(0);
+    for (i64 y = v.y0(); y < v.rect().bottom(); ++y)
+      for (i64 x = v.x0(); x < v.rect().right(); ++x) v(x, y) = input_value(x, y);
+  });
+  stream(*gen, {}, {in.get()}, opt);
+  in->commit();
+  auto src = ChipFile::open(dir / "engine_in.chip");
+  auto out = ChipFile::create(dir / "engine_out.chip", info);
+
+  KernelSpec spec;
+  spec.name = "scale_offset";
+  spec.inputs = {InputPort{"in", PixelType::F32}};
+  spec.outputs = {OutputPort{"out", PixelType::F32}};
+  auto kernel = make_kernel(spec, [](const TileContext&, const TileInputs& in, const TileOutputs& out,
+                                     std::span<std::byte>) {
+    const View<const float> s = in.get<float>(0);
+    const View<float> d = out.get<float>(0);
+    for (i64 y = d.y0(); y < d.rect().bottom(); ++y) {
+      const float* a = &s(d.x0(), y);
+      float* b = d.row(y);
+      for (i64 x = 0; x < d.width(); ++x) b[x] = a[x] * kScale + kOffset;
+    }
+  });
+  const auto t0 = Clock::now();
+  const StreamSummary summary = stream(*kernel, {src.get()}, {out.get()}, opt);
+  BenchResult r;
+  r.seconds = since(t0);
+  const auto t1 = Clock::now();
+  out->commit();
+  r.megapixels = static_cast<double>(a.size) * static_cast<double>(a.size) / 1e6;
+  r.extra["commit_seconds"] = since(t1);
+  r.extra["tokens"] = summary.tokens;
+  r.extra["accounted_peak_mb"] = static_cast<double>(summary.accounted_peak) / (1 << 20);
+  // Spot check, so that a broken engine cannot post a good number.
+  const Image<float> check = ChipFile::open(dir / "engine_out.chip")->read_image<float>(0, Rect{a.size - 3, a.size - 2, 3, 2});
+  for (i64 y = check.rect().y; y < check.rect().bottom(); ++y)
+    for (i64 x = check.rect().x; x < check.rect().right(); ++x)
+      TESSERA_ASSERT(check(x, y) == input_value(x, y) * kScale + kOffset, "wrong output at ", x, ",", y);
+  return r;
+}
+
+BenchResult bench_inmemory(const BenchArgs& a) {
+  const i64 n = a.size;
+  std::vector<float> in(static_cast<std::size_t>(n * n)), out(static_cast<std::size_t>(n * n));
+  tbb::task_arena arena(a.threads);
+  arena.execute([&] {
+    tbb::parallel_for(tbb::blocked_range<i64>(0, n), [&](const tbb::blocked_range<i64>& rows) {
+      for (i64 y = rows.begin(); y < rows.end(); ++y)
+        for (i64 x = 0; x < n; ++x) in[static_cast<std::size_t>(y * n + x)] = input_value(x, y);
+    });
+  });
+  const auto t0 = Clock::now();
+  arena.execute([&] {
+    tbb::parallel_for(tbb::blocked_range<i64>(0, n), [&](const tbb::blocked_range<i64>& rows) {
+      for (i64 y = rows.begin(); y < rows.end(); ++y) {
+        const float* s = in.data() + y * n;
+        float* d = out.data() + y * n;
+        for (i64 x = 0; x < n; ++x) d[x] = s[x] * kScale + kOffset;
+      }
+    });
+  });
+  BenchResult r;
+  r.seconds = since(t0);
+  r.megapixels = static_cast<double>(n) * static_cast<double>(n) / 1e6;
+  TESSERA_ASSERT(out.back() == in.back() * kScale + kOffset, "wrong in-memory result");
+  return r;
+}
+
+}  // namespace
+
+void register_engine_bench_cases() {
+  register_bench_case(BenchCase{"engine", {"tessera", "inmemory"},
+                                "y = 1.5 x + 2: streamed chip-to-chip vs a plain in-memory loop",
+                                [](const BenchArgs& a) {
+                                  return a.impl == "tessera" ? bench_streamed(a) : bench_inmemory(a);
+                                }});
+}
+
+}  // namespace tessera::app

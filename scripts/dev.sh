@@ -1,0 +1,63 @@
+#!/usr/bin/env bash
+# Tessera's one entry point for a fresh Debian 12 machine.
+#
+#   scripts/dev.sh demo [ARGS...]  install missing packages, build, run the main job
+#   scripts/dev.sh test            install missing packages, build, run the test suite
+#   scripts/dev.sh build           install missing packages and build only
+#
+# Package installation is idempotent and silent when everything is present.
+# The build goes to build/ (Release, the `release` preset) and leaves the
+# command at build/bin/tessera.
+set -euo pipefail
+
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$here"
+
+packages=(cmake g++ make pkg-config libgdal-dev gdal-bin libeigen3-dev libopencv-dev libceres-dev
+          libtbb-dev libboost-dev libzstd-dev libgtest-dev libbenchmark-dev libcli11-dev
+          nlohmann-json3-dev libvips-tools python3-gdal time)
+
+install_missing() {
+  local missing=()
+  for p in "${packages[@]}"; do
+    if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+      missing+=("$p")
+    fi
+  done
+  [ ${#missing[@]} -eq 0 ] && return 0
+  echo "tessera: installing missing Debian packages: ${missing[*]}"
+  local sudo=""
+  [ "$(id -u)" -ne 0 ] && sudo="sudo"
+  $sudo apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+}
+
+jobs="$(nproc 2>/dev/null || echo 2)"
+
+build() {
+  cmake --preset release >/dev/null
+  cmake --build --preset release -j "$jobs"
+}
+
+cmd="${1:-demo}"
+shift || true
+case "$cmd" in
+  build)
+    install_missing
+    build
+    ;;
+  demo)
+    install_missing
+    build
+    exec build/bin/tessera demo "$@"
+    ;;
+  test)
+    install_missing
+    build
+    ctest --preset release -j "$jobs" "$@"
+    ;;
+  *)
+    echo "usage: scripts/dev.sh demo|test|build [args]" >&2
+    exit 2
+    ;;
+esac

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Installs the build tree into a temporary prefix, then configures, builds and
+# runs the outside project in this folder against it.
+#   run.sh BUILD_DIR SOURCE_DIR
+set -euo pipefail
+build="$1"
+src="$2"
+work="$(mktemp -d "${TMPDIR:-/tmp}/tessera-consumer.XXXXXX")"
+trap 'rm -rf "$work"' EXIT
+cmake --install "$build" --prefix "$work/prefix" >/dev/null
+cmake -S "$src" -B "$work/build" -DCMAKE_PREFIX_PATH="$work/prefix" -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake --build "$work/build" -j 2 >/dev/null
+mkdir -p "$work/run"
+"$work/build/consumer" "$work/run"

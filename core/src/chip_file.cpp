@@ -4,6 +4,7 @@
 #include <sys/mman.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <bit>
 #include <boost/interprocess/file_mapping.hpp>
 #include <boost/interprocess/mapped_region.hpp>
@@ -125,6 +126,10 @@ std::optional<std::string> find_metadata(const Metadata& md, const std::string& 
 
 struct ChipFile::Impl {
   bip::file_mapping mapping;
+  int fd = -1;  // for writes (pwrite), -1 when read-only
+  ~Impl() {
+    if (fd >= 0) ::close(fd);
+  }
 };
 
 ChipFile::ChipFile(fs::path path, fs::path file_path, ChipInfo info, bool writable, bool pending)
@@ -143,8 +148,12 @@ ChipFile::~ChipFile() {
   }
 }
 
-std::unique_ptr<ChipFile> ChipFile::create(const fs::path& path, const ChipInfo& info) {
-  validate_info(info, path);
+std::unique_ptr<ChipFile> ChipFile::create(const fs::path& path, const ChipInfo& requested) {
+  validate_info(requested, path);
+  // Blocks never larger than the chip: small chips stay small on disk.
+  ChipInfo info = requested;
+  info.block_width = std::min(info.block_width, info.width);
+  info.block_height = std::min(info.block_height, info.height);
   const std::string md = serialize_metadata(info.metadata, path);
   const fs::path tmp = path.string() + ".partial-" + std::to_string(::getpid());
 
@@ -190,10 +199,13 @@ std::unique_ptr<ChipFile> ChipFile::create(const fs::path& path, const ChipInfo&
     close_fail("cannot write chip metadata");
   ::close(fd);
   try {
-    chip->impl_ = std::make_unique<Impl>(Impl{bip::file_mapping(tmp.c_str(), bip::read_write)});
+    chip->impl_ = std::make_unique<Impl>();
+    chip->impl_->mapping = bip::file_mapping(tmp.c_str(), bip::read_write);
   } catch (const bip::interprocess_exception& e) {
     fail_input(tmp.string(), ": cannot map chip file: ", e.what());
   }
+  chip->impl_->fd = ::open(tmp.c_str(), O_RDWR | O_CLOEXEC);
+  if (chip->impl_->fd < 0) throw_errno("cannot open chip file for writing", tmp);
   return chip;
 }
 
@@ -246,10 +258,15 @@ std::unique_ptr<ChipFile> ChipFile::open(const fs::path& path, Access access) {
   chip->info_.metadata = parse_metadata(md, path);
   chip->data_offset_ = h.data_offset;
   try {
-    chip->impl_ = std::make_unique<Impl>(Impl{bip::file_mapping(
-        path.c_str(), access == Access::ReadWrite ? bip::read_write : bip::read_only)});
+    chip->impl_ = std::make_unique<Impl>();
+    chip->impl_->mapping =
+        bip::file_mapping(path.c_str(), access == Access::ReadWrite ? bip::read_write : bip::read_only);
   } catch (const bip::interprocess_exception& e) {
     fail_input(name, ": cannot map chip file: ", e.what());
+  }
+  if (access == Access::ReadWrite) {
+    chip->impl_->fd = ::open(path.c_str(), O_RDWR | O_CLOEXEC);
+    if (chip->impl_->fd < 0) throw_errno("cannot open chip file for writing", path);
   }
   return chip;
 }
@@ -303,11 +320,22 @@ void ChipFile::transfer(int band, const Rect& window, const AnyView& view, bool 
   const i64 by0 = window.y / bh, by1 = (window.bottom() - 1) / bh;
   const std::size_t psize = pixel_size(info_.type);
   auto* pixels = static_cast<unsigned char*>(view.data);
+  if (to_file) {
+    // Parts covering whole block rows go out by pwrite; the rest by mapping.
+    if (write_blocks(band, window, view)) return;
+  }
   // One mapping per block row: blocks (by, bx0) .. (by, bx1) are contiguous,
   // and MAP_POPULATE faults exactly them in one go (far cheaper than a fault
   // per page); the mapping is dropped before the next row, so the resident
   // pages of a transfer are the blocks of one block row of the window.
   for (i64 by = by0; by <= by1; ++by) {
+    if (to_file) {
+      // Only the partial-width blocks at the window's left and right ends
+      // are left for the mapping.
+      const bool left_partial = window.x > bx0 * bw || (bx0 == bx1 && window.right() < (bx0 + 1) * bw);
+      const bool right_partial = window.right() < (bx1 + 1) * bw;
+      if (!left_partial && !right_partial) continue;
+    }
     const i64 first = (static_cast<i64>(band) * block_rows_ + by) * block_cols_ + bx0;
     const i64 offset = data_offset_ + first * block_bytes_;
     const i64 size = (bx1 - bx0 + 1) * block_bytes_;
@@ -329,6 +357,7 @@ void ChipFile::transfer(int band, const Rect& window, const AnyView& view, bool 
       const Rect block{bx * bw, by * bh, bw, bh};
       const Rect part = block.intersect(window);
       if (part.empty()) continue;
+      if (to_file && part.width == bw) continue;  // written by write_blocks()
       unsigned char* block_base = base + (bx - bx0) * block_bytes_;
       const std::size_t row_bytes = static_cast<std::size_t>(part.width) * psize;
       for (i64 y = part.y; y < part.bottom(); ++y) {
@@ -341,6 +370,63 @@ void ChipFile::transfer(int band, const Rect& window, const AnyView& view, bool 
       }
     }
   }
+}
+
+}  // namespace tessera
+
+namespace tessera {
+
+bool ChipFile::write_blocks(int band, const Rect& window, const AnyView& view) const {
+  // The parts of the window that cover blocks across their full width are
+  // contiguous in the file and go out with one pwrite per block: the kernel
+  // then knows the pages are overwritten, and neither zero-fills them first
+  // nor takes a write fault per page (page faults and system calls are the
+  // dominant cost of file-backed streaming). Returns true when nothing is
+  // left for the mapping (every part was full width).
+  const i64 bw = info_.block_width, bh = info_.block_height;
+  const std::size_t psize = pixel_size(info_.type);
+  const i64 bx0 = window.x / bw, bx1 = (window.right() - 1) / bw;
+  const i64 by0 = window.y / bh, by1 = (window.bottom() - 1) / bh;
+  const auto* pixels = static_cast<const unsigned char*>(view.data);
+  thread_local std::vector<unsigned char> gather;
+  auto put = [&](const void* data, std::size_t n, i64 offset) {
+    const auto* p = static_cast<const unsigned char*>(data);
+    while (n > 0) {
+      const ssize_t w = ::pwrite(impl_->fd, p, n, static_cast<off_t>(offset));
+      if (w < 0 && errno == EINTR) continue;
+      if (w <= 0) fail_input(file_path_.string(), ": write of window ", to_string(window), " failed: ", std::strerror(errno));
+      p += w;
+      n -= static_cast<std::size_t>(w);
+      offset += w;
+    }
+  };
+  bool all_done = true;
+  for (i64 by = by0; by <= by1; ++by)
+    for (i64 bx = bx0; bx <= bx1; ++bx) {
+      const Rect block{bx * bw, by * bh, bw, bh};
+      const Rect part = block.intersect(window);
+      if (part.empty()) continue;
+      if (part.width != bw) {
+        all_done = false;
+        continue;
+      }
+      const i64 block_offset =
+          data_offset_ + ((static_cast<i64>(band) * block_rows_ + by) * block_cols_ + bx) * block_bytes_;
+      const std::size_t row_bytes = static_cast<std::size_t>(part.width) * psize;
+      auto view_row = [&](i64 y) {
+        return pixels + static_cast<std::size_t>((y - window.y) * view.stride + (part.x - window.x)) * psize;
+      };
+      const i64 first_row_offset = block_offset + ((part.y - block.y) * bw + (part.x - block.x)) * static_cast<i64>(psize);
+      if (view.stride == part.width) {
+        put(view_row(part.y), row_bytes * static_cast<std::size_t>(part.height), first_row_offset);
+      } else {
+        gather.resize(row_bytes * static_cast<std::size_t>(part.height));
+        for (i64 y = part.y; y < part.bottom(); ++y)
+          std::memcpy(gather.data() + static_cast<std::size_t>(y - part.y) * row_bytes, view_row(y), row_bytes);
+        put(gather.data(), gather.size(), first_row_offset);
+      }
+    }
+  return all_done;
 }
 
 }  // namespace tessera

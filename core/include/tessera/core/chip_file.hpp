@@ -50,8 +50,11 @@ struct ChipInfo {
   i64 height = 0;
   int bands = 1;
   PixelType type = PixelType::F32;
-  i64 block_width = 256;
-  i64 block_height = 256;
+  // Block size: chosen to match the tiles that will write the chip (a tile
+  // size that is a multiple of the block width writes every block with one
+  // system call); clamped to the chip size on creation.
+  i64 block_width = 500;
+  i64 block_height = 500;
   std::optional<double> nodata;
   Metadata metadata;
 
@@ -108,6 +111,7 @@ class ChipFile final : public RasterSource, public RasterSink {
   struct Impl;
   ChipFile(std::filesystem::path path, std::filesystem::path file_path, ChipInfo info, bool writable, bool pending);
   void transfer(int band, const Rect& window, const AnyView& view, bool to_file) const;
+  bool write_blocks(int band, const Rect& window, const AnyView& view) const;
 
   std::filesystem::path path_;       // final name
   std::filesystem::path file_path_;  // where the bytes are now (temporary until commit)

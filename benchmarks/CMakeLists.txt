@@ -2,3 +2,14 @@
 # End-to-end, side-by-side comparisons run through `tessera bench` and the
 # scripts in this folder (bench_*.sh), which also record peak RSS.
 find_package(benchmark REQUIRED)
+
+# tessera_add_benchmark(NAME SOURCES ... LIBS ...): a Google Benchmark binary in build/benchmarks/.
+function(tessera_add_benchmark name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} benchmark::benchmark)
+  target_compile_options(${name} PRIVATE ${TESSERA_WARNINGS})
+  set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/benchmarks)
+endfunction()
+
+tessera_add_benchmark(engine_bench SOURCES engine_bench.cpp LIBS tessera::core)

@@ -126,7 +126,7 @@ std::optional<std::string> find_metadata(const Metadata& md, const std::string& 
 
 struct ChipFile::Impl {
   bip::file_mapping mapping;
-  int fd = -1;  // for writes (pwrite), -1 when read-only
+  int fd = -1;  // for pread/pwrite
   ~Impl() {
     if (fd >= 0) ::close(fd);
   }
@@ -264,10 +264,8 @@ std::unique_ptr<ChipFile> ChipFile::open(const fs::path& path, Access access) {
   } catch (const bip::interprocess_exception& e) {
     fail_input(name, ": cannot map chip file: ", e.what());
   }
-  if (access == Access::ReadWrite) {
-    chip->impl_->fd = ::open(path.c_str(), O_RDWR | O_CLOEXEC);
-    if (chip->impl_->fd < 0) throw_errno("cannot open chip file for writing", path);
-  }
+  chip->impl_->fd = ::open(path.c_str(), (access == Access::ReadWrite ? O_RDWR : O_RDONLY) | O_CLOEXEC);
+  if (chip->impl_->fd < 0) throw_errno("cannot open chip file", path);
   return chip;
 }
 
@@ -290,11 +288,8 @@ void ChipFile::commit() {
 }
 
 i64 ChipFile::mapped_bytes(const Rect& window) const {
-  // transfer() maps one block row of the window at a time.
-  const Rect w = window.intersect(info_.extent());
-  if (w.empty()) return 0;
-  const i64 bx0 = w.x / info_.block_width, bx1 = (w.right() - 1) / info_.block_width;
-  return (bx1 - bx0 + 1) * block_bytes_;
+  // transfer() holds one block part (mapped or staged) at a time.
+  return window.intersect(info_.extent()).empty() ? 0 : block_bytes_;
 }
 
 void ChipFile::read(int band, const Rect& window, const AnyView& dst) const {
@@ -318,115 +313,128 @@ void ChipFile::transfer(int band, const Rect& window, const AnyView& view, bool 
   const i64 bw = info_.block_width, bh = info_.block_height;
   const i64 bx0 = window.x / bw, bx1 = (window.right() - 1) / bw;
   const i64 by0 = window.y / bh, by1 = (window.bottom() - 1) / bh;
-  const std::size_t psize = pixel_size(info_.type);
-  auto* pixels = static_cast<unsigned char*>(view.data);
-  if (to_file) {
-    // Parts covering whole block rows go out by pwrite; the rest by mapping.
-    if (write_blocks(band, window, view)) return;
-  }
-  // One mapping per block row: blocks (by, bx0) .. (by, bx1) are contiguous,
-  // and MAP_POPULATE faults exactly them in one go (far cheaper than a fault
-  // per page); the mapping is dropped before the next row, so the resident
-  // pages of a transfer are the blocks of one block row of the window.
-  for (i64 by = by0; by <= by1; ++by) {
-    if (to_file) {
-      // Only the partial-width blocks at the window's left and right ends
-      // are left for the mapping.
-      const bool left_partial = window.x > bx0 * bw || (bx0 == bx1 && window.right() < (bx0 + 1) * bw);
-      const bool right_partial = window.right() < (bx1 + 1) * bw;
-      if (!left_partial && !right_partial) continue;
-    }
-    const i64 first = (static_cast<i64>(band) * block_rows_ + by) * block_cols_ + bx0;
-    const i64 offset = data_offset_ + first * block_bytes_;
-    const i64 size = (bx1 - bx0 + 1) * block_bytes_;
-    std::unique_ptr<bip::mapped_region> region;
-    try {
-      region = std::make_unique<bip::mapped_region>(impl_->mapping, to_file ? bip::read_write : bip::read_only,
-                                                    offset, static_cast<std::size_t>(size), nullptr,
-                                                    to_file ? 0 : MAP_POPULATE);
-    } catch (const bip::interprocess_exception& e) {
-      fail_input(path_.string(), ": cannot map window ", to_string(window), ": ", e.what());
-    }
-#ifdef MADV_POPULATE_WRITE
-    // MAP_POPULATE maps pages read-only; prefault them writable in one call
-    // (Linux >= 5.14) instead of one write fault per page. Best effort.
-    if (to_file) ::madvise(region->get_address(), region->get_size(), MADV_POPULATE_WRITE);
-#endif
-    auto* base = static_cast<unsigned char*>(region->get_address());
-    for (i64 bx = bx0; bx <= bx1; ++bx) {
-      const Rect block{bx * bw, by * bh, bw, bh};
-      const Rect part = block.intersect(window);
-      if (part.empty()) continue;
-      if (to_file && part.width == bw) continue;  // written by write_blocks()
-      unsigned char* block_base = base + (bx - bx0) * block_bytes_;
-      const std::size_t row_bytes = static_cast<std::size_t>(part.width) * psize;
-      for (i64 y = part.y; y < part.bottom(); ++y) {
-        unsigned char* in_block =
-            block_base + static_cast<std::size_t>((y - block.y) * bw + (part.x - block.x)) * psize;
-        unsigned char* in_view =
-            pixels + static_cast<std::size_t>((y - window.y) * view.stride + (part.x - window.x)) * psize;
-        if (to_file) std::memcpy(in_block, in_view, row_bytes);
-        else std::memcpy(in_view, in_block, row_bytes);
-      }
-    }
-  }
-}
-
-}  // namespace tessera
-
-namespace tessera {
-
-bool ChipFile::write_blocks(int band, const Rect& window, const AnyView& view) const {
-  // The parts of the window that cover blocks across their full width are
-  // contiguous in the file and go out with one pwrite per block: the kernel
-  // then knows the pages are overwritten, and neither zero-fills them first
-  // nor takes a write fault per page (page faults and system calls are the
-  // dominant cost of file-backed streaming). Returns true when nothing is
-  // left for the mapping (every part was full width).
-  const i64 bw = info_.block_width, bh = info_.block_height;
-  const std::size_t psize = pixel_size(info_.type);
-  const i64 bx0 = window.x / bw, bx1 = (window.right() - 1) / bw;
-  const i64 by0 = window.y / bh, by1 = (window.bottom() - 1) / bh;
-  const auto* pixels = static_cast<const unsigned char*>(view.data);
-  thread_local std::vector<unsigned char> gather;
-  auto put = [&](const void* data, std::size_t n, i64 offset) {
-    const auto* p = static_cast<const unsigned char*>(data);
-    while (n > 0) {
-      const ssize_t w = ::pwrite(impl_->fd, p, n, static_cast<off_t>(offset));
-      if (w < 0 && errno == EINTR) continue;
-      if (w <= 0) fail_input(file_path_.string(), ": write of window ", to_string(window), " failed: ", std::strerror(errno));
-      p += w;
-      n -= static_cast<std::size_t>(w);
-      offset += w;
-    }
-  };
-  bool all_done = true;
   for (i64 by = by0; by <= by1; ++by)
     for (i64 bx = bx0; bx <= bx1; ++bx) {
       const Rect block{bx * bw, by * bh, bw, bh};
       const Rect part = block.intersect(window);
       if (part.empty()) continue;
-      if (part.width != bw) {
-        all_done = false;
-        continue;
-      }
-      const i64 block_offset =
-          data_offset_ + ((static_cast<i64>(band) * block_rows_ + by) * block_cols_ + bx) * block_bytes_;
-      const std::size_t row_bytes = static_cast<std::size_t>(part.width) * psize;
-      auto view_row = [&](i64 y) {
-        return pixels + static_cast<std::size_t>((y - window.y) * view.stride + (part.x - window.x)) * psize;
-      };
-      const i64 first_row_offset = block_offset + ((part.y - block.y) * bw + (part.x - block.x)) * static_cast<i64>(psize);
-      if (view.stride == part.width) {
-        put(view_row(part.y), row_bytes * static_cast<std::size_t>(part.height), first_row_offset);
+      BlockPart bp{band, bx, by, block, part};
+      if (to_file) {
+        // A part spanning the block's width is contiguous in the file: one
+        // pwrite. A narrower part shares its rows with pixels of other
+        // tiles, so it is written through the mapping (no read-modify-write
+        // race).
+        if (part.width == bw) syscall_part(bp, window, view, true);
+        else mapped_part(bp, window, view, true);
+      } else if (read_method_ == ReadMethod::Pread) {
+        syscall_part(bp, window, view, false);
       } else {
-        gather.resize(row_bytes * static_cast<std::size_t>(part.height));
-        for (i64 y = part.y; y < part.bottom(); ++y)
-          std::memcpy(gather.data() + static_cast<std::size_t>(y - part.y) * row_bytes, view_row(y), row_bytes);
-        put(gather.data(), gather.size(), first_row_offset);
+        mapped_part(bp, window, view, false);
       }
     }
-  return all_done;
+}
+
+i64 ChipFile::part_offset(const BlockPart& bp) const {
+  const i64 block_offset =
+      data_offset_ + ((static_cast<i64>(bp.band) * block_rows_ + bp.by) * block_cols_ + bp.bx) * block_bytes_;
+  return block_offset + (bp.part.y - bp.block.y) * info_.block_width * static_cast<i64>(pixel_size(info_.type));
+}
+
+void ChipFile::syscall_part(const BlockPart& bp, const Rect& window, const AnyView& view, bool to_file) const {
+  // The rows part.y .. part.bottom() of the block, at full block width, are
+  // one contiguous byte range: one pread/pwrite moves them. Rows go straight
+  // to or from the view when the layouts agree, else through a per-thread
+  // staging buffer (at most one block).
+  const std::size_t psize = pixel_size(info_.type);
+  const i64 bw = info_.block_width;
+  const std::size_t block_row_bytes = static_cast<std::size_t>(bw) * psize;
+  const std::size_t bytes = block_row_bytes * static_cast<std::size_t>(bp.part.height);
+  const i64 offset = part_offset(bp);
+  auto* pixels = static_cast<unsigned char*>(view.data);
+  auto view_row = [&](i64 y) {
+    return pixels + static_cast<std::size_t>((y - window.y) * view.stride + (bp.part.x - window.x)) * psize;
+  };
+  const bool direct = bp.part.width == bw && view.stride == bw;
+  thread_local std::vector<unsigned char> staging;
+  unsigned char* buffer = direct ? view_row(bp.part.y) : nullptr;
+  if (!direct) {
+    staging.resize(bytes);
+    buffer = staging.data();
+  }
+  const std::size_t part_row_bytes = static_cast<std::size_t>(bp.part.width) * psize;
+  const std::size_t skip = static_cast<std::size_t>(bp.part.x - bp.block.x) * psize;
+  if (to_file) {
+    TESSERA_ASSERT(bp.part.width == bw, "partial block written by pwrite");
+    if (!direct)
+      for (i64 y = bp.part.y; y < bp.part.bottom(); ++y)
+        std::memcpy(buffer + static_cast<std::size_t>(y - bp.part.y) * block_row_bytes, view_row(y), part_row_bytes);
+    write_fully(buffer, bytes, offset, window);
+  } else {
+    read_fully(buffer, bytes, offset, window);
+    if (!direct)
+      for (i64 y = bp.part.y; y < bp.part.bottom(); ++y)
+        std::memcpy(view_row(y), buffer + static_cast<std::size_t>(y - bp.part.y) * block_row_bytes + skip,
+                    part_row_bytes);
+  }
+}
+
+void ChipFile::mapped_part(const BlockPart& bp, const Rect& window, const AnyView& view, bool to_file) const {
+  // Maps exactly the rows of the block the part needs, faults them in with
+  // one call (MAP_POPULATE for reads; MADV_POPULATE_WRITE, Linux >= 5.14,
+  // for writes, best effort) rather than a fault per page, copies, unmaps.
+  const std::size_t psize = pixel_size(info_.type);
+  const i64 bw = info_.block_width;
+  const std::size_t block_row_bytes = static_cast<std::size_t>(bw) * psize;
+  const std::size_t bytes = block_row_bytes * static_cast<std::size_t>(bp.part.height);
+  std::unique_ptr<bip::mapped_region> region;
+  try {
+    region = std::make_unique<bip::mapped_region>(impl_->mapping, to_file ? bip::read_write : bip::read_only,
+                                                  part_offset(bp), bytes, nullptr, to_file ? 0 : MAP_POPULATE);
+  } catch (const bip::interprocess_exception& e) {
+    fail_input(path_.string(), ": cannot map window ", to_string(window), ": ", e.what());
+  }
+#ifdef MADV_POPULATE_WRITE
+  if (to_file) ::madvise(region->get_address(), region->get_size(), MADV_POPULATE_WRITE);
+#endif
+  auto* base = static_cast<unsigned char*>(region->get_address());
+  auto* pixels = static_cast<unsigned char*>(view.data);
+  const std::size_t row_bytes = static_cast<std::size_t>(bp.part.width) * psize;
+  for (i64 y = bp.part.y; y < bp.part.bottom(); ++y) {
+    unsigned char* in_block =
+        base + static_cast<std::size_t>(y - bp.part.y) * block_row_bytes + static_cast<std::size_t>(bp.part.x - bp.block.x) * psize;
+    unsigned char* in_view =
+        pixels + static_cast<std::size_t>((y - window.y) * view.stride + (bp.part.x - window.x)) * psize;
+    if (to_file) std::memcpy(in_block, in_view, row_bytes);
+    else std::memcpy(in_view, in_block, row_bytes);
+  }
+}
+
+void ChipFile::read_fully(void* data, std::size_t n, i64 offset, const Rect& window) const {
+  auto* p = static_cast<unsigned char*>(data);
+  while (n > 0) {
+    const ssize_t r = ::pread(impl_->fd, p, n, static_cast<off_t>(offset));
+    if (r < 0 && errno == EINTR) continue;
+    if (r <= 0)
+      fail_input(file_path_.string(), ": read of window ", to_string(window), " failed: ",
+                 r == 0 ? "unexpected end of file" : std::strerror(errno));
+    p += r;
+    n -= static_cast<std::size_t>(r);
+    offset += r;
+  }
+}
+
+void ChipFile::write_fully(const void* data, std::size_t n, i64 offset, const Rect& window) const {
+  const auto* p = static_cast<const unsigned char*>(data);
+  while (n > 0) {
+    const ssize_t w = ::pwrite(impl_->fd, p, n, static_cast<off_t>(offset));
+    if (w < 0 && errno == EINTR) continue;
+    if (w <= 0)
+      fail_input(file_path_.string(), ": write of window ", to_string(window), " failed: ", std::strerror(errno));
+    p += w;
+    n -= static_cast<std::size_t>(w);
+    offset += w;
+  }
 }
 
 }  // namespace tessera
+

@@ -50,12 +50,17 @@ void round_trip(PixelType type) {
   EXPECT_EQ(chip->chip_info().type, type);
   EXPECT_EQ(chip->chip_info().nodata, std::optional<double>(7));
   EXPECT_EQ(chip->chip_info().metadata, info.metadata);
-  for (int b = 0; b < 3; ++b) {
-    const Rect w{33, 29, 200, 101};
-    Image<T> got = chip->read_image<T>(b, w);
-    for (i64 y = w.y; y < w.bottom(); ++y)
-      for (i64 x = w.x; x < w.right(); ++x)
-        ASSERT_EQ(got(x, y), static_cast<T>((x * 3 + y * 7 + b * 11) % 120)) << x << "," << y << " band " << b;
+  for (auto method : {ChipFile::ReadMethod::Pread, ChipFile::ReadMethod::Mapped}) {
+    chip->set_read_method(method);
+    for (int b = 0; b < 3; ++b) {
+      for (const Rect w : {Rect{33, 29, 200, 101}, Rect{64, 32, 128, 64}, Rect{0, 0, 301, 177}, Rect{300, 176, 1, 1}}) {
+        Image<T> got = chip->read_image<T>(b, w);
+        for (i64 y = w.y; y < w.bottom(); ++y)
+          for (i64 x = w.x; x < w.right(); ++x)
+            ASSERT_EQ(got(x, y), static_cast<T>((x * 3 + y * 7 + b * 11) % 120))
+                << x << "," << y << " band " << b << " window " << w << " mapped " << (method == ChipFile::ReadMethod::Mapped);
+      }
+    }
   }
 }
 

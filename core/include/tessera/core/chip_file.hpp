@@ -13,10 +13,10 @@
 //                  data_offset + ((b * block_rows + by) * block_cols + bx) * block_bytes,
 //                  each block block_width x block_height pixels, row-major;
 //                  edge blocks are stored full-size (padding never read).
-// A tile window therefore maps one contiguous byte range per block row and
-// band and touches only the blocks it meets; each read/write maps a block row
-// of the window, copies, and unmaps, so resident pages follow the tiles in
-// flight rather than the chip size.
+// The rows of one block that a tile window meets are one contiguous byte
+// range, so a window moves with one system call or one mapping per block it
+// meets, and mappings are dropped after each copy: resident pages follow the
+// tiles in flight rather than the chip size.
 //
 // open() validates the header (magic, version, type, sizes, checksum) and the
 // file size; a truncated or corrupt file throws InputError naming the file and
@@ -65,6 +65,16 @@ struct ChipInfo {
 class ChipFile final : public RasterSource, public RasterSink {
  public:
   enum class Access { ReadOnly, ReadWrite };
+  // How windows are read. Pread: one pread per block part (the rows of a
+  // block a window meets are one contiguous range). Mapped: map the part,
+  // fault it in with MAP_POPULATE, copy, unmap. Both give the same pixels;
+  // on the paravirtualized machines this project runs on, page-table
+  // population and TLB shootdowns make Mapped about 5x slower per window
+  // (benchmarks/engine_bench.cpp, BM_ChipWindow), so Pread is the default.
+  // Writes of parts spanning a block's width use pwrite; narrower parts
+  // share their rows with other tiles' pixels and go through the mapping.
+  enum class ReadMethod { Pread, Mapped };
+  void set_read_method(ReadMethod m) { read_method_ = m; }
 
   // Opens an existing chip. Throws InputError if missing, truncated or corrupt.
   static std::unique_ptr<ChipFile> open(const std::filesystem::path& path, Access access = Access::ReadOnly);
@@ -103,15 +113,26 @@ class ChipFile final : public RasterSource, public RasterSink {
     return img;
   }
 
-  // Bytes a read or write of this window holds mapped at once (one block row
-  // of the blocks it meets); the engine counts this against the memory budget.
+  // Bytes a read or write of this window holds at once beyond the caller's
+  // buffer (one block: the mapping or the staging buffer of a part); the
+  // engine counts this against the memory budget.
   i64 mapped_bytes(const Rect& window) const;
 
  private:
   struct Impl;
   ChipFile(std::filesystem::path path, std::filesystem::path file_path, ChipInfo info, bool writable, bool pending);
+  struct BlockPart {
+    int band;
+    i64 bx, by;
+    Rect block, part;
+  };
   void transfer(int band, const Rect& window, const AnyView& view, bool to_file) const;
-  bool write_blocks(int band, const Rect& window, const AnyView& view) const;
+  i64 part_offset(const BlockPart& bp) const;
+  void syscall_part(const BlockPart& bp, const Rect& window, const AnyView& view, bool to_file) const;
+  void mapped_part(const BlockPart& bp, const Rect& window, const AnyView& view, bool to_file) const;
+  void read_fully(void* data, std::size_t n, i64 offset, const Rect& window) const;
+  void write_fully(const void* data, std::size_t n, i64 offset, const Rect& window) const;
+  ReadMethod read_method_ = ReadMethod::Pread;
 
   std::filesystem::path path_;       // final name
   std::filesystem::path file_path_;  // where the bytes are now (temporary until commit)

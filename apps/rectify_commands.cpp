@@ -1,0 +1,56 @@
+// tessera rectify REF SEC --out DIR: tile-to-chip stereo rectification of a
+// pair of images with RPCs (stereo/rectify.hpp), with the paper's accuracy
+// evaluation. Prints the summary line; the files are listed in rectify.hpp.
+#include <iostream>
+
+#include "commands.hpp"
+#include "tessera/core/error.hpp"
+#include "tessera/geometry/rpc.hpp"
+#include "tessera/raster/gdal_io.hpp"
+#include "tessera/stereo/rectify.hpp"
+
+namespace tessera::app {
+
+void register_rectify_commands(CLI::App& app) {
+  auto* cmd = app.add_subcommand("rectify", "Stereo-rectify a pair of images with RPCs (tile-to-chip)");
+  struct Args {
+    std::string ref, sec, out;
+    i64 tile = 500, overlap = 50;
+    std::vector<double> height_range;
+    std::string interp = "bicubic";
+    int min_matches = 20;
+    EngineFlags engine;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("REF", a->ref, "Reference image with an RPC (GeoTIFF tags, .RPB, _RPC.TXT)")->required();
+  cmd->add_option("SEC", a->sec, "Secondary image with an RPC")->required();
+  cmd->add_option("--out", a->out, "Output folder")->required();
+  cmd->add_option("--tile", a->tile, "Tile side on the reference (pixels)")->capture_default_str();
+  cmd->add_option("--overlap", a->overlap, "Overlap added on every side of a tile (pixels)")->capture_default_str();
+  cmd->add_option("--height-range", a->height_range, "MIN MAX heights of the scene (m above the WGS84 ellipsoid)")
+      ->expected(2)
+      ->required();
+  cmd->add_option("--interp", a->interp, "Resampling: bilinear or bicubic")->capture_default_str();
+  cmd->add_option("--min-matches", a->min_matches, "SIFT matches a tile needs before it borrows or falls back")
+      ->capture_default_str();
+  add_engine_flags(*cmd, a->engine);
+  cmd->callback([a]() {
+    stereo::RectifyOptions o;
+    o.tile = a->tile;
+    o.overlap = a->overlap;
+    o.height_min = a->height_range.at(0);
+    o.height_max = a->height_range.at(1);
+    o.min_matches = a->min_matches;
+    o.interpolation = raster::parse_interpolation(a->interp);
+    o.stream.memory_budget = a->engine.memory_bytes();
+    o.stream.threads = a->engine.threads;
+    auto ref_pixels = raster::GdalSource::open(a->ref);
+    auto sec_pixels = raster::GdalSource::open(a->sec);
+    stereo::StereoImage ref{ref_pixels.get(), geometry::read_rpc(a->ref), a->ref};
+    stereo::StereoImage sec{sec_pixels.get(), geometry::read_rpc(a->sec), a->sec};
+    const stereo::RectifySummary s = stereo::rectify_pair(ref, sec, o, a->out);
+    std::cout << s.brief() << "\n";
+  });
+}
+
+}  // namespace tessera::app

@@ -1,0 +1,686 @@
+#include "tessera/stereo/rectify.hpp"
+
+#include <Eigen/LU>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <mutex>
+#include <sstream>
+
+#include "tessera/core/chip_file.hpp"
+#include "tessera/geometry/affine.hpp"
+#include "tessera/raster/gdal_io.hpp"
+
+namespace tessera::stereo {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+using Eigen::Matrix3d;
+using Eigen::Vector2d;
+using geometry::Match;
+
+namespace {
+
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+Matrix3d translation(double dx, double dy) {
+  Matrix3d T = Matrix3d::Identity();
+  T(0, 2) = dx;
+  T(1, 2) = dy;
+  return T;
+}
+
+Vector2d apply(const Matrix3d& H, const Vector2d& p) { return geometry::apply_homography(H, p); }
+
+// Corners of a rect as pixel centres (the outermost pixels).
+std::vector<Vector2d> corners(const Rect& r) {
+  const double x0 = double(r.x), y0 = double(r.y), x1 = double(r.right() - 1), y1 = double(r.bottom() - 1);
+  return {{x0, y0}, {x1, y0}, {x0, y1}, {x1, y1}};
+}
+
+// Smallest pixel rect holding the points (pixel centres), grown by margin.
+Rect bounding_rect(const std::vector<Vector2d>& pts, double margin = 0) {
+  double x0 = std::numeric_limits<double>::infinity(), y0 = x0, x1 = -x0, y1 = -x0;
+  for (const auto& p : pts) {
+    x0 = std::min(x0, p.x());
+    y0 = std::min(y0, p.y());
+    x1 = std::max(x1, p.x());
+    y1 = std::max(y1, p.y());
+  }
+  if (!std::isfinite(x0) || !std::isfinite(x1) || !std::isfinite(y0) || !std::isfinite(y1)) return Rect{};
+  const i64 ix0 = static_cast<i64>(std::floor(x0 - margin)), iy0 = static_cast<i64>(std::floor(y0 - margin));
+  const i64 ix1 = static_cast<i64>(std::ceil(x1 + margin)), iy1 = static_cast<i64>(std::ceil(y1 + margin));
+  return Rect{ix0, iy0, ix1 - ix0 + 1, iy1 - iy0 + 1};
+}
+
+// World point seen at reference pixel p at height h.
+bool localize_at(const geometry::RpcModel& rpc, const Vector2d& p, double h, double& lon, double& lat) {
+  const geometry::Localization loc = geometry::localize(rpc, p.x(), p.y(), h);
+  lon = loc.lon;
+  lat = loc.lat;
+  return loc.ok();
+}
+
+// The secondary pixel of reference pixel p at height h (NaN if localization fails).
+Vector2d transfer(const StereoImage& ref, const StereoImage& sec, const Vector2d& p, double h) {
+  double lon, lat;
+  if (!localize_at(ref.rpc, p, h, lon, lat)) return Vector2d(NAN, NAN);
+  return sec.rpc.project(lon, lat, h);
+}
+
+raster::Homography to_row_major(const Matrix3d& H) {
+  raster::Homography out{};
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) out[static_cast<std::size_t>(r * 3 + c)] = H(r, c);
+  return out;
+}
+
+nlohmann::json matrix_json(const Matrix3d& M) {
+  nlohmann::json rows = nlohmann::json::array();
+  for (int r = 0; r < 3; ++r) rows.push_back({M(r, 0), M(r, 1), M(r, 2)});
+  return rows;
+}
+
+nlohmann::json rect_json(const Rect& r) { return {{"x", r.x}, {"y", r.y}, {"width", r.width}, {"height", r.height}}; }
+
+// Per-tile result of the parallel pass (SIFT + affine geometry).
+struct TileGeometry {
+  Matrix3d S1 = Matrix3d::Identity(), S2 = Matrix3d::Identity();
+  Vector2d centre, centre_secondary;
+  double affine_error_px = 0;
+  std::vector<Match> matches;
+  std::string problem;  // why the tile's own geometry is unusable
+};
+
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  const std::size_t k = std::min(v.size() - 1, static_cast<std::size_t>(std::floor(q * double(v.size() - 1) + 0.5)));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return v[k];
+}
+
+void write_json_atomically(const nlohmann::json& j, const fs::path& path) {
+  const fs::path tmp = path.string() + ".partial";
+  {
+    std::ofstream out(tmp);
+    if (!out) fail_input(path.string(), ": cannot write");
+    out << j.dump(2) << "\n";
+    if (!out) fail_input(path.string(), ": write failed");
+  }
+  fs::rename(tmp, path);
+}
+
+}  // namespace
+
+std::string RectifyOptions::validate() const {
+  std::ostringstream e;
+  if (tile < 64) e << "tile must be >= 64 pixels, got " << tile;
+  else if (overlap < 0 || overlap >= tile) e << "overlap must be in [0, tile), got " << overlap;
+  else if (!(height_min < height_max) || !std::isfinite(height_min) || !std::isfinite(height_max))
+    e << "height range must satisfy min < max, got [" << height_min << ", " << height_max << "]";
+  else if (min_matches < 3) e << "min_matches must be >= 3, got " << min_matches;
+  else if (!(sift_prior_px > 0)) e << "sift_prior_px must be > 0, got " << sift_prior_px;
+  else if (const std::string s = stream.validate(); !s.empty()) e << s;
+  return e.str();
+}
+
+RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& sec, const RectifyOptions& options) {
+  const auto start = Clock::now();
+  if (const std::string err = options.validate(); !err.empty()) fail_input("rectify: ", err);
+  TESSERA_ASSERT(ref.pixels && sec.pixels, "rectify: missing images");
+  const RasterInfo ri = ref.pixels->info(), si = sec.pixels->info();
+  const double h_mid = 0.5 * (options.height_min + options.height_max);
+
+  // The chip-centre rectification G1, G2 fixes the common frame.
+  const Vector2d chip_centre(0.5 * double(ri.width - 1), 0.5 * double(ri.height - 1));
+  double lon0, lat0;
+  if (!localize_at(ref.rpc, chip_centre, h_mid, lon0, lat0))
+    fail_input("rectify: cannot localize the centre of ", ref.name, " at height ", h_mid, " m with its RPC");
+  const geometry::LocalFrame frame0(lon0, lat0, h_mid);
+  const auto A1g = geometry::affine_approximation(ref.rpc, lon0, lat0, h_mid, frame0);
+  const auto A2g = geometry::affine_approximation(sec.rpc, lon0, lat0, h_mid, frame0);
+  const geometry::RectifyingSimilarities G = geometry::rectifying_similarities(geometry::affine_fundamental_matrix(A1g, A2g));
+  Matrix3d G1 = G.S1, G2 = G.S2;
+  {
+    // Disparity 0 at the chip centre at mid height.
+    const Vector2d q0 = sec.rpc.project(lon0, lat0, h_mid);
+    G2 = translation(apply(G1, chip_centre).x() - apply(G2, q0).x(), 0) * G2;
+  }
+
+  const TileGrid grid(ri.width, ri.height, options.tile, options.overlap);
+  RectificationPlan plan;
+  plan.tiles_cols = grid.cols();
+  plan.tiles_rows = grid.rows();
+  plan.tiles.resize(static_cast<std::size_t>(grid.size()));
+  std::vector<TileGeometry> geo(static_cast<std::size_t>(grid.size()));
+
+  // Where each tile is searched for in the secondary: its read rect through
+  // the RPCs at both ends of the height range, plus the SIFT prior margin.
+  const Rect sec_extent = si.extent();
+  std::vector<Rect> sec_windows(static_cast<std::size_t>(grid.size()));
+  for (i64 id = 0; id < grid.size(); ++id) {
+    const Tile t = grid.tile(id);
+    std::vector<Vector2d> pts;
+    for (const auto& c : corners(t.read))
+      for (double h : {options.height_min, options.height_max}) {
+        const Vector2d q = transfer(ref, sec, c, h);
+        if (q.allFinite()) pts.push_back(q);
+      }
+    Rect w = bounding_rect(pts, options.sift_prior_px + 8).intersect(sec_extent);
+    sec_windows[static_cast<std::size_t>(id)] = w;
+    auto& tr = plan.tiles[static_cast<std::size_t>(id)];
+    tr.id = id;
+    tr.core = t.core;
+    tr.secondary_window = w;
+  }
+
+  // Parallel pass over the tiles: affine approximation, F, similarities and
+  // SIFT matches. Reads the reference tile (core + overlap, NaN outside) and
+  // the secondary window through the engine, so memory is bounded.
+  KernelSpec spec;
+  spec.name = "tile_rectification";
+  spec.halo = options.overlap;
+  InputPort ref_port{"reference", PixelType::F32};
+  ref_port.edge = EdgePolicy::Nodata;
+  InputPort sec_port{"secondary", PixelType::F32};
+  sec_port.edge = EdgePolicy::Nodata;
+  sec_port.window = [&](const Tile& t) {
+    const Rect& w = sec_windows[static_cast<std::size_t>(t.id)];
+    return w.empty() ? Rect{0, 0, 1, 1} : w;
+  };
+  spec.inputs = {ref_port, sec_port};
+  // SIFT's scale space holds about a dozen float images of each window.
+  i64 largest = 0;
+  for (const auto& w : sec_windows) largest = std::max(largest, w.area());
+  spec.extra_tile_bytes = 48 * (largest + (options.tile + 2 * options.overlap) * (options.tile + 2 * options.overlap));
+
+  auto kernel = make_kernel(spec, [&](const TileContext& ctx, const TileInputs& in, const TileOutputs&,
+                                      std::span<std::byte>) {
+    const Tile& t = ctx.tile;
+    TileGeometry& g = geo[static_cast<std::size_t>(t.id)];
+    g.centre = Vector2d(0.5 * double(t.core.x + t.core.right() - 1), 0.5 * double(t.core.y + t.core.bottom() - 1));
+    double lon, lat;
+    if (!localize_at(ref.rpc, g.centre, h_mid, lon, lat)) {
+      g.problem = "the RPC cannot localize the tile centre";
+      return;
+    }
+    g.centre_secondary = sec.rpc.project(lon, lat, h_mid);
+    const geometry::LocalFrame frame(lon, lat, h_mid);
+    const auto A1 = geometry::affine_approximation(ref.rpc, lon, lat, h_mid, frame);
+    const auto A2 = geometry::affine_approximation(sec.rpc, lon, lat, h_mid, frame);
+    const Matrix3d F = geometry::affine_fundamental_matrix(A1, A2);
+    const geometry::RectifyingSimilarities S = geometry::rectifying_similarities(F);
+    g.S1 = S.S1;
+    g.S2 = S.S2;
+    const auto e1 = geometry::affine_approximation_error(ref.rpc, A1, t.read, options.height_min, options.height_max);
+    g.affine_error_px = e1.max_px;
+    if (sec_windows[static_cast<std::size_t>(t.id)].empty()) {
+      g.problem = "the tile's secondary window lies outside the secondary image";
+      return;
+    }
+    geometry::SiftMatchOptions so = options.sift;
+    so.prior_F = F;
+    so.prior_threshold_px = options.sift_prior_px;
+    const auto m = geometry::match_sift(in.get<float>(0), in.get<float>(1), so);
+    g.matches = m.matches;
+  });
+  StreamOptions so = options.stream;
+  so.tile_width = so.tile_height = options.tile;
+  stream(*kernel, {ref.pixels, sec.pixels}, {}, so);
+
+  // Serial pass: borrow neighbours' matches where a tile has too few, fit V,
+  // place the tile in the common frame, and take its disparity range.
+  geometry::DisparityRangeOptions dro;
+  for (i64 id = 0; id < grid.size(); ++id) {
+    auto& tr = plan.tiles[static_cast<std::size_t>(id)];
+    const TileGeometry& g = geo[static_cast<std::size_t>(id)];
+    const Tile t = grid.tile(id);
+    tr.S1 = g.S1;
+    tr.S2 = g.S2;
+    tr.affine_error_px = g.affine_error_px;
+    tr.sift_matches = g.matches;
+    tr.matches = static_cast<i64>(g.matches.size());
+    if (!g.problem.empty() && g.problem.find("localize") != std::string::npos)
+      fail_input("rectify: tile ", id, " ", to_string(t.core), " of ", ref.name, ": ", g.problem);
+
+    std::vector<Match> used = g.matches;
+    if (static_cast<int>(used.size()) < options.min_matches) {
+      for (i64 dr = -1; dr <= 1; ++dr)
+        for (i64 dc = -1; dc <= 1; ++dc) {
+          const i64 c = t.col + dc, r = t.row + dr;
+          if ((dr == 0 && dc == 0) || c < 0 || r < 0 || c >= grid.cols() || r >= grid.rows()) continue;
+          const auto& nm = geo[static_cast<std::size_t>(r * grid.cols() + c)].matches;
+          used.insert(used.end(), nm.begin(), nm.end());
+        }
+      tr.borrowed = static_cast<int>(used.size()) >= options.min_matches;
+    }
+    if (static_cast<int>(used.size()) < options.min_matches) {
+      tr.fallback = true;
+      tr.fallback_reason = g.problem.empty() ? "too few SIFT matches (" + std::to_string(used.size()) +
+                                                   " with the neighbours', need " +
+                                                   std::to_string(options.min_matches) + ")"
+                                             : g.problem;
+      tr.borrowed = false;
+      used.clear();
+    }
+    std::vector<Match> rectified;
+    rectified.reserve(used.size());
+    for (const auto& m : used) rectified.push_back(Match{apply(tr.S1, m.p1), apply(tr.S2, m.p2)});
+    if (!tr.fallback) {
+      const auto va = geometry::refine_vertical_alignment(rectified);
+      tr.V = geometry::vertical_correction(va);
+      tr.row_rms_before_px = va.rms_before_px;
+      tr.row_rms_after_px = va.rms_after_px;
+      tr.matches_used = static_cast<i64>(used.size());
+    }
+    // Place the tile: its centre where G1 puts it; rows shared; the centre's
+    // mid-height disparity as G1/G2 give it.
+    const Vector2d a = apply(G1, g.centre) - apply(tr.S1, g.centre);
+    const double a2x = apply(G2, g.centre_secondary).x() - apply(tr.V * tr.S2, g.centre_secondary).x();
+    tr.H1 = translation(a.x(), a.y()) * tr.S1;
+    tr.H2 = translation(a2x, a.y()) * tr.V * tr.S2;
+
+    if (!tr.fallback) {
+      std::vector<Match> placed;
+      placed.reserve(used.size());
+      for (const auto& m : used) placed.push_back(Match{apply(tr.H1, m.p1), apply(tr.H2, m.p2)});
+      const auto range = geometry::disparity_range(placed, dro);
+      tr.disparity_min = range.min;
+      tr.disparity_max = range.max;
+    } else {
+      // From the RPCs over the height range.
+      double dmin = std::numeric_limits<double>::infinity(), dmax = -dmin;
+      for (const auto& c : corners(t.read))
+        for (double h : {options.height_min, h_mid, options.height_max}) {
+          const Vector2d q = transfer(ref, sec, c, h);
+          if (!q.allFinite()) continue;
+          const double d = apply(tr.H2, q).x() - apply(tr.H1, c).x();
+          dmin = std::min(dmin, d);
+          dmax = std::max(dmax, d);
+        }
+      if (!std::isfinite(dmin)) dmin = dmax = 0;
+      const double margin = dro.margin_px + dro.margin_fraction * (dmax - dmin);
+      tr.disparity_min = dmin - margin;
+      tr.disparity_max = dmax + margin;
+    }
+  }
+
+  // The common frame: the union of the tiles' rectified cores, shifted to (0, 0).
+  Rect frame{};
+  for (auto& tr : plan.tiles) {
+    std::vector<Vector2d> pts;
+    for (const auto& c : corners(tr.core)) pts.push_back(apply(tr.H1, c));
+    frame = frame.unite(bounding_rect(pts));
+  }
+  const Matrix3d T0 = translation(-double(frame.x), -double(frame.y));
+  plan.width = frame.width;
+  plan.height = frame.height;
+  plan.disparity_min = std::numeric_limits<double>::infinity();
+  plan.disparity_max = -plan.disparity_min;
+  for (i64 id = 0; id < grid.size(); ++id) {
+    auto& tr = plan.tiles[static_cast<std::size_t>(id)];
+    tr.H1 = T0 * tr.H1;
+    tr.H2 = T0 * tr.H2;
+    const Tile t = grid.tile(id);
+    std::vector<Vector2d> pts;
+    for (const auto& c : corners(t.read)) pts.push_back(apply(tr.H1, c));
+    tr.footprint1 = bounding_rect(pts);
+    const i64 lo = static_cast<i64>(std::floor(tr.disparity_min)), hi = static_cast<i64>(std::ceil(tr.disparity_max));
+    // Secondary pixels of the tile: reference columns shifted by D in [lo, hi].
+    tr.footprint2 = Rect{tr.footprint1.x + lo, tr.footprint1.y, tr.footprint1.width + (hi - lo), tr.footprint1.height};
+    plan.disparity_min = std::min(plan.disparity_min, tr.disparity_min);
+    plan.disparity_max = std::max(plan.disparity_max, tr.disparity_max);
+    plan.fallback_tiles += tr.fallback;
+    plan.borrowed_tiles += tr.borrowed;
+  }
+  plan.seconds = since(start);
+  return plan;
+}
+
+nlohmann::json RectificationPlan::to_json() const {
+  nlohmann::json tiles_json = nlohmann::json::array();
+  for (const auto& t : tiles) {
+    tiles_json.push_back({{"id", t.id},
+                          {"core", rect_json(t.core)},
+                          {"secondary_window", rect_json(t.secondary_window)},
+                          {"S1", matrix_json(t.S1)},
+                          {"S2", matrix_json(t.S2)},
+                          {"V", matrix_json(t.V)},
+                          {"H1", matrix_json(t.H1)},
+                          {"H2", matrix_json(t.H2)},
+                          {"footprint_reference", rect_json(t.footprint1)},
+                          {"footprint_secondary", rect_json(t.footprint2)},
+                          {"matches", t.matches},
+                          {"matches_used", t.matches_used},
+                          {"borrowed_neighbour_matches", t.borrowed},
+                          {"fallback", t.fallback},
+                          {"fallback_reason", t.fallback_reason},
+                          {"disparity_range", {t.disparity_min, t.disparity_max}},
+                          {"row_rms_before_px", t.row_rms_before_px},
+                          {"row_rms_after_px", t.row_rms_after_px},
+                          {"affine_error_px", t.affine_error_px}});
+  }
+  return {{"rectified_width", width},
+          {"rectified_height", height},
+          {"tile_grid", {tiles_cols, tiles_rows}},
+          {"disparity_range", {disparity_min, disparity_max}},
+          {"fallback_tiles", fallback_tiles},
+          {"borrowed_tiles", borrowed_tiles},
+          {"convention",
+           "H1, H2 map unrectified (x, y, 1) to the common rectified frame; S1, S2, V are the tile's "
+           "rectification before its translation; pixel centres at integers; D = x_sec - x_ref"},
+          {"seconds", seconds},
+          {"tiles", tiles_json}};
+}
+
+namespace {
+
+// Bilinear sample of a 2-band map raster at (x, y): NaN when outside or a
+// touched value is NaN.
+Vector2d sample_map(const RasterSource& map, double x, double y) {
+  const RasterInfo info = map.info();
+  const i64 x0 = static_cast<i64>(std::floor(x)), y0 = static_cast<i64>(std::floor(y));
+  if (x0 < 0 || y0 < 0 || x0 + 1 >= info.width || y0 + 1 >= info.height) return Vector2d(NAN, NAN);
+  const Rect w{x0, y0, 2, 2};
+  Image<float> mx(w), my(w);
+  map.read(0, w, AnyView::of(mx.view()));
+  map.read(1, w, AnyView::of(my.view()));
+  const auto s = raster::sample_map_bilinear(mx.cview(), my.cview(), x, y);
+  return Vector2d(s[0], s[1]);
+}
+
+// Largest |m(i-1) - 2 m(i) + m(i+1)| of both map bands along a line crossing
+// a seam: vertical seams at column c (rows y0..y1), read as a 3-wide strip.
+double seam_jump(const RasterSource& map, const Rect& strip, bool vertical_seam) {
+  const Rect w = strip.intersect(map.info().extent());
+  if (w.width < 3 && vertical_seam) return 0;
+  if (w.height < 3 && !vertical_seam) return 0;
+  double worst = 0;
+  for (int b = 0; b < 2; ++b) {
+    Image<float> m(w);
+    map.read(b, w, AnyView::of(m.view()));
+    if (vertical_seam) {
+      for (i64 y = w.y; y < w.bottom(); ++y)
+        for (i64 x = w.x + 1; x + 1 < w.right(); ++x) {
+          const double d = double(m(x - 1, y)) - 2.0 * m(x, y) + double(m(x + 1, y));
+          if (std::isfinite(d)) worst = std::max(worst, std::abs(d));
+        }
+    } else {
+      for (i64 y = w.y + 1; y + 1 < w.bottom(); ++y)
+        for (i64 x = w.x; x < w.right(); ++x) {
+          const double d = double(m(x, y - 1)) - 2.0 * m(x, y) + double(m(x, y + 1));
+          if (std::isfinite(d)) worst = std::max(worst, std::abs(d));
+        }
+    }
+  }
+  return worst;
+}
+
+}  // namespace
+
+RectificationEvaluation evaluate_rectification(const StereoImage& ref, const StereoImage& sec,
+                                               const RectifyOptions& options, const RectificationPlan& plan,
+                                               const RasterSource& ref_forward, const RasterSource& sec_forward,
+                                               const RasterSource& ref_inverse, const RasterSource& sec_inverse,
+                                               const RasterSource& ref_rectified, const RasterSource& sec_rectified) {
+  RectificationEvaluation ev;
+  const RasterInfo ri = ref.pixels->info(), si = sec.pixels->info();
+
+  // About 4000 world points: a 20 x 20 grid over the reference at 10 heights.
+  constexpr int kGrid = 20, kHeights = 10;
+  std::vector<double> dy, signed_dy;
+  for (int j = 0; j < kGrid; ++j)
+    for (int i = 0; i < kGrid; ++i)
+      for (int k = 0; k < kHeights; ++k) {
+        const Vector2d p((double(i) + 0.5) / kGrid * double(ri.width - 1), (double(j) + 0.5) / kGrid * double(ri.height - 1));
+        const double h = options.height_min + (options.height_max - options.height_min) * double(k) / (kHeights - 1);
+        double lon, lat;
+        if (!localize_at(ref.rpc, p, h, lon, lat)) continue;
+        const Vector2d p_img = ref.rpc.project(lon, lat, h);
+        const Vector2d q_img = sec.rpc.project(lon, lat, h);
+        if (!Rect{0, 0, si.width, si.height}.contains(static_cast<i64>(std::floor(q_img.x())),
+                                                     static_cast<i64>(std::floor(q_img.y()))))
+          continue;
+        const Vector2d pr = sample_map(ref_inverse, p_img.x(), p_img.y());
+        const Vector2d qr = sample_map(sec_inverse, q_img.x(), q_img.y());
+        if (!pr.allFinite() || !qr.allFinite()) continue;
+        dy.push_back(std::abs(pr.y() - qr.y()));
+        signed_dy.push_back(pr.y() - qr.y());
+      }
+  ev.points = static_cast<i64>(dy.size());
+  if (!dy.empty()) {
+    double s = 0, ss = 0;
+    for (std::size_t i = 0; i < dy.size(); ++i) {
+      s += dy[i];
+      ss += signed_dy[i];
+    }
+    ev.mean_dy = s / double(dy.size());
+    ev.mean_signed_dy = ss / double(dy.size());
+    ev.median_dy = quantile(dy, 0.5);
+    ev.p95_dy = quantile(dy, 0.95);
+    ev.max_dy = *std::max_element(dy.begin(), dy.end());
+  }
+  ev.histogram_edges = {0, 0.05, 0.1, 0.2, 0.3, 0.5, 1, 2, 5};
+  ev.histogram.assign(ev.histogram_edges.size(), 0);  // last bin: >= 5 px
+  for (double d : dy) {
+    std::size_t b = ev.histogram_edges.size() - 1;
+    for (std::size_t e = 1; e < ev.histogram_edges.size(); ++e)
+      if (d < ev.histogram_edges[e]) {
+        b = e - 1;
+        break;
+      }
+    ++ev.histogram[b];
+  }
+
+  // SIFT between the rectified chips on up to 3 x 3 windows spread over the
+  // frame; the secondary window is widened by the disparity range.
+  std::vector<double> sdy, ssdy;
+  const i64 win = std::min<i64>(options.tile, std::min(plan.width, plan.height));
+  for (int j = 0; j < 3; ++j)
+    for (int i = 0; i < 3; ++i) {
+      const i64 x = (plan.width - win) * i / 2, y = (plan.height - win) * j / 2;
+      const Rect w1 = Rect{x, y, win, win}.intersect(ref_rectified.info().extent());
+      const Rect w2 = w1.expanded(std::max<i64>(0, -static_cast<i64>(std::floor(plan.disparity_min))), 0,
+                                  std::max<i64>(0, static_cast<i64>(std::ceil(plan.disparity_max))), 0)
+                          .intersect(sec_rectified.info().extent());
+      if (w1.empty() || w2.empty()) continue;
+      Image<float> a(w1), b(w2);
+      ref_rectified.read(0, w1, AnyView::of(a.view()));
+      sec_rectified.read(0, w2, AnyView::of(b.view()));
+      geometry::SiftMatchOptions mo = options.sift;
+      mo.prior_F.reset();
+      try {
+        const auto m = geometry::match_sift(a.cview(), b.cview(), mo);
+        for (const auto& mm : m.matches) {
+          sdy.push_back(std::abs(mm.p1.y() - mm.p2.y()));
+          ssdy.push_back(mm.p1.y() - mm.p2.y());
+        }
+      } catch (const InputError&) {
+        // A window without texture has nothing to say here.
+      }
+    }
+  ev.sift_matches = static_cast<i64>(sdy.size());
+  if (!sdy.empty()) {
+    double s = 0, ss = 0;
+    for (std::size_t i = 0; i < sdy.size(); ++i) {
+      s += sdy[i];
+      ss += ssdy[i];
+    }
+    ev.sift_mean_dy = s / double(sdy.size());
+    ev.sift_mean_signed_dy = ss / double(sdy.size());
+    ev.sift_median_dy = quantile(sdy, 0.5);
+  }
+
+  // Seams: second differences of the stitched maps across footprint borders,
+  // and how far two neighbouring tiles' maps disagree in their overlap.
+  for (const auto& t : plan.tiles) {
+    for (int view = 0; view < 2; ++view) {
+      const RasterSource& fwd = view == 0 ? ref_forward : sec_forward;
+      const Rect fp = view == 0 ? t.footprint1 : t.footprint2;
+      ev.max_seam_jump_px = std::max(ev.max_seam_jump_px, seam_jump(fwd, Rect{fp.x - 1, fp.y, 3, fp.height}, true));
+      ev.max_seam_jump_px = std::max(ev.max_seam_jump_px, seam_jump(fwd, Rect{fp.right() - 2, fp.y, 3, fp.height}, true));
+      ev.max_seam_jump_px = std::max(ev.max_seam_jump_px, seam_jump(fwd, Rect{fp.x, fp.y - 1, fp.width, 3}, false));
+      ev.max_seam_jump_px = std::max(ev.max_seam_jump_px, seam_jump(fwd, Rect{fp.x, fp.bottom() - 2, fp.width, 3}, false));
+    }
+  }
+  const i64 cols = plan.tiles_cols;
+  for (const auto& a : plan.tiles) {
+    for (const i64 nb : {a.id + 1, a.id + cols}) {
+      if (nb >= static_cast<i64>(plan.tiles.size())) continue;
+      if (nb == a.id + 1 && (a.id % cols) == cols - 1) continue;
+      const auto& b = plan.tiles[static_cast<std::size_t>(nb)];
+      for (int view = 0; view < 2; ++view) {
+        const Rect common = view == 0 ? a.footprint1.intersect(b.footprint1) : a.footprint2.intersect(b.footprint2);
+        if (common.empty()) continue;
+        const Matrix3d Ha = (view == 0 ? a.H1 : a.H2).inverse(), Hb = (view == 0 ? b.H1 : b.H2).inverse();
+        for (const auto& c : corners(common))
+          ev.max_tile_disagreement_px = std::max(ev.max_tile_disagreement_px, (apply(Ha, c) - apply(Hb, c)).norm());
+      }
+    }
+  }
+  return ev;
+}
+
+nlohmann::json RectificationEvaluation::to_json() const {
+  return {{"rectification_error_px",
+           {{"points", points},
+            {"mean", mean_dy},
+            {"median", median_dy},
+            {"p95", p95_dy},
+            {"max", max_dy},
+            {"mean_signed", mean_signed_dy},
+            {"histogram_edges_px", histogram_edges},
+            {"histogram", histogram},
+            {"definition",
+             "world points on a 3D grid projected with the RPCs into both unrectified chips, through the "
+             "inverse maps; |y_ref - y_sec| in rectified pixels"}}},
+          {"sift_rows_px",
+           {{"matches", sift_matches},
+            {"mean", sift_mean_dy},
+            {"median", sift_median_dy},
+            {"mean_signed", sift_mean_signed_dy}}},
+          {"seams",
+           {{"max_second_difference_px", max_seam_jump_px}, {"max_tile_disagreement_px", max_tile_disagreement_px}}}};
+}
+
+std::string RectifySummary::brief() const {
+  std::ostringstream out;
+  out << "rectified " << plan.width << " x " << plan.height << " from " << plan.tiles.size() << " tiles ("
+      << plan.fallback_tiles << " RPC-only, " << plan.borrowed_tiles << " with neighbours' matches); "
+      << "row error mean " << evaluation.mean_dy << " px, p95 " << evaluation.p95_dy << " px over "
+      << evaluation.points << " points; SIFT rows " << evaluation.sift_mean_dy << " px over " << evaluation.sift_matches
+      << " matches; disparity [" << plan.disparity_min << ", " << plan.disparity_max << "]; " << seconds << " s";
+  return out.str();
+}
+
+nlohmann::json RectifySummary::to_json() const {
+  return {{"rectified_width", plan.width},
+          {"rectified_height", plan.height},
+          {"tiles", plan.tiles.size()},
+          {"fallback_tiles", plan.fallback_tiles},
+          {"disparity_range", {plan.disparity_min, plan.disparity_max}},
+          {"evaluation", evaluation.to_json()},
+          {"seconds",
+           {{"plan", plan_seconds},
+            {"maps", maps_seconds},
+            {"inverse_maps", inverse_seconds},
+            {"resample", resample_seconds},
+            {"evaluation", eval_seconds},
+            {"total", seconds}}}};
+}
+
+RectifySummary rectify_pair(const StereoImage& ref, const StereoImage& sec, const RectifyOptions& options,
+                            const fs::path& out_dir) {
+  const auto start = Clock::now();
+  if (const std::string err = options.validate(); !err.empty()) fail_input("rectify: ", err);
+  std::error_code ec;
+  fs::create_directories(out_dir / "work", ec);
+  if (ec) fail_input(out_dir.string(), ": cannot create the output folder: ", ec.message());
+  RectifySummary s;
+  s.plan = plan_rectification(ref, sec, options);
+  s.plan_seconds = s.plan.seconds;
+  const RectificationPlan& plan = s.plan;
+  const fs::path work = out_dir / "work";
+  const RasterInfo ri = ref.pixels->info(), si = sec.pixels->info();
+
+  auto new_chip = [&](const std::string& name, i64 w, i64 h, int bands) {
+    ChipInfo info;
+    info.width = w;
+    info.height = h;
+    info.bands = bands;
+    info.type = PixelType::F32;
+    info.block_width = info.block_height = std::min<i64>(options.stream.tile_width, 500);
+    return ChipFile::create(work / name, info);
+  };
+
+  // Forward maps stitched from the tiles.
+  auto t0 = Clock::now();
+  auto ref_map = new_chip("ref_map.chip", plan.width, plan.height, 2);
+  auto sec_map = new_chip("sec_map.chip", plan.width, plan.height, 2);
+  raster::MapAveragingOptions mao;
+  mao.weight = options.map_weight;
+  mao.stream = options.stream;
+  std::vector<raster::TileMapPiece> ref_pieces, sec_pieces;
+  for (const auto& t : plan.tiles) {
+    ref_pieces.push_back(raster::TileMapPiece{t.footprint1, to_row_major(t.H1.inverse())});
+    sec_pieces.push_back(raster::TileMapPiece{t.footprint2, to_row_major(t.H2.inverse())});
+  }
+  raster::average_tile_maps(ref_pieces, *ref_map, mao);
+  raster::average_tile_maps(sec_pieces, *sec_map, mao);
+  s.maps_seconds = since(t0);
+
+  // Inverse maps on the unrectified grids.
+  t0 = Clock::now();
+  auto ref_inv = new_chip("ref_invmap.chip", ri.width, ri.height, 2);
+  auto sec_inv = new_chip("sec_invmap.chip", si.width, si.height, 2);
+  raster::MapInversionOptions mio;
+  mio.stream = options.stream;
+  raster::invert_map(*ref_map, *ref_inv, mio);
+  raster::invert_map(*sec_map, *sec_inv, mio);
+  s.inverse_seconds = since(t0);
+
+  // Rectified chips.
+  t0 = Clock::now();
+  auto ref_rect = new_chip("ref_rect.chip", plan.width, plan.height, 1);
+  auto sec_rect = new_chip("sec_rect.chip", plan.width, plan.height, 1);
+  raster::RemapOptions ro;
+  ro.interpolation = options.interpolation;
+  ro.stream = options.stream;
+  raster::remap(*ref.pixels, *ref_map, *ref_rect, ro);
+  raster::remap(*sec.pixels, *sec_map, *sec_rect, ro);
+  s.resample_seconds = since(t0);
+
+  t0 = Clock::now();
+  s.evaluation = evaluate_rectification(ref, sec, options, plan, *ref_map, *sec_map, *ref_inv, *sec_inv, *ref_rect,
+                                        *sec_rect);
+  s.eval_seconds = since(t0);
+
+  // Publish: GeoTIFFs (each written under a temporary name), then manifests.
+  raster::GeoTiffOptions gto;
+  gto.compression = raster::Compression::Zstd;
+  gto.threads = options.stream.threads > 0 ? options.stream.threads : 2;
+  raster::export_geotiff(*ref_rect, out_dir / "ref_rect.tif", gto);
+  raster::export_geotiff(*sec_rect, out_dir / "sec_rect.tif", gto);
+  raster::export_geotiff(*ref_map, out_dir / "ref_map.tif", gto);
+  raster::export_geotiff(*sec_map, out_dir / "sec_map.tif", gto);
+  raster::export_geotiff(*ref_inv, out_dir / "ref_invmap.tif", gto);
+  raster::export_geotiff(*sec_inv, out_dir / "sec_invmap.tif", gto);
+  s.seconds = since(start);
+  write_json_atomically(plan.to_json(), out_dir / "tiles.json");
+  nlohmann::json eval = s.evaluation.to_json();
+  eval["summary"] = s.to_json();
+  write_json_atomically(eval, out_dir / "rect_eval.json");
+  ref_map.reset();
+  sec_map.reset();
+  ref_inv.reset();
+  sec_inv.reset();
+  ref_rect.reset();
+  sec_rect.reset();
+  fs::remove_all(work, ec);
+  return s;
+}
+
+}  // namespace tessera::stereo

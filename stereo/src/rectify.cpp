@@ -419,6 +419,69 @@ double seam_jump(const RasterSource& map, const Rect& strip, bool vertical_seam)
   return worst;
 }
 
+// Sub-pixel refinement of a match between two rectified chips by normalised
+// cross-correlation: the reference patch (radius r) at the rounded p1 is
+// compared with secondary patches at integer offsets around the
+// correspondingly shifted p2; a parabola through the best score and its
+// neighbours gives the sub-pixel position in x and y. SIFT keypoints are
+// localized to a few tenths of a pixel; this brings the measured row
+// difference down to what the rectification really leaves. Returns false
+// when a patch leaves its window or the best score is below min_ncc.
+bool refine_ncc(View<const float> a, View<const float> b, Match& m, int r = 7, int search = 2, double min_ncc = 0.8) {
+  const i64 px = static_cast<i64>(std::lround(m.p1.x())), py = static_cast<i64>(std::lround(m.p1.y()));
+  const Vector2d q0 = m.p2 + (Vector2d(double(px), double(py)) - m.p1);
+  const i64 qx = static_cast<i64>(std::lround(q0.x())), qy = static_cast<i64>(std::lround(q0.y()));
+  if (!a.rect().contains(Rect{px - r, py - r, 2 * r + 1, 2 * r + 1})) return false;
+  if (!b.rect().contains(Rect{qx - r - search - 1, qy - r - search - 1, 2 * (r + search + 1) + 1, 2 * (r + search + 1) + 1}))
+    return false;
+  const int n = (2 * r + 1) * (2 * r + 1);
+  double ma = 0, va = 0;
+  for (int dy = -r; dy <= r; ++dy)
+    for (int dx = -r; dx <= r; ++dx) ma += a(px + dx, py + dy);
+  ma /= n;
+  for (int dy = -r; dy <= r; ++dy)
+    for (int dx = -r; dx <= r; ++dx) va += (a(px + dx, py + dy) - ma) * (a(px + dx, py + dy) - ma);
+  if (!(va > 1e-9)) return false;
+  const int side = 2 * (search + 1) + 1;
+  std::vector<double> score(static_cast<std::size_t>(side * side), -2.0);
+  auto ncc_at = [&](i64 cx, i64 cy) {
+    double mb = 0, vb = 0, cov = 0;
+    for (int dy = -r; dy <= r; ++dy)
+      for (int dx = -r; dx <= r; ++dx) mb += b(cx + dx, cy + dy);
+    mb /= n;
+    for (int dy = -r; dy <= r; ++dy)
+      for (int dx = -r; dx <= r; ++dx) {
+        const double u = a(px + dx, py + dy) - ma, v = b(cx + dx, cy + dy) - mb;
+        cov += u * v;
+        vb += v * v;
+      }
+    return vb > 1e-9 ? cov / std::sqrt(va * vb) : -2.0;
+  };
+  int best = -1;
+  double best_score = -2;
+  for (int oy = -search - 1; oy <= search + 1; ++oy)
+    for (int ox = -search - 1; ox <= search + 1; ++ox) {
+      const double sc = ncc_at(qx + ox, qy + oy);
+      score[static_cast<std::size_t>((oy + search + 1) * side + ox + search + 1)] = sc;
+      if (std::abs(ox) <= search && std::abs(oy) <= search && sc > best_score) {
+        best_score = sc;
+        best = (oy + search + 1) * side + ox + search + 1;
+      }
+    }
+  if (best < 0 || best_score < min_ncc) return false;
+  const int bx = best % side, by = best / side;
+  auto sc = [&](int x, int y) { return score[static_cast<std::size_t>(y * side + x)]; };
+  auto vertex = [](double l, double c, double rr) {
+    const double den = l - 2 * c + rr;
+    return den < 0 ? 0.5 * (l - rr) / den : 0.0;
+  };
+  const double sx = vertex(sc(bx - 1, by), sc(bx, by), sc(bx + 1, by));
+  const double sy = vertex(sc(bx, by - 1), sc(bx, by), sc(bx, by + 1));
+  m.p1 = Vector2d(double(px), double(py));
+  m.p2 = Vector2d(double(qx + bx - search - 1) + sx, double(qy + by - search - 1) + sy);
+  return true;
+}
+
 }  // namespace
 
 RectificationEvaluation evaluate_rectification(const StereoImage& ref, const StereoImage& sec,
@@ -477,7 +540,7 @@ RectificationEvaluation evaluate_rectification(const StereoImage& ref, const Ste
 
   // SIFT between the rectified chips on up to 3 x 3 windows spread over the
   // frame; the secondary window is widened by the disparity range.
-  std::vector<double> sdy, ssdy;
+  std::vector<double> sdy, ssdy, rdy;
   const i64 win = std::min<i64>(options.tile, std::min(plan.width, plan.height));
   for (int j = 0; j < 3; ++j)
     for (int i = 0; i < 3; ++i) {
@@ -494,9 +557,10 @@ RectificationEvaluation evaluate_rectification(const StereoImage& ref, const Ste
       mo.prior_F.reset();
       try {
         const auto m = geometry::match_sift(a.cview(), b.cview(), mo);
-        for (const auto& mm : m.matches) {
+        for (Match mm : m.matches) {
           sdy.push_back(std::abs(mm.p1.y() - mm.p2.y()));
           ssdy.push_back(mm.p1.y() - mm.p2.y());
+          if (refine_ncc(a.cview(), b.cview(), mm)) rdy.push_back(mm.p1.y() - mm.p2.y());
         }
       } catch (const InputError&) {
         // A window without texture has nothing to say here.
@@ -512,6 +576,20 @@ RectificationEvaluation evaluate_rectification(const StereoImage& ref, const Ste
     ev.sift_mean_dy = s / double(sdy.size());
     ev.sift_mean_signed_dy = ss / double(sdy.size());
     ev.sift_median_dy = quantile(sdy, 0.5);
+  }
+  ev.refined_matches = static_cast<i64>(rdy.size());
+  if (!rdy.empty()) {
+    std::vector<double> absd;
+    double ss = 0;
+    for (double d : rdy) {
+      absd.push_back(std::abs(d));
+      ss += d;
+    }
+    double s = 0;
+    for (double d : absd) s += d;
+    ev.refined_mean_dy = s / double(absd.size());
+    ev.refined_median_dy = quantile(absd, 0.5);
+    ev.refined_mean_signed_dy = ss / double(absd.size());
   }
 
   // Seams: second differences of the stitched maps across footprint borders,
@@ -561,7 +639,13 @@ nlohmann::json RectificationEvaluation::to_json() const {
            {{"matches", sift_matches},
             {"mean", sift_mean_dy},
             {"median", sift_median_dy},
-            {"mean_signed", sift_mean_signed_dy}}},
+            {"mean_signed", sift_mean_signed_dy},
+            {"ncc_refined",
+             {{"matches", refined_matches},
+              {"mean", refined_mean_dy},
+              {"median", refined_median_dy},
+              {"mean_signed", refined_mean_signed_dy},
+              {"definition", "SIFT matches refined to sub-pixel by 15 x 15 normalised cross-correlation (NCC >= 0.8)"}}}}},
           {"seams",
            {{"max_second_difference_px", max_seam_jump_px}, {"max_tile_disagreement_px", max_tile_disagreement_px}}}};
 }
@@ -572,7 +656,8 @@ std::string RectifySummary::brief() const {
       << plan.fallback_tiles << " RPC-only, " << plan.borrowed_tiles << " with neighbours' matches); "
       << "row error mean " << evaluation.mean_dy << " px, p95 " << evaluation.p95_dy << " px over "
       << evaluation.points << " points; SIFT rows " << evaluation.sift_mean_dy << " px over " << evaluation.sift_matches
-      << " matches; disparity [" << plan.disparity_min << ", " << plan.disparity_max << "]; " << seconds << " s";
+      << " matches (NCC-refined " << evaluation.refined_mean_dy << " px over " << evaluation.refined_matches
+      << "); disparity [" << plan.disparity_min << ", " << plan.disparity_max << "]; " << seconds << " s";
   return out.str();
 }
 

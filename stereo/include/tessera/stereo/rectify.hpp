@@ -124,6 +124,10 @@ struct RectificationEvaluation {
   std::vector<i64> histogram;
   i64 sift_matches = 0;            // between the rectified chips
   double sift_mean_dy = 0, sift_median_dy = 0, sift_mean_signed_dy = 0;
+  // The same matches refined to sub-pixel by normalised cross-correlation
+  // (SIFT keypoints alone are localized to a few tenths of a pixel).
+  i64 refined_matches = 0;
+  double refined_mean_dy = 0, refined_median_dy = 0, refined_mean_signed_dy = 0;
   double max_seam_jump_px = 0;     // largest second difference of the maps across tile seams
   double max_tile_disagreement_px = 0;  // largest distance between two tiles' maps in their overlap
   nlohmann::json to_json() const;  // rect_eval.json

@@ -1,5 +1,6 @@
 #include "tessera/stereo/rectify.hpp"
 
+#include <Eigen/Cholesky>
 #include <Eigen/LU>
 
 #include <algorithm>
@@ -234,6 +235,7 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
   // Serial pass: borrow neighbours' matches where a tile has too few, fit V,
   // place the tile in the common frame, and take its disparity range.
   geometry::DisparityRangeOptions dro;
+  std::vector<std::vector<Match>> used_matches(static_cast<std::size_t>(grid.size()));
   for (i64 id = 0; id < grid.size(); ++id) {
     auto& tr = plan.tiles[static_cast<std::size_t>(id)];
     const TileGeometry& g = geo[static_cast<std::size_t>(id)];
@@ -283,6 +285,43 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
     tr.H1 = translation(a.x(), a.y()) * tr.S1;
     tr.H2 = translation(a2x, a.y()) * tr.V * tr.S2;
 
+    used_matches[static_cast<std::size_t>(id)] = std::move(used);
+  }
+
+  // One horizontal affine correction of every secondary homography,
+  // x2 <- x2 - (alpha x2 + beta y2 + gamma), fitted so that the mid-height
+  // plane has disparity ~0 all over the chip: without it the similarities
+  // leave a horizontal scale/shear between the views, a disparity gradient
+  // on flat ground that widens every tile's disparity range. Rows are
+  // untouched, so the rectification itself does not change.
+  {
+    Eigen::Matrix3d AtA = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d Atb = Eigen::Vector3d::Zero();
+    for (const auto& tr : plan.tiles) {
+      for (const auto& c : corners(tr.core)) {
+        const Vector2d q = transfer(ref, sec, c, h_mid);
+        if (!q.allFinite()) continue;
+        const Vector2d r2 = apply(tr.H2, q);
+        const double d = r2.x() - apply(tr.H1, c).x();
+        const Eigen::Vector3d a(r2.x(), r2.y(), 1.0);
+        AtA += a * a.transpose();
+        Atb += a * d;
+      }
+    }
+    const Eigen::Vector3d abc = AtA.ldlt().solve(Atb);
+    if (abc.allFinite()) {
+      Matrix3d C = Matrix3d::Identity();
+      C(0, 0) = 1.0 - abc[0];
+      C(0, 1) = -abc[1];
+      C(0, 2) = -abc[2];
+      for (auto& tr : plan.tiles) tr.H2 = C * tr.H2;
+    }
+  }
+
+  for (i64 id = 0; id < grid.size(); ++id) {
+    auto& tr = plan.tiles[static_cast<std::size_t>(id)];
+    const Tile t = grid.tile(id);
+    const std::vector<Match>& used = used_matches[static_cast<std::size_t>(id)];
     if (!tr.fallback) {
       std::vector<Match> placed;
       placed.reserve(used.size());

@@ -69,6 +69,11 @@ struct StereoImage {
 };
 
 struct RectifyOptions {
+  // SIFT is capped at 2000 keypoints per window: plenty for the vertical
+  // alignment and the disparity range of one tile, and matching (brute
+  // force, quadratic in the count) stays a fraction of the job.
+  RectifyOptions() { sift.sift.max_keypoints = 2000; }
+
   i64 tile = 500;                  // tile side on the reference chip (>= 64)
   i64 overlap = 50;                // pixels added on every side of a tile's core (>= 0)
   double height_min = 0;           // world heights (m above the ellipsoid) the scene spans

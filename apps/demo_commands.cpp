@@ -1,0 +1,225 @@
+// tessera demo: the main job on the embedded default input, the longest
+// chain of the pipeline that stands today:
+//
+//   synthetic scene (geometry/synth) -> two jittered pushbroom images with
+//   RPCs fitted to their cameras -> tile-to-chip rectification with the
+//   paper's accuracy evaluation -> SGM disparity -> quicklooks -> summary
+//
+// Everything streams through the engine under --memory. Output folder:
+//   images/ref.tif, images/sec.tif     rendered 11-bit images with RPC tags
+//   rectified/...                      see stereo/rectify.hpp
+//   disparity.tif                      float32, NaN invalid, D = x_sec - x_ref
+//   quicklooks/*.png (+ .json legends)
+//   summary.json                       figures, timings, peak memory
+#include <sys/resource.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+
+#include "commands.hpp"
+#include "tessera/core/chip_file.hpp"
+#include "tessera/core/units.hpp"
+#include "tessera/geometry/rpc_fit.hpp"
+#include "tessera/geometry/synth/pushbroom_camera.hpp"
+#include "tessera/geometry/synth/render.hpp"
+#include "tessera/geometry/synth/scene.hpp"
+#include "tessera/raster/gdal_io.hpp"
+#include "tessera/raster/quicklook.hpp"
+#include "tessera/stereo/matcher.hpp"
+#include "tessera/stereo/rectify.hpp"
+
+namespace tessera::app {
+namespace {
+
+namespace fs = std::filesystem;
+namespace synth = geometry::synth;
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+double peak_rss_mb() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return double(u.ru_maxrss) / 1024.0;
+}
+
+struct DemoArgs {
+  std::string out = "tessera-demo";
+  i64 size = 1500;
+  std::uint64_t seed = 1;
+  EngineFlags engine;
+};
+
+struct View {
+  std::unique_ptr<synth::PushbroomCamera> camera;
+  geometry::RpcFit fit;
+  fs::path image;
+};
+
+void run_demo(const DemoArgs& a) {
+  if (a.size < 400 || a.size > 20000) fail_input("demo: --size must be in 400..20000 pixels, got ", a.size);
+  const auto start = Clock::now();
+  const fs::path out = a.out;
+  fs::create_directories(out / "images");
+  fs::create_directories(out / "quicklooks");
+  StreamOptions so;
+  so.memory_budget = a.engine.memory_bytes();
+  so.threads = a.engine.threads;
+  nlohmann::json timings = nlohmann::json::object();
+
+  // 1. The scene, a little larger than the images' footprint.
+  auto t = Clock::now();
+  synth::SceneOptions sco;
+  sco.seed = a.seed;
+  sco.size_m = double(a.size) * 0.3 * 1.6;
+  const synth::Scene scene(sco);
+  const synth::SceneRaster dsm(scene, synth::SceneBand::Dsm);
+  const auto& sum = scene.summary();
+  const double h_min = sum.ground_min_m - 5, h_max = sum.surface_max_m + 5;
+  const synth::Geodetic centre{sco.centre_lon_deg, sco.centre_lat_deg, sco.base_height_m};
+  timings["scene"] = since(t);
+  std::cout << "scene: " << sum.brief() << "\n";
+
+  // 2. Two views, their fitted RPCs and their rendered images.
+  t = Clock::now();
+  struct Geometry {
+    double off_nadir, azimuth;
+    synth::DateTime when;
+  };
+  const Geometry geometries[2] = {{14, 110, synth::DateTime{2015, 6, 10, 16.0}},
+                                  {24, 255, synth::DateTime{2015, 6, 28, 16.1}}};
+  View views[2];
+  const char* names[2] = {"ref", "sec"};
+  for (int i = 0; i < 2; ++i) {
+    synth::PushbroomOptions po;
+    po.target = centre;
+    po.off_nadir_deg = geometries[i].off_nadir;
+    po.satellite_azimuth_deg = geometries[i].azimuth;
+    po.width = po.height = a.size;
+    po.jitter = synth::default_jitter(a.seed * 10 + static_cast<std::uint64_t>(i));
+    views[i].camera = std::make_unique<synth::PushbroomCamera>(po);
+    const synth::PushbroomCamera& cam = *views[i].camera;
+    const geometry::GroundToImage g2i = [&cam](double lon, double lat, double h) { return cam.project(lon, lat, h); };
+    const geometry::ImageToGround i2g = [&cam](double x, double y, double h) {
+      const synth::Geodetic g = cam.localize(x, y, h);
+      return Eigen::Vector2d(g.lon_deg, g.lat_deg);
+    };
+    views[i].fit = geometry::fit_rpc(g2i, geometry::ground_box_of_image(i2g, a.size, a.size, h_min, h_max));
+
+    ChipInfo ci;
+    ci.width = ci.height = a.size;
+    ci.type = PixelType::U16;
+    for (const auto& [key, value] : geometry::rpc_to_metadata(views[i].fit.rpc))
+      ci.metadata.emplace_back(raster::kRpcPrefix + key, value);
+    auto chip = ChipFile::create(out / "images" / (std::string(names[i]) + ".chip"), ci);
+    synth::RenderOptions ro;
+    ro.when = geometries[i].when;
+    ro.noise_seed = a.seed * 100 + static_cast<std::uint64_t>(i);
+    const auto rs = synth::render_image(scene, dsm, cam, ro, *chip, so);
+    views[i].image = out / "images" / (std::string(names[i]) + ".tif");
+    raster::GeoTiffOptions gto;
+    gto.metadata = ci.metadata;
+    raster::export_geotiff(*chip, views[i].image, gto);
+    std::cout << names[i] << ": " << rs.brief() << "; RPC fit " << views[i].fit.summary.brief() << "\n";
+  }
+  timings["render"] = since(t);
+
+  // 3. Rectification.
+  t = Clock::now();
+  auto ref_pixels = raster::GdalSource::open(views[0].image);
+  auto sec_pixels = raster::GdalSource::open(views[1].image);
+  const stereo::StereoImage ref{ref_pixels.get(), geometry::read_rpc(views[0].image), views[0].image.string()};
+  const stereo::StereoImage sec{sec_pixels.get(), geometry::read_rpc(views[1].image), views[1].image.string()};
+  stereo::RectifyOptions rop;
+  rop.height_min = h_min;
+  rop.height_max = h_max;
+  rop.stream = so;
+  const stereo::RectifySummary rect = stereo::rectify_pair(ref, sec, rop, out / "rectified");
+  timings["rectify"] = since(t);
+  std::cout << "rectify: " << rect.brief() << "\n";
+
+  // 4. SGM on the rectified pair over the planned disparity range.
+  t = Clock::now();
+  auto left = raster::GdalSource::open(out / "rectified" / "ref_rect.tif");
+  auto right = raster::GdalSource::open(out / "rectified" / "sec_rect.tif");
+  ChipInfo di;
+  di.width = left->info().width;
+  di.height = left->info().height;
+  di.type = PixelType::F32;
+  auto disparity = ChipFile::create(out / "disparity.chip", di);
+  stereo::MatcherOptions mo;
+  mo.dmin = static_cast<int>(std::floor(rect.plan.disparity_min));
+  mo.dmax = static_cast<int>(std::ceil(rect.plan.disparity_max));
+  const stereo::MatchSummary ms = stereo::match_rasters(*left, *right, *disparity, nullptr, mo, so);
+  raster::export_geotiff(*disparity, out / "disparity.tif");
+  timings["match"] = since(t);
+  std::cout << "match: " << ms.brief() << "\n";
+
+  // 5. Quicklooks.
+  t = Clock::now();
+  raster::QuicklookOptions gray;
+  raster::write_quicklook(*left, out / "quicklooks" / "ref_rect.png", gray);
+  raster::write_quicklook(*right, out / "quicklooks" / "sec_rect.png", gray);
+  raster::QuicklookOptions colour;
+  colour.colormap = raster::Colormap::Turbo;
+  raster::write_quicklook(*disparity, out / "quicklooks" / "disparity.png", colour);
+  timings["quicklooks"] = since(t);
+  disparity.reset();
+  fs::remove(out / "images" / "ref.chip");
+  fs::remove(out / "images" / "sec.chip");
+
+  // 6. Summary.
+  timings["total"] = since(start);
+  const double valid = double(ms.valid) / double(ms.width * ms.height);
+  nlohmann::json summary = {
+      {"size", a.size},
+      {"seed", a.seed},
+      {"memory_budget_mb", double(so.memory_budget) / double(MiB)},
+      {"rpc_fit_check_rms_px", {views[0].fit.summary.check_rms_px, views[1].fit.summary.check_rms_px}},
+      {"rectified", {rect.plan.width, rect.plan.height}},
+      {"tiles", rect.plan.tiles.size()},
+      {"fallback_tiles", rect.plan.fallback_tiles},
+      {"rectification_error_px",
+       {{"mean", rect.evaluation.mean_dy}, {"p95", rect.evaluation.p95_dy}, {"max", rect.evaluation.max_dy}}},
+      {"sift_rows_px", {{"raw_mean", rect.evaluation.sift_mean_dy}, {"ncc_refined_mean", rect.evaluation.refined_mean_dy}}},
+      {"disparity_range", {mo.dmin, mo.dmax}},
+      {"disparity_valid_fraction", valid},
+      {"sgm_mde_per_s", ms.mde_per_s()},
+      {"seconds", timings},
+      {"peak_rss_mb", peak_rss_mb()}};
+  {
+    std::ofstream f(out / "summary.json.partial");
+    f << summary.dump(2) << "\n";
+  }
+  fs::rename(out / "summary.json.partial", out / "summary.json");
+
+  std::cout << std::fixed << std::setprecision(3) << "\n"
+            << "  images              2 x " << a.size << " x " << a.size << " (jittered pushbroom, fitted RPCs)\n"
+            << "  rectified frame     " << rect.plan.width << " x " << rect.plan.height << ", "
+            << rect.plan.tiles.size() << " tiles, " << rect.plan.fallback_tiles << " RPC-only\n"
+            << "  rectification err   mean " << rect.evaluation.mean_dy << " px, p95 " << rect.evaluation.p95_dy
+            << " px (" << rect.evaluation.points << " world points)\n"
+            << "  SIFT rows           " << rect.evaluation.refined_mean_dy << " px (NCC-refined)\n"
+            << "  disparity range     [" << mo.dmin << ", " << mo.dmax << "], " << 100 * valid << "% valid\n"
+            << "  time                " << timings["total"].get<double>() << " s (render "
+            << timings["render"].get<double>() << ", rectify " << timings["rectify"].get<double>() << ", match "
+            << timings["match"].get<double>() << ")\n"
+            << "  peak memory         " << peak_rss_mb() << " MiB (budget " << so.memory_budget / MiB << " MiB)\n"
+            << "  outputs             " << fs::absolute(out).string() << "\n";
+}
+
+}  // namespace
+
+void register_demo_commands(CLI::App& app) {
+  auto* cmd = app.add_subcommand("demo", "The main job on a synthetic AOI: render, rectify, match, report");
+  auto a = std::make_shared<DemoArgs>();
+  cmd->add_option("--out", a->out, "Output folder")->capture_default_str();
+  cmd->add_option("--size", a->size, "Image side in pixels")->capture_default_str();
+  cmd->add_option("--seed", a->seed, "Scene seed")->capture_default_str();
+  add_engine_flags(*cmd, a->engine);
+  cmd->callback([a]() { run_demo(*a); });
+}
+
+}  // namespace tessera::app

@@ -5,8 +5,12 @@
 #include <oneapi/tbb/flow_graph.h>
 #include <oneapi/tbb/task_arena.h>
 
+#include <sys/mman.h>
+
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
+#include <new>
 #include <limits>
 #include <mutex>
 #include <sstream>
@@ -183,9 +187,35 @@ void fill_constant(const AnyView& v, double value) {
   });
 }
 
+// Large buffers (tile arenas, per-worker scratch): 2 MiB-aligned and, from
+// 4 MiB up, offered to transparent huge pages, because first-touch page
+// faults of fresh memory cost 10-20% of a kernel's time on the VMs we
+// measure on. Freed with std::free.
+struct FreeDeleter {
+  void operator()(std::byte* p) const { std::free(p); }
+};
+using Buffer = std::unique_ptr<std::byte[], FreeDeleter>;
+
+i64 buffer_size(i64 bytes) {
+  constexpr i64 huge = 2 * 1024 * 1024;
+  return bytes >= 2 * huge ? (bytes + huge - 1) / huge * huge : align_up(bytes);
+}
+
+Buffer allocate_buffer(i64 bytes) {
+  constexpr std::size_t huge = 2 * 1024 * 1024;
+  const i64 size = buffer_size(bytes);
+  const std::size_t alignment = size >= static_cast<i64>(2 * huge) ? huge : static_cast<std::size_t>(kAlign);
+  auto* p = static_cast<std::byte*>(std::aligned_alloc(alignment, static_cast<std::size_t>(size)));
+  if (!p) throw std::bad_alloc();
+#ifdef MADV_HUGEPAGE
+  if (alignment == huge) ::madvise(p, static_cast<std::size_t>(size), MADV_HUGEPAGE);
+#endif
+  return Buffer(p);
+}
+
 // A tile's memory: one arena per slot, allocated on first use, reused after.
 struct Slot {
-  std::unique_ptr<std::byte[]> arena;
+  Buffer arena;
   i64 size = 0;
 };
 
@@ -276,16 +306,16 @@ StreamSummary stream(const TileKernel& kernel, const std::vector<const RasterSou
 
   const int threads = options.threads > 0 ? options.threads
                                           : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
-  const i64 scratch_total = static_cast<i64>(threads) * spec.scratch_bytes;
+  const i64 scratch_total = spec.scratch_bytes > 0 ? static_cast<i64>(threads) * buffer_size(spec.scratch_bytes) : 0;
   const i64 room = options.memory_budget - scratch_total;
-  if (room < tile_bytes)
+  if (room < buffer_size(tile_bytes))
     fail_input("kernel '", spec.name, "': memory budget ", format_byte_size(options.memory_budget),
                " cannot hold one tile: a tile needs ", format_byte_size(tile_bytes), " plus ",
                format_byte_size(spec.scratch_bytes), " scratch per worker x ", threads,
-               " workers; raise --memory to at least ", format_byte_size(tile_bytes + scratch_total),
+               " workers; raise --memory to at least ", format_byte_size(buffer_size(tile_bytes) + scratch_total),
                " or use smaller tiles");
   const i64 wanted = options.max_tiles_in_flight > 0 ? options.max_tiles_in_flight : 2 * threads + 2;
-  const int tokens = static_cast<int>(std::max<i64>(1, std::min({wanted, room / tile_bytes, tiles})));
+  const int tokens = static_cast<int>(std::max<i64>(1, std::min({wanted, room / buffer_size(tile_bytes), tiles})));
 
   MemoryBudget budget(options.memory_budget);
   std::vector<Slot> slots(static_cast<std::size_t>(tokens));
@@ -293,7 +323,7 @@ StreamSummary stream(const TileKernel& kernel, const std::vector<const RasterSou
   for (int s = 0; s < tokens; ++s) free_slots.push(s);
 
   struct Scratch {
-    std::unique_ptr<std::byte[]> bytes;
+    Buffer bytes;
   };
   tbb::enumerable_thread_specific<Scratch> scratch;
 
@@ -425,14 +455,14 @@ StreamSummary stream(const TileKernel& kernel, const std::vector<const RasterSou
     Slot& slot = slots[static_cast<std::size_t>(slot_index)];
     try {
       if (!slot.arena) {
-        budget.reserve(tile_bytes);
-        slot.arena.reset(new std::byte[static_cast<std::size_t>(tile_bytes)]);
+        budget.reserve(buffer_size(tile_bytes));
+        slot.arena = allocate_buffer(tile_bytes);
         slot.size = tile_bytes;
       }
       auto& sc = scratch.local();
       if (spec.scratch_bytes > 0 && !sc.bytes) {
-        budget.reserve(spec.scratch_bytes);
-        sc.bytes.reset(new std::byte[static_cast<std::size_t>(spec.scratch_bytes)]);
+        budget.reserve(buffer_size(spec.scratch_bytes));
+        sc.bytes = allocate_buffer(spec.scratch_bytes);
       }
       Arena arena(slot.arena.get(), slot.size);
       TileState& st = states[static_cast<std::size_t>(slot_index)];

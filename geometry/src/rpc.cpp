@@ -1,0 +1,778 @@
+#include "tessera/geometry/rpc.hpp"
+
+#include <cpl_conv.h>
+#include <cpl_minixml.h>
+#include <cpl_string.h>
+#include <gdal.h>
+
+#include <Eigen/Dense>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <iomanip>
+#include <limits>
+#include <memory>
+#include <sstream>
+#include <unistd.h>
+
+#include <oneapi/tbb/parallel_for.h>
+
+#include "tessera/core/error.hpp"
+#include "gdal_init.hpp"
+
+namespace tessera::geometry {
+
+namespace {
+
+// The 20 RPC00B terms of (L, P, H) in the standard order.
+inline void rpc_terms(double L, double P, double H, double t[20]) {
+  t[0] = 1.0;
+  t[1] = L;
+  t[2] = P;
+  t[3] = H;
+  t[4] = L * P;
+  t[5] = L * H;
+  t[6] = P * H;
+  t[7] = L * L;
+  t[8] = P * P;
+  t[9] = H * H;
+  t[10] = P * L * H;
+  t[11] = L * L * L;
+  t[12] = L * P * P;
+  t[13] = L * H * H;
+  t[14] = L * L * P;
+  t[15] = P * P * P;
+  t[16] = P * H * H;
+  t[17] = L * L * H;
+  t[18] = P * P * H;
+  t[19] = H * H * H;
+}
+
+// Derivatives of the terms with respect to L, P and H.
+inline void rpc_term_derivatives(double L, double P, double H, double dl[20], double dp[20], double dh[20]) {
+  for (int i = 0; i < 20; ++i) dl[i] = dp[i] = dh[i] = 0.0;
+  dl[1] = 1;
+  dp[2] = 1;
+  dh[3] = 1;
+  dl[4] = P, dp[4] = L;
+  dl[5] = H, dh[5] = L;
+  dp[6] = H, dh[6] = P;
+  dl[7] = 2 * L;
+  dp[8] = 2 * P;
+  dh[9] = 2 * H;
+  dl[10] = P * H, dp[10] = L * H, dh[10] = L * P;
+  dl[11] = 3 * L * L;
+  dl[12] = P * P, dp[12] = 2 * L * P;
+  dl[13] = H * H, dh[13] = 2 * L * H;
+  dl[14] = 2 * L * P, dp[14] = L * L;
+  dp[15] = 3 * P * P;
+  dp[16] = H * H, dh[16] = 2 * P * H;
+  dl[17] = 2 * L * H, dh[17] = L * L;
+  dp[18] = 2 * P * H, dh[18] = P * P;
+  dh[19] = 3 * H * H;
+}
+
+inline double dot20(const std::array<double, 20>& c, const double t[20]) {
+  double s = 0.0;
+  for (int i = 0; i < 20; ++i) s += c[i] * t[i];
+  return s;
+}
+
+// Image point from normalised ground coordinates.
+inline void project_normalised(const RpcModel& r, double L, double P, double H, double& x, double& y) {
+  double t[20];
+  rpc_terms(L, P, H, t);
+  x = dot20(r.samp_num, t) / dot20(r.samp_den, t) * r.samp_scale + r.samp_off;
+  y = dot20(r.line_num, t) / dot20(r.line_den, t) * r.line_scale + r.line_off;
+}
+
+// Image point and its Jacobian d(x, y)/d(L, P, H) in normalised ground units.
+inline void project_normalised_jacobian(const RpcModel& r, double L, double P, double H, double& x, double& y,
+                                        Eigen::Matrix<double, 2, 3>& J) {
+  double t[20], dl[20], dp[20], dh[20];
+  rpc_terms(L, P, H, t);
+  rpc_term_derivatives(L, P, H, dl, dp, dh);
+  const double sn = dot20(r.samp_num, t), sd = dot20(r.samp_den, t);
+  const double ln = dot20(r.line_num, t), ld = dot20(r.line_den, t);
+  x = sn / sd * r.samp_scale + r.samp_off;
+  y = ln / ld * r.line_scale + r.line_off;
+  const double* d[3] = {dl, dp, dh};
+  for (int k = 0; k < 3; ++k) {
+    // Quotient rule: (n/d)' = (n' d - n d') / d^2.
+    const double dsn = dot20(r.samp_num, d[k]), dsd = dot20(r.samp_den, d[k]);
+    const double dln = dot20(r.line_num, d[k]), dld = dot20(r.line_den, d[k]);
+    J(0, k) = (dsn * sd - sn * dsd) / (sd * sd) * r.samp_scale;
+    J(1, k) = (dln * ld - ln * dld) / (ld * ld) * r.line_scale;
+  }
+}
+
+// ------------------------------------------------------------ batch kernels
+//
+// Points are processed in blocks of kBlock, structure-of-arrays, so that the
+// compiler vectorizes across points (lanes). The sums run over the terms in
+// the same order as dot20(), so block results equal the scalar ones bit for
+// bit. Compiled for AVX-512, AVX2 and baseline (picked at load time), with
+// -ffp-contract=off (geometry/CMakeLists.txt): no fused multiply-adds, so all
+// clones give the same bits.
+constexpr int kBlock = 8;
+
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(TESSERA_SIMD_PORTABLE)
+#define TESSERA_RPC_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#else
+#define TESSERA_RPC_CLONES
+#endif
+
+// x, y of a block of normalised ground points; with kJacobian also
+// d(x, y)/d(L, P) (pixels per normalised unit). Each lane is straight-line
+// code that consumes every term as soon as it is formed (few live registers),
+// and the lane loop is vectorized across points. The products are formed as
+// in rpc_terms() and summed in term order, so x and y equal the scalar ones.
+template <bool kJacobian>
+__attribute__((always_inline)) inline void eval_block(const RpcModel& r, const double* L, const double* P,
+                                                      const double* H, double* x, double* y, double* xl, double* xp,
+                                                      double* yl, double* yp) {
+  const double* a = r.samp_num.data();
+  const double* b = r.samp_den.data();
+  const double* c = r.line_num.data();
+  const double* d = r.line_den.data();
+  for (int i = 0; i < kBlock; ++i) {
+    const double l = L[i], p = P[i], h = H[i];
+    // 0 + c0 * 1 == c0 exactly, as in dot20().
+    double sn = a[0], sd = b[0], ln = c[0], ld = d[0];
+    double snl = 0, snp = 0, sdl = 0, sdp = 0, lnl = 0, lnp = 0, ldl = 0, ldp = 0;
+    // Macros rather than lambdas: they must inline for the lane loop to vectorize.
+#define TESSERA_TERM(k, v) \
+  do { const double tv_ = (v); sn += a[k] * tv_, sd += b[k] * tv_, ln += c[k] * tv_, ld += d[k] * tv_; } while (0)
+#define TESSERA_DL(k, v) \
+  do { if constexpr (kJacobian) { const double tv_ = (v); snl += a[k] * tv_, sdl += b[k] * tv_, lnl += c[k] * tv_, ldl += d[k] * tv_; } } while (0)
+#define TESSERA_DP(k, v) \
+  do { if constexpr (kJacobian) { const double tv_ = (v); snp += a[k] * tv_, sdp += b[k] * tv_, lnp += c[k] * tv_, ldp += d[k] * tv_; } } while (0)
+    const double lp = l * p, lh = l * h, ph = p * h, ll = l * l, pp = p * p, hh = h * h;
+    TESSERA_TERM(1, l); TESSERA_DL(1, 1.0);
+    TESSERA_TERM(2, p); TESSERA_DP(2, 1.0);
+    TESSERA_TERM(3, h);
+    TESSERA_TERM(4, lp); TESSERA_DL(4, p); TESSERA_DP(4, l);
+    TESSERA_TERM(5, lh); TESSERA_DL(5, h);
+    TESSERA_TERM(6, ph); TESSERA_DP(6, h);
+    TESSERA_TERM(7, ll); TESSERA_DL(7, 2 * l);
+    TESSERA_TERM(8, pp); TESSERA_DP(8, 2 * p);
+    TESSERA_TERM(9, hh);
+    TESSERA_TERM(10, lp * h); TESSERA_DL(10, ph); TESSERA_DP(10, lh);
+    TESSERA_TERM(11, ll * l); TESSERA_DL(11, 3 * ll);
+    TESSERA_TERM(12, lp * p); TESSERA_DL(12, pp); TESSERA_DP(12, 2 * lp);
+    TESSERA_TERM(13, lh * h); TESSERA_DL(13, hh);
+    TESSERA_TERM(14, ll * p); TESSERA_DL(14, 2 * lp); TESSERA_DP(14, ll);
+    TESSERA_TERM(15, pp * p); TESSERA_DP(15, 3 * pp);
+    TESSERA_TERM(16, ph * h); TESSERA_DP(16, hh);
+    TESSERA_TERM(17, ll * h); TESSERA_DL(17, 2 * lh);
+    TESSERA_TERM(18, pp * h); TESSERA_DP(18, 2 * ph);
+    TESSERA_TERM(19, hh * h);
+#undef TESSERA_TERM
+#undef TESSERA_DL
+#undef TESSERA_DP
+    (void)snl, (void)snp, (void)sdl, (void)sdp, (void)lnl, (void)lnp, (void)ldl, (void)ldp;
+    x[i] = sn / sd * r.samp_scale + r.samp_off;
+    y[i] = ln / ld * r.line_scale + r.line_off;
+    if constexpr (kJacobian) {
+      const double qs = r.samp_scale / (sd * sd), ql = r.line_scale / (ld * ld);
+      xl[i] = (snl * sd - sn * sdl) * qs;
+      xp[i] = (snp * sd - sn * sdp) * qs;
+      yl[i] = (lnl * ld - ln * ldl) * ql;
+      yp[i] = (lnp * ld - ln * ldp) * ql;
+    }
+  }
+}
+
+TESSERA_RPC_CLONES
+void project_batch(const RpcModel& r, const double* lon, const double* lat, const double* h, double* x, double* y,
+                   std::size_t n) {
+  const double ilon = 1.0 / r.lon_scale, ilat = 1.0 / r.lat_scale, ih = 1.0 / r.height_scale;
+  double L[kBlock], P[kBlock], H[kBlock], bx[kBlock], by[kBlock];
+  for (std::size_t start = 0; start < n; start += kBlock) {
+    const std::size_t m = std::min<std::size_t>(kBlock, n - start);
+    for (std::size_t i = 0; i < kBlock; ++i) {
+      const std::size_t k = start + std::min(i, m - 1);  // the tail repeats its last point
+      L[i] = (lon[k] - r.lon_off) * ilon;
+      P[i] = (lat[k] - r.lat_off) * ilat;
+      H[i] = (h[k] - r.height_off) * ih;
+    }
+    eval_block<false>(r, L, P, H, bx, by, nullptr, nullptr, nullptr, nullptr);
+    for (std::size_t i = 0; i < m; ++i) x[start + i] = bx[i], y[start + i] = by[i];
+  }
+}
+
+// ------------------------------------------------------------ metadata parsing
+
+std::string format_number(double v) {
+  std::ostringstream out;
+  out << std::setprecision(17) << v;
+  return out.str();
+}
+
+const std::string* lookup(const Metadata& md, const std::string& key) {
+  for (const auto& [k, v] : md)
+    if (k == key) return &v;
+  return nullptr;
+}
+
+// Parses a number at the start of text, allowing a trailing unit word
+// ("19403.5 pixels"); throws InputError naming source and key.
+double parse_number(const std::string& text, const std::string& source, const std::string& key) {
+  const char* begin = text.c_str();
+  char* end = nullptr;
+  errno = 0;
+  const double v = std::strtod(begin, &end);
+  if (end == begin || errno == ERANGE)
+    fail_input(source, ": RPC field ", key, " = '", text, "' is not a number");
+  for (const char* p = end; *p; ++p) {
+    if (std::isdigit(static_cast<unsigned char>(*p)))
+      fail_input(source, ": RPC field ", key, " = '", text, "' holds more than one number");
+  }
+  return v;
+}
+
+double required_number(const Metadata& md, const std::string& key, const std::string& source) {
+  const std::string* v = lookup(md, key);
+  if (!v) fail_input(source, ": RPC field ", key, " is missing");
+  return parse_number(*v, source, key);
+}
+
+std::array<double, 20> parse_coefficients(const std::string& text, const std::string& source, const std::string& key) {
+  std::array<double, 20> c{};
+  std::istringstream in(text);
+  std::string token;
+  int n = 0;
+  while (in >> token) {
+    if (n == 20) fail_input(source, ": RPC field ", key, " has more than 20 coefficients");
+    const char* begin = token.c_str();
+    char* end = nullptr;
+    errno = 0;
+    c[n] = std::strtod(begin, &end);
+    if (end == begin || *end != '\0' || errno == ERANGE)
+      fail_input(source, ": RPC field ", key, " coefficient ", n + 1, " = '", token, "' is not a number");
+    ++n;
+  }
+  if (n != 20) fail_input(source, ": RPC field ", key, " has ", n, " coefficients, 20 are required");
+  return c;
+}
+
+std::array<double, 20> required_coefficients(const Metadata& md, const std::string& key, const std::string& source) {
+  const std::string* v = lookup(md, key);
+  if (!v) fail_input(source, ": RPC field ", key, " is missing");
+  return parse_coefficients(*v, source, key);
+}
+
+std::string join_coefficients(const std::array<double, 20>& c) {
+  std::ostringstream out;
+  out << std::setprecision(17);
+  for (int i = 0; i < 20; ++i) out << (i ? " " : "") << c[i];
+  return out.str();
+}
+
+}  // namespace
+
+// ------------------------------------------------------------------ projection
+
+Eigen::Vector2d RpcModel::project(double lon, double lat, double h) const {
+  double x, y;
+  // Multiplying by the inverse scales, as the batch kernel does: same bits.
+  project_normalised(*this, (lon - lon_off) * (1.0 / lon_scale), (lat - lat_off) * (1.0 / lat_scale),
+                     (h - height_off) * (1.0 / height_scale), x, y);
+  return {x, y};
+}
+
+Eigen::Vector2d RpcModel::project(double lon, double lat, double h, Eigen::Matrix<double, 2, 3>& jacobian) const {
+  double x, y;
+  project_normalised_jacobian(*this, (lon - lon_off) * (1.0 / lon_scale), (lat - lat_off) * (1.0 / lat_scale),
+                              (h - height_off) * (1.0 / height_scale), x, y, jacobian);
+  jacobian.col(0) /= lon_scale;
+  jacobian.col(1) /= lat_scale;
+  jacobian.col(2) /= height_scale;
+  return {x, y};
+}
+
+void project_many(const RpcModel& rpc, std::span<const double> lon, std::span<const double> lat,
+                  std::span<const double> h, std::span<double> x, std::span<double> y) {
+  const std::size_t n = lon.size();
+  if (lat.size() != n || h.size() != n || x.size() != n || y.size() != n)
+    fail_input("project_many: lon, lat, h, x, y must have the same size (got ", lon.size(), ", ", lat.size(), ", ",
+               h.size(), ", ", x.size(), ", ", y.size(), ")");
+  // Chunks in parallel: each point's result is independent of the split.
+  constexpr std::size_t kChunk = 8192;
+  tbb::parallel_for(std::size_t{0}, (n + kChunk - 1) / kChunk, [&](std::size_t c) {
+    const std::size_t b = c * kChunk, m = std::min(kChunk, n - b);
+    project_batch(rpc, lon.data() + b, lat.data() + b, h.data() + b, x.data() + b, y.data() + b, m);
+  });
+}
+
+// ---------------------------------------------------------------- localization
+
+void LocalizeOptions::validate() const {
+  if (max_iterations < 1) fail_input("LocalizeOptions.max_iterations = ", max_iterations, ": must be >= 1");
+  if (!(std::isfinite(tolerance_px) && tolerance_px > 0))
+    fail_input("LocalizeOptions.tolerance_px = ", tolerance_px, ": must be finite and > 0");
+}
+
+const char* to_string(LocalizeStatus s) {
+  switch (s) {
+    case LocalizeStatus::Converged: return "converged";
+    case LocalizeStatus::NotConverged: return "not converged";
+    case LocalizeStatus::Singular: return "singular";
+  }
+  return "unknown";
+}
+
+namespace {
+
+Localization localize_checked(const RpcModel& rpc, double x, double y, double h, const LocalizeOptions& options) {
+  Localization out;
+  const double H = (h - rpc.height_off) / rpc.height_scale;
+  const Eigen::Vector2d target(x, y);
+  // Newton in normalised ground coordinates (L, P), where the model is well
+  // conditioned; the start is the model centre, whose first step is the
+  // affine estimate.
+  Eigen::Vector2d lp(0.0, 0.0);
+  Eigen::Matrix<double, 2, 3> J;
+  double px, py;
+  project_normalised_jacobian(rpc, lp[0], lp[1], H, px, py, J);
+  Eigen::Vector2d r = Eigen::Vector2d(px, py) - target;
+  double residual = r.norm();
+  int it = 0;
+  out.status = LocalizeStatus::NotConverged;
+  while (true) {
+    if (!std::isfinite(residual)) {
+      out.status = LocalizeStatus::Singular;
+      break;
+    }
+    if (residual <= options.tolerance_px) {
+      out.status = LocalizeStatus::Converged;
+      break;
+    }
+    if (it >= options.max_iterations) break;
+    ++it;
+    const Eigen::Matrix2d A = J.leftCols<2>();
+    const double det = A.determinant();
+    if (!std::isfinite(det) || std::abs(det) < 1e-300) {
+      out.status = LocalizeStatus::Singular;
+      break;
+    }
+    const Eigen::Vector2d step = A.inverse() * r;
+    // Damped step: halve it while the residual grows (far from the solution
+    // the cubic terms can make a full step overshoot).
+    double scale = 1.0;
+    Eigen::Vector2d next;
+    Eigen::Matrix<double, 2, 3> Jn;
+    double next_residual = 0;
+    for (int halving = 0; halving < 30; ++halving) {
+      next = lp - scale * step;
+      project_normalised_jacobian(rpc, next[0], next[1], H, px, py, Jn);
+      next_residual = (Eigen::Vector2d(px, py) - target).norm();
+      if (std::isfinite(next_residual) && next_residual < residual) break;
+      scale *= 0.5;
+    }
+    if (!(std::isfinite(next_residual) && next_residual < residual)) {
+      // No step improves: we are at the floating-point floor (or stuck).
+      break;
+    }
+    lp = next;
+    J = Jn;
+    r = Eigen::Vector2d(px, py) - target;
+    residual = next_residual;
+  }
+  out.lon = lp[0] * rpc.lon_scale + rpc.lon_off;
+  out.lat = lp[1] * rpc.lat_scale + rpc.lat_off;
+  out.iterations = it;
+  out.residual_px = residual;
+  return out;
+}
+
+}  // namespace
+
+Localization localize(const RpcModel& rpc, double x, double y, double h, const LocalizeOptions& options) {
+  options.validate();
+  return localize_checked(rpc, x, y, h, options);
+}
+
+namespace {
+
+// A quadratic guess of the normalised ground point (L, P) from (x, y, h),
+// fitted to exact localizations on a grid over the inputs' bounding box: it
+// starts the batch Newton iterations a tiny step from the answer.
+struct LocalizationSeed {
+  static constexpr int kTerms = 10;
+  bool valid = false;
+  double cx = 0, cy = 0, ch = 0, sx = 1, sy = 1, sh = 1;
+  Eigen::Matrix<double, kTerms, 2> c = Eigen::Matrix<double, kTerms, 2>::Zero();
+
+  static void basis(double u, double v, double w, double* b) {
+    b[0] = 1, b[1] = u, b[2] = v, b[3] = w, b[4] = u * v, b[5] = u * w, b[6] = v * w, b[7] = u * u, b[8] = v * v,
+    b[9] = w * w;
+  }
+};
+
+LocalizationSeed fit_seed(const RpcModel& r, std::span<const double> x, std::span<const double> y,
+                          std::span<const double> h, const LocalizeOptions& o) {
+  LocalizationSeed seed;
+  double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    const double v[3] = {x[i], y[i], h[i]};
+    if (!(std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]))) continue;
+    for (int k = 0; k < 3; ++k) lo[k] = std::min(lo[k], v[k]), hi[k] = std::max(hi[k], v[k]);
+  }
+  if (!(lo[0] <= hi[0])) return seed;
+  seed.cx = 0.5 * (lo[0] + hi[0]), seed.cy = 0.5 * (lo[1] + hi[1]), seed.ch = 0.5 * (lo[2] + hi[2]);
+  seed.sx = hi[0] > lo[0] ? 2.0 / (hi[0] - lo[0]) : 1.0;
+  seed.sy = hi[1] > lo[1] ? 2.0 / (hi[1] - lo[1]) : 1.0;
+  seed.sh = hi[2] > lo[2] ? 2.0 / (hi[2] - lo[2]) : 1.0;
+  constexpr int kGrid = 5, kHeights = 3;
+  Eigen::Matrix<double, kGrid * kGrid * kHeights, LocalizationSeed::kTerms> A;
+  Eigen::Matrix<double, kGrid * kGrid * kHeights, 2> b;
+  int row = 0;
+  for (int k = 0; k < kHeights; ++k)
+    for (int j = 0; j < kGrid; ++j)
+      for (int i = 0; i < kGrid; ++i, ++row) {
+        const double u = -1 + 2.0 * i / (kGrid - 1), v = -1 + 2.0 * j / (kGrid - 1), w = -1 + 2.0 * k / (kHeights - 1);
+        const double px = seed.cx + u / seed.sx, py = seed.cy + v / seed.sy, ph = seed.ch + w / seed.sh;
+        const Localization l = localize_checked(r, px, py, ph, o);
+        if (!l.ok()) return seed;  // no seed: every point takes the careful scalar path
+        double basis_row[LocalizationSeed::kTerms];
+        LocalizationSeed::basis(u, v, w, basis_row);
+        for (int c = 0; c < LocalizationSeed::kTerms; ++c) A(row, c) = basis_row[c];
+        b(row, 0) = (l.lon - r.lon_off) / r.lon_scale;
+        b(row, 1) = (l.lat - r.lat_off) / r.lat_scale;
+      }
+  seed.c = A.colPivHouseholderQr().solve(b);
+  seed.valid = seed.c.allFinite();
+  return seed;
+}
+
+// Localizes points [begin, end): blocks of kBlock points iterate together
+// from the seed (one Newton step, then chord steps; no damping, a few
+// iterations); points that do not converge there take the careful scalar path. Same guarantee: a point is Converged only if
+// its residual at the returned position is <= tolerance.
+TESSERA_RPC_CLONES
+void localize_range(const RpcModel& r, const LocalizationSeed& seed, const double* x, const double* y,
+                    const double* h, double* lon, double* lat, LocalizeStatus* status, std::size_t begin,
+                    std::size_t end, const LocalizeOptions& o, LocalizeSummary& s) {
+  const int vector_iterations = std::min(o.max_iterations, 8);
+  const double ih = 1.0 / r.height_scale;
+  auto record = [&](std::size_t k, const Localization& l) {
+    if (status) status[k] = l.status;
+    s.max_iterations_used = std::max(s.max_iterations_used, l.iterations);
+    ++s.points;
+    if (l.ok()) {
+      lon[k] = l.lon, lat[k] = l.lat;
+      ++s.converged;
+      s.max_residual_px = std::max(s.max_residual_px, l.residual_px);
+    } else {
+      lon[k] = lat[k] = std::numeric_limits<double>::quiet_NaN();
+      ++s.failed;
+    }
+  };
+  double L[kBlock], P[kBlock], H[kBlock], X[kBlock], Y[kBlock], px[kBlock], py[kBlock];
+  double xl[kBlock], xp[kBlock], yl[kBlock], yp[kBlock], res[kBlock], U[kBlock], V[kBlock], W[kBlock];
+  double c0[10], c1[10];
+  for (int k = 0; k < 10; ++k) c0[k] = seed.c(k, 0), c1[k] = seed.c(k, 1);
+  int iters[kBlock];
+  bool conv[kBlock];
+  for (std::size_t start = begin; start < end; start += kBlock) {
+    const std::size_t m = std::min<std::size_t>(kBlock, end - start);
+    if (!seed.valid) {
+      for (std::size_t i = 0; i < m; ++i) record(start + i, localize_checked(r, x[start + i], y[start + i], h[start + i], o));
+      continue;
+    }
+    for (std::size_t i = 0; i < kBlock; ++i) {
+      const std::size_t k = start + std::min(i, m - 1);
+      X[i] = x[k], Y[i] = y[k], H[i] = (h[k] - r.height_off) * ih;
+      U[i] = (x[k] - seed.cx) * seed.sx, V[i] = (y[k] - seed.cy) * seed.sy, W[i] = (h[k] - seed.ch) * seed.sh;
+      conv[i] = false, iters[i] = 0;
+    }
+    for (int i = 0; i < kBlock; ++i) {  // the seed, vectorized across lanes
+      const double u = U[i], v = V[i], w = W[i];
+      const double b[10] = {1, u, v, w, u * v, u * w, v * w, u * u, v * v, w * w};
+      double l = 0, p = 0;
+      for (int k = 0; k < 10; ++k) l += c0[k] * b[k], p += c1[k] * b[k];
+      L[i] = l, P[i] = p;
+    }
+    for (int it = 0;; ++it) {
+      // Newton at the seed, then chord steps: the Jacobian of the (very
+      // close) seed is kept, so later steps cost a plain evaluation each.
+      if (it == 0) eval_block<true>(r, L, P, H, px, py, xl, xp, yl, yp);
+      else eval_block<false>(r, L, P, H, px, py, nullptr, nullptr, nullptr, nullptr);
+      bool all = true;
+      for (int i = 0; i < kBlock; ++i) {
+        if (conv[i]) continue;
+        const double rx = px[i] - X[i], ry = py[i] - Y[i];
+        res[i] = std::sqrt(rx * rx + ry * ry);
+        iters[i] = it;
+        if (res[i] <= o.tolerance_px) {
+          conv[i] = true;
+          continue;
+        }
+        all = false;
+        // Step on the 2x2 system (Cramer's rule).
+        const double det = xl[i] * yp[i] - xp[i] * yl[i];
+        L[i] -= (yp[i] * rx - xp[i] * ry) / det;
+        P[i] -= (xl[i] * ry - yl[i] * rx) / det;
+      }
+      if (all || it == vector_iterations) break;
+    }
+    for (std::size_t i = 0; i < m; ++i) {
+      if (conv[i]) {
+        Localization l;
+        l.lon = L[i] * r.lon_scale + r.lon_off;
+        l.lat = P[i] * r.lat_scale + r.lat_off;
+        l.status = LocalizeStatus::Converged;
+        l.iterations = iters[i];
+        l.residual_px = res[i];
+        record(start + i, l);
+      } else {
+        record(start + i, localize_checked(r, x[start + i], y[start + i], h[start + i], o));
+      }
+    }
+  }
+}
+
+}  // namespace
+
+LocalizeSummary localize_many(const RpcModel& rpc, std::span<const double> x, std::span<const double> y,
+                              std::span<const double> h, std::span<double> lon, std::span<double> lat,
+                              std::span<LocalizeStatus> status, const LocalizeOptions& options) {
+  options.validate();
+  const std::size_t n = x.size();
+  if (y.size() != n || h.size() != n || lon.size() != n || lat.size() != n || (!status.empty() && status.size() != n))
+    fail_input("localize_many: x, y, h, lon, lat (and status if given) must have the same size");
+  const LocalizationSeed seed = fit_seed(rpc, x, y, h, options);
+  // Chunks run in parallel; each chunk's result depends on its points only,
+  // so the output does not depend on the number of threads.
+  constexpr std::size_t kChunk = 4096;
+  const std::size_t chunks = (n + kChunk - 1) / kChunk;
+  std::vector<LocalizeSummary> partial(chunks);
+  LocalizeStatus* st = status.empty() ? nullptr : status.data();
+  tbb::parallel_for(std::size_t{0}, chunks, [&](std::size_t c) {
+    localize_range(rpc, seed, x.data(), y.data(), h.data(), lon.data(), lat.data(), st, c * kChunk,
+                   std::min(n, (c + 1) * kChunk), options, partial[c]);
+  });
+  LocalizeSummary s;
+  for (const LocalizeSummary& p : partial) {
+    s.points += p.points, s.converged += p.converged, s.failed += p.failed;
+    s.max_residual_px = std::max(s.max_residual_px, p.max_residual_px);
+    s.max_iterations_used = std::max(s.max_iterations_used, p.max_iterations_used);
+  }
+  return s;
+}
+
+// ------------------------------------------------------------- validation, I/O
+
+void validate(const RpcModel& rpc, const std::string& source) {
+  const std::pair<const char*, double> scalars[] = {
+      {"LINE_OFF", rpc.line_off},     {"SAMP_OFF", rpc.samp_off},       {"LAT_OFF", rpc.lat_off},
+      {"LONG_OFF", rpc.lon_off},      {"HEIGHT_OFF", rpc.height_off},   {"LINE_SCALE", rpc.line_scale},
+      {"SAMP_SCALE", rpc.samp_scale}, {"LAT_SCALE", rpc.lat_scale},     {"LONG_SCALE", rpc.lon_scale},
+      {"HEIGHT_SCALE", rpc.height_scale}};
+  for (const auto& [name, v] : scalars)
+    if (!std::isfinite(v)) fail_input(source, ": RPC field ", name, " is not finite (", v, ")");
+  if (rpc.line_scale == 0) fail_input(source, ": RPC field LINE_SCALE is zero; a non-zero scale is required");
+  if (rpc.samp_scale == 0) fail_input(source, ": RPC field SAMP_SCALE is zero; a non-zero scale is required");
+  if (!(rpc.lat_scale > 0)) fail_input(source, ": RPC field LAT_SCALE = ", rpc.lat_scale, ": must be > 0");
+  if (!(rpc.lon_scale > 0)) fail_input(source, ": RPC field LONG_SCALE = ", rpc.lon_scale, ": must be > 0");
+  if (!(rpc.height_scale > 0)) fail_input(source, ": RPC field HEIGHT_SCALE = ", rpc.height_scale, ": must be > 0");
+  const std::pair<const char*, const std::array<double, 20>*> polys[] = {{"LINE_NUM_COEFF", &rpc.line_num},
+                                                                        {"LINE_DEN_COEFF", &rpc.line_den},
+                                                                        {"SAMP_NUM_COEFF", &rpc.samp_num},
+                                                                        {"SAMP_DEN_COEFF", &rpc.samp_den}};
+  for (const auto& [name, c] : polys)
+    for (int i = 0; i < 20; ++i)
+      if (!std::isfinite((*c)[i])) fail_input(source, ": RPC field ", name, " coefficient ", i + 1, " is not finite");
+  // The denominators must keep one sign and stay away from zero on the
+  // normalised validity cube; sampled on an 11^3 grid including the corners.
+  for (const auto& [name, c] : {polys[1], polys[3]}) {
+    double lo = std::numeric_limits<double>::infinity(), hi = -lo, min_abs = lo, max_abs = 0;
+    for (int a = 0; a <= 10; ++a)
+      for (int b = 0; b <= 10; ++b)
+        for (int k = 0; k <= 10; ++k) {
+          double t[20];
+          rpc_terms(-1 + 0.2 * a, -1 + 0.2 * b, -1 + 0.2 * k, t);
+          const double d = dot20(*c, t);
+          lo = std::min(lo, d), hi = std::max(hi, d);
+          min_abs = std::min(min_abs, std::abs(d)), max_abs = std::max(max_abs, std::abs(d));
+        }
+    if (max_abs == 0) fail_input(source, ": RPC field ", name, " is identically zero");
+    if (lo <= 0 && hi >= 0)
+      fail_input(source, ": RPC field ", name, " vanishes inside the validity domain (it ranges over [", lo, ", ", hi,
+                 "] on the normalised cube [-1, 1]^3)");
+    if (min_abs < 1e-6 * max_abs)
+      fail_input(source, ": RPC field ", name, " nearly vanishes inside the validity domain (min |den| ", min_abs,
+                 " vs max ", max_abs, ")");
+  }
+}
+
+RpcModel rpc_from_metadata(const Metadata& md, const std::string& source) {
+  RpcModel r;
+  r.line_off = required_number(md, "LINE_OFF", source);
+  r.samp_off = required_number(md, "SAMP_OFF", source);
+  r.lat_off = required_number(md, "LAT_OFF", source);
+  r.lon_off = required_number(md, "LONG_OFF", source);
+  r.height_off = required_number(md, "HEIGHT_OFF", source);
+  r.line_scale = required_number(md, "LINE_SCALE", source);
+  r.samp_scale = required_number(md, "SAMP_SCALE", source);
+  r.lat_scale = required_number(md, "LAT_SCALE", source);
+  r.lon_scale = required_number(md, "LONG_SCALE", source);
+  r.height_scale = required_number(md, "HEIGHT_SCALE", source);
+  r.line_num = required_coefficients(md, "LINE_NUM_COEFF", source);
+  r.line_den = required_coefficients(md, "LINE_DEN_COEFF", source);
+  r.samp_num = required_coefficients(md, "SAMP_NUM_COEFF", source);
+  r.samp_den = required_coefficients(md, "SAMP_DEN_COEFF", source);
+  if (const std::string* v = lookup(md, "ERR_BIAS")) r.err_bias = parse_number(*v, source, "ERR_BIAS");
+  if (const std::string* v = lookup(md, "ERR_RAND")) r.err_rand = parse_number(*v, source, "ERR_RAND");
+  validate(r, source);
+  return r;
+}
+
+Metadata rpc_to_metadata(const RpcModel& r) {
+  return {{"ERR_BIAS", format_number(r.err_bias)},
+          {"ERR_RAND", format_number(r.err_rand)},
+          {"LINE_OFF", format_number(r.line_off)},
+          {"SAMP_OFF", format_number(r.samp_off)},
+          {"LAT_OFF", format_number(r.lat_off)},
+          {"LONG_OFF", format_number(r.lon_off)},
+          {"HEIGHT_OFF", format_number(r.height_off)},
+          {"LINE_SCALE", format_number(r.line_scale)},
+          {"SAMP_SCALE", format_number(r.samp_scale)},
+          {"LAT_SCALE", format_number(r.lat_scale)},
+          {"LONG_SCALE", format_number(r.lon_scale)},
+          {"HEIGHT_SCALE", format_number(r.height_scale)},
+          {"LINE_NUM_COEFF", join_coefficients(r.line_num)},
+          {"LINE_DEN_COEFF", join_coefficients(r.line_den)},
+          {"SAMP_NUM_COEFF", join_coefficients(r.samp_num)},
+          {"SAMP_DEN_COEFF", join_coefficients(r.samp_den)}};
+}
+
+RpcModel read_rpc(const std::filesystem::path& image) {
+  ensure_gdal_registered();
+  if (!std::filesystem::exists(image)) fail_input(image.string(), ": no such file (reading its RPC)");
+  CPLPushErrorHandler(CPLQuietErrorHandler);
+  GDALDatasetH ds = GDALOpen(image.c_str(), GA_ReadOnly);
+  CPLPopErrorHandler();
+  if (!ds) fail_input(image.string(), ": GDAL cannot open it (", CPLGetLastErrorMsg(), ")");
+  std::unique_ptr<void, void (*)(void*)> guard(ds, [](void* p) { GDALClose(static_cast<GDALDatasetH>(p)); });
+  char** md = GDALGetMetadata(ds, "RPC");
+  if (!md || CSLCount(md) == 0)
+    fail_input(image.string(), ": no RPC metadata (GeoTIFF RPC tags, .RPB, _RPC.TXT or NITF RPC00B expected)");
+  Metadata kv;
+  for (char** p = md; *p; ++p) {
+    char* key = nullptr;
+    const char* value = CPLParseNameValue(*p, &key);
+    if (key && value) kv.emplace_back(key, value);
+    CPLFree(key);
+  }
+  return rpc_from_metadata(kv, image.string());
+}
+
+RpcModel read_rpc_digitalglobe_xml(const std::filesystem::path& xml) {
+  const std::string source = xml.string();
+  if (!std::filesystem::exists(xml)) fail_input(source, ": no such file (reading a DigitalGlobe RPC .XML)");
+  CPLPushErrorHandler(CPLQuietErrorHandler);
+  CPLXMLNode* root = CPLParseXMLFile(xml.c_str());
+  CPLPopErrorHandler();
+  if (!root) fail_input(source, ": not a well-formed XML file (", CPLGetLastErrorMsg(), ")");
+  std::unique_ptr<CPLXMLNode, void (*)(CPLXMLNode*)> guard(root, CPLDestroyXMLNode);
+  const CPLXMLNode* image = CPLSearchXMLNode(root, "=RPB");
+  if (image) image = CPLGetXMLNode(image, "IMAGE");
+  if (!image) fail_input(source, ": no <RPB><IMAGE> element (DigitalGlobe RPC expected)");
+  auto number = [&](const char* element) {
+    const char* v = CPLGetXMLValue(image, element, nullptr);
+    if (!v) fail_input(source, ": element RPB/IMAGE/", element, " is missing");
+    return parse_number(v, source, std::string("RPB/IMAGE/") + element);
+  };
+  auto coefficients = [&](const char* list, const char* item) {
+    const std::string path = std::string(list) + "." + item;
+    const char* v = CPLGetXMLValue(image, path.c_str(), nullptr);
+    if (!v) fail_input(source, ": element RPB/IMAGE/", list, "/", item, " is missing");
+    return parse_coefficients(v, source, std::string("RPB/IMAGE/") + list + "/" + item);
+  };
+  RpcModel r;
+  r.line_off = number("LINEOFFSET");
+  r.samp_off = number("SAMPOFFSET");
+  r.lat_off = number("LATOFFSET");
+  r.lon_off = number("LONGOFFSET");
+  r.height_off = number("HEIGHTOFFSET");
+  r.line_scale = number("LINESCALE");
+  r.samp_scale = number("SAMPSCALE");
+  r.lat_scale = number("LATSCALE");
+  r.lon_scale = number("LONGSCALE");
+  r.height_scale = number("HEIGHTSCALE");
+  r.line_num = coefficients("LINENUMCOEFList", "LINENUMCOEF");
+  r.line_den = coefficients("LINEDENCOEFList", "LINEDENCOEF");
+  r.samp_num = coefficients("SAMPNUMCOEFList", "SAMPNUMCOEF");
+  r.samp_den = coefficients("SAMPDENCOEFList", "SAMPDENCOEF");
+  if (const char* v = CPLGetXMLValue(image, "ERRBIAS", nullptr)) r.err_bias = parse_number(v, source, "ERRBIAS");
+  if (const char* v = CPLGetXMLValue(image, "ERRRAND", nullptr)) r.err_rand = parse_number(v, source, "ERRRAND");
+  validate(r, source);
+  return r;
+}
+
+void write_rpb(const RpcModel& r, const std::filesystem::path& rpb_path) {
+  namespace fs = std::filesystem;
+  const fs::path tmp = rpb_path.string() + ".partial-" + std::to_string(::getpid());
+  {
+    std::ofstream out(tmp);
+    if (!out) fail_input(rpb_path.string(), ": cannot create (", tmp.string(), ")");
+    out << std::setprecision(17);
+    out << "satId = \"UNKNOWN\";\nbandId = \"P\";\nSpecId = \"RPC00B\";\nBEGIN_GROUP = IMAGE\n";
+    out << "\terrBias = " << r.err_bias << ";\n";
+    out << "\terrRand = " << r.err_rand << ";\n";
+    out << "\tlineOffset = " << r.line_off << ";\n";
+    out << "\tsampOffset = " << r.samp_off << ";\n";
+    out << "\tlatOffset = " << r.lat_off << ";\n";
+    out << "\tlongOffset = " << r.lon_off << ";\n";
+    out << "\theightOffset = " << r.height_off << ";\n";
+    out << "\tlineScale = " << r.line_scale << ";\n";
+    out << "\tsampScale = " << r.samp_scale << ";\n";
+    out << "\tlatScale = " << r.lat_scale << ";\n";
+    out << "\tlongScale = " << r.lon_scale << ";\n";
+    out << "\theightScale = " << r.height_scale << ";\n";
+    auto coefs = [&](const char* name, const std::array<double, 20>& c) {
+      out << "\t" << name << " = (\n";
+      for (int i = 0; i < 20; ++i) out << "\t\t\t" << c[i] << (i < 19 ? ",\n" : ");\n");
+    };
+    coefs("lineNumCoef", r.line_num);
+    coefs("lineDenCoef", r.line_den);
+    coefs("sampNumCoef", r.samp_num);
+    coefs("sampDenCoef", r.samp_den);
+    out << "END_GROUP = IMAGE\nEND;\n";
+    out.flush();
+    if (!out) {
+      out.close();
+      std::error_code ec;
+      fs::remove(tmp, ec);
+      fail_input(rpb_path.string(), ": write failed");
+    }
+  }
+  std::error_code ec;
+  fs::rename(tmp, rpb_path, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    fail_input(rpb_path.string(), ": cannot publish (rename failed: ", ec.message(), ")");
+  }
+}
+
+RpcModel crop(const RpcModel& rpc, double x0, double y0) {
+  RpcModel out = rpc;
+  out.samp_off -= x0;
+  out.line_off -= y0;
+  return out;
+}
+
+RpcModel apply_bias(const RpcModel& rpc, double dx, double dy) {
+  RpcModel out = rpc;
+  out.samp_off += dx;
+  out.line_off += dy;
+  return out;
+}
+
+}  // namespace tessera::geometry

@@ -1,0 +1,101 @@
+// Tests of SIFT matching (features.hpp): exact offsets on a translated copy,
+// determinism, the keypoint cap, NaN masking, and matches on the real
+// Pleiades pair that agree with the epipolar geometry of the RPCs.
+#include "tessera/geometry/features.hpp"
+
+#include <gdal.h>
+#include <gtest/gtest.h>
+
+#include <cstdio>
+
+#include "tessera/core/error.hpp"
+#include "test_data.hpp"
+
+namespace tessera::geometry {
+namespace {
+
+// Reads a window of band 1 of an image as float (through GDAL, in the test).
+Image<float> read_window(const std::filesystem::path& path, const Rect& window) {
+  GDALAllRegister();
+  GDALDatasetH ds = GDALOpen(path.c_str(), GA_ReadOnly);
+  if (!ds) throw std::runtime_error("cannot open " + path.string());
+  Image<float> img(window);
+  const CPLErr err = GDALRasterIO(GDALGetRasterBand(ds, 1), GF_Read, static_cast<int>(window.x),
+                                  static_cast<int>(window.y), static_cast<int>(window.width),
+                                  static_cast<int>(window.height), img.data(), static_cast<int>(window.width),
+                                  static_cast<int>(window.height), GDT_Float32, 0, 0);
+  GDALClose(ds);
+  if (err != CE_None) throw std::runtime_error("cannot read " + path.string());
+  return img;
+}
+
+TEST(Features, TranslatedCopyMatchesAtTheExactOffset) {
+  const Image<float> a = read_window(test::pleiades(1), Rect{300, 300, 300, 300});
+  // The same pixels placed 7 columns right and 3 rows down in global coordinates.
+  Image<float> b(Rect{307, 303, 300, 300});
+  for (i64 y = 0; y < 300; ++y)
+    for (i64 x = 0; x < 300; ++x) b(307 + x, 303 + y) = a(300 + x, 300 + y);
+  SiftMatchOptions o;
+  const SiftMatchSummary s = match_sift(a.cview(), b.cview(), o);
+  std::printf("translated copy: %lld keypoints, %lld ratio matches, %zu final\n",
+              static_cast<long long>(s.keypoints1), static_cast<long long>(s.ratio_matches), s.matches.size());
+  ASSERT_GT(s.matches.size(), 100u);
+  EXPECT_EQ(s.keypoints1, s.keypoints2);
+  double worst = 0;
+  for (const Match& m : s.matches) worst = std::max(worst, (m.p2 - m.p1 - Eigen::Vector2d(7, 3)).norm());
+  EXPECT_LT(worst, 1e-3);
+  // Deterministic.
+  const SiftMatchSummary again = match_sift(a.cview(), b.cview(), o);
+  ASSERT_EQ(again.matches.size(), s.matches.size());
+  for (std::size_t i = 0; i < s.matches.size(); ++i) EXPECT_EQ(again.matches[i].p1, s.matches[i].p1);
+  // The cap.
+  o.sift.max_keypoints = 50;
+  EXPECT_EQ(detect_sift(a.cview(), o.sift).keypoints.size(), 50u);
+  o.sift.max_keypoints = 0;
+  EXPECT_THROW(match_sift(a.cview(), b.cview(), o), InputError);
+}
+
+TEST(Features, NanPixelsAreMaskedOut) {
+  Image<float> a = read_window(test::pleiades(1), Rect{300, 300, 200, 200});
+  for (i64 y = 300; y < 500; ++y)
+    for (i64 x = 300; x < 400; ++x) a(x, y) = std::numeric_limits<float>::quiet_NaN();
+  const KeypointSet k = detect_sift(a.cview());
+  ASSERT_FALSE(k.keypoints.empty());
+  for (const Keypoint& p : k.keypoints) EXPECT_GE(p.p.x(), 399.0);
+}
+
+TEST(Features, RealPairMatchesFollowTheRpcEpipolarGeometry) {
+  const RpcModel r1 = read_rpc(test::pleiades(1)), r2 = read_rpc(test::pleiades(2));
+  const Localization c = localize(r1, 512, 512, 2300);
+  ASSERT_TRUE(c.ok());
+  const Eigen::Vector2d c2 = r2.project(c.lon, c.lat, 2300);
+  const Rect w1{312, 312, 400, 400};
+  const Rect w2{static_cast<i64>(c2.x()) - 200, static_cast<i64>(c2.y()) - 200, 400, 400};
+  const Image<float> a = read_window(test::pleiades(1), w1), b = read_window(test::pleiades(2), w2);
+  const LocalFrame frame(c.lon, c.lat, 2300);
+  SiftMatchOptions o;
+  o.prior_F = affine_fundamental_matrix(affine_approximation(r1, c.lon, c.lat, 2300, frame),
+                                        affine_approximation(r2, c.lon, c.lat, 2300, frame));
+  const SiftMatchSummary s = match_sift(a.cview(), b.cview(), o);
+  std::vector<double> d;
+  for (const Match& m : s.matches) d.push_back(epipolar_distance(*o.prior_F, m));
+  std::sort(d.begin(), d.end());
+  const double median = d.empty() ? -1 : d[d.size() / 2];
+  std::printf("real pair 400x400: keypoints %lld/%lld, ratio %lld, prior %lld, final %zu, RANSAC rms %.3f px, "
+              "median distance to the RPC epipolar lines %.3f px, %.2f s\n",
+              static_cast<long long>(s.keypoints1), static_cast<long long>(s.keypoints2),
+              static_cast<long long>(s.ratio_matches), static_cast<long long>(s.prior_matches), s.matches.size(),
+              s.rms_epipolar_px, median, s.seconds);
+  EXPECT_TRUE(s.ransac_ran);
+  // Measured: 741 matches, RANSAC rms 0.369 px, median RPC epipolar distance 0.711 px.
+  EXPECT_GT(s.matches.size(), 500u);
+  EXPECT_LT(s.matches.size(), 900u);
+  EXPECT_GT(s.rms_epipolar_px, 0.2);
+  EXPECT_LT(s.rms_epipolar_px, 0.5);
+  // The RPCs of the pair agree with the image content to about a pixel (bias).
+  EXPECT_GT(median, 0.3);
+  EXPECT_LT(median, 1.5);
+}
+
+}  // namespace
+}  // namespace tessera::geometry

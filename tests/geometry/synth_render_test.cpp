@@ -1,0 +1,195 @@
+// Rendering synthetic images: the same unchanged ground texture is seen
+// alike in two images located through their fitted RPCs (NCC), results do
+// not depend on tiles or threads, and the sun/shadow figures are plausible.
+#include <gtest/gtest.h>
+
+#include <Eigen/LU>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <vector>
+
+#include "tessera/core/error.hpp"
+#include "tessera/geometry/rpc_fit.hpp"
+#include "tessera/geometry/synth/render.hpp"
+
+namespace tessera::geometry::synth {
+namespace {
+
+SceneOptions scene_options() {
+  SceneOptions o;
+  o.seed = 3;
+  o.size_m = 300;  // 1000 x 1000 cells
+  return o;
+}
+
+PushbroomOptions camera_options(const Scene& scene, double off_nadir, double azimuth, i64 size, std::uint64_t seed) {
+  PushbroomOptions o;
+  o.target = Geodetic{scene.options().centre_lon_deg, scene.options().centre_lat_deg, scene.options().base_height_m};
+  o.off_nadir_deg = off_nadir;
+  o.satellite_azimuth_deg = azimuth;
+  o.width = o.height = size;
+  o.jitter = default_jitter(seed);
+  return o;
+}
+
+ImageRaster<float> scene_dsm(const Scene& scene) {
+  Image<float> dsm(scene.width(), scene.height());
+  scene.evaluate_tile(dsm.view(), {}, {});
+  std::vector<Image<float>> bands;
+  bands.push_back(std::move(dsm));
+  return ImageRaster<float>(std::move(bands));
+}
+
+double bilinear(const Image<std::uint16_t>& img, double x, double y) {
+  const i64 x0 = static_cast<i64>(std::floor(x)), y0 = static_cast<i64>(std::floor(y));
+  const double fx = x - static_cast<double>(x0), fy = y - static_cast<double>(y0);
+  auto at = [&](i64 u, i64 v) { return static_cast<double>(img(u, v)); };
+  return (1 - fy) * ((1 - fx) * at(x0, y0) + fx * at(x0 + 1, y0)) + fy * ((1 - fx) * at(x0, y0 + 1) + fx * at(x0 + 1, y0 + 1));
+}
+
+TEST(SynthRender, UnchangedGroundMatchesAcrossImagesThroughTheFittedRpcs) {
+  const Scene scene(scene_options());
+  ImageRaster<float> dsm = scene_dsm(scene);
+  const PushbroomCamera cam_a(camera_options(scene, 12.0, 100.0, 700, 1));
+  const PushbroomCamera cam_b(camera_options(scene, 24.0, 230.0, 700, 2));
+  RenderOptions ra, rb;
+  ra.when = DateTime{2015, 5, 2, 16.0};
+  rb.when = DateTime{2015, 5, 14, 15.7};
+  ra.noise_seed = 11;
+  rb.noise_seed = 12;
+  StreamOptions so;
+  so.tile_width = so.tile_height = 256;
+  so.threads = 2;
+  ImageRaster<std::uint16_t> img_a(700, 700, 1), img_b(700, 700, 1);
+  const RenderSummary sa = render_image(scene, dsm, cam_a, ra, img_a, so);
+  const RenderSummary sb = render_image(scene, dsm, cam_b, rb, img_b, so);
+  std::printf("A: %s\nB: %s\n", sa.brief().c_str(), sb.brief().c_str());
+
+  const double h_min = scene.summary().ground_min_m, h_max = scene.summary().surface_max_m;
+  auto fit = [&](const PushbroomCamera& cam) {
+    const GroundBox box = ground_box_of_image(
+        [&](double x, double y, double h) {
+          const Geodetic g = cam.localize(x, y, h);
+          return Eigen::Vector2d(g.lon_deg, g.lat_deg);
+        },
+        cam.width(), cam.height(), h_min, h_max);
+    return fit_rpc([&](double lon, double lat, double h) { return cam.project(lon, lat, h); }, box).rpc;
+  };
+  const RpcModel rpc_a = fit(cam_a), rpc_b = fit(cam_b);
+
+  // Flat, textured, unchanging patches (roofs, roads, bare ground; no cars, no
+  // vegetation) of 9 x 9 ground points 0.3 m apart on a 3.6 m lattice.
+  std::vector<double> nccs;
+  for (double gy = 60; gy < 940; gy += 12)
+    for (double gx = 60; gx < 940; gx += 12) {
+      std::vector<double> albedo, hs;
+      bool usable = true;
+      for (int v = -4; v <= 4 && usable; ++v)
+        for (int u = -4; u <= 4 && usable; ++u) {
+          const Eigen::Vector2d en = scene.cell_to_grid(gx + u, gy + v);
+          const SurfaceSample s = scene.sample(en.x(), en.y());
+          usable = s.vegetation == 0 && s.parking_stall < 0 && s.label != Label::Water && s.label != Label::Tree;
+          albedo.push_back(s.albedo);
+          hs.push_back(s.height);
+        }
+      if (!usable) continue;
+      const auto [hmin, hmax] = std::minmax_element(hs.begin(), hs.end());
+      double mean = 0, var = 0;
+      for (double a : albedo) mean += a;
+      mean /= static_cast<double>(albedo.size());
+      for (double a : albedo) var += (a - mean) * (a - mean);
+      // Texture, not paint: sub-pixel markings (lane, stall and sidewalk lines)
+      // alias differently in every image, so patches holding them are left out.
+      const auto [amin, amax] = std::minmax_element(albedo.begin(), albedo.end());
+      if (*hmax - *hmin > 0.05 || std::sqrt(var / static_cast<double>(albedo.size())) < 0.02 || *amax - *amin > 0.2)
+        continue;
+      // Ground points -> lon/lat (the UTM inverse at the centre, its Jacobian
+      // for the 1.2 m offsets: 1e-9 deg) -> both images through the RPCs.
+      const Eigen::Vector2d centre = scene.cell_to_grid(gx, gy);
+      const Eigen::Vector2d ll0 = scene.projection().to_geodetic(centre.x(), centre.y());
+      const Eigen::Matrix2d inv = scene.projection().jacobian(ll0.x(), ll0.y()).inverse();
+      std::vector<double> va, vb;
+      std::size_t k = 0;
+      for (int v = -4; v <= 4 && usable; ++v)
+        for (int u = -4; u <= 4 && usable; ++u, ++k) {
+          const Eigen::Vector2d ll = ll0 + inv * (scene.cell_to_grid(gx + u, gy + v) - centre);
+          const Eigen::Vector2d pa = rpc_a.project(ll.x(), ll.y(), hs[k]);
+          const Eigen::Vector2d pb = rpc_b.project(ll.x(), ll.y(), hs[k]);
+          usable = pa.minCoeff() > 1 && pa.maxCoeff() < 698 && pb.minCoeff() > 1 && pb.maxCoeff() < 698;
+          if (!usable) break;
+          va.push_back(bilinear(img_a.band(0), pa.x(), pa.y()));
+          vb.push_back(bilinear(img_b.band(0), pb.x(), pb.y()));
+        }
+      if (!usable) continue;
+      double ma = 0, mb = 0;
+      for (std::size_t q = 0; q < va.size(); ++q) ma += va[q], mb += vb[q];
+      ma /= static_cast<double>(va.size()), mb /= static_cast<double>(vb.size());
+      double sab = 0, saa = 0, sbb = 0;
+      for (std::size_t q = 0; q < va.size(); ++q)
+        sab += (va[q] - ma) * (vb[q] - mb), saa += (va[q] - ma) * (va[q] - ma), sbb += (vb[q] - mb) * (vb[q] - mb);
+      nccs.push_back(sab / std::sqrt(saa * sbb + 1e-12));
+    }
+  std::sort(nccs.begin(), nccs.end());
+  ASSERT_GT(nccs.size(), 40u);
+  const double median = nccs[nccs.size() / 2];
+  const double above = static_cast<double>(std::count_if(nccs.begin(), nccs.end(), [](double c) { return c > 0.9; })) /
+                       static_cast<double>(nccs.size());
+  std::printf("%zu patches: median NCC %.3f, %.1f%% above 0.9, lowest %.3f\n", nccs.size(), median, 100 * above,
+              nccs.front());
+  EXPECT_GT(median, 0.95);
+  EXPECT_GT(above, 0.85);  // measured 89.3% (median 0.972) for seed 3
+}
+
+TEST(SynthRender, IndependentOfTilesAndThreads) {
+  const Scene scene(scene_options());
+  const SceneRaster dsm(scene, SceneBand::Dsm);  // computed on demand, per window
+  const PushbroomCamera cam(camera_options(scene, 20.0, 60.0, 300, 4));
+  RenderOptions ro;
+  ro.when = DateTime{2015, 12, 20, 16.2};
+  StreamOptions one, two;
+  one.tile_width = one.tile_height = 300;
+  one.threads = 1;
+  two.tile_width = 97;
+  two.tile_height = 61;
+  two.threads = 2;
+  ImageRaster<std::uint16_t> a(300, 300, 1), b(300, 300, 1);
+  const RenderSummary sa = render_image(scene, dsm, cam, ro, a, one);
+  const RenderSummary sb = render_image(scene, dsm, cam, ro, b, two);
+  std::printf("%s\n", sb.brief().c_str());
+  EXPECT_EQ(std::memcmp(a.band(0).data(), b.band(0).data(), 300 * 300 * sizeof(std::uint16_t)), 0);
+  EXPECT_EQ(sa.shadowed, sb.shadowed);
+  // A December morning in Florida: a low sun, long shadows, leaf-off.
+  EXPECT_GT(sa.sun.elevation_deg, 25.0);
+  EXPECT_LT(sa.sun.elevation_deg, 40.0);
+  EXPECT_LT(sa.leaf_on, 0.1);
+  const double shadow_share = static_cast<double>(sa.shadowed) / static_cast<double>(sa.pixels);
+  EXPECT_GT(shadow_share, 0.05);
+  EXPECT_LT(shadow_share, 0.5);
+}
+
+TEST(SynthRender, SunPositionAndBadOptions) {
+  // Jacksonville, summer solstice, solar noon (~17:27 UTC): elevation 90 - (30.3 - 23.4).
+  const SunPosition noon = sun_position(DateTime{2015, 6, 21, 17.45}, -81.66, 30.32);
+  EXPECT_NEAR(noon.elevation_deg, 83.1, 0.5);
+  const SunPosition morning = sun_position(DateTime{2015, 6, 21, 14.0}, -81.66, 30.32);
+  EXPECT_GT(morning.azimuth_deg, 60.0);
+  EXPECT_LT(morning.azimuth_deg, 100.0);
+  EXPECT_NEAR(sun_position(DateTime{2015, 1, 3, 12}, 0, 0).earth_sun_distance_au, 0.9833, 0.001);
+  EXPECT_NEAR(sun_position(DateTime{2015, 7, 4, 12}, 0, 0).earth_sun_distance_au, 1.0167, 0.001);
+  EXPECT_EQ(DateTime({2016, 3, 1, 0}).day_of_year(), 61);
+  EXPECT_NE(DateTime({2015, 2, 29, 0}).validate(), "");
+  RenderOptions o;
+  o.car_occupancy = 2;
+  EXPECT_NE(o.validate().find("car_occupancy"), std::string::npos);
+  const Scene scene(scene_options());
+  const PushbroomCamera cam(camera_options(scene, 5, 0, 50, 1));
+  RenderOptions night;
+  night.when = DateTime{2015, 6, 21, 4.0};
+  EXPECT_THROW(RenderKernel(scene, cam, night), InputError);
+}
+
+}  // namespace
+}  // namespace tessera::geometry::synth

@@ -1,0 +1,177 @@
+// tessera match LEFT RIGHT OUT.tif: stereo matching of a rectified pair
+// (thin front end over tessera::stereo::match_rasters).
+//
+//   tessera match LEFT RIGHT OUT.tif --dmin A --dmax B [--algo sgm|opencv-sgbm]
+//       [--paths 8] [--cost census|ad-grad] [--lr-check 1] [--tile 500]
+//       [--memory 512M] [--threads N] [--right OUT_R.tif] [--quicklook OUT.png]
+//
+// Inputs: anything GDAL reads, or chip files (band 1 is matched). The
+// disparity D = q_x - p_x (left = reference) is written as float32, NaN =
+// invalid, streamed tile by tile into a temporary chip next to OUT, then
+// exported as a tiled GeoTIFF; every output is published atomically (the
+// temporary chip is removed whatever happens).
+#include <unistd.h>
+
+#include <filesystem>
+#include <iostream>
+#include <memory>
+
+#include "commands.hpp"
+#include "tessera/core/chip_file.hpp"
+#include "tessera/core/error.hpp"
+#include "tessera/raster/gdal_io.hpp"
+#include "tessera/raster/quicklook.hpp"
+#include "tessera/stereo/matcher.hpp"
+
+namespace tessera::app {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct MatchFlags {
+  std::string left, right, out;
+  std::string right_out, quicklook;
+  int dmin = 0, dmax = 0;
+  std::string algo = "sgm";
+  std::string mode = "hh";
+  int paths = 8;
+  std::string cost = "census";
+  std::string census = "9x7";
+  int p1 = 0, p2 = 0;  // 0: the matcher's default
+  double lr_check = 1.0;
+  double uniqueness = -1;  // < 0: the matcher's default
+  int speckle = -1;
+  std::string simd = "auto";
+  i64 tile = 500;
+  i64 margin = 48;
+  EngineFlags engine;
+};
+
+// "9x7" -> (9, 7).
+std::pair<int, int> parse_window(const std::string& text) {
+  const auto x = text.find('x');
+  try {
+    if (x != std::string::npos) {
+      std::size_t a = 0, b = 0;
+      const int w = std::stoi(text.substr(0, x), &a), h = std::stoi(text.substr(x + 1), &b);
+      if (a == x && b == text.size() - x - 1) return {w, h};
+    }
+  } catch (const std::exception&) {
+  }
+  fail_input("--census '", text, "': expected WIDTHxHEIGHT, e.g. 9x7 (odd, width 3..9, height 3..7)");
+}
+
+stereo::MatcherOptions matcher_options(const MatchFlags& f) {
+  stereo::MatcherOptions o;
+  o.algo = stereo::parse_matcher_algo(f.algo);
+  o.dmin = f.dmin;
+  o.dmax = f.dmax;
+  o.path_margin = f.margin;
+  o.sgm.paths = f.paths;
+  o.sgm.cost = stereo::parse_sgm_cost(f.cost);
+  std::tie(o.sgm.census_width, o.sgm.census_height) = parse_window(f.census);
+  o.sgm.lr_max_diff = f.lr_check;
+  o.sgm.simd = stereo::parse_simd_path(f.simd);
+  o.opencv.mode = stereo::parse_opencv_sgbm_mode(f.mode);
+  o.opencv.lr_max_diff = f.lr_check < 0 ? -1 : static_cast<int>(std::lround(f.lr_check));
+  if (f.p1 > 0) o.sgm.p1 = o.opencv.p1 = f.p1;
+  if (f.p2 > 0) o.sgm.p2 = o.opencv.p2 = f.p2;
+  if (f.uniqueness >= 0) {
+    o.sgm.uniqueness_ratio = f.uniqueness;
+    o.opencv.uniqueness_ratio = static_cast<int>(std::lround(100 * f.uniqueness));
+  }
+  if (f.speckle >= 0) o.sgm.speckle_max_size = o.opencv.speckle_window = f.speckle;
+  return o;
+}
+
+// A temporary chip next to `out`, removed when this object dies (never
+// committed: the GeoTIFF is the product).
+std::unique_ptr<ChipFile> scratch_chip(const fs::path& out, const char* tag, i64 width, i64 height, i64 tile) {
+  ChipInfo info;
+  info.width = width;
+  info.height = height;
+  info.type = PixelType::F32;
+  info.block_width = info.block_height = tile;
+  const fs::path dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
+  return ChipFile::create(dir / (out.filename().string() + "." + tag + "-" + std::to_string(::getpid()) + ".chip"),
+                          info);
+}
+
+void run_match(const MatchFlags& f) {
+  const stereo::MatcherOptions options = matcher_options(f);
+  options.check();
+  if (f.tile < 16) fail_input("--tile ", f.tile, " must be >= 16");
+  const auto left = raster::open_raster(f.left);
+  const auto right = raster::open_raster(f.right);
+  const RasterInfo li = left->info(), ri = right->info();
+  auto disp = scratch_chip(f.out, "disparity", li.width, li.height, f.tile);
+  std::unique_ptr<ChipFile> rdisp;
+  if (!f.right_out.empty()) rdisp = scratch_chip(f.right_out, "disparity", ri.width, ri.height, f.tile);
+
+  StreamOptions so;
+  so.tile_width = so.tile_height = f.tile;
+  so.threads = f.engine.threads;
+  so.memory_budget = f.engine.memory_bytes();
+  i64 last_percent = -1;
+  so.progress = [&last_percent](i64 done, i64 total) {
+    const i64 percent = total > 0 ? 100 * done / total : 100;
+    if (percent / 5 != last_percent / 5) {
+      std::cerr << "\rmatch: " << done << "/" << total << " tiles (" << percent << " %)" << std::flush;
+      last_percent = percent;
+    }
+  };
+  const stereo::MatchSummary s = stereo::match_rasters(*left, *right, *disp, rdisp.get(), options, so);
+  std::cerr << "\n";
+
+  raster::GeoTiffOptions tiff;
+  tiff.nodata = std::numeric_limits<double>::quiet_NaN();
+  tiff.metadata = {{"disparity_convention", "D = x_right - x_left (left = reference), NaN = invalid"},
+                   {"disparity_range", std::to_string(f.dmin) + " " + std::to_string(f.dmax)},
+                   {"matcher", stereo::matcher_algo_name(options.algo)}};
+  raster::export_geotiff(*disp, f.out, tiff);
+  if (rdisp) {
+    tiff.metadata[0].second = "D = x_left - x_right (right = reference), NaN = invalid";
+    raster::export_geotiff(*rdisp, f.right_out, tiff);
+  }
+  if (!f.quicklook.empty()) {
+    raster::QuicklookOptions q;
+    q.colormap = raster::Colormap::Turbo;
+    q.low_value = f.dmin;
+    q.high_value = f.dmax;
+    raster::write_quicklook(*disp, f.quicklook, q);
+  }
+  std::cout << s.brief() << "\n";
+}
+
+}  // namespace
+
+void register_match_commands(CLI::App& app) {
+  auto* cmd = app.add_subcommand("match", "Dense stereo matching of a rectified pair (float32 disparity, NaN invalid)");
+  auto f = std::make_shared<MatchFlags>();
+  cmd->add_option("LEFT", f->left, "Rectified reference image (GDAL raster or chip)")->required();
+  cmd->add_option("RIGHT", f->right, "Rectified secondary image, same rows")->required();
+  cmd->add_option("OUT", f->out, "Output disparity GeoTIFF: D = x_right - x_left")->required();
+  cmd->add_option("--dmin", f->dmin, "Smallest disparity (may be negative)")->required();
+  cmd->add_option("--dmax", f->dmax, "Largest disparity")->required();
+  cmd->add_option("--algo", f->algo, "Matcher: sgm or opencv-sgbm")->capture_default_str();
+  cmd->add_option("--mode", f->mode, "OpenCV StereoSGBM mode: hh, sgbm, 3way, hh4")->capture_default_str();
+  cmd->add_option("--paths", f->paths, "SGM paths: 4 or 8")->capture_default_str();
+  cmd->add_option("--cost", f->cost, "SGM matching cost: census or ad-grad")->capture_default_str();
+  cmd->add_option("--census", f->census, "Census window WIDTHxHEIGHT (odd, up to 9x7)")->capture_default_str();
+  cmd->add_option("--p1", f->p1, "Small-jump penalty (0: the matcher's default)");
+  cmd->add_option("--p2", f->p2, "Large-jump penalty (0: the matcher's default)");
+  cmd->add_option("--lr-check", f->lr_check, "Left-right check threshold in pixels (negative: off)")
+      ->capture_default_str();
+  cmd->add_option("--uniqueness", f->uniqueness, "Uniqueness ratio in [0, 1) (default: the matcher's)");
+  cmd->add_option("--speckle", f->speckle, "Largest speckle removed, pixels (0: off; default: the matcher's)");
+  cmd->add_option("--simd", f->simd, "SGM SIMD path: auto, portable, avx2, avx512")->capture_default_str();
+  cmd->add_option("--tile", f->tile, "Tile side in pixels")->capture_default_str();
+  cmd->add_option("--margin", f->margin, "Tile halo for path truncation, pixels")->capture_default_str();
+  cmd->add_option("--right", f->right_out, "Also write the right-view disparity here (sgm)");
+  cmd->add_option("--quicklook", f->quicklook, "Also write a colour PNG quicklook of the disparity");
+  add_engine_flags(*cmd, f->engine);
+  cmd->callback([f] { run_match(*f); });
+}
+
+}  // namespace tessera::app

@@ -1,0 +1,151 @@
+// Semi-global matching (Hirschmuller 2008) of a rectified stereo pair.
+//
+// sgm_match() computes, for every pixel p of the reference (left) view, the
+// disparity D(p) = q_x - p_x of its match q = (p_x + D, p_y) in the secondary
+// (right) view, for D in [dmin, dmax] (negative values allowed). Conventions
+// (DESIGN.md section 3): x = column, y = row, the centre of the top-left pixel
+// of the chip is (0, 0); views carry their global origin, and the match of the
+// left pixel (x, y) is looked up at global (x + D, y) of the right view, so a
+// tile's views can sit anywhere in the chip. Invalid disparities are NaN.
+//
+// The method, step by step:
+//  1. Matching cost per pixel and disparity, a small integer in [0, 63]:
+//     census (the Hamming distance between census bit strings of a w x h
+//     window, 5x5 up to 9x7) or AD+gradient (truncated absolute differences of
+//     the normalized intensity and of its horizontal gradient). Matches that
+//     fall outside the right view cost the maximum.
+//  2. Path aggregation along 8 directions (or 4) with penalties P1 (disparity
+//     change of one) and P2 (larger jumps); P2 is lowered where the intensity
+//     changes along the path: P2(dI) = max(P1, P2 * g / (g + dI)), dI the
+//     absolute difference of normalized intensities (0..255) of consecutive
+//     path pixels, g = p2_gradient_scale (0 disables the adaptation). Path
+//     costs are 16-bit (saturating; they stay bounded by construction). The
+//     aggregation runs in two passes (top-down then bottom-up, 4 paths each);
+//     only the summed cost S (W x H x D x 2 bytes) is stored: the matching
+//     cost is recomputed in the second pass instead of being stored.
+//  3. Winner-takes-all on S, sub-pixel refinement by a parabola through
+//     S(d-1), S(d), S(d+1), uniqueness test (the best cost must be at most
+//     (1 - uniqueness_ratio) times the best cost outside d-1..d+1).
+//  4. Right-view disparities by winner-takes-all along the diagonals of the
+//     same S (no second matching run) and a left-right consistency check:
+//     keep D(p) when |D(p) + D_R(q)| <= lr_max_diff with q = p + round(D(p)).
+//  5. Removal of speckles: connected regions (4-neighbours, disparity steps
+//     <= speckle_max_diff) of fewer than speckle_max_size pixels.
+//
+// SIMD: the cost and the aggregation have AVX-512 (avx512bw/vl), AVX2 and
+// portable implementations that give bit-identical results (integer
+// arithmetic throughout; the same 32-disparity padding everywhere). The path
+// is chosen at run time (SgmOptions::simd, SimdPath::Auto = the best the CPU
+// has); a build with TESSERA_SIMD=PORTABLE makes Auto mean Portable.
+//
+// Memory: sgm_scratch_bytes() tells the bytes sgm_match needs for given view
+// sizes; pass a span of at least that size (allocated once per worker and
+// reused) or none, and sgm_match allocates its own.
+//
+// Failure modes: bad options or mismatched views throw InputError naming the
+// option and what is allowed (before any pixel is touched); broken internal
+// invariants throw InternalError.
+// Tests: tests/stereo/sgm_test.cpp (exact shifts, SIMD identity, occlusion),
+// tests/stereo/sgm_middlebury_test.cpp (Middlebury Cones accuracy).
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <span>
+#include <string>
+
+#include "tessera/core/image.hpp"
+
+namespace tessera::stereo {
+
+enum class SgmCost { Census, AdGradient };
+enum class SimdPath { Auto, Portable, Avx2, Avx512 };
+enum class SubpixelFit { Parabola, Equiangular };
+
+// "census" / "ad-grad"; parse_sgm_cost throws InputError naming the choices.
+std::string sgm_cost_name(SgmCost c);
+SgmCost parse_sgm_cost(const std::string& name);
+// "auto", "portable", "avx2", "avx512".
+std::string simd_path_name(SimdPath p);
+SimdPath parse_simd_path(const std::string& name);
+// The path Auto resolves to in this build on this CPU.
+SimdPath best_simd_path();
+// True when the CPU (and the build) can run the path.
+bool simd_path_supported(SimdPath p);
+
+struct SgmOptions {
+  // Disparity search range, inclusive; dmin <= dmax, |dmin|, |dmax| <= 2000.
+  int dmin = 0;
+  int dmax = 63;
+  SgmCost cost = SgmCost::Census;
+  // Census window: odd width 3..9, odd height 3..7 (at most 63 bits).
+  int census_width = 9;
+  int census_height = 7;
+  // 4 (horizontal and vertical) or 8 (plus the diagonals).
+  int paths = 8;
+  // Penalties, in cost units (the matching cost lies in [0, 63]):
+  // 1 <= p1 < p2 <= 1000.
+  int p1 = 7;
+  int p2 = 100;
+  // g of P2(dI) = max(P1, P2 * g / (g + dI)); 0 disables; 0..255.
+  double p2_gradient_scale = 32.0;
+  // Input intensities mapped to 0..255 for the AD cost and the P2 adaptation.
+  // NaN (default): the finite min and max of the left view. Tiled runs must
+  // set them (the same for every tile) so that tiles agree.
+  double intensity_min = std::numeric_limits<double>::quiet_NaN();
+  double intensity_max = std::numeric_limits<double>::quiet_NaN();
+  bool subpixel = true;
+  SubpixelFit subpixel_fit = SubpixelFit::Parabola;
+  // In [0, 1): 0 keeps every winner.
+  double uniqueness_ratio = 0.05;
+  // Left-right check threshold in pixels; negative disables the check.
+  double lr_max_diff = 1.0;
+  // Speckle filter: regions smaller than speckle_max_size pixels (0 disables)
+  // whose disparities differ by at most speckle_max_diff between neighbours.
+  int speckle_max_size = 100;
+  double speckle_max_diff = 1.0;
+  SimdPath simd = SimdPath::Auto;
+
+  int disparities() const { return dmax - dmin + 1; }
+  // Empty when valid, else the first problem ("sgm option p2 = 3 must be > p1 = 7").
+  std::string validate() const;
+  // Throws InputError with validate()'s message.
+  void check() const;
+};
+
+struct SgmSummary {
+  i64 width = 0;        // of the left view
+  i64 height = 0;
+  int disparities = 0;
+  int paths = 0;
+  SimdPath simd = SimdPath::Portable;  // the path that ran
+  i64 valid = 0;                  // pixels of the output with a disparity
+  i64 rejected_border = 0;        // best match outside the right view
+  i64 rejected_uniqueness = 0;
+  i64 rejected_lr = 0;
+  i64 rejected_speckle = 0;
+  i64 rejected_input = 0;         // NaN left pixel
+  double seconds_cost = 0;        // census / gradients
+  double seconds_aggregation = 0; // both passes incl. recomputed costs and WTA
+  double seconds_total = 0;
+
+  std::string brief() const;
+};
+
+// Bytes of scratch sgm_match needs for a left view of left_width x
+// left_height pixels and a right view of right_width x right_height.
+std::int64_t sgm_scratch_bytes(i64 left_width, i64 left_height, i64 right_width, i64 right_height,
+                               const SgmOptions& options);
+
+// Matches left against right. The disparity is computed over left.rect()
+// and written over disparity.rect(), which must lie inside left.rect().
+// right_disparity (optional, may be empty) receives the right-view
+// disparity D_R(q) = p_x - q_x over its rect (inside right.rect()), NaN where
+// unknown. T is std::uint8_t, std::uint16_t or float; both views of one type.
+template <class T>
+SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> disparity,
+                     const SgmOptions& options, View<float> right_disparity = {},
+                     std::span<std::byte> scratch = {});
+
+}  // namespace tessera::stereo

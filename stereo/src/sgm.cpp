@@ -1,0 +1,627 @@
+// SGM driver: validation, census / intensity preparation, the two
+// aggregation passes over recomputed costs, winner-takes-all, left-right
+// check and speckle removal. The hot row loops live in sgm_<isa>.cpp.
+#include "tessera/stereo/sgm.hpp"
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <memory>
+#include <sstream>
+#include <vector>
+
+#include "sgm_simd.hpp"
+#include "tessera/core/error.hpp"
+
+#ifdef __linux__
+#include <sys/mman.h>
+#endif
+
+namespace tessera::stereo {
+
+using detail::kLanes;
+using detail::kPadCost;
+using u8 = std::uint8_t;
+using u16 = std::uint16_t;
+using u64 = std::uint64_t;
+
+std::string sgm_cost_name(SgmCost c) { return c == SgmCost::Census ? "census" : "ad-grad"; }
+
+SgmCost parse_sgm_cost(const std::string& name) {
+  if (name == "census") return SgmCost::Census;
+  if (name == "ad-grad") return SgmCost::AdGradient;
+  fail_input("unknown SGM cost '", name, "': allowed are census, ad-grad");
+}
+
+std::string simd_path_name(SimdPath p) {
+  switch (p) {
+    case SimdPath::Auto: return "auto";
+    case SimdPath::Portable: return "portable";
+    case SimdPath::Avx2: return "avx2";
+    case SimdPath::Avx512: return "avx512";
+  }
+  return "?";
+}
+
+SimdPath parse_simd_path(const std::string& name) {
+  for (SimdPath p : {SimdPath::Auto, SimdPath::Portable, SimdPath::Avx2, SimdPath::Avx512})
+    if (simd_path_name(p) == name) return p;
+  fail_input("unknown SIMD path '", name, "': allowed are auto, portable, avx2, avx512");
+}
+
+bool simd_path_supported(SimdPath p) {
+  switch (p) {
+    case SimdPath::Auto:
+    case SimdPath::Portable: return true;
+    case SimdPath::Avx2:
+      return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("bmi2") && __builtin_cpu_supports("popcnt");
+    case SimdPath::Avx512:
+      return simd_path_supported(SimdPath::Avx2) && __builtin_cpu_supports("avx512f") &&
+             __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl") &&
+             __builtin_cpu_supports("avx512dq");
+  }
+  return false;
+}
+
+SimdPath best_simd_path() {
+#ifdef TESSERA_SIMD_PORTABLE
+  return SimdPath::Portable;
+#else
+  if (simd_path_supported(SimdPath::Avx512)) return SimdPath::Avx512;
+  if (simd_path_supported(SimdPath::Avx2)) return SimdPath::Avx2;
+  return SimdPath::Portable;
+#endif
+}
+
+std::string SgmOptions::validate() const {
+  std::ostringstream e;
+  if (dmin > dmax) e << "sgm option dmin = " << dmin << " must be <= dmax = " << dmax;
+  else if (dmin < -2000 || dmax > 2000) e << "sgm disparity range [" << dmin << ", " << dmax << "] must lie in [-2000, 2000]";
+  else if (census_width < 3 || census_width > 9 || census_width % 2 == 0)
+    e << "sgm option census_width = " << census_width << " must be odd, 3..9";
+  else if (census_height < 3 || census_height > 7 || census_height % 2 == 0)
+    e << "sgm option census_height = " << census_height << " must be odd, 3..7";
+  else if (paths != 4 && paths != 8) e << "sgm option paths = " << paths << " must be 4 or 8";
+  else if (p1 < 1) e << "sgm option p1 = " << p1 << " must be >= 1";
+  else if (p2 <= p1 || p2 > 1000) e << "sgm option p2 = " << p2 << " must be > p1 = " << p1 << " and <= 1000";
+  else if (!(p2_gradient_scale >= 0 && p2_gradient_scale <= 255))
+    e << "sgm option p2_gradient_scale = " << p2_gradient_scale << " must lie in [0, 255]";
+  else if (std::isnan(intensity_min) != std::isnan(intensity_max))
+    e << "sgm options intensity_min and intensity_max must be both set or both unset (NaN)";
+  else if (!std::isnan(intensity_min) && !(std::isfinite(intensity_min) && std::isfinite(intensity_max) &&
+                                           intensity_max > intensity_min))
+    e << "sgm intensity range [" << intensity_min << ", " << intensity_max << "] must be finite with max > min";
+  else if (!(uniqueness_ratio >= 0 && uniqueness_ratio < 1))
+    e << "sgm option uniqueness_ratio = " << uniqueness_ratio << " must lie in [0, 1)";
+  else if (std::isnan(lr_max_diff)) e << "sgm option lr_max_diff must be a number (negative disables the check)";
+  else if (speckle_max_size < 0) e << "sgm option speckle_max_size = " << speckle_max_size << " must be >= 0";
+  else if (!(speckle_max_diff >= 0 && speckle_max_diff <= 100))
+    e << "sgm option speckle_max_diff = " << speckle_max_diff << " must lie in [0, 100]";
+  return e.str();
+}
+
+void SgmOptions::check() const {
+  const std::string e = validate();
+  if (!e.empty()) throw InputError(e);
+}
+
+std::string SgmSummary::brief() const {
+  std::ostringstream o;
+  const double mde = seconds_total > 0 ? double(width) * double(height) * disparities / seconds_total / 1e6 : 0;
+  o << "SGM " << width << "x" << height << " D=" << disparities << " paths=" << paths << " simd=" << simd_path_name(simd)
+    << ": valid " << valid << ", rejected border " << rejected_border << " uniqueness " << rejected_uniqueness
+    << " lr " << rejected_lr << " speckle " << rejected_speckle << " input " << rejected_input << "; " << seconds_total
+    << " s (" << mde << " MDE/s)";
+  return o.str();
+}
+
+namespace {
+
+// Carves 64-byte-aligned buffers out of one block; with no block it only
+// counts the bytes (so sizing and carving share one code path).
+class Arena {
+ public:
+  explicit Arena(std::byte* base = nullptr, std::size_t size = 0) : base_(base), size_(size) {}
+  template <class T>
+  T* take(std::size_t count) {
+    used_ = (used_ + 63) & ~std::size_t{63};
+    T* p = base_ ? reinterpret_cast<T*>(base_ + used_) : nullptr;
+    used_ += count * sizeof(T);
+    TESSERA_ASSERT(!base_ || used_ <= size_, "SGM scratch overflow: ", used_, " > ", size_);
+    return p;
+  }
+  std::size_t used() const { return used_ + 64; }  // slack for aligning the base
+
+ private:
+  std::byte* base_;
+  std::size_t size_;
+  std::size_t used_ = 0;
+};
+
+struct Buffers {
+  u8 *inten_l, *inten_r, *valid_l, *valid_r, *grad_l, *grad_r;
+  u64 *census_l, *census_r, *census_row;
+  u8 *inten_row, *grad_row;
+  u16 *sum, *sum_row, *cost, *floor;
+  u16* path[3];
+  u16* path_min[3];
+  u16 *diag_saved[2], *horizontal[2], *zero;
+  u16 *best, *best_cost, *second, *below, *above, *right_min, *right_best;
+  float *disp, *rdisp;
+  u8* speckle_buf;
+  short* speckle_img;
+};
+
+std::size_t speckle_buffer_bytes(i64 w, i64 h) {
+  return static_cast<std::size_t>(w * h) * (sizeof(cv::Point_<short>) + sizeof(int) + sizeof(uchar));
+}
+
+Buffers carve(Arena& arena, i64 W, i64 H, i64 Wr, i64 Hr, int dp, const SgmOptions& o) {
+  Buffers b{};
+  const std::size_t n = static_cast<std::size_t>(W * H), nr = static_cast<std::size_t>(Wr * Hr);
+  const std::size_t row = static_cast<std::size_t>(W + dp), stride = static_cast<std::size_t>(dp);
+  b.inten_l = arena.take<u8>(n);
+  b.inten_r = arena.take<u8>(nr);
+  b.valid_l = arena.take<u8>(n);
+  b.valid_r = arena.take<u8>(nr);
+  if (o.cost == SgmCost::Census) {
+    b.census_l = arena.take<u64>(n);
+    b.census_r = arena.take<u64>(nr);
+    b.census_row = arena.take<u64>(row);
+  } else {
+    b.grad_l = arena.take<u8>(n);
+    b.grad_r = arena.take<u8>(nr);
+    b.inten_row = arena.take<u8>(row);
+    b.grad_row = arena.take<u8>(row);
+  }
+  b.sum = arena.take<u16>(n * dp);
+  b.sum_row = arena.take<u16>(static_cast<std::size_t>(W) * dp);
+  b.cost = arena.take<u16>(static_cast<std::size_t>(W) * dp);
+  b.floor = arena.take<u16>(row);
+  for (int k = 0; k < 3; ++k) {
+    if (o.paths == 4 && k != 1) continue;
+    b.path[k] = arena.take<u16>(static_cast<std::size_t>(W) * stride);
+    b.path_min[k] = arena.take<u16>(static_cast<std::size_t>(W));
+  }
+  b.diag_saved[0] = arena.take<u16>(stride);
+  b.diag_saved[1] = arena.take<u16>(stride);
+  b.horizontal[0] = arena.take<u16>(stride);
+  b.horizontal[1] = arena.take<u16>(stride);
+  b.zero = arena.take<u16>(stride);
+  b.best = arena.take<u16>(W);
+  b.best_cost = arena.take<u16>(W);
+  b.second = arena.take<u16>(W);
+  b.below = arena.take<u16>(W);
+  b.above = arena.take<u16>(W);
+  b.right_min = arena.take<u16>(row);
+  b.right_best = arena.take<u16>(row);
+  b.disp = arena.take<float>(n);
+  b.rdisp = arena.take<float>(row * static_cast<std::size_t>(H));
+  if (o.speckle_max_size > 0) {
+    b.speckle_img = arena.take<short>(n);
+    b.speckle_buf = arena.take<u8>(speckle_buffer_bytes(W, H));
+  }
+  return b;
+}
+
+int padded(int d) { return (d + kLanes - 1) / kLanes * kLanes; }
+
+const detail::SgmKernels& kernels_for(SimdPath p) {
+  switch (p) {
+    case SimdPath::Avx512: return detail::avx512_kernels();
+    case SimdPath::Avx2: return detail::avx2_kernels();
+    default: return detail::portable_kernels();
+  }
+}
+
+template <class T>
+bool is_valid_pixel(T v) {
+  if constexpr (std::is_floating_point_v<T>) return !std::isnan(v);
+  return true;
+}
+
+// Normalized intensity (0..255) and validity of every pixel of a view.
+template <class T>
+void normalize(View<const T> img, double lo, double hi, u8* inten, u8* valid) {
+  const double scale = 255.0 / (hi - lo);
+  const i64 W = img.width();
+  for (i64 y = 0; y < img.height(); ++y) {
+    const T* row = img.row(img.y0() + y);
+    for (i64 x = 0; x < W; ++x) {
+      const T v = row[x];
+      const bool ok = is_valid_pixel(v);
+      valid[y * W + x] = ok;
+      const double s = ok ? (static_cast<double>(v) - lo) * scale : 0.0;
+      inten[y * W + x] = static_cast<u8>(std::clamp(std::lround(s), 0L, 255L));
+    }
+  }
+}
+
+// Census bit string of a cw x ch window (centre excluded), bit = neighbour
+// darker than the centre, bits in row-major window order; the view's edges
+// are replicated. Loops run over x innermost (one window offset at a time)
+// so that the compiler vectorizes them.
+template <class T>
+void census_transform(View<const T> img, int cw, int ch, u64* out) {
+  const i64 W = img.width(), H = img.height();
+  const int rw = cw / 2, rh = ch / 2;
+  const std::size_t padded_width = static_cast<std::size_t>(W + 2 * rw);
+  std::vector<T> rows(static_cast<std::size_t>(ch) * padded_width);
+  for (i64 y = 0; y < H; ++y) {
+    for (int dy = 0; dy < ch; ++dy) {
+      const T* src = img.row(img.y0() + std::clamp<i64>(y + dy - rh, 0, H - 1));
+      T* dst = rows.data() + static_cast<std::size_t>(dy) * padded_width;
+      for (int i = 0; i < rw; ++i) {
+        dst[i] = src[0];
+        dst[rw + W + i] = src[W - 1];
+      }
+      std::copy(src, src + W, dst + rw);
+    }
+    const T* centre = rows.data() + static_cast<std::size_t>(rh) * padded_width + rw;
+    u64* bits = out + y * W;
+    std::fill_n(bits, W, u64{0});
+    for (int dy = 0; dy < ch; ++dy) {
+      for (int dx = 0; dx < cw; ++dx) {
+        if (dy == rh && dx == rw) continue;
+        const T* r = rows.data() + static_cast<std::size_t>(dy) * padded_width + dx;
+        for (i64 x = 0; x < W; ++x) bits[x] = (bits[x] << 1) | static_cast<u64>(r[x] < centre[x]);
+      }
+    }
+  }
+}
+
+// Horizontal gradient of the normalized intensity, offset to 0..255.
+void gradient_x(const u8* inten, i64 W, i64 H, u8* grad) {
+  for (i64 y = 0; y < H; ++y) {
+    const u8* r = inten + y * W;
+    for (i64 x = 0; x < W; ++x) {
+      const int a = r[std::min(x + 1, W - 1)], b = r[std::max<i64>(x - 1, 0)];
+      grad[y * W + x] = static_cast<u8>((a - b) / 2 + 128);
+    }
+  }
+}
+
+// Offset in (-0.5, 0.5) of the minimum of the curve through (-1, below),
+// (0, at), (1, above), where at is the least of the three: a parabola, or
+// two lines of opposite slopes (equiangular; suits the V-shaped SGM costs).
+double subpixel_offset(int below, int at, int above, SubpixelFit fit) {
+  if (below < at || above < at) return 0.0;  // not a minimum of the three (ties on a slope)
+  if (fit == SubpixelFit::Parabola) {
+    const int denom = below - 2 * at + above;
+    return denom > 0 ? (below - above) / (2.0 * denom) : 0.0;
+  }
+  const int rise = std::max(below, above) - at;
+  return rise > 0 ? (below - above) / (2.0 * rise) : 0.0;
+}
+
+// Asks for transparent huge pages on the 2 MiB-aligned interior of a block
+// (the summed cost volume is tens of MB touched once per tile: 4 KiB page
+// faults cost more than the arithmetic on a virtual machine). A hint only.
+void advise_huge_pages(std::byte* p, std::size_t size) {
+#ifdef __linux__
+  constexpr std::uintptr_t huge = std::uintptr_t{2} << 20;
+  const std::uintptr_t begin = (reinterpret_cast<std::uintptr_t>(p) + huge - 1) & ~(huge - 1);
+  const std::uintptr_t end = (reinterpret_cast<std::uintptr_t>(p) + size) & ~(huge - 1);
+  if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+#else
+  (void)p;
+  (void)size;
+#endif
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+}  // namespace
+
+std::int64_t sgm_scratch_bytes(i64 left_width, i64 left_height, i64 right_width, i64 right_height,
+                               const SgmOptions& options) {
+  options.check();
+  Arena count;
+  carve(count, left_width, left_height, right_width, right_height, padded(options.disparities()), options);
+  return static_cast<std::int64_t>(count.used());
+}
+
+template <class T>
+SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> disparity, const SgmOptions& options,
+                     View<float> right_disparity, std::span<std::byte> scratch) {
+  const auto t_start = std::chrono::steady_clock::now();
+  options.check();
+  if (left.empty() || right.empty()) fail_input("sgm_match: empty view (left ", left.rect(), ", right ", right.rect(), ")");
+  if (!left.rect().contains(disparity.rect()))
+    fail_input("sgm_match: disparity rect ", disparity.rect(), " must lie inside the left view ", left.rect());
+  if (!right_disparity.empty() && !right.rect().contains(right_disparity.rect()))
+    fail_input("sgm_match: right disparity rect ", right_disparity.rect(), " must lie inside the right view ",
+               right.rect());
+  if (left.width() > (1 << 20) || left.height() > (1 << 20) || right.width() > (1 << 20))
+    fail_input("sgm_match: views of ", left.rect(), " and ", right.rect(), " exceed 2^20 pixels on a side");
+  const SimdPath path = options.simd == SimdPath::Auto ? best_simd_path() : options.simd;
+  if (!simd_path_supported(path))
+    fail_input("sgm option simd = ", simd_path_name(path), " is not supported by this CPU");
+  const detail::SgmKernels& kern = kernels_for(path);
+
+  const int W = static_cast<int>(left.width()), H = static_cast<int>(left.height());
+  const int Wr = static_cast<int>(right.width()), Hr = static_cast<int>(right.height());
+  const int D = options.disparities(), dp = padded(D), dmin = options.dmin;
+  const int row_len = W + dp;
+  const bool census = options.cost == SgmCost::Census;
+  const u16 cost_max = census ? static_cast<u16>(options.census_width * options.census_height - 1) : u16(63);
+
+  Arena counter;
+  carve(counter, W, H, Wr, Hr, dp, options);
+  std::unique_ptr<std::byte[]> owned;  // default-initialised: no memset of the whole block
+  if (scratch.size() < counter.used()) {
+    if (!scratch.empty())
+      fail_input("sgm_match: scratch of ", scratch.size(), " bytes is too small, sgm_scratch_bytes() says ",
+                 counter.used());
+    owned.reset(new std::byte[counter.used()]);
+    scratch = std::span<std::byte>(owned.get(), counter.used());
+  }
+  std::byte* base = scratch.data();
+  const std::size_t misalign = reinterpret_cast<std::uintptr_t>(base) % 64;
+  if (misalign) base += 64 - misalign;
+  Arena arena(base, scratch.size() - (base - scratch.data()));
+  if (counter.used() >= (std::size_t{8} << 20)) advise_huge_pages(base, counter.used());
+  Buffers b = carve(arena, W, H, Wr, Hr, dp, options);
+
+  SgmSummary summary;
+  summary.width = W;
+  summary.height = H;
+  summary.disparities = D;
+  summary.paths = options.paths;
+  summary.simd = path;
+
+  // Intensity normalization.
+  double lo = options.intensity_min, hi = options.intensity_max;
+  if (std::isnan(lo)) {
+    lo = std::numeric_limits<double>::infinity();
+    hi = -lo;
+    for (i64 y = left.y0(); y < left.rect().bottom(); ++y) {
+      const T* r = left.row(y);
+      for (int x = 0; x < W; ++x)
+        if (is_valid_pixel(r[x])) {
+          lo = std::min(lo, static_cast<double>(r[x]));
+          hi = std::max(hi, static_cast<double>(r[x]));
+        }
+    }
+    if (!(hi > lo)) {
+      lo = std::isfinite(lo) ? lo : 0.0;
+      hi = lo + 1.0;
+    }
+  }
+  normalize(left, lo, hi, b.inten_l, b.valid_l);
+  normalize(right, lo, hi, b.inten_r, b.valid_r);
+  if (census) {
+    census_transform(left, options.census_width, options.census_height, b.census_l);
+    census_transform(right, options.census_width, options.census_height, b.census_r);
+  } else {
+    gradient_x(b.inten_l, W, H, b.grad_l);
+    gradient_x(b.inten_r, Wr, Hr, b.grad_r);
+  }
+  u16 p2_table[256];
+  for (int i = 0; i < 256; ++i) {
+    const double g = options.p2_gradient_scale;
+    const double p2 = g > 0 ? options.p2 * g / (g + i) : options.p2;
+    p2_table[i] = static_cast<u16>(std::max<long>(options.p1, std::lround(p2)));
+  }
+  summary.seconds_cost = seconds_since(t_start);
+  const auto t_agg = std::chrono::steady_clock::now();
+
+  // Path buffers are read only after being written in the same pass (the
+  // first row of a pass and the first pixel of a row start from zero).
+  std::fill_n(b.zero, dp, u16(0));
+
+  const i64 rx0 = right.x0(), ry0 = right.y0();
+  const i64 first_rx = left.x0() + dmin;  // right x of index i = 0
+
+  // The matching cost of row y into b.cost (W x dp).
+  auto cost_row = [&](int y) {
+    const i64 gy = left.y0() + y;
+    const bool row_in_right = gy >= ry0 && gy < ry0 + Hr;
+    for (int i = 0; i < row_len; ++i) {
+      const i64 rx = first_rx + i;
+      const bool inside = row_in_right && rx >= rx0 && rx < rx0 + Wr;
+      const std::size_t ri = inside ? static_cast<std::size_t>((gy - ry0) * Wr + (rx - rx0)) : 0;
+      const bool ok = inside && b.valid_r[ri];
+      b.floor[i] = ok ? u16(0) : cost_max;
+      if (census) {
+        b.census_row[i] = inside ? b.census_r[ri] : 0;
+      } else {
+        b.inten_row[i] = inside ? b.inten_r[ri] : 0;
+        b.grad_row[i] = inside ? b.grad_r[ri] : 0;
+      }
+    }
+    if (census) {
+      detail::CensusCostArgs a;
+      a.width = W;
+      a.dp = dp;
+      a.left = b.census_l + static_cast<std::size_t>(y) * W;
+      a.right = b.census_row;
+      a.floor = b.floor;
+      a.cost = b.cost;
+      kern.census_cost(a);
+    } else {
+      const u8* il = b.inten_l + static_cast<std::size_t>(y) * W;
+      const u8* gl = b.grad_l + static_cast<std::size_t>(y) * W;
+      for (int x = 0; x < W; ++x) {
+        u16* out = b.cost + static_cast<std::size_t>(x) * dp;
+        for (int d = 0; d < dp; ++d) {
+          const int i = x + d;
+          const int di = std::abs(int(il[x]) - int(b.inten_row[i]));
+          const int dg = std::abs(int(gl[x]) - int(b.grad_row[i]));
+          const u16 c = static_cast<u16>(std::min(di, 31) + std::min(2 * dg, 32));
+          out[d] = std::max(c, b.floor[i]);
+        }
+      }
+    }
+    const u8* vl = b.valid_l + static_cast<std::size_t>(y) * W;
+    for (int x = 0; x < W; ++x) {
+      u16* out = b.cost + static_cast<std::size_t>(x) * dp;
+      if (!vl[x]) std::fill_n(out, D, cost_max);
+      std::fill(out + D, out + dp, kPadCost);
+    }
+  };
+
+  const double u = options.uniqueness_ratio;
+  const detail::AggregateFn aggregate = options.paths == 8 ? kern.aggregate8 : kern.aggregate4;
+
+  // Per-row results of the second pass.
+  auto finish_row = [&](int y) {
+    std::fill_n(b.right_min, row_len, u16(0xFFFF));
+    std::fill_n(b.right_best, row_len, u16(0xFFFF));
+    u16* srow = b.sum_row;  // the final S of row y (second pass)
+    detail::WtaArgs w;
+    w.width = W;
+    w.dp = dp;
+    w.sum = srow;
+    w.best = b.best;
+    w.best_cost = b.best_cost;
+    w.second_cost = b.second;
+    w.cost_below = b.below;
+    w.cost_above = b.above;
+    w.right_min = b.right_min;
+    w.right_best = b.right_best;
+    kern.wta(w);
+
+    const i64 gy = left.y0() + y;
+    const bool row_in_right = gy >= ry0 && gy < ry0 + Hr;
+    float* drow = b.disp + static_cast<std::size_t>(y) * W;
+    const u8* vl = b.valid_l + static_cast<std::size_t>(y) * W;
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    for (int x = 0; x < W; ++x) {
+      const int best = b.best[x];
+      drow[x] = nan;
+      if (!vl[x]) {
+        ++summary.rejected_input;
+        continue;
+      }
+      const i64 rx = left.x0() + x + dmin + best;
+      if (best >= D || !row_in_right || rx < rx0 || rx >= rx0 + Wr ||
+          !b.valid_r[static_cast<std::size_t>((gy - ry0) * Wr + (rx - rx0))]) {
+        ++summary.rejected_border;
+        continue;
+      }
+      if (b.second[x] != 0xFFFF && double(b.best_cost[x]) > (1.0 - u) * double(b.second[x])) {
+        ++summary.rejected_uniqueness;
+        continue;
+      }
+      double d = dmin + best;
+      if (options.subpixel && best > 0 && best + 1 < D) {
+        d += subpixel_offset(b.below[x], b.best_cost[x], b.above[x], options.subpixel_fit);
+      }
+      drow[x] = static_cast<float>(d);
+    }
+    // Right view: D_R(q) = p_x - q_x = -(dmin + d), parabola along the diagonal.
+    float* rrow = b.rdisp + static_cast<std::size_t>(y) * row_len;
+    for (int i = 0; i < row_len; ++i) {
+      const int d = b.right_best[i];
+      const int x = i - d;
+      rrow[i] = nan;
+      if (d >= D || x < 0 || x >= W || !vl[x]) continue;
+      const i64 rx = first_rx + i;
+      if (!row_in_right || rx < rx0 || rx >= rx0 + Wr) continue;
+      double dd = d;
+      if (options.subpixel && d > 0 && d + 1 < D && x + 1 < W && x - 1 >= 0) {
+        const int c0 = srow[static_cast<std::size_t>(x) * dp + d];
+        const int cb = srow[static_cast<std::size_t>(x + 1) * dp + d - 1];
+        const int ca = srow[static_cast<std::size_t>(x - 1) * dp + d + 1];
+        dd += subpixel_offset(cb, c0, ca, options.subpixel_fit);
+      }
+      rrow[i] = static_cast<float>(-(dmin + dd));
+    }
+    if (options.lr_max_diff >= 0) {
+      for (int x = 0; x < W; ++x) {
+        if (std::isnan(drow[x])) continue;
+        const i64 i = std::lround(x + drow[x]) - dmin;  // index of q = p + round(D)
+        const float r = (i >= 0 && i < row_len) ? rrow[i] : nan;
+        if (std::isnan(r) || std::abs(double(drow[x]) + double(r)) > options.lr_max_diff) {
+          drow[x] = nan;
+          ++summary.rejected_lr;
+        }
+      }
+    }
+  };
+
+  for (int pass = 0; pass < 2; ++pass) {
+    const int dir = pass == 0 ? 1 : -1;
+    for (int n = 0; n < H; ++n) {
+      const int y = dir > 0 ? n : H - 1 - n;
+      cost_row(y);
+      detail::AggregateArgs a;
+      a.width = W;
+      a.dp = dp;
+      a.dir = dir;
+      a.accumulate = pass == 1;
+      a.cost = b.cost;
+      a.intensity = b.inten_l + static_cast<std::size_t>(y) * W;
+      a.intensity_prev = n == 0 ? nullptr : b.inten_l + static_cast<std::size_t>(y - dir) * W;
+      a.p1 = static_cast<u16>(options.p1);
+      a.p2_table = p2_table;
+      for (int k = 0; k < 3; ++k) {
+        a.path[k] = b.path[k];
+        a.path_min[k] = b.path_min[k];
+      }
+      a.diag_saved[0] = b.diag_saved[0];
+      a.diag_saved[1] = b.diag_saved[1];
+      a.horizontal[0] = b.horizontal[0];
+      a.horizontal[1] = b.horizontal[1];
+      a.zero = b.zero;
+      u16* big_row = b.sum + static_cast<std::size_t>(y) * W * dp;
+      a.sum = pass == 0 ? big_row : b.sum_row;
+      a.sum_in = pass == 0 ? nullptr : big_row;
+      aggregate(a);
+      if (pass == 1) finish_row(y);
+    }
+  }
+
+  if (options.speckle_max_size > 0) {
+    const short invalid = std::numeric_limits<short>::min();
+    for (std::size_t i = 0; i < static_cast<std::size_t>(W) * H; ++i)
+      b.speckle_img[i] = std::isnan(b.disp[i]) ? invalid : static_cast<short>(std::lround(b.disp[i] * 16.0f));
+    cv::Mat img(H, W, CV_16SC1, b.speckle_img);
+    const int buf_bytes = static_cast<int>(speckle_buffer_bytes(W, H));
+    cv::Mat buf(1, buf_bytes, CV_8UC1, b.speckle_buf);
+    cv::filterSpeckles(img, invalid, options.speckle_max_size, options.speckle_max_diff * 16.0, buf);
+    TESSERA_ASSERT(buf.data == b.speckle_buf, "cv::filterSpeckles reallocated its buffer");
+    for (std::size_t i = 0; i < static_cast<std::size_t>(W) * H; ++i)
+      if (b.speckle_img[i] == invalid && !std::isnan(b.disp[i])) {
+        b.disp[i] = std::numeric_limits<float>::quiet_NaN();
+        ++summary.rejected_speckle;
+      }
+  }
+
+  for (i64 y = disparity.y0(); y < disparity.rect().bottom(); ++y) {
+    const float* src = b.disp + (y - left.y0()) * W + (disparity.x0() - left.x0());
+    float* dst = disparity.row(y);
+    std::memcpy(dst, src, sizeof(float) * static_cast<std::size_t>(disparity.width()));
+    for (i64 x = 0; x < disparity.width(); ++x) summary.valid += !std::isnan(dst[x]);
+  }
+  if (!right_disparity.empty()) {
+    for (i64 y = right_disparity.y0(); y < right_disparity.rect().bottom(); ++y) {
+      float* dst = right_disparity.row(y);
+      const bool in_rows = y >= left.y0() && y < left.rect().bottom();
+      for (i64 x = 0; x < right_disparity.width(); ++x) {
+        const i64 i = right_disparity.x0() + x - first_rx;
+        dst[x] = (in_rows && i >= 0 && i < row_len) ? b.rdisp[(y - left.y0()) * row_len + i]
+                                                    : std::numeric_limits<float>::quiet_NaN();
+      }
+    }
+  }
+  summary.seconds_aggregation = seconds_since(t_agg);
+  summary.seconds_total = seconds_since(t_start);
+  return summary;
+}
+
+template SgmSummary sgm_match<std::uint8_t>(View<const std::uint8_t>, View<const std::uint8_t>, View<float>,
+                                            const SgmOptions&, View<float>, std::span<std::byte>);
+template SgmSummary sgm_match<std::uint16_t>(View<const std::uint16_t>, View<const std::uint16_t>, View<float>,
+                                             const SgmOptions&, View<float>, std::span<std::byte>);
+template SgmSummary sgm_match<float>(View<const float>, View<const float>, View<float>, const SgmOptions&,
+                                     View<float>, std::span<std::byte>);
+
+}  // namespace tessera::stereo

@@ -1,0 +1,15 @@
+tessera_add_test(stereo_tests
+  SOURCES
+    sgm_test.cpp
+    sgm_middlebury_test.cpp
+    matcher_tile_test.cpp
+  LIBS tessera::stereo opencv_core opencv_imgcodecs)
+
+tessera_add_test(synthetic_aoi_tests
+  SOURCES synthetic_aoi_test.cpp
+  LIBS tessera::stereo tessera::geometry tessera::raster nlohmann_json::nlohmann_json)
+
+tessera_add_test(rectify_tests
+  SOURCES rectify_test.cpp
+  LIBS tessera::stereo tessera::geometry tessera::raster)
+target_include_directories(rectify_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../common)

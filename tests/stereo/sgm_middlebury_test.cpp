@@ -1,0 +1,172 @@
+// Accuracy of sgm_match() and of the OpenCV StereoSGBM wrapper on the
+// Middlebury 2003 Cones pair (../shared/data/middlebury-cones; see its
+// README). Middlebury's disparity d >= 0 means x_right = x_left - d, so the
+// ground truth in this project's convention is D = -d. Figures: over the
+// non-occluded pixels with known truth, bad-1 / bad-2 = percentage with
+// |error| > 1 / > 2 px, a missing (NaN) disparity counting as bad, and the
+// mean absolute error over the pixels that have a disparity.
+#include <gtest/gtest.h>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include <cmath>
+#include <filesystem>
+#include <string>
+
+#include "tessera/stereo/matcher_opencv.hpp"
+#include "tessera/stereo/sgm.hpp"
+
+namespace tessera::stereo {
+namespace {
+
+struct Cones {
+  cv::Mat left, right, truth, visible;
+};
+
+Cones load_cones() {
+  const std::filesystem::path dir = std::filesystem::path(TESSERA_SHARED_DATA_DIR) / "middlebury-cones";
+  Cones c;
+  c.left = cv::imread((dir / "left.png").string(), cv::IMREAD_GRAYSCALE);
+  c.right = cv::imread((dir / "right.png").string(), cv::IMREAD_GRAYSCALE);
+  c.truth = cv::imread((dir / "disp_left.tif").string(), cv::IMREAD_UNCHANGED);
+  c.visible = cv::imread((dir / "occlusion.png").string(), cv::IMREAD_GRAYSCALE);
+  return c;
+}
+
+struct Figures {  // percentages, pixels
+  double bad1 = 0, bad2 = 0, mae = 0, density = 0;
+};
+
+Figures evaluate(const Image<float>& disp, const Cones& c) {
+  i64 n = 0, bad1 = 0, bad2 = 0, valid = 0;
+  double abs_sum = 0;
+  for (int y = 0; y < c.truth.rows; ++y)
+    for (int x = 0; x < c.truth.cols; ++x) {
+      const float d = c.truth.at<float>(y, x);
+      if (!(d > 0) || c.visible.at<std::uint8_t>(y, x) == 0) continue;
+      ++n;
+      const float ours = disp(x, y);
+      if (std::isnan(ours)) {
+        ++bad1;
+        ++bad2;
+        continue;
+      }
+      const double e = std::abs(double(ours) + double(d));  // truth D = -d
+      ++valid;
+      abs_sum += e;
+      bad1 += e > 1.0;
+      bad2 += e > 2.0;
+    }
+  return Figures{100.0 * bad1 / n, 100.0 * bad2 / n, abs_sum / valid, 100.0 * valid / n};
+}
+
+View<const std::uint8_t> view_of(const cv::Mat& m) {
+  return View<const std::uint8_t>(m.ptr<std::uint8_t>(), Rect{0, 0, m.cols, m.rows}, static_cast<i64>(m.step));
+}
+
+class Middlebury : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    cones = load_cones();
+    ASSERT_FALSE(cones.left.empty() || cones.right.empty() || cones.truth.empty() || cones.visible.empty())
+        << "Middlebury Cones data missing or unreadable under " << TESSERA_SHARED_DATA_DIR
+        << "/middlebury-cones (left.png, right.png, disp_left.tif, occlusion.png)";
+    ASSERT_EQ(cones.truth.type(), CV_32FC1);
+  }
+  Cones cones;
+};
+
+// Both matchers tuned by a small sweep on this pair, invalid counted as bad,
+// both with the 1 px left-right check and no speckle filter:
+//  ours: census 5x5 / 7x5, P1 8..18, P2 30..160, g 0/32/64, uniqueness 0/0.05;
+//  OpenCV MODE_HH: block 3/5/7, P1 = 4..32 bs^2, P2 = 4 P1, uniqueness 0/5/10.
+SgmOptions cones_sgm_options(SgmCost cost) {
+  SgmOptions o;
+  o.dmin = -64;  // cones: d in [0, 60)
+  o.dmax = 0;
+  o.cost = cost;
+  o.census_width = 5;
+  o.census_height = 5;
+  o.p1 = 10;
+  o.p2 = 30;
+  o.p2_gradient_scale = 64;
+  o.uniqueness_ratio = 0;
+  o.speckle_max_size = 0;
+  return o;
+}
+
+OpenCvSgbmOptions cones_opencv_options(OpenCvSgbmMode mode) {
+  OpenCvSgbmOptions o;
+  o.dmin = -64;
+  o.dmax = 0;
+  o.mode = mode;
+  o.block_size = 3;
+  o.p1 = 16 * 9;
+  o.p2 = 64 * 9;
+  o.uniqueness_ratio = 0;
+  o.speckle_window = 0;
+  o.lr_max_diff = 1;
+  return o;
+}
+
+Figures run_sgm(const Cones& c, SgmCost cost) {
+  Image<float> disp(c.left.cols, c.left.rows);
+  const SgmSummary s = sgm_match<std::uint8_t>(view_of(c.left), view_of(c.right), disp.view(), cones_sgm_options(cost));
+  const Figures f = evaluate(disp, c);
+  std::printf("tessera sgm %s: bad-1 %.2f%% bad-2 %.2f%% MAE %.3f density %.1f%% (%s)\n", sgm_cost_name(cost).c_str(),
+              f.bad1, f.bad2, f.mae, f.density, s.brief().c_str());
+  return f;
+}
+
+Figures run_opencv(const Cones& c, OpenCvSgbmMode mode) {
+  Image<float> disp(c.left.cols, c.left.rows);
+  const OpenCvSgbmSummary s =
+      opencv_sgbm_match<std::uint8_t>(view_of(c.left), view_of(c.right), disp.view(), cones_opencv_options(mode));
+  const Figures f = evaluate(disp, c);
+  std::printf("opencv %s: bad-1 %.2f%% bad-2 %.2f%% MAE %.3f density %.1f%% (%s)\n",
+              opencv_sgbm_mode_name(mode).c_str(), f.bad1, f.bad2, f.mae, f.density, s.brief().c_str());
+  return f;
+}
+
+// Measured: bad-1 5.14 %, bad-2 4.57 %, MAE 0.345 px, density 97.4 %.
+TEST_F(Middlebury, SgmCensusAccuracy) {
+  const Figures f = run_sgm(cones, SgmCost::Census);
+  EXPECT_GT(f.bad1, 4.6);
+  EXPECT_LT(f.bad1, 5.7);
+  EXPECT_GT(f.bad2, 4.1);
+  EXPECT_LT(f.bad2, 5.1);
+  EXPECT_GT(f.mae, 0.30);
+  EXPECT_LT(f.mae, 0.40);
+}
+
+// Measured: bad-1 12.85 %, bad-2 11.81 %, MAE 0.632 px (with the census
+// settings; AD+gradient is the weaker cost on this pair).
+TEST_F(Middlebury, SgmAdGradientAccuracy) {
+  const Figures f = run_sgm(cones, SgmCost::AdGradient);
+  EXPECT_GT(f.bad1, 11.5);
+  EXPECT_LT(f.bad1, 14.2);
+  EXPECT_GT(f.bad2, 10.6);
+  EXPECT_LT(f.bad2, 13.0);
+  EXPECT_GT(f.mae, 0.56);
+  EXPECT_LT(f.mae, 0.70);
+}
+
+// Measured: bad-1 5.77 %, bad-2 4.81 %, MAE 0.472 px.
+TEST_F(Middlebury, OpenCvHHAccuracy) {
+  const Figures f = run_opencv(cones, OpenCvSgbmMode::HH);
+  EXPECT_GT(f.bad1, 5.2);
+  EXPECT_LT(f.bad1, 6.4);
+  EXPECT_GT(f.bad2, 4.3);
+  EXPECT_LT(f.bad2, 5.4);
+  EXPECT_GT(f.mae, 0.42);
+  EXPECT_LT(f.mae, 0.53);
+}
+
+TEST_F(Middlebury, SgmNotWorseThanOpenCvHHOnBad2) {
+  const Figures ours = run_sgm(cones, SgmCost::Census);
+  const Figures theirs = run_opencv(cones, OpenCvSgbmMode::HH);
+  EXPECT_LE(ours.bad2, theirs.bad2);
+}
+
+}  // namespace
+}  // namespace tessera::stereo

@@ -1,0 +1,284 @@
+// Tests of sgm_match(): exact disparities on shifted random textures,
+// bit-identical SIMD paths, the left-right check on a synthetic occlusion,
+// and option validation.
+#include "tessera/stereo/sgm.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+#include <vector>
+#include <algorithm>
+
+namespace tessera::stereo {
+namespace {
+
+const float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+Image<std::uint8_t> random_texture(i64 w, i64 h, unsigned seed) {
+  Image<std::uint8_t> img(w, h);
+  std::mt19937 rng(seed);
+  std::uniform_int_distribution<int> dist(0, 255);
+  for (i64 y = 0; y < h; ++y)
+    for (i64 x = 0; x < w; ++x) img(x, y) = static_cast<std::uint8_t>(dist(rng));
+  return img;
+}
+
+// right(x, y) = left(x - shift, y): the left pixel p matches q = p + shift.
+template <class T>
+Image<T> shifted(const Image<T>& left, int shift, T fill) {
+  Image<T> right(left.width(), left.height(), fill);
+  for (i64 y = 0; y < left.height(); ++y)
+    for (i64 x = 0; x < left.width(); ++x)
+      if (x - shift >= 0 && x - shift < left.width()) right(x, y) = left(x - shift, y);
+  return right;
+}
+
+// A smooth band-limited texture, evaluated at continuous x so that a
+// sub-pixel shift is exact: sum of random 2-D sinusoids.
+Image<float> smooth_texture(i64 w, i64 h, double shift, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> freq(0.15, 0.9), phase(0, 6.283185307179586);
+  struct Wave { double fx, fy, ph; };
+  std::vector<Wave> waves;
+  for (int i = 0; i < 24; ++i) waves.push_back({freq(rng) * (i % 2 ? 1 : -1), freq(rng), phase(rng)});
+  Image<float> img(w, h);
+  for (i64 y = 0; y < h; ++y)
+    for (i64 x = 0; x < w; ++x) {
+      double v = 0;
+      for (const Wave& wv : waves) v += std::sin(wv.fx * (x - shift) + wv.fy * y + wv.ph);
+      img(x, y) = static_cast<float>(100.0 + 20.0 * v);
+    }
+  return img;
+}
+
+SgmOptions base_options(int dmin, int dmax) {
+  SgmOptions o;
+  o.dmin = dmin;
+  o.dmax = dmax;
+  o.speckle_max_size = 0;
+  return o;
+}
+
+TEST(Sgm, IntegerShiftGivesExactDisparity) {
+  const i64 w = 160, h = 96;
+  const Image<std::uint8_t> left = random_texture(w, h, 11);
+  for (int shift : {7, -5, 0}) {
+    const Image<std::uint8_t> right = shifted(left, shift, std::uint8_t{0});
+    for (SgmCost cost : {SgmCost::Census, SgmCost::AdGradient}) {
+      SgmOptions o = base_options(-16, 15);
+      o.cost = cost;
+      o.subpixel = false;
+      Image<float> disp(w, h);
+      const SgmSummary s = sgm_match<std::uint8_t>(left.view(), right.view(), disp.view(), o);
+      i64 checked = 0, exact = 0;
+      // Non-border: away from the census window and from the columns whose
+      // match leaves the right image.
+      for (i64 y = 4; y < h - 4; ++y)
+        for (i64 x = 5 + std::max(0, -shift); x < w - 5 - std::max(0, shift); ++x) {
+          ++checked;
+          exact += disp(x, y) == static_cast<float>(shift);
+        }
+      EXPECT_EQ(exact, checked) << "shift " << shift << " cost " << sgm_cost_name(cost) << ": " << s.brief();
+    }
+  }
+}
+
+TEST(Sgm, IntegerShiftWithSubpixelStaysClose) {
+  const i64 w = 160, h = 96;
+  const Image<std::uint8_t> left = random_texture(w, h, 5);
+  const Image<std::uint8_t> right = shifted(left, 9, std::uint8_t{0});
+  Image<float> disp(w, h);
+  sgm_match<std::uint8_t>(left.view(), right.view(), disp.view(), base_options(0, 31));
+  double worst = 0, sum_abs = 0;
+  i64 n = 0;
+  for (i64 y = 4; y < h - 4; ++y)
+    for (i64 x = 5; x < w - 5 - 9; ++x) {
+      const double e = std::abs(double(disp(x, y)) - 9.0);
+      worst = std::max(worst, e);
+      sum_abs += e;
+      ++n;
+    }
+  // The census cost curve around an exact match is not symmetric on random
+  // texture, so the parabola moves off the integer a little.
+  EXPECT_LT(worst, 0.45);       // measured 0.39
+  EXPECT_LT(sum_abs / n, 0.1);  // measured 0.075
+  EXPECT_GT(sum_abs / n, 0.05);
+}
+
+struct SubpixelCase {
+  double shift;
+  double max_error, p99_error, mean_lo, mean_hi;
+};
+
+// Census costs lock towards integers: the mean error of a quarter-pixel
+// shift is biased by about 0.16 px towards the nearest integer (measured).
+class SgmSubpixel : public ::testing::TestWithParam<SubpixelCase> {};
+
+TEST_P(SgmSubpixel, ShiftOfSmoothTexture) {
+  const i64 w = 200, h = 120;
+  const double shift = GetParam().shift;  // right(x) = f(x - shift): D = shift
+  const Image<float> left = smooth_texture(w, h, 0.0, 3);
+  const Image<float> right = smooth_texture(w, h, shift, 3);
+  SgmOptions o = base_options(-12, 4);
+  Image<float> disp(w, h);
+  const SgmSummary s = sgm_match<float>(left.view(), right.view(), disp.view(), o);
+  std::vector<double> errors;
+  double sum = 0;
+  i64 missing = 0;
+  for (i64 y = 4; y < h - 4; ++y)
+    for (i64 x = 8; x < w - 5; ++x) {
+      if (std::isnan(disp(x, y))) {
+        ++missing;
+        continue;
+      }
+      const double e = double(disp(x, y)) - shift;
+      errors.push_back(std::abs(e));
+      sum += e;
+    }
+  std::sort(errors.begin(), errors.end());
+  const double mean = sum / double(errors.size());
+  // The LR check drops a few percent where the right-view winner is off by one.
+  EXPECT_LT(double(missing) / double(missing + errors.size()), 0.05) << s.brief();
+  EXPECT_LT(errors.back(), GetParam().max_error);
+  EXPECT_LT(errors[errors.size() * 99 / 100], GetParam().p99_error);
+  EXPECT_GT(mean, GetParam().mean_lo);
+  EXPECT_LT(mean, GetParam().mean_hi);
+}
+
+// Measured (max, p99, mean): -3.5: 0.65, 0.46, 0.000; -3.25: 0.50, 0.40,
+// 0.160; -3.0: 0.30, 0.22, 0.000.
+INSTANTIATE_TEST_SUITE_P(Shifts, SgmSubpixel,
+                         ::testing::Values(SubpixelCase{-3.5, 0.75, 0.55, -0.05, 0.05},
+                                           SubpixelCase{-3.25, 0.6, 0.5, 0.08, 0.24},
+                                           SubpixelCase{-3.0, 0.4, 0.3, -0.05, 0.05}));
+
+TEST(Sgm, SimdPathsAreBitIdentical) {
+  const i64 w = 150, h = 70;
+  const Image<std::uint8_t> left = random_texture(w, h, 21);
+  Image<std::uint8_t> right = shifted(left, -6, std::uint8_t{17});
+  // Some structure so that the smoothness terms and ties matter.
+  for (i64 y = 20; y < 50; ++y)
+    for (i64 x = 40; x < 90; ++x) right(x, y) = left(std::min<i64>(x + 11, w - 1), y);
+  int compared = 0;
+  for (SimdPath simd : {SimdPath::Avx2, SimdPath::Avx512}) {
+    if (!simd_path_supported(simd)) continue;
+    for (SgmCost cost : {SgmCost::Census, SgmCost::AdGradient})
+      for (int paths : {4, 8})
+        for (auto range : {std::pair{-24, 20}, std::pair{-40, 23}}) {
+          SgmOptions o = base_options(range.first, range.second);
+          o.cost = cost;
+          o.paths = paths;
+          o.speckle_max_size = 20;
+          Image<float> ref(w, h), out(w, h), ref_r(w, h), out_r(w, h);
+          o.simd = SimdPath::Portable;
+          sgm_match<std::uint8_t>(left.view(), right.view(), ref.view(), o, ref_r.view());
+          o.simd = simd;
+          const SgmSummary s = sgm_match<std::uint8_t>(left.view(), right.view(), out.view(), o, out_r.view());
+          EXPECT_EQ(s.simd, simd);
+          EXPECT_EQ(std::memcmp(ref.data(), out.data(), sizeof(float) * w * h), 0)
+              << simd_path_name(simd) << " " << sgm_cost_name(cost) << " paths " << paths;
+          EXPECT_EQ(std::memcmp(ref_r.data(), out_r.data(), sizeof(float) * w * h), 0)
+              << "right view, " << simd_path_name(simd) << " " << sgm_cost_name(cost) << " paths " << paths;
+          ++compared;
+        }
+  }
+  EXPECT_GT(compared, 0) << "no SIMD path on this CPU to compare with the portable one";
+}
+
+// Background at D = -2, a foreground square at D = -10 (closer). The 8
+// background columns just left of the square are hidden in the right view.
+TEST(Sgm, LeftRightCheckRejectsOccludedPixels) {
+  const i64 w = 200, h = 120;
+  const Image<std::uint8_t> background = random_texture(w + 20, h, 7);
+  const Image<std::uint8_t> foreground = random_texture(w + 20, h, 8);
+  const i64 fx0 = 80, fx1 = 140, fy0 = 30, fy1 = 90;
+  auto in_square = [&](i64 x, i64 y) { return x >= fx0 && x < fx1 && y >= fy0 && y < fy1; };
+  Image<std::uint8_t> left(w, h), right(w, h);
+  for (i64 y = 0; y < h; ++y)
+    for (i64 x = 0; x < w; ++x) {
+      left(x, y) = in_square(x, y) ? foreground(x, y) : background(x, y);
+      // right(q) shows the left point p = q - D.
+      right(x, y) = in_square(x + 10, y) ? foreground(x + 10, y) : background(x + 2, y);
+    }
+  SgmOptions o = base_options(-20, 4);
+  Image<float> checked(w, h), unchecked(w, h);
+  const SgmSummary s = sgm_match<std::uint8_t>(left.view(), right.view(), checked.view(), o);
+  o.lr_max_diff = -1;
+  sgm_match<std::uint8_t>(left.view(), right.view(), unchecked.view(), o);
+  i64 occluded = 0, rejected = 0, valid_unchecked = 0;
+  for (i64 y = fy0 + 4; y < fy1 - 4; ++y)
+    for (i64 x = fx0 - 8; x < fx0; ++x) {
+      ++occluded;
+      rejected += std::isnan(checked(x, y));
+      valid_unchecked += !std::isnan(unchecked(x, y));
+    }
+  EXPECT_GE(double(rejected) / occluded, 0.9) << s.brief();
+  // Measured 0.80 (the uniqueness test drops the rest).
+  EXPECT_GE(double(valid_unchecked) / occluded, 0.7) << "without the check the occluded pixels get a disparity";
+  // Visible pixels keep their true disparity.
+  i64 visible = 0, right_disp = 0;
+  for (i64 y = fy0 + 4; y < fy1 - 4; ++y)
+    for (i64 x = 20; x < fx0 - 12; ++x) {
+      ++visible;
+      right_disp += std::abs(checked(x, y) + 2.0f) <= 0.5f;
+    }
+  for (i64 y = fy0 + 4; y < fy1 - 4; ++y)
+    for (i64 x = fx0 + 4; x < fx1 - 4; ++x) {
+      ++visible;
+      right_disp += std::abs(checked(x, y) + 10.0f) <= 0.5f;
+    }
+  EXPECT_GE(double(right_disp) / visible, 0.99);
+}
+
+TEST(Sgm, RightDisparityIsTheNegatedMatch) {
+  const i64 w = 120, h = 60;
+  const Image<std::uint8_t> left = random_texture(w, h, 2);
+  const Image<std::uint8_t> right = shifted(left, 6, std::uint8_t{0});
+  SgmOptions o = base_options(0, 15);
+  o.subpixel = false;
+  Image<float> disp(w, h), rdisp(w, h);
+  sgm_match<std::uint8_t>(left.view(), right.view(), disp.view(), o, rdisp.view());
+  for (i64 y = 4; y < h - 4; ++y)
+    for (i64 x = 12; x < w - 5; ++x) ASSERT_EQ(rdisp(x, y), -6.0f) << "at " << x << "," << y;
+}
+
+TEST(Sgm, ViewsInGlobalCoordinates) {
+  // The same pair placed at an offset in the chip gives the same disparities.
+  const i64 w = 100, h = 50;
+  const Image<std::uint8_t> left = random_texture(w, h, 4);
+  const Image<std::uint8_t> right = shifted(left, 3, std::uint8_t{0});
+  SgmOptions o = base_options(-4, 8);
+  Image<float> a(w, h);
+  sgm_match<std::uint8_t>(left.view(), right.view(), a.view(), o);
+  const Rect moved{1000, 2000, w, h};
+  View<const std::uint8_t> lm(left.data(), moved, w), rm(right.data(), moved, w);
+  Image<float> b(moved);
+  sgm_match<std::uint8_t>(lm, rm, b.view(), o);
+  EXPECT_EQ(std::memcmp(a.data(), b.data(), sizeof(float) * w * h), 0);
+}
+
+TEST(Sgm, RejectsBadOptionsAndViews) {
+  const Image<std::uint8_t> img = random_texture(40, 30, 1);
+  Image<float> disp(40, 30);
+  SgmOptions o;
+  o.dmin = 5;
+  o.dmax = 4;
+  EXPECT_THROW(sgm_match<std::uint8_t>(img.view(), img.view(), disp.view(), o), InputError);
+  o = SgmOptions{};
+  o.p2 = o.p1;
+  EXPECT_THROW(o.check(), InputError);
+  o = SgmOptions{};
+  o.census_width = 8;
+  EXPECT_NE(o.validate().find("census_width"), std::string::npos);
+  o = SgmOptions{};
+  o.paths = 16;
+  EXPECT_THROW(o.check(), InputError);
+  Image<float> big(Rect{0, 0, 41, 30});
+  EXPECT_THROW(sgm_match<std::uint8_t>(img.view(), img.view(), big.view(), SgmOptions{}), InputError);
+  EXPECT_THROW(parse_sgm_cost("sad"), InputError);
+}
+
+}  // namespace
+}  // namespace tessera::stereo

@@ -24,6 +24,10 @@ std::map<std::string, BenchCase>& registry() {
 
 // The bench_<topic>.cpp files; each registers its cases.
 void register_engine_bench_cases();
+void register_raster_bench_cases();
+void register_sgm_bench_cases();
+void register_geometry_bench_cases();
+void register_synth_bench_cases();
 
 void register_bench_case(BenchCase c) {
   TESSERA_ASSERT(!registry().count(c.kernel), "bench case registered twice: ", c.kernel);
@@ -38,6 +42,10 @@ double peak_rss_mib() {
 
 void register_bench_command(CLI::App& app) {
   register_engine_bench_cases();
+  register_raster_bench_cases();
+  register_sgm_bench_cases();
+  register_geometry_bench_cases();
+  register_synth_bench_cases();
 
   auto* cmd = app.add_subcommand("bench", "Benchmark one implementation of one kernel; prints one JSON line");
   auto args = std::make_shared<BenchArgs>();

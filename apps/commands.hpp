@@ -23,4 +23,22 @@ void add_engine_flags(CLI::App& cmd, EngineFlags& flags);
 // tessera bench KERNEL ... (bench.cpp)
 void register_bench_command(CLI::App& app);
 
+// tessera convert, quicklook, remap (raster_commands.cpp)
+void register_raster_commands(CLI::App& app);
+
+// tessera match (match_commands.cpp)
+void register_match_commands(CLI::App& app);
+
+// tessera rpc project, localize, triangulate, angles (rpc_commands.cpp)
+void register_rpc_commands(CLI::App& app);
+
+// tessera demo: the main job (demo_commands.cpp)
+void register_demo_commands(CLI::App& app);
+
+// tessera rectify (rectify_commands.cpp)
+void register_rectify_commands(CLI::App& app);
+
+// tessera synth: a synthetic AOI with exact truth (synth_commands.cpp)
+void register_synth_commands(CLI::App& app);
+
 }  // namespace tessera::app

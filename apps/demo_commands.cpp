@@ -177,6 +177,7 @@ void run_demo(const DemoArgs& a) {
       {"size", a.size},
       {"seed", a.seed},
       {"memory_budget_mb", double(so.memory_budget) / double(MiB)},
+      {"height_range_m", {h_min, h_max}},
       {"rpc_fit_check_rms_px", {views[0].fit.summary.check_rms_px, views[1].fit.summary.check_rms_px}},
       {"rectified", {rect.plan.width, rect.plan.height}},
       {"tiles", rect.plan.tiles.size()},

@@ -31,6 +31,12 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
 
   tessera::app::register_bench_command(app);
+  tessera::app::register_raster_commands(app);
+  tessera::app::register_match_commands(app);
+  tessera::app::register_rpc_commands(app);
+  tessera::app::register_rectify_commands(app);
+  tessera::app::register_synth_commands(app);
+  tessera::app::register_demo_commands(app);
 
   try {
     app.parse(argc, argv);

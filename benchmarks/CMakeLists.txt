@@ -13,3 +13,4 @@ function(tessera_add_benchmark name)
 endfunction()
 
 tessera_add_benchmark(engine_bench SOURCES engine_bench.cpp LIBS tessera::core)
+tessera_add_benchmark(sgm_bench SOURCES sgm_bench.cpp LIBS tessera::stereo)

@@ -103,6 +103,30 @@ double quantile(std::vector<double> v, double q) {
   return v[k];
 }
 
+// Statistics of signed row differences y_ref - y_sec.
+struct RowStats {
+  i64 count = 0;
+  double mean_abs = 0, median_abs = 0, p95_abs = 0, max_abs = 0, mean_signed = 0;
+};
+RowStats row_stats(const std::vector<double>& signed_dy) {
+  RowStats r;
+  r.count = static_cast<i64>(signed_dy.size());
+  if (signed_dy.empty()) return r;
+  std::vector<double> a;
+  a.reserve(signed_dy.size());
+  for (double d : signed_dy) {
+    a.push_back(std::abs(d));
+    r.mean_abs += std::abs(d);
+    r.mean_signed += d;
+  }
+  r.mean_abs /= double(a.size());
+  r.mean_signed /= double(a.size());
+  r.median_abs = quantile(a, 0.5);
+  r.p95_abs = quantile(a, 0.95);
+  r.max_abs = *std::max_element(a.begin(), a.end());
+  return r;
+}
+
 void write_json_atomically(const nlohmann::json& j, const fs::path& path) {
   const fs::path tmp = path.string() + ".partial";
   {
@@ -533,7 +557,7 @@ RectificationEvaluation evaluate_rectification(const StereoImage& ref, const Ste
 
   // About 4000 world points: a 20 x 20 grid over the reference at 10 heights.
   constexpr int kGrid = 20, kHeights = 10;
-  std::vector<double> dy, signed_dy;
+  std::vector<double> signed_dy;
   for (int j = 0; j < kGrid; ++j)
     for (int i = 0; i < kGrid; ++i)
       for (int k = 0; k < kHeights; ++k) {
@@ -549,25 +573,19 @@ RectificationEvaluation evaluate_rectification(const StereoImage& ref, const Ste
         const Vector2d pr = sample_map(ref_inverse, p_img.x(), p_img.y());
         const Vector2d qr = sample_map(sec_inverse, q_img.x(), q_img.y());
         if (!pr.allFinite() || !qr.allFinite()) continue;
-        dy.push_back(std::abs(pr.y() - qr.y()));
         signed_dy.push_back(pr.y() - qr.y());
       }
-  ev.points = static_cast<i64>(dy.size());
-  if (!dy.empty()) {
-    double s = 0, ss = 0;
-    for (std::size_t i = 0; i < dy.size(); ++i) {
-      s += dy[i];
-      ss += signed_dy[i];
-    }
-    ev.mean_dy = s / double(dy.size());
-    ev.mean_signed_dy = ss / double(dy.size());
-    ev.median_dy = quantile(dy, 0.5);
-    ev.p95_dy = quantile(dy, 0.95);
-    ev.max_dy = *std::max_element(dy.begin(), dy.end());
-  }
+  const RowStats rpc = row_stats(signed_dy);
+  ev.points = rpc.count;
+  ev.mean_dy = rpc.mean_abs;
+  ev.median_dy = rpc.median_abs;
+  ev.p95_dy = rpc.p95_abs;
+  ev.max_dy = rpc.max_abs;
+  ev.mean_signed_dy = rpc.mean_signed;
   ev.histogram_edges = {0, 0.05, 0.1, 0.2, 0.3, 0.5, 1, 2, 5};
   ev.histogram.assign(ev.histogram_edges.size(), 0);  // last bin: >= 5 px
-  for (double d : dy) {
+  for (double sd : signed_dy) {
+    const double d = std::abs(sd);
     std::size_t b = ev.histogram_edges.size() - 1;
     for (std::size_t e = 1; e < ev.histogram_edges.size(); ++e)
       if (d < ev.histogram_edges[e]) {
@@ -579,7 +597,7 @@ RectificationEvaluation evaluate_rectification(const StereoImage& ref, const Ste
 
   // SIFT between the rectified chips on up to 3 x 3 windows spread over the
   // frame; the secondary window is widened by the disparity range.
-  std::vector<double> sdy, ssdy, rdy;
+  std::vector<double> sift_dy, refined_dy;
   const i64 win = std::min<i64>(options.tile, std::min(plan.width, plan.height));
   for (int j = 0; j < 3; ++j)
     for (int i = 0; i < 3; ++i) {
@@ -597,39 +615,22 @@ RectificationEvaluation evaluate_rectification(const StereoImage& ref, const Ste
       try {
         const auto m = geometry::match_sift(a.cview(), b.cview(), mo);
         for (Match mm : m.matches) {
-          sdy.push_back(std::abs(mm.p1.y() - mm.p2.y()));
-          ssdy.push_back(mm.p1.y() - mm.p2.y());
-          if (refine_ncc(a.cview(), b.cview(), mm)) rdy.push_back(mm.p1.y() - mm.p2.y());
+          sift_dy.push_back(mm.p1.y() - mm.p2.y());
+          if (refine_ncc(a.cview(), b.cview(), mm)) refined_dy.push_back(mm.p1.y() - mm.p2.y());
         }
       } catch (const InputError&) {
         // A window without texture has nothing to say here.
       }
     }
-  ev.sift_matches = static_cast<i64>(sdy.size());
-  if (!sdy.empty()) {
-    double s = 0, ss = 0;
-    for (std::size_t i = 0; i < sdy.size(); ++i) {
-      s += sdy[i];
-      ss += ssdy[i];
-    }
-    ev.sift_mean_dy = s / double(sdy.size());
-    ev.sift_mean_signed_dy = ss / double(sdy.size());
-    ev.sift_median_dy = quantile(sdy, 0.5);
-  }
-  ev.refined_matches = static_cast<i64>(rdy.size());
-  if (!rdy.empty()) {
-    std::vector<double> absd;
-    double ss = 0;
-    for (double d : rdy) {
-      absd.push_back(std::abs(d));
-      ss += d;
-    }
-    double s = 0;
-    for (double d : absd) s += d;
-    ev.refined_mean_dy = s / double(absd.size());
-    ev.refined_median_dy = quantile(absd, 0.5);
-    ev.refined_mean_signed_dy = ss / double(absd.size());
-  }
+  const RowStats sift = row_stats(sift_dy), refined = row_stats(refined_dy);
+  ev.sift_matches = sift.count;
+  ev.sift_mean_dy = sift.mean_abs;
+  ev.sift_median_dy = sift.median_abs;
+  ev.sift_mean_signed_dy = sift.mean_signed;
+  ev.refined_matches = refined.count;
+  ev.refined_mean_dy = refined.mean_abs;
+  ev.refined_median_dy = refined.median_abs;
+  ev.refined_mean_signed_dy = refined.mean_signed;
 
   // Seams: second differences of the stitched maps across footprint borders,
   // and how far two neighbouring tiles' maps disagree in their overlap.

@@ -131,9 +131,20 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 
 }  // namespace
 
+namespace {
+constexpr GIntBig kGdalCacheBytes = 64LL << 20;
+}  // namespace
+
 void ensure_gdal_registered() {
   static std::once_flag once;
-  std::call_once(once, [] { GDALAllRegister(); });
+  std::call_once(once, [] {
+    GDALAllRegister();
+    // GDAL's block cache defaults to 5% of physical memory (1.2 GB on our
+    // 24 GB machines), outside any budget of ours: a streamed job reads each
+    // block about once, so a small cache costs nothing and keeps peak RSS
+    // near the budget. GDAL_CACHEMAX (environment or config) still wins.
+    if (CPLGetConfigOption("GDAL_CACHEMAX", nullptr) == nullptr) GDALSetCacheMax64(kGdalCacheBytes);
+  });
 }
 
 std::string format_geotransform(const GeoTransform& gt) {

@@ -11,6 +11,8 @@
 #include <mutex>
 #include <sstream>
 
+#include <opencv2/core/utility.hpp>
+
 #include "tessera/core/chip_file.hpp"
 #include "tessera/geometry/affine.hpp"
 #include "tessera/raster/gdal_io.hpp"
@@ -93,6 +95,7 @@ struct TileGeometry {
   Vector2d centre, centre_secondary;
   double affine_error_px = 0;
   std::vector<Match> matches;
+  i64 rejected = 0;     // matches no height in the range explains
   std::string problem;  // why the tile's own geometry is unusable
 };
 
@@ -250,11 +253,37 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
     so.prior_F = F;
     so.prior_threshold_px = options.sift_prior_px;
     const auto m = geometry::match_sift(in.get<float>(0), in.get<float>(1), so);
-    g.matches = m.matches;
+    // Keep the matches a world point inside the height range can explain:
+    // p2 must lie on the segment that p1 traces in the secondary between
+    // h_min and h_max, give or take the prior's margin (RPC biases).
+    // Repetitive texture (parking lots, roof patterns) otherwise yields
+    // consistent-looking wrong matches that widen the disparity range and
+    // tilt the vertical alignment.
+    for (const Match& mm : m.matches) {
+      const Vector2d lo = transfer(ref, sec, mm.p1, options.height_min);
+      const Vector2d hi = transfer(ref, sec, mm.p1, options.height_max);
+      const Vector2d seg = hi - lo;
+      const double len2 = seg.squaredNorm();
+      if (!lo.allFinite() || !hi.allFinite() || !(len2 > 0)) continue;
+      const double t = (mm.p2 - lo).dot(seg) / len2;
+      const double margin = options.sift_prior_px / std::sqrt(len2);
+      if (t >= -margin && t <= 1 + margin) g.matches.push_back(mm);
+      else ++g.rejected;
+    }
   });
   StreamOptions so = options.stream;
   so.tile_width = so.tile_height = options.tile;
-  stream(*kernel, {ref.pixels, sec.pixels}, {}, so);
+  {
+    // The engine runs tiles in parallel; OpenCV's own thread pool inside
+    // each tile's SIFT would only oversubscribe the cores (measured: its
+    // idle workers spin). Restored afterwards, also on error.
+    struct OpenCvThreads {
+      int saved = cv::getNumThreads();
+      OpenCvThreads() { cv::setNumThreads(1); }
+      ~OpenCvThreads() { cv::setNumThreads(saved); }
+    } single_threaded_opencv;
+    stream(*kernel, {ref.pixels, sec.pixels}, {}, so);
+  }
 
   // Serial pass: borrow neighbours' matches where a tile has too few, fit V,
   // place the tile in the common frame, and take its disparity range.
@@ -269,6 +298,7 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
     tr.affine_error_px = g.affine_error_px;
     tr.sift_matches = g.matches;
     tr.matches = static_cast<i64>(g.matches.size());
+    tr.rejected_matches = g.rejected;
     if (!g.problem.empty() && g.problem.find("localize") != std::string::npos)
       fail_input("rectify: tile ", id, " ", to_string(t.core), " of ", ref.name, ": ", g.problem);
 
@@ -346,28 +376,32 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
     auto& tr = plan.tiles[static_cast<std::size_t>(id)];
     const Tile t = grid.tile(id);
     const std::vector<Match>& used = used_matches[static_cast<std::size_t>(id)];
+    // The range the RPCs allow over the height range (plus the prior's
+    // margin for RPC biases) bounds the range the matches give.
+    double rpc_min = std::numeric_limits<double>::infinity(), rpc_max = -rpc_min;
+    for (const auto& c : corners(t.read))
+      for (double h : {options.height_min, h_mid, options.height_max}) {
+        const Vector2d q = transfer(ref, sec, c, h);
+        if (!q.allFinite()) continue;
+        const double d = apply(tr.H2, q).x() - apply(tr.H1, c).x();
+        rpc_min = std::min(rpc_min, d);
+        rpc_max = std::max(rpc_max, d);
+      }
+    if (!std::isfinite(rpc_min)) rpc_min = rpc_max = 0;
+    const double rpc_margin = dro.margin_px + dro.margin_fraction * (rpc_max - rpc_min);
+    rpc_min -= rpc_margin + options.sift_prior_px;
+    rpc_max += rpc_margin + options.sift_prior_px;
+    tr.disparity_min = rpc_min;
+    tr.disparity_max = rpc_max;
     if (!tr.fallback) {
       std::vector<Match> placed;
       placed.reserve(used.size());
       for (const auto& m : used) placed.push_back(Match{apply(tr.H1, m.p1), apply(tr.H2, m.p2)});
       const auto range = geometry::disparity_range(placed, dro);
-      tr.disparity_min = range.min;
-      tr.disparity_max = range.max;
-    } else {
-      // From the RPCs over the height range.
-      double dmin = std::numeric_limits<double>::infinity(), dmax = -dmin;
-      for (const auto& c : corners(t.read))
-        for (double h : {options.height_min, h_mid, options.height_max}) {
-          const Vector2d q = transfer(ref, sec, c, h);
-          if (!q.allFinite()) continue;
-          const double d = apply(tr.H2, q).x() - apply(tr.H1, c).x();
-          dmin = std::min(dmin, d);
-          dmax = std::max(dmax, d);
-        }
-      if (!std::isfinite(dmin)) dmin = dmax = 0;
-      const double margin = dro.margin_px + dro.margin_fraction * (dmax - dmin);
-      tr.disparity_min = dmin - margin;
-      tr.disparity_max = dmax + margin;
+      if (range.max > rpc_min && range.min < rpc_max) {
+        tr.disparity_min = std::max(range.min, rpc_min);
+        tr.disparity_max = std::min(range.max, rpc_max);
+      }
     }
   }
 
@@ -417,6 +451,7 @@ nlohmann::json RectificationPlan::to_json() const {
                           {"footprint_reference", rect_json(t.footprint1)},
                           {"footprint_secondary", rect_json(t.footprint2)},
                           {"matches", t.matches},
+                          {"rejected_matches", t.rejected_matches},
                           {"matches_used", t.matches_used},
                           {"borrowed_neighbour_matches", t.borrowed},
                           {"fallback", t.fallback},

@@ -36,6 +36,10 @@
 //   "source"        the path the chip was imported from
 // Use rpc_metadata() to get the "rpc." entries back with GDAL's key names.
 //
+// Memory: GDAL's block cache is capped at 64 MiB when the first dataset is
+// opened (its default is 5% of physical memory, outside any budget), unless
+// GDAL_CACHEMAX is set in the environment or GDAL's configuration.
+//
 // Threading: GDAL dataset handles are not thread-safe. GdalSource keeps a
 // pool of handles on the same file and gives each concurrent read its own
 // handle (at most one handle per reading thread), so the engine may read

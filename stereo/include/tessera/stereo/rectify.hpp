@@ -13,7 +13,9 @@
 //     S1, S2; SIFT matches between the tile and the matching window of the
 //     secondary (found through the RPCs over the height range) fix the
 //     remaining vertical shear and translation V and give the disparity
-//     range. Tiles with too few matches borrow their neighbours' matches,
+//     range (matches that no height in the range explains are dropped, and
+//     the RPCs over the height range bound the disparity range). Tiles with
+//     too few matches borrow their neighbours' matches,
 //     and if still short fall back to the RPC-only rectification (flagged).
 //     S1, S2 and V are kept per tile "before the tile's own translation";
 //     the translations T1, T2 then place every tile in ONE rectified frame
@@ -96,7 +98,8 @@ struct TileRectification {
   Eigen::Matrix3d V = Eigen::Matrix3d::Identity();   // vertical shear + translation from matches
   Eigen::Matrix3d H1 = Eigen::Matrix3d::Identity(), H2 = Eigen::Matrix3d::Identity();  // to the common frame
   Rect footprint1, footprint2;     // rectified pixels each view's tile covers
-  i64 matches = 0;                 // SIFT matches of the tile itself
+  i64 matches = 0;                 // SIFT matches of the tile itself (after the height check)
+  i64 rejected_matches = 0;        // SIFT matches no height in the range explains
   i64 matches_used = 0;            // used for V and the range (own + borrowed)
   bool borrowed = false;           // neighbours' matches were added
   bool fallback = false;           // RPC-only rectification

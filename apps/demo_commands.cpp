@@ -14,6 +14,7 @@
 #include <sys/resource.h>
 
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -155,6 +156,22 @@ void run_demo(const DemoArgs& a) {
   const stereo::MatchSummary ms = stereo::match_rasters(*left, *right, *disparity, nullptr, mo, so);
   raster::export_geotiff(*disparity, out / "disparity.tif");
   timings["match"] = since(t);
+  // Density where there is image: the rectified frame is rotated, and its
+  // corners hold no pixels of the reference at all.
+  i64 image_pixels = 0, matched_pixels = 0;
+  for (i64 y0 = 0; y0 < di.height; y0 += 256) {
+    const Rect strip = Rect{0, y0, di.width, 256}.intersect(Rect{0, 0, di.width, di.height});
+    Image<float> l(strip), d(strip);
+    left->read_as(0, strip, AnyView::of(l.view()));
+    disparity->read(0, d.view());
+    for (i64 y = strip.y; y < strip.bottom(); ++y)
+      for (i64 x = 0; x < strip.width; ++x)
+        if (std::isfinite(l(x, y))) {
+          ++image_pixels;
+          matched_pixels += std::isfinite(d(x, y));
+        }
+  }
+  const double density = image_pixels ? double(matched_pixels) / double(image_pixels) : 0.0;
   std::cout << "match: " << ms.brief() << "\n";
 
   // 5. Quicklooks.
@@ -187,6 +204,7 @@ void run_demo(const DemoArgs& a) {
       {"sift_rows_px", {{"raw_mean", rect.evaluation.sift_mean_dy}, {"ncc_refined_mean", rect.evaluation.refined_mean_dy}}},
       {"disparity_range", {mo.dmin, mo.dmax}},
       {"disparity_valid_fraction", valid},
+      {"disparity_density_in_image", density},
       {"sgm_mde_per_s", ms.mde_per_s()},
       {"seconds", timings},
       {"peak_rss_mb", peak_rss_mb()}};
@@ -203,7 +221,7 @@ void run_demo(const DemoArgs& a) {
             << "  rectification err   mean " << rect.evaluation.mean_dy << " px, p95 " << rect.evaluation.p95_dy
             << " px (" << rect.evaluation.points << " world points)\n"
             << "  SIFT rows           " << rect.evaluation.refined_mean_dy << " px (NCC-refined)\n"
-            << "  disparity range     [" << mo.dmin << ", " << mo.dmax << "], " << 100 * valid << "% valid\n"
+            << "  disparity range     [" << mo.dmin << ", " << mo.dmax << "], " << 100 * density << "% of the image matched\n"
             << "  time                " << timings["total"].get<double>() << " s (render "
             << timings["render"].get<double>() << ", rectify " << timings["rectify"].get<double>() << ", match "
             << timings["match"].get<double>() << ")\n"

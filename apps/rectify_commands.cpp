@@ -17,6 +17,8 @@ void register_rectify_commands(CLI::App& app) {
     std::string ref, sec, out;
     i64 tile = 500, overlap = 50;
     std::vector<double> height_range;
+    std::string dem;
+    double dem_margin = 10;
     std::string interp = "bicubic";
     int min_matches = 20;
     EngineFlags engine;
@@ -27,9 +29,15 @@ void register_rectify_commands(CLI::App& app) {
   cmd->add_option("--out", a->out, "Output folder")->required();
   cmd->add_option("--tile", a->tile, "Tile side on the reference (pixels)")->capture_default_str();
   cmd->add_option("--overlap", a->overlap, "Overlap added on every side of a tile (pixels)")->capture_default_str();
-  cmd->add_option("--height-range", a->height_range, "MIN MAX heights of the scene (m above the WGS84 ellipsoid)")
-      ->expected(2)
-      ->required();
+  auto* range = cmd->add_option("--height-range", a->height_range,
+                                "MIN MAX heights of the scene (m above the WGS84 ellipsoid)")
+                    ->expected(2);
+  auto* dem = cmd->add_option("--dem", a->dem,
+                              "DEM (georeferenced, heights above the ellipsoid): per-tile height ranges")
+                  ->check(CLI::ExistingFile);
+  cmd->add_option("--dem-margin", a->dem_margin, "Metres added to the DEM's heights on both sides")
+      ->capture_default_str();
+  range->excludes(dem);
   cmd->add_option("--interp", a->interp, "Resampling: bilinear or bicubic")->capture_default_str();
   cmd->add_option("--min-matches", a->min_matches, "SIFT matches a tile needs before it borrows or falls back")
       ->capture_default_str();
@@ -38,8 +46,18 @@ void register_rectify_commands(CLI::App& app) {
     stereo::RectifyOptions o;
     o.tile = a->tile;
     o.overlap = a->overlap;
-    o.height_min = a->height_range.at(0);
-    o.height_max = a->height_range.at(1);
+    if (!a->dem.empty()) {
+      o.dem = a->dem;
+      o.dem_margin_m = a->dem_margin;
+      const auto [lo, hi] = stereo::dem_height_range(a->dem);
+      o.height_min = lo - a->dem_margin;
+      o.height_max = hi + a->dem_margin;
+    } else if (a->height_range.size() == 2) {
+      o.height_min = a->height_range[0];
+      o.height_max = a->height_range[1];
+    } else {
+      fail_input("rectify: give the scene's heights with --height-range MIN MAX or --dem DEM.tif");
+    }
     o.min_matches = a->min_matches;
     o.interpolation = raster::parse_interpolation(a->interp);
     o.stream.memory_budget = a->engine.memory_bytes();

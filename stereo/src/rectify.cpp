@@ -16,6 +16,9 @@
 #include "tessera/core/chip_file.hpp"
 #include "tessera/geometry/affine.hpp"
 #include "tessera/raster/gdal_io.hpp"
+#include "tessera/raster/quicklook.hpp"
+
+#include <ogr_spatialref.h>
 
 namespace tessera::stereo {
 
@@ -141,18 +144,113 @@ void write_json_atomically(const nlohmann::json& j, const fs::path& path) {
   fs::rename(tmp, path);
 }
 
+struct TileHeights {
+  double lo, hi;
+  double mid() const { return 0.5 * (lo + hi); }
+};
+
+// The heights of the DEM under each tile: the tile's read rect is localized
+// at the DEM's mean height, taken into the DEM's grid (GDAL/OGR transform
+// from WGS84 and the DEM's geotransform), grown by a margin for the
+// localization's height error, and the valid DEM heights there give the
+// range, plus options.dem_margin_m on both sides. A tile over no valid DEM
+// cell keeps the whole DEM's range.
+std::vector<TileHeights> tile_heights_from_dem(const StereoImage& ref, const TileGrid& grid,
+                                               const RectifyOptions& options) {
+  auto dem = raster::GdalSource::open(options.dem);
+  const auto gt = dem->geotransform();
+  if (!gt) fail_input(options.dem.string(), ": the DEM has no geotransform");
+  const RasterInfo info = dem->info();
+  // The DEM's own range (a coarse overview is enough for the mean).
+  const Image<float> coarse = raster::overview(*dem, 0, 512);
+  double dmin = std::numeric_limits<double>::infinity(), dmax = -dmin, sum = 0;
+  i64 n = 0;
+  for (i64 y = 0; y < coarse.height(); ++y)
+    for (i64 x = 0; x < coarse.width(); ++x)
+      if (std::isfinite(coarse(x, y))) {
+        dmin = std::min(dmin, double(coarse(x, y)));
+        dmax = std::max(dmax, double(coarse(x, y)));
+        sum += coarse(x, y);
+        ++n;
+      }
+  if (n == 0) fail_input(options.dem.string(), ": the DEM has no valid height");
+  const double mean = sum / double(n);
+  const double det = (*gt)[1] * (*gt)[5] - (*gt)[2] * (*gt)[4];
+  if (det == 0) fail_input(options.dem.string(), ": the DEM's geotransform is singular");
+
+  OGRSpatialReference wgs84, dem_srs;
+  wgs84.SetWellKnownGeogCS("WGS84");
+  wgs84.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
+  if (dem->srs_wkt().empty() || dem_srs.importFromWkt(dem->srs_wkt().c_str()) != OGRERR_NONE)
+    fail_input(options.dem.string(), ": the DEM has no usable spatial reference");
+  dem_srs.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
+  std::unique_ptr<OGRCoordinateTransformation> to_dem(OGRCreateCoordinateTransformation(&wgs84, &dem_srs));
+  if (!to_dem) fail_input(options.dem.string(), ": no coordinate transformation from WGS84 to the DEM's CRS");
+
+  std::vector<TileHeights> out;
+  for (i64 id = 0; id < grid.size(); ++id) {
+    const Tile t = grid.tile(id);
+    std::vector<Vector2d> cells;
+    for (const auto& c : corners(t.read)) {
+      double lon, lat;
+      if (!localize_at(ref.rpc, c, mean, lon, lat)) continue;
+      double x = lon, y = lat;
+      if (!to_dem->Transform(1, &x, &y)) continue;
+      // Inverse geotransform (GDAL corner convention), to our pixel centres.
+      const double u = x - (*gt)[0], v = y - (*gt)[3];
+      const double col = ((*gt)[5] * u - (*gt)[2] * v) / det - 0.5;
+      const double row = (-(*gt)[4] * u + (*gt)[1] * v) / det - 0.5;
+      cells.push_back(Vector2d(col, row));
+    }
+    const Rect box = bounding_rect(cells);
+    const Rect window = box.expanded(std::max<i64>(8, box.width / 5)).intersect(info.extent());
+    double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+    if (!window.empty()) {
+      Image<float> h(window);
+      dem->read_as(0, window, AnyView::of(h.view()));
+      for (i64 y = window.y; y < window.bottom(); ++y)
+        for (i64 x = window.x; x < window.right(); ++x)
+          if (std::isfinite(h(x, y))) {
+            lo = std::min(lo, double(h(x, y)));
+            hi = std::max(hi, double(h(x, y)));
+          }
+    }
+    if (!std::isfinite(lo)) {
+      lo = dmin;
+      hi = dmax;
+    }
+    out.push_back(TileHeights{lo - options.dem_margin_m, hi + options.dem_margin_m});
+  }
+  return out;
+}
+
 }  // namespace
 
 std::string RectifyOptions::validate() const {
   std::ostringstream e;
   if (tile < 64) e << "tile must be >= 64 pixels, got " << tile;
   else if (overlap < 0 || overlap >= tile) e << "overlap must be in [0, tile), got " << overlap;
+  else if (!dem.empty() && !(dem_margin_m >= 0)) e << "dem_margin_m must be >= 0, got " << dem_margin_m;
   else if (!(height_min < height_max) || !std::isfinite(height_min) || !std::isfinite(height_max))
     e << "height range must satisfy min < max, got [" << height_min << ", " << height_max << "]";
   else if (min_matches < 3) e << "min_matches must be >= 3, got " << min_matches;
   else if (!(sift_prior_px > 0)) e << "sift_prior_px must be > 0, got " << sift_prior_px;
   else if (const std::string s = stream.validate(); !s.empty()) e << s;
   return e.str();
+}
+
+std::pair<double, double> dem_height_range(const fs::path& path) {
+  auto dem = raster::GdalSource::open(path);
+  const Image<float> coarse = raster::overview(*dem, 0, 1024);
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (i64 y = 0; y < coarse.height(); ++y)
+    for (i64 x = 0; x < coarse.width(); ++x)
+      if (std::isfinite(coarse(x, y))) {
+        lo = std::min(lo, double(coarse(x, y)));
+        hi = std::max(hi, double(coarse(x, y)));
+      }
+  if (!std::isfinite(lo)) fail_input(path.string(), ": the DEM has no valid height");
+  return {lo, hi};
 }
 
 RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& sec, const RectifyOptions& options) {
@@ -179,6 +277,11 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
   }
 
   const TileGrid grid(ri.width, ri.height, options.tile, options.overlap);
+  // Each tile's height range: the DEM's heights under it when a DEM is
+  // given, else the scene's range.
+  std::vector<TileHeights> tile_h(static_cast<std::size_t>(grid.size()),
+                                  TileHeights{options.height_min, options.height_max});
+  if (!options.dem.empty()) tile_h = tile_heights_from_dem(ref, grid, options);
   RectificationPlan plan;
   plan.tiles_cols = grid.cols();
   plan.tiles_rows = grid.rows();
@@ -192,8 +295,9 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
   for (i64 id = 0; id < grid.size(); ++id) {
     const Tile t = grid.tile(id);
     std::vector<Vector2d> pts;
+    const TileHeights& th = tile_h[static_cast<std::size_t>(id)];
     for (const auto& c : corners(t.read))
-      for (double h : {options.height_min, options.height_max}) {
+      for (double h : {th.lo, th.hi}) {
         const Vector2d q = transfer(ref, sec, c, h);
         if (q.allFinite()) pts.push_back(q);
       }
@@ -203,6 +307,8 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
     tr.id = id;
     tr.core = t.core;
     tr.secondary_window = w;
+    tr.height_min = th.lo;
+    tr.height_max = th.hi;
   }
 
   // Parallel pass over the tiles: affine approximation, F, similarities and
@@ -229,6 +335,8 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
                                       std::span<std::byte>) {
     const Tile& t = ctx.tile;
     TileGeometry& g = geo[static_cast<std::size_t>(t.id)];
+    const TileHeights& th = tile_h[static_cast<std::size_t>(t.id)];
+    const double h_tile = th.mid();
     g.centre = Vector2d(0.5 * double(t.core.x + t.core.right() - 1), 0.5 * double(t.core.y + t.core.bottom() - 1));
     double lon, lat;
     if (!localize_at(ref.rpc, g.centre, h_mid, lon, lat)) {
@@ -236,14 +344,20 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
       return;
     }
     g.centre_secondary = sec.rpc.project(lon, lat, h_mid);
-    const geometry::LocalFrame frame(lon, lat, h_mid);
-    const auto A1 = geometry::affine_approximation(ref.rpc, lon, lat, h_mid, frame);
-    const auto A2 = geometry::affine_approximation(sec.rpc, lon, lat, h_mid, frame);
+    // The affine cameras are expanded at the tile's own height.
+    double lon_t = lon, lat_t = lat;
+    if (h_tile != h_mid && !localize_at(ref.rpc, g.centre, h_tile, lon_t, lat_t)) {
+      g.problem = "the RPC cannot localize the tile centre";
+      return;
+    }
+    const geometry::LocalFrame frame(lon_t, lat_t, h_tile);
+    const auto A1 = geometry::affine_approximation(ref.rpc, lon_t, lat_t, h_tile, frame);
+    const auto A2 = geometry::affine_approximation(sec.rpc, lon_t, lat_t, h_tile, frame);
     const Matrix3d F = geometry::affine_fundamental_matrix(A1, A2);
     const geometry::RectifyingSimilarities S = geometry::rectifying_similarities(F);
     g.S1 = S.S1;
     g.S2 = S.S2;
-    const auto e1 = geometry::affine_approximation_error(ref.rpc, A1, t.read, options.height_min, options.height_max);
+    const auto e1 = geometry::affine_approximation_error(ref.rpc, A1, t.read, th.lo, th.hi);
     g.affine_error_px = e1.max_px;
     if (sec_windows[static_cast<std::size_t>(t.id)].empty()) {
       g.problem = "the tile's secondary window lies outside the secondary image";
@@ -260,8 +374,8 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
     // consistent-looking wrong matches that widen the disparity range and
     // tilt the vertical alignment.
     for (const Match& mm : m.matches) {
-      const Vector2d lo = transfer(ref, sec, mm.p1, options.height_min);
-      const Vector2d hi = transfer(ref, sec, mm.p1, options.height_max);
+      const Vector2d lo = transfer(ref, sec, mm.p1, th.lo);
+      const Vector2d hi = transfer(ref, sec, mm.p1, th.hi);
       const Vector2d seg = hi - lo;
       const double len2 = seg.squaredNorm();
       if (!lo.allFinite() || !hi.allFinite() || !(len2 > 0)) continue;
@@ -379,8 +493,9 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
     // The range the RPCs allow over the height range (plus the prior's
     // margin for RPC biases) bounds the range the matches give.
     double rpc_min = std::numeric_limits<double>::infinity(), rpc_max = -rpc_min;
+    const TileHeights& th = tile_h[static_cast<std::size_t>(id)];
     for (const auto& c : corners(t.read))
-      for (double h : {options.height_min, h_mid, options.height_max}) {
+      for (double h : {th.lo, th.mid(), th.hi}) {
         const Vector2d q = transfer(ref, sec, c, h);
         if (!q.allFinite()) continue;
         const double d = apply(tr.H2, q).x() - apply(tr.H1, c).x();
@@ -443,6 +558,7 @@ nlohmann::json RectificationPlan::to_json() const {
     tiles_json.push_back({{"id", t.id},
                           {"core", rect_json(t.core)},
                           {"secondary_window", rect_json(t.secondary_window)},
+                          {"height_range_m", {t.height_min, t.height_max}},
                           {"S1", matrix_json(t.S1)},
                           {"S2", matrix_json(t.S2)},
                           {"V", matrix_json(t.V)},

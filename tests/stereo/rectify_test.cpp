@@ -14,6 +14,8 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include <ogr_spatialref.h>
+
 #include "temp_dir.hpp"
 #include "tessera/geometry/rpc_fit.hpp"
 #include "tessera/geometry/synth/pushbroom_camera.hpp"
@@ -232,6 +234,51 @@ TEST(Rectify, NearlyIndependentOfTheTileSize) {
     }
   EXPECT_LT(worst, 0.5) << "secondary y maps of 300- and 600-pixel tiles differ";
   EXPECT_LT(sb.evaluation.mean_dy, 0.15);
+}
+
+TEST(Rectify, PerTileHeightsFromADem) {
+  // A DEM on a lon/lat grid: flat at the ground's height. Every tile then
+  // plans for [ground - margin, ground + margin] instead of the whole range.
+  const SyntheticPair& pair = synthetic_pair();
+  testing::TempDir dir("rectify-dem");
+  const geometry::ImageToGround i2g = [&](double x, double y, double h) {
+    const synth::Geodetic g = pair.ref.camera->localize(x, y, h);
+    return Vector2d(g.lon_deg, g.lat_deg);
+  };
+  const auto box = geometry::ground_box_of_image(i2g, 1200, 1200, kGround - 1, kGround + 1);
+  const i64 n = 200;
+  const double pad = 0.2 * (box.lon_max - box.lon_min);
+  const double lon0 = box.lon_min - pad, lat0 = box.lat_max + pad;
+  const double dlon = (box.lon_max - box.lon_min + 2 * pad) / double(n), dlat = (box.lat_max - box.lat_min + 2 * pad) / double(n);
+  Image<float> dem(n, n, float(kGround));
+  OGRSpatialReference wgs84;
+  wgs84.SetWellKnownGeogCS("WGS84");
+  char* wkt = nullptr;
+  wgs84.exportToWkt(&wkt);
+  raster::GeoTiffOptions gto;
+  gto.metadata = {{"geotransform", raster::format_geotransform({lon0, dlon, 0, lat0, 0, -dlat})}, {"srs_wkt", wkt}};
+  CPLFree(wkt);
+  raster::export_geotiff(dem, dir / "dem.tif", gto);
+
+  const auto [lo, hi] = dem_height_range(dir / "dem.tif");
+  EXPECT_DOUBLE_EQ(lo, kGround);
+  EXPECT_DOUBLE_EQ(hi, kGround);
+  RectifyOptions o = synthetic_options(300);
+  o.dem = dir / "dem.tif";
+  o.dem_margin_m = 5;
+  const StereoImage ref{pair.ref.pixels.get(), pair.ref.rpc, "synthetic ref"};
+  const StereoImage sec{pair.sec.pixels.get(), pair.sec.rpc, "synthetic sec"};
+  const RectifySummary s = rectify_pair(ref, sec, o, dir / "out");
+  for (const auto& t : s.plan.tiles) {
+    EXPECT_DOUBLE_EQ(t.height_min, kGround - 5);
+    EXPECT_DOUBLE_EQ(t.height_max, kGround + 5);
+  }
+  EXPECT_EQ(s.plan.fallback_tiles, 0);
+  EXPECT_LT(s.evaluation.mean_dy, 0.1);
+  // A flat world at one height: the disparity range shrinks to the margins.
+  EXPECT_LT(s.plan.disparity_max - s.plan.disparity_min, 60);
+  o.dem = dir / "missing.tif";
+  EXPECT_THROW(plan_rectification(ref, sec, o), InputError);
 }
 
 TEST(Rectify, RejectsBadOptions) {

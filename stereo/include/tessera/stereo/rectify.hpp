@@ -80,6 +80,13 @@ struct RectifyOptions {
   i64 overlap = 50;                // pixels added on every side of a tile's core (>= 0)
   double height_min = 0;           // world heights (m above the ellipsoid) the scene spans
   double height_max = 0;           // (height_min < height_max)
+  // Optional DEM (any raster GDAL reads, georeferenced, heights above the
+  // ellipsoid): each tile then uses the DEM's heights under it (plus
+  // dem_margin_m) instead of [height_min, height_max] for its search window,
+  // affine expansion height, match check and disparity bounds. Use
+  // dem_height_range() to set height_min/max from the DEM itself.
+  std::filesystem::path dem;
+  double dem_margin_m = 10;
   int min_matches = 20;            // fewer: borrow the neighbours', then fall back to RPCs
   geometry::SiftMatchOptions sift; // per-tile SIFT (the prior F is set per tile)
   double sift_prior_px = 30;       // distance to the RPC epipolar lines allowed for matches
@@ -94,6 +101,7 @@ struct TileRectification {
   i64 id = 0;
   Rect core;                       // in the unrectified reference
   Rect secondary_window;           // where the tile is searched for in the secondary
+  double height_min = 0, height_max = 0;  // the heights the tile was planned for (DEM or scene range)
   Eigen::Matrix3d S1 = Eigen::Matrix3d::Identity(), S2 = Eigen::Matrix3d::Identity();
   Eigen::Matrix3d V = Eigen::Matrix3d::Identity();   // vertical shear + translation from matches
   Eigen::Matrix3d H1 = Eigen::Matrix3d::Identity(), H2 = Eigen::Matrix3d::Identity();  // to the common frame
@@ -119,6 +127,9 @@ struct RectificationPlan {
   double seconds = 0;
   nlohmann::json to_json() const;  // the tiles.json manifest
 };
+
+// The valid height range of a DEM (min, max), from a streamed overview.
+std::pair<double, double> dem_height_range(const std::filesystem::path& dem);
 
 // Step 1: the per-tile homographies. Reads tiles of both images (streamed).
 RectificationPlan plan_rectification(const StereoImage& reference, const StereoImage& secondary,

@@ -21,6 +21,7 @@
 #include <iostream>
 
 #include "commands.hpp"
+#include "tessera/core/atomic_file.hpp"
 #include "tessera/core/chip_file.hpp"
 #include "tessera/core/units.hpp"
 #include "tessera/geometry/rpc_fit.hpp"
@@ -208,11 +209,7 @@ void run_demo(const DemoArgs& a) {
       {"sgm_mde_per_s", ms.mde_per_s()},
       {"seconds", timings},
       {"peak_rss_mb", peak_rss_mb()}};
-  {
-    std::ofstream f(out / "summary.json.partial");
-    f << summary.dump(2) << "\n";
-  }
-  fs::rename(out / "summary.json.partial", out / "summary.json");
+  write_file_atomically(out / "summary.json", summary.dump(2) + "\n");
 
   std::cout << std::fixed << std::setprecision(3) << "\n"
             << "  images              2 x " << a.size << " x " << a.size << " (jittered pushbroom, fitted RPCs)\n"

@@ -12,5 +12,6 @@ tessera_add_module(core SOURCES
   src/chip_file.cpp
   src/stream.cpp
   src/tile_store.cpp
+  src/atomic_file.cpp
 )
 target_link_libraries(tessera_core PUBLIC TBB::tbb Boost::boost PRIVATE PkgConfig::ZSTD)

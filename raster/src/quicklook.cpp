@@ -1,5 +1,7 @@
 #include "tessera/raster/quicklook.hpp"
 
+#include "tessera/core/atomic_file.hpp"
+
 #include <unistd.h>
 
 #include <algorithm>
@@ -126,24 +128,7 @@ int opencv_colormap(Colormap c) {
 
 // Writes bytes to path atomically (temporary name, rename).
 void publish(const fs::path& path, const void* data, std::size_t size) {
-  const fs::path tmp = path.string() + ".partial-" + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) fail_input("cannot write '", tmp.string(), "'");
-    out.write(static_cast<const char*>(data), static_cast<std::streamsize>(size));
-    out.close();
-    if (!out) {
-      std::error_code ec;
-      fs::remove(tmp, ec);
-      fail_input("writing '", path.string(), "' failed");
-    }
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    fail_input("cannot rename '", tmp.string(), "' to '", path.string(), "'");
-  }
+  write_file_atomically(path, std::string_view(static_cast<const char*>(data), size));
 }
 
 }  // namespace

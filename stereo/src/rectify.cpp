@@ -13,6 +13,7 @@
 
 #include <opencv2/core/utility.hpp>
 
+#include "tessera/core/atomic_file.hpp"
 #include "tessera/core/chip_file.hpp"
 #include "tessera/geometry/affine.hpp"
 #include "tessera/raster/gdal_io.hpp"
@@ -134,14 +135,7 @@ RowStats row_stats(const std::vector<double>& signed_dy) {
 }
 
 void write_json_atomically(const nlohmann::json& j, const fs::path& path) {
-  const fs::path tmp = path.string() + ".partial";
-  {
-    std::ofstream out(tmp);
-    if (!out) fail_input(path.string(), ": cannot write");
-    out << j.dump(2) << "\n";
-    if (!out) fail_input(path.string(), ": write failed");
-  }
-  fs::rename(tmp, path);
+  write_file_atomically(path, j.dump(2) + "\n");
 }
 
 struct TileHeights {

@@ -1,5 +1,7 @@
 #include "tessera/stereo/synthetic_aoi.hpp"
 
+#include "tessera/core/atomic_file.hpp"
+
 #include <nlohmann/json.hpp>
 #include <ogr_spatialref.h>
 #include <unistd.h>
@@ -34,23 +36,7 @@ constexpr double kEsun = 1574.41;               // W m-2 um-1
 constexpr double kGain = 0.923;
 
 // Writes text to path atomically.
-void write_text(const fs::path& path, const std::string& text) {
-  const fs::path tmp = path.string() + ".partial-" + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    if (!out) fail_input("cannot write '", tmp.string(), "'");
-    out << text;
-    out.close();
-    if (!out) {
-      std::error_code ec;
-      fs::remove(tmp, ec);
-      fail_input("writing '", path.string(), "' failed");
-    }
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) fail_input("cannot publish '", path.string(), "': ", ec.message());
-}
+void write_text(const fs::path& path, const std::string& text) { write_file_atomically(path, text); }
 
 // Civil date of a day count since 1970-01-01 (Howard Hinnant's algorithm).
 void civil_from_days(std::int64_t z, int& y, int& m, int& d) {

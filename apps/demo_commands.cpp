@@ -142,7 +142,11 @@ void run_demo(const DemoArgs& a) {
   timings["rectify"] = since(t);
   std::cout << "rectify: " << rect.brief() << "\n";
 
-  // 4. SGM on the rectified pair over the planned disparity range.
+  // 4. SGM on the rectified pair over the matches' disparity range. It can
+  // miss the roofs of the tallest buildings, where SIFT finds few matches;
+  // the RPC bound (plan.rpc_disparity_*) covers every height but is about
+  // ten times wider, and one chip-wide range at that width needs more
+  // memory than the default budget (per-tile ranges are the way out).
   t = Clock::now();
   auto left = raster::GdalSource::open(out / "rectified" / "ref_rect.tif");
   auto right = raster::GdalSource::open(out / "rectified" / "sec_rect.tif");

@@ -500,8 +500,8 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
     const double rpc_margin = dro.margin_px + dro.margin_fraction * (rpc_max - rpc_min);
     rpc_min -= rpc_margin + options.sift_prior_px;
     rpc_max += rpc_margin + options.sift_prior_px;
-    tr.disparity_min = rpc_min;
-    tr.disparity_max = rpc_max;
+    tr.disparity_min = tr.rpc_disparity_min = rpc_min;
+    tr.disparity_max = tr.rpc_disparity_max = rpc_max;
     if (!tr.fallback) {
       std::vector<Match> placed;
       placed.reserve(used.size());
@@ -524,8 +524,8 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
   const Matrix3d T0 = translation(-double(frame.x), -double(frame.y));
   plan.width = frame.width;
   plan.height = frame.height;
-  plan.disparity_min = std::numeric_limits<double>::infinity();
-  plan.disparity_max = -plan.disparity_min;
+  plan.disparity_min = plan.rpc_disparity_min = std::numeric_limits<double>::infinity();
+  plan.disparity_max = plan.rpc_disparity_max = -plan.disparity_min;
   for (i64 id = 0; id < grid.size(); ++id) {
     auto& tr = plan.tiles[static_cast<std::size_t>(id)];
     tr.H1 = T0 * tr.H1;
@@ -539,6 +539,8 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
     tr.footprint2 = Rect{tr.footprint1.x + lo, tr.footprint1.y, tr.footprint1.width + (hi - lo), tr.footprint1.height};
     plan.disparity_min = std::min(plan.disparity_min, tr.disparity_min);
     plan.disparity_max = std::max(plan.disparity_max, tr.disparity_max);
+    plan.rpc_disparity_min = std::min(plan.rpc_disparity_min, tr.rpc_disparity_min);
+    plan.rpc_disparity_max = std::max(plan.rpc_disparity_max, tr.rpc_disparity_max);
     plan.fallback_tiles += tr.fallback;
     plan.borrowed_tiles += tr.borrowed;
   }
@@ -567,6 +569,7 @@ nlohmann::json RectificationPlan::to_json() const {
                           {"fallback", t.fallback},
                           {"fallback_reason", t.fallback_reason},
                           {"disparity_range", {t.disparity_min, t.disparity_max}},
+                          {"rpc_disparity_range", {t.rpc_disparity_min, t.rpc_disparity_max}},
                           {"row_rms_before_px", t.row_rms_before_px},
                           {"row_rms_after_px", t.row_rms_after_px},
                           {"affine_error_px", t.affine_error_px}});
@@ -575,6 +578,7 @@ nlohmann::json RectificationPlan::to_json() const {
           {"rectified_height", height},
           {"tile_grid", {tiles_cols, tiles_rows}},
           {"disparity_range", {disparity_min, disparity_max}},
+          {"rpc_disparity_range", {rpc_disparity_min, rpc_disparity_max}},
           {"fallback_tiles", fallback_tiles},
           {"borrowed_tiles", borrowed_tiles},
           {"convention",

@@ -112,7 +112,8 @@ struct TileRectification {
   bool borrowed = false;           // neighbours' matches were added
   bool fallback = false;           // RPC-only rectification
   std::string fallback_reason;
-  double disparity_min = 0, disparity_max = 0;
+  double disparity_min = 0, disparity_max = 0;          // from the matches, within the RPC bound
+  double rpc_disparity_min = 0, rpc_disparity_max = 0;  // what the RPCs allow over the tile's heights
   double row_rms_before_px = 0, row_rms_after_px = 0;  // of the matches used, before/after V
   double affine_error_px = 0;      // max affine-vs-RPC error over the tile (both views)
   std::vector<geometry::Match> sift_matches;  // the tile's own (unrectified coordinates)
@@ -123,6 +124,7 @@ struct RectificationPlan {
   std::vector<TileRectification> tiles;
   i64 tiles_cols = 0, tiles_rows = 0;
   double disparity_min = 0, disparity_max = 0;  // over all tiles
+  double rpc_disparity_min = 0, rpc_disparity_max = 0;  // the RPC bounds over all tiles
   i64 fallback_tiles = 0, borrowed_tiles = 0;
   double seconds = 0;
   nlohmann::json to_json() const;  // the tiles.json manifest

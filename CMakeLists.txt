@@ -62,13 +62,9 @@ set(TESSERA_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter -Wno-missing
 
 add_subdirectory(core)
 if(NOT TESSERA_CORE_ONLY)
-  foreach(_module raster geometry stereo)
-    # TODO(bootstrap): every module exists once the first issues land; then
-    # this becomes plain add_subdirectory calls.
-    if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${_module}/CMakeLists.txt)
-      add_subdirectory(${_module})
-    endif()
-  endforeach()
+  add_subdirectory(raster)
+  add_subdirectory(geometry)
+  add_subdirectory(stereo)
   add_subdirectory(apps)
 endif()
 

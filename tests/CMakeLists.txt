@@ -22,14 +22,12 @@ function(tessera_add_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 endfunction()
 
-set(_modules core raster geometry stereo apps)
+set(_modules core raster geometry stereo)
 if(TESSERA_CORE_ONLY)
   set(_modules core)
 endif()
 foreach(_module IN LISTS _modules)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${_module}/CMakeLists.txt)
-    add_subdirectory(${_module})
-  endif()
+  add_subdirectory(${_module})
 endforeach()
 
 # find_package(Tessera) from an outside project against the install tree.

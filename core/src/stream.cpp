@@ -244,23 +244,6 @@ class Arena {
 
 }  // namespace
 
-std::int64_t tile_bytes_needed(const TileKernel& kernel, const std::vector<const RasterSource*>& inputs,
-                               const std::vector<RasterSink*>& outputs, const TileGrid& grid) {
-  const KernelSpec& spec = kernel.spec();
-  i64 most = 0;
-  for (i64 id = 0; id < grid.size(); ++id) {
-    const Tile t = grid.tile(id);
-    std::vector<InputPlan> plans;
-    for (std::size_t p = 0; p < inputs.size(); ++p) {
-      const auto& port = spec.inputs[p];
-      const i64 halo = port.halo >= 0 ? port.halo : spec.halo;
-      plans.push_back(plan_input(port, inputs[p]->info(), port.window ? port.window(t) : t.core.expanded(halo)));
-    }
-    most = std::max(most, tile_bytes_for(spec, inputs, outputs, t, plans));
-  }
-  return most;
-}
-
 StreamSummary stream(const TileKernel& kernel, const std::vector<const RasterSource*>& inputs,
                      const std::vector<RasterSink*>& outputs, const StreamOptions& options) {
   const auto start = std::chrono::steady_clock::now();

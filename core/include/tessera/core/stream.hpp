@@ -89,9 +89,4 @@ class KernelError : public Error {
 StreamSummary stream(const TileKernel& kernel, const std::vector<const RasterSource*>& inputs,
                      const std::vector<RasterSink*>& outputs, const StreamOptions& options);
 
-// The bytes one tile would need (as stream() accounts them) for this kernel,
-// these rasters and this grid: the largest over all tiles.
-std::int64_t tile_bytes_needed(const TileKernel& kernel, const std::vector<const RasterSource*>& inputs,
-                               const std::vector<RasterSink*>& outputs, const TileGrid& grid);
-
 }  // namespace tessera

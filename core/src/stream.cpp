@@ -187,28 +187,37 @@ void fill_constant(const AnyView& v, double value) {
   });
 }
 
-// Large buffers (tile arenas, per-worker scratch): 2 MiB-aligned and, from
-// 4 MiB up, offered to transparent huge pages, because first-touch page
-// faults of fresh memory cost 10-20% of a kernel's time on the VMs we
-// measure on. Freed with std::free.
+// Large buffers (tile arenas, per-worker scratch): from 2 MiB up, rounded up
+// to whole 2 MiB pages, 2 MiB-aligned, offered to transparent huge pages and
+// faulted in with one MADV_POPULATE_WRITE call. Why: on the paravirtualized
+// VMs we measure on, a first-touch fault of a 4 KiB page costs 10-40 us, so
+// six fresh 2 MiB tile arenas took about 25 ms of a 45 ms job in 4 KiB
+// faults; as huge pages populated up front they take about 1 ms. The
+// rounding is counted against the budget (buffer_size), so the accounted
+// bytes are the resident ones. Freed with std::free.
 struct FreeDeleter {
   void operator()(std::byte* p) const { std::free(p); }
 };
 using Buffer = std::unique_ptr<std::byte[], FreeDeleter>;
 
+constexpr i64 kHugePage = 2 * 1024 * 1024;
+
 i64 buffer_size(i64 bytes) {
-  constexpr i64 huge = 2 * 1024 * 1024;
-  return bytes >= 2 * huge ? (bytes + huge - 1) / huge * huge : align_up(bytes);
+  return bytes >= kHugePage ? (bytes + kHugePage - 1) / kHugePage * kHugePage : align_up(bytes);
 }
 
 Buffer allocate_buffer(i64 bytes) {
-  constexpr std::size_t huge = 2 * 1024 * 1024;
   const i64 size = buffer_size(bytes);
-  const std::size_t alignment = size >= static_cast<i64>(2 * huge) ? huge : static_cast<std::size_t>(kAlign);
+  const bool huge = size >= kHugePage;
+  const std::size_t alignment = huge ? static_cast<std::size_t>(kHugePage) : static_cast<std::size_t>(kAlign);
   auto* p = static_cast<std::byte*>(std::aligned_alloc(alignment, static_cast<std::size_t>(size)));
   if (!p) throw std::bad_alloc();
 #ifdef MADV_HUGEPAGE
-  if (alignment == huge) ::madvise(p, static_cast<std::size_t>(size), MADV_HUGEPAGE);
+  if (huge) ::madvise(p, static_cast<std::size_t>(size), MADV_HUGEPAGE);
+#endif
+#ifdef MADV_POPULATE_WRITE
+  // Best effort (Linux >= 5.14): without it the pages fault in on first use.
+  if (huge) ::madvise(p, static_cast<std::size_t>(size), MADV_POPULATE_WRITE);
 #endif
   return Buffer(p);
 }

@@ -6,6 +6,7 @@ tessera_add_module(geometry SOURCES
   src/affine.cpp
   src/crs.cpp
   src/features.cpp
+  src/fundamental.cpp
   src/gdal_init.cpp
   src/local_frame.cpp
   src/raycast.cpp

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <tuple>
 
 #include "tessera/core/error.hpp"
@@ -99,30 +100,138 @@ KeypointSet detect_sift(View<const float> window, const SiftOptions& options) {
   return out;
 }
 
+namespace {
+
+// The reference: OpenCV's brute-force matcher both ways (two full passes).
+std::vector<Match> opencv_ratio_matches(const KeypointSet& k1, const KeypointSet& k2, const SiftMatchOptions& options) {
+  std::vector<Match> candidates;
+  const cv::Mat d1(static_cast<int>(k1.keypoints.size()), 128, CV_32F, const_cast<float*>(k1.descriptors.data()));
+  const cv::Mat d2(static_cast<int>(k2.keypoints.size()), 128, CV_32F, const_cast<float*>(k2.descriptors.data()));
+  cv::BFMatcher matcher(cv::NORM_L2);
+  std::vector<std::vector<cv::DMatch>> forward, backward;
+  matcher.knnMatch(d1, d2, forward, 2);
+  if (options.cross_check) matcher.knnMatch(d2, d1, backward, 1);
+  for (const auto& f : forward) {
+    if (f.size() < 2 || !(f[0].distance < options.ratio * f[1].distance)) continue;
+    if (options.cross_check && (backward[static_cast<std::size_t>(f[0].trainIdx)].empty() ||
+                                backward[static_cast<std::size_t>(f[0].trainIdx)][0].trainIdx != f[0].queryIdx))
+      continue;
+    candidates.push_back({k1.keypoints[static_cast<std::size_t>(f[0].queryIdx)].p,
+                          k2.keypoints[static_cast<std::size_t>(f[0].trainIdx)].p});
+  }
+  return candidates;
+}
+
+}  // namespace
+
+namespace {
+
+// Squared L2 distance of two 128-float descriptors: eight running sums in a
+// fixed order (the compiler vectorizes across them), so the value does not
+// depend on the call site.
+inline float descriptor_distance2(const float* a, const float* b) {
+  float acc[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+  for (int k = 0; k < 128; k += 8)
+    for (int j = 0; j < 8; ++j) {
+      const float d = a[k + j] - b[k + j];
+      acc[j] += d * d;
+    }
+  return ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+}
+
+// Best and second best (squared) distances of one keypoint; index -1 = none.
+struct Nearest {
+  float d1 = std::numeric_limits<float>::infinity(), d2 = std::numeric_limits<float>::infinity();
+  int i1 = -1;
+  void offer(float d, int i) {
+    // Strict comparisons in index order: the lowest index wins a tie.
+    if (d < d1) {
+      d2 = d1, d1 = d, i1 = i;
+    } else if (d < d2) {
+      d2 = d;
+    }
+  }
+};
+
+// Ratio test (and cross check) over candidate pairs. SiftMatcher::OnePass:
+// every pair is a candidate (brute force, one pass serving both directions).
+// SiftMatcher::EpipolarBand with a prior F: only pairs within
+// prior_threshold_px of its epipolar lines (epipolar_distance(), the filter
+// the prior applies anyway) are compared, so nearest and second nearest are
+// taken inside the band.
+std::vector<Match> ratio_matches(const KeypointSet& k1, const KeypointSet& k2, const SiftMatchOptions& o) {
+  const int n1 = static_cast<int>(k1.keypoints.size()), n2 = static_cast<int>(k2.keypoints.size());
+  std::vector<Nearest> forward(static_cast<std::size_t>(n1)), backward(static_cast<std::size_t>(n2));
+  // With a prior: the epipolar distance of (p1, p2) is 0.5 |x2^T F x1| (1/|l2| + 1/|l1|),
+  // l2 = F x1 and l1 = F^T x2; their parts are computed once per keypoint.
+  std::vector<double> la(static_cast<std::size_t>(n1)), lb(la.size()), lc(la.size()), inv1(la.size()), inv2(static_cast<std::size_t>(n2));
+  const bool banded = o.prior_F && o.matcher == SiftMatcher::EpipolarBand;
+  if (banded) {
+    const Eigen::Matrix3d& F = *o.prior_F;
+    for (int i = 0; i < n1; ++i) {
+      const Eigen::Vector2d& p = k1.keypoints[static_cast<std::size_t>(i)].p;
+      const Eigen::Vector3d l = F * Eigen::Vector3d(p.x(), p.y(), 1.0);
+      la[i] = l[0], lb[i] = l[1], lc[i] = l[2], inv1[i] = 1.0 / std::hypot(l[0], l[1]);
+    }
+    for (int j = 0; j < n2; ++j) {
+      const Eigen::Vector2d& p = k2.keypoints[static_cast<std::size_t>(j)].p;
+      const Eigen::Vector3d l = F.transpose() * Eigen::Vector3d(p.x(), p.y(), 1.0);
+      inv2[j] = 1.0 / std::hypot(l[0], l[1]);
+    }
+  }
+  std::vector<int> band;
+  band.reserve(static_cast<std::size_t>(n2));
+  for (int i = 0; i < n1; ++i) {
+    const float* d1 = k1.descriptors.data() + static_cast<std::size_t>(i) * 128;
+    Nearest& f = forward[static_cast<std::size_t>(i)];
+    band.clear();
+    if (banded) {
+      for (int j = 0; j < n2; ++j) {
+        const Eigen::Vector2d& p = k2.keypoints[static_cast<std::size_t>(j)].p;
+        const double r = la[i] * p.x() + lb[i] * p.y() + lc[i];
+        if (0.5 * std::abs(r) * (inv1[i] + inv2[j]) <= o.prior_threshold_px) band.push_back(j);
+      }
+    }
+    const int m = banded ? static_cast<int>(band.size()) : n2;
+    for (int k = 0; k < m; ++k) {
+      const int j = banded ? band[static_cast<std::size_t>(k)] : k;
+      const float d = descriptor_distance2(d1, k2.descriptors.data() + static_cast<std::size_t>(j) * 128);
+      f.offer(d, j);
+      backward[static_cast<std::size_t>(j)].offer(d, i);
+    }
+  }
+  std::vector<Match> out;
+  const float ratio = static_cast<float>(o.ratio);
+  for (int i = 0; i < n1; ++i) {
+    const Nearest& f = forward[static_cast<std::size_t>(i)];
+    // Lowe's test on distances (not squared), as OpenCV's matchers report them.
+    if (f.i1 < 0 || !std::isfinite(f.d2) || !(std::sqrt(f.d1) < ratio * std::sqrt(f.d2))) continue;
+    if (o.cross_check && backward[static_cast<std::size_t>(f.i1)].i1 != i) continue;
+    out.push_back({k1.keypoints[static_cast<std::size_t>(i)].p, k2.keypoints[static_cast<std::size_t>(f.i1)].p});
+  }
+  return out;
+}
+
+}  // namespace
+
 SiftMatchSummary match_sift(View<const float> window1, View<const float> window2, const SiftMatchOptions& options) {
   options.validate();
   const auto start = std::chrono::steady_clock::now();
   const KeypointSet k1 = detect_sift(window1, options.sift), k2 = detect_sift(window2, options.sift);
+  const auto detected = std::chrono::steady_clock::now();
   SiftMatchSummary s;
+  s.detect_seconds = std::chrono::duration<double>(detected - start).count();
   s.keypoints1 = static_cast<i64>(k1.keypoints.size());
   s.keypoints2 = static_cast<i64>(k2.keypoints.size());
   std::vector<Match> candidates;
   if (k1.keypoints.size() >= 2 && k2.keypoints.size() >= 2) {
-    const cv::Mat d1(static_cast<int>(k1.keypoints.size()), 128, CV_32F, const_cast<float*>(k1.descriptors.data()));
-    const cv::Mat d2(static_cast<int>(k2.keypoints.size()), 128, CV_32F, const_cast<float*>(k2.descriptors.data()));
-    cv::BFMatcher matcher(cv::NORM_L2);
-    std::vector<std::vector<cv::DMatch>> forward, backward;
-    matcher.knnMatch(d1, d2, forward, 2);
-    if (options.cross_check) matcher.knnMatch(d2, d1, backward, 1);
-    for (const auto& f : forward) {
-      if (f.size() < 2 || !(f[0].distance < options.ratio * f[1].distance)) continue;
-      if (options.cross_check && (backward[static_cast<std::size_t>(f[0].trainIdx)].empty() ||
-                                  backward[static_cast<std::size_t>(f[0].trainIdx)][0].trainIdx != f[0].queryIdx))
-        continue;
-      candidates.push_back({k1.keypoints[static_cast<std::size_t>(f[0].queryIdx)].p,
-                            k2.keypoints[static_cast<std::size_t>(f[0].trainIdx)].p});
+    if (options.matcher == SiftMatcher::OpenCvBruteForce) {
+      candidates = opencv_ratio_matches(k1, k2, options);
+    } else {
+      candidates = ratio_matches(k1, k2, options);
     }
   }
+  s.match_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - detected).count();
   s.ratio_matches = static_cast<i64>(candidates.size());
   if (options.prior_F) {
     std::vector<Match> kept;

@@ -399,20 +399,23 @@ Localization localize(const RpcModel& rpc, double x, double y, double h, const L
 
 namespace {
 
-// A quadratic guess of the normalised ground point (L, P) from (x, y, h),
-// fitted to exact localizations on a grid over the inputs' bounding box: it
-// starts the batch Newton iterations a tiny step from the answer.
+// A cubic guess of the normalised ground point (L, P) = f(u, v, w), with
+// (u, v, w) the inputs (x, y, h) mapped to [-1, 1] over their bounding box,
+// fitted to exact localizations on a Chebyshev-Lobatto grid over the box
+// (the cubic uses the 20 RPC00B terms of (u, v, w)); and a quadratic model in
+// (u, v, w) of the inverse Jacobian G = d(L, P)/d(x, y) at fixed h. The batch
+// iterations then take chord steps (L, P) -= G * residual: no Jacobian of the
+// RPC is evaluated, and since both the seed error and |I - G J| are tiny, one
+// step usually lands below the tolerance.
 struct LocalizationSeed {
-  static constexpr int kTerms = 10;
   bool valid = false;
   double cx = 0, cy = 0, ch = 0, sx = 1, sy = 1, sh = 1;
-  Eigen::Matrix<double, kTerms, 2> c = Eigen::Matrix<double, kTerms, 2>::Zero();
-
-  static void basis(double u, double v, double w, double* b) {
-    b[0] = 1, b[1] = u, b[2] = v, b[3] = w, b[4] = u * v, b[5] = u * w, b[6] = v * w, b[7] = u * u, b[8] = v * v,
-    b[9] = w * w;
-  }
+  std::array<double, 20> cl{}, cp{};  // L and P in the RPC00B terms of (u, v, w)
+  double g[4][10] = {};               // G entries (Lx, Ly, Px, Py), quadratics in (u, v, w)
 };
+
+// Points of the seed grid: 5 x 5 in the image, 4 heights.
+constexpr int kSeedGrid = 5, kSeedHeights = 4;
 
 LocalizationSeed fit_seed(const RpcModel& r, std::span<const double> x, std::span<const double> y,
                           std::span<const double> h, const LocalizeOptions& o) {
@@ -424,43 +427,66 @@ LocalizationSeed fit_seed(const RpcModel& r, std::span<const double> x, std::spa
     for (int k = 0; k < 3; ++k) lo[k] = std::min(lo[k], v[k]), hi[k] = std::max(hi[k], v[k]);
   }
   if (!(lo[0] <= hi[0])) return seed;
+  // The fit costs kSeedGrid^2 * kSeedHeights careful localizations: for a
+  // few points the careful path itself is cheaper.
+  if (x.size() < 4 * kSeedGrid * kSeedGrid * kSeedHeights) return seed;
   seed.cx = 0.5 * (lo[0] + hi[0]), seed.cy = 0.5 * (lo[1] + hi[1]), seed.ch = 0.5 * (lo[2] + hi[2]);
-  seed.sx = hi[0] > lo[0] ? 2.0 / (hi[0] - lo[0]) : 1.0;
-  seed.sy = hi[1] > lo[1] ? 2.0 / (hi[1] - lo[1]) : 1.0;
-  seed.sh = hi[2] > lo[2] ? 2.0 / (hi[2] - lo[2]) : 1.0;
-  constexpr int kGrid = 5, kHeights = 3;
-  Eigen::Matrix<double, kGrid * kGrid * kHeights, LocalizationSeed::kTerms> A;
-  Eigen::Matrix<double, kGrid * kGrid * kHeights, 2> b;
+  // A degenerate extent gets a unit one (1 px, 1 m): the grid stays regular.
+  seed.sx = hi[0] > lo[0] ? 2.0 / (hi[0] - lo[0]) : 2.0;
+  seed.sy = hi[1] > lo[1] ? 2.0 / (hi[1] - lo[1]) : 2.0;
+  seed.sh = hi[2] > lo[2] ? 2.0 / (hi[2] - lo[2]) : 2.0;
+  constexpr int kRows = kSeedGrid * kSeedGrid * kSeedHeights;
+  Eigen::Matrix<double, kRows, 20> A;
+  Eigen::Matrix<double, kRows, 10> A1;
+  Eigen::Matrix<double, kRows, 2> b;
+  Eigen::Matrix<double, kRows, 4> bg;
   int row = 0;
-  for (int k = 0; k < kHeights; ++k)
-    for (int j = 0; j < kGrid; ++j)
-      for (int i = 0; i < kGrid; ++i, ++row) {
-        const double u = -1 + 2.0 * i / (kGrid - 1), v = -1 + 2.0 * j / (kGrid - 1), w = -1 + 2.0 * k / (kHeights - 1);
+  for (int k = 0; k < kSeedHeights; ++k)
+    for (int j = 0; j < kSeedGrid; ++j)
+      for (int i = 0; i < kSeedGrid; ++i, ++row) {
+        // Chebyshev-Lobatto nodes: the box's edges and corners are samples.
+        const double u = std::cos(M_PI * i / (kSeedGrid - 1)), v = std::cos(M_PI * j / (kSeedGrid - 1)),
+                     w = std::cos(M_PI * k / (kSeedHeights - 1));
         const double px = seed.cx + u / seed.sx, py = seed.cy + v / seed.sy, ph = seed.ch + w / seed.sh;
         const Localization l = localize_checked(r, px, py, ph, o);
         if (!l.ok()) return seed;  // no seed: every point takes the careful scalar path
-        double basis_row[LocalizationSeed::kTerms];
-        LocalizationSeed::basis(u, v, w, basis_row);
-        for (int c = 0; c < LocalizationSeed::kTerms; ++c) A(row, c) = basis_row[c];
-        b(row, 0) = (l.lon - r.lon_off) / r.lon_scale;
-        b(row, 1) = (l.lat - r.lat_off) / r.lat_scale;
+        double t[20];
+        rpc_terms(u, v, w, t);
+        for (int c = 0; c < 20; ++c) A(row, c) = t[c];
+        for (int c = 0; c < 10; ++c) A1(row, c) = t[c];  // the quadratic terms come first
+        const double L = (l.lon - r.lon_off) / r.lon_scale, P = (l.lat - r.lat_off) / r.lat_scale;
+        b(row, 0) = L, b(row, 1) = P;
+        double qx, qy;
+        Eigen::Matrix<double, 2, 3> J;
+        project_normalised_jacobian(r, L, P, (ph - r.height_off) / r.height_scale, qx, qy, J);
+        const Eigen::Matrix2d G = J.leftCols<2>().inverse();
+        bg(row, 0) = G(0, 0), bg(row, 1) = G(0, 1), bg(row, 2) = G(1, 0), bg(row, 3) = G(1, 1);
       }
-  seed.c = A.colPivHouseholderQr().solve(b);
-  seed.valid = seed.c.allFinite();
+  const Eigen::Matrix<double, 20, 2> c = A.colPivHouseholderQr().solve(b);
+  const Eigen::Matrix<double, 10, 4> cg = A1.colPivHouseholderQr().solve(bg);
+  for (int k = 0; k < 20; ++k) seed.cl[k] = c(k, 0), seed.cp[k] = c(k, 1);
+  for (int e = 0; e < 4; ++e)
+    for (int k = 0; k < 10; ++k) seed.g[e][k] = cg(k, e);
+  seed.valid = c.allFinite() && cg.allFinite();
   return seed;
 }
 
-// Localizes points [begin, end): blocks of kBlock points iterate together
-// from the seed (one Newton step, then chord steps; no damping, a few
-// iterations); points that do not converge there take the careful scalar path. Same guarantee: a point is Converged only if
-// its residual at the returned position is <= tolerance.
+// Localizes points [begin, end): blocks of kBlock points start at the seed
+// and take chord steps with the seed's inverse Jacobian across SIMD lanes (a
+// few at most, no damping); points that do not converge there take the
+// careful scalar path. Same guarantee: a point is Converged only if its
+// residual at the returned position, evaluated with the exact model, is <=
+// tolerance.
 TESSERA_RPC_CLONES
 void localize_range(const RpcModel& r, const LocalizationSeed& seed, const double* x, const double* y,
                     const double* h, double* lon, double* lat, LocalizeStatus* status, std::size_t begin,
                     std::size_t end, const LocalizeOptions& o, LocalizeSummary& s) {
-  const int vector_iterations = std::min(o.max_iterations, 8);
+  const int vector_iterations = std::min(o.max_iterations, 4);
   const double ih = 1.0 / r.height_scale;
-  auto record = [&](std::size_t k, const Localization& l) {
+  const double tol2 = o.tolerance_px * o.tolerance_px;
+  auto careful = [&](std::size_t k) {
+    const Localization l = localize_checked(r, x[k], y[k], h[k], o);
+    ++s.careful;
     if (status) status[k] = l.status;
     s.max_iterations_used = std::max(s.max_iterations_used, l.iterations);
     ++s.points;
@@ -473,68 +499,91 @@ void localize_range(const RpcModel& r, const LocalizationSeed& seed, const doubl
       ++s.failed;
     }
   };
-  double L[kBlock], P[kBlock], H[kBlock], X[kBlock], Y[kBlock], px[kBlock], py[kBlock];
-  double xl[kBlock], xp[kBlock], yl[kBlock], yp[kBlock], res[kBlock], U[kBlock], V[kBlock], W[kBlock];
-  double c0[10], c1[10];
-  for (int k = 0; k < 10; ++k) c0[k] = seed.c(k, 0), c1[k] = seed.c(k, 1);
-  int iters[kBlock];
-  bool conv[kBlock];
+  alignas(64) double L[kBlock], P[kBlock], H[kBlock], X[kBlock], Y[kBlock], px[kBlock], py[kBlock], res2[kBlock];
+  alignas(64) double gxl[kBlock], gyl[kBlock], gxp[kBlock], gyp[kBlock], W[kBlock];
+  const double* cl = seed.cl.data();
+  const double* cp = seed.cp.data();
+  const double* g0 = seed.g[0];
+  const double* g1 = seed.g[1];
+  const double* g2 = seed.g[2];
+  const double* g3 = seed.g[3];
+  double max_res2 = 0;
+  int max_it = 0;
   for (std::size_t start = begin; start < end; start += kBlock) {
     const std::size_t m = std::min<std::size_t>(kBlock, end - start);
     if (!seed.valid) {
-      for (std::size_t i = 0; i < m; ++i) record(start + i, localize_checked(r, x[start + i], y[start + i], h[start + i], o));
+      for (std::size_t i = 0; i < m; ++i) careful(start + i);
       continue;
     }
-    for (std::size_t i = 0; i < kBlock; ++i) {
-      const std::size_t k = start + std::min(i, m - 1);
-      X[i] = x[k], Y[i] = y[k], H[i] = (h[k] - r.height_off) * ih;
-      U[i] = (x[k] - seed.cx) * seed.sx, V[i] = (y[k] - seed.cy) * seed.sy, W[i] = (h[k] - seed.ch) * seed.sh;
-      conv[i] = false, iters[i] = 0;
+    if (m == kBlock) {  // contiguous loads
+      for (int i = 0; i < kBlock; ++i) X[i] = x[start + i], Y[i] = y[start + i], W[i] = h[start + i];
+    } else {            // the tail repeats its last point
+      for (std::size_t i = 0; i < kBlock; ++i) {
+        const std::size_t k = start + std::min(i, m - 1);
+        X[i] = x[k], Y[i] = y[k], W[i] = h[k];
+      }
     }
     for (int i = 0; i < kBlock; ++i) {  // the seed, vectorized across lanes
-      const double u = U[i], v = V[i], w = W[i];
-      const double b[10] = {1, u, v, w, u * v, u * w, v * w, u * u, v * v, w * w};
-      double l = 0, p = 0;
-      for (int k = 0; k < 10; ++k) l += c0[k] * b[k], p += c1[k] * b[k];
+      const double u = (X[i] - seed.cx) * seed.sx, v = (Y[i] - seed.cy) * seed.sy, w = (W[i] - seed.ch) * seed.sh;
+      H[i] = (W[i] - r.height_off) * ih;
+      const double uv = u * v, uw = u * w, vw = v * w, uu = u * u, vv = v * v, ww = w * w;
+      double l = cl[0], p = cp[0];
+#define TESSERA_SEED_TERM(k, t) do { const double tv_ = (t); l += cl[k] * tv_, p += cp[k] * tv_; } while (0)
+      TESSERA_SEED_TERM(1, u); TESSERA_SEED_TERM(2, v); TESSERA_SEED_TERM(3, w); TESSERA_SEED_TERM(4, uv);
+      TESSERA_SEED_TERM(5, uw); TESSERA_SEED_TERM(6, vw); TESSERA_SEED_TERM(7, uu); TESSERA_SEED_TERM(8, vv);
+      TESSERA_SEED_TERM(9, ww); TESSERA_SEED_TERM(10, uv * w); TESSERA_SEED_TERM(11, uu * u);
+      TESSERA_SEED_TERM(12, uv * v); TESSERA_SEED_TERM(13, uw * w); TESSERA_SEED_TERM(14, uu * v);
+      TESSERA_SEED_TERM(15, vv * v); TESSERA_SEED_TERM(16, vw * w); TESSERA_SEED_TERM(17, uu * w);
+      TESSERA_SEED_TERM(18, vv * w); TESSERA_SEED_TERM(19, ww * w);
+#undef TESSERA_SEED_TERM
       L[i] = l, P[i] = p;
+      // The inverse Jacobian's quadratics, terms in the same order as the seed's.
+#define TESSERA_G(g) (g[0] + g[1] * u + g[2] * v + g[3] * w + g[4] * uv + g[5] * uw + g[6] * vw + g[7] * uu + g[8] * vv + g[9] * ww)
+      gxl[i] = TESSERA_G(g0);
+      gyl[i] = TESSERA_G(g1);
+      gxp[i] = TESSERA_G(g2);
+      gyp[i] = TESSERA_G(g3);
+#undef TESSERA_G
     }
-    for (int it = 0;; ++it) {
-      // Newton at the seed, then chord steps: the Jacobian of the (very
-      // close) seed is kept, so later steps cost a plain evaluation each.
-      if (it == 0) eval_block<true>(r, L, P, H, px, py, xl, xp, yl, yp);
-      else eval_block<false>(r, L, P, H, px, py, nullptr, nullptr, nullptr, nullptr);
-      bool all = true;
+    // Evaluate, then step the lanes still above the tolerance. A lane that
+    // has converged is not moved, so evaluating it again gives the same
+    // residual: no per-lane state beyond (L, P) is needed, and the loop has
+    // no branches across lanes.
+    int it = 0;
+    for (;; ++it) {
+      eval_block<false>(r, L, P, H, px, py, nullptr, nullptr, nullptr, nullptr);
+      int above = 0;
       for (int i = 0; i < kBlock; ++i) {
-        if (conv[i]) continue;
         const double rx = px[i] - X[i], ry = py[i] - Y[i];
-        res[i] = std::sqrt(rx * rx + ry * ry);
-        iters[i] = it;
-        if (res[i] <= o.tolerance_px) {
-          conv[i] = true;
-          continue;
-        }
-        all = false;
-        // Step on the 2x2 system (Cramer's rule).
-        const double det = xl[i] * yp[i] - xp[i] * yl[i];
-        L[i] -= (yp[i] * rx - xp[i] * ry) / det;
-        P[i] -= (xl[i] * ry - yl[i] * rx) / det;
+        const double e2 = rx * rx + ry * ry;
+        res2[i] = e2;
+        // !(e2 <= tol2) also steps a NaN lane, which then stays NaN and goes careful.
+        const double keep = e2 <= tol2 ? 0.0 : 1.0;
+        above += e2 <= tol2 ? 0 : 1;
+        // Chord step with the seed's inverse Jacobian.
+        L[i] -= keep * (gxl[i] * rx + gyl[i] * ry);
+        P[i] -= keep * (gxp[i] * rx + gyp[i] * ry);
       }
-      if (all || it == vector_iterations) break;
+      if (above == 0 || it == vector_iterations) break;
     }
+    // The lanes' (L, P) were not moved after their last evaluation when they
+    // converged (keep = 0), so res2 is the residual at the returned point.
     for (std::size_t i = 0; i < m; ++i) {
-      if (conv[i]) {
-        Localization l;
-        l.lon = L[i] * r.lon_scale + r.lon_off;
-        l.lat = P[i] * r.lat_scale + r.lat_off;
-        l.status = LocalizeStatus::Converged;
-        l.iterations = iters[i];
-        l.residual_px = res[i];
-        record(start + i, l);
+      const std::size_t k = start + i;
+      if (res2[i] <= tol2) {
+        lon[k] = L[i] * r.lon_scale + r.lon_off;
+        lat[k] = P[i] * r.lat_scale + r.lat_off;
+        if (status) status[k] = LocalizeStatus::Converged;
+        ++s.points, ++s.converged;
+        max_res2 = std::max(max_res2, res2[i]);
       } else {
-        record(start + i, localize_checked(r, x[start + i], y[start + i], h[start + i], o));
+        careful(k);
       }
     }
+    max_it = std::max(max_it, it);
   }
+  s.max_residual_px = std::max(s.max_residual_px, std::sqrt(max_res2));
+  s.max_iterations_used = std::max(s.max_iterations_used, max_it);
 }
 
 }  // namespace
@@ -562,6 +611,7 @@ LocalizeSummary localize_many(const RpcModel& rpc, std::span<const double> x, st
     s.points += p.points, s.converged += p.converged, s.failed += p.failed;
     s.max_residual_px = std::max(s.max_residual_px, p.max_residual_px);
     s.max_iterations_used = std::max(s.max_iterations_used, p.max_iterations_used);
+    s.careful += p.careful;
   }
   return s;
 }

@@ -3,6 +3,7 @@ tessera_add_test(geometry_tests
     affine_test.cpp
     crs_test.cpp
     features_test.cpp
+    fundamental_test.cpp
     local_frame_test.cpp
     raycast_test.cpp
     rpc_test.cpp
@@ -14,3 +15,9 @@ tessera_add_test(geometry_tests
     synth_render_test.cpp
     rpc_fit_test.cpp
   LIBS tessera::geometry GDAL::GDAL Eigen3::Eigen)
+
+# The `tessera rpc` subcommands end to end (needs the tessera command).
+if(TARGET tessera)
+  add_test(NAME geometry_rpc_cli
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/rpc_cli_test.sh $<TARGET_FILE:tessera> ${TESSERA_SHARED_DATA_DIR})
+endif()

@@ -1,6 +1,7 @@
 // Tests of SIFT matching (features.hpp): exact offsets on a translated copy,
 // determinism, the keypoint cap, NaN masking, and matches on the real
-// Pleiades pair that agree with the epipolar geometry of the RPCs.
+// Pleiades pair that agree with the epipolar geometry of the RPCs; the
+// epipolar-band search against OpenCV's brute force on the real pair.
 #include "tessera/geometry/features.hpp"
 
 #include <gdal.h>
@@ -95,6 +96,71 @@ TEST(Features, RealPairMatchesFollowTheRpcEpipolarGeometry) {
   // The RPCs of the pair agree with the image content to about a pixel (bias).
   EXPECT_GT(median, 0.3);
   EXPECT_LT(median, 1.5);
+}
+
+// The epipolar-band search against the reference brute force (OpenCV's
+// BFMatcher both ways, then the prior filter), on a 2000-keypoint window pair
+// of the real images, with and without a prior.
+TEST(Features, BandSearchAgreesWithBruteForceOnTheRealPair) {
+  const RpcModel r1 = read_rpc(test::pleiades(1)), r2 = read_rpc(test::pleiades(2));
+  const Localization c = localize(r1, 512, 512, 2300);
+  ASSERT_TRUE(c.ok());
+  const Eigen::Vector2d c2 = r2.project(c.lon, c.lat, 2300);
+  const Rect w1{212, 212, 600, 600};
+  const Rect w2{static_cast<i64>(c2.x()) - 300, static_cast<i64>(c2.y()) - 300, 600, 600};
+  const Image<float> a = read_window(test::pleiades(1), w1), b = read_window(test::pleiades(2), w2);
+  const LocalFrame frame(c.lon, c.lat, 2300);
+  SiftMatchOptions o;
+  o.sift.max_keypoints = 2000;  // as tile rectification uses it
+  o.prior_F = affine_fundamental_matrix(affine_approximation(r1, c.lon, c.lat, 2300, frame),
+                                        affine_approximation(r2, c.lon, c.lat, 2300, frame));
+  o.prior_threshold_px = 30;
+  SiftMatchOptions reference = o, one_pass = o;
+  reference.matcher = SiftMatcher::OpenCvBruteForce;
+  o.matcher = SiftMatcher::EpipolarBand;
+  const SiftMatchSummary band = match_sift(a.cview(), b.cview(), o);
+  const SiftMatchSummary brute = match_sift(a.cview(), b.cview(), reference);
+  const SiftMatchSummary again = match_sift(a.cview(), b.cview(), o);
+  ASSERT_EQ(band.matches.size(), again.matches.size());  // deterministic
+  for (std::size_t k = 0; k < band.matches.size(); ++k) EXPECT_EQ(band.matches[k].p2, again.matches[k].p2);
+  // Matches of the brute force that the band search also returns.
+  std::size_t shared = 0;
+  for (const Match& m : brute.matches)
+    for (const Match& n : band.matches)
+      if (m.p1 == n.p1 && m.p2 == n.p2) {
+        ++shared;
+        break;
+      }
+  std::printf("600x600 windows, %lld/%lld keypoints: band %zu matches (rms %.3f px), matching %.3f s; brute force "
+              "%zu matches (rms %.3f px), matching %.3f s; %zu shared; detection %.3f s\n",
+              static_cast<long long>(band.keypoints1), static_cast<long long>(band.keypoints2), band.matches.size(),
+              band.rms_epipolar_px, band.match_seconds, brute.matches.size(), brute.rms_epipolar_px,
+              brute.match_seconds, shared, band.detect_seconds);
+  EXPECT_EQ(band.ratio_matches, band.prior_matches);  // the band search only pairs points inside the band
+  EXPECT_GE(shared, brute.matches.size() * 95 / 100);  // it finds (nearly) every brute-force match
+  EXPECT_GE(band.matches.size(), brute.matches.size());
+  EXPECT_LE(band.matches.size(), brute.matches.size() * 13 / 10);
+  EXPECT_LT(band.rms_epipolar_px, brute.rms_epipolar_px + 0.05);
+  // The default one-pass matcher with the prior gives the reference's matches.
+  const SiftMatchSummary one = match_sift(a.cview(), b.cview(), one_pass);
+  std::printf("with the prior: one-pass %zu matches, matching %.3f s\n", one.matches.size(), one.match_seconds);
+  EXPECT_NEAR(static_cast<double>(one.prior_matches), static_cast<double>(brute.prior_matches),
+              0.01 * static_cast<double>(brute.prior_matches) + 1);
+  EXPECT_NEAR(static_cast<double>(one.matches.size()), static_cast<double>(brute.matches.size()),
+              0.01 * static_cast<double>(brute.matches.size()) + 1);
+  // Without a prior, the one-pass brute force gives OpenCV's matches exactly
+  // (same distances up to float rounding; the ratio test rarely sits on a tie).
+  o.prior_F.reset();
+  reference.prior_F.reset();
+  const SiftMatchSummary all = match_sift(a.cview(), b.cview(), o);
+  const SiftMatchSummary all_cv = match_sift(a.cview(), b.cview(), reference);
+  std::printf("no prior: one-pass %lld ratio matches in %.3f s, OpenCV %lld in %.3f s\n",
+              static_cast<long long>(all.ratio_matches), all.match_seconds, static_cast<long long>(all_cv.ratio_matches),
+              all_cv.match_seconds);
+  EXPECT_NEAR(static_cast<double>(all.ratio_matches), static_cast<double>(all_cv.ratio_matches),
+              0.01 * static_cast<double>(all_cv.ratio_matches) + 1);
+  EXPECT_NEAR(static_cast<double>(all.matches.size()), static_cast<double>(all_cv.matches.size()),
+              0.01 * static_cast<double>(all_cv.matches.size()) + 1);
 }
 
 }  // namespace

@@ -3,7 +3,9 @@
 // whose rays lean 31 degrees from the vertical toward the east. Exact answers:
 // ground and roof hits, a hit on the bilinear wall, a ray grazing the roof
 // edge that lands on the ground beyond it, a ray into a gap (Gap unfilled, the
-// ground once filled), a miss, and the GeoTIFF reader.
+// ground once filled), a miss, and the GeoTIFF reader; each for both the
+// Exact and the Cached method. On a town of boxes with gaps the two methods
+// agree to 1 cm, and the batch agrees with single rays for any thread count.
 #include "tessera/geometry/raycast.hpp"
 
 #include <cpl_string.h>
@@ -13,6 +15,9 @@
 
 #include <cmath>
 #include <cstdio>
+#include <random>
+
+#include <oneapi/tbb/task_arena.h>
 
 #include "tessera/core/error.hpp"
 #include "test_data.hpp"
@@ -55,65 +60,76 @@ struct Scene {
     utm.to_wgs84(dsm.e0 + i * dsm.dx, dsm.n0 + j * dsm.dy, lon, lat);
     return rpc.project(lon, lat, h);
   }
-  RayHit cast(double i, double j, double h, const Dsm* other = nullptr) const {
+  RayHit cast(double i, double j, double h, const Dsm* other = nullptr,
+              RaycastMethod method = RaycastMethod::Cached) const {
     const Eigen::Vector2d p = image_point(i, j, h);
-    return raycast(rpc, other ? *other : dsm, utm, p.x(), p.y());
+    RaycastOptions o;
+    o.method = method;
+    return raycast(rpc, other ? *other : dsm, utm, p.x(), p.y(), o);
   }
   double cell_i(const RayHit& r) const { return (r.easting - dsm.e0) / dsm.dx; }
 };
 
 TEST(Raycast, GroundRoofAndWall) {
   const Scene s;
-  const RayHit ground = s.cast(50.3, 60.0, 10);
+  for (const RaycastMethod method : {RaycastMethod::Exact, RaycastMethod::Cached}) {
+  SCOPED_TRACE(to_string(method));
+  const RayHit ground = s.cast(50.3, 60.0, 10, nullptr, method);
   ASSERT_EQ(ground.status, RaycastStatus::Hit) << to_string(ground.status);
   EXPECT_NEAR(ground.h, 10.0, 0.01);
   EXPECT_NEAR(s.cell_i(ground), 50.3, 0.01);
-  const RayHit roof = s.cast(200.2, 200.0, 30);
+  const RayHit roof = s.cast(200.2, 200.0, 30, nullptr, method);
   ASSERT_TRUE(roof.ok());
   EXPECT_NEAR(roof.h, 30.0, 0.01);
   EXPECT_NEAR(s.cell_i(roof), 200.2, 0.01);
   // The east wall is the bilinear ramp between cell centres 249 (30 m) and
   // 250 (10 m); a ray from the east meets it at 20 m at i = 249.5.
-  const RayHit wall = s.cast(249.5, 200.0, 20);
+  const RayHit wall = s.cast(249.5, 200.0, 20, nullptr, method);
   ASSERT_TRUE(wall.ok());
   EXPECT_NEAR(wall.h, 20.0, 0.01);
   EXPECT_NEAR(s.cell_i(wall), 249.5, 0.01);
   std::printf("ground hit %.4f m after %d steps; roof %.4f m; wall %.4f m\n", ground.h, ground.steps, roof.h, wall.h);
+  }
 }
 
 TEST(Raycast, RayGrazingTheRoofEdgeLandsOnTheGround) {
   const Scene s;
+  for (const RaycastMethod method : {RaycastMethod::Exact, RaycastMethod::Cached}) {
+  SCOPED_TRACE(to_string(method));
   // At 30 m the ray is 0.1 m west of the roof's west edge (i = 150), where the
   // wall ramp is at 28 m; going down it moves west, stays above the ramp and
   // meets the ground 20 m lower, 12 m further west.
-  const RayHit graze = s.cast(149.9, 200.0, 30);
+  const RayHit graze = s.cast(149.9, 200.0, 30, nullptr, method);
   ASSERT_TRUE(graze.ok());
   EXPECT_NEAR(graze.h, 10.0, 0.01);
   EXPECT_NEAR(s.cell_i(graze), 149.9 - 20 * kLean, 0.02);
   // 0.2 m further east the same height is on the roof: hit at 30 m.
-  const RayHit on_roof = s.cast(150.1, 200.0, 30);
+  const RayHit on_roof = s.cast(150.1, 200.0, 30, nullptr, method);
   ASSERT_TRUE(on_roof.ok());
   EXPECT_NEAR(on_roof.h, 30.0, 0.01);
   // The highest intersection: the ground at i = 145, just west of the
   // building, is hidden by it; its ray is at i = 157 at roof height.
-  const RayHit hidden = s.cast(145.0, 200.0, 10);
+  const RayHit hidden = s.cast(145.0, 200.0, 10, nullptr, method);
   ASSERT_TRUE(hidden.ok());
   EXPECT_NEAR(hidden.h, 30.0, 0.01);
   EXPECT_NEAR(s.cell_i(hidden), 145.0 + 20 * kLean, 0.02);
+  }
 }
 
 TEST(Raycast, GapIsReportedThenBridged) {
   const Scene s;
+  for (const RaycastMethod method : {RaycastMethod::Exact, RaycastMethod::Cached}) {
+  SCOPED_TRACE(to_string(method));
   Dsm holes;
   holes.zone = s.dsm.zone, holes.e0 = s.dsm.e0, holes.n0 = s.dsm.n0, holes.dx = 1, holes.dy = -1;
   holes.heights = s.dsm.heights.clone();
   for (i64 j = 40; j < 61; ++j)
     for (i64 i = 60; i < 65; ++i) holes.heights(i, j) = std::numeric_limits<float>::quiet_NaN();
-  const RayHit into_gap = s.cast(62.0, 50.0, 10, &holes);
+  const RayHit into_gap = s.cast(62.0, 50.0, 10, &holes, method);
   EXPECT_EQ(into_gap.status, RaycastStatus::Gap);
   EXPECT_FALSE(into_gap.ok());
   EXPECT_EQ(fill_gaps(holes), 5 * 21);
-  const RayHit bridged = s.cast(62.0, 50.0, 10, &holes);
+  const RayHit bridged = s.cast(62.0, 50.0, 10, &holes, method);
   ASSERT_TRUE(bridged.ok());
   EXPECT_NEAR(bridged.h, 10.0, 0.01);
   // A gap on the wall is bridged by the row/column average: between the roof
@@ -125,15 +141,100 @@ TEST(Raycast, GapIsReportedThenBridged) {
   fill_gaps(wall_gap);
   EXPECT_GT(wall_gap.heights(250, 200), 10.0f);
   EXPECT_LT(wall_gap.heights(248, 200), 30.0f);
+  }
 }
 
 TEST(Raycast, MissOutsideTheDsm) {
   const Scene s;
-  const RayHit miss = s.cast(-50.0, 200.0, 10);
+  for (const RaycastMethod method : {RaycastMethod::Exact, RaycastMethod::Cached}) {
+  SCOPED_TRACE(to_string(method));
+  const RayHit miss = s.cast(-50.0, 200.0, 10, nullptr, method);
   EXPECT_EQ(miss.status, RaycastStatus::Miss);
   const UtmProjection other(UtmZone{39, false});
   const Eigen::Vector2d p = s.image_point(50, 50, 10);
   EXPECT_THROW(raycast(s.rpc, s.dsm, other, p.x(), p.y()), InputError);
+  }
+}
+
+// A town: ground with a gentle slope and bumps, 60 box buildings of 5..40 m
+// (some overlapping), a few gap patches, on the Scene's 400 x 400 m grid.
+Dsm town(const Scene& s) {
+  Dsm d;
+  d.zone = s.dsm.zone, d.e0 = s.dsm.e0, d.n0 = s.dsm.n0, d.dx = 1, d.dy = -1;
+  d.heights = Image<float>(400, 400);
+  for (i64 j = 0; j < 400; ++j)
+    for (i64 i = 0; i < 400; ++i)
+      d.heights(i, j) = static_cast<float>(10 + 0.01 * i + 0.5 * std::sin(0.1 * i) * std::cos(0.07 * j));
+  std::mt19937 rng(17);
+  std::uniform_int_distribution<int> pos(10, 370), size(5, 30);
+  std::uniform_real_distribution<double> height(5, 40);
+  for (int b = 0; b < 60; ++b) {
+    const int i0 = pos(rng), j0 = pos(rng), w = size(rng), h = size(rng);
+    const float top = static_cast<float>(10 + height(rng));
+    for (int j = j0; j < std::min(400, j0 + h); ++j)
+      for (int i = i0; i < std::min(400, i0 + w); ++i) d.heights(i, j) = std::max(d.heights(i, j), top);
+  }
+  for (int g = 0; g < 5; ++g)
+    for (int j = 50 + 60 * g; j < 56 + 60 * g; ++j)
+      for (int i = 300; i < 304; ++i) d.heights(i, j) = std::numeric_limits<float>::quiet_NaN();
+  return d;
+}
+
+TEST(Raycast, CachedAndExactAgreeToOneCentimetreOnATown) {
+  const Scene s;
+  const Dsm d = town(s);
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(5, 395);
+  std::vector<double> x, y;
+  for (int k = 0; k < 1500; ++k) {
+    const Eigen::Vector2d p = s.image_point(u(rng), u(rng), 20);
+    x.push_back(p.x()), y.push_back(p.y());
+  }
+  RaycastOptions exact_o, cached_o;
+  exact_o.method = RaycastMethod::Exact;
+  std::vector<RayHit> exact(x.size()), cached(x.size());
+  const RaycastSummary se = raycast_many(s.rpc, d, x, y, exact, exact_o);
+  const RaycastSummary sc = raycast_many(s.rpc, d, x, y, cached, cached_o);
+  double worst_h = 0, worst_xy = 0;
+  int status_differs = 0;
+  for (std::size_t k = 0; k < x.size(); ++k) {
+    if (exact[k].status != cached[k].status) {
+      ++status_differs;
+      continue;
+    }
+    if (!exact[k].ok()) continue;
+    worst_h = std::max(worst_h, std::abs(exact[k].h - cached[k].h));
+    worst_xy = std::max(worst_xy, std::hypot(exact[k].easting - cached[k].easting, exact[k].northing - cached[k].northing));
+  }
+  std::printf("town, 1500 rays: exact %lld hits %lld gaps %lld misses; cached %lld hits %lld gaps, %lld exact "
+              "fallbacks; status differs %d, worst |dh| %.2e m, worst |dxy| %.2e m\n",
+              static_cast<long long>(se.hits), static_cast<long long>(se.gaps), static_cast<long long>(se.misses),
+              static_cast<long long>(sc.hits), static_cast<long long>(sc.gaps),
+              static_cast<long long>(sc.exact_fallbacks), status_differs, worst_h, worst_xy);
+  EXPECT_EQ(se.rays, 1500);
+  EXPECT_GT(se.hits, 1300);  // most rays hit; the gaps and the edges make the rest
+  EXPECT_GT(se.gaps, 0);
+  EXPECT_EQ(status_differs, 0);
+  EXPECT_EQ(sc.hits, se.hits);
+  EXPECT_LE(worst_h, 0.01);
+  EXPECT_LE(worst_xy, 0.01 * kLean + 1e-3);  // horizontal: the height difference along the lean
+  EXPECT_LT(sc.exact_fallbacks, 15);         // the cubic stands for this ray everywhere but at edges
+  // Batch and single-ray calls agree; the batch does not depend on the thread count.
+  for (std::size_t k = 0; k < x.size(); k += 97) {
+    const RayHit one = raycast(s.rpc, d, s.utm, x[k], y[k]);
+    EXPECT_EQ(one.status, cached[k].status);
+    if (one.ok()) {
+      EXPECT_NEAR(one.h, cached[k].h, 0.01);
+    }
+  }
+  std::vector<RayHit> serial(x.size());
+  tbb::task_arena(1).execute([&] { raycast_many(s.rpc, d, x, y, serial, cached_o); });
+  for (std::size_t k = 0; k < x.size(); ++k) {
+    EXPECT_EQ(serial[k].status, cached[k].status);
+    EXPECT_EQ(serial[k].h, cached[k].h);
+  }
+  std::vector<RayHit> wrong(3);
+  EXPECT_THROW(raycast_many(s.rpc, d, x, y, wrong), InputError);
 }
 
 TEST(Raycast, ReadsAUtmGeoTiffDsm) {

@@ -201,6 +201,40 @@ TEST(Rpc, LocalizeInvertsProjectOverTheValidityDomain) {
   }
 }
 
+// The batch path on a realistic batch (a grid over the image at 2200..2400 m,
+// as `tessera bench rpc-localize` uses): every point converges in the SIMD
+// chord steps (none takes the careful path, at most one step), and agrees
+// with the careful scalar localize().
+TEST(Rpc, LocalizeManyConvergesInOneChordStepOnTheRealImage) {
+  const RpcModel r = read_rpc(test::pleiades(1));
+  std::vector<double> x, y, h;
+  for (int j = 0; j < 120; ++j)
+    for (int i = 0; i < 120; ++i) x.push_back(1023.0 * i / 119), y.push_back(1023.0 * j / 119), h.push_back(2200 + 200.0 * ((i + j) % 7) / 6);
+  std::vector<double> lon(x.size()), lat(x.size());
+  const LocalizeSummary s = localize_many(r, x, y, h, lon, lat);
+  EXPECT_EQ(s.converged, static_cast<i64>(x.size()));
+  EXPECT_EQ(s.careful, 0);
+  EXPECT_LE(s.max_iterations_used, 1);
+  EXPECT_LE(s.max_residual_px, 1e-9);
+  double worst_px = 0, worst_deg = 0;
+  for (std::size_t k = 0; k < x.size(); k += 7) {
+    const Eigen::Vector2d q = r.project(lon[k], lat[k], h[k]);
+    worst_px = std::max(worst_px, std::hypot(q.x() - x[k], q.y() - y[k]));
+    const Localization l = localize(r, x[k], y[k], h[k]);
+    worst_deg = std::max({worst_deg, std::abs(l.lon - lon[k]), std::abs(l.lat - lat[k])});
+  }
+  // 1e-9 px plus the rounding of lon/lat in degrees (rpc.hpp).
+  EXPECT_LT(worst_px, 3e-9);
+  EXPECT_LT(worst_deg, 1e-13);
+  // 0.1 px, GDAL's default: the seed alone is enough.
+  LocalizeOptions o;
+  o.tolerance_px = 0.1;
+  const LocalizeSummary loose = localize_many(r, x, y, h, lon, lat, {}, o);
+  EXPECT_EQ(loose.converged, static_cast<i64>(x.size()));
+  EXPECT_EQ(loose.max_iterations_used, 0);
+  EXPECT_LT(loose.max_residual_px, 1e-3);
+}
+
 TEST(Rpc, LocalizationReportsNonConvergence) {
   const RpcModel r = read_rpc(test::pleiades(1));
   LocalizeOptions o;

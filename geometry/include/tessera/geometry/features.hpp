@@ -8,10 +8,25 @@
 //     position, size, angle) and capped at max_keypoints: the strongest are
 //     kept, and the result does not depend on thread scheduling;
 //  3. descriptors are matched both ways; a match is kept if it passes Lowe's
-//     ratio test and (cross_check) is the mutual best;
-//  4. optionally, matches far from a prior epipolar model (e.g. the affine F
-//     of the RPCs, prior_threshold_px, loose because of RPC biases) are
-//     dropped; then RANSAC fits an affine F to the rest and keeps its inliers.
+//     ratio test and (cross_check) is the mutual best. SiftMatcher::OnePass
+//     (default) compares every pair once, serving both directions: the same
+//     matches as OpenCV's brute force (up to float rounding of the
+//     distances). SiftMatcher::EpipolarBand, with a prior epipolar model
+//     (e.g. the affine F of the RPCs; prior_threshold_px, loose because of
+//     RPC biases), compares only pairs within prior_threshold_px of its
+//     epipolar lines: nearest and second nearest are taken inside the band,
+//     so the ratio test passes more often (more, slightly weaker matches);
+//  4. matches far from the prior are dropped (none remain with the band
+//     search); then RANSAC fits an affine F to the rest and keeps its inliers.
+// SiftMatcher::OpenCvBruteForce is the previous matcher (cv::BFMatcher both
+// ways over all pairs, then the prior filter), kept as a reference. On two
+// 600 x 600 windows of the real pair with 2000 keypoints each and a 30 px
+// prior the band search matched in 0.27 s against 0.87 s (the one-pass brute
+// force without a prior 0.55 s against 0.90 s), finding 690 of the 691
+// brute-force matches plus 84 more (features_test.cpp). SIFT detection itself
+// (about 0.2 s CPU per window) is unchanged. Tile rectification keeps the
+// default: with the band search its row error moved from 0.01286 to 0.01292 px
+// on rectify_test's synthetic pair, a change the rectification owner decides.
 // The same inputs always give the same matches (deterministic RANSAC seed).
 //
 // Conventions: windows are views in global (chip) coordinates; keypoints and
@@ -58,8 +73,15 @@ struct KeypointSet {
 // Detects SIFT keypoints (and descriptors) in one window.
 KeypointSet detect_sift(View<const float> window, const SiftOptions& options = {});
 
+enum class SiftMatcher {
+  OnePass,           // every pair compared once for both directions (default; same matches as the reference)
+  EpipolarBand,      // only pairs inside the prior's epipolar band (one-pass without a prior)
+  OpenCvBruteForce,  // cv::BFMatcher both ways, then the prior filter (reference)
+};
+
 struct SiftMatchOptions {
   SiftOptions sift;
+  SiftMatcher matcher = SiftMatcher::OnePass;
   double ratio = 0.8;                // Lowe's ratio test (0, 1]
   bool cross_check = true;           // keep mutual best matches only
   std::optional<Eigen::Matrix3d> prior_F;  // epipolar prior, x2^T F x1 = 0
@@ -73,11 +95,13 @@ struct SiftMatchSummary {
   std::vector<Match> matches;        // the final matches
   i64 keypoints1 = 0, keypoints2 = 0;
   i64 ratio_matches = 0;             // after the ratio test (and cross check)
-  i64 prior_matches = 0;             // after the prior epipolar filter
+  i64 prior_matches = 0;             // after the prior epipolar filter (= ratio_matches with the band search)
   bool ransac_ran = false;
   Eigen::Matrix3d F = Eigen::Matrix3d::Zero();  // the RANSAC model if it ran
   double rms_epipolar_px = 0;        // of the final matches under F
-  double seconds = 0;
+  double seconds = 0;                // all of match_sift
+  double detect_seconds = 0;         // of which SIFT detection and descriptors
+  double match_seconds = 0;          // and descriptor matching (ratio test, cross check)
 };
 
 SiftMatchSummary match_sift(View<const float> window1, View<const float> window2,

@@ -10,15 +10,35 @@
 // averages the two: "bilinear interpolation across gaps".
 //
 // raycast(): the ray of (x, y) is the curve h -> localize(x, y, h). It is
-// sampled exactly every knot_spacing_m of height (interpolated in between,
-// for bounds only), and searched from above the DSM's highest cell down to
-// below its lowest, in segments moving at most 8 cells horizontally. A
-// segment is skipped when its lowest height is above every valid cell its
-// bilinear patches can reach (a conservative bound: a bilinear patch never
-// exceeds its corners); otherwise it is halved, upper half first, down to
-// tolerance_m (default 5 mm, so the hit is within 1 cm), where the exact ray
-// decides. The first crossing found is therefore the highest one; clips of
-// the surface shallower than tolerance_m may be passed over.
+// searched from above the DSM's highest cell down to below its lowest, in
+// segments moving at most 8 cells horizontally. A segment is skipped when its
+// lowest height is above every valid cell its bilinear patches can reach (a
+// conservative bound: a bilinear patch never exceeds its corners); otherwise
+// it is halved, upper half first, down to tolerance_m (default 5 mm, so the
+// hit is within 1 cm), where the ray's clearance above the DSM decides. The
+// first crossing found is therefore the highest one; clips of the surface
+// shallower than tolerance_m may be passed over. Two methods trace the ray:
+//
+//  * RaycastMethod::Exact: the ray is sampled exactly every knot_spacing_m of
+//    height (interpolated linearly in between, for the bounds only) and every
+//    clearance is computed on the exact ray (one localization and one UTM
+//    conversion each): robust but slow (tens of localizations per ray).
+//  * RaycastMethod::Cached (default): the ray is localized once at four
+//    Chebyshev heights of the search range and converted to UTM, and a cubic
+//    in h through them (easting, northing) stands for the ray; a fifth exact
+//    point (the middle height) checks it, and a ray whose cubic is off by
+//    more than curve_tolerance_m there takes the Exact method instead. The
+//    search runs on the cubic; at the final bracket the exact ray repeats the
+//    decision, and if it disagrees (a crossing within the curve's error of a
+//    surface edge) the ray is recast with the Exact method. Every reported
+//    point (lon, lat, h, easting, northing) comes from the exact RPC.
+//    Agreement with Exact: raycast_test.cpp (1 cm on a DSM with buildings).
+//
+// raycast_many(): the same for many image points at once: the Chebyshev and
+// final localizations go through localize_many() and the UTM conversions
+// through one PROJ call per batch; batches run in parallel on TBB's threads
+// (each with its own UtmProjection: PROJ objects are not thread-safe), and the
+// result of a point does not depend on the batch or the thread count.
 //
 // Status, never a silent wrong answer:
 //   Hit                 the highest crossing (lon, lat, h, easting, northing);
@@ -37,6 +57,7 @@
 #pragma once
 
 #include <filesystem>
+#include <span>
 #include <utility>
 
 #include "tessera/core/image.hpp"
@@ -69,11 +90,16 @@ struct GapFillOptions {
 // Fills missing cells in place; returns how many were filled.
 i64 fill_gaps(Dsm& dsm, const GapFillOptions& options = {});
 
+enum class RaycastMethod { Exact, Cached };
+const char* to_string(RaycastMethod m);
+
 struct RaycastOptions {
+  RaycastMethod method = RaycastMethod::Cached;
   double tolerance_m = 0.005;      // final height bracket (m)
   double margin_m = 5.0;           // start this far above the highest cell, stop as far below the lowest
   double max_segment_m = 16.0;     // height span of the coarse search segments (m)
-  double knot_spacing_m = 25.0;    // exact ray samples every this much height
+  double knot_spacing_m = 25.0;    // Exact: exact ray samples every this much height
+  double curve_tolerance_m = 1e-4; // Cached: largest allowed cubic-vs-exact gap (m, horizontal)
   LocalizeOptions localize;
   void validate() const;
 };
@@ -86,10 +112,24 @@ struct RayHit {
   double lon = 0, lat = 0, h = 0;
   double easting = 0, northing = 0;
   int steps = 0;  // search segments visited (a cost measure)
+  bool exact_fallback = false;  // Cached: the ray was recast with the Exact method
   bool ok() const { return status == RaycastStatus::Hit; }
 };
 
+// One ray. The DSM's height range is scanned on every call: for many rays use
+// raycast_many().
 RayHit raycast(const RpcModel& rpc, const Dsm& dsm, const UtmProjection& utm, double x, double y,
                const RaycastOptions& options = {});
+
+struct RaycastSummary {
+  i64 rays = 0, hits = 0, gaps = 0, misses = 0, localization_failed = 0;
+  i64 exact_fallbacks = 0;  // Cached rays recast with the Exact method (curve check or final decision)
+};
+
+// Many rays: hits[i] for (x[i], y[i]); the spans must have the same size
+// (InputError otherwise). Thread-safe (the inputs are read only); runs in
+// parallel on TBB's threads, results independent of the thread count.
+RaycastSummary raycast_many(const RpcModel& rpc, const Dsm& dsm, std::span<const double> x,
+                            std::span<const double> y, std::span<RayHit> hits, const RaycastOptions& options = {});
 
 }  // namespace tessera::geometry

@@ -109,15 +109,24 @@ struct LocalizeSummary {
   i64 failed = 0;                 // NotConverged or Singular
   double max_residual_px = 0;     // over converged points
   int max_iterations_used = 0;
+  i64 careful = 0;                // points that took localize()'s careful path (no seed, or not converged in the batch steps)
 };
 
 // Vectorized localization. lon/lat of failed points are NaN and their status
-// says why (status may be empty if the caller does not need it). A quadratic
-// seed (L, P) = f(x, y, h) is fitted to exact localizations on a grid over the
-// inputs' bounding box; blocks of points then take one Newton step and chord
-// steps from it across SIMD lanes, and any point not converged after a few
-// steps falls back to localize(). Same tolerance and guarantee as localize();
-// chunks run in parallel, results independent of the thread count.
+// says why (status may be empty if the caller does not need it). For 400
+// points or more, a cubic seed (L, P) = f(x, y, h) and a linear model of the
+// inverse Jacobian d(L, P)/d(x, y) are fitted to 100 exact localizations on a
+// grid over the inputs' bounding box; blocks of points then take chord steps
+// from the seed with that inverse Jacobian across SIMD lanes (on the real
+// Pleiades image at 1e-9 px: one step, i.e. two model evaluations per point),
+// and any point not converged after 4 steps falls back to localize() (counted
+// in LocalizeSummary::careful). Fewer points all take localize(). Same
+// tolerance and guarantee as localize(): Converged means the exact model's
+// residual at the solution is <= tolerance_px. (Both measure it in
+// normalised ground coordinates; writing lon/lat in degrees rounds them by
+// up to half an ulp, ~4e-15 deg, which is ~1e-9 px at 0.5 m per pixel: a
+// tolerance far below 1e-9 px is not meaningful in degrees.) Chunks run in
+// parallel; results do not depend on the thread count.
 LocalizeSummary localize_many(const RpcModel& rpc, std::span<const double> x, std::span<const double> y,
                               std::span<const double> h, std::span<double> lon, std::span<double> lat,
                               std::span<LocalizeStatus> status = {}, const LocalizeOptions& options = {});

@@ -10,6 +10,7 @@
 #include <thread>
 
 #include "commands.hpp"
+#include "plugins.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/core/units.hpp"
 
@@ -22,12 +23,10 @@ std::map<std::string, BenchCase>& registry() {
 }
 }  // namespace
 
-// The bench_<topic>.cpp files; each registers its cases.
+// The executable's bench_<topic>.cpp files; each registers its cases. The
+// GDAL library's cases (kGdalBenchKernels) are registered when first asked for.
 void register_engine_bench_cases();
 void register_raster_bench_cases();
-void register_sgm_bench_cases();
-void register_geometry_bench_cases();
-void register_synth_bench_cases();
 
 void register_bench_case(BenchCase c) {
   TESSERA_ASSERT(!registry().count(c.kernel), "bench case registered twice: ", c.kernel);
@@ -43,15 +42,13 @@ double peak_rss_mib() {
 void register_bench_command(CLI::App& app) {
   register_engine_bench_cases();
   register_raster_bench_cases();
-  register_sgm_bench_cases();
-  register_geometry_bench_cases();
-  register_synth_bench_cases();
 
   auto* cmd = app.add_subcommand("bench", "Benchmark one implementation of one kernel; prints one JSON line");
   auto args = std::make_shared<BenchArgs>();
   auto budget = std::make_shared<std::string>("256M");
   std::string kernels;
   for (const auto& [name, c] : registry()) kernels += (kernels.empty() ? "" : ", ") + name;
+  for (const char* name : kGdalBenchKernels) kernels += std::string(", ") + name;
   cmd->add_option("kernel", args->kernel, "Kernel to benchmark: " + kernels)->required();
   cmd->add_option("--impl", args->impl, "Implementation (default: the case's first)");
   cmd->add_option("--size", args->size, "Image side in pixels")->check(CLI::PositiveNumber)->capture_default_str();
@@ -65,6 +62,12 @@ void register_bench_command(CLI::App& app) {
   cmd->add_option("--work-dir", args->work_dir, "Folder for the benchmark's files (default: a temporary folder)");
 
   cmd->callback([args, budget]() {
+    // Any kernel the executable lacks may be one of the GDAL library's.
+    static bool gdal_cases = false;
+    if (!registry().count(args->kernel) && !gdal_cases) {
+      gdal_library().register_bench_cases(&register_bench_case);
+      gdal_cases = true;
+    }
     auto it = registry().find(args->kernel);
     if (it == registry().end()) {
       std::string names;
@@ -104,7 +107,8 @@ void register_bench_command(CLI::App& app) {
                            {"budget_mb", static_cast<double>(args->budget_bytes) / double(MiB)},
                            {"seconds", r.seconds},
                            {"mpix_per_s", r.seconds > 0 ? r.megapixels / r.seconds : 0.0},
-                           {"peak_rss_mb", peak_rss_mib()}};
+                           {"peak_rss_mb", peak_rss_mib()},
+                           {"gdal_loaded", gdal_loaded()}};
     for (auto& [k, v] : r.extra.items()) line[k] = v;
     std::cout << line.dump() << std::endl;
   });

@@ -1,12 +1,16 @@
 // `tessera bench KERNEL --impl NAME ...`: runs one implementation of one
 // kernel in its own process and prints one JSON line
 //   {"kernel", "impl", "size", "tile", "threads", "budget_mb", "seconds",
-//    "mpix_per_s", "peak_rss_mb", ...extra fields of the case}
+//    "mpix_per_s", "peak_rss_mb", "gdal_loaded", ...extra fields of the case}
 // where peak_rss_mb is the process's peak resident set (getrusage), so a
-// script can run the implementations side by side, each in a fresh process.
+// script can run the implementations side by side, each in a fresh process,
+// and gdal_loaded says whether GDAL was mapped into the process (it must not
+// be for the cases of the executable: engine, remap).
 //
 // A benchmark case is registered with register_bench_case() from one of the
-// bench_<topic>.cpp files, listed in register_all_bench_cases() (bench.cpp).
+// bench_<topic>.cpp files: the executable's (engine, remap) in
+// register_bench_command() (bench.cpp), the GDAL library's (sgm, rpc-*,
+// synth) when `tessera bench` is asked for one of them (plugins.hpp).
 #pragma once
 
 #include <nlohmann/json.hpp>

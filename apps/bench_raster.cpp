@@ -4,7 +4,8 @@
 // degrees) + shear (0.15) map about the image centre (corners fall outside:
 // NaN). Implementations:
 //   * opencv:  cv::remap (INTER_LINEAR, float maps, constant NaN border) on
-//              the same data in memory;
+//              the same data in memory (bench_remap_opencv.cpp, in
+//              libtessera-opencv.so);
 //   * tessera: the remap kernel over the output's tiles in parallel, in
 //              memory (engine_seconds: the same job through the streaming
 //              engine over in-memory rasters), or with
@@ -13,10 +14,8 @@
 //              when already there, so a script can time other tools on them).
 // "seconds" is the best of 3 warm runs in memory (first_call_seconds is the
 // first, which also touches fresh output memory), and one run with --files.
-#include <opencv2/core.hpp>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
-#include <opencv2/imgproc.hpp>
 
 #include <algorithm>
 #include <chrono>
@@ -26,6 +25,8 @@
 #include <limits>
 
 #include "bench.hpp"
+#include "bench_remap_scene.hpp"
+#include "plugins.hpp"
 #include "tessera/core/chip_file.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/core/kernel.hpp"
@@ -40,23 +41,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-float texture_value(i64 x, i64 y) {
-  return static_cast<float>(((x * 7 + y * 13) & 255) + 40.0 * std::sin(0.01 * static_cast<double>(x)) *
-                                                            std::cos(0.013 * static_cast<double>(y)));
-}
-
-// The benchmark map: output (x, y) -> source position.
-struct RotationShear {
-  double c, s, shear, centre;
-  explicit RotationShear(i64 size)
-      : c(std::cos(20.0 * M_PI / 180)), s(std::sin(20.0 * M_PI / 180)), shear(0.15), centre(0.5 * double(size - 1)) {}
-  void operator()(i64 x, i64 y, float& mx, float& my) const {
-    const double dx = double(x) - centre, dy = double(y) - centre;
-    const double u = dx + shear * dy;
-    mx = static_cast<float>(c * u - s * dy + centre);
-    my = static_cast<float>(s * u + c * dy + centre);
-  }
-};
+using bench_remap::RotationShear;
+using bench_remap::texture_value;
 
 double since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -142,28 +128,9 @@ BenchResult run_remap(const BenchArgs& args) {
 
   // In memory: the same texture and map for both implementations.
   const RotationShear f(n);
-  if (args.impl == "opencv") {
-    cv::setNumThreads(args.threads);
-    cv::Mat src(static_cast<int>(n), static_cast<int>(n), CV_32FC1), mx(src.size(), CV_32FC1), my(src.size(), CV_32FC1);
-    for (int y = 0; y < src.rows; ++y)
-      for (int x = 0; x < src.cols; ++x) {
-        src.at<float>(y, x) = texture_value(x, y);
-        f(x, y, mx.at<float>(y, x), my.at<float>(y, x));
-      }
-    cv::Mat dst;
-    const float nan = std::numeric_limits<float>::quiet_NaN();
-    auto t0 = std::chrono::steady_clock::now();
-    cv::remap(src, dst, mx, my, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(nan));
-    r.extra["first_call_seconds"] = since(t0);
-    double best = 1e30;
-    for (int k = 0; k < 3; ++k) {
-      t0 = std::chrono::steady_clock::now();
-      cv::remap(src, dst, mx, my, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(nan));
-      best = std::min(best, since(t0));
-    }
-    r.seconds = best;
-    return r;
-  }
+  // cv::remap lives in libtessera-opencv.so, so that this executable loads
+  // no OpenCV (plugins.hpp).
+  if (args.impl == "opencv") return opencv_library().bench_remap(args);
 
   std::vector<Image<float>> src_bands, map_bands;
   src_bands.emplace_back(n, n);

@@ -3,6 +3,11 @@
 // calls every register_* function listed here. A subcommand is thin: parse
 // and validate options, call the library, print a summary, and report any
 // error as "tessera <cmd>: <message>" with a non-zero exit (main.cpp).
+//
+// Two binaries share these declarations (plugins.hpp): the executable
+// registers bench and remap itself; libtessera-gdal.so registers the rest
+// (gdal_plugin.cpp) when main() loads it; its bench cases are loaded by
+// `tessera bench` when asked for one of them.
 #pragma once
 
 #include <CLI/CLI.hpp>
@@ -11,7 +16,7 @@
 
 namespace tessera::app {
 
-// Options shared by every streaming command: the memory budget (parsed with
+// Options shared by every streaming command (engine_flags.cpp): the memory budget (parsed with
 // parse_byte_size, e.g. "512M") and the number of worker threads (0 = all cores).
 struct EngineFlags {
   std::string memory = "512M";
@@ -20,12 +25,17 @@ struct EngineFlags {
 };
 void add_engine_flags(CLI::App& cmd, EngineFlags& flags);
 
-// tessera bench KERNEL ... (bench.cpp)
+// tessera bench KERNEL ... (bench.cpp; executable)
 void register_bench_command(CLI::App& app);
 
-// tessera convert, quicklook, remap (raster_commands.cpp)
+// tessera remap (raster_commands.cpp; executable: chip files without GDAL,
+// other formats through libtessera-gdal.so)
 void register_raster_commands(CLI::App& app);
 
+// tessera convert, quicklook (raster_gdal_commands.cpp; GDAL library)
+void register_raster_gdal_commands(CLI::App& app);
+
+// The rest: GDAL library.
 // tessera match (match_commands.cpp)
 void register_match_commands(CLI::App& app);
 

@@ -1,44 +1,62 @@
 // tessera: the command-line front end. Subcommands are registered by topic
 // (see commands.hpp); errors from the library come back as exceptions and are
 // printed here once, with exit code 1 for bad input and 2 for internal errors.
+//
+// The commands that need GDAL live in libtessera-gdal.so (plugins.hpp). The
+// library is loaded before parsing when the command line names one of its
+// commands (the first argument that is not an option); otherwise those
+// commands are registered as placeholders with their descriptions, so that
+// `tessera --help` lists every command while start-up loads nothing but the
+// executable's own few libraries.
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <cstdio>
+#include <cstring>
 #include <exception>
 #include <iostream>
+#include <string_view>
 
 #include "commands.hpp"
+#include "plugins.hpp"
 #include "tessera/core/error.hpp"
-#include "tessera/core/units.hpp"
 
-namespace tessera::app {
+namespace {
 
-std::int64_t EngineFlags::memory_bytes() const { return parse_byte_size(memory); }
-
-void add_engine_flags(CLI::App& cmd, EngineFlags& flags) {
-  cmd.add_option("--memory", flags.memory, "Memory budget for tiles in flight (e.g. 256M, 2G)")
-      ->capture_default_str();
-  cmd.add_option("--threads", flags.threads, "Worker threads (0 = all cores)")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
+// The command the command line asks for: the first argument that is not an
+// option (the top level has only flags: --help, --version).
+std::string_view requested_command(int argc, char** argv) {
+  for (int i = 1; i < argc; ++i)
+    if (argv[i][0] != '-') return argv[i];
+  return {};
 }
 
-}  // namespace tessera::app
+bool is_gdal_command(std::string_view name) {
+  return std::any_of(tessera::app::kGdalCommands.begin(), tessera::app::kGdalCommands.end(),
+                     [&](const tessera::app::PluginCommand& c) { return name == c.name; });
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"Tessera: out-of-core tiled raster processing and satellite stereo"};
   app.set_version_flag("--version", std::string("tessera ") + TESSERA_VERSION);
   app.require_subcommand(1);
 
-  tessera::app::register_bench_command(app);
-  tessera::app::register_raster_commands(app);
-  tessera::app::register_match_commands(app);
-  tessera::app::register_rpc_commands(app);
-  tessera::app::register_rectify_commands(app);
-  tessera::app::register_synth_commands(app);
-  tessera::app::register_demo_commands(app);
-
   try {
+    tessera::app::register_bench_command(app);
+    tessera::app::register_raster_commands(app);
+    if (is_gdal_command(requested_command(argc, argv))) {
+      tessera::app::gdal_library().register_commands(app);
+    } else {
+      for (const tessera::app::PluginCommand& c : tessera::app::kGdalCommands) {
+        auto* stub = app.add_subcommand(c.name, c.description);
+        stub->allow_extras();
+        stub->callback([name = c.name] {
+          TESSERA_ASSERT(false, "placeholder of command '", name, "' ran instead of the GDAL library's");
+        });
+      }
+    }
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);

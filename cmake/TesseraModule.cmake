@@ -1,9 +1,11 @@
-# tessera_add_module(NAME SOURCES ...): a static (or shared, with
-# BUILD_SHARED_LIBS) library tessera_<NAME>, alias tessera::<NAME>, headers in
-# <NAME>/include, installed with its own export set TesseraTargets-<NAME> so
-# that an outside project can load one module without the others' deps.
+# tessera_add_module(NAME [NO_HEADERS] SOURCES ...): a static (or shared,
+# with BUILD_SHARED_LIBS) library tessera_<NAME>, alias tessera::<NAME>,
+# headers in the calling folder's include/, installed with its own export set
+# TesseraTargets-<NAME> so that an outside project can load one module
+# without the others' deps. NO_HEADERS: a second target of the same folder
+# (sharing its include/), whose headers the first call already installs.
 function(tessera_add_module name)
-  cmake_parse_arguments(ARG "" "" "SOURCES" ${ARGN})
+  cmake_parse_arguments(ARG "NO_HEADERS" "" "SOURCES" ${ARGN})
   add_library(tessera_${name} ${ARG_SOURCES})
   add_library(tessera::${name} ALIAS tessera_${name})
   set_target_properties(tessera_${name} PROPERTIES EXPORT_NAME ${name} OUTPUT_NAME tessera_${name})
@@ -15,7 +17,9 @@ function(tessera_add_module name)
   install(TARGETS tessera_${name} EXPORT TesseraTargets-${name}
           ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
           LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
-  install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  if(NOT ARG_NO_HEADERS)
+    install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  endif()
   install(EXPORT TesseraTargets-${name} NAMESPACE tessera::
           DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/Tessera)
 endfunction()

@@ -214,46 +214,75 @@ std::array<double, 2> sample_map_bilinear(View<const float> mx, View<const float
 
 namespace {
 
-// Solves P(u, v) = q for the bilinear patch with corners p00, p10 (u = 1),
-// p01 (v = 1), p11; true when the solution lies in the unit square.
-bool solve_bilinear_patch(const double p[4][2], double qx, double qy, int iterations, double& u, double& v) {
-  const double ax = p[0][0], ay = p[0][1];
-  const double bx = p[1][0] - p[0][0], by = p[1][1] - p[0][1];  // d/du
-  const double cx = p[2][0] - p[0][0], cy = p[2][1] - p[0][1];  // d/dv
-  const double dx = p[3][0] - p[1][0] - p[2][0] + p[0][0], dy = p[3][1] - p[1][1] - p[2][1] + p[0][1];
-  // Start from the solution of the patch's affine part at its centre (exact
-  // for parallelograms), so Newton needs one or two steps.
-  {
+// One forward-map cell as a bilinear patch P(u, v) = a + b u + c v + d u v
+// (corners p00, p10 (u = 1), p01 (v = 1), p11; u, v in [0, 1]), with what
+// every candidate pixel's solve shares, computed once per cell: the patch's
+// centre and the inverse of its Jacobian there. (Profiling showed the
+// inversion spending its time in per-pixel set-up and in Newton steps
+// iterated to 1e-12 in (u, v); the set-up is now per cell and the
+// iteration stops on the residual in pixels.)
+struct Patch {
+  double ax, ay, bx, by, cx, cy, dx, dy;
+  double mx, my;              // P(0.5, 0.5) - the patch centre
+  double i00, i01, i10, i11;  // inverse Jacobian at the centre
+  bool nearly_affine;
+
+  // False for a degenerate patch (no inverse at its centre).
+  bool setup(const double p[4][2]) {
+    ax = p[0][0], ay = p[0][1];
+    bx = p[1][0] - p[0][0], by = p[1][1] - p[0][1];  // d/du
+    cx = p[2][0] - p[0][0], cy = p[2][1] - p[0][1];  // d/dv
+    dx = p[3][0] - p[1][0] - p[2][0] + p[0][0], dy = p[3][1] - p[1][1] - p[2][1] + p[0][1];
     const double j00 = bx + 0.5 * dx, j01 = cx + 0.5 * dx, j10 = by + 0.5 * dy, j11 = cy + 0.5 * dy;
     const double det = j00 * j11 - j01 * j10;
     if (!(std::abs(det) > 1e-12)) return false;
-    const double rx = ax + 0.5 * bx + 0.5 * cx + 0.25 * dx - qx, ry = ay + 0.5 * by + 0.5 * cy + 0.25 * dy - qy;
     const double inv = 1.0 / det;
-    u = 0.5 - (j11 * rx - j01 * ry) * inv;
-    v = 0.5 - (-j10 * rx + j00 * ry) * inv;
+    i00 = j11 * inv, i01 = -j01 * inv, i10 = -j10 * inv, i11 = j00 * inv;
+    mx = ax + 0.5 * bx + 0.5 * cx + 0.25 * dx, my = ay + 0.5 * by + 0.5 * cy + 0.25 * dy;
+    nearly_affine = std::abs(dx) + std::abs(dy) < 0.05 * (std::abs(bx) + std::abs(by) + std::abs(cx) + std::abs(cy));
+    return true;
+  }
+
+  // Solves P(u, v) = q; true when the solution lies in the unit square.
+  bool solve(double qx, double qy, int iterations, double& u, double& v) const {
+    // Start from the solution of the patch's affine part at its centre
+    // (exact for parallelograms), so Newton needs zero to two steps.
+    {
+      const double rx = mx - qx, ry = my - qy;
+      u = 0.5 - (i00 * rx + i01 * ry);
+      v = 0.5 - (i10 * rx + i11 * ry);
+    }
     // A nearly affine patch (the common case): the guess is within a small
     // fraction of a cell of the solution, so a guess far outside the unit
     // square rejects q without iterating.
-    const bool nearly_affine = std::abs(dx) + std::abs(dy) < 0.05 * (std::abs(bx) + std::abs(by) + std::abs(cx) + std::abs(cy));
     if (nearly_affine && !(u > -0.25 && u < 1.25 && v > -0.25 && v < 1.25)) return false;
+    for (int it = 0;; ++it) {
+      const double rx = ax + bx * u + cx * v + dx * u * v - qx;
+      const double ry = ay + by * u + cy * v + dy * u * v - qy;
+      // Converged: 1e-9 px is far below float32 storage of the result
+      // (1e-4 px at coordinates in the thousands) and far above the rounding
+      // of this arithmetic in double (~1e-12 px).
+      if (std::abs(rx) < 1e-9 && std::abs(ry) < 1e-9) break;
+      if (it == iterations) return false;  // no convergence (a far start on a strongly curved patch)
+      if (nearly_affine && it < 2) {
+        // Chord step with the centre's inverse Jacobian (no division): on a
+        // nearly affine patch it contracts the error by about the patch's
+        // relative bilinear term, so one step usually converges.
+        u -= i00 * rx + i01 * ry;
+        v -= i10 * rx + i11 * ry;
+        continue;
+      }
+      const double j00 = bx + dx * v, j01 = cx + dx * u, j10 = by + dy * v, j11 = cy + dy * u;
+      const double det = j00 * j11 - j01 * j10;
+      if (!(std::abs(det) > 1e-12)) return false;
+      const double inv = 1.0 / det;
+      u -= (j11 * rx - j01 * ry) * inv;
+      v -= (-j10 * rx + j00 * ry) * inv;
+    }
+    constexpr double eps = 1e-9;
+    return u >= -eps && u <= 1 + eps && v >= -eps && v <= 1 + eps;
   }
-  for (int it = 0; it < iterations; ++it) {
-    const double rx = ax + bx * u + cx * v + dx * u * v - qx;
-    const double ry = ay + by * u + cy * v + dy * u * v - qy;
-    const double j00 = bx + dx * v, j01 = cx + dx * u, j10 = by + dy * v, j11 = cy + dy * u;
-    const double det = j00 * j11 - j01 * j10;
-    if (!(std::abs(det) > 1e-12)) return false;
-    const double inv = 1.0 / det;
-    const double du = (j11 * rx - j01 * ry) * inv, dv = (-j10 * rx + j00 * ry) * inv;
-    u -= du, v -= dv;
-    if (std::abs(du) < 1e-12 && std::abs(dv) < 1e-12) break;
-  }
-  constexpr double eps = 1e-9;
-  if (!(u >= -eps && u <= 1 + eps && v >= -eps && v <= 1 + eps)) return false;
-  // Confirm convergence (a far start on a strongly curved patch may not).
-  const double rx = ax + bx * u + cx * v + dx * u * v - qx, ry = ay + by * u + cy * v + dy * u * v - qy;
-  return std::abs(rx) < 1e-6 && std::abs(ry) < 1e-6;
-}
+};
 
 // ceil/floor of a value within the tile's range (|v| < 2^62),
 // without a libm call.
@@ -266,49 +295,69 @@ inline i64 floor_to_i64(double v) {
   return t - (static_cast<double>(t) > v);
 }
 
-}  // namespace
+// Cells (by their top-left pixel) i in [i0, i1), j in [j0, j1).
+struct CellSpan {
+  i64 j0, j1, i0, i1;
+};
 
-void invert_map_tile(View<const float> fx, View<const float> fy, View<float> gx, View<float> gy,
-                     int newton_iterations) {
+// invert_map_tile over the cells of `spans` only (in row-major order, so the
+// first-cell-wins rule gives the same result as over every cell, as long as
+// the spans hold every cell whose patch meets the tile).
+void invert_cells(View<const float> fx, View<const float> fy, View<float> gx, View<float> gy, int newton_iterations,
+                  const std::vector<CellSpan>& spans) {
   TESSERA_ASSERT(fx.rect() == fy.rect() && gx.rect() == gy.rect(), "map band rects differ");
   gx.fill(kNaN);
   gy.fill(kNaN);
   const Rect out = gx.rect();
   const Rect in = fx.rect();
-  for (i64 j = in.y; j + 1 < in.bottom(); ++j) {
-    for (i64 i = in.x; i + 1 < in.right(); ++i) {
-      const double p[4][2] = {{fx(i, j), fy(i, j)},
-                              {fx(i + 1, j), fy(i + 1, j)},
-                              {fx(i, j + 1), fy(i, j + 1)},
-                              {fx(i + 1, j + 1), fy(i + 1, j + 1)}};
-      double lo_x = p[0][0], hi_x = p[0][0], lo_y = p[0][1], hi_y = p[0][1];
-      bool finite = true;
-      for (const auto& c : p) {
-        finite = finite && std::isfinite(c[0]) && std::isfinite(c[1]);
-        lo_x = std::min(lo_x, c[0]), hi_x = std::max(hi_x, c[0]);
-        lo_y = std::min(lo_y, c[1]), hi_y = std::max(hi_y, c[1]);
-      }
-      if (!finite) continue;
-      // Integer pixel centres inside the patch's box and the tile (boxes off
-      // the tile are the common case: reject them before any rounding).
-      if (hi_x < double(out.x) || lo_x > double(out.right() - 1) || hi_y < double(out.y) ||
-          lo_y > double(out.bottom() - 1))
-        continue;
-      // Clamped to the tile first, so the conversions cannot overflow.
-      const double tx0 = double(out.x), tx1 = double(out.right() - 1), ty0 = double(out.y), ty1 = double(out.bottom() - 1);
-      const i64 qx0 = ceil_to_i64(std::max(lo_x, tx0)), qx1 = floor_to_i64(std::min(hi_x, tx1));
-      const i64 qy0 = ceil_to_i64(std::max(lo_y, ty0)), qy1 = floor_to_i64(std::min(hi_y, ty1));
-      for (i64 qy = qy0; qy <= qy1; ++qy)
-        for (i64 qx = qx0; qx <= qx1; ++qx) {
-          if (!std::isnan(gx(qx, qy))) continue;  // an earlier cell won
-          double u, v;
-          if (!solve_bilinear_patch(p, static_cast<double>(qx), static_cast<double>(qy), newton_iterations, u, v))
-            continue;
-          gx(qx, qy) = static_cast<float>(static_cast<double>(i) + u);
-          gy(qx, qy) = static_cast<float>(static_cast<double>(j) + v);
+  for (const CellSpan& span : spans) {
+    for (i64 j = std::max(span.j0, in.y); j < std::min(span.j1, in.bottom() - 1); ++j) {
+      for (i64 i = std::max(span.i0, in.x); i < std::min(span.i1, in.right() - 1); ++i) {
+        const double p[4][2] = {{fx(i, j), fy(i, j)},
+                                {fx(i + 1, j), fy(i + 1, j)},
+                                {fx(i, j + 1), fy(i, j + 1)},
+                                {fx(i + 1, j + 1), fy(i + 1, j + 1)}};
+        double lo_x = p[0][0], hi_x = p[0][0], lo_y = p[0][1], hi_y = p[0][1];
+        bool finite = true;
+        for (const auto& c : p) {
+          finite = finite && std::isfinite(c[0]) && std::isfinite(c[1]);
+          lo_x = std::min(lo_x, c[0]), hi_x = std::max(hi_x, c[0]);
+          lo_y = std::min(lo_y, c[1]), hi_y = std::max(hi_y, c[1]);
         }
+        if (!finite) continue;
+        // Integer pixel centres inside the patch's box and the tile (boxes off
+        // the tile are the common case: reject them before any rounding).
+        if (hi_x < double(out.x) || lo_x > double(out.right() - 1) || hi_y < double(out.y) ||
+            lo_y > double(out.bottom() - 1))
+          continue;
+        // Clamped to the tile first, so the conversions cannot overflow.
+        const double tx0 = double(out.x), tx1 = double(out.right() - 1), ty0 = double(out.y), ty1 = double(out.bottom() - 1);
+        const i64 qx0 = ceil_to_i64(std::max(lo_x, tx0)), qx1 = floor_to_i64(std::min(hi_x, tx1));
+        const i64 qy0 = ceil_to_i64(std::max(lo_y, ty0)), qy1 = floor_to_i64(std::min(hi_y, ty1));
+        Patch patch;
+        if (!patch.setup(p)) continue;
+        for (i64 qy = qy0; qy <= qy1; ++qy) {
+          float* gxr = gx.row(qy);
+          float* gyr = gy.row(qy);
+          for (i64 qx = qx0; qx <= qx1; ++qx) {
+            if (!std::isnan(gxr[qx - out.x])) continue;  // an earlier cell won
+            double u, v;
+            if (!patch.solve(static_cast<double>(qx), static_cast<double>(qy), newton_iterations, u, v)) continue;
+            gxr[qx - out.x] = static_cast<float>(static_cast<double>(i) + u);
+            gyr[qx - out.x] = static_cast<float>(static_cast<double>(j) + v);
+          }
+        }
+      }
     }
   }
+}
+
+}  // namespace
+
+void invert_map_tile(View<const float> fx, View<const float> fy, View<float> gx, View<float> gy,
+                     int newton_iterations) {
+  const Rect in = fx.rect();
+  invert_cells(fx, fy, gx, gy, newton_iterations, {CellSpan{in.y, in.bottom(), in.x, in.right()}});
 }
 
 MapInversionSummary invert_map(const RasterSource& forward_map, RasterSink& inverse_map,
@@ -363,16 +412,28 @@ MapInversionSummary invert_map(const RasterSource& forward_map, RasterSink& inve
   // meets the tile's pixel centres, each grown by the one extra row/column.
   const Rect inv_extent{0, 0, oi.width, oi.height};
   const TileGrid grid(inv_extent, options.stream.tile_width, options.stream.tile_height, 0);
+  // The kernel visits only the cells of the blocks that meet the tile: per
+  // block row, the span from the first to the last such block (a rotated
+  // tile's blocks fill a fraction of the window's bounding box).
   std::vector<Rect> windows(static_cast<std::size_t>(grid.size()));
+  std::vector<std::vector<CellSpan>> spans(static_cast<std::size_t>(grid.size()));
   for (i64 id = 0; id < grid.size(); ++id) {
     const Rect core = grid.tile(id).core;
     Rect w{};
-    for (i64 k = 0; k < bcols * brows; ++k) {
-      const Box& b = boxes[static_cast<std::size_t>(k)];
-      if (!b.any || b.x1 < double(core.x) || b.x0 > double(core.right() - 1) || b.y1 < double(core.y) ||
-          b.y0 > double(core.bottom() - 1))
-        continue;
-      w = w.unite(Rect{(k % bcols) * B, (k / bcols) * B, B + 1, B + 1}.intersect(fwd_extent));
+    auto& tile_spans = spans[static_cast<std::size_t>(id)];
+    for (i64 by = 0; by < brows; ++by) {
+      i64 lo = -1, hi = -1;
+      for (i64 bx = 0; bx < bcols; ++bx) {
+        const Box& b = boxes[static_cast<std::size_t>(by * bcols + bx)];
+        if (!b.any || b.x1 < double(core.x) || b.x0 > double(core.right() - 1) || b.y1 < double(core.y) ||
+            b.y0 > double(core.bottom() - 1))
+          continue;
+        if (lo < 0) lo = bx;
+        hi = bx;
+      }
+      if (lo < 0) continue;
+      w = w.unite(Rect{lo * B, by * B, (hi - lo + 1) * B + 1, B + 1}.intersect(fwd_extent));
+      tile_spans.push_back(CellSpan{by * B, (by + 1) * B, lo * B, (hi + 1) * B});
     }
     // The engine needs a non-empty window: one pixel holds no cell, so the
     // tile then stays NaN, as it must.
@@ -387,10 +448,10 @@ MapInversionSummary invert_map(const RasterSource& forward_map, RasterSink& inve
   spec.inputs = {port};
   spec.outputs = {OutputPort{"inverse-map", PixelType::F32, 2, false}};
   const int iterations = options.newton_iterations;
-  auto kernel = make_kernel(spec, [&, iterations](const TileContext&, const TileInputs& in, const TileOutputs& out,
+  auto kernel = make_kernel(spec, [&, iterations](const TileContext& ctx, const TileInputs& in, const TileOutputs& out,
                                                   std::span<std::byte>) {
     const View<float> gx = out.get<float>(0, 0), gy = out.get<float>(0, 1);
-    invert_map_tile(in.get<float>(0, 0), in.get<float>(0, 1), gx, gy, iterations);
+    invert_cells(in.get<float>(0, 0), in.get<float>(0, 1), gx, gy, iterations, spans[static_cast<std::size_t>(ctx.tile.id)]);
     i64 n = 0;
     for (i64 y = gx.y0(); y < gx.rect().bottom(); ++y)
       for (i64 x = gx.x0(); x < gx.rect().right(); ++x) n += !std::isnan(gx(x, y));

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <atomic>
 #include <fstream>
+#include <limits>
 #include <random>
 #include <thread>
 
@@ -227,5 +228,55 @@ TEST(GdalIo, ClearErrors) {
   EXPECT_THROW(export_geotiff(Image<float>(4, 4, 0.f), dir / "x.tif", bad), InputError);
   EXPECT_FALSE(fs::exists(dir / "x.tif"));
   EXPECT_THROW(parse_geotransform("1 2 3"), InputError);
+  fs::remove_all(dir);
+}
+
+TEST(GdalIo, ExportIsTiledAndCompressedAsAskedAndKeepsNan) {
+  // Every compression, plain tiled and COG, on a float32 chip with NaN: the
+  // file is tiled with the requested block (COG: GDAL's COG layout with
+  // overviews), declares the compression GDAL reports back, and the pixels
+  // (NaN included) come back unchanged.
+  const fs::path dir = scratch_dir();
+  Image<float> img = random_image<float>(333, 210, 5);
+  for (i64 x = 0; x < 333; ++x) img(x, 100) = std::numeric_limits<float>::quiet_NaN();
+  ChipInfo ci;
+  ci.width = 333;
+  ci.height = 210;
+  ci.type = PixelType::F32;
+  auto chip = ChipFile::create(dir / "nan.chip", ci);
+  chip->write<float>(0, img.cview());
+  chip->commit();
+  const auto src = ChipFile::open(dir / "nan.chip");
+  const std::pair<Compression, const char*> kinds[] = {
+      {Compression::None, nullptr}, {Compression::Deflate, "DEFLATE"}, {Compression::Zstd, "ZSTD"}, {Compression::Lzw, "LZW"}};
+  for (const auto& [compression, name] : kinds)
+    for (const bool cog : {false, true}) {
+      GeoTiffOptions o;
+      o.compression = compression;
+      o.cog = cog;
+      o.block_size = 128;
+      const fs::path out = dir / ((name ? std::string(name) : std::string("NONE")) + (cog ? "_cog" : "") + ".tif");
+      export_geotiff(*src, out, o);
+      GDALDatasetH ds = GDALOpen(out.c_str(), GA_ReadOnly);
+      ASSERT_NE(ds, nullptr) << out;
+      int bw = 0, bh = 0;
+      GDALGetBlockSize(GDALGetRasterBand(ds, 1), &bw, &bh);
+      EXPECT_EQ(bw, 128) << out;
+      EXPECT_EQ(bh, 128) << out;
+      const char* c = GDALGetMetadataItem(ds, "COMPRESSION", "IMAGE_STRUCTURE");
+      if (name) {
+        ASSERT_NE(c, nullptr) << out;
+        EXPECT_STREQ(c, name) << out;
+      } else {
+        EXPECT_EQ(c, nullptr) << out;
+      }
+      if (cog) {
+        const char* layout = GDALGetMetadataItem(ds, "LAYOUT", "IMAGE_STRUCTURE");
+        ASSERT_NE(layout, nullptr) << out;
+        EXPECT_STREQ(layout, "COG") << out;
+      }
+      GDALClose(ds);
+      expect_equal(read_image<float>(out), img);
+    }
   fs::remove_all(dir);
 }

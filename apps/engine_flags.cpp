@@ -1,0 +1,19 @@
+// --memory / --threads, shared by every streaming command. Built into both
+// the executable and libtessera-gdal.so (plugins.hpp): stateless, so each
+// side has its own copy.
+#include "commands.hpp"
+#include "tessera/core/units.hpp"
+
+namespace tessera::app {
+
+std::int64_t EngineFlags::memory_bytes() const { return parse_byte_size(memory); }
+
+void add_engine_flags(CLI::App& cmd, EngineFlags& flags) {
+  cmd.add_option("--memory", flags.memory, "Memory budget for tiles in flight (e.g. 256M, 2G)")
+      ->capture_default_str();
+  cmd.add_option("--threads", flags.threads, "Worker threads (0 = all cores)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+}
+
+}  // namespace tessera::app

@@ -1,0 +1,49 @@
+// libtessera-gdal.so's entry point: registers the commands and bench cases
+// that need GDAL (see plugins.hpp) on the executable's CLI11 app.
+//
+// The bench_<topic>.cpp files in this library call register_bench_case();
+// here it forwards to the executable's registry (bench.cpp), handed over by
+// tessera_gdal_register_bench_cases(), so the cases land in the one registry
+// that `tessera bench` looks up. tests/raster/cli_test.cpp checks the names
+// against kGdalCommands / kGdalBenchKernels, the lists `tessera --help` shows
+// when this library is not loaded.
+#include "bench.hpp"
+#include "commands.hpp"
+#include "plugins.hpp"
+#include "tessera/core/error.hpp"
+
+namespace tessera::app {
+
+namespace {
+BenchRegistrar g_registrar = nullptr;
+}  // namespace
+
+void register_bench_case(BenchCase c) {
+  TESSERA_ASSERT(g_registrar != nullptr, "bench case '", c.kernel, "' registered before the library was loaded");
+  g_registrar(std::move(c));
+}
+
+// The bench_<topic>.cpp files of this library.
+void register_sgm_bench_cases();
+void register_geometry_bench_cases();
+void register_synth_bench_cases();
+
+}  // namespace tessera::app
+
+void tessera_gdal_register_commands(CLI::App& app) {
+  using namespace tessera::app;
+  register_raster_gdal_commands(app);
+  register_match_commands(app);
+  register_rpc_commands(app);
+  register_rectify_commands(app);
+  register_synth_commands(app);
+  register_demo_commands(app);
+}
+
+void tessera_gdal_register_bench_cases(tessera::app::BenchRegistrar registrar) {
+  using namespace tessera::app;
+  g_registrar = registrar;
+  register_sgm_bench_cases();
+  register_geometry_bench_cases();
+  register_synth_bench_cases();
+}

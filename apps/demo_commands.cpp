@@ -3,7 +3,8 @@
 //
 //   synthetic scene (geometry/synth) -> two jittered pushbroom images with
 //   RPCs fitted to their cameras -> tile-to-chip rectification with the
-//   paper's accuracy evaluation -> SGM disparity -> quicklooks -> summary
+//   paper's accuracy evaluation -> SGM disparity (per-tile disparity ranges
+//   from the rectification plan, --ranges) -> quicklooks -> summary
 //
 // Everything streams through the engine under --memory. Output folder:
 //   images/ref.tif, images/sec.tif     rendered 11-bit images with RPC tags
@@ -12,13 +13,18 @@
 //   quicklooks/*.png (+ .json legends)
 //   summary.json                       figures, timings, peak memory
 #include <sys/resource.h>
+#include <unistd.h>
 
+#include <malloc.h>
+
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
+#include <thread>
 
 #include "commands.hpp"
 #include "tessera/core/atomic_file.hpp"
@@ -47,10 +53,22 @@ double peak_rss_mb() {
   return double(u.ru_maxrss) / 1024.0;
 }
 
+// Resident set now (Linux /proc/self/statm; 0 elsewhere): what a step
+// leaves behind for the next one.
+double current_rss_mb() {
+  std::ifstream statm("/proc/self/statm");
+  long pages = 0, resident = 0;
+  if (!(statm >> pages >> resident)) return 0.0;
+  return double(resident) * double(sysconf(_SC_PAGESIZE)) / double(MiB);
+}
+
 struct DemoArgs {
   std::string out = "tessera-demo";
   i64 size = 1500;
   std::uint64_t seed = 1;
+  // Per-tile disparity ranges from the plan's RPC bounds (rpc), its SIFT
+  // matches (matches), or one chip-wide range from the matches (chip).
+  std::string ranges = "rpc";
   EngineFlags engine;
 };
 
@@ -70,6 +88,12 @@ void run_demo(const DemoArgs& a) {
   so.memory_budget = a.engine.memory_bytes();
   so.threads = a.engine.threads;
   nlohmann::json timings = nlohmann::json::object();
+  // Per step: the process's peak resident set so far (the step that raises
+  // it set it) and what the step leaves resident (MiB).
+  nlohmann::json memory = nlohmann::json::object();
+  auto mark = [&memory](const char* step) {
+    memory[step] = {{"peak_so_far_mb", peak_rss_mb()}, {"rss_after_mb", current_rss_mb()}};
+  };
 
   // 1. The scene, a little larger than the images' footprint.
   auto t = Clock::now();
@@ -82,6 +106,7 @@ void run_demo(const DemoArgs& a) {
   const double h_min = sum.ground_min_m - 5, h_max = sum.surface_max_m + 5;
   const synth::Geodetic centre{sco.centre_lon_deg, sco.centre_lat_deg, sco.base_height_m};
   timings["scene"] = since(t);
+  mark("scene");
   std::cout << "scene: " << sum.brief() << "\n";
 
   // 2. Two views, their fitted RPCs and their rendered images.
@@ -127,26 +152,46 @@ void run_demo(const DemoArgs& a) {
     std::cout << names[i] << ": " << rs.brief() << "; RPC fit " << views[i].fit.summary.brief() << "\n";
   }
   timings["render"] = since(t);
+  mark("render");
 
   // 3. Rectification.
   t = Clock::now();
-  auto ref_pixels = raster::GdalSource::open(views[0].image);
-  auto sec_pixels = raster::GdalSource::open(views[1].image);
-  const stereo::StereoImage ref{ref_pixels.get(), geometry::read_rpc(views[0].image), views[0].image.string()};
-  const stereo::StereoImage sec{sec_pixels.get(), geometry::read_rpc(views[1].image), views[1].image.string()};
-  stereo::RectifyOptions rop;
-  rop.height_min = h_min;
-  rop.height_max = h_max;
-  rop.stream = so;
-  const stereo::RectifySummary rect = stereo::rectify_pair(ref, sec, rop, out / "rectified");
+  // Each streamed step below gets what the budget leaves beside what is
+  // resident when it starts (the scene, the earlier steps' results), so that
+  // the process, not only the step, stays near --memory.
+  auto step_budget = [&so] {
+    malloc_trim(0);  // glibc keeps freed heap pages resident; hand them back first
+    const auto resident = static_cast<std::int64_t>(current_rss_mb() * double(MiB));
+    return std::max<std::int64_t>(so.memory_budget - resident, 64 * MiB);
+  };
+  const stereo::RectifySummary rect = [&] {
+    // The unrectified images are closed when the step ends (their GDAL
+    // blocks with them).
+    auto ref_pixels = raster::GdalSource::open(views[0].image);
+    auto sec_pixels = raster::GdalSource::open(views[1].image);
+    const stereo::StereoImage ref{ref_pixels.get(), geometry::read_rpc(views[0].image), views[0].image.string()};
+    const stereo::StereoImage sec{sec_pixels.get(), geometry::read_rpc(views[1].image), views[1].image.string()};
+    stereo::RectifyOptions rop;
+    rop.height_min = h_min;
+    rop.height_max = h_max;
+    rop.stream = so;
+    rop.stream.memory_budget = step_budget();
+    return stereo::rectify_pair(ref, sec, rop, out / "rectified");
+  }();
   timings["rectify"] = since(t);
+  mark("rectify");
   std::cout << "rectify: " << rect.brief() << "\n";
 
-  // 4. SGM on the rectified pair over the matches' disparity range. It can
-  // miss the roofs of the tallest buildings, where SIFT finds few matches;
-  // the RPC bound (plan.rpc_disparity_*) covers every height but is about
-  // ten times wider, and one chip-wide range at that width needs more
-  // memory than the default budget (per-tile ranges are the way out).
+  // 4. SGM on the rectified pair, each tile over its own disparity range
+  // from the plan (--ranges). The matches' ranges miss the roofs of the
+  // tallest buildings, where SIFT finds few matches; the RPC bounds cover
+  // every height of the scene but are about eight times wider (without a
+  // DEM every tile spans the scene's whole height range, so the RPC bound
+  // is nearly the same for every tile). The SGM scratch grows with W x H x
+  // D, so the match gets what the budget leaves beside what is resident
+  // now, and tiles small enough that the workers' scratch for the widest
+  // tile takes at most 3/4 of that: results do not depend on the tile size
+  // (beyond SGM's path truncation, see matcher.hpp).
   t = Clock::now();
   auto left = raster::GdalSource::open(out / "rectified" / "ref_rect.tif");
   auto right = raster::GdalSource::open(out / "rectified" / "sec_rect.tif");
@@ -156,11 +201,34 @@ void run_demo(const DemoArgs& a) {
   di.type = PixelType::F32;
   auto disparity = ChipFile::create(out / "disparity.chip", di);
   stereo::MatcherOptions mo;
+  // The chip-wide range of the matches: the whole range with --ranges chip,
+  // else the range of tiles the plan says nothing about (none, since the
+  // grid's empty cells take their nearest neighbour's range).
   mo.dmin = static_cast<int>(std::floor(rect.plan.disparity_min));
   mo.dmax = static_cast<int>(std::ceil(rect.plan.disparity_max));
-  const stereo::MatchSummary ms = stereo::match_rasters(*left, *right, *disparity, nullptr, mo, so);
+  stereo::PlanRangeOptions pro;
+  if (a.ranges != "chip") {
+    pro.source = stereo::parse_range_source(a.ranges);
+    mo.ranges = stereo::plan_disparity_ranges(rect.plan, pro);
+  }
+  StreamOptions mso = so;
+  mso.memory_budget = step_budget();
+  {
+    const int threads = so.threads > 0 ? so.threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+    stereo::MatcherOptions sized = mo;
+    sized.sgm.intensity_min = 0;  // any fixed range: only the kernel's memory is asked
+    sized.sgm.intensity_max = 1;
+    const Rect extent{0, 0, di.width, di.height};
+    for (const i64 side : {500, 400, 300, 250, 200, 150, 100}) {
+      mso.tile_width = mso.tile_height = side;
+      const i64 scratch = stereo::make_matcher_kernel(sized, side, side, extent)->spec().scratch_bytes;
+      if (4 * threads * scratch <= 3 * mso.memory_budget) break;
+    }
+  }
+  const stereo::MatchSummary ms = stereo::match_rasters(*left, *right, *disparity, nullptr, mo, mso);
   raster::export_geotiff(*disparity, out / "disparity.tif");
   timings["match"] = since(t);
+  mark("match");
   // Density where there is image: the rectified frame is rotated, and its
   // corners hold no pixels of the reference at all.
   i64 image_pixels = 0, matched_pixels = 0;
@@ -188,6 +256,7 @@ void run_demo(const DemoArgs& a) {
   colour.colormap = raster::Colormap::Turbo;
   raster::write_quicklook(*disparity, out / "quicklooks" / "disparity.png", colour);
   timings["quicklooks"] = since(t);
+  mark("quicklooks");
   disparity.reset();
   fs::remove(out / "images" / "ref.chip");
   fs::remove(out / "images" / "sec.chip");
@@ -207,11 +276,26 @@ void run_demo(const DemoArgs& a) {
       {"rectification_error_px",
        {{"mean", rect.evaluation.mean_dy}, {"p95", rect.evaluation.p95_dy}, {"max", rect.evaluation.max_dy}}},
       {"sift_rows_px", {{"raw_mean", rect.evaluation.sift_mean_dy}, {"ncc_refined_mean", rect.evaluation.refined_mean_dy}}},
-      {"disparity_range", {mo.dmin, mo.dmax}},
+      {"disparity_range", {ms.ranges.envelope.min, ms.ranges.envelope.max}},
+      {"disparity_ranges",
+       {{"source", a.ranges == "chip" ? std::string("chip-wide matches") : a.ranges},
+        {"grid_cell_px", a.ranges == "chip" ? 0 : pro.cell},
+        {"matcher_tiles", ms.ranges.tiles},
+        {"tiles_on_chip_wide_range", ms.ranges.fallback_tiles},
+        {"widest_tile", ms.ranges.widest},
+        {"narrowest_tile", ms.ranges.narrowest},
+        {"mean_tile", ms.ranges.mean},
+        {"chip_wide_matches", {rect.plan.disparity_min, rect.plan.disparity_max}},
+        {"chip_wide_rpc", {rect.plan.rpc_disparity_min, rect.plan.rpc_disparity_max}},
+        {"match_tile_px", mso.tile_width},
+        {"match_budget_mb", double(mso.memory_budget) / double(MiB)},
+        {"sgm_scratch_mb_per_worker", double(ms.stream.scratch_bytes) / double(MiB)},
+        {"accounted_peak_mb", double(ms.stream.accounted_peak) / double(MiB)}}},
       {"disparity_valid_fraction", valid},
       {"disparity_density_in_image", density},
       {"sgm_mde_per_s", ms.mde_per_s()},
       {"seconds", timings},
+      {"memory_by_step", memory},
       {"peak_rss_mb", peak_rss_mb()}};
   write_file_atomically(out / "summary.json", summary.dump(2) + "\n");
 
@@ -222,7 +306,10 @@ void run_demo(const DemoArgs& a) {
             << "  rectification err   mean " << rect.evaluation.mean_dy << " px, p95 " << rect.evaluation.p95_dy
             << " px (" << rect.evaluation.points << " world points)\n"
             << "  SIFT rows           " << rect.evaluation.refined_mean_dy << " px (NCC-refined)\n"
-            << "  disparity range     [" << mo.dmin << ", " << mo.dmax << "], " << 100 * density << "% of the image matched\n"
+            << "  disparity range     [" << ms.ranges.envelope.min << ", " << ms.ranges.envelope.max << "] ("
+            << (a.ranges == "chip" ? std::string("chip-wide, matches") : "per tile from " + a.ranges + ": " +
+                    std::to_string(ms.ranges.narrowest) + ".." + std::to_string(ms.ranges.widest) + " disparities")
+            << "), " << 100 * density << "% of the image matched\n"
             << "  time                " << timings["total"].get<double>() << " s (render "
             << timings["render"].get<double>() << ", rectify " << timings["rectify"].get<double>() << ", match "
             << timings["match"].get<double>() << ")\n"
@@ -238,6 +325,11 @@ void register_demo_commands(CLI::App& app) {
   cmd->add_option("--out", a->out, "Output folder")->capture_default_str();
   cmd->add_option("--size", a->size, "Image side in pixels")->capture_default_str();
   cmd->add_option("--seed", a->seed, "Scene seed")->capture_default_str();
+  cmd->add_option("--ranges", a->ranges,
+                  "Disparity ranges: per tile from the plan's RPC bounds (rpc) or SIFT matches (matches), "
+                  "or one chip-wide range from the matches (chip)")
+      ->check(CLI::IsMember({"rpc", "matches", "chip"}))
+      ->capture_default_str();
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a]() { run_demo(*a); });
 }

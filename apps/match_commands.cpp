@@ -4,6 +4,15 @@
 //   tessera match LEFT RIGHT OUT.tif --dmin A --dmax B [--algo sgm|opencv-sgbm]
 //       [--paths 8] [--cost census|ad-grad] [--lr-check 1] [--tile 500]
 //       [--memory 512M] [--threads N] [--right OUT_R.tif] [--quicklook OUT.png]
+//   tessera match LEFT RIGHT OUT.tif --ranges RECT/tiles.json
+//       [--range-source matches|rpc] [--range-cell 50] [--range-margin 2] ...
+//
+// With --ranges, each tile matches over its own range taken from the
+// rectification plan that `tessera rectify` wrote next to the rectified
+// chips (tiles.json; LEFT must be its ref_rect.tif frame): the SIFT matches'
+// ranges or the RPC bounds, painted onto a grid over the rectified frame.
+// --dmin/--dmax are then optional: the range of tiles the plan says nothing
+// about (with the plan's nearest-cell fill, none).
 //
 // Inputs: anything GDAL reads, or chip files (band 1 is matched). The
 // disparity D = q_x - p_x (left = reference) is written as float32, NaN =
@@ -33,6 +42,11 @@ struct MatchFlags {
   std::string left, right, out;
   std::string right_out, quicklook;
   int dmin = 0, dmax = 0;
+  bool has_dmin = false, has_dmax = false;
+  std::string ranges;                     // tiles.json of a rectification
+  std::string range_source = "matches";
+  i64 range_cell = 50;
+  int range_margin = 2;
   std::string algo = "sgm";
   std::string mode = "hh";
   int paths = 8;
@@ -67,6 +81,20 @@ stereo::MatcherOptions matcher_options(const MatchFlags& f) {
   o.algo = stereo::parse_matcher_algo(f.algo);
   o.dmin = f.dmin;
   o.dmax = f.dmax;
+  o.range_margin = f.range_margin;
+  if (!f.ranges.empty()) {
+    stereo::PlanRangeOptions pro;
+    pro.source = stereo::parse_range_source(f.range_source);
+    pro.cell = f.range_cell;
+    o.ranges = stereo::read_plan_disparity_ranges(f.ranges, pro);
+    // Without an explicit fallback range, the plan's own envelope.
+    const stereo::DisparityRange all = o.ranges.overall();
+    if (!f.has_dmin) o.dmin = all.min;
+    if (!f.has_dmax) o.dmax = all.max;
+  } else if (!f.has_dmin || !f.has_dmax) {
+    fail_input("match: give the disparity range with --dmin A --dmax B, or per-tile ranges with --ranges "
+               "RECT/tiles.json");
+  }
   o.path_margin = f.margin;
   o.sgm.paths = f.paths;
   o.sgm.cost = stereo::parse_sgm_cost(f.cost);
@@ -123,11 +151,12 @@ void run_match(const MatchFlags& f) {
   };
   const stereo::MatchSummary s = stereo::match_rasters(*left, *right, *disp, rdisp.get(), options, so);
   std::cerr << "\n";
+  const stereo::DisparityRange used = s.ranges.envelope;
 
   raster::GeoTiffOptions tiff;
   tiff.nodata = std::numeric_limits<double>::quiet_NaN();
   tiff.metadata = {{"disparity_convention", "D = x_right - x_left (left = reference), NaN = invalid"},
-                   {"disparity_range", std::to_string(f.dmin) + " " + std::to_string(f.dmax)},
+                   {"disparity_range", std::to_string(used.min) + " " + std::to_string(used.max)},
                    {"matcher", stereo::matcher_algo_name(options.algo)}};
   raster::export_geotiff(*disp, f.out, tiff);
   if (rdisp) {
@@ -137,8 +166,8 @@ void run_match(const MatchFlags& f) {
   if (!f.quicklook.empty()) {
     raster::QuicklookOptions q;
     q.colormap = raster::Colormap::Turbo;
-    q.low_value = f.dmin;
-    q.high_value = f.dmax;
+    q.low_value = used.min;
+    q.high_value = used.max;
     raster::write_quicklook(*disp, f.quicklook, q);
   }
   std::cout << s.brief() << "\n";
@@ -152,8 +181,17 @@ void register_match_commands(CLI::App& app) {
   cmd->add_option("LEFT", f->left, "Rectified reference image (GDAL raster or chip)")->required();
   cmd->add_option("RIGHT", f->right, "Rectified secondary image, same rows")->required();
   cmd->add_option("OUT", f->out, "Output disparity GeoTIFF: D = x_right - x_left")->required();
-  cmd->add_option("--dmin", f->dmin, "Smallest disparity (may be negative)")->required();
-  cmd->add_option("--dmax", f->dmax, "Largest disparity")->required();
+  auto* dmin = cmd->add_option("--dmin", f->dmin, "Smallest disparity (may be negative); optional with --ranges");
+  auto* dmax = cmd->add_option("--dmax", f->dmax, "Largest disparity; optional with --ranges");
+  cmd->add_option("--ranges", f->ranges,
+                  "Per-tile disparity ranges from a rectification plan (the tiles.json tessera rectify writes)");
+  cmd->add_option("--range-source", f->range_source,
+                  "With --ranges: the plan's SIFT-match ranges (matches) or its RPC bounds (rpc)")
+      ->capture_default_str();
+  cmd->add_option("--range-cell", f->range_cell, "With --ranges: grid cell side, rectified pixels")
+      ->capture_default_str();
+  cmd->add_option("--range-margin", f->range_margin, "Disparities added on both sides of each tile's range")
+      ->capture_default_str();
   cmd->add_option("--algo", f->algo, "Matcher: sgm or opencv-sgbm")->capture_default_str();
   cmd->add_option("--mode", f->mode, "OpenCV StereoSGBM mode: hh, sgbm, 3way, hh4")->capture_default_str();
   cmd->add_option("--paths", f->paths, "SGM paths: 4 or 8")->capture_default_str();
@@ -171,7 +209,11 @@ void register_match_commands(CLI::App& app) {
   cmd->add_option("--right", f->right_out, "Also write the right-view disparity here (sgm)");
   cmd->add_option("--quicklook", f->quicklook, "Also write a colour PNG quicklook of the disparity");
   add_engine_flags(*cmd, f->engine);
-  cmd->callback([f] { run_match(*f); });
+  cmd->callback([f, dmin, dmax] {
+    f->has_dmin = dmin->count() > 0;
+    f->has_dmax = dmax->count() > 0;
+    run_match(*f);
+  });
 }
 
 }  // namespace tessera::app

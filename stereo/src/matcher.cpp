@@ -2,15 +2,90 @@
 #include "tessera/stereo/matcher.hpp"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <deque>
+#include <fstream>
 #include <sstream>
 
+#include <nlohmann/json.hpp>
+
 #include "tessera/core/error.hpp"
+#include "tessera/core/tile_grid.hpp"
 #include "tessera/core/units.hpp"
+#include "tessera/stereo/rectify.hpp"
 
 namespace tessera::stereo {
+
+DisparityRange DisparityRange::unite(const DisparityRange& o) const {
+  if (o.empty()) return *this;
+  if (empty()) return o;
+  return DisparityRange{std::min(min, o.min), std::max(max, o.max)};
+}
+
+DisparityRangeGrid::DisparityRangeGrid(i64 width, i64 height, i64 cell) : width_(width), height_(height), cell_(cell) {
+  if (width <= 0 || height <= 0 || cell <= 0)
+    fail_input("disparity range grid: size ", width, " x ", height, " and cell ", cell, " must be positive");
+  cols_ = (width + cell - 1) / cell;
+  rows_ = (height + cell - 1) / cell;
+  cells_.assign(static_cast<std::size_t>(cols_ * rows_), DisparityRange{});
+}
+
+const DisparityRange& DisparityRangeGrid::at(i64 col, i64 row) const {
+  TESSERA_ASSERT(col >= 0 && row >= 0 && col < cols_ && row < rows_, "cell (", col, ", ", row, ") outside ", cols_,
+                 " x ", rows_);
+  return cells_[static_cast<std::size_t>(row * cols_ + col)];
+}
+
+void DisparityRangeGrid::set(i64 col, i64 row, const DisparityRange& r) {
+  TESSERA_ASSERT(col >= 0 && row >= 0 && col < cols_ && row < rows_, "cell (", col, ", ", row, ") outside ", cols_,
+                 " x ", rows_);
+  cells_[static_cast<std::size_t>(row * cols_ + col)] = r;
+}
+
+void DisparityRangeGrid::include(i64 col, i64 row, const DisparityRange& r) { set(col, row, at(col, row).unite(r)); }
+
+DisparityRange DisparityRangeGrid::over(const Rect& pixels) const {
+  DisparityRange out;
+  const Rect r = pixels.intersect(Rect{0, 0, cols_ * cell_, rows_ * cell_});
+  if (r.empty()) return out;
+  for (i64 row = r.y / cell_; row <= (r.bottom() - 1) / cell_; ++row)
+    for (i64 col = r.x / cell_; col <= (r.right() - 1) / cell_; ++col) out = out.unite(at(col, row));
+  return out;
+}
+
+DisparityRange DisparityRangeGrid::overall() const {
+  DisparityRange out;
+  for (const auto& c : cells_) out = out.unite(c);
+  return out;
+}
+
+i64 DisparityRangeGrid::known_cells() const {
+  return static_cast<i64>(std::count_if(cells_.begin(), cells_.end(), [](const auto& c) { return !c.empty(); }));
+}
+
+void DisparityRangeGrid::fill_unknown_from_nearest() {
+  // Breadth-first from every known cell at once: each empty cell takes the
+  // range of the cell it is first reached from.
+  std::deque<i64> queue;
+  for (i64 i = 0; i < cols_ * rows_; ++i)
+    if (!cells_[static_cast<std::size_t>(i)].empty()) queue.push_back(i);
+  while (!queue.empty()) {
+    const i64 i = queue.front();
+    queue.pop_front();
+    const i64 c = i % cols_, r = i / cols_;
+    const std::array<std::array<i64, 2>, 4> steps{{{c - 1, r}, {c + 1, r}, {c, r - 1}, {c, r + 1}}};
+    for (const auto& [nc, nr] : steps) {
+      if (nc < 0 || nr < 0 || nc >= cols_ || nr >= rows_) continue;
+      auto& n = cells_[static_cast<std::size_t>(nr * cols_ + nc)];
+      if (!n.empty()) continue;
+      n = cells_[static_cast<std::size_t>(i)];
+      queue.push_back(nr * cols_ + nc);
+    }
+  }
+}
 
 std::string matcher_algo_name(MatcherAlgo a) { return a == MatcherAlgo::Sgm ? "sgm" : "opencv-sgbm"; }
 
@@ -20,18 +95,30 @@ MatcherAlgo parse_matcher_algo(const std::string& name) {
   fail_input("unknown matcher '", name, "': allowed are sgm, opencv-sgbm");
 }
 
-SgmOptions MatcherOptions::sgm_options() const {
+SgmOptions MatcherOptions::sgm_options() const { return sgm_options(DisparityRange{dmin, dmax}); }
+
+SgmOptions MatcherOptions::sgm_options(const DisparityRange& r) const {
   SgmOptions o = sgm;
-  o.dmin = dmin;
-  o.dmax = dmax;
+  o.dmin = r.min;
+  o.dmax = r.max;
   return o;
 }
 
-OpenCvSgbmOptions MatcherOptions::opencv_options() const {
+OpenCvSgbmOptions MatcherOptions::opencv_options() const { return opencv_options(DisparityRange{dmin, dmax}); }
+
+OpenCvSgbmOptions MatcherOptions::opencv_options(const DisparityRange& r) const {
   OpenCvSgbmOptions o = opencv;
-  o.dmin = dmin;
-  o.dmax = dmax;
+  o.dmin = r.min;
+  o.dmax = r.max;
   return o;
+}
+
+DisparityRange MatcherOptions::tile_range(const Rect& window) const {
+  if (ranges.is_set()) {
+    const DisparityRange r = ranges.over(window);
+    if (!r.empty()) return r.widened(range_margin);
+  }
+  return DisparityRange{dmin, dmax};
 }
 
 std::string MatcherOptions::validate() const {
@@ -39,6 +126,14 @@ std::string MatcherOptions::validate() const {
     return "matcher option path_margin = " + std::to_string(path_margin) + " must lie in 0..4096";
   if (right_disparity && algo != MatcherAlgo::Sgm)
     return "the right-view disparity is available with --algo sgm only";
+  if (range_margin < 0 || range_margin > 500)
+    return "matcher option range_margin = " + std::to_string(range_margin) + " must lie in 0..500";
+  if (ranges.is_set()) {
+    const DisparityRange all = ranges.overall().widened(range_margin);
+    if (!all.empty() && (all.min < -2000 || all.max > 2000))
+      return "the per-tile disparity ranges span [" + std::to_string(all.min) + ", " + std::to_string(all.max) +
+             "] (with the margin " + std::to_string(range_margin) + "), which must lie in [-2000, 2000]";
+  }
   return algo == MatcherAlgo::Sgm ? sgm_options().validate() : opencv_options().validate();
 }
 
@@ -48,22 +143,38 @@ void MatcherOptions::check() const {
 }
 
 double MatchSummary::mde_per_s() const {
-  return seconds > 0 ? double(width) * double(height) * disparities / seconds / 1e6 : 0.0;
+  return seconds > 0 ? double(width) * double(height) * ranges.mean_weighted / seconds / 1e6 : 0.0;
 }
 
 std::string MatchSummary::brief() const {
   std::ostringstream o;
-  o << matcher_algo_name(algo) << " " << width << "x" << height << " D=" << disparities << ": valid " << valid << " ("
-    << (width * height > 0 ? 100.0 * valid / double(width * height) : 0.0) << " %), " << seconds << " s, "
-    << mde_per_s() << " MDE/s; " << stream.brief();
+  o << matcher_algo_name(algo) << " " << width << "x" << height << " D=" << disparities;
+  if (ranges.fallback_tiles < ranges.tiles)  // some tile has a range of its own
+    o << " (per tile " << ranges.narrowest << ".." << ranges.widest << ", mean " << ranges.mean << ", "
+      << ranges.fallback_tiles << " of " << ranges.tiles << " tiles on the chip-wide range)";
+  o << ": valid " << valid << " (" << (width * height > 0 ? 100.0 * valid / double(width * height) : 0.0) << " %), "
+    << seconds << " s, " << mde_per_s() << " MDE/s; " << stream.brief();
   return o.str();
 }
 
 namespace {
 
+// The largest |D| any tile may use: the right-view disparity's halo.
+int largest_abs_disparity(const MatcherOptions& o) {
+  const DisparityRange all =
+      DisparityRange{o.dmin, o.dmax}.unite(o.ranges.is_set() ? o.ranges.overall().widened(o.range_margin)
+                                                             : DisparityRange{});
+  return std::max(std::abs(all.min), std::abs(all.max));
+}
+
+i64 matcher_halo(const MatcherOptions& o) {
+  return o.path_margin + (o.right_disparity ? largest_abs_disparity(o) : 0);
+}
+
 class MatcherKernel final : public TileKernel {
  public:
-  MatcherKernel(const MatcherOptions& options, i64 tile_width, i64 tile_height) : options_(options) {
+  MatcherKernel(const MatcherOptions& options, i64 tile_width, i64 tile_height, const Rect& extent)
+      : options_(options) {
     options_.check();
     const bool sgm = options.algo == MatcherAlgo::Sgm;
     const double lo = sgm ? options.sgm.intensity_min : options.opencv.intensity_min;
@@ -72,26 +183,45 @@ class MatcherKernel final : public TileKernel {
                  "match_rasters() computes it from the left raster");
     if (tile_width <= 0 || tile_height <= 0)
       fail_input("matcher tile kernel: tile size ", tile_width, " x ", tile_height, " must be positive");
-    const int dmin = options.dmin, dmax = options.dmax;
-    halo_ = options.path_margin +
-            (options.right_disparity ? std::max(std::abs(dmin), std::abs(dmax)) : 0);
+    halo_ = matcher_halo(options_);
     spec_.name = sgm ? "sgm" : "opencv-sgbm";
     spec_.halo = halo_;
     InputPort left{"left", PixelType::F32, 1, -1, EdgePolicy::Replicate, 0, {}};
     InputPort right{"right", PixelType::F32, 1, -1, EdgePolicy::Nodata, 0, {}};
-    const i64 halo = halo_;
-    right.window = [halo, dmin, dmax](const Tile& t) { return right_window(t.core.expanded(halo), dmin, dmax); };
+    // The right window follows the tile's own range (captured by value: the
+    // spec may outlive nothing but the kernel, yet stays self-contained).
+    right.window = [o = options_, halo = halo_](const Tile& t) {
+      const Rect w = t.core.expanded(halo);
+      return right_window(w, o.tile_range(w));
+    };
     spec_.inputs = {left, right};
     spec_.outputs.push_back(OutputPort{"disparity", PixelType::F32, 1, false});
     if (options.right_disparity) spec_.outputs.push_back(OutputPort{"right_disparity", PixelType::F32, 1, false});
-    const Rect padded = Rect{0, 0, tile_width, tile_height}.expanded(halo_);
-    const Rect rwin = right_window(padded, dmin, dmax);
-    if (sgm) {
-      spec_.scratch_bytes = sgm_scratch_bytes(padded.width, padded.height, rwin.width, rwin.height,
-                                              options.sgm_options());
+
+    // Memory of the worst tile: per-worker scratch must hold any tile a
+    // worker may get, so it is sized for the widest range (and widest right
+    // window) over the tiles of the grid, or over any window when the grid
+    // is unknown.
+    auto bytes_for = [&](const Rect& window, const DisparityRange& r) -> std::int64_t {
+      const Rect rwin = right_window(window, r);
+      return sgm ? sgm_scratch_bytes(window.width, window.height, rwin.width, rwin.height, options_.sgm_options(r))
+                 : opencv_sgbm_bytes(window.width, window.height, options_.opencv_options(r));
+    };
+    std::int64_t worst = 0;
+    if (options_.ranges.is_set() && !extent.empty()) {
+      const TileGrid grid(extent, tile_width, tile_height, halo_);
+      for (i64 id = 0; id < grid.size(); ++id) {
+        const Rect w = grid.tile(id).core.expanded(halo_);
+        worst = std::max(worst, bytes_for(w, options_.tile_range(w)));
+      }
     } else {
-      spec_.extra_tile_bytes = opencv_sgbm_bytes(padded.width, padded.height, options.opencv_options());
+      const Rect padded = Rect{0, 0, tile_width, tile_height}.expanded(halo_);
+      DisparityRange r{options_.dmin, options_.dmax};
+      if (options_.ranges.is_set()) r = r.unite(options_.ranges.overall().widened(options_.range_margin));
+      worst = bytes_for(padded, r);
     }
+    if (sgm) spec_.scratch_bytes = worst;
+    else spec_.extra_tile_bytes = worst;
   }
 
   const KernelSpec& spec() const override { return spec_; }
@@ -101,12 +231,13 @@ class MatcherKernel final : public TileKernel {
     const View<const float> left = in.get<float>(0);
     const View<const float> right = in.get<float>(1);
     const View<float> disp = out.get<float>(0);
+    const DisparityRange r = options_.tile_range(ctx.tile.core.expanded(halo_));
     i64 valid = 0;
     if (options_.algo == MatcherAlgo::Sgm) {
       const View<float> rdisp = options_.right_disparity ? out.get<float>(1) : View<float>{};
-      valid = sgm_match<float>(left, right, disp, options_.sgm_options(), rdisp, scratch).valid;
+      valid = sgm_match<float>(left, right, disp, options_.sgm_options(r), rdisp, scratch).valid;
     } else {
-      valid = opencv_sgbm_match<float>(left, right, disp, options_.opencv_options()).valid;
+      valid = opencv_sgbm_match<float>(left, right, disp, options_.opencv_options(r)).valid;
     }
     valid_ += valid;
   }
@@ -115,8 +246,8 @@ class MatcherKernel final : public TileKernel {
 
   // The right input: the left window widened by the disparity range (and
   // never narrower than the left window, so the right core is inside).
-  static Rect right_window(const Rect& left, int dmin, int dmax) {
-    const i64 x0 = std::min(left.x, left.x + dmin), x1 = std::max(left.right(), left.right() + dmax);
+  static Rect right_window(const Rect& left, const DisparityRange& r) {
+    const i64 x0 = std::min(left.x, left.x + r.min), x1 = std::max(left.right(), left.right() + r.max);
     return Rect{x0, left.y, x1 - x0, left.height};
   }
 
@@ -129,8 +260,33 @@ class MatcherKernel final : public TileKernel {
 
 }  // namespace
 
-std::unique_ptr<TileKernel> make_matcher_kernel(const MatcherOptions& options, i64 tile_width, i64 tile_height) {
-  return std::make_unique<MatcherKernel>(options, tile_width, tile_height);
+std::unique_ptr<TileKernel> make_matcher_kernel(const MatcherOptions& options, i64 tile_width, i64 tile_height,
+                                                const Rect& extent) {
+  return std::make_unique<MatcherKernel>(options, tile_width, tile_height, extent);
+}
+
+TileRangeStats tile_range_stats(const MatcherOptions& options, const Rect& extent, i64 tile_width, i64 tile_height) {
+  TileRangeStats s;
+  const i64 halo = matcher_halo(options);
+  const TileGrid grid(extent, tile_width, tile_height, halo);
+  double sum = 0, weighted = 0;
+  s.narrowest = std::numeric_limits<int>::max();
+  for (i64 id = 0; id < grid.size(); ++id) {
+    const Tile t = grid.tile(id);
+    const Rect w = t.core.expanded(halo);
+    const DisparityRange r = options.tile_range(w);
+    s.fallback_tiles += !options.ranges.is_set() || options.ranges.over(w).empty();
+    s.envelope = s.envelope.unite(r);
+    s.widest = std::max(s.widest, r.width());
+    s.narrowest = std::min(s.narrowest, r.width());
+    sum += r.width();
+    weighted += double(r.width()) * double(t.core.area());
+  }
+  s.tiles = grid.size();
+  if (s.tiles == 0) s.narrowest = 0;
+  s.mean = s.tiles ? sum / double(s.tiles) : 0.0;
+  s.mean_weighted = extent.area() > 0 ? weighted / double(extent.area()) : 0.0;
+  return s;
 }
 
 std::pair<double, double> raster_intensity_range(const RasterSource& source) {
@@ -188,18 +344,203 @@ MatchSummary match_rasters(const RasterSource& left, const RasterSource& right, 
   summary.algo = options.algo;
   summary.width = li.width;
   summary.height = li.height;
-  summary.disparities = options.dmax - options.dmin + 1;
   summary.intensity_min = lo;
   summary.intensity_max = hi;
   StreamOptions so = stream_options;
   so.extent = li.extent();
-  auto kernel = make_matcher_kernel(options, std::min(so.tile_width, li.width), std::min(so.tile_height, li.height));
+  if (options.ranges.is_set() && (options.ranges.width() != li.width || options.ranges.height() != li.height))
+    fail_input("match: the disparity range grid covers ", options.ranges.width(), " x ", options.ranges.height(),
+               " pixels, the left raster ", left.describe(), " is ", li.width, " x ", li.height);
+  // The engine's tile grid: the kernel sizes its memory for its widest tile.
+  const i64 tw = std::min(so.tile_width, li.width), th = std::min(so.tile_height, li.height);
+  summary.ranges = tile_range_stats(options, so.extent, tw, th);
+  summary.disparities = summary.ranges.widest;
+  auto kernel = make_matcher_kernel(options, tw, th, so.extent);
   std::vector<RasterSink*> outs{&disparity};
   if (right_disparity) outs.push_back(right_disparity);
   summary.stream = stream(*kernel, {&left, &right}, outs, so);
   summary.valid = static_cast<const MatcherKernel&>(*kernel).valid();
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return summary;
+}
+
+std::string range_source_name(RangeSource s) { return s == RangeSource::Matches ? "matches" : "rpc"; }
+
+RangeSource parse_range_source(const std::string& name) {
+  if (name == "matches") return RangeSource::Matches;
+  if (name == "rpc") return RangeSource::Rpc;
+  fail_input("unknown disparity range source '", name, "': allowed are matches, rpc");
+}
+
+std::string PlanRangeOptions::validate() const {
+  if (cell < 8) return "range grid cell = " + std::to_string(cell) + " must be >= 8 pixels";
+  if (!(footprint_margin_px >= 0 && footprint_margin_px <= 1000))
+    return "range footprint margin = " + std::to_string(footprint_margin_px) + " must lie in [0, 1000] pixels";
+  return {};
+}
+
+namespace {
+
+// One plan tile as the grid needs it: its core's outline in the rectified
+// frame (a convex quadrilateral, corners in order) and its range.
+struct RangeFootprint {
+  std::array<std::array<double, 2>, 4> quad;
+  double min = 0, max = 0;
+};
+
+std::array<std::array<double, 2>, 4> core_quad(const Rect& core, const Eigen::Matrix3d& H1) {
+  // The outline of the core's pixels (pixel centres at integers, so the
+  // pixel area reaches half a pixel beyond them).
+  const double x0 = double(core.x) - 0.5, y0 = double(core.y) - 0.5;
+  const double x1 = double(core.right()) - 0.5, y1 = double(core.bottom()) - 0.5;
+  const std::array<std::array<double, 2>, 4> c{{{x0, y0}, {x1, y0}, {x1, y1}, {x0, y1}}};
+  std::array<std::array<double, 2>, 4> q{};
+  for (std::size_t i = 0; i < 4; ++i) {
+    const Eigen::Vector3d h = H1 * Eigen::Vector3d(c[i][0], c[i][1], 1.0);
+    q[i] = {h.x() / h.z(), h.y() / h.z()};
+  }
+  return q;
+}
+
+// Separating-axis test of a convex quad against an axis-aligned box
+// [bx0, bx1] x [by0, by1]: they meet unless one of the box's axes or one of
+// the quad's edge normals separates them. Touching along an edge is not
+// meeting (abutting tiles and cells share no pixel).
+bool quad_meets_box(const std::array<std::array<double, 2>, 4>& q, double bx0, double by0, double bx1, double by1) {
+  double qx0 = q[0][0], qx1 = qx0, qy0 = q[0][1], qy1 = qy0;
+  for (const auto& p : q) {
+    qx0 = std::min(qx0, p[0]);
+    qx1 = std::max(qx1, p[0]);
+    qy0 = std::min(qy0, p[1]);
+    qy1 = std::max(qy1, p[1]);
+  }
+  if (qx1 <= bx0 || qx0 >= bx1 || qy1 <= by0 || qy0 >= by1) return false;
+  const std::array<std::array<double, 2>, 4> box{{{bx0, by0}, {bx1, by0}, {bx1, by1}, {bx0, by1}}};
+  for (std::size_t i = 0; i < 4; ++i) {
+    const auto& a = q[i];
+    const auto& b = q[(i + 1) % 4];
+    const double nx = -(b[1] - a[1]), ny = b[0] - a[0];
+    double q_lo = std::numeric_limits<double>::infinity(), q_hi = -q_lo, b_lo = q_lo, b_hi = -q_lo;
+    for (const auto& p : q) {
+      const double v = nx * p[0] + ny * p[1];
+      q_lo = std::min(q_lo, v);
+      q_hi = std::max(q_hi, v);
+    }
+    for (const auto& p : box) {
+      const double v = nx * p[0] + ny * p[1];
+      b_lo = std::min(b_lo, v);
+      b_hi = std::max(b_hi, v);
+    }
+    if (q_hi <= b_lo || b_hi <= q_lo) return false;
+  }
+  return true;
+}
+
+DisparityRangeGrid paint_ranges(i64 width, i64 height, const std::vector<RangeFootprint>& tiles,
+                                const PlanRangeOptions& options, const std::string& what) {
+  if (const std::string e = options.validate(); !e.empty()) fail_input(what, ": ", e);
+  if (width <= 0 || height <= 0)
+    fail_input(what, ": the rectified frame is ", width, " x ", height, " pixels; it must be non-empty");
+  DisparityRangeGrid grid(width, height, options.cell);
+  const double m = options.footprint_margin_px, cs = double(options.cell);
+  for (const auto& t : tiles) {
+    if (!(std::isfinite(t.min) && std::isfinite(t.max) && t.min <= t.max)) continue;  // no information
+    const DisparityRange r{static_cast<int>(std::floor(t.min)), static_cast<int>(std::ceil(t.max))};
+    double qx0 = t.quad[0][0], qx1 = qx0, qy0 = t.quad[0][1], qy1 = qy0;
+    for (const auto& p : t.quad) {
+      qx0 = std::min(qx0, p[0]);
+      qx1 = std::max(qx1, p[0]);
+      qy0 = std::min(qy0, p[1]);
+      qy1 = std::max(qy1, p[1]);
+    }
+    if (!(std::isfinite(qx0) && std::isfinite(qx1) && std::isfinite(qy0) && std::isfinite(qy1))) continue;
+    // Cell (c, r) covers the continuous area [c cs - 0.5, (c + 1) cs - 0.5].
+    auto first = [&](double v, i64 n) { return std::clamp<i64>(static_cast<i64>(std::floor((v + 0.5) / cs)), 0, n - 1); };
+    const i64 c0 = first(qx0 - m, grid.cols()), c1 = first(qx1 + m, grid.cols());
+    const i64 r0 = first(qy0 - m, grid.rows()), r1 = first(qy1 + m, grid.rows());
+    for (i64 row = r0; row <= r1; ++row)
+      for (i64 col = c0; col <= c1; ++col) {
+        const double bx0 = double(col) * cs - 0.5 - m, by0 = double(row) * cs - 0.5 - m;
+        if (quad_meets_box(t.quad, bx0, by0, bx0 + cs + 2 * m, by0 + cs + 2 * m)) grid.include(col, row, r);
+      }
+  }
+  if (grid.known_cells() == 0)
+    fail_input(what, ": no tile of the plan has a finite disparity range inside the rectified frame");
+  if (options.fill_unknown) grid.fill_unknown_from_nearest();
+  return grid;
+}
+
+}  // namespace
+
+DisparityRangeGrid plan_disparity_ranges(const RectificationPlan& plan, const PlanRangeOptions& options) {
+  std::vector<RangeFootprint> tiles;
+  for (const auto& t : plan.tiles) {
+    RangeFootprint f;
+    f.quad = core_quad(t.core, t.H1);
+    const bool rpc = options.source == RangeSource::Rpc;
+    f.min = rpc ? t.rpc_disparity_min : t.disparity_min;
+    f.max = rpc ? t.rpc_disparity_max : t.disparity_max;
+    tiles.push_back(f);
+  }
+  return paint_ranges(plan.width, plan.height, tiles, options, "disparity ranges from the rectification plan");
+}
+
+DisparityRangeGrid read_plan_disparity_ranges(const std::filesystem::path& path, const PlanRangeOptions& options) {
+  const std::string file = path.string();
+  std::ifstream in(path);
+  if (!in) fail_input(file, ": cannot open the rectification plan (tiles.json written by tessera rectify)");
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(in);
+  } catch (const nlohmann::json::exception& e) {
+    fail_input(file, ": not valid JSON (", e.what(), ")");
+  }
+  // Each access names the key and the tile, so a broken manifest says where.
+  auto number = [&](const nlohmann::json& v, const std::string& where) -> double {
+    if (!v.is_number()) fail_input(file, ": ", where, " must be a number, got ", v.dump());
+    return v.get<double>();
+  };
+  auto field = [&](const nlohmann::json& obj, const char* key, const std::string& where) -> const nlohmann::json& {
+    if (!obj.is_object() || !obj.contains(key)) fail_input(file, ": ", where, " has no \"", key, "\"");
+    return obj.at(key);
+  };
+  // null (NaN written by the JSON library) means no information.
+  auto min_max = [&](const nlohmann::json& v, const std::string& where) -> std::array<double, 2> {
+    if (!v.is_array() || v.size() != 2) fail_input(file, ": ", where, " must be [min, max], got ", v.dump());
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    return {v[0].is_null() ? nan : number(v[0], where + "[0]"), v[1].is_null() ? nan : number(v[1], where + "[1]")};
+  };
+  if (!j.is_object()) fail_input(file, ": expected a JSON object (the tiles.json manifest)");
+  const i64 width = static_cast<i64>(number(field(j, "rectified_width", "the manifest"), "rectified_width"));
+  const i64 height = static_cast<i64>(number(field(j, "rectified_height", "the manifest"), "rectified_height"));
+  const nlohmann::json& tiles_json = field(j, "tiles", "the manifest");
+  if (!tiles_json.is_array() || tiles_json.empty()) fail_input(file, ": \"tiles\" must be a non-empty array");
+  std::vector<RangeFootprint> tiles;
+  const char* key = options.source == RangeSource::Rpc ? "rpc_disparity_range" : "disparity_range";
+  for (std::size_t i = 0; i < tiles_json.size(); ++i) {
+    const nlohmann::json& t = tiles_json[i];
+    const std::string where = "tile " + std::to_string(i);
+    const nlohmann::json& core = field(t, "core", where);
+    const Rect r{static_cast<i64>(number(field(core, "x", where + " core"), where + " core.x")),
+                 static_cast<i64>(number(field(core, "y", where + " core"), where + " core.y")),
+                 static_cast<i64>(number(field(core, "width", where + " core"), where + " core.width")),
+                 static_cast<i64>(number(field(core, "height", where + " core"), where + " core.height"))};
+    if (r.empty()) fail_input(file, ": ", where, " has an empty core ", to_string(r));
+    const nlohmann::json& h = field(t, "H1", where);
+    if (!h.is_array() || h.size() != 3) fail_input(file, ": ", where, " H1 must be a 3 x 3 array of rows");
+    Eigen::Matrix3d H1;
+    for (int row = 0; row < 3; ++row) {
+      if (!h[row].is_array() || h[row].size() != 3) fail_input(file, ": ", where, " H1 must be a 3 x 3 array of rows");
+      for (int col = 0; col < 3; ++col) H1(row, col) = number(h[row][col], where + " H1");
+    }
+    RangeFootprint f;
+    f.quad = core_quad(r, H1);
+    const auto range = min_max(field(t, key, where), where + " " + key);
+    f.min = range[0];
+    f.max = range[1];
+    tiles.push_back(f);
+  }
+  return paint_ranges(width, height, tiles, options, file);
 }
 
 }  // namespace tessera::stereo

@@ -4,31 +4,48 @@
 // pair with bounded memory.
 //
 // Conventions as in sgm.hpp: the left raster is the reference, D(p) = q_x -
-// p_x in [dmin, dmax], float32 output with NaN = invalid; the right-view
-// disparity (optional) is D_R(q) = p_x - q_x.
+// p_x, float32 output with NaN = invalid; the right-view disparity
+// (optional) is D_R(q) = p_x - q_x.
+//
+// Disparity ranges: one range [dmin, dmax] for the whole raster, or a
+// DisparityRangeGrid (MatcherOptions::ranges): a coarse grid of cells over
+// the left raster, each with its own [min, max] or no information. A tile
+// then matches over the union of the known cells its left window (core +
+// halo) touches, widened by range_margin on both sides; a tile touching no
+// known cell uses [dmin, dmax]. The grid usually comes from a rectification
+// plan (plan_disparity_ranges(), read_plan_disparity_ranges()): per tile of
+// the plan, its range from the SIFT matches or its RPC bound, painted onto
+// the cells its footprint in the rectified frame covers.
 //
 // Tiling: the left input of a tile is its core grown by `path_margin` on
-// every side (plus max(|dmin|, |dmax|) when the right-view disparity is
-// wanted, since a right pixel's matches lie that far away), replicated at
-// the raster's edges; the right input is the left window widened by the
-// disparity range [dmin, dmax] (NaN outside the raster, i.e. no match).
-// Paths are truncated at the window's border, so tiled output differs from
-// a whole-image run on a small fraction of pixels: tests/stereo/
-// matcher_tile_test.cpp measures it (the target is < 0.5 % of pixels
+// every side (plus the largest |D| any tile may use when the right-view
+// disparity is wanted, since a right pixel's matches lie that far away),
+// replicated at the raster's edges; the right input is the left window
+// widened by the tile's own disparity range (NaN outside the raster, i.e.
+// no match). Paths are truncated at the window's border, so tiled output
+// differs from a whole-image run on a small fraction of pixels: tests/
+// stereo/matcher_tile_test.cpp measures it (the target is < 0.5 % of pixels
 // differing by more than 1 px). Results do not depend on the thread count.
 // Memory: SGM's summed cost volume (W x H x D x 2 bytes of the padded tile)
-// and path buffers are per-worker scratch (allocated once per worker);
-// OpenCV's buffers are declared as per-tile bytes.
+// and path buffers are per-worker scratch (allocated once per worker, so
+// sized for the widest tile range of the grid: the budget accounts the
+// worst tile); OpenCV's buffers are declared as per-tile bytes (also the
+// widest tile's). tests/stereo/matcher_ranges_test.cpp checks both, and
+// that per-tile ranges find disparities a chip-wide range of the same width
+// cannot.
 //
 // The intensity normalization must be the same for every tile: the
 // kernel requires an explicit range, and match_rasters() computes the left
 // raster's min and max when the options leave it unset.
-// Failure modes: invalid options, mismatched rasters or a budget too small
-// for one tile throw InputError before any pixel moves.
+// Failure modes: invalid options, mismatched rasters, a malformed plan file
+// or a budget too small for one tile throw InputError before any pixel
+// moves.
 #pragma once
 
+#include <filesystem>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "tessera/core/kernel.hpp"
 #include "tessera/core/raster_source.hpp"
@@ -38,6 +55,57 @@
 
 namespace tessera::stereo {
 
+struct RectificationPlan;  // rectify.hpp
+
+// An inclusive range of integer disparities; empty when min > max.
+struct DisparityRange {
+  int min = 0;
+  int max = -1;
+  bool empty() const { return min > max; }
+  int width() const { return empty() ? 0 : max - min + 1; }
+  // The smallest range holding both (an empty operand adds nothing).
+  DisparityRange unite(const DisparityRange& o) const;
+  DisparityRange widened(int margin) const { return empty() ? *this : DisparityRange{min - margin, max + margin}; }
+  bool operator==(const DisparityRange&) const = default;
+};
+
+// Disparity ranges per region of the left raster: cells of cell x cell
+// pixels from (0, 0) covering width x height pixels (the last column and row
+// may stick out); cell (c, r) holds the pixels [c * cell, (c + 1) * cell) x
+// [r * cell, (r + 1) * cell). A cell without information holds an empty
+// range. A default-constructed grid has no cells (no per-tile ranges).
+class DisparityRangeGrid {
+ public:
+  DisparityRangeGrid() = default;
+  // All cells empty; throws InputError unless width, height, cell > 0.
+  DisparityRangeGrid(i64 width, i64 height, i64 cell);
+
+  bool is_set() const { return !cells_.empty(); }
+  i64 width() const { return width_; }
+  i64 height() const { return height_; }
+  i64 cell() const { return cell_; }
+  i64 cols() const { return cols_; }
+  i64 rows() const { return rows_; }
+  const DisparityRange& at(i64 col, i64 row) const;
+  // Widens cell (col, row) to hold r as well.
+  void include(i64 col, i64 row, const DisparityRange& r);
+  void set(i64 col, i64 row, const DisparityRange& r);
+  // The union of the known cells that meet `pixels` (empty if none do).
+  DisparityRange over(const Rect& pixels) const;
+  DisparityRange overall() const;  // the union of every cell
+  i64 known_cells() const;
+  // Gives every empty cell the range of the nearest known cell (4-neighbour
+  // steps; ties to the first reached in row-major order). For regions that
+  // hold no image at all (the corners of a rotated rectified frame), so that
+  // their tiles do not fall back to a wide chip-wide range.
+  void fill_unknown_from_nearest();
+  bool operator==(const DisparityRangeGrid&) const = default;
+
+ private:
+  i64 width_ = 0, height_ = 0, cell_ = 0, cols_ = 0, rows_ = 0;
+  std::vector<DisparityRange> cells_;
+};
+
 enum class MatcherAlgo { Sgm, OpenCvSgbm };
 // "sgm", "opencv-sgbm"; parse throws InputError naming the choices.
 std::string matcher_algo_name(MatcherAlgo a);
@@ -46,9 +114,15 @@ MatcherAlgo parse_matcher_algo(const std::string& name);
 struct MatcherOptions {
   MatcherAlgo algo = MatcherAlgo::Sgm;
   // The disparity range; copied into sgm and opencv (their own dmin/dmax
-  // are ignored).
+  // are ignored). With `ranges`, the range of tiles that touch no known cell.
   int dmin = 0;
   int dmax = 63;
+  // Optional per-region ranges over the left raster (see above); a tile's
+  // range is the union of the known cells its left window touches, widened
+  // by range_margin (0..500) on both sides. Every range used must lie in
+  // [-2000, 2000].
+  DisparityRangeGrid ranges;
+  int range_margin = 2;
   SgmOptions sgm;
   OpenCvSgbmOptions opencv;
   // Halo on every side of a tile, for path truncation and the census
@@ -56,9 +130,14 @@ struct MatcherOptions {
   i64 path_margin = 48;
   bool right_disparity = false;  // SGM only
 
-  // The per-algorithm options with the common fields applied.
+  // The per-algorithm options with the common fields applied (the range
+  // [dmin, dmax], or the given one).
   SgmOptions sgm_options() const;
+  SgmOptions sgm_options(const DisparityRange& r) const;
   OpenCvSgbmOptions opencv_options() const;
+  OpenCvSgbmOptions opencv_options(const DisparityRange& r) const;
+  // The range a tile whose left window is `window` matches over.
+  DisparityRange tile_range(const Rect& window) const;
   std::string validate() const;  // empty when valid
   void check() const;
 };
@@ -66,18 +145,39 @@ struct MatcherOptions {
 // A tile kernel for tiles of at most tile_width x tile_height pixels.
 // Inputs: 0 = left, 1 = right (f32, converted by the engine); outputs: 0 =
 // disparity (f32), and 1 = right-view disparity when requested. The
-// intensity range of the options must be set.
-std::unique_ptr<TileKernel> make_matcher_kernel(const MatcherOptions& options, i64 tile_width, i64 tile_height);
+// intensity range of the options must be set. With per-tile ranges, pass
+// the extent the kernel will be streamed over (the tile grid is the
+// engine's: that extent, these tile sizes, the kernel's halo) so that the
+// memory declared is that of the widest tile of that grid; with an empty
+// extent it is that of the widest range any window could get (the union of
+// all cells and [dmin, dmax]).
+std::unique_ptr<TileKernel> make_matcher_kernel(const MatcherOptions& options, i64 tile_width, i64 tile_height,
+                                                const Rect& extent = {});
+
+// How the tiles of a grid use their disparity ranges.
+struct TileRangeStats {
+  i64 tiles = 0;
+  i64 fallback_tiles = 0;          // touching no known cell: [dmin, dmax]
+  DisparityRange envelope;         // union of every tile's range
+  int widest = 0, narrowest = 0;   // disparities of the widest / narrowest tile
+  double mean = 0;                 // disparities per tile, mean over tiles
+  double mean_weighted = 0;        // ... weighted by the tile's core area
+};
+// The stats for the tiles of the engine's grid over `extent` (tiles of
+// tile_width x tile_height, the matcher's halo).
+TileRangeStats tile_range_stats(const MatcherOptions& options, const Rect& extent, i64 tile_width, i64 tile_height);
 
 struct MatchSummary {
   StreamSummary stream;
   MatcherAlgo algo = MatcherAlgo::Sgm;
   i64 width = 0, height = 0;
-  int disparities = 0;
+  int disparities = 0;                          // of the widest tile
+  TileRangeStats ranges;                        // per-tile ranges (one range: all tiles alike)
   double intensity_min = 0, intensity_max = 0;  // the normalization used
   i64 valid = 0;                                // pixels with a disparity
   double seconds = 0;                           // including the intensity scan
-  // Million disparity evaluations per second: width * height * D / seconds.
+  // Million disparity evaluations per second: the sum over tiles of core
+  // pixels x the tile's D, over seconds.
   double mde_per_s() const;
   std::string brief() const;
 };
@@ -90,5 +190,39 @@ std::pair<double, double> raster_intensity_range(const RasterSource& source);
 // one band, f32; a right-view disparity needs rasters of the same size.
 MatchSummary match_rasters(const RasterSource& left, const RasterSource& right, RasterSink& disparity,
                            RasterSink* right_disparity, MatcherOptions options, const StreamOptions& stream_options);
+
+// Where per-tile disparity ranges come from in a rectification plan: the
+// SIFT matches (clamped by the RPC bound; narrow, but can miss what SIFT
+// did not see, e.g. tall roofs) or the RPC bound over the tile's heights
+// (covers every height of the range; wider).
+enum class RangeSource { Matches, Rpc };
+// "matches", "rpc"; parse throws InputError naming the choices.
+std::string range_source_name(RangeSource s);
+RangeSource parse_range_source(const std::string& name);
+
+struct PlanRangeOptions {
+  RangeSource source = RangeSource::Matches;
+  i64 cell = 50;          // grid cell side, rectified pixels (>= 8)
+  // Rectified pixels added around each plan tile's core footprint. A plan
+  // tile's range holds for its read rect (core + the rectification's
+  // overlap, 50 px by default), so up to the overlap is supported by data.
+  double footprint_margin_px = 25;
+  // Nearest-cell fill of cells no plan tile covers (see
+  // DisparityRangeGrid::fill_unknown_from_nearest).
+  bool fill_unknown = true;
+  std::string validate() const;  // empty when valid
+};
+
+// The plan's per-tile ranges as a grid over its rectified frame (plan.width
+// x plan.height, the frame the matcher runs on): a plan tile's core (in the
+// unrectified reference) is taken through its H1 into the rectified frame;
+// its range [floor(min), ceil(max)] is added to every cell that quad, grown
+// by footprint_margin_px, meets.
+DisparityRangeGrid plan_disparity_ranges(const RectificationPlan& plan, const PlanRangeOptions& options);
+// The same from the tiles.json manifest that rectify_pair() writes (keys
+// rectified_width, rectified_height and per tile core, H1,
+// disparity_range, rpc_disparity_range). Throws InputError naming the file
+// and what is missing or malformed.
+DisparityRangeGrid read_plan_disparity_ranges(const std::filesystem::path& tiles_json, const PlanRangeOptions& options);
 
 }  // namespace tessera::stereo

@@ -15,7 +15,10 @@
 # compare process wall times, like for like (TIFF vs TIFF, chip vs .v) and
 # across. The machine may be shared: repeat, and trust memory over seconds.
 #   benchmarks/bench_remap.sh [BUILD_DIR] [SIZE] [REPS]
+# Environment: BENCH_PREFIX, a command every timed row runs under, e.g.
+# BENCH_PREFIX="chrt -f 10" (as root) on a shared machine, for both sides.
 set -euo pipefail
+read -r -a prefix <<< "${BENCH_PREFIX:-}"
 build="${1:-build}"
 size="${2:-5000}"
 reps="${3:-3}"
@@ -45,7 +48,7 @@ rows="$work/rows.txt"
 bench_row() {  # label threads budget args...  (one run; bench's own timing)
   local label="$1" threads="$2" budget="$3"; shift 3
   local line
-  line=$(/usr/bin/time -v -o "$work/time.txt" "$bin" bench remap --size "$size" --threads "$threads" \
+  line=$(/usr/bin/time -v -o "$work/time.txt" "${prefix[@]}" "$bin" bench remap --size "$size" --threads "$threads" \
            --budget "$budget" --work-dir "$work" "$@")
   python3 - "$line" "$(rss_of "$work/time.txt")" "$label" "$budget" "$(wall_of "$work/time.txt")" >> "$rows" <<'PY'
 import json, sys
@@ -68,7 +71,7 @@ process_row() {
   local walls="" rsss=""
   for _ in $(seq "$reps"); do
     rm -f "$output"
-    /usr/bin/time -v -o "$work/time.txt" "$@" > /dev/null
+    /usr/bin/time -v -o "$work/time.txt" "${prefix[@]}" "$@" > /dev/null
     walls="$walls $(wall_of "$work/time.txt")"
     rsss="$rsss $(rss_of "$work/time.txt")"
   done

@@ -65,18 +65,33 @@ TEST(Features, NanPixelsAreMaskedOut) {
   for (const Keypoint& p : k.keypoints) EXPECT_GE(p.p.x(), 399.0);
 }
 
-TEST(Features, RealPairMatchesFollowTheRpcEpipolarGeometry) {
+// Windows of the real pair, 2 * half px wide, centred on the reference's pixel
+// (512, 512) and on its image in the secondary at 2300 m; the options carry
+// the RPCs' affine fundamental matrix there as the prior.
+struct RealWindowPair {
+  Image<float> a, b;
+  SiftMatchOptions options;
+};
+
+RealWindowPair real_window_pair(i64 half) {
   const RpcModel r1 = read_rpc(test::pleiades(1)), r2 = read_rpc(test::pleiades(2));
   const Localization c = localize(r1, 512, 512, 2300);
-  ASSERT_TRUE(c.ok());
+  TESSERA_ASSERT(c.ok(), "the centre of the real reference does not localize");
   const Eigen::Vector2d c2 = r2.project(c.lon, c.lat, 2300);
-  const Rect w1{312, 312, 400, 400};
-  const Rect w2{static_cast<i64>(c2.x()) - 200, static_cast<i64>(c2.y()) - 200, 400, 400};
-  const Image<float> a = read_window(test::pleiades(1), w1), b = read_window(test::pleiades(2), w2);
+  const Rect w1{512 - half, 512 - half, 2 * half, 2 * half};
+  const Rect w2{static_cast<i64>(c2.x()) - half, static_cast<i64>(c2.y()) - half, 2 * half, 2 * half};
   const LocalFrame frame(c.lon, c.lat, 2300);
-  SiftMatchOptions o;
-  o.prior_F = affine_fundamental_matrix(affine_approximation(r1, c.lon, c.lat, 2300, frame),
-                                        affine_approximation(r2, c.lon, c.lat, 2300, frame));
+  RealWindowPair pair{read_window(test::pleiades(1), w1), read_window(test::pleiades(2), w2), {}};
+  pair.options.prior_F = affine_fundamental_matrix(affine_approximation(r1, c.lon, c.lat, 2300, frame),
+                                                   affine_approximation(r2, c.lon, c.lat, 2300, frame));
+  return pair;
+}
+
+TEST(Features, RealPairMatchesFollowTheRpcEpipolarGeometry) {
+  const RealWindowPair pair = real_window_pair(200);
+  const Image<float>& a = pair.a;
+  const Image<float>& b = pair.b;
+  SiftMatchOptions o = pair.options;
   const SiftMatchSummary s = match_sift(a.cview(), b.cview(), o);
   std::vector<double> d;
   for (const Match& m : s.matches) d.push_back(epipolar_distance(*o.prior_F, m));
@@ -102,18 +117,11 @@ TEST(Features, RealPairMatchesFollowTheRpcEpipolarGeometry) {
 // BFMatcher both ways, then the prior filter), on a 2000-keypoint window pair
 // of the real images, with and without a prior.
 TEST(Features, BandSearchAgreesWithBruteForceOnTheRealPair) {
-  const RpcModel r1 = read_rpc(test::pleiades(1)), r2 = read_rpc(test::pleiades(2));
-  const Localization c = localize(r1, 512, 512, 2300);
-  ASSERT_TRUE(c.ok());
-  const Eigen::Vector2d c2 = r2.project(c.lon, c.lat, 2300);
-  const Rect w1{212, 212, 600, 600};
-  const Rect w2{static_cast<i64>(c2.x()) - 300, static_cast<i64>(c2.y()) - 300, 600, 600};
-  const Image<float> a = read_window(test::pleiades(1), w1), b = read_window(test::pleiades(2), w2);
-  const LocalFrame frame(c.lon, c.lat, 2300);
-  SiftMatchOptions o;
+  const RealWindowPair pair = real_window_pair(300);
+  const Image<float>& a = pair.a;
+  const Image<float>& b = pair.b;
+  SiftMatchOptions o = pair.options;
   o.sift.max_keypoints = 2000;  // as tile rectification uses it
-  o.prior_F = affine_fundamental_matrix(affine_approximation(r1, c.lon, c.lat, 2300, frame),
-                                        affine_approximation(r2, c.lon, c.lat, 2300, frame));
   o.prior_threshold_px = 30;
   SiftMatchOptions reference = o, one_pass = o;
   reference.matcher = SiftMatcher::OpenCvBruteForce;

@@ -132,7 +132,7 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 }  // namespace
 
 namespace {
-constexpr GIntBig kGdalCacheBytes = 64LL << 20;
+constexpr GIntBig kGdalCacheBytes = 16LL << 20;
 }  // namespace
 
 void ensure_gdal_registered() {
@@ -142,7 +142,11 @@ void ensure_gdal_registered() {
     // GDAL's block cache defaults to 5% of physical memory (1.2 GB on our
     // 24 GB machines), outside any budget of ours: a streamed job reads each
     // block about once, so a small cache costs nothing and keeps peak RSS
-    // near the budget. GDAL_CACHEMAX (environment or config) still wins.
+    // near the budget. Measured on `tessera remap` GeoTIFF -> GeoTIFF, 5000^2,
+    // --memory 32M: a 64 MiB cache gave 0.87 s and 160 MiB peak RSS, 16 MiB
+    // 0.66 s and 112 MiB, 4 MiB 0.70 s and 100 MiB (overlapping source
+    // windows re-read some blocks, so a little cache still pays).
+    // GDAL_CACHEMAX (environment or config) still wins.
     if (CPLGetConfigOption("GDAL_CACHEMAX", nullptr) == nullptr) GDALSetCacheMax64(kGdalCacheBytes);
   });
 }

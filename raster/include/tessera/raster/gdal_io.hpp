@@ -36,7 +36,7 @@
 //   "source"        the path the chip was imported from
 // Use rpc_metadata() to get the "rpc." entries back with GDAL's key names.
 //
-// Memory: GDAL's block cache is capped at 64 MiB when the first dataset is
+// Memory: GDAL's block cache is capped at 16 MiB when the first dataset is
 // opened (its default is 5% of physical memory, outside any budget), unless
 // GDAL_CACHEMAX is set in the environment or GDAL's configuration.
 //

@@ -27,7 +27,6 @@ using detail::kLanes;
 using detail::kPadCost;
 using u8 = std::uint8_t;
 using u16 = std::uint16_t;
-using u64 = std::uint64_t;
 
 std::string sgm_cost_name(SgmCost c) { return c == SgmCost::Census ? "census" : "ad-grad"; }
 
@@ -85,7 +84,7 @@ std::string SgmOptions::validate() const {
     e << "sgm option census_width = " << census_width << " must be odd, 3..9";
   else if (census_height < 3 || census_height > 7 || census_height % 2 == 0)
     e << "sgm option census_height = " << census_height << " must be odd, 3..7";
-  else if (paths != 4 && paths != 8) e << "sgm option paths = " << paths << " must be 4 or 8";
+  else if (paths != 4 && paths != 8 && paths != 16) e << "sgm option paths = " << paths << " must be 4, 8 or 16";
   else if (p1 < 1) e << "sgm option p1 = " << p1 << " must be >= 1";
   else if (p2 <= p1 || p2 > 1000) e << "sgm option p2 = " << p2 << " must be > p1 = " << p1 << " and <= 1000";
   else if (!(p2_gradient_scale >= 0 && p2_gradient_scale <= 255))
@@ -142,15 +141,28 @@ class Arena {
   std::size_t used_ = 0;
 };
 
+// The path set of an option: index into detail::kRowDx / kRowDy.
+int path_set(int paths) { return paths == 4 ? 0 : paths == 8 ? 1 : 2; }
+
+// Census strings of up to 63 bits in 16-bit planes.
+int census_planes(const SgmOptions& o) { return (o.census_width * o.census_height - 1 + 15) / 16; }
+
+struct RowPathBuffers {
+  u16* path[2];      // one per row parity when ry = 2
+  u16* path_min[2];
+  u16* ring;         // dx > 0
+};
+
 struct Buffers {
   u8 *inten_l, *inten_r, *valid_l, *valid_r, *grad_l, *grad_r;
-  u64 *census_l, *census_r, *census_row;
+  u16* census_l[detail::kMaxCensusPlanes];  // census planes of the views
+  u16* census_r[detail::kMaxCensusPlanes];
+  u16* plane_r[detail::kMaxCensusPlanes];   // of the right row at i = x + d
   u8 *inten_row, *grad_row;
-  u16 *sum, *sum_row, *cost, *floor;
-  u16* path[3];
-  u16* path_min[3];
-  u16 *diag_saved[2], *horizontal[2], *zero;
-  u16 *best, *best_cost, *second, *below, *above, *right_min, *right_best;
+  u16 *sum, *sum_row, *cost, *floor, *lane_pad;
+  RowPathBuffers rows[detail::kMaxRowPaths];
+  u16 *horizontal[2], *zero;
+  u16 *best, *best_cost, *second, *below, *above, *right_min, *right_best, *window_min, *window_best;
   float *disp, *rdisp;
   u8* speckle_buf;
   short* speckle_img;
@@ -169,9 +181,11 @@ Buffers carve(Arena& arena, i64 W, i64 H, i64 Wr, i64 Hr, int dp, const SgmOptio
   b.valid_l = arena.take<u8>(n);
   b.valid_r = arena.take<u8>(nr);
   if (o.cost == SgmCost::Census) {
-    b.census_l = arena.take<u64>(n);
-    b.census_r = arena.take<u64>(nr);
-    b.census_row = arena.take<u64>(row);
+    for (int k = 0; k < census_planes(o); ++k) {
+      b.census_l[k] = arena.take<u16>(n);
+      b.census_r[k] = arena.take<u16>(nr);
+      b.plane_r[k] = arena.take<u16>(row);
+    }
   } else {
     b.grad_l = arena.take<u8>(n);
     b.grad_r = arena.take<u8>(nr);
@@ -182,16 +196,21 @@ Buffers carve(Arena& arena, i64 W, i64 H, i64 Wr, i64 Hr, int dp, const SgmOptio
   b.sum_row = arena.take<u16>(static_cast<std::size_t>(W) * dp);
   b.cost = arena.take<u16>(static_cast<std::size_t>(W) * dp);
   b.floor = arena.take<u16>(row);
-  for (int k = 0; k < 3; ++k) {
-    if (o.paths == 4 && k != 1) continue;
-    b.path[k] = arena.take<u16>(static_cast<std::size_t>(W) * stride);
-    b.path_min[k] = arena.take<u16>(static_cast<std::size_t>(W));
+  b.lane_pad = arena.take<u16>(stride);
+  // Path rows and rings: kLanes of 0xFFFF before pixel 0 and after every pixel.
+  const std::size_t path_stride = stride + kLanes;
+  const int set = path_set(o.paths);
+  for (int k = 0; k < detail::kRowPathCount[set]; ++k) {
+    for (int parity = 0; parity < detail::kRowDy[set][k]; ++parity) {
+      b.rows[k].path[parity] = arena.take<u16>(kLanes + static_cast<std::size_t>(W) * path_stride);
+      b.rows[k].path_min[parity] = arena.take<u16>(static_cast<std::size_t>(W));
+    }
+    const int dx = detail::kRowDx[set][k];
+    if (dx > 0) b.rows[k].ring = arena.take<u16>(kLanes + static_cast<std::size_t>(dx + 1) * path_stride);
   }
-  b.diag_saved[0] = arena.take<u16>(stride);
-  b.diag_saved[1] = arena.take<u16>(stride);
   b.horizontal[0] = arena.take<u16>(stride);
   b.horizontal[1] = arena.take<u16>(stride);
-  b.zero = arena.take<u16>(stride);
+  b.zero = arena.take<u16>(stride + 2 * kLanes);
   b.best = arena.take<u16>(W);
   b.best_cost = arena.take<u16>(W);
   b.second = arena.take<u16>(W);
@@ -199,6 +218,8 @@ Buffers carve(Arena& arena, i64 W, i64 H, i64 Wr, i64 Hr, int dp, const SgmOptio
   b.above = arena.take<u16>(W);
   b.right_min = arena.take<u16>(row);
   b.right_best = arena.take<u16>(row);
+  b.window_min = arena.take<u16>(stride);
+  b.window_best = arena.take<u16>(stride);
   b.disp = arena.take<float>(n);
   b.rdisp = arena.take<float>(row * static_cast<std::size_t>(H));
   if (o.speckle_max_size > 0) {
@@ -224,29 +245,51 @@ bool is_valid_pixel(T v) {
   return true;
 }
 
-// Normalized intensity (0..255) and validity of every pixel of a view.
+// The normalized intensity (0..255) of value v.
+inline u8 normalized(double v, double lo, double scale) {
+  return static_cast<u8>(std::clamp(std::lround((v - lo) * scale), 0L, 255L));
+}
+
+// Normalized intensity (0..255) and validity of every pixel of a view. For
+// 8- and 16-bit views larger than their value range, a table of every value
+// (the same formula) replaces the per-pixel libm lround.
 template <class T>
 void normalize(View<const T> img, double lo, double hi, u8* inten, u8* valid) {
   const double scale = 255.0 / (hi - lo);
-  const i64 W = img.width();
-  for (i64 y = 0; y < img.height(); ++y) {
+  const i64 W = img.width(), H = img.height();
+  if constexpr (std::is_integral_v<T> && sizeof(T) <= 2) {
+    constexpr std::size_t values = std::size_t{1} << (8 * sizeof(T));
+    if (static_cast<std::size_t>(W * H) > values) {
+      std::vector<u8> table(values);
+      for (std::size_t v = 0; v < values; ++v) table[v] = normalized(static_cast<double>(v), lo, scale);
+      for (i64 y = 0; y < H; ++y) {
+        const T* row = img.row(img.y0() + y);
+        for (i64 x = 0; x < W; ++x) inten[y * W + x] = table[row[x]];
+      }
+      std::fill_n(valid, W * H, u8(1));
+      return;
+    }
+  }
+  for (i64 y = 0; y < H; ++y) {
     const T* row = img.row(img.y0() + y);
     for (i64 x = 0; x < W; ++x) {
       const T v = row[x];
       const bool ok = is_valid_pixel(v);
       valid[y * W + x] = ok;
-      const double s = ok ? (static_cast<double>(v) - lo) * scale : 0.0;
-      inten[y * W + x] = static_cast<u8>(std::clamp(std::lround(s), 0L, 255L));
+      inten[y * W + x] = ok ? normalized(static_cast<double>(v), lo, scale) : u8(0);
     }
   }
 }
 
 // Census bit string of a cw x ch window (centre excluded), bit = neighbour
-// darker than the centre, bits in row-major window order; the view's edges
-// are replicated. Loops run over x innermost (one window offset at a time)
-// so that the compiler vectorizes them.
+// darker than the centre, in 16-bit planes: window offset j (row-major,
+// centre skipped) goes to plane j / 16. Only popcounts of xors of two such
+// strings are used, so the order of bits inside a plane does not matter as
+// long as both views use the same. The view's edges are replicated. Loops
+// run over x innermost (one window offset at a time, 16-bit lanes) so that
+// the compiler vectorizes them, in the SIMD unit's instruction set (shift_in).
 template <class T>
-void census_transform(View<const T> img, int cw, int ch, u64* out) {
+void census_transform(View<const T> img, int cw, int ch, u16* const* planes, detail::CensusBitsFn<T> shift_in) {
   const i64 W = img.width(), H = img.height();
   const int rw = cw / 2, rh = ch / 2;
   const std::size_t padded_width = static_cast<std::size_t>(W + 2 * rw);
@@ -262,13 +305,15 @@ void census_transform(View<const T> img, int cw, int ch, u64* out) {
       std::copy(src, src + W, dst + rw);
     }
     const T* centre = rows.data() + static_cast<std::size_t>(rh) * padded_width + rw;
-    u64* bits = out + y * W;
-    std::fill_n(bits, W, u64{0});
+    int j = 0;
+    for (int k = 0; k * 16 < cw * ch - 1; ++k) std::fill_n(planes[k] + y * W, W, u16{0});
     for (int dy = 0; dy < ch; ++dy) {
       for (int dx = 0; dx < cw; ++dx) {
         if (dy == rh && dx == rw) continue;
         const T* r = rows.data() + static_cast<std::size_t>(dy) * padded_width + dx;
-        for (i64 x = 0; x < W; ++x) bits[x] = (bits[x] << 1) | static_cast<u64>(r[x] < centre[x]);
+        u16* bits = planes[j / 16] + y * W;
+        shift_in(bits, r, centre, static_cast<int>(W));
+        ++j;
       }
     }
   }
@@ -397,8 +442,12 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
   normalize(left, lo, hi, b.inten_l, b.valid_l);
   normalize(right, lo, hi, b.inten_r, b.valid_r);
   if (census) {
-    census_transform(left, options.census_width, options.census_height, b.census_l);
-    census_transform(right, options.census_width, options.census_height, b.census_r);
+    detail::CensusBitsFn<T> shift_in;
+    if constexpr (std::is_same_v<T, u8>) shift_in = kern.census_bits_u8;
+    else if constexpr (std::is_same_v<T, u16>) shift_in = kern.census_bits_u16;
+    else shift_in = kern.census_bits_f32;
+    census_transform(left, options.census_width, options.census_height, b.census_l, shift_in);
+    census_transform(right, options.census_width, options.census_height, b.census_r, shift_in);
   } else {
     gradient_x(b.inten_l, W, H, b.grad_l);
     gradient_x(b.inten_r, Wr, Hr, b.grad_r);
@@ -414,7 +463,22 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
 
   // Path buffers are read only after being written in the same pass (the
   // first row of a pass and the first pixel of a row start from zero).
-  std::fill_n(b.zero, dp, u16(0));
+  const int set = path_set(options.paths);
+  const int row_paths = detail::kRowPathCount[set];
+  // The paddings of the path rows, the rings and the zero predecessor hold
+  // 0xFFFF (they are never written); so do the lanes of the rows until the
+  // first pass writes them.
+  const int path_stride = dp + kLanes;
+  for (int k = 0; k < row_paths; ++k) {
+    for (int parity = 0; parity < detail::kRowDy[set][k]; ++parity)
+      std::fill_n(b.rows[k].path[parity], kLanes + static_cast<std::size_t>(W) * path_stride, u16(0xFFFF));
+    const int dx = detail::kRowDx[set][k];
+    if (dx > 0) std::fill_n(b.rows[k].ring, kLanes + static_cast<std::size_t>(dx + 1) * path_stride, u16(0xFFFF));
+  }
+  std::fill_n(b.zero, dp + 2 * kLanes, u16(0xFFFF));
+  std::fill_n(b.zero + kLanes, dp, u16(0));
+  for (int d = 0; d < dp; ++d) b.lane_pad[d] = d < D ? u16(0) : kPadCost;
+  const int planes = census_planes(options);
 
   const i64 rx0 = right.x0(), ry0 = right.y0();
   const i64 first_rx = left.x0() + dmin;  // right x of index i = 0
@@ -423,29 +487,44 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
   auto cost_row = [&](int y) {
     const i64 gy = left.y0() + y;
     const bool row_in_right = gy >= ry0 && gy < ry0 + Hr;
-    for (int i = 0; i < row_len; ++i) {
-      const i64 rx = first_rx + i;
-      const bool inside = row_in_right && rx >= rx0 && rx < rx0 + Wr;
-      const std::size_t ri = inside ? static_cast<std::size_t>((gy - ry0) * Wr + (rx - rx0)) : 0;
-      const bool ok = inside && b.valid_r[ri];
-      b.floor[i] = ok ? u16(0) : cost_max;
-      if (census) {
-        b.census_row[i] = inside ? b.census_r[ri] : 0;
-      } else {
-        b.inten_row[i] = inside ? b.inten_r[ri] : 0;
-        b.grad_row[i] = inside ? b.grad_r[ri] : 0;
+    // Indices i0 <= i < i1 have a right pixel (rx = first_rx + i); the rest
+    // cost the maximum and see an empty census / intensity.
+    const int i0 = row_in_right ? static_cast<int>(std::clamp<i64>(rx0 - first_rx, 0, row_len)) : 0;
+    const int i1 = row_in_right ? static_cast<int>(std::clamp<i64>(rx0 + Wr - first_rx, i0, row_len)) : 0;
+    const std::size_t r0 = row_in_right ? static_cast<std::size_t>((gy - ry0) * Wr + (first_rx + i0 - rx0)) : 0;
+    std::fill_n(b.floor, row_len, cost_max);
+    for (int i = i0; i < i1; ++i) b.floor[i] = b.valid_r[r0 + (i - i0)] ? u16(0) : cost_max;
+    if (census) {
+      for (int k = 0; k < planes; ++k) {
+        std::fill_n(b.plane_r[k], row_len, u16(0));
+        std::copy_n(b.census_r[k] + r0, i1 - i0, b.plane_r[k] + i0);
       }
+    } else {
+      std::fill_n(b.inten_row, row_len, u8(0));
+      std::fill_n(b.grad_row, row_len, u8(0));
+      std::copy_n(b.inten_r + r0, i1 - i0, b.inten_row + i0);
+      std::copy_n(b.grad_r + r0, i1 - i0, b.grad_row + i0);
     }
+    const u8* vl = b.valid_l + static_cast<std::size_t>(y) * W;
     if (census) {
       detail::CensusCostArgs a;
       a.width = W;
       a.dp = dp;
-      a.left = b.census_l + static_cast<std::size_t>(y) * W;
-      a.right = b.census_row;
+      a.disparities = D;
+      a.planes = planes;
+      for (int k = 0; k < planes; ++k) {
+        a.left[k] = b.census_l[k] + static_cast<std::size_t>(y) * W;
+        a.right[k] = b.plane_r[k];
+      }
       a.floor = b.floor;
+      a.left_valid = vl;
+      a.cost_max = cost_max;
+      a.lane_pad = b.lane_pad;
       a.cost = b.cost;
       kern.census_cost(a);
-    } else {
+      return;
+    }
+    {
       const u8* il = b.inten_l + static_cast<std::size_t>(y) * W;
       const u8* gl = b.grad_l + static_cast<std::size_t>(y) * W;
       for (int x = 0; x < W; ++x) {
@@ -459,7 +538,6 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
         }
       }
     }
-    const u8* vl = b.valid_l + static_cast<std::size_t>(y) * W;
     for (int x = 0; x < W; ++x) {
       u16* out = b.cost + static_cast<std::size_t>(x) * dp;
       if (!vl[x]) std::fill_n(out, D, cost_max);
@@ -468,13 +546,10 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
   };
 
   const double u = options.uniqueness_ratio;
-  const detail::AggregateFn aggregate = options.paths == 8 ? kern.aggregate8 : kern.aggregate4;
 
   // Per-row results of the second pass.
   auto finish_row = [&](int y) {
-    std::fill_n(b.right_min, row_len, u16(0xFFFF));
-    std::fill_n(b.right_best, row_len, u16(0xFFFF));
-    u16* srow = b.sum_row;  // the final S of row y (second pass)
+    const u16* srow = b.sum_row;  // the final S of row y (second pass)
     detail::WtaArgs w;
     w.width = W;
     w.dp = dp;
@@ -486,6 +561,8 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
     w.cost_above = b.above;
     w.right_min = b.right_min;
     w.right_best = b.right_best;
+    w.window_min = b.window_min;
+    w.window_best = b.window_best;
     kern.wta(w);
 
     const i64 gy = left.y0() + y;
@@ -559,22 +636,23 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
       a.accumulate = pass == 1;
       a.cost = b.cost;
       a.intensity = b.inten_l + static_cast<std::size_t>(y) * W;
-      a.intensity_prev = n == 0 ? nullptr : b.inten_l + static_cast<std::size_t>(y - dir) * W;
       a.p1 = static_cast<u16>(options.p1);
       a.p2_table = p2_table;
-      for (int k = 0; k < 3; ++k) {
-        a.path[k] = b.path[k];
-        a.path_min[k] = b.path_min[k];
+      a.stride = path_stride;
+      for (int k = 0; k < row_paths; ++k) {
+        const int ry = detail::kRowDy[set][k], parity = n % ry;  // row n reads row n - ry: the same parity
+        a.rows[k].path = b.rows[k].path[parity] + kLanes;
+        a.rows[k].path_min = b.rows[k].path_min[parity];
+        a.rows[k].ring = b.rows[k].ring ? b.rows[k].ring + kLanes : nullptr;
+        a.rows[k].intensity_prev = n < ry ? nullptr : b.inten_l + static_cast<std::size_t>(y - ry * dir) * W;
       }
-      a.diag_saved[0] = b.diag_saved[0];
-      a.diag_saved[1] = b.diag_saved[1];
       a.horizontal[0] = b.horizontal[0];
       a.horizontal[1] = b.horizontal[1];
-      a.zero = b.zero;
+      a.zero = b.zero + kLanes;
       u16* big_row = b.sum + static_cast<std::size_t>(y) * W * dp;
       a.sum = pass == 0 ? big_row : b.sum_row;
       a.sum_in = pass == 0 ? nullptr : big_row;
-      aggregate(a);
+      kern.aggregate[set][pass](a);
       if (pass == 1) finish_row(y);
     }
   }

@@ -1,7 +1,7 @@
 // AVX2 SGM row loops (16 disparities per register); bit-identical to
-// sgm_portable.cpp. Compiled with a target pragma so that the rest of the
-// library keeps the baseline instruction set; selected at run time only when
-// the CPU has AVX2, BMI2 and POPCNT.
+// sgm_portable.cpp (popcounts by nibble table). Compiled with a target
+// pragma so that the rest of the library keeps the baseline instruction set;
+// selected at run time only when the CPU has AVX2, BMI2 and POPCNT.
 #include <immintrin.h>
 
 #include <cstddef>
@@ -24,14 +24,27 @@ struct V {
   static void store(u16* p, reg r) { _mm256_storeu_si256(reinterpret_cast<__m256i*>(p), r); }
   static void store_stream(u16* p, reg r) { _mm256_stream_si256(reinterpret_cast<__m256i*>(p), r); }
   static void fence() { _mm_sfence(); }
+  static void prefetch(const u16* p) { _mm_prefetch(reinterpret_cast<const char*>(p), _MM_HINT_T0); }
   static reg set1(u16 x) { return _mm256_set1_epi16(static_cast<short>(x)); }
   static reg adds(reg a, reg b) { return _mm256_adds_epu16(a, b); }
   static reg subs(reg a, reg b) { return _mm256_subs_epu16(a, b); }
   static reg min(reg a, reg b) { return _mm256_min_epu16(a, b); }
+  static reg max(reg a, reg b) { return _mm256_max_epu16(a, b); }
+  static reg bxor(reg a, reg b) { return _mm256_xor_si256(a, b); }
+  // Nibble-table popcount of each byte, then the two bytes of each lane.
+  static reg popcnt16(reg v) {
+    const reg table = _mm256_setr_epi8(0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4, 0, 1, 1, 2, 1, 2, 2, 3, 1, 2,
+                                       2, 3, 2, 3, 3, 4);
+    const reg nibble = _mm256_set1_epi8(0x0F);
+    const reg lo = _mm256_shuffle_epi8(table, _mm256_and_si256(v, nibble));
+    const reg hi = _mm256_shuffle_epi8(table, _mm256_and_si256(_mm256_srli_epi16(v, 4), nibble));
+    return _mm256_maddubs_epi16(_mm256_add_epi8(lo, hi), _mm256_set1_epi8(1));
+  }
   static u16 hmin(reg a) {
     const __m128i m = _mm_min_epu16(_mm256_castsi256_si128(a), _mm256_extracti128_si256(a, 1));
     return static_cast<u16>(_mm_cvtsi128_si32(_mm_minpos_epu16(m)) & 0xFFFF);
   }
+  static u16 first(reg a) { return static_cast<u16>(_mm_cvtsi128_si32(_mm256_castsi256_si128(a)) & 0xFFFF); }
   static std::uint64_t eq_mask(reg a, reg b) {
     const unsigned bytes = static_cast<unsigned>(_mm256_movemask_epi8(_mm256_cmpeq_epi16(a, b)));
     return _pext_u32(bytes, 0x55555555u);
@@ -42,34 +55,21 @@ struct V {
   static reg shift_down(reg cur, reg next) {
     return _mm256_alignr_epi8(_mm256_permute2x128_si256(cur, next, 0x21), cur, 2);
   }
-  static void lt_blend(reg s, u16* min_out, u16* arg_out, u16 d0) {
-    const reg m = load(min_out);
-    const reg not_lt = _mm256_cmpeq_epi16(_mm256_subs_epu16(m, s), _mm256_setzero_si256());
-    store(min_out, _mm256_min_epu16(m, s));
-    const reg idx = _mm256_add_epi16(_mm256_set1_epi16(static_cast<short>(d0)),
-                                     _mm256_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15));
-    store(arg_out, _mm256_blendv_epi8(idx, load(arg_out), not_lt));
+  static reg iota(u16 d0) {
+    return _mm256_add_epi16(_mm256_set1_epi16(static_cast<short>(d0)),
+                            _mm256_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15));
+  }
+  static void lt_update(reg s, reg* min, reg* arg, u16 d0) {
+    const reg not_lt = _mm256_cmpeq_epi16(_mm256_subs_epu16(*min, s), _mm256_setzero_si256());
+    *min = _mm256_min_epu16(*min, s);
+    *arg = _mm256_blendv_epi8(iota(d0), *arg, not_lt);
+  }
+  static reg exclude_near(reg s, int d0, reg b) {
+    const reg diff = _mm256_sub_epi16(iota(static_cast<u16>(d0)), b);
+    const reg near = _mm256_cmpeq_epi16(_mm256_min_epu16(diff, _mm256_set1_epi16(2)), diff);
+    return _mm256_or_si256(s, near);
   }
 };
-
-void census_cost(const CensusCostArgs& a) {
-  for (int x = 0; x < a.width; ++x) {
-    const std::uint64_t c = a.left[x];
-    const std::uint64_t* r = a.right + x;
-    const u16* floor = a.floor + x;
-    u16* out = a.cost + static_cast<std::size_t>(x) * a.dp;
-    for (int d = 0; d < a.dp; d += 4) {
-      const u16 p0 = static_cast<u16>(_mm_popcnt_u64(c ^ r[d]));
-      const u16 p1 = static_cast<u16>(_mm_popcnt_u64(c ^ r[d + 1]));
-      const u16 p2 = static_cast<u16>(_mm_popcnt_u64(c ^ r[d + 2]));
-      const u16 p3 = static_cast<u16>(_mm_popcnt_u64(c ^ r[d + 3]));
-      const __m128i pc = _mm_setr_epi16(static_cast<short>(p0), static_cast<short>(p1), static_cast<short>(p2),
-                                        static_cast<short>(p3), 0, 0, 0, 0);
-      const __m128i fl = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(floor + d));
-      _mm_storel_epi64(reinterpret_cast<__m128i*>(out + d), _mm_max_epu16(pc, fl));
-    }
-  }
-}
 
 }  // namespace avx2_isa
 }  // namespace tessera::stereo::detail
@@ -78,8 +78,15 @@ void census_cost(const CensusCostArgs& a) {
 
 namespace tessera::stereo::detail {
 const SgmKernels& avx2_kernels() {
-  static const SgmKernels k{&avx2_isa::census_cost, &avx2_isa::aggregate_row<avx2_isa::V, true>,
-                            &avx2_isa::aggregate_row<avx2_isa::V, false>, &avx2_isa::wta_row<avx2_isa::V>};
+  using avx2_isa::V;
+  static const SgmKernels k{&avx2_isa::census_cost_row<V>,
+                            {{&avx2_isa::aggregate_row<V, 0, false>, &avx2_isa::aggregate_row<V, 0, true>},
+                             {&avx2_isa::aggregate_row<V, 1, false>, &avx2_isa::aggregate_row<V, 1, true>},
+                             {&avx2_isa::aggregate_row<V, 2, false>, &avx2_isa::aggregate_row<V, 2, true>}},
+                            &avx2_isa::wta_row<V>,
+                            &avx2_isa::census_bits_row<std::uint8_t>,
+                            &avx2_isa::census_bits_row<std::uint16_t>,
+                            &avx2_isa::census_bits_row<float>};
   return k;
 }
 }  // namespace tessera::stereo::detail

@@ -25,6 +25,7 @@ struct V {
   }
   static void store_stream(u16* p, const reg& r) { store(p, r); }
   static void fence() {}
+  static void prefetch(const u16* p) { __builtin_prefetch(p); }
   static reg set1(u16 x) {
     reg r;
     for (int i = 0; i < N; ++i) r.v[i] = x;
@@ -45,11 +46,27 @@ struct V {
     for (int i = 0; i < N; ++i) r.v[i] = a.v[i] < b.v[i] ? a.v[i] : b.v[i];
     return r;
   }
+  static reg max(const reg& a, const reg& b) {
+    reg r;
+    for (int i = 0; i < N; ++i) r.v[i] = a.v[i] > b.v[i] ? a.v[i] : b.v[i];
+    return r;
+  }
+  static reg bxor(const reg& a, const reg& b) {
+    reg r;
+    for (int i = 0; i < N; ++i) r.v[i] = static_cast<u16>(a.v[i] ^ b.v[i]);
+    return r;
+  }
+  static reg popcnt16(const reg& a) {
+    reg r;
+    for (int i = 0; i < N; ++i) r.v[i] = static_cast<u16>(std::popcount(a.v[i]));
+    return r;
+  }
   static u16 hmin(const reg& a) {
     u16 m = a.v[0];
     for (int i = 1; i < N; ++i) m = a.v[i] < m ? a.v[i] : m;
     return m;
   }
+  static u16 first(const reg& a) { return a.v[0]; }
   static std::uint64_t eq_mask(const reg& a, const reg& b) {
     std::uint64_t m = 0;
     for (int i = 0; i < N; ++i)
@@ -68,35 +85,36 @@ struct V {
     r.v[N - 1] = next.v[0];
     return r;
   }
-  static void lt_blend(const reg& s, u16* min_out, u16* arg_out, u16 d0) {
+  static void lt_update(const reg& s, reg* min, reg* arg, u16 d0) {
     for (int i = 0; i < N; ++i) {
-      if (s.v[i] < min_out[i]) {
-        min_out[i] = s.v[i];
-        arg_out[i] = static_cast<u16>(d0 + i);
+      if (s.v[i] < min->v[i]) {
+        min->v[i] = s.v[i];
+        arg->v[i] = static_cast<u16>(d0 + i);
       }
     }
   }
-};
-
-void census_cost(const CensusCostArgs& a) {
-  for (int x = 0; x < a.width; ++x) {
-    const std::uint64_t c = a.left[x];
-    const std::uint64_t* r = a.right + x;
-    const u16* floor = a.floor + x;
-    u16* out = a.cost + static_cast<std::size_t>(x) * a.dp;
-    for (int d = 0; d < a.dp; ++d) {
-      const u16 pc = static_cast<u16>(std::popcount(c ^ r[d]));
-      out[d] = pc > floor[d] ? pc : floor[d];
+  static reg exclude_near(const reg& s, int d0, const reg& b) {
+    reg r;
+    for (int i = 0; i < N; ++i) {
+      const u16 diff = static_cast<u16>(d0 + i - b.v[i]);
+      r.v[i] = diff <= 2 ? u16(0xFFFF) : s.v[i];
     }
+    return r;
   }
-}
+};
 
 }  // namespace portable_isa
 
 const SgmKernels& portable_kernels() {
-  static const SgmKernels k{&portable_isa::census_cost, &portable_isa::aggregate_row<portable_isa::V, true>,
-                            &portable_isa::aggregate_row<portable_isa::V, false>,
-                            &portable_isa::wta_row<portable_isa::V>};
+  using portable_isa::V;
+  static const SgmKernels k{&portable_isa::census_cost_row<V>,
+                            {{&portable_isa::aggregate_row<V, 0, false>, &portable_isa::aggregate_row<V, 0, true>},
+                             {&portable_isa::aggregate_row<V, 1, false>, &portable_isa::aggregate_row<V, 1, true>},
+                             {&portable_isa::aggregate_row<V, 2, false>, &portable_isa::aggregate_row<V, 2, true>}},
+                            &portable_isa::wta_row<V>,
+                            &portable_isa::census_bits_row<std::uint8_t>,
+                            &portable_isa::census_bits_row<std::uint16_t>,
+                            &portable_isa::census_bits_row<float>};
   return k;
 }
 

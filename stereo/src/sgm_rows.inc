@@ -5,11 +5,15 @@
 // code compiled for a wider instruction set can leak into other units.
 //
 // V provides: reg, N (lanes of u16), load/store (unaligned), set1, adds,
-// subs (saturating u16), min, hmin, eq_mask (bit i set where lane i equal),
-// lt_blend (where a < b: take a into *min and d into *arg), shift_up(cur,
-// prev) (lane i = cur[i - 1], lane 0 = prev[N - 1]) and shift_down(cur, next)
-// (lane i = cur[i + 1], lane N - 1 = next[0]), store_stream (a store that
-// bypasses the caches, 64-byte aligned) and fence (orders those stores).
+// subs (saturating u16), min, max, bxor, hmin, first (lane 0), eq_mask (bit
+// i set where lane i equal), popcnt16 (per lane; not used by units that
+// write their own census cost), shift_down(cur, next)
+// (lane i = cur[i + 1], lane N - 1 = next[0]), shift_up(cur, prev) (lane i =
+// cur[i - 1], lane 0 = prev[N - 1]), lt_update(s, &min, &arg, d0) (where s <
+// min: min = s, arg = d0 + lane), exclude_near(s, d0, b) (lanes with
+// d0 + lane - b in 0..2, as u16, set to 0xFFFF), store_stream (a store that
+// may bypass the caches, 64-byte aligned), fence (orders those stores) and
+// prefetch (a hint; no effect on results).
 
 namespace {
 
@@ -19,12 +23,14 @@ using u16 = std::uint16_t;
 // costs at these disparities, below / above the same shifted by one lane
 // (d - 1, d + 1), taken from registers rather than reloaded from memory
 // (unaligned reloads of a just-stored vector stall store forwarding).
+// L = C + min(prev, min(below, above) + P1, min_prev + P2) - min_prev; the
+// saturating add is monotone, so min(b, a) + P1 = min(b + P1, a + P1).
 template <class V>
 inline typename V::reg path_step(typename V::reg cost, typename V::reg prev, typename V::reg below,
                                  typename V::reg above, typename V::reg p1, typename V::reg prev_min,
                                  typename V::reg prev_min_p2) {
-  typename V::reg t = V::min(prev, V::adds(below, p1));
-  t = V::min(t, V::adds(above, p1));
+  typename V::reg t = V::adds(V::min(below, above), p1);
+  t = V::min(t, prev);
   t = V::min(t, prev_min_p2);
   return V::subs(V::adds(cost, t), prev_min);
 }
@@ -35,32 +41,81 @@ inline u16 sat_add(u16 a, u16 b) {
   return s > 0xFFFFu ? u16(0xFFFF) : u16(s);
 }
 
+// One window offset of the census transform over n pixels: shifts the bit
+// "neighbour darker than the centre" into each pixel's plane. A plain loop
+// that the compiler vectorizes for this unit's instruction set.
+template <class T>
+void census_bits_row(u16* bits, const T* neighbour, const T* centre, int n) {
+  for (int x = 0; x < n; ++x) bits[x] = static_cast<u16>((bits[x] << 1) | u16(neighbour[x] < centre[x]));
+}
+
+// Census cost of one row: the Hamming distance of the left and right census
+// strings, plane by plane, raised to the floor of the right pixel, to
+// cost_max for an invalid left pixel and to kPadCost in the padded lanes.
+template <class V>
+void census_cost_row(const CensusCostArgs& a) {
+  using reg = typename V::reg;
+  const int dp = a.dp, planes = a.planes;
+  const int full = a.disparities / V::N * V::N;  // chunks below hold real lanes only
+  const reg cmax = V::set1(a.cost_max);
+  for (int x = 0; x < a.width; ++x) {
+    reg l[kMaxCensusPlanes];
+    for (int k = 0; k < planes; ++k) l[k] = V::set1(a.left[k][x]);
+    u16* out = a.cost + static_cast<std::size_t>(x) * dp;
+    const u16* floor = a.floor + x;
+    const bool valid = a.left_valid[x] != 0;
+    for (int d = 0; d < dp; d += V::N) {
+      reg c = V::popcnt16(V::bxor(l[0], V::load(a.right[0] + x + d)));
+      for (int k = 1; k < planes; ++k) c = V::adds(c, V::popcnt16(V::bxor(l[k], V::load(a.right[k] + x + d))));
+      c = V::max(c, V::load(floor + d));
+      if (!valid) c = cmax;
+      if (d >= full) c = V::max(c, V::load(a.lane_pad + d));  // kPadCost in lanes d >= D
+      V::store(out + d, c);
+    }
+  }
+}
+
 // One row of one pass: for each pixel in pass order, the horizontal path and
-// the row-to-row paths (all three with Diagonals, else the vertical only),
-// summed into (or added to) the row of S. The row-to-row path buffers are
-// updated in place (one row each, so they stay in L2): the vertical path
-// reads pixel x before it overwrites it; the path from x + dir reads a
-// pixel not yet overwritten; the path from x - dir needs the old value of
-// pixel x - dir, which is saved into a small ping-pong buffer just before it
-// is overwritten.
-template <class V, bool Diagonals>
+// the row-to-row paths of path set `Set`, summed into (Accumulate: added to)
+// the row of S. The row-to-row path buffers are updated in place (one row
+// each, so they stay in L2): a path whose predecessor lies at x or ahead of
+// the sweep (dx <= 0) reads it before it is overwritten; a path whose
+// predecessor lies behind (dx > 0) reads the old value from a small ring
+// filled just before each pixel is overwritten. The horizontal path's
+// predecessor was stored a moment ago, so its d +- 1 neighbours are lane
+// shifts in registers (an unaligned reload would stall store forwarding);
+// the row-to-row paths read theirs as unaligned loads (padded buffers).
+template <class V, int Set, bool Accumulate>
 void aggregate_row(const AggregateArgs& a) {
   using reg = typename V::reg;
-  const int width = a.width, dp = a.dp;
+  constexpr int K = kRowPathCount[Set];
+  const int width = a.width, dp = a.dp, stride = a.stride;
   const int dir = a.dir;
   const reg p1 = V::set1(a.p1);
   const reg inf = V::set1(0xFFFF);
-  constexpr int first_k = Diagonals ? 0 : 1;
-  constexpr int last_k = Diagonals ? 2 : 1;
   const u16* zero = a.zero;
-  const bool first_row = a.intensity_prev == nullptr;
-  int hsel = 0, dsel = 0;
-  u16 hmin_prev = 0, dmin_saved = 0;
+  int hsel = 0;
+  u16 hmin_prev = 0;
+  // Per path: ring slot of the current pixel (n mod (dx + 1)) and the old
+  // minima of the ring.
+  int slot[K];
+  u16 ring_min[K][3];
+  for (int k = 0; k < K; ++k) {
+    slot[k] = 0;
+    ring_min[k][0] = ring_min[k][1] = ring_min[k][2] = 0;
+  }
+  // Prefetch distance for S in the second pass (pixels): S comes from
+  // memory, in descending addresses over the whole pass.
+  constexpr int kAhead = 6;
   int x = dir > 0 ? 0 : width - 1;
   for (int n = 0; n < width; ++n, x += dir) {
     const u16* cost = a.cost + static_cast<std::size_t>(x) * dp;
     u16* sum = a.sum + static_cast<std::size_t>(x) * dp;
-    const u16* sum_in = a.accumulate ? a.sum_in + static_cast<std::size_t>(x) * dp : nullptr;
+    const u16* sum_in = Accumulate ? a.sum_in + static_cast<std::size_t>(x) * dp : nullptr;
+    if (Accumulate) {
+      const u16* ahead = sum_in + static_cast<std::ptrdiff_t>(kAhead) * dir * dp;
+      for (int d = 0; d < dp; d += 32) V::prefetch(ahead + d);
+    }
     const std::uint8_t ix = a.intensity[x];
 
     const u16* hprev = zero;
@@ -73,34 +128,48 @@ void aggregate_row(const AggregateArgs& a) {
     u16* hcur = a.horizontal[hsel ^ 1];
 
     // Predecessors of the row-to-row paths and where their new costs go.
-    const u16* vprev[3] = {zero, zero, zero};
-    u16 vmin[3] = {0, 0, 0};
-    u16 vp2[3] = {a.p2_table[0], a.p2_table[0], a.p2_table[0]};
-    u16* vcur[3] = {nullptr, nullptr, nullptr};
-    for (int k = first_k; k <= last_k; ++k) {
-      vcur[k] = a.path[k] + static_cast<std::size_t>(x) * dp;
-      const int px = x + (k - 1) * dir;  // k = 0: x - dir, 1: x, 2: x + dir
-      if (!first_row && px >= 0 && px < width) {
-        vprev[k] = k == 0 ? a.diag_saved[dsel] : a.path[k] + static_cast<std::size_t>(px) * dp;
-        vmin[k] = k == 0 ? dmin_saved : a.path_min[k][px];
-        vp2[k] = a.p2_table[abs_diff(ix, a.intensity_prev[px])];
+    const u16* vprev[K];
+    u16* vcur[K];
+    u16* save[K];
+    reg v_min[K], v_min_p2[K];
+    for (int k = 0; k < K; ++k) {
+      const int dx = kRowDx[Set][k];
+      const RowPath& r = a.rows[k];
+      vcur[k] = r.path + static_cast<std::size_t>(x) * stride;
+      vprev[k] = zero;
+      u16 vmin = 0, vp2 = a.p2_table[0];
+      const int px = x - dx * dir;
+      if (r.intensity_prev && px >= 0 && px < width) {
+        if (dx > 0) {
+          const int s = slot[k] == dx ? 0 : slot[k] + 1;  // (n - dx) mod (dx + 1)
+          vprev[k] = r.ring + static_cast<std::size_t>(s) * stride;
+          vmin = ring_min[k][s];
+        } else {
+          vprev[k] = r.path + static_cast<std::size_t>(px) * stride;
+          vmin = r.path_min[px];
+        }
+        vp2 = a.p2_table[abs_diff(ix, r.intensity_prev[px])];
       }
+      save[k] = nullptr;
+      if (dx > 0) {
+        save[k] = r.ring + static_cast<std::size_t>(slot[k]) * stride;
+        ring_min[k][slot[k]] = r.path_min[x];
+      }
+      v_min[k] = V::set1(vmin);
+      v_min_p2[k] = V::set1(sat_add(vmin, vp2));
     }
-    u16* save = Diagonals ? a.diag_saved[dsel ^ 1] : nullptr;
-    if (Diagonals) dmin_saved = a.path_min[0][x];
 
     const reg h_min = V::set1(hmin), h_min_p2 = V::set1(sat_add(hmin, hp2));
-    reg v_min[3], v_min_p2[3];
-    for (int k = first_k; k <= last_k; ++k) {
-      v_min[k] = V::set1(vmin[k]);
-      v_min_p2[k] = V::set1(sat_add(vmin[k], vp2[k]));
-    }
     reg h_acc = inf;
-    reg v_acc[3] = {inf, inf, inf};
-    // Per path: the previous, current and next chunk of the predecessor.
+    reg v_acc[K], v_below[K];
+    // The horizontal path: the previous, current and next chunk of the
+    // predecessor. Row-to-row paths: the d - 1 neighbour of the chunk, loaded
+    // before the previous chunk's store (in place, dx = 0 overwrites it).
     reg h_last = inf, h_cur = V::load(hprev);
-    reg v_last[3] = {inf, inf, inf}, v_cur[3] = {inf, inf, inf};
-    for (int k = first_k; k <= last_k; ++k) v_cur[k] = V::load(vprev[k]);
+    for (int k = 0; k < K; ++k) {
+      v_acc[k] = inf;
+      v_below[k] = V::load(vprev[k] - 1);
+    }
 
     for (int d = 0; d < dp; d += V::N) {
       const bool more = d + V::N < dp;
@@ -113,42 +182,50 @@ void aggregate_row(const AggregateArgs& a) {
       V::store(hcur + d, l);
       h_acc = V::min(h_acc, l);
       reg s = l;
-      for (int k = first_k; k <= last_k; ++k) {
-        const reg v_next = more ? V::load(vprev[k] + d + V::N) : inf;
-        l = path_step<V>(c, v_cur[k], V::shift_up(v_cur[k], v_last[k]), V::shift_down(v_cur[k], v_next), p1,
-                         v_min[k], v_min_p2[k]);
-        v_last[k] = v_cur[k];
-        v_cur[k] = v_next;
-        if (k == 0) V::store(save + d, V::load(vcur[0] + d));  // the old value, for pixel x + dir
+      for (int k = 0; k < K; ++k) {
+        const int dx = kRowDx[Set][k];
+        const reg prev = V::load(vprev[k] + d);
+        l = path_step<V>(c, prev, v_below[k], V::load(vprev[k] + d + 1), p1, v_min[k], v_min_p2[k]);
+        v_below[k] = V::load(vprev[k] + d + V::N - 1);
+        if (dx > 0) V::store(save[k] + d, V::load(vcur[k] + d));  // the old value, read dx pixels later
         V::store(vcur[k] + d, l);
         v_acc[k] = V::min(v_acc[k], l);
         s = V::adds(s, l);
       }
-      if (a.accumulate) {
+      if (Accumulate) {
         V::store(sum + d, V::adds(s, V::load(sum_in + d)));
       } else {
         V::store_stream(sum + d, s);  // S of pass 1 is read again only a pass later
       }
     }
     hmin_prev = V::hmin(h_acc);
-    for (int k = first_k; k <= last_k; ++k) a.path_min[k][x] = V::hmin(v_acc[k]);
+    for (int k = 0; k < K; ++k) {
+      const int dx = kRowDx[Set][k];
+      a.rows[k].path_min[x] = V::hmin(v_acc[k]);
+      if (dx > 0) slot[k] = slot[k] == dx ? 0 : slot[k] + 1;
+    }
     hsel ^= 1;
-    dsel ^= 1;
   }
-  if (!a.accumulate) V::fence();
+  if (!Accumulate) V::fence();
 }
 
+// Winner-takes-all of one row of S, for the left view (per pixel) and the
+// right view: S(x, d) is a candidate of right index i = x + d. The right
+// candidates of indices x .. x + dp - 1 live in a sliding window (the
+// window buffers, reloaded at the same addresses every pixel so that store
+// forwarding works); index x is final after pixel x and leaves the window.
 template <class V>
 void wta_row(const WtaArgs& a) {
   using reg = typename V::reg;
   const int width = a.width, dp = a.dp;
+  const reg inf = V::set1(0xFFFF);
+  for (int d = 0; d < dp; d += V::N) {
+    V::store(a.window_min + d, inf);
+    V::store(a.window_best + d, inf);
+  }
   for (int x = 0; x < width; ++x) {
-    u16* s = a.sum + static_cast<std::size_t>(x) * dp;
-    // Right view: S(x, d) is a candidate of the right pixel i = x + d.
-    for (int d = 0; d < dp; d += V::N) {
-      V::lt_blend(V::load(s + d), a.right_min + x + d, a.right_best + x + d, static_cast<u16>(d));
-    }
-    reg m = V::set1(0xFFFF);
+    const u16* s = a.sum + static_cast<std::size_t>(x) * dp;
+    reg m = inf;
     for (int d = 0; d < dp; d += V::N) m = V::min(m, V::load(s + d));
     const u16 best_cost = V::hmin(m);
     int best = 0;
@@ -160,23 +237,38 @@ void wta_row(const WtaArgs& a) {
         break;
       }
     }
-    // The best cost outside best-1..best+1: mask those lanes, then restore.
-    const u16 below = best > 0 ? s[best - 1] : u16(0xFFFF);
-    const u16 above = best + 1 < dp ? s[best + 1] : u16(0xFFFF);
-    const u16 at = s[best];
-    if (best > 0) s[best - 1] = 0xFFFF;
-    s[best] = 0xFFFF;
-    if (best + 1 < dp) s[best + 1] = 0xFFFF;
-    m = V::set1(0xFFFF);
-    for (int d = 0; d < dp; d += V::N) m = V::min(m, V::load(s + d));
-    if (best > 0) s[best - 1] = below;
-    s[best] = at;
-    if (best + 1 < dp) s[best + 1] = above;
+    // The best cost outside best-1..best+1.
+    const reg near = V::set1(static_cast<u16>(best - 1));
+    reg m2 = inf;
+    for (int d = 0; d < dp; d += V::N) m2 = V::min(m2, V::exclude_near(V::load(s + d), d, near));
     a.best[x] = static_cast<u16>(best);
     a.best_cost[x] = best_cost;
-    a.second_cost[x] = V::hmin(m);
-    a.cost_below[x] = below;
-    a.cost_above[x] = above;
+    a.second_cost[x] = V::hmin(m2);
+    a.cost_below[x] = best > 0 ? s[best - 1] : u16(0xFFFF);
+    a.cost_above[x] = best + 1 < dp ? s[best + 1] : u16(0xFFFF);
+
+    // Right view: update the window with S(x, .), emit index x, slide.
+    reg wm = V::load(a.window_min), wb = V::load(a.window_best);
+    V::lt_update(V::load(s), &wm, &wb, 0);
+    a.right_min[x] = V::first(wm);
+    a.right_best[x] = V::first(wb);
+    for (int d = 0; d < dp; d += V::N) {
+      reg nm = inf, nb = inf;
+      if (d + V::N < dp) {
+        nm = V::load(a.window_min + d + V::N);
+        nb = V::load(a.window_best + d + V::N);
+        V::lt_update(V::load(s + d + V::N), &nm, &nb, static_cast<u16>(d + V::N));
+      }
+      V::store(a.window_min + d, V::shift_down(wm, nm));
+      V::store(a.window_best + d, V::shift_down(wb, nb));
+      wm = nm;
+      wb = nb;
+    }
+  }
+  // The window now holds indices width .. width + dp - 1.
+  for (int d = 0; d < dp; ++d) {
+    a.right_min[width + d] = a.window_min[d];
+    a.right_best[width + d] = a.window_best[d];
   }
 }
 

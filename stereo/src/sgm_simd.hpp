@@ -1,15 +1,19 @@
 // Internal interface between the SGM driver (sgm.cpp) and its hot loops,
 // which exist once per instruction set (sgm_portable.cpp, sgm_avx2.cpp,
-// sgm_avx512.cpp) and must give bit-identical results: integer arithmetic
-// only, the same lane padding (kLanes) and the same tie rules everywhere.
+// sgm_avx512.cpp; the shared loops are in sgm_rows.inc) and must give
+// bit-identical results: integer arithmetic only, the same lane padding
+// (kLanes) and the same tie rules everywhere.
 //
 // Layouts (all buffers 64-byte aligned):
 //  * a cost row and a row of the summed cost S hold Dp u16 per pixel
 //    (Dp = the number of disparities rounded up to kLanes); lanes d >= D
 //    hold kPadCost so that they never influence the real disparities;
-//  * a path buffer holds Dp path costs per pixel; the d - 1 and d + 1
-//    neighbours are lane shifts in registers with 0xFFFF shifted in at the
-//    ends (so they saturate and never win a min).
+//  * a path buffer holds Dp path costs per pixel for one row; the d - 1 and
+//    d + 1 neighbours are lane shifts in registers with 0xFFFF shifted in at
+//    the ends (so they saturate and never win a min);
+//  * the census of a row is split in 16-bit planes (plane k = bits 16k ..
+//    16k + 15 of the census string), so that one vector holds the plane of
+//    kLanes consecutive right pixels and popcounts run on 16-bit lanes.
 #pragma once
 
 #include <cstddef>
@@ -21,17 +25,55 @@ inline constexpr int kLanes = 32;
 // Larger than cost_max + 2 * P2 (P2 <= 1000), so padded lanes never win a
 // min against a real lane, and small enough that 16 paths of it fit in u16.
 inline constexpr std::uint16_t kPadCost = 3072;
+// Census strings have at most 63 bits: 4 planes of 16.
+inline constexpr int kMaxCensusPlanes = 4;
+// Row-to-row paths per pass: 1 (4 paths), 3 (8 paths) or 7 (16 paths).
+inline constexpr int kMaxRowPaths = 7;
 
 struct CensusCostArgs {
   int width = 0;                       // pixels in the row
   int dp = 0;                          // padded disparities
-  const std::uint64_t* left = nullptr; // census of the row, width entries
-  // Census of the right row at index i = x + d (width + dp entries).
-  const std::uint64_t* right = nullptr;
+  int disparities = 0;                 // D <= dp
+  int planes = 0;                      // 1..kMaxCensusPlanes
+  // Census planes of the left row (width entries each) and of the right row
+  // at index i = x + d (width + dp entries each).
+  const std::uint16_t* left[kMaxCensusPlanes] = {};
+  const std::uint16_t* right[kMaxCensusPlanes] = {};
   // Lower bound of the cost at index i (0, or cost_max where the right pixel
   // does not exist), width + dp entries.
   const std::uint16_t* floor = nullptr;
+  const std::uint8_t* left_valid = nullptr;  // width; 0: the pixel costs cost_max everywhere
+  std::uint16_t cost_max = 0;
+  const std::uint16_t* lane_pad = nullptr;  // dp: 0 for d < D, kPadCost for d >= D
   std::uint16_t* cost = nullptr;       // width * dp
+};
+
+// The row-to-row paths of a pass (the horizontal path is the other one):
+// the predecessor of (x, y) is (x - dx * dir, y - ry * dir), dir = +1 in the
+// top-down pass and -1 in the bottom-up one, so the two passes together
+// cover every direction and its opposite. 16 paths add Hirschmuller's
+// knight-move directions (steps of 1 and 2 pixels). Index: 0 (4 paths),
+// 1 (8 paths), 2 (16 paths).
+inline constexpr int kRowPathCount[3] = {1, 3, 7};
+inline constexpr int kRowDx[3][kMaxRowPaths] = {{0}, {1, 0, -1}, {1, 0, -1, 2, -2, 1, -1}};
+inline constexpr int kRowDy[3][kMaxRowPaths] = {{1}, {1, 1, 1}, {1, 1, 1, 1, 1, 2, 2}};
+
+// A row-to-row path of a pass: the predecessor of pixel x of this row is
+// pixel x - dx * dir of the row `ry` rows back in pass order. The buffer is
+// updated in place: it holds that earlier row for the pixels this sweep has
+// not reached yet and this row for the others. Path buffers and rings have
+// a stride of dp + kLanes per pixel: the kLanes after each pixel's dp lanes
+// (and before pixel 0) hold 0xFFFF, so the d - 1 and d + 1 neighbours are
+// plain unaligned loads.
+struct RowPath {
+  std::uint16_t* path = nullptr;              // lane 0 of pixel 0; width * stride
+  std::uint16_t* path_min = nullptr;          // width: min over d of each pixel's path costs
+  // Normalized intensity of the predecessor row, or null when it does not
+  // exist (the first ry rows of a pass): the path then starts afresh.
+  const std::uint8_t* intensity_prev = nullptr;
+  // dx > 0 only: (dx + 1) slots of `stride`, the old values of the last
+  // dx + 1 pixels (their predecessor values are overwritten before they are read).
+  std::uint16_t* ring = nullptr;
 };
 
 struct AggregateArgs {
@@ -41,18 +83,16 @@ struct AggregateArgs {
   bool accumulate = false;      // S += paths (second pass) instead of S = paths
   const std::uint16_t* cost = nullptr;        // width * dp
   const std::uint8_t* intensity = nullptr;    // this row, width
-  const std::uint8_t* intensity_prev = nullptr;  // previous row of the pass, or null (first row)
   std::uint16_t p1 = 0;
   const std::uint16_t* p2_table = nullptr;    // 256 entries: P2 by |dI|
-  // Row-to-row paths k = 0 (from x - dir), 1 (from x), 2 (from x + dir),
-  // one row each (width * dp), updated in place; with 4 paths only k = 1.
-  std::uint16_t* path[3] = {nullptr, nullptr, nullptr};
-  std::uint16_t* path_min[3] = {nullptr, nullptr, nullptr};  // width each
-  std::uint16_t* diag_saved[2] = {nullptr, nullptr};         // dp each (k = 0)
+  int stride = 0;                             // of path buffers and rings: dp + kLanes
+  RowPath rows[kMaxRowPaths];                 // kRowPathCount[set] entries
   std::uint16_t* horizontal[2] = {nullptr, nullptr};         // dp each
-  const std::uint16_t* zero = nullptr;                       // dp zeros
-  // First pass: the row of S (written with streaming stores). Second pass:
-  // sum = sum_in + the paths, sum being a row buffer that stays in cache.
+  // dp zeros with 0xFFFF in the kLanes before and after: the predecessor of
+  // a path that starts afresh.
+  const std::uint16_t* zero = nullptr;
+  // First pass: the row of S. Second pass: sum = sum_in + the paths, sum
+  // being a row buffer that stays in cache.
   std::uint16_t* sum = nullptr;                              // width * dp, 64-byte aligned
   const std::uint16_t* sum_in = nullptr;                     // width * dp (second pass)
 };
@@ -60,7 +100,7 @@ struct AggregateArgs {
 struct WtaArgs {
   int width = 0;
   int dp = 0;
-  std::uint16_t* sum = nullptr;        // width * dp; restored on return
+  const std::uint16_t* sum = nullptr;  // width * dp
   // Per pixel: first d with the least S, that S, the least S outside
   // best-1..best+1 (0xFFFF if none) and S(best-1), S(best+1) (0xFFFF if none).
   std::uint16_t* best = nullptr;
@@ -68,21 +108,32 @@ struct WtaArgs {
   std::uint16_t* second_cost = nullptr;
   std::uint16_t* cost_below = nullptr;
   std::uint16_t* cost_above = nullptr;
-  // Right view, index i = x + d: least S seen and its d (the first x in
-  // increasing x wins ties); width + dp entries, initialised by the caller.
+  // Right view, index i = x + d: least S over the left pixels x and its d
+  // (the first x in increasing x wins ties; 0xFFFF, 0xFFFF when no
+  // candidate); width + dp entries, all written.
   std::uint16_t* right_min = nullptr;
   std::uint16_t* right_best = nullptr;
+  // Scratch: dp entries each (the sliding window of right candidates).
+  std::uint16_t* window_min = nullptr;
+  std::uint16_t* window_best = nullptr;
 };
 
 using CensusCostFn = void (*)(const CensusCostArgs&);
+// bits[x] = bits[x] << 1 | (neighbour[x] < centre[x]) for x < n.
+template <class T>
+using CensusBitsFn = void (*)(std::uint16_t* bits, const T* neighbour, const T* centre, int n);
 using AggregateFn = void (*)(const AggregateArgs&);
 using WtaFn = void (*)(const WtaArgs&);
 
 struct SgmKernels {
   CensusCostFn census_cost;
-  AggregateFn aggregate8;  // 4 paths per pass (horizontal, 2 diagonals, vertical)
-  AggregateFn aggregate4;  // 2 paths per pass (horizontal, vertical)
+  // By path set (4, 8, 16 paths) and pass (first: S = paths, second: S += paths).
+  AggregateFn aggregate[3][2];
   WtaFn wta;
+  // The census transform's inner loop by pixel type.
+  CensusBitsFn<std::uint8_t> census_bits_u8;
+  CensusBitsFn<std::uint16_t> census_bits_u16;
+  CensusBitsFn<float> census_bits_f32;
 };
 
 const SgmKernels& portable_kernels();

@@ -109,12 +109,14 @@ OpenCvSgbmOptions cones_opencv_options(OpenCvSgbmMode mode) {
   return o;
 }
 
-Figures run_sgm(const Cones& c, SgmCost cost) {
+Figures run_sgm(const Cones& c, SgmCost cost, int paths = 8) {
   Image<float> disp(c.left.cols, c.left.rows);
-  const SgmSummary s = sgm_match<std::uint8_t>(view_of(c.left), view_of(c.right), disp.view(), cones_sgm_options(cost));
+  SgmOptions o = cones_sgm_options(cost);
+  o.paths = paths;
+  const SgmSummary s = sgm_match<std::uint8_t>(view_of(c.left), view_of(c.right), disp.view(), o);
   const Figures f = evaluate(disp, c);
-  std::printf("tessera sgm %s: bad-1 %.2f%% bad-2 %.2f%% MAE %.3f density %.1f%% (%s)\n", sgm_cost_name(cost).c_str(),
-              f.bad1, f.bad2, f.mae, f.density, s.brief().c_str());
+  std::printf("tessera sgm %s %d paths: bad-1 %.2f%% bad-2 %.2f%% MAE %.3f density %.1f%% (%s)\n",
+              sgm_cost_name(cost).c_str(), paths, f.bad1, f.bad2, f.mae, f.density, s.brief().c_str());
   return f;
 }
 
@@ -135,6 +137,19 @@ TEST_F(Middlebury, SgmCensusAccuracy) {
   EXPECT_LT(f.bad1, 5.7);
   EXPECT_GT(f.bad2, 4.1);
   EXPECT_LT(f.bad2, 5.1);
+  EXPECT_GT(f.mae, 0.30);
+  EXPECT_LT(f.mae, 0.40);
+}
+
+// 16 paths, the same settings (tuned for 8). Measured: bad-1 5.31 %, bad-2
+// 4.75 %, MAE 0.351 px, density 97.3 %: the extra directions do not help on
+// this pair.
+TEST_F(Middlebury, SgmCensusSixteenPathsAccuracy) {
+  const Figures f = run_sgm(cones, SgmCost::Census, 16);
+  EXPECT_GT(f.bad1, 4.8);
+  EXPECT_LT(f.bad1, 5.9);
+  EXPECT_GT(f.bad2, 4.25);
+  EXPECT_LT(f.bad2, 5.25);
   EXPECT_GT(f.mae, 0.30);
   EXPECT_LT(f.mae, 0.40);
 }

@@ -1,5 +1,5 @@
 // Tests of sgm_match(): exact disparities on shifted random textures,
-// bit-identical SIMD paths, the left-right check on a synthetic occlusion,
+// bit-identical SIMD paths and pixel types, the left-right check on a synthetic occlusion,
 // and option validation.
 #include "tessera/stereo/sgm.hpp"
 
@@ -85,6 +85,58 @@ TEST(Sgm, IntegerShiftGivesExactDisparity) {
   }
 }
 
+// 16 paths (the knight-move directions too) on the same exact shifts, with
+// both costs: every non-border pixel gets the shift.
+TEST(Sgm, SixteenPathsGiveExactDisparity) {
+  const i64 w = 160, h = 96;
+  const Image<std::uint8_t> left = random_texture(w, h, 13);
+  for (int shift : {6, -9}) {
+    const Image<std::uint8_t> right = shifted(left, shift, std::uint8_t{0});
+    for (SgmCost cost : {SgmCost::Census, SgmCost::AdGradient}) {
+      SgmOptions o = base_options(-16, 15);
+      o.cost = cost;
+      o.paths = 16;
+      o.subpixel = false;
+      Image<float> disp(w, h);
+      const SgmSummary s = sgm_match<std::uint8_t>(left.view(), right.view(), disp.view(), o);
+      EXPECT_EQ(s.paths, 16);
+      i64 checked = 0, exact = 0;
+      for (i64 y = 4; y < h - 4; ++y)
+        for (i64 x = 5 + std::max(0, -shift); x < w - 5 - std::max(0, shift); ++x) {
+          ++checked;
+          exact += disp(x, y) == static_cast<float>(shift);
+        }
+      EXPECT_EQ(exact, checked) << "shift " << shift << " cost " << sgm_cost_name(cost) << ": " << s.brief();
+    }
+  }
+}
+
+// The extra paths change the result (they are aggregated), but on a pair
+// with structure 16 paths stay as accurate as 8: a square of another
+// disparity on a background.
+TEST(Sgm, SixteenPathsDifferFromEightButAgreeOnTheSquare) {
+  const i64 w = 160, h = 100;
+  const Image<std::uint8_t> left = random_texture(w, h, 31);
+  Image<std::uint8_t> right = shifted(left, -4, std::uint8_t{0});
+  for (i64 y = 30; y < 70; ++y)
+    for (i64 x = 50; x < 110; ++x) right(x, y) = left(x + 9, y);  // D = -9 inside
+  SgmOptions o = base_options(-16, 8);
+  Image<float> d8(w, h), d16(w, h);
+  sgm_match<std::uint8_t>(left.view(), right.view(), d8.view(), o);
+  o.paths = 16;
+  sgm_match<std::uint8_t>(left.view(), right.view(), d16.view(), o);
+  EXPECT_NE(std::memcmp(d8.data(), d16.data(), sizeof(float) * w * h), 0) << "16 paths gave the 8-path result";
+  i64 inside = 0, right16 = 0, right8 = 0;
+  for (i64 y = 34; y < 66; ++y)
+    for (i64 x = 63; x < 105; ++x) {
+      ++inside;
+      right16 += std::abs(d16(x, y) + 9.0f) <= 0.5f;
+      right8 += std::abs(d8(x, y) + 9.0f) <= 0.5f;
+    }
+  EXPECT_GE(double(right16) / inside, 0.98);
+  EXPECT_GE(right16 + inside / 100, right8);
+}
+
 TEST(Sgm, IntegerShiftWithSubpixelStaysClose) {
   const i64 w = 160, h = 96;
   const Image<std::uint8_t> left = random_texture(w, h, 5);
@@ -165,7 +217,7 @@ TEST(Sgm, SimdPathsAreBitIdentical) {
   for (SimdPath simd : {SimdPath::Avx2, SimdPath::Avx512}) {
     if (!simd_path_supported(simd)) continue;
     for (SgmCost cost : {SgmCost::Census, SgmCost::AdGradient})
-      for (int paths : {4, 8})
+      for (int paths : {4, 8, 16})
         for (auto range : {std::pair{-24, 20}, std::pair{-40, 23}}) {
           SgmOptions o = base_options(range.first, range.second);
           o.cost = cost;
@@ -185,6 +237,38 @@ TEST(Sgm, SimdPathsAreBitIdentical) {
         }
   }
   EXPECT_GT(compared, 0) << "no SIMD path on this CPU to compare with the portable one";
+}
+
+// The same intensities as 8-bit, 16-bit and float views give the same
+// disparities: the integer views normalize through a table and the float
+// view by arithmetic, and each type has its own census transform loop per
+// SIMD path. 300 x 240 pixels exceed 65536, so the 16-bit table is used.
+TEST(Sgm, PixelTypesGiveTheSameDisparities) {
+  const i64 w = 300, h = 240;
+  const Image<std::uint8_t> left8 = random_texture(w, h, 33);
+  const Image<std::uint8_t> right8 = shifted(left8, -5, std::uint8_t{90});
+  Image<std::uint16_t> left16(w, h), right16(w, h);
+  Image<float> leftf(w, h), rightf(w, h);
+  for (i64 y = 0; y < h; ++y)
+    for (i64 x = 0; x < w; ++x) {
+      left16(x, y) = left8(x, y);
+      right16(x, y) = right8(x, y);
+      leftf(x, y) = left8(x, y);
+      rightf(x, y) = right8(x, y);
+    }
+  for (SimdPath simd : {SimdPath::Portable, SimdPath::Avx2, SimdPath::Avx512}) {
+    if (!simd_path_supported(simd)) continue;
+    SgmOptions o = base_options(-12, 3);
+    o.intensity_min = 0;
+    o.intensity_max = 255;
+    o.simd = simd;
+    Image<float> d8(w, h), d16(w, h), df(w, h);
+    sgm_match<std::uint8_t>(left8.view(), right8.view(), d8.view(), o);
+    sgm_match<std::uint16_t>(left16.view(), right16.view(), d16.view(), o);
+    sgm_match<float>(leftf.view(), rightf.view(), df.view(), o);
+    EXPECT_EQ(std::memcmp(d8.data(), d16.data(), sizeof(float) * w * h), 0) << simd_path_name(simd);
+    EXPECT_EQ(std::memcmp(d8.data(), df.data(), sizeof(float) * w * h), 0) << simd_path_name(simd);
+  }
 }
 
 // Background at D = -2, a foreground square at D = -10 (closer). The 8
@@ -273,7 +357,7 @@ TEST(Sgm, RejectsBadOptionsAndViews) {
   o.census_width = 8;
   EXPECT_NE(o.validate().find("census_width"), std::string::npos);
   o = SgmOptions{};
-  o.paths = 16;
+  o.paths = 12;
   EXPECT_THROW(o.check(), InputError);
   Image<float> big(Rect{0, 0, 41, 30});
   EXPECT_THROW(sgm_match<std::uint8_t>(img.view(), img.view(), big.view(), SgmOptions{}), InputError);

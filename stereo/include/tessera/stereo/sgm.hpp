@@ -14,15 +14,24 @@
 //     window, 5x5 up to 9x7) or AD+gradient (truncated absolute differences of
 //     the normalized intensity and of its horizontal gradient). Matches that
 //     fall outside the right view cost the maximum.
-//  2. Path aggregation along 8 directions (or 4) with penalties P1 (disparity
-//     change of one) and P2 (larger jumps); P2 is lowered where the intensity
-//     changes along the path: P2(dI) = max(P1, P2 * g / (g + dI)), dI the
-//     absolute difference of normalized intensities (0..255) of consecutive
-//     path pixels, g = p2_gradient_scale (0 disables the adaptation). Path
-//     costs are 16-bit (saturating; they stay bounded by construction). The
-//     aggregation runs in two passes (top-down then bottom-up, 4 paths each);
-//     only the summed cost S (W x H x D x 2 bytes) is stored: the matching
-//     cost is recomputed in the second pass instead of being stored.
+//  2. Path aggregation along 8 directions (or 4, or 16) with penalties P1
+//     (disparity change of one) and P2 (larger jumps); P2 is lowered where
+//     the intensity changes along the path: P2(dI) = max(P1, P2 * g / (g +
+//     dI)), dI the absolute difference of normalized intensities (0..255) of
+//     consecutive path pixels, g = p2_gradient_scale (0 disables the
+//     adaptation). Path costs are 16-bit (saturating; they stay bounded by
+//     construction). The aggregation runs in two passes, each one sweep over
+//     the rows (top-down, left to right; then bottom-up, right to left) that
+//     carries half of the paths at once: with step (sx, sy) from a pixel to
+//     its successor, pass 1 has (1, 0), (0, 1), (1, 1), (-1, 1) and pass 2
+//     the opposites; 4 paths keep (1, 0), (0, 1) and opposites; 16 paths add
+//     Hirschmuller's knight moves (2, 1), (-2, 1), (1, 2), (-1, 2) and
+//     opposites, the (+-1, 2) ones linking a row to the row two back. Each
+//     row-to-row path keeps one row of path costs (two for the (+-1, 2)
+//     steps), W x Dp x 2 bytes, small enough for L2. Only the summed cost S
+//     of pass 1 (W x H x Dp x 2 bytes) is stored, then read back (with
+//     software prefetch) and completed by pass 2 row by row; the matching
+//     cost is recomputed per row in each pass instead of being stored.
 //  3. Winner-takes-all on S, sub-pixel refinement by a parabola through
 //     S(d-1), S(d), S(d+1), uniqueness test (the best cost must be at most
 //     (1 - uniqueness_ratio) times the best cost outside d-1..d+1).
@@ -32,11 +41,15 @@
 //  5. Removal of speckles: connected regions (4-neighbours, disparity steps
 //     <= speckle_max_diff) of fewer than speckle_max_size pixels.
 //
-// SIMD: the cost and the aggregation have AVX-512 (avx512bw/vl), AVX2 and
-// portable implementations that give bit-identical results (integer
-// arithmetic throughout; the same 32-disparity padding everywhere). The path
+// SIMD: the census transform's inner loop, the cost, the aggregation and
+// the winner-takes-all have AVX-512 (avx512bw/vl/dq; VPOPCNTW where the CPU
+// has avx512bitalg), AVX2 and portable implementations that give
+// bit-identical results (integer arithmetic throughout; the same
+// 32-disparity padding everywhere). The path
 // is chosen at run time (SgmOptions::simd, SimdPath::Auto = the best the CPU
-// has); a build with TESSERA_SIMD=PORTABLE makes Auto mean Portable.
+// has); a build with TESSERA_SIMD=PORTABLE makes Auto mean Portable. The
+// census strings are kept as 16-bit planes so that the Hamming distances of
+// 32 disparities are a few 16-bit popcounts.
 //
 // Memory: sgm_scratch_bytes() tells the bytes sgm_match needs for given view
 // sizes; pass a span of at least that size (allocated once per worker and
@@ -82,7 +95,8 @@ struct SgmOptions {
   // Census window: odd width 3..9, odd height 3..7 (at most 63 bits).
   int census_width = 9;
   int census_height = 7;
-  // 4 (horizontal and vertical) or 8 (plus the diagonals).
+  // 4 (horizontal and vertical), 8 (plus the diagonals) or 16 (plus the
+  // knight moves, steps (+-2, +-1) and (+-1, +-2)).
   int paths = 8;
   // Penalties, in cost units (the matching cost lies in [0, 63]):
   // 1 <= p1 < p2 <= 1000.

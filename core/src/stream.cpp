@@ -188,13 +188,15 @@ void fill_constant(const AnyView& v, double value) {
 }
 
 // Large buffers (tile arenas, per-worker scratch): from 2 MiB up, rounded up
-// to whole 2 MiB pages, 2 MiB-aligned, offered to transparent huge pages and
-// faulted in with one MADV_POPULATE_WRITE call. Why: on the paravirtualized
-// VMs we measure on, a first-touch fault of a 4 KiB page costs 10-40 us, so
-// six fresh 2 MiB tile arenas took about 25 ms of a 45 ms job in 4 KiB
-// faults; as huge pages populated up front they take about 1 ms. The
-// rounding is counted against the budget (buffer_size), so the accounted
-// bytes are the resident ones. Freed with std::free.
+// to whole 2 MiB pages, 2 MiB-aligned and offered to transparent huge pages.
+// Why: on the paravirtualized VMs we measure on, a first-touch fault of a
+// 4 KiB page costs 10-40 us. Tile arenas, which every tile fills, are also
+// faulted in at once with MADV_POPULATE_WRITE: six fresh 2 MiB arenas took
+// about 25 ms of a 45 ms 5000^2 job in 4 KiB faults, and about 1 ms this way.
+// Per-worker scratch is not populated: a kernel declares its worst case (SGM
+// its widest tile) and may touch less, and populating SGM's ~100 MiB per
+// worker halved `bench sgm` at 2 threads. The rounding is counted against
+// the budget (buffer_size). Freed with std::free.
 struct FreeDeleter {
   void operator()(std::byte* p) const { std::free(p); }
 };
@@ -206,7 +208,7 @@ i64 buffer_size(i64 bytes) {
   return bytes >= kHugePage ? (bytes + kHugePage - 1) / kHugePage * kHugePage : align_up(bytes);
 }
 
-Buffer allocate_buffer(i64 bytes) {
+Buffer allocate_buffer(i64 bytes, bool populate) {
   const i64 size = buffer_size(bytes);
   const bool huge = size >= kHugePage;
   const std::size_t alignment = huge ? static_cast<std::size_t>(kHugePage) : static_cast<std::size_t>(kAlign);
@@ -217,7 +219,7 @@ Buffer allocate_buffer(i64 bytes) {
 #endif
 #ifdef MADV_POPULATE_WRITE
   // Best effort (Linux >= 5.14): without it the pages fault in on first use.
-  if (huge) ::madvise(p, static_cast<std::size_t>(size), MADV_POPULATE_WRITE);
+  if (huge && populate) ::madvise(p, static_cast<std::size_t>(size), MADV_POPULATE_WRITE);
 #endif
   return Buffer(p);
 }
@@ -448,13 +450,13 @@ StreamSummary stream(const TileKernel& kernel, const std::vector<const RasterSou
     try {
       if (!slot.arena) {
         budget.reserve(buffer_size(tile_bytes));
-        slot.arena = allocate_buffer(tile_bytes);
+        slot.arena = allocate_buffer(tile_bytes, /*populate=*/true);
         slot.size = tile_bytes;
       }
       auto& sc = scratch.local();
       if (spec.scratch_bytes > 0 && !sc.bytes) {
         budget.reserve(buffer_size(spec.scratch_bytes));
-        sc.bytes = allocate_buffer(spec.scratch_bytes);
+        sc.bytes = allocate_buffer(spec.scratch_bytes, /*populate=*/false);
       }
       Arena arena(slot.arena.get(), slot.size);
       TileState& st = states[static_cast<std::size_t>(slot_index)];

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstring>
 #include <random>
+#include <utility>
 #include <vector>
 #include <algorithm>
 
@@ -61,52 +62,39 @@ SgmOptions base_options(int dmin, int dmax) {
   return o;
 }
 
-TEST(Sgm, IntegerShiftGivesExactDisparity) {
-  const i64 w = 160, h = 96;
-  const Image<std::uint8_t> left = random_texture(w, h, 11);
-  for (int shift : {7, -5, 0}) {
-    const Image<std::uint8_t> right = shifted(left, shift, std::uint8_t{0});
-    for (SgmCost cost : {SgmCost::Census, SgmCost::AdGradient}) {
-      SgmOptions o = base_options(-16, 15);
-      o.cost = cost;
-      o.subpixel = false;
-      Image<float> disp(w, h);
-      const SgmSummary s = sgm_match<std::uint8_t>(left.view(), right.view(), disp.view(), o);
-      i64 checked = 0, exact = 0;
-      // Non-border: away from the census window and from the columns whose
-      // match leaves the right image.
-      for (i64 y = 4; y < h - 4; ++y)
-        for (i64 x = 5 + std::max(0, -shift); x < w - 5 - std::max(0, shift); ++x) {
-          ++checked;
-          exact += disp(x, y) == static_cast<float>(shift);
-        }
-      EXPECT_EQ(exact, checked) << "shift " << shift << " cost " << sgm_cost_name(cost) << ": " << s.brief();
+// Counts the non-border pixels (away from the census window and from the
+// columns whose match leaves the right image) of an exact integer shift, and
+// how many of them got exactly that shift.
+std::pair<i64, i64> exact_shift_pixels(const Image<float>& disp, int shift) {
+  i64 checked = 0, exact = 0;
+  for (i64 y = 4; y < disp.height() - 4; ++y)
+    for (i64 x = 5 + std::max(0, -shift); x < disp.width() - 5 - std::max(0, shift); ++x) {
+      ++checked;
+      exact += disp(x, y) == static_cast<float>(shift);
     }
-  }
+  return {checked, exact};
 }
 
-// 16 paths (the knight-move directions too) on the same exact shifts, with
-// both costs: every non-border pixel gets the shift.
-TEST(Sgm, SixteenPathsGiveExactDisparity) {
+// A random texture shifted by whole pixels, both costs, with 8 paths and with
+// 16 (the knight-move directions too): every non-border pixel gets the shift.
+TEST(Sgm, IntegerShiftGivesExactDisparity) {
   const i64 w = 160, h = 96;
-  const Image<std::uint8_t> left = random_texture(w, h, 13);
-  for (int shift : {6, -9}) {
-    const Image<std::uint8_t> right = shifted(left, shift, std::uint8_t{0});
-    for (SgmCost cost : {SgmCost::Census, SgmCost::AdGradient}) {
-      SgmOptions o = base_options(-16, 15);
-      o.cost = cost;
-      o.paths = 16;
-      o.subpixel = false;
-      Image<float> disp(w, h);
-      const SgmSummary s = sgm_match<std::uint8_t>(left.view(), right.view(), disp.view(), o);
-      EXPECT_EQ(s.paths, 16);
-      i64 checked = 0, exact = 0;
-      for (i64 y = 4; y < h - 4; ++y)
-        for (i64 x = 5 + std::max(0, -shift); x < w - 5 - std::max(0, shift); ++x) {
-          ++checked;
-          exact += disp(x, y) == static_cast<float>(shift);
-        }
-      EXPECT_EQ(exact, checked) << "shift " << shift << " cost " << sgm_cost_name(cost) << ": " << s.brief();
+  for (int paths : {8, 16}) {
+    const Image<std::uint8_t> left = random_texture(w, h, paths == 8 ? 11 : 13);
+    for (int shift : paths == 8 ? std::vector<int>{7, -5, 0} : std::vector<int>{6, -9}) {
+      const Image<std::uint8_t> right = shifted(left, shift, std::uint8_t{0});
+      for (SgmCost cost : {SgmCost::Census, SgmCost::AdGradient}) {
+        SgmOptions o = base_options(-16, 15);
+        o.cost = cost;
+        o.paths = paths;
+        o.subpixel = false;
+        Image<float> disp(w, h);
+        const SgmSummary s = sgm_match<std::uint8_t>(left.view(), right.view(), disp.view(), o);
+        EXPECT_EQ(s.paths, paths);
+        const auto [checked, exact] = exact_shift_pixels(disp, shift);
+        EXPECT_EQ(exact, checked) << paths << " paths, shift " << shift << " cost " << sgm_cost_name(cost) << ": "
+                                  << s.brief();
+      }
     }
   }
 }

@@ -297,6 +297,7 @@ StreamSummary stream(const TileKernel& kernel, const std::vector<const RasterSou
     tile_bytes = std::max(tile_bytes, tile_bytes_for(spec, inputs, outputs, t, tp));
   }
   tile_bytes = std::max<i64>(tile_bytes, kAlign);
+  const i64 arena_bytes = std::max<i64>(tile_bytes - spec.extra_tile_bytes, kAlign);
 
   const int threads = options.threads > 0 ? options.threads
                                           : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
@@ -449,9 +450,13 @@ StreamSummary stream(const TileKernel& kernel, const std::vector<const RasterSou
     Slot& slot = slots[static_cast<std::size_t>(slot_index)];
     try {
       if (!slot.arena) {
+        // The budget counts the kernel's own per-tile allocations
+        // (extra_tile_bytes) too, but the arena holds only the engine's
+        // buffers: a populated arena that included them would make them
+        // resident twice.
         budget.reserve(buffer_size(tile_bytes));
-        slot.arena = allocate_buffer(tile_bytes, /*populate=*/true);
-        slot.size = tile_bytes;
+        slot.arena = allocate_buffer(arena_bytes, /*populate=*/true);
+        slot.size = arena_bytes;
       }
       auto& sc = scratch.local();
       if (spec.scratch_bytes > 0 && !sc.bytes) {

@@ -61,6 +61,16 @@ double cpu_now() {
   return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
 }
 
+// Runs f, recording its wall seconds and process CPU seconds in out.
+template <class F>
+void time_into(BenchResult& out, F&& f) {
+  const auto t0 = Clock::now();
+  const double c0 = cpu_now();
+  f();
+  out.seconds = since(t0);
+  out.extra["cpu_seconds"] = cpu_now() - c0;
+}
+
 std::filesystem::path bench_image() {
   namespace fs = std::filesystem;
   const fs::path rel = "pleiades-reunion-pair/img_01.tif";
@@ -126,21 +136,15 @@ BenchResult bench_project(const BenchArgs& a) {
   BenchResult out;
   if (a.impl == "tessera") {
     tbb::task_arena arena(a.threads);
-    const auto t0 = Clock::now();
-    const double c0 = cpu_now();
-    arena.execute([&] { geometry::project_many(r, p.lon, p.lat, p.h, x, y); });
-    out.seconds = since(t0);
-    out.extra["cpu_seconds"] = cpu_now() - c0;
+    time_into(out, [&] { arena.execute([&] { geometry::project_many(r, p.lon, p.lat, p.h, x, y); }); });
   } else {
     GdalTransformer g(path);
     std::vector<double> z = p.h;
     std::vector<int> ok(p.x.size());
     x = p.lon, y = p.lat;
-    const auto t0 = Clock::now();
-    const double c0 = cpu_now();
-    GDALRPCTransform(g.handle, TRUE, static_cast<int>(x.size()), x.data(), y.data(), z.data(), ok.data());
-    out.seconds = since(t0);
-    out.extra["cpu_seconds"] = cpu_now() - c0;
+    time_into(out, [&] {
+      GDALRPCTransform(g.handle, TRUE, static_cast<int>(x.size()), x.data(), y.data(), z.data(), ok.data());
+    });
     for (std::size_t i = 0; i < x.size(); ++i) x[i] -= 0.5, y[i] -= 0.5;  // GDAL's corner convention
   }
   double err = 0;
@@ -165,11 +169,7 @@ BenchResult bench_localize(const BenchArgs& a) {
     geometry::LocalizeSummary s;
     geometry::LocalizeOptions o;
     if (a.impl == "tessera-0.1px") o.tolerance_px = 0.1;
-    const auto t0 = Clock::now();
-    const double c0 = cpu_now();
-    arena.execute([&] { s = geometry::localize_many(r, p.x, p.y, p.h, lon, lat, {}, o); });
-    out.seconds = since(t0);
-    out.extra["cpu_seconds"] = cpu_now() - c0;
+    time_into(out, [&] { arena.execute([&] { s = geometry::localize_many(r, p.x, p.y, p.h, lon, lat, {}, o); }); });
     failed = s.failed;
     out.extra["careful"] = s.careful;
     out.extra["max_iterations_used"] = s.max_iterations_used;
@@ -181,11 +181,9 @@ BenchResult bench_localize(const BenchArgs& a) {
     std::vector<double> z = p.h;
     std::vector<int> ok(p.x.size());
     for (std::size_t i = 0; i < p.x.size(); ++i) lon[i] = p.x[i] + 0.5, lat[i] = p.y[i] + 0.5;
-    const auto t0 = Clock::now();
-    const double c0 = cpu_now();
-    GDALRPCTransform(g.handle, FALSE, static_cast<int>(lon.size()), lon.data(), lat.data(), z.data(), ok.data());
-    out.seconds = since(t0);
-    out.extra["cpu_seconds"] = cpu_now() - c0;
+    time_into(out, [&] {
+      GDALRPCTransform(g.handle, FALSE, static_cast<int>(lon.size()), lon.data(), lat.data(), z.data(), ok.data());
+    });
     for (int v : ok) failed += v ? 0 : 1;
   }
   double err = 0;
@@ -252,12 +250,8 @@ BenchResult bench_raycast(const BenchArgs& a) {
   std::vector<geometry::RayHit> hits(x.size());
   geometry::RaycastSummary s;
   tbb::task_arena arena(a.threads);
-  const auto t0 = Clock::now();
-  const double c0 = cpu_now();
-  arena.execute([&] { s = geometry::raycast_many(r, dsm, x, y, hits, o); });
   BenchResult out;
-  out.seconds = since(t0);
-  out.extra["cpu_seconds"] = cpu_now() - c0;
+  time_into(out, [&] { arena.execute([&] { s = geometry::raycast_many(r, dsm, x, y, hits, o); }); });
   out.megapixels = static_cast<double>(n) / 1e6;
   out.extra["cpu_mpts_per_s"] = out.megapixels / out.extra["cpu_seconds"].get<double>();
   out.extra["rays"] = n;

@@ -58,7 +58,7 @@ struct MatchFlags {
   int speckle = -1;
   std::string simd = "auto";
   i64 tile = 500;
-  i64 margin = 48;
+  i64 margin = stereo::MatcherOptions{}.path_margin;
   EngineFlags engine;
 };
 

@@ -186,14 +186,15 @@ class MatcherKernel final : public TileKernel {
     halo_ = matcher_halo(options_);
     spec_.name = sgm ? "sgm" : "opencv-sgbm";
     spec_.halo = halo_;
+    // The left window is the tile's read rect: core + halo clipped to the
+    // raster. Paths then start at the raster's edges exactly as in a
+    // whole-image run, and edge tiles do not match replicated pixels.
     InputPort left{"left", PixelType::F32, 1, -1, EdgePolicy::Replicate, 0, {}};
+    left.window = [](const Tile& t) { return t.read; };
     InputPort right{"right", PixelType::F32, 1, -1, EdgePolicy::Nodata, 0, {}};
     // The right window follows the tile's own range (captured by value: the
     // spec may outlive nothing but the kernel, yet stays self-contained).
-    right.window = [o = options_, halo = halo_](const Tile& t) {
-      const Rect w = t.core.expanded(halo);
-      return right_window(w, o.tile_range(w));
-    };
+    right.window = [o = options_](const Tile& t) { return right_window(t.read, o.tile_range(t.read)); };
     spec_.inputs = {left, right};
     spec_.outputs.push_back(OutputPort{"disparity", PixelType::F32, 1, false});
     if (options.right_disparity) spec_.outputs.push_back(OutputPort{"right_disparity", PixelType::F32, 1, false});
@@ -211,7 +212,7 @@ class MatcherKernel final : public TileKernel {
     if (options_.ranges.is_set() && !extent.empty()) {
       const TileGrid grid(extent, tile_width, tile_height, halo_);
       for (i64 id = 0; id < grid.size(); ++id) {
-        const Rect w = grid.tile(id).core.expanded(halo_);
+        const Rect w = grid.tile(id).read;
         worst = std::max(worst, bytes_for(w, options_.tile_range(w)));
       }
     } else {
@@ -231,7 +232,7 @@ class MatcherKernel final : public TileKernel {
     const View<const float> left = in.get<float>(0);
     const View<const float> right = in.get<float>(1);
     const View<float> disp = out.get<float>(0);
-    const DisparityRange r = options_.tile_range(ctx.tile.core.expanded(halo_));
+    const DisparityRange r = options_.tile_range(ctx.tile.read);
     i64 valid = 0;
     if (options_.algo == MatcherAlgo::Sgm) {
       const View<float> rdisp = options_.right_disparity ? out.get<float>(1) : View<float>{};
@@ -273,7 +274,7 @@ TileRangeStats tile_range_stats(const MatcherOptions& options, const Rect& exten
   s.narrowest = std::numeric_limits<int>::max();
   for (i64 id = 0; id < grid.size(); ++id) {
     const Tile t = grid.tile(id);
-    const Rect w = t.core.expanded(halo);
+    const Rect& w = t.read;
     const DisparityRange r = options.tile_range(w);
     s.fallback_tiles += !options.ranges.is_set() || options.ranges.over(w).empty();
     s.envelope = s.envelope.unite(r);

@@ -230,17 +230,24 @@ TEST(MatcherRangesMemory, DeclaredMemoryFollowsTheWidestTile) {
   for (i64 r = 0; r < o.ranges.rows(); ++r)
     for (i64 c = 0; c < o.ranges.cols(); ++c) o.ranges.set(c, r, DisparityRange{0, 9});
   const Rect extent{0, 0, kW, kH};
-  const i64 win = 100 + 2 * o.path_margin;  // every tile's left window here (400 x 160, tiles of 100)
-  const std::int64_t narrow = sgm_scratch_bytes(win, win, win + 9, win, o.sgm_options(DisparityRange{0, 9}));
+  // A tile's left window is its core grown by the margin m on every side,
+  // clipped to the 400 x 160 raster: the largest, 100 + 2m wide (inner tile
+  // columns) and 100 + m tall (first tile row, clipped at the top), belongs
+  // to tiles (1, 0) and (2, 0); tile (2, 0) also touches the wide cell set
+  // below.
+  const i64 win = 100 + 2 * o.path_margin, win_h = 100 + o.path_margin;
+  const std::int64_t narrow = sgm_scratch_bytes(win, win_h, win + 9, win_h, o.sgm_options(DisparityRange{0, 9}));
   EXPECT_EQ(make_matcher_kernel(o, 100, 100, extent)->spec().scratch_bytes, narrow);
 
   // One wide cell: every tile whose window touches it matches over 0..199.
   o.ranges.set(15, 3, DisparityRange{0, 199});
-  const std::int64_t wide = sgm_scratch_bytes(win, win, win + 199, win, o.sgm_options(DisparityRange{0, 199}));
+  const std::int64_t wide = sgm_scratch_bytes(win, win_h, win + 199, win_h, o.sgm_options(DisparityRange{0, 199}));
   EXPECT_GT(wide, 4 * narrow);
   EXPECT_EQ(make_matcher_kernel(o, 100, 100, extent)->spec().scratch_bytes, wide);
-  // Without the grid's extent the bound is the widest range any window could get.
-  EXPECT_EQ(make_matcher_kernel(o, 100, 100)->spec().scratch_bytes, wide);
+  // Without the grid's extent the bound is the widest range over an
+  // unclipped window.
+  EXPECT_EQ(make_matcher_kernel(o, 100, 100)->spec().scratch_bytes,
+            sgm_scratch_bytes(win, win, win + 199, win, o.sgm_options(DisparityRange{0, 199})));
   const TileRangeStats st = tile_range_stats(o, extent, 100, 100);
   EXPECT_EQ(st.widest, 200);
   EXPECT_EQ(st.narrowest, 10);
@@ -248,7 +255,7 @@ TEST(MatcherRangesMemory, DeclaredMemoryFollowsTheWidestTile) {
   MatcherOptions cv = o;
   cv.algo = MatcherAlgo::OpenCvSgbm;
   EXPECT_EQ(make_matcher_kernel(cv, 100, 100, extent)->spec().extra_tile_bytes,
-            opencv_sgbm_bytes(win, win, cv.opencv_options(DisparityRange{0, 199})));
+            opencv_sgbm_bytes(win, win_h, cv.opencv_options(DisparityRange{0, 199})));
 
   // Streamed: the scratch is the widest tile's, the accounted peak within
   // the budget; a budget for narrow tiles only is refused before any pixel.

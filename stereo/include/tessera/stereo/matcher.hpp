@@ -20,7 +20,8 @@
 // Tiling: the left input of a tile is its core grown by `path_margin` on
 // every side (plus the largest |D| any tile may use when the right-view
 // disparity is wanted, since a right pixel's matches lie that far away),
-// replicated at the raster's edges; the right input is the left window
+// clipped to the raster (so edge tiles are smaller, and their paths start at
+// the raster's edge as in a whole-image run); the right input is the left window
 // widened by the tile's own disparity range (NaN outside the raster, i.e.
 // no match). Paths are truncated at the window's border, so tiled output
 // differs from a whole-image run on a small fraction of pixels: tests/
@@ -127,7 +128,7 @@ struct MatcherOptions {
   OpenCvSgbmOptions opencv;
   // Halo on every side of a tile, for path truncation and the census
   // window; 0..4096.
-  i64 path_margin = 48;
+  i64 path_margin = 32;
   bool right_disparity = false;  // SGM only
 
   // The per-algorithm options with the common fields applied (the range

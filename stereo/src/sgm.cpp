@@ -148,9 +148,10 @@ int path_set(int paths) { return paths == 4 ? 0 : paths == 8 ? 1 : 2; }
 int census_planes(const SgmOptions& o) { return (o.census_width * o.census_height - 1 + 15) / 16; }
 
 struct RowPathBuffers {
-  u16* path[2];      // one per row parity when ry = 2
+  u16* path[2];      // one per row parity when ry = 2; from the first slot
   u16* path_min[2];
   u16* ring;         // dx > 0
+  u16 *pred_min, *pred_min_p2;
 };
 
 struct Buffers {
@@ -161,12 +162,17 @@ struct Buffers {
   u8 *inten_row, *grad_row;
   u16 *sum, *sum_row, *cost, *floor, *lane_pad;
   RowPathBuffers rows[detail::kMaxRowPaths];
-  u16 *horizontal[2], *zero;
+  u16 *horizontal[2], *zero, *h_p2;
   u16 *best, *best_cost, *second, *below, *above, *right_min, *right_best, *window_min, *window_best;
   float *disp, *rdisp;
   u8* speckle_buf;
   short* speckle_img;
 };
+
+// u16 entries of a path row buffer: kLanes, then W + 2 * kPadPixels slots.
+std::size_t path_row_size(i64 W, std::size_t path_stride) {
+  return kLanes + static_cast<std::size_t>(W + 2 * detail::kPadPixels) * path_stride;
+}
 
 std::size_t speckle_buffer_bytes(i64 w, i64 h) {
   return static_cast<std::size_t>(w * h) * (sizeof(cv::Point_<short>) + sizeof(int) + sizeof(uchar));
@@ -197,20 +203,24 @@ Buffers carve(Arena& arena, i64 W, i64 H, i64 Wr, i64 Hr, int dp, const SgmOptio
   b.cost = arena.take<u16>(static_cast<std::size_t>(W) * dp);
   b.floor = arena.take<u16>(row);
   b.lane_pad = arena.take<u16>(stride);
-  // Path rows and rings: kLanes of 0xFFFF before pixel 0 and after every pixel.
+  // Path rows and rings: kLanes of 0xFFFF before the first slot and after
+  // every slot; path rows have kPadPixels slots before and after the row.
   const std::size_t path_stride = stride + kLanes;
   const int set = path_set(o.paths);
   for (int k = 0; k < detail::kRowPathCount[set]; ++k) {
     for (int parity = 0; parity < detail::kRowDy[set][k]; ++parity) {
-      b.rows[k].path[parity] = arena.take<u16>(kLanes + static_cast<std::size_t>(W) * path_stride);
+      b.rows[k].path[parity] = arena.take<u16>(path_row_size(W, path_stride));
       b.rows[k].path_min[parity] = arena.take<u16>(static_cast<std::size_t>(W));
     }
     const int dx = detail::kRowDx[set][k];
     if (dx > 0) b.rows[k].ring = arena.take<u16>(kLanes + static_cast<std::size_t>(dx + 1) * path_stride);
+    b.rows[k].pred_min = arena.take<u16>(static_cast<std::size_t>(W));
+    b.rows[k].pred_min_p2 = arena.take<u16>(static_cast<std::size_t>(W));
   }
   b.horizontal[0] = arena.take<u16>(stride);
   b.horizontal[1] = arena.take<u16>(stride);
   b.zero = arena.take<u16>(stride + 2 * kLanes);
+  b.h_p2 = arena.take<u16>(static_cast<std::size_t>(W));
   b.best = arena.take<u16>(W);
   b.best_cost = arena.take<u16>(W);
   b.second = arena.take<u16>(W);
@@ -461,20 +471,26 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
   summary.seconds_cost = seconds_since(t_start);
   const auto t_agg = std::chrono::steady_clock::now();
 
-  // Path buffers are read only after being written in the same pass (the
-  // first row of a pass and the first pixel of a row start from zero).
   const int set = path_set(options.paths);
   const int row_paths = detail::kRowPathCount[set];
   // The paddings of the path rows, the rings and the zero predecessor hold
-  // 0xFFFF (they are never written); so do the lanes of the rows until the
-  // first pass writes them.
+  // 0xFFFF (they are never written); the lanes of the path rows are zeroed
+  // before each pass (reset_paths).
   const int path_stride = dp + kLanes;
+  const std::size_t path_row = path_row_size(W, static_cast<std::size_t>(path_stride));
   for (int k = 0; k < row_paths; ++k) {
     for (int parity = 0; parity < detail::kRowDy[set][k]; ++parity)
-      std::fill_n(b.rows[k].path[parity], kLanes + static_cast<std::size_t>(W) * path_stride, u16(0xFFFF));
+      std::fill_n(b.rows[k].path[parity], path_row, u16(0xFFFF));
     const int dx = detail::kRowDx[set][k];
     if (dx > 0) std::fill_n(b.rows[k].ring, kLanes + static_cast<std::size_t>(dx + 1) * path_stride, u16(0xFFFF));
   }
+  // The first rows of a pass (no predecessor row) read zeros.
+  auto reset_paths = [&] {
+    for (int k = 0; k < row_paths; ++k)
+      for (int parity = 0; parity < detail::kRowDy[set][k]; ++parity)
+        for (i64 slot = 0; slot < W + 2 * detail::kPadPixels; ++slot)
+          std::fill_n(b.rows[k].path[parity] + kLanes + slot * path_stride, dp, u16(0));
+  };
   std::fill_n(b.zero, dp + 2 * kLanes, u16(0xFFFF));
   std::fill_n(b.zero + kLanes, dp, u16(0));
   for (int d = 0; d < dp; ++d) b.lane_pad[d] = d < D ? u16(0) : kPadCost;
@@ -626,6 +642,7 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
 
   for (int pass = 0; pass < 2; ++pass) {
     const int dir = pass == 0 ? 1 : -1;
+    reset_paths();
     for (int n = 0; n < H; ++n) {
       const int y = dir > 0 ? n : H - 1 - n;
       cost_row(y);
@@ -638,10 +655,13 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
       a.intensity = b.inten_l + static_cast<std::size_t>(y) * W;
       a.p1 = static_cast<u16>(options.p1);
       a.p2_table = p2_table;
+      a.h_p2 = b.h_p2;
       a.stride = path_stride;
       for (int k = 0; k < row_paths; ++k) {
         const int ry = detail::kRowDy[set][k], parity = n % ry;  // row n reads row n - ry: the same parity
-        a.rows[k].path = b.rows[k].path[parity] + kLanes;
+        a.rows[k].path = b.rows[k].path[parity] + kLanes + detail::kPadPixels * path_stride;
+        a.rows[k].pred_min = b.rows[k].pred_min;
+        a.rows[k].pred_min_p2 = b.rows[k].pred_min_p2;
         a.rows[k].path_min = b.rows[k].path_min[parity];
         a.rows[k].ring = b.rows[k].ring ? b.rows[k].ring + kLanes : nullptr;
         a.rows[k].intensity_prev = n < ry ? nullptr : b.inten_l + static_cast<std::size_t>(y - ry * dir) * W;

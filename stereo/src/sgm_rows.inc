@@ -35,10 +35,15 @@ inline typename V::reg path_step(typename V::reg cost, typename V::reg prev, typ
   return V::subs(V::adds(cost, t), prev_min);
 }
 
-inline u16 abs_diff(std::uint8_t a, std::uint8_t b) { return a > b ? u16(a - b) : u16(b - a); }
+// Branch-free (intensity differences are random: a branch would mispredict
+// half the time).
+inline int abs_diff(std::uint8_t a, std::uint8_t b) {
+  const int d = int(a) - int(b);
+  return d < 0 ? -d : d;
+}
 inline u16 sat_add(u16 a, u16 b) {
   const unsigned s = unsigned(a) + unsigned(b);
-  return s > 0xFFFFu ? u16(0xFFFF) : u16(s);
+  return static_cast<u16>(s < 0xFFFFu ? s : 0xFFFFu);
 }
 
 // One window offset of the census transform over n pixels: shifts the bit
@@ -75,13 +80,61 @@ void census_cost_row(const CensusCostArgs& a) {
   }
 }
 
+// Per-pixel inputs of one row's sweep, gathered before it starts so that the
+// sweep itself does no table lookups, bounds checks or ring bookkeeping of
+// minima: the P2 of the horizontal path, and for each row-to-row path the
+// minimum over d of its predecessor's costs and that minimum + P2 (0 and
+// P2(0) where the predecessor does not exist, i.e. the path starts afresh).
+// Runs before the sweep overwrites path_min with this row's minima.
+template <int Set>
+void prepare_row(const AggregateArgs& a) {
+  constexpr int K = kRowPathCount[Set];
+  const int width = a.width, dir = a.dir;
+  const u16 p2_zero = a.p2_table[0];
+  const u16* __restrict table = a.p2_table;
+  const std::uint8_t* __restrict in = a.intensity;
+  // Horizontal path: the predecessor of x is x - dir.
+  u16* __restrict h_p2 = a.h_p2;
+  const int h_lo = dir > 0 ? 1 : 0, h_hi = dir > 0 ? width : width - 1;
+  if (width > 0) h_p2[dir > 0 ? 0 : width - 1] = p2_zero;
+  for (int x = h_lo; x < h_hi; ++x) h_p2[x] = table[abs_diff(in[x], in[x - dir])];
+  for (int k = 0; k < K; ++k) {
+    const RowPath& r = a.rows[k];
+    u16* __restrict pred_min = r.pred_min;
+    u16* __restrict pred_min_p2 = r.pred_min_p2;
+    const int shift = kRowDx[Set][k] * dir;  // the predecessor of x is x - shift
+    // Pixels lo <= x < hi have a predecessor.
+    const int lo = r.intensity_prev ? (shift > 0 ? shift : 0) : width;
+    const int hi = r.intensity_prev ? (shift < 0 ? width + shift : width) : width;
+    for (int x = 0; x < lo; ++x) {
+      pred_min[x] = 0;
+      pred_min_p2[x] = p2_zero;
+    }
+    if (lo < hi) {
+      const u16* __restrict prev_min = r.path_min - shift;
+      const std::uint8_t* __restrict prev_in = r.intensity_prev - shift;
+      for (int x = lo; x < hi; ++x) {
+        const u16 m = prev_min[x];
+        pred_min[x] = m;
+        pred_min_p2[x] = sat_add(m, table[abs_diff(in[x], prev_in[x])]);
+      }
+    }
+    for (int x = lo > hi ? lo : hi; x < width; ++x) {
+      pred_min[x] = 0;
+      pred_min_p2[x] = p2_zero;
+    }
+  }
+}
+
 // One row of one pass: for each pixel in pass order, the horizontal path and
 // the row-to-row paths of path set `Set`, summed into (Accumulate: added to)
 // the row of S. The row-to-row path buffers are updated in place (one row
 // each, so they stay in L2): a path whose predecessor lies at x or ahead of
-// the sweep (dx <= 0) reads it before it is overwritten; a path whose
+// the sweep (dx <= 0) reads it before it is overwritten, from the pad slots
+// of zeros beyond the row's ends when it lies outside; a path whose
 // predecessor lies behind (dx > 0) reads the old value from a small ring
-// filled just before each pixel is overwritten. The horizontal path's
+// filled just before each pixel is overwritten (its slots 1..dx start as
+// zeros: the first dx pixels have no predecessor). The horizontal path's
 // predecessor was stored a moment ago, so its d +- 1 neighbours are lane
 // shifts in registers (an unaligned reload would stall store forwarding);
 // the row-to-row paths read theirs as unaligned loads (padded buffers).
@@ -93,17 +146,23 @@ void aggregate_row(const AggregateArgs& a) {
   const int dir = a.dir;
   const reg p1 = V::set1(a.p1);
   const reg inf = V::set1(0xFFFF);
+  const reg zeros = V::set1(0);
   const u16* zero = a.zero;
+  prepare_row<Set>(a);
+  // Ring slots: pixel n of the sweep saves into slot n mod (dx + 1) and
+  // reads its predecessor's old value from slot (n + 1) mod (dx + 1).
+  int save_slot[K];
+  std::ptrdiff_t pred_offset[K];  // dx <= 0: predecessor - current, in u16
+  for (int k = 0; k < K; ++k) {
+    const int dx = kRowDx[Set][k];
+    save_slot[k] = 0;
+    pred_offset[k] = -static_cast<std::ptrdiff_t>(dx) * dir * stride;
+    if (dx > 0)
+      for (int s = 1; s <= dx; ++s)
+        for (int d = 0; d < dp; d += V::N) V::store(a.rows[k].ring + static_cast<std::size_t>(s) * stride + d, zeros);
+  }
   int hsel = 0;
   u16 hmin_prev = 0;
-  // Per path: ring slot of the current pixel (n mod (dx + 1)) and the old
-  // minima of the ring.
-  int slot[K];
-  u16 ring_min[K][3];
-  for (int k = 0; k < K; ++k) {
-    slot[k] = 0;
-    ring_min[k][0] = ring_min[k][1] = ring_min[k][2] = 0;
-  }
   // Prefetch distance for S in the second pass (pixels): S comes from
   // memory, in descending addresses over the whole pass.
   constexpr int kAhead = 6;
@@ -116,15 +175,8 @@ void aggregate_row(const AggregateArgs& a) {
       const u16* ahead = sum_in + static_cast<std::ptrdiff_t>(kAhead) * dir * dp;
       for (int d = 0; d < dp; d += 32) V::prefetch(ahead + d);
     }
-    const std::uint8_t ix = a.intensity[x];
-
-    const u16* hprev = zero;
-    u16 hmin = 0, hp2 = a.p2_table[0];
-    if (n > 0) {
-      hprev = a.horizontal[hsel];
-      hmin = hmin_prev;
-      hp2 = a.p2_table[abs_diff(ix, a.intensity[x - dir])];
-    }
+    const u16* hprev = n > 0 ? a.horizontal[hsel] : zero;
+    const u16 hmin = n > 0 ? hmin_prev : u16(0);
     u16* hcur = a.horizontal[hsel ^ 1];
 
     // Predecessors of the row-to-row paths and where their new costs go.
@@ -133,33 +185,22 @@ void aggregate_row(const AggregateArgs& a) {
     u16* save[K];
     reg v_min[K], v_min_p2[K];
     for (int k = 0; k < K; ++k) {
-      const int dx = kRowDx[Set][k];
       const RowPath& r = a.rows[k];
       vcur[k] = r.path + static_cast<std::size_t>(x) * stride;
-      vprev[k] = zero;
-      u16 vmin = 0, vp2 = a.p2_table[0];
-      const int px = x - dx * dir;
-      if (r.intensity_prev && px >= 0 && px < width) {
-        if (dx > 0) {
-          const int s = slot[k] == dx ? 0 : slot[k] + 1;  // (n - dx) mod (dx + 1)
-          vprev[k] = r.ring + static_cast<std::size_t>(s) * stride;
-          vmin = ring_min[k][s];
-        } else {
-          vprev[k] = r.path + static_cast<std::size_t>(px) * stride;
-          vmin = r.path_min[px];
-        }
-        vp2 = a.p2_table[abs_diff(ix, r.intensity_prev[px])];
+      if (kRowDx[Set][k] > 0) {
+        const int s = save_slot[k];
+        save[k] = r.ring + static_cast<std::size_t>(s) * stride;
+        vprev[k] = r.ring + static_cast<std::size_t>(s == kRowDx[Set][k] ? 0 : s + 1) * stride;
+        save_slot[k] = s == kRowDx[Set][k] ? 0 : s + 1;
+      } else {
+        save[k] = nullptr;
+        vprev[k] = vcur[k] + pred_offset[k];
       }
-      save[k] = nullptr;
-      if (dx > 0) {
-        save[k] = r.ring + static_cast<std::size_t>(slot[k]) * stride;
-        ring_min[k][slot[k]] = r.path_min[x];
-      }
-      v_min[k] = V::set1(vmin);
-      v_min_p2[k] = V::set1(sat_add(vmin, vp2));
+      v_min[k] = V::set1(r.pred_min[x]);
+      v_min_p2[k] = V::set1(r.pred_min_p2[x]);
     }
 
-    const reg h_min = V::set1(hmin), h_min_p2 = V::set1(sat_add(hmin, hp2));
+    const reg h_min = V::set1(hmin), h_min_p2 = V::set1(sat_add(hmin, a.h_p2[x]));
     reg h_acc = inf;
     reg v_acc[K], v_below[K];
     // The horizontal path: the previous, current and next chunk of the
@@ -183,11 +224,10 @@ void aggregate_row(const AggregateArgs& a) {
       h_acc = V::min(h_acc, l);
       reg s = l;
       for (int k = 0; k < K; ++k) {
-        const int dx = kRowDx[Set][k];
         const reg prev = V::load(vprev[k] + d);
         l = path_step<V>(c, prev, v_below[k], V::load(vprev[k] + d + 1), p1, v_min[k], v_min_p2[k]);
         v_below[k] = V::load(vprev[k] + d + V::N - 1);
-        if (dx > 0) V::store(save[k] + d, V::load(vcur[k] + d));  // the old value, read dx pixels later
+        if (kRowDx[Set][k] > 0) V::store(save[k] + d, V::load(vcur[k] + d));  // the old value, read dx pixels later
         V::store(vcur[k] + d, l);
         v_acc[k] = V::min(v_acc[k], l);
         s = V::adds(s, l);
@@ -199,11 +239,7 @@ void aggregate_row(const AggregateArgs& a) {
       }
     }
     hmin_prev = V::hmin(h_acc);
-    for (int k = 0; k < K; ++k) {
-      const int dx = kRowDx[Set][k];
-      a.rows[k].path_min[x] = V::hmin(v_acc[k]);
-      if (dx > 0) slot[k] = slot[k] == dx ? 0 : slot[k] + 1;
-    }
+    for (int k = 0; k < K; ++k) a.rows[k].path_min[x] = V::hmin(v_acc[k]);
     hsel ^= 1;
   }
   if (!Accumulate) V::fence();

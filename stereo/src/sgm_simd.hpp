@@ -63,8 +63,14 @@ inline constexpr int kRowDy[3][kMaxRowPaths] = {{1}, {1, 1, 1}, {1, 1, 1, 1, 1, 
 // updated in place: it holds that earlier row for the pixels this sweep has
 // not reached yet and this row for the others. Path buffers and rings have
 // a stride of dp + kLanes per pixel: the kLanes after each pixel's dp lanes
-// (and before pixel 0) hold 0xFFFF, so the d - 1 and d + 1 neighbours are
-// plain unaligned loads.
+// (and before the first slot) hold 0xFFFF, so the d - 1 and d + 1
+// neighbours are plain unaligned loads. A path buffer also has kPadPixels
+// slots before pixel 0 and after the last pixel whose dp lanes hold zeros
+// (never written): the predecessor of a path that starts afresh at the
+// row's ends. The driver sets the dp lanes of every slot to zero before
+// each pass (the first rows of a pass start afresh too).
+inline constexpr int kPadPixels = 2;  // the largest |dx|
+
 struct RowPath {
   std::uint16_t* path = nullptr;              // lane 0 of pixel 0; width * stride
   std::uint16_t* path_min = nullptr;          // width: min over d of each pixel's path costs
@@ -74,6 +80,10 @@ struct RowPath {
   // dx > 0 only: (dx + 1) slots of `stride`, the old values of the last
   // dx + 1 pixels (their predecessor values are overwritten before they are read).
   std::uint16_t* ring = nullptr;
+  // Scratch, width each, filled per row: the predecessor's min over d, and
+  // that min + P2 (saturated), by pixel.
+  std::uint16_t* pred_min = nullptr;
+  std::uint16_t* pred_min_p2 = nullptr;
 };
 
 struct AggregateArgs {
@@ -85,6 +95,7 @@ struct AggregateArgs {
   const std::uint8_t* intensity = nullptr;    // this row, width
   std::uint16_t p1 = 0;
   const std::uint16_t* p2_table = nullptr;    // 256 entries: P2 by |dI|
+  std::uint16_t* h_p2 = nullptr;              // scratch, width: the horizontal path's P2 by pixel
   int stride = 0;                             // of path buffers and rings: dp + kLanes
   RowPath rows[kMaxRowPaths];                 // kRowPathCount[set] entries
   std::uint16_t* horizontal[2] = {nullptr, nullptr};         // dp each

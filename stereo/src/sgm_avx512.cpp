@@ -87,25 +87,37 @@ struct V {
 #pragma GCC push_options
 #pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq,avx512bitalg,avx2,bmi2,popcnt")
 namespace tessera::stereo::detail::avx512_isa {
-void census_cost_bitalg(const CensusCostArgs& a) {
-  const int dp = a.dp, planes = a.planes;
+// Planes is a template argument so that the plane loop unrolls and the
+// left planes stay in registers.
+template <int Planes>
+void census_cost_bitalg_planes(const CensusCostArgs& a) {
+  const int dp = a.dp;
   const int full = a.disparities / 32 * 32;
   const __m512i cmax = _mm512_set1_epi16(static_cast<short>(a.cost_max));
   for (int x = 0; x < a.width; ++x) {
-    __m512i l[kMaxCensusPlanes];
-    for (int k = 0; k < planes; ++k) l[k] = _mm512_set1_epi16(static_cast<short>(a.left[k][x]));
+    __m512i l[Planes];
+    for (int k = 0; k < Planes; ++k) l[k] = _mm512_set1_epi16(static_cast<short>(a.left[k][x]));
     std::uint16_t* out = a.cost + static_cast<std::size_t>(x) * dp;
     const std::uint16_t* floor = a.floor + x;
     const bool valid = a.left_valid[x] != 0;
     for (int d = 0; d < dp; d += 32) {
       __m512i c = _mm512_popcnt_epi16(_mm512_xor_si512(l[0], _mm512_loadu_si512(a.right[0] + x + d)));
-      for (int k = 1; k < planes; ++k)
+      for (int k = 1; k < Planes; ++k)
         c = _mm512_adds_epu16(c, _mm512_popcnt_epi16(_mm512_xor_si512(l[k], _mm512_loadu_si512(a.right[k] + x + d))));
       c = _mm512_max_epu16(c, _mm512_loadu_si512(floor + d));
       if (!valid) c = cmax;
       if (d >= full) c = _mm512_max_epu16(c, _mm512_loadu_si512(a.lane_pad + d));
       _mm512_storeu_si512(out + d, c);
     }
+  }
+}
+
+void census_cost_bitalg(const CensusCostArgs& a) {
+  switch (a.planes) {
+    case 1: return census_cost_bitalg_planes<1>(a);
+    case 2: return census_cost_bitalg_planes<2>(a);
+    case 3: return census_cost_bitalg_planes<3>(a);
+    default: return census_cost_bitalg_planes<4>(a);
   }
 }
 }  // namespace tessera::stereo::detail::avx512_isa

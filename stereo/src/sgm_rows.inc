@@ -57,26 +57,38 @@ void census_bits_row(u16* bits, const T* neighbour, const T* centre, int n) {
 // Census cost of one row: the Hamming distance of the left and right census
 // strings, plane by plane, raised to the floor of the right pixel, to
 // cost_max for an invalid left pixel and to kPadCost in the padded lanes.
-template <class V>
-void census_cost_row(const CensusCostArgs& a) {
+// Planes is a template argument so that the plane loop unrolls and the left
+// planes stay in registers.
+template <class V, int Planes>
+void census_cost_row_planes(const CensusCostArgs& a) {
   using reg = typename V::reg;
-  const int dp = a.dp, planes = a.planes;
+  const int dp = a.dp;
   const int full = a.disparities / V::N * V::N;  // chunks below hold real lanes only
   const reg cmax = V::set1(a.cost_max);
   for (int x = 0; x < a.width; ++x) {
-    reg l[kMaxCensusPlanes];
-    for (int k = 0; k < planes; ++k) l[k] = V::set1(a.left[k][x]);
+    reg l[Planes];
+    for (int k = 0; k < Planes; ++k) l[k] = V::set1(a.left[k][x]);
     u16* out = a.cost + static_cast<std::size_t>(x) * dp;
     const u16* floor = a.floor + x;
     const bool valid = a.left_valid[x] != 0;
     for (int d = 0; d < dp; d += V::N) {
       reg c = V::popcnt16(V::bxor(l[0], V::load(a.right[0] + x + d)));
-      for (int k = 1; k < planes; ++k) c = V::adds(c, V::popcnt16(V::bxor(l[k], V::load(a.right[k] + x + d))));
+      for (int k = 1; k < Planes; ++k) c = V::adds(c, V::popcnt16(V::bxor(l[k], V::load(a.right[k] + x + d))));
       c = V::max(c, V::load(floor + d));
       if (!valid) c = cmax;
       if (d >= full) c = V::max(c, V::load(a.lane_pad + d));  // kPadCost in lanes d >= D
       V::store(out + d, c);
     }
+  }
+}
+
+template <class V>
+void census_cost_row(const CensusCostArgs& a) {
+  switch (a.planes) {
+    case 1: return census_cost_row_planes<V, 1>(a);
+    case 2: return census_cost_row_planes<V, 2>(a);
+    case 3: return census_cost_row_planes<V, 3>(a);
+    default: return census_cost_row_planes<V, 4>(a);
   }
 }
 

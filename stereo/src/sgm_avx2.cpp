@@ -31,6 +31,22 @@ struct V {
   static reg min(reg a, reg b) { return _mm256_min_epu16(a, b); }
   static reg max(reg a, reg b) { return _mm256_max_epu16(a, b); }
   static reg bxor(reg a, reg b) { return _mm256_xor_si256(a, b); }
+  // N bytes zero-extended to u16 lanes.
+  static reg load_u8(const std::uint8_t* p) {
+    return _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
+  }
+  // A 256-entry u16 table; AVX2 has no 16-bit permute across registers, so
+  // lookup256 goes through memory, one lane at a time.
+  struct Table256 {
+    const u16* t;
+  };
+  static Table256 load_table256(const u16* table) { return Table256{table}; }
+  static reg lookup256(const Table256& t, reg idx) {
+    alignas(32) u16 i[N], r[N];
+    _mm256_store_si256(reinterpret_cast<__m256i*>(i), idx);
+    for (int k = 0; k < N; ++k) r[k] = t.t[i[k]];
+    return _mm256_load_si256(reinterpret_cast<const __m256i*>(r));
+  }
   // Nibble-table popcount of each byte, then the two bytes of each lane.
   static reg popcnt16(reg v) {
     const reg table = _mm256_setr_epi8(0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4, 0, 1, 1, 2, 1, 2, 2, 3, 1, 2,

@@ -34,6 +34,30 @@ struct V {
   static reg min(reg a, reg b) { return _mm512_min_epu16(a, b); }
   static reg max(reg a, reg b) { return _mm512_max_epu16(a, b); }
   static reg bxor(reg a, reg b) { return _mm512_xor_si512(a, b); }
+  // N bytes zero-extended to u16 lanes.
+  static reg load_u8(const std::uint8_t* p) {
+    return _mm512_cvtepu8_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)));
+  }
+  // A 256-entry u16 table in registers; lookup256 maps lanes 0..255 through
+  // it: vpermt2w picks among 64 entries by index bits 0..5, bits 6 and 7
+  // select among four such lookups.
+  struct Table256 {
+    reg t[8];
+  };
+  static Table256 load_table256(const u16* table) {
+    Table256 t;
+    for (int i = 0; i < 8; ++i) t.t[i] = load(table + 32 * i);
+    return t;
+  }
+  static reg lookup256(const Table256& t, reg idx) {
+    const reg r0 = _mm512_permutex2var_epi16(t.t[0], idx, t.t[1]);
+    const reg r1 = _mm512_permutex2var_epi16(t.t[2], idx, t.t[3]);
+    const reg r2 = _mm512_permutex2var_epi16(t.t[4], idx, t.t[5]);
+    const reg r3 = _mm512_permutex2var_epi16(t.t[6], idx, t.t[7]);
+    const __mmask32 b6 = _mm512_test_epi16_mask(idx, _mm512_set1_epi16(64));
+    const __mmask32 b7 = _mm512_test_epi16_mask(idx, _mm512_set1_epi16(128));
+    return _mm512_mask_mov_epi16(_mm512_mask_mov_epi16(r0, b6, r1), b7, _mm512_mask_mov_epi16(r2, b6, r3));
+  }
   // Nibble-table popcount of each byte, then the two bytes of each lane.
   static reg popcnt16(reg v) {
     const reg table = _mm512_broadcast_i32x4(_mm_setr_epi8(0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4));

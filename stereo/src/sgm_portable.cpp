@@ -56,6 +56,20 @@ struct V {
     for (int i = 0; i < N; ++i) r.v[i] = static_cast<u16>(a.v[i] ^ b.v[i]);
     return r;
   }
+  static reg load_u8(const std::uint8_t* p) {
+    reg r;
+    for (int i = 0; i < N; ++i) r.v[i] = p[i];
+    return r;
+  }
+  struct Table256 {
+    const u16* t;
+  };
+  static Table256 load_table256(const u16* table) { return Table256{table}; }
+  static reg lookup256(const Table256& t, const reg& idx) {
+    reg r;
+    for (int i = 0; i < N; ++i) r.v[i] = t.t[idx.v[i]];
+    return r;
+  }
   static reg popcnt16(const reg& a) {
     reg r;
     for (int i = 0; i < N; ++i) r.v[i] = static_cast<u16>(std::popcount(a.v[i]));

@@ -12,8 +12,10 @@
 // cur[i - 1], lane 0 = prev[N - 1]), lt_update(s, &min, &arg, d0) (where s <
 // min: min = s, arg = d0 + lane), exclude_near(s, d0, b) (lanes with
 // d0 + lane - b in 0..2, as u16, set to 0xFFFF), store_stream (a store that
-// may bypass the caches, 64-byte aligned), fence (orders those stores) and
-// prefetch (a hint; no effect on results).
+// may bypass the caches, 64-byte aligned), fence (orders those stores),
+// prefetch (a hint; no effect on results), load_u8 (N bytes zero-extended
+// to lanes) and a 256-entry u16 table lookup per lane (Table256,
+// load_table256, lookup256).
 
 namespace {
 
@@ -98,42 +100,63 @@ void census_cost_row(const CensusCostArgs& a) {
 // minimum over d of its predecessor's costs and that minimum + P2 (0 and
 // P2(0) where the predecessor does not exist, i.e. the path starts afresh).
 // Runs before the sweep overwrites path_min with this row's minima.
-template <int Set>
+// p2[x] = P2(|in[x] - prev_in[x]|) and, with prev_min, out_min[x] =
+// prev_min[x], out_min_p2[x] = prev_min[x] + p2 (saturated) for lo <= x < hi;
+// vectors of N pixels, then a scalar tail.
+template <class V>
+void prepare_span(int lo, int hi, const std::uint8_t* in, const std::uint8_t* prev_in, const u16* prev_min,
+                  const u16* table, const typename V::Table256& vtable, u16* out_min, u16* out_min_p2) {
+  using reg = typename V::reg;
+  int x = lo;
+  for (; x + V::N <= hi; x += V::N) {
+    const reg a = V::load_u8(in + x), b = V::load_u8(prev_in + x);
+    const reg p2 = V::lookup256(vtable, V::subs(V::max(a, b), V::min(a, b)));
+    if (prev_min) {
+      const reg m = V::load(prev_min + x);
+      V::store(out_min + x, m);
+      V::store(out_min_p2 + x, V::adds(m, p2));
+    } else {
+      V::store(out_min_p2 + x, p2);
+    }
+  }
+  for (; x < hi; ++x) {
+    const u16 p2 = table[abs_diff(in[x], prev_in[x])];
+    if (prev_min) {
+      out_min[x] = prev_min[x];
+      out_min_p2[x] = sat_add(prev_min[x], p2);
+    } else {
+      out_min_p2[x] = p2;
+    }
+  }
+}
+
+template <class V, int Set>
 void prepare_row(const AggregateArgs& a) {
   constexpr int K = kRowPathCount[Set];
   const int width = a.width, dir = a.dir;
   const u16 p2_zero = a.p2_table[0];
-  const u16* __restrict table = a.p2_table;
-  const std::uint8_t* __restrict in = a.intensity;
+  const typename V::Table256 vtable = V::load_table256(a.p2_table);
+  const std::uint8_t* in = a.intensity;
   // Horizontal path: the predecessor of x is x - dir.
-  u16* __restrict h_p2 = a.h_p2;
-  const int h_lo = dir > 0 ? 1 : 0, h_hi = dir > 0 ? width : width - 1;
-  if (width > 0) h_p2[dir > 0 ? 0 : width - 1] = p2_zero;
-  for (int x = h_lo; x < h_hi; ++x) h_p2[x] = table[abs_diff(in[x], in[x - dir])];
+  if (width > 0) a.h_p2[dir > 0 ? 0 : width - 1] = p2_zero;
+  prepare_span<V>(dir > 0 ? 1 : 0, dir > 0 ? width : width - 1, in, in - dir, nullptr, a.p2_table, vtable, nullptr,
+                  a.h_p2);
   for (int k = 0; k < K; ++k) {
     const RowPath& r = a.rows[k];
-    u16* __restrict pred_min = r.pred_min;
-    u16* __restrict pred_min_p2 = r.pred_min_p2;
     const int shift = kRowDx[Set][k] * dir;  // the predecessor of x is x - shift
     // Pixels lo <= x < hi have a predecessor.
     const int lo = r.intensity_prev ? (shift > 0 ? shift : 0) : width;
     const int hi = r.intensity_prev ? (shift < 0 ? width + shift : width) : width;
     for (int x = 0; x < lo; ++x) {
-      pred_min[x] = 0;
-      pred_min_p2[x] = p2_zero;
+      r.pred_min[x] = 0;
+      r.pred_min_p2[x] = p2_zero;
     }
-    if (lo < hi) {
-      const u16* __restrict prev_min = r.path_min - shift;
-      const std::uint8_t* __restrict prev_in = r.intensity_prev - shift;
-      for (int x = lo; x < hi; ++x) {
-        const u16 m = prev_min[x];
-        pred_min[x] = m;
-        pred_min_p2[x] = sat_add(m, table[abs_diff(in[x], prev_in[x])]);
-      }
-    }
+    if (lo < hi)
+      prepare_span<V>(lo, hi, in, r.intensity_prev - shift, r.path_min - shift, a.p2_table, vtable, r.pred_min,
+                      r.pred_min_p2);
     for (int x = lo > hi ? lo : hi; x < width; ++x) {
-      pred_min[x] = 0;
-      pred_min_p2[x] = p2_zero;
+      r.pred_min[x] = 0;
+      r.pred_min_p2[x] = p2_zero;
     }
   }
 }
@@ -160,7 +183,7 @@ void aggregate_row(const AggregateArgs& a) {
   const reg inf = V::set1(0xFFFF);
   const reg zeros = V::set1(0);
   const u16* zero = a.zero;
-  prepare_row<Set>(a);
+  prepare_row<V, Set>(a);
   // Ring slots: pixel n of the sweep saves into slot n mod (dx + 1) and
   // reads its predecessor's old value from slot (n + 1) mod (dx + 1).
   int save_slot[K];

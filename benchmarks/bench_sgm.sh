@@ -1,0 +1,72 @@
+#!/usr/bin/env bash
+# Side-by-side table for the SGM matcher (issue: SGM stereo matcher):
+# `tessera bench sgm` on the synthetic textured pair, D = 128, in
+#   tessera      our SGM (8 paths, census 9x7) streamed by the engine in
+#                tiles of 500 under --budget 512M;
+#   opencv-sgbm  OpenCV StereoSGBM MODE_SGBM (5 paths, single pass);
+#   opencv-3way  MODE_SGBM_3WAY (3 paths);
+#   opencv-hh    MODE_HH (8 paths; whole cost volume, so sizes <= 1000 only);
+# at each size with 1 and 2 threads, then the memory case of the issue: our
+# matcher on a 5000 x 5000 pair streamed from and to chip files under
+# --budget 256M. Each run is its own process under /usr/bin/time -v (peak
+# RSS as the kernel counts it). Runs are repeated REPEATS times, interleaved,
+# and the median is printed; "per path" is MDE/s times the path count.
+#   benchmarks/bench_sgm.sh [BUILD_DIR] [SIZES...]
+# Environment: REPEATS (default 3); BENCH_PREFIX, a command to run each case
+# under, e.g. BENCH_PREFIX="chrt -f 10" (as root) so that other processes on
+# a shared 2-core machine do not preempt the timed run.
+set -euo pipefail
+build="${1:-build}"
+shift || true
+sizes=("$@")
+[ ${#sizes[@]} -eq 0 ] && sizes=(1000 5000)
+repeats="${REPEATS:-3}"
+read -r -a prefix <<< "${BENCH_PREFIX:-}"
+bin="$build/bin/tessera"
+work="$(mktemp -d "${TMPDIR:-/tmp}/tessera-bench.XXXXXX")"
+trap 'rm -rf "$work"' EXIT
+
+results="$work/results.jsonl"
+run() {  # run LABEL ARGS...: one process, its JSON line plus the label and time's peak RSS
+  local label="$1"
+  shift
+  local line rss_kb
+  line=$(/usr/bin/time -v -o "$work/time.txt" "${prefix[@]}" "$bin" bench sgm --disparities 128 "$@")
+  rss_kb=$(awk -F: '/Maximum resident set size/ {gsub(/ /, "", $2); print $2}' "$work/time.txt")
+  python3 -c 'import json,sys; r=json.loads(sys.argv[1]); r["label"]=sys.argv[2]; r["time_rss_mb"]=int(sys.argv[3])/1024; print(json.dumps(r))' \
+    "$line" "$label" "$rss_kb" >> "$results"
+}
+
+for ((rep = 0; rep < repeats; ++rep)); do
+  for size in "${sizes[@]}"; do
+    for threads in 1 2; do
+      for impl in tessera opencv-sgbm opencv-3way opencv-hh; do
+        [ "$impl" = opencv-hh ] && [ "$size" -gt 1000 ] && continue
+        run "$impl" --impl "$impl" --size "$size" --threads "$threads" --budget 512M
+      done
+    done
+  done
+  run "tessera files 256M" --impl tessera --size 5000 --threads 2 --budget 256M --files --work-dir "$work"
+done
+
+python3 - "$results" <<'PY'
+import json, statistics, sys
+from collections import defaultdict
+paths = {"tessera": 8, "opencv-sgbm": 5, "opencv-3way": 3, "opencv-hh": 8}
+runs = defaultdict(list)
+for line in open(sys.argv[1]):
+    r = json.loads(line)
+    runs[(r["size"], r["threads"], r["label"])].append(r)
+def med(key, field):
+    return statistics.median(r[field] for r in runs[key])
+order = ["tessera", "opencv-sgbm", "opencv-3way", "opencv-hh", "tessera files 256M"]
+print(f"{'size':>6} {'thr':>3} {'impl':<19} {'seconds':>8} {'MDE/s':>7} {'per path':>8} {'tessera/x':>9} {'rss_mb':>7}")
+for key in sorted(runs, key=lambda k: (k[0], k[1], order.index(k[2]))):
+    size, threads, label = key
+    mde = med(key, "mde_per_s")
+    ours = (size, threads, "tessera")
+    ratio = f"{med(ours, 'mde_per_s') / mde:.2f}" if ours in runs else "-"
+    per_path = mde * paths[runs[key][0]["impl"]]
+    print(f"{size:>6} {threads:>3} {label:<19} {med(key, 'seconds'):>8.3f} {mde:>7.0f} {per_path:>8.0f} "
+          f"{ratio:>9} {max(r['time_rss_mb'] for r in runs[key]):>7.1f}")
+PY

@@ -163,6 +163,10 @@ struct Buffers {
   RowPathBuffers rows[detail::kMaxRowPaths];
   u16 *horizontal[2], *zero;
   u16 *best, *best_cost, *second, *below, *above, *right_min, *right_best, *window_min, *window_best;
+  u8* winner_valid;
+  u16 *right_below, *right_above, *match_floor;
+  int* lr_index;
+  float* lr_right;
   float *disp, *rdisp;
   u8* speckle_buf;
   short* speckle_img;
@@ -220,6 +224,12 @@ Buffers carve(Arena& arena, i64 W, i64 H, i64 Wr, i64 Hr, int dp, const SgmOptio
   b.right_best = arena.take<u16>(row);
   b.window_min = arena.take<u16>(stride);
   b.window_best = arena.take<u16>(stride);
+  b.winner_valid = arena.take<u8>(row);
+  b.right_below = arena.take<u16>(row);
+  b.right_above = arena.take<u16>(row);
+  b.match_floor = arena.take<u16>(W);
+  b.lr_index = arena.take<int>(W);
+  b.lr_right = arena.take<float>(W);
   b.disp = arena.take<float>(n);
   b.rdisp = arena.take<float>(row * static_cast<std::size_t>(H));
   if (o.speckle_max_size > 0) {
@@ -328,19 +338,6 @@ void gradient_x(const u8* inten, i64 W, i64 H, u8* grad) {
       grad[y * W + x] = static_cast<u8>((a - b) / 2 + 128);
     }
   }
-}
-
-// Offset in (-0.5, 0.5) of the minimum of the curve through (-1, below),
-// (0, at), (1, above), where at is the least of the three: a parabola, or
-// two lines of opposite slopes (equiangular; suits the V-shaped SGM costs).
-double subpixel_offset(int below, int at, int above, SubpixelFit fit) {
-  if (below < at || above < at) return 0.0;  // not a minimum of the three (ties on a slope)
-  if (fit == SubpixelFit::Parabola) {
-    const int denom = below - 2 * at + above;
-    return denom > 0 ? (below - above) / (2.0 * denom) : 0.0;
-  }
-  const int rise = std::max(below, above) - at;
-  return rise > 0 ? (below - above) / (2.0 * rise) : 0.0;
 }
 
 // Asks for transparent huge pages on the 2 MiB-aligned interior of a block
@@ -545,15 +542,26 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
     }
   };
 
-  const double u = options.uniqueness_ratio;
-
-  // Per-row results of the second pass.
+  // Steps 3 and 4 on the final S of row y (second pass), into the rows of
+  // b.disp and b.rdisp. cost_row(y) has just left the row's floor in b.floor.
+  detail::WtaCounts counts;
   auto finish_row = [&](int y) {
-    const u16* srow = b.sum_row;  // the final S of row y (second pass)
+    const i64 gy = left.y0() + y;
+    const bool row_in_right = gy >= ry0 && gy < ry0 + Hr;
     detail::WtaArgs w;
     w.width = W;
     w.dp = dp;
-    w.sum = srow;
+    w.disparities = D;
+    w.dmin = dmin;
+    w.sum = b.sum_row;
+    w.left_valid = b.valid_l + static_cast<std::size_t>(y) * W;
+    w.right_begin = row_in_right ? static_cast<int>(std::clamp<i64>(rx0 - first_rx, 0, row_len)) : 0;
+    w.right_end = row_in_right ? static_cast<int>(std::clamp<i64>(rx0 + Wr - first_rx, w.right_begin, row_len)) : 0;
+    w.right_floor = b.floor;
+    w.subpixel = options.subpixel;
+    w.equiangular = options.subpixel_fit == SubpixelFit::Equiangular;
+    w.unique_factor = 1.0 - options.uniqueness_ratio;
+    w.lr_max_diff = options.lr_max_diff;
     w.best = b.best;
     w.best_cost = b.best_cost;
     w.second_cost = b.second;
@@ -563,65 +571,16 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
     w.right_best = b.right_best;
     w.window_min = b.window_min;
     w.window_best = b.window_best;
+    w.winner_valid = b.winner_valid;
+    w.right_below = b.right_below;
+    w.right_above = b.right_above;
+    w.match_floor = b.match_floor;
+    w.lr_index = b.lr_index;
+    w.lr_right = b.lr_right;
+    w.disparity = b.disp + static_cast<std::size_t>(y) * W;
+    w.right_disparity = b.rdisp + static_cast<std::size_t>(y) * row_len;
+    w.counts = &counts;
     kern.wta(w);
-
-    const i64 gy = left.y0() + y;
-    const bool row_in_right = gy >= ry0 && gy < ry0 + Hr;
-    float* drow = b.disp + static_cast<std::size_t>(y) * W;
-    const u8* vl = b.valid_l + static_cast<std::size_t>(y) * W;
-    const float nan = std::numeric_limits<float>::quiet_NaN();
-    for (int x = 0; x < W; ++x) {
-      const int best = b.best[x];
-      drow[x] = nan;
-      if (!vl[x]) {
-        ++summary.rejected_input;
-        continue;
-      }
-      const i64 rx = left.x0() + x + dmin + best;
-      if (best >= D || !row_in_right || rx < rx0 || rx >= rx0 + Wr ||
-          !b.valid_r[static_cast<std::size_t>((gy - ry0) * Wr + (rx - rx0))]) {
-        ++summary.rejected_border;
-        continue;
-      }
-      if (b.second[x] != 0xFFFF && double(b.best_cost[x]) > (1.0 - u) * double(b.second[x])) {
-        ++summary.rejected_uniqueness;
-        continue;
-      }
-      double d = dmin + best;
-      if (options.subpixel && best > 0 && best + 1 < D) {
-        d += subpixel_offset(b.below[x], b.best_cost[x], b.above[x], options.subpixel_fit);
-      }
-      drow[x] = static_cast<float>(d);
-    }
-    // Right view: D_R(q) = p_x - q_x = -(dmin + d), parabola along the diagonal.
-    float* rrow = b.rdisp + static_cast<std::size_t>(y) * row_len;
-    for (int i = 0; i < row_len; ++i) {
-      const int d = b.right_best[i];
-      const int x = i - d;
-      rrow[i] = nan;
-      if (d >= D || x < 0 || x >= W || !vl[x]) continue;
-      const i64 rx = first_rx + i;
-      if (!row_in_right || rx < rx0 || rx >= rx0 + Wr) continue;
-      double dd = d;
-      if (options.subpixel && d > 0 && d + 1 < D && x + 1 < W && x - 1 >= 0) {
-        const int c0 = srow[static_cast<std::size_t>(x) * dp + d];
-        const int cb = srow[static_cast<std::size_t>(x + 1) * dp + d - 1];
-        const int ca = srow[static_cast<std::size_t>(x - 1) * dp + d + 1];
-        dd += subpixel_offset(cb, c0, ca, options.subpixel_fit);
-      }
-      rrow[i] = static_cast<float>(-(dmin + dd));
-    }
-    if (options.lr_max_diff >= 0) {
-      for (int x = 0; x < W; ++x) {
-        if (std::isnan(drow[x])) continue;
-        const i64 i = std::lround(x + drow[x]) - dmin;  // index of q = p + round(D)
-        const float r = (i >= 0 && i < row_len) ? rrow[i] : nan;
-        if (std::isnan(r) || std::abs(double(drow[x]) + double(r)) > options.lr_max_diff) {
-          drow[x] = nan;
-          ++summary.rejected_lr;
-        }
-      }
-    }
   };
 
   for (int pass = 0; pass < 2; ++pass) {
@@ -656,6 +615,11 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
       if (pass == 1) finish_row(y);
     }
   }
+
+  summary.rejected_input = counts.input;
+  summary.rejected_border = counts.border;
+  summary.rejected_uniqueness = counts.uniqueness;
+  summary.rejected_lr = counts.lr;
 
   if (options.speckle_max_size > 0) {
     const short invalid = std::numeric_limits<short>::min();

@@ -28,6 +28,7 @@ struct V {
   static reg set1(u16 x) { return _mm256_set1_epi16(static_cast<short>(x)); }
   static reg adds(reg a, reg b) { return _mm256_adds_epu16(a, b); }
   static reg subs(reg a, reg b) { return _mm256_subs_epu16(a, b); }
+  static reg sub(reg a, reg b) { return _mm256_sub_epi16(a, b); }
   static reg min(reg a, reg b) { return _mm256_min_epu16(a, b); }
   static reg max(reg a, reg b) { return _mm256_max_epu16(a, b); }
   static reg bxor(reg a, reg b) { return _mm256_xor_si256(a, b); }
@@ -44,11 +45,15 @@ struct V {
     const __m128i m = _mm_min_epu16(_mm256_castsi256_si128(a), _mm256_extracti128_si256(a, 1));
     return static_cast<u16>(_mm_cvtsi128_si32(_mm_minpos_epu16(m)) & 0xFFFF);
   }
-  static u16 first(reg a) { return static_cast<u16>(_mm_cvtsi128_si32(_mm256_castsi256_si128(a)) & 0xFFFF); }
-  static std::uint64_t eq_mask(reg a, reg b) {
-    const unsigned bytes = static_cast<unsigned>(_mm256_movemask_epi8(_mm256_cmpeq_epi16(a, b)));
-    return _pext_u32(bytes, 0x55555555u);
+  // The keys as u32 (arg in the low half), the two halves' minima, then a tree.
+  static std::uint32_t hmin_key(reg m, reg arg) {
+    const reg k = _mm256_min_epu32(_mm256_unpacklo_epi16(arg, m), _mm256_unpackhi_epi16(arg, m));
+    __m128i h = _mm_min_epu32(_mm256_castsi256_si128(k), _mm256_extracti128_si256(k, 1));
+    h = _mm_min_epu32(h, _mm_shuffle_epi32(h, 0x4E));
+    h = _mm_min_epu32(h, _mm_shuffle_epi32(h, 0xB1));
+    return static_cast<std::uint32_t>(_mm_cvtsi128_si32(h));
   }
+  static u16 first(reg a) { return static_cast<u16>(_mm_cvtsi128_si32(_mm256_castsi256_si128(a)) & 0xFFFF); }
   static reg shift_up(reg cur, reg prev) {
     return _mm256_alignr_epi8(cur, _mm256_permute2x128_si256(prev, cur, 0x21), 14);
   }
@@ -64,10 +69,9 @@ struct V {
     *min = _mm256_min_epu16(*min, s);
     *arg = _mm256_blendv_epi8(iota(d0), *arg, not_lt);
   }
-  static reg exclude_near(reg s, int d0, reg b) {
-    const reg diff = _mm256_sub_epi16(iota(static_cast<u16>(d0)), b);
-    const reg near = _mm256_cmpeq_epi16(_mm256_min_epu16(diff, _mm256_set1_epi16(2)), diff);
-    return _mm256_or_si256(s, near);
+  // a <= b as u16: min(a, b) == a.
+  static reg select_le(reg a, reg b, reg x, reg y) {
+    return _mm256_blendv_epi8(y, x, _mm256_cmpeq_epi16(_mm256_min_epu16(a, b), a));
   }
 };
 

@@ -31,6 +31,7 @@ struct V {
   static reg set1(u16 x) { return _mm512_set1_epi16(static_cast<short>(x)); }
   static reg adds(reg a, reg b) { return _mm512_adds_epu16(a, b); }
   static reg subs(reg a, reg b) { return _mm512_subs_epu16(a, b); }
+  static reg sub(reg a, reg b) { return _mm512_sub_epi16(a, b); }
   static reg min(reg a, reg b) { return _mm512_min_epu16(a, b); }
   static reg max(reg a, reg b) { return _mm512_max_epu16(a, b); }
   static reg bxor(reg a, reg b) { return _mm512_xor_si512(a, b); }
@@ -47,8 +48,16 @@ struct V {
     const __m128i m = _mm_min_epu16(_mm256_castsi256_si128(h), _mm256_extracti128_si256(h, 1));
     return static_cast<u16>(_mm_cvtsi128_si32(_mm_minpos_epu16(m)) & 0xFFFF);
   }
+  // The keys as u32 (arg in the low half), the two halves' minima, then a tree.
+  static std::uint32_t hmin_key(reg m, reg arg) {
+    const reg k = _mm512_min_epu32(_mm512_unpacklo_epi16(arg, m), _mm512_unpackhi_epi16(arg, m));
+    const __m256i k8 = _mm256_min_epu32(_mm512_castsi512_si256(k), _mm512_extracti64x4_epi64(k, 1));
+    __m128i h = _mm_min_epu32(_mm256_castsi256_si128(k8), _mm256_extracti128_si256(k8, 1));
+    h = _mm_min_epu32(h, _mm_shuffle_epi32(h, 0x4E));
+    h = _mm_min_epu32(h, _mm_shuffle_epi32(h, 0xB1));
+    return static_cast<std::uint32_t>(_mm_cvtsi128_si32(h));
+  }
   static u16 first(reg a) { return static_cast<u16>(_mm_cvtsi128_si32(_mm512_castsi512_si128(a)) & 0xFFFF); }
-  static std::uint64_t eq_mask(reg a, reg b) { return _mm512_cmpeq_epu16_mask(a, b); }
   // vpermt2w: index bit 5 picks the second operand.
   static reg shift_up(reg cur, reg prev) {
     const reg idx = _mm512_set_epi16(30, 29, 28, 27, 26, 25, 24, 23, 22, 21, 20, 19, 18, 17, 16, 15, 14, 13, 12, 11,
@@ -71,10 +80,7 @@ struct V {
     *min = _mm512_min_epu16(*min, s);
     *arg = _mm512_mask_mov_epi16(*arg, lt, iota(d0));
   }
-  static reg exclude_near(reg s, int d0, reg b) {
-    const reg diff = _mm512_sub_epi16(iota(static_cast<u16>(d0)), b);
-    return _mm512_mask_mov_epi16(s, _mm512_cmple_epu16_mask(diff, _mm512_set1_epi16(2)), _mm512_set1_epi16(-1));
-  }
+  static reg select_le(reg a, reg b, reg x, reg y) { return _mm512_mask_mov_epi16(y, _mm512_cmple_epu16_mask(a, b), x); }
 };
 
 }  // namespace avx512_isa

@@ -41,6 +41,11 @@ struct V {
     for (int i = 0; i < N; ++i) r.v[i] = a.v[i] > b.v[i] ? u16(a.v[i] - b.v[i]) : u16(0);
     return r;
   }
+  static reg sub(const reg& a, const reg& b) {
+    reg r;
+    for (int i = 0; i < N; ++i) r.v[i] = static_cast<u16>(a.v[i] - b.v[i]);
+    return r;
+  }
   static reg min(const reg& a, const reg& b) {
     reg r;
     for (int i = 0; i < N; ++i) r.v[i] = a.v[i] < b.v[i] ? a.v[i] : b.v[i];
@@ -66,12 +71,19 @@ struct V {
     for (int i = 1; i < N; ++i) m = a.v[i] < m ? a.v[i] : m;
     return m;
   }
+  static std::uint32_t hmin_key(const reg& m, const reg& arg) {
+    std::uint32_t k = 0xFFFFFFFFu;
+    for (int i = 0; i < N; ++i) {
+      const std::uint32_t ki = std::uint32_t{m.v[i]} << 16 | arg.v[i];
+      k = ki < k ? ki : k;
+    }
+    return k;
+  }
   static u16 first(const reg& a) { return a.v[0]; }
-  static std::uint64_t eq_mask(const reg& a, const reg& b) {
-    std::uint64_t m = 0;
-    for (int i = 0; i < N; ++i)
-      if (a.v[i] == b.v[i]) m |= std::uint64_t{1} << i;
-    return m;
+  static reg iota(u16 d0) {
+    reg r;
+    for (int i = 0; i < N; ++i) r.v[i] = static_cast<u16>(d0 + i);
+    return r;
   }
   static reg shift_up(const reg& cur, const reg& prev) {
     reg r;
@@ -93,12 +105,9 @@ struct V {
       }
     }
   }
-  static reg exclude_near(const reg& s, int d0, const reg& b) {
+  static reg select_le(const reg& a, const reg& b, const reg& x, const reg& y) {
     reg r;
-    for (int i = 0; i < N; ++i) {
-      const u16 diff = static_cast<u16>(d0 + i - b.v[i]);
-      r.v[i] = diff <= 2 ? u16(0xFFFF) : s.v[i];
-    }
+    for (int i = 0; i < N; ++i) r.v[i] = a.v[i] <= b.v[i] ? x.v[i] : y.v[i];
     return r;
   }
 };

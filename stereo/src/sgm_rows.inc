@@ -5,13 +5,14 @@
 // code compiled for a wider instruction set can leak into other units.
 //
 // V provides: reg, N (lanes of u16), load/store (unaligned), set1, adds,
-// subs (saturating u16), min, max, bxor, hmin, first (lane 0), eq_mask (bit
-// i set where lane i equal), popcnt16 (per lane; not used by units that
-// write their own census cost), shift_down(cur, next)
+// subs (saturating u16), sub (wrapping u16), min, max, bxor, hmin, first
+// (lane 0), iota(d0) (lane i = d0 + i), popcnt16 (per lane; not used by
+// units that write their own census cost), shift_down(cur, next)
 // (lane i = cur[i + 1], lane N - 1 = next[0]), shift_up(cur, prev) (lane i =
 // cur[i - 1], lane 0 = prev[N - 1]), lt_update(s, &min, &arg, d0) (where s <
-// min: min = s, arg = d0 + lane), exclude_near(s, d0, b) (lanes with
-// d0 + lane - b in 0..2, as u16, set to 0xFFFF), store_stream (a store that
+// min: min = s, arg = d0 + lane), hmin_key(m, arg) (the least of the
+// lanes' m << 16 | arg, as u32), select_le(a, b, x, y) (x where a <= b as
+// u16, else y), store_stream (a store that
 // may bypass the caches, 64-byte aligned), fence (orders those stores) and
 // prefetch (a hint; no effect on results).
 
@@ -209,67 +210,215 @@ void aggregate_row(const AggregateArgs& a) {
   if (!Accumulate) V::fence();
 }
 
-// Winner-takes-all of one row of S, for the left view (per pixel) and the
-// right view: S(x, d) is a candidate of right index i = x + d. The right
-// candidates of indices x .. x + dp - 1 live in a sliding window (the
-// window buffers, reloaded at the same addresses every pixel so that store
-// forwarding works); index x is final after pixel x and leaves the window.
+// Winner-takes-all costs of one row of S, for the left view (per pixel) and
+// the right view: S(x, d) is a candidate of right index i = x + d. One pass over
+// the pixel's S: per lane, the least S with its first d (lt_update; later
+// chunks only replace it when strictly less) and the second least S of the
+// lane (the least of the others, ties included). The pixel's best cost is
+// the least lane minimum and its d the least d of the lanes that reach it:
+// one horizontal min of the keys S << 16 | d.
+// Best-1..best+1 fall in three different lanes, so the least S outside them
+// is the lane minimum where the lane's own d lies outside that range and the
+// lane's second least where it lies inside.
+// The right candidates of indices x .. x + dp - 1 live in a sliding window
+// (the window buffers, reloaded at the same addresses every pixel so that
+// store forwarding works), updated with the same loads; index x is final
+// after pixel x and leaves the window.
 template <class V>
-void wta_row(const WtaArgs& a) {
+void wta_costs(const WtaArgs& a) {
   using reg = typename V::reg;
   const int width = a.width, dp = a.dp;
-  const reg inf = V::set1(0xFFFF);
+  // Local copies: the vector stores may alias anything, a's fields included.
+  u16* const window_min = a.window_min;
+  u16* const window_best = a.window_best;
+  const reg inf = V::set1(0xFFFF), two = V::set1(2);
   for (int d = 0; d < dp; d += V::N) {
-    V::store(a.window_min + d, inf);
-    V::store(a.window_best + d, inf);
+    V::store(window_min + d, inf);
+    V::store(window_best + d, inf);
   }
   for (int x = 0; x < width; ++x) {
     const u16* s = a.sum + static_cast<std::size_t>(x) * dp;
-    reg m = inf;
-    for (int d = 0; d < dp; d += V::N) m = V::min(m, V::load(s + d));
-    const u16 best_cost = V::hmin(m);
-    int best = 0;
-    const reg bc = V::set1(best_cost);
-    for (int d = 0; d < dp; d += V::N) {
-      const std::uint64_t mask = V::eq_mask(V::load(s + d), bc);
-      if (mask != 0) {
-        best = d + __builtin_ctzll(mask);
-        break;
-      }
-    }
-    // The best cost outside best-1..best+1.
-    const reg near = V::set1(static_cast<u16>(best - 1));
-    reg m2 = inf;
-    for (int d = 0; d < dp; d += V::N) m2 = V::min(m2, V::exclude_near(V::load(s + d), d, near));
-    a.best[x] = static_cast<u16>(best);
-    a.best_cost[x] = best_cost;
-    a.second_cost[x] = V::hmin(m2);
-    a.cost_below[x] = best > 0 ? s[best - 1] : u16(0xFFFF);
-    a.cost_above[x] = best + 1 < dp ? s[best + 1] : u16(0xFFFF);
-
+    reg c = V::load(s);
+    reg m = c, arg = V::iota(0), m2 = inf;
     // Right view: update the window with S(x, .), emit index x, slide.
-    reg wm = V::load(a.window_min), wb = V::load(a.window_best);
-    V::lt_update(V::load(s), &wm, &wb, 0);
+    reg wm = V::load(window_min), wb = V::load(window_best);
+    V::lt_update(c, &wm, &wb, 0);
     a.right_min[x] = V::first(wm);
     a.right_best[x] = V::first(wb);
-    for (int d = 0; d < dp; d += V::N) {
-      reg nm = inf, nb = inf;
-      if (d + V::N < dp) {
-        nm = V::load(a.window_min + d + V::N);
-        nb = V::load(a.window_best + d + V::N);
-        V::lt_update(V::load(s + d + V::N), &nm, &nb, static_cast<u16>(d + V::N));
-      }
-      V::store(a.window_min + d, V::shift_down(wm, nm));
-      V::store(a.window_best + d, V::shift_down(wb, nb));
+    for (int d = V::N; d < dp; d += V::N) {
+      c = V::load(s + d);
+      m2 = V::min(m2, V::max(m, c));
+      V::lt_update(c, &m, &arg, static_cast<u16>(d));
+      reg nm = V::load(window_min + d), nb = V::load(window_best + d);
+      V::lt_update(c, &nm, &nb, static_cast<u16>(d));
+      V::store(window_min + d - V::N, V::shift_down(wm, nm));
+      V::store(window_best + d - V::N, V::shift_down(wb, nb));
       wm = nm;
       wb = nb;
     }
+    V::store(window_min + dp - V::N, V::shift_down(wm, inf));
+    V::store(window_best + dp - V::N, V::shift_down(wb, inf));
+    const std::uint32_t key = V::hmin_key(m, arg);
+    const u16 best_cost = static_cast<u16>(key >> 16), best = static_cast<u16>(key);
+    const reg near = V::sub(arg, V::set1(static_cast<u16>(best - 1)));  // 0..2 inside best-1..best+1
+    a.best[x] = best;
+    a.best_cost[x] = best_cost;
+    a.second_cost[x] = V::hmin(V::select_le(near, two, m2, m));
+    a.cost_below[x] = best > 0 ? s[best - 1] : u16(0xFFFF);
+    a.cost_above[x] = best + 1 < dp ? s[best + 1] : u16(0xFFFF);
   }
   // The window now holds indices width .. width + dp - 1.
   for (int d = 0; d < dp; ++d) {
-    a.right_min[width + d] = a.window_min[d];
-    a.right_best[width + d] = a.window_best[d];
+    a.right_min[width + d] = window_min[d];
+    a.right_best[width + d] = window_best[d];
   }
+}
+
+// Offset in [-0.5, 0.5] of the minimum of the curve through (-1, below),
+// (0, at), (1, above), where at is the least of the three: a parabola, or
+// two lines of opposite slopes (equiangular; suits the V-shaped SGM costs).
+// 0 unless `fit`.
+//
+// This and the loops below are written for the compiler's vectorizer: no
+// branches (& and | rather than && and ||) and no floating-point operation
+// under a condition (it may not move one that could raise an exception), so
+// a skipped fit divides 0 (returning +0) and the disparities are computed
+// for every pixel before a second loop replaces the rejected ones by NaN.
+inline double subpixel_offset(int below, int at, int above, bool equiangular, bool fit) {
+  const int denom = equiangular ? (below > above ? below : above) - at : below - 2 * at + above;
+  // Not a minimum of the three (ties on a slope) or flat: no offset.
+  const bool use = fit & (below >= at) & (above >= at) & (denom > 0);
+  // Masked rather than selected: the compiler would move the conversion to
+  // double into the branches of a selection.
+  const int numerator = (below - above) & -static_cast<int>(use);
+  return numerator / (2.0 * (denom > 0 ? denom : 1));
+}
+
+// lround of a float of magnitude below 2^31: truncate, then step away from
+// zero when the (exact) fraction reaches one half.
+inline int round_half_away(float v) {
+  const int t = static_cast<int>(v);
+  const float f = v - static_cast<float>(t);
+  return t + (f >= 0.5f) - (f <= -0.5f);
+}
+
+// The left disparity of each pixel: the best d, refined by the sub-pixel fit
+// where both neighbours d - 1 and d + 1 are real disparities, unless the
+// left pixel is invalid, the match lies outside the right view (or on an
+// invalid right pixel) or fails the uniqueness test.
+inline void left_disparities(const WtaArgs& a) {
+  const int D = a.disparities, width = a.width, dmin = a.dmin;
+  const bool subpixel = a.subpixel, equiangular = a.equiangular;
+  const double unique_factor = a.unique_factor;
+  const u16 *best_d = a.best, *best_cost = a.best_cost, *second_cost = a.second_cost;
+  const u16 *below = a.cost_below, *above = a.cost_above, *match_floor = a.match_floor;
+  const std::uint8_t* left_valid = a.left_valid;
+  float* disparity = a.disparity;
+  for (int x = 0; x < width; ++x) a.match_floor[x] = a.right_floor[x + best_d[x]];  // best < dp: inside the row
+  for (int x = 0; x < width; ++x) {
+    const int best = best_d[x];
+    const bool fit = subpixel & (best > 0) & (best + 1 < D);
+    disparity[x] = static_cast<float>((dmin + best) + subpixel_offset(below[x], best_cost[x], above[x], equiangular, fit));
+  }
+  const float nan = __builtin_nanf("");
+  std::int64_t input = 0, border = 0, uniqueness = 0;
+  for (int x = 0; x < width; ++x) {
+    const int best = best_d[x];
+    const bool valid = left_valid[x] != 0;
+    const bool inside = (best < D) & (match_floor[x] == 0);
+    const u16 second = second_cost[x];
+    const bool unique = (second == 0xFFFF) | !(double(best_cost[x]) > unique_factor * double(second));
+    input += !valid;
+    border += valid & !inside;
+    uniqueness += valid & inside & !unique;
+    disparity[x] = valid & inside & unique ? disparity[x] : nan;
+  }
+  a.counts->input += input;
+  a.counts->border += border;
+  a.counts->uniqueness += uniqueness;
+}
+
+// The right disparity of each index i: D_R = -(dmin + d) for the winner
+// (x = i - d, d) when it is a real disparity of a valid left pixel and the
+// right pixel exists, with the sub-pixel fit along the diagonal of S through
+// S(x + 1, d - 1), S(x, d), S(x - 1, d + 1) (the neighbouring candidates of
+// the same index). First the scattered reads (a plain loop; x and d are
+// clamped so that every read stays inside the row, to 1..width - 2 and
+// 1..dp - 2 for the neighbours, which a row narrower than 3 pixels never
+// uses), then loops that vectorize.
+inline void right_disparities(const WtaArgs& a) {
+  const int D = a.disparities, width = a.width, dp = a.dp, row_len = width + dp, dmin = a.dmin;
+  const bool subpixel = a.subpixel, equiangular = a.equiangular;
+  const u16* right_best = a.right_best;
+  std::uint8_t* winner_valid = a.winner_valid;
+  u16 *below = a.right_below, *above = a.right_above;
+  const bool room = width >= 3;
+  for (int i = 0; i < row_len; ++i) {
+    const int d = right_best[i], x = i - d;
+    const int xv = x < 0 ? 0 : x >= width ? width - 1 : x;
+    const int xn = xv < 1 ? 1 : xv > width - 2 ? width - 2 : xv, dn = d < 1 ? 1 : d > dp - 2 ? dp - 2 : d;
+    winner_valid[i] = a.left_valid[xv];
+    below[i] = a.sum[room ? static_cast<std::size_t>(xn + 1) * dp + dn - 1 : 0];
+    above[i] = a.sum[room ? static_cast<std::size_t>(xn - 1) * dp + dn + 1 : 0];
+  }
+  const u16* at = a.right_min;  // right_min[i] = S(x, d)
+  float* right_disparity = a.right_disparity;
+  // 1 <= x <= width - 2 as one unsigned comparison (the compiler does not
+  // vectorize this loop with separate ones).
+  const unsigned inner = width > 2 ? static_cast<unsigned>(width - 2) : 0u;
+  for (int i = 0; i < row_len; ++i) {
+    const int d = right_best[i], x = i - d;
+    const bool fit = subpixel & (d > 0) & (d + 1 < D) & (static_cast<unsigned>(x - 1) < inner);
+    right_disparity[i] = static_cast<float>(-(dmin + (d + subpixel_offset(below[i], at[i], above[i], equiangular, fit))));
+  }
+  const float nan = __builtin_nanf("");
+  for (int i = 0; i < row_len; ++i) {
+    const int d = right_best[i], x = i - d;
+    const bool valid = (d < D) & (x >= 0) & (x < width) & (i >= a.right_begin) & (i < a.right_end) &
+                       (winner_valid[i] != 0);
+    right_disparity[i] = valid ? right_disparity[i] : nan;
+  }
+}
+
+// Left-right check: a left disparity D survives when the right disparity at
+// q = p + round(D) (index x + round(D) - dmin, round = lround) exists and
+// |D + D_R(q)| <= lr_max_diff. The index of q for every pixel, the
+// scattered reads, then the test.
+inline void lr_check(const WtaArgs& a) {
+  const int width = a.width, row_len = width + a.dp, dmin = a.dmin;
+  const double lr_max_diff = a.lr_max_diff;
+  float* disparity = a.disparity;
+  int* index = a.lr_index;
+  float* right = a.lr_right;
+  for (int x = 0; x < width; ++x) {
+    const float d = disparity[x];
+    index[x] = round_half_away(static_cast<float>(x) + (d == d ? d : 0.0f)) - dmin;
+  }
+  for (int x = 0; x < width; ++x) {
+    const int i = index[x];
+    right[x] = a.right_disparity[(i >= 0) & (i < row_len) ? i : 0];
+  }
+  const float nan = __builtin_nanf("");
+  int rejected = 0;
+  for (int x = 0; x < width; ++x) {
+    const float d = disparity[x], r = right[x];
+    const int i = index[x];
+    const double sum = double(d) + double(r);
+    const bool reject = (d == d) & ((i < 0) | (i >= row_len) | (r != r) | (__builtin_fabs(sum) > lr_max_diff));
+    rejected += reject;
+    disparity[x] = reject ? nan : d;
+  }
+  a.counts->lr += rejected;
+}
+
+// Steps 3 and 4 of one row: the costs, then both views' disparities and the
+// left-right check.
+template <class V>
+void wta_row(const WtaArgs& a) {
+  wta_costs<V>(a);
+  left_disparities(a);
+  right_disparities(a);
+  if (a.lr_max_diff >= 0) lr_check(a);
 }
 
 }  // namespace

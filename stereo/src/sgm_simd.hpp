@@ -97,10 +97,33 @@ struct AggregateArgs {
   const std::uint16_t* sum_in = nullptr;                     // width * dp (second pass)
 };
 
+// Rejections counted by the winner-takes-all of a row (added to).
+struct WtaCounts {
+  std::int64_t input = 0;       // invalid left pixel
+  std::int64_t border = 0;      // best match outside the right view or on an invalid right pixel
+  std::int64_t uniqueness = 0;
+  std::int64_t lr = 0;          // left-right check
+};
+
+// Winner-takes-all of one row of S and the per-row checks (steps 3 and 4 of
+// sgm.hpp): the disparities of the row in both views, as floats.
 struct WtaArgs {
   int width = 0;
   int dp = 0;
+  int disparities = 0;                 // D <= dp
+  int dmin = 0;
   const std::uint16_t* sum = nullptr;  // width * dp
+  const std::uint8_t* left_valid = nullptr;  // width
+  // Index i = x + d of the row, width + dp entries: the right pixel exists
+  // for right_begin <= i < right_end; right_floor[i] is 0 where it exists
+  // and is valid (the cost floor of CensusCostArgs, nonzero elsewhere).
+  int right_begin = 0;
+  int right_end = 0;
+  const std::uint16_t* right_floor = nullptr;
+  bool subpixel = false;
+  bool equiangular = false;            // SubpixelFit::Equiangular, else Parabola
+  double unique_factor = 1;            // 1 - uniqueness_ratio
+  double lr_max_diff = -1;             // negative: no left-right check
   // Per pixel: first d with the least S, that S, the least S outside
   // best-1..best+1 (0xFFFF if none) and S(best-1), S(best+1) (0xFFFF if none).
   std::uint16_t* best = nullptr;
@@ -113,9 +136,23 @@ struct WtaArgs {
   // candidate); width + dp entries, all written.
   std::uint16_t* right_min = nullptr;
   std::uint16_t* right_best = nullptr;
-  // Scratch: dp entries each (the sliding window of right candidates).
+  // Scratch: dp entries each (the sliding window of right candidates);
+  // width + dp each (per index: the left validity of the winner and its
+  // diagonal neighbours in S); width each (right_floor at each pixel's
+  // match; the index of q and D_R(q) of the left-right check).
   std::uint16_t* window_min = nullptr;
   std::uint16_t* window_best = nullptr;
+  std::uint8_t* winner_valid = nullptr;
+  std::uint16_t* right_below = nullptr;
+  std::uint16_t* right_above = nullptr;
+  std::uint16_t* match_floor = nullptr;
+  int* lr_index = nullptr;
+  float* lr_right = nullptr;
+  // Results: the disparity of each left pixel (width) and D_R of each
+  // index (width + dp), NaN where invalid; the rejections.
+  float* disparity = nullptr;
+  float* right_disparity = nullptr;
+  WtaCounts* counts = nullptr;
 };
 
 using CensusCostFn = void (*)(const CensusCostArgs&);

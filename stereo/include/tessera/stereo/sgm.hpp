@@ -42,7 +42,7 @@
 //     <= speckle_max_diff) of fewer than speckle_max_size pixels.
 //
 // SIMD: the census transform's inner loop, the cost, the aggregation and
-// the winner-takes-all have AVX-512 (avx512bw/vl/dq; VPOPCNTW where the CPU
+// the winner-takes-all with the checks of steps 3-4 have AVX-512 (avx512bw/vl/dq; VPOPCNTW where the CPU
 // has avx512bitalg), AVX2 and portable implementations that give
 // bit-identical results (integer arithmetic throughout; the same
 // 32-disparity padding everywhere). The path

@@ -255,9 +255,51 @@ bool is_valid_pixel(T v) {
   return true;
 }
 
-// The normalized intensity (0..255) of value v.
+// The normalized intensity (0..255) of value v: lround((v - lo) * scale)
+// clamped to 0..255, without the libm call. lround gives LONG_MIN (x86-64)
+// for t >= 2^63, +inf and NaN, which the clamp made 0; kept as it was.
 inline u8 normalized(double v, double lo, double scale) {
-  return static_cast<u8>(std::clamp(std::lround((v - lo) * scale), 0L, 255L));
+  const double t = (v - lo) * scale;
+  if (!(t >= 0.5)) return 0;  // rounds to 0 or below, or NaN
+  if (t >= 254.5) return t < 0x1p63 ? u8(255) : u8(0);
+  const int r = static_cast<int>(t);  // t > 0: truncation, then half up
+  return static_cast<u8>(r + (t - r >= 0.5));
+}
+
+// The least and greatest valid value of a view as doubles (inf and -inf
+// when it has none). Integer views reduce in their own type (vectorizes);
+// the comparisons are the same as on doubles, so the result is too.
+template <class T>
+void value_range(View<const T> img, double& lo, double& hi) {
+  if constexpr (std::is_integral_v<T>) {
+    if (img.empty()) {
+      lo = std::numeric_limits<double>::infinity();
+      hi = -lo;
+      return;
+    }
+    T mn = std::numeric_limits<T>::max(), mx = std::numeric_limits<T>::min();
+    for (i64 y = img.y0(); y < img.rect().bottom(); ++y) {
+      const T* r = img.row(y);
+      for (i64 x = 0; x < img.width(); ++x) {
+        mn = std::min(mn, r[x]);
+        mx = std::max(mx, r[x]);
+      }
+    }
+    lo = mn;
+    hi = mx;
+  } else {
+    double mn = std::numeric_limits<double>::infinity(), mx = -mn;  // locals: kept in registers
+    for (i64 y = img.y0(); y < img.rect().bottom(); ++y) {
+      const T* r = img.row(y);
+      for (i64 x = 0; x < img.width(); ++x)
+        if (is_valid_pixel(r[x])) {
+          mn = std::min(mn, static_cast<double>(r[x]));
+          mx = std::max(mx, static_cast<double>(r[x]));
+        }
+    }
+    lo = mn;
+    hi = mx;
+  }
 }
 
 // Normalized intensity (0..255) and validity of every pixel of a view. For
@@ -421,16 +463,7 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
   // Intensity normalization.
   double lo = options.intensity_min, hi = options.intensity_max;
   if (std::isnan(lo)) {
-    lo = std::numeric_limits<double>::infinity();
-    hi = -lo;
-    for (i64 y = left.y0(); y < left.rect().bottom(); ++y) {
-      const T* r = left.row(y);
-      for (int x = 0; x < W; ++x)
-        if (is_valid_pixel(r[x])) {
-          lo = std::min(lo, static_cast<double>(r[x]));
-          hi = std::max(hi, static_cast<double>(r[x]));
-        }
-    }
+    value_range(left, lo, hi);
     if (!(hi > lo)) {
       lo = std::isfinite(lo) ? lo : 0.0;
       hi = lo + 1.0;
@@ -623,8 +656,18 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
 
   if (options.speckle_max_size > 0) {
     const short invalid = std::numeric_limits<short>::min();
-    for (std::size_t i = 0; i < static_cast<std::size_t>(W) * H; ++i)
-      b.speckle_img[i] = std::isnan(b.disp[i]) ? invalid : static_cast<short>(std::lround(b.disp[i] * 16.0f));
+    // 16 * D as lround (|16 D| < 2^15): truncate, then step away from zero
+    // when the (exact) fraction reaches one half. No floating-point
+    // operation under a condition and the choice of `invalid` by a mask (a
+    // selection would move the rounding into a branch), so that the loop
+    // vectorizes.
+    for (std::size_t i = 0; i < static_cast<std::size_t>(W) * H; ++i) {
+      const float d16 = b.disp[i] * 16.0f, v = d16 == d16 ? d16 : 0.0f;
+      const int t = static_cast<int>(v);
+      const float f = v - static_cast<float>(t);
+      const int r = t + (f >= 0.5f) - (f <= -0.5f), keep = -static_cast<int>(d16 == d16);
+      b.speckle_img[i] = static_cast<short>((r & keep) | (invalid & ~keep));
+    }
     cv::Mat img(H, W, CV_16SC1, b.speckle_img);
     const int buf_bytes = static_cast<int>(speckle_buffer_bytes(W, H));
     cv::Mat buf(1, buf_bytes, CV_8UC1, b.speckle_buf);

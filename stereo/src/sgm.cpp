@@ -164,6 +164,10 @@ struct Buffers {
   RowPathBuffers rows[detail::kMaxRowPaths];
   u16 *horizontal[2], *zero, *h_p2;
   u16 *best, *best_cost, *second, *below, *above, *right_min, *right_best, *window_min, *window_best;
+  u8* winner_valid;
+  u16 *right_below, *right_above, *match_floor;
+  int* lr_index;
+  float* lr_right;
   float *disp, *rdisp;
   u8* speckle_buf;
   short* speckle_img;
@@ -230,6 +234,12 @@ Buffers carve(Arena& arena, i64 W, i64 H, i64 Wr, i64 Hr, int dp, const SgmOptio
   b.right_best = arena.take<u16>(row);
   b.window_min = arena.take<u16>(stride);
   b.window_best = arena.take<u16>(stride);
+  b.winner_valid = arena.take<u8>(row);
+  b.right_below = arena.take<u16>(row);
+  b.right_above = arena.take<u16>(row);
+  b.match_floor = arena.take<u16>(W);
+  b.lr_index = arena.take<int>(W);
+  b.lr_right = arena.take<float>(W);
   b.disp = arena.take<float>(n);
   b.rdisp = arena.take<float>(row * static_cast<std::size_t>(H));
   if (o.speckle_max_size > 0) {
@@ -255,9 +265,51 @@ bool is_valid_pixel(T v) {
   return true;
 }
 
-// The normalized intensity (0..255) of value v.
+// The normalized intensity (0..255) of value v: lround((v - lo) * scale)
+// clamped to 0..255, without the libm call. lround gives LONG_MIN (x86-64)
+// for t >= 2^63, +inf and NaN, which the clamp made 0; kept as it was.
 inline u8 normalized(double v, double lo, double scale) {
-  return static_cast<u8>(std::clamp(std::lround((v - lo) * scale), 0L, 255L));
+  const double t = (v - lo) * scale;
+  if (!(t >= 0.5)) return 0;  // rounds to 0 or below, or NaN
+  if (t >= 254.5) return t < 0x1p63 ? u8(255) : u8(0);
+  const int r = static_cast<int>(t);  // t > 0: truncation, then half up
+  return static_cast<u8>(r + (t - r >= 0.5));
+}
+
+// The least and greatest valid value of a view as doubles (inf and -inf
+// when it has none). Integer views reduce in their own type (vectorizes);
+// the comparisons are the same as on doubles, so the result is too.
+template <class T>
+void value_range(View<const T> img, double& lo, double& hi) {
+  if constexpr (std::is_integral_v<T>) {
+    if (img.empty()) {
+      lo = std::numeric_limits<double>::infinity();
+      hi = -lo;
+      return;
+    }
+    T mn = std::numeric_limits<T>::max(), mx = std::numeric_limits<T>::min();
+    for (i64 y = img.y0(); y < img.rect().bottom(); ++y) {
+      const T* r = img.row(y);
+      for (i64 x = 0; x < img.width(); ++x) {
+        mn = std::min(mn, r[x]);
+        mx = std::max(mx, r[x]);
+      }
+    }
+    lo = mn;
+    hi = mx;
+  } else {
+    double mn = std::numeric_limits<double>::infinity(), mx = -mn;  // locals: kept in registers
+    for (i64 y = img.y0(); y < img.rect().bottom(); ++y) {
+      const T* r = img.row(y);
+      for (i64 x = 0; x < img.width(); ++x)
+        if (is_valid_pixel(r[x])) {
+          mn = std::min(mn, static_cast<double>(r[x]));
+          mx = std::max(mx, static_cast<double>(r[x]));
+        }
+    }
+    lo = mn;
+    hi = mx;
+  }
 }
 
 // Normalized intensity (0..255) and validity of every pixel of a view. For
@@ -338,19 +390,6 @@ void gradient_x(const u8* inten, i64 W, i64 H, u8* grad) {
       grad[y * W + x] = static_cast<u8>((a - b) / 2 + 128);
     }
   }
-}
-
-// Offset in (-0.5, 0.5) of the minimum of the curve through (-1, below),
-// (0, at), (1, above), where at is the least of the three: a parabola, or
-// two lines of opposite slopes (equiangular; suits the V-shaped SGM costs).
-double subpixel_offset(int below, int at, int above, SubpixelFit fit) {
-  if (below < at || above < at) return 0.0;  // not a minimum of the three (ties on a slope)
-  if (fit == SubpixelFit::Parabola) {
-    const int denom = below - 2 * at + above;
-    return denom > 0 ? (below - above) / (2.0 * denom) : 0.0;
-  }
-  const int rise = std::max(below, above) - at;
-  return rise > 0 ? (below - above) / (2.0 * rise) : 0.0;
 }
 
 // Asks for transparent huge pages on the 2 MiB-aligned interior of a block
@@ -434,16 +473,7 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
   // Intensity normalization.
   double lo = options.intensity_min, hi = options.intensity_max;
   if (std::isnan(lo)) {
-    lo = std::numeric_limits<double>::infinity();
-    hi = -lo;
-    for (i64 y = left.y0(); y < left.rect().bottom(); ++y) {
-      const T* r = left.row(y);
-      for (int x = 0; x < W; ++x)
-        if (is_valid_pixel(r[x])) {
-          lo = std::min(lo, static_cast<double>(r[x]));
-          hi = std::max(hi, static_cast<double>(r[x]));
-        }
-    }
+    value_range(left, lo, hi);
     if (!(hi > lo)) {
       lo = std::isfinite(lo) ? lo : 0.0;
       hi = lo + 1.0;
@@ -561,15 +591,26 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
     }
   };
 
-  const double u = options.uniqueness_ratio;
-
-  // Per-row results of the second pass.
+  // Steps 3 and 4 on the final S of row y (second pass), into the rows of
+  // b.disp and b.rdisp. cost_row(y) has just left the row's floor in b.floor.
+  detail::WtaCounts counts;
   auto finish_row = [&](int y) {
-    const u16* srow = b.sum_row;  // the final S of row y (second pass)
+    const i64 gy = left.y0() + y;
+    const bool row_in_right = gy >= ry0 && gy < ry0 + Hr;
     detail::WtaArgs w;
     w.width = W;
     w.dp = dp;
-    w.sum = srow;
+    w.disparities = D;
+    w.dmin = dmin;
+    w.sum = b.sum_row;
+    w.left_valid = b.valid_l + static_cast<std::size_t>(y) * W;
+    w.right_begin = row_in_right ? static_cast<int>(std::clamp<i64>(rx0 - first_rx, 0, row_len)) : 0;
+    w.right_end = row_in_right ? static_cast<int>(std::clamp<i64>(rx0 + Wr - first_rx, w.right_begin, row_len)) : 0;
+    w.right_floor = b.floor;
+    w.subpixel = options.subpixel;
+    w.equiangular = options.subpixel_fit == SubpixelFit::Equiangular;
+    w.unique_factor = 1.0 - options.uniqueness_ratio;
+    w.lr_max_diff = options.lr_max_diff;
     w.best = b.best;
     w.best_cost = b.best_cost;
     w.second_cost = b.second;
@@ -579,65 +620,16 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
     w.right_best = b.right_best;
     w.window_min = b.window_min;
     w.window_best = b.window_best;
+    w.winner_valid = b.winner_valid;
+    w.right_below = b.right_below;
+    w.right_above = b.right_above;
+    w.match_floor = b.match_floor;
+    w.lr_index = b.lr_index;
+    w.lr_right = b.lr_right;
+    w.disparity = b.disp + static_cast<std::size_t>(y) * W;
+    w.right_disparity = b.rdisp + static_cast<std::size_t>(y) * row_len;
+    w.counts = &counts;
     kern.wta(w);
-
-    const i64 gy = left.y0() + y;
-    const bool row_in_right = gy >= ry0 && gy < ry0 + Hr;
-    float* drow = b.disp + static_cast<std::size_t>(y) * W;
-    const u8* vl = b.valid_l + static_cast<std::size_t>(y) * W;
-    const float nan = std::numeric_limits<float>::quiet_NaN();
-    for (int x = 0; x < W; ++x) {
-      const int best = b.best[x];
-      drow[x] = nan;
-      if (!vl[x]) {
-        ++summary.rejected_input;
-        continue;
-      }
-      const i64 rx = left.x0() + x + dmin + best;
-      if (best >= D || !row_in_right || rx < rx0 || rx >= rx0 + Wr ||
-          !b.valid_r[static_cast<std::size_t>((gy - ry0) * Wr + (rx - rx0))]) {
-        ++summary.rejected_border;
-        continue;
-      }
-      if (b.second[x] != 0xFFFF && double(b.best_cost[x]) > (1.0 - u) * double(b.second[x])) {
-        ++summary.rejected_uniqueness;
-        continue;
-      }
-      double d = dmin + best;
-      if (options.subpixel && best > 0 && best + 1 < D) {
-        d += subpixel_offset(b.below[x], b.best_cost[x], b.above[x], options.subpixel_fit);
-      }
-      drow[x] = static_cast<float>(d);
-    }
-    // Right view: D_R(q) = p_x - q_x = -(dmin + d), parabola along the diagonal.
-    float* rrow = b.rdisp + static_cast<std::size_t>(y) * row_len;
-    for (int i = 0; i < row_len; ++i) {
-      const int d = b.right_best[i];
-      const int x = i - d;
-      rrow[i] = nan;
-      if (d >= D || x < 0 || x >= W || !vl[x]) continue;
-      const i64 rx = first_rx + i;
-      if (!row_in_right || rx < rx0 || rx >= rx0 + Wr) continue;
-      double dd = d;
-      if (options.subpixel && d > 0 && d + 1 < D && x + 1 < W && x - 1 >= 0) {
-        const int c0 = srow[static_cast<std::size_t>(x) * dp + d];
-        const int cb = srow[static_cast<std::size_t>(x + 1) * dp + d - 1];
-        const int ca = srow[static_cast<std::size_t>(x - 1) * dp + d + 1];
-        dd += subpixel_offset(cb, c0, ca, options.subpixel_fit);
-      }
-      rrow[i] = static_cast<float>(-(dmin + dd));
-    }
-    if (options.lr_max_diff >= 0) {
-      for (int x = 0; x < W; ++x) {
-        if (std::isnan(drow[x])) continue;
-        const i64 i = std::lround(x + drow[x]) - dmin;  // index of q = p + round(D)
-        const float r = (i >= 0 && i < row_len) ? rrow[i] : nan;
-        if (std::isnan(r) || std::abs(double(drow[x]) + double(r)) > options.lr_max_diff) {
-          drow[x] = nan;
-          ++summary.rejected_lr;
-        }
-      }
-    }
   };
 
   for (int pass = 0; pass < 2; ++pass) {
@@ -677,10 +669,25 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
     }
   }
 
+  summary.rejected_input = counts.input;
+  summary.rejected_border = counts.border;
+  summary.rejected_uniqueness = counts.uniqueness;
+  summary.rejected_lr = counts.lr;
+
   if (options.speckle_max_size > 0) {
     const short invalid = std::numeric_limits<short>::min();
-    for (std::size_t i = 0; i < static_cast<std::size_t>(W) * H; ++i)
-      b.speckle_img[i] = std::isnan(b.disp[i]) ? invalid : static_cast<short>(std::lround(b.disp[i] * 16.0f));
+    // 16 * D as lround (|16 D| < 2^15): truncate, then step away from zero
+    // when the (exact) fraction reaches one half. No floating-point
+    // operation under a condition and the choice of `invalid` by a mask (a
+    // selection would move the rounding into a branch), so that the loop
+    // vectorizes.
+    for (std::size_t i = 0; i < static_cast<std::size_t>(W) * H; ++i) {
+      const float d16 = b.disp[i] * 16.0f, v = d16 == d16 ? d16 : 0.0f;
+      const int t = static_cast<int>(v);
+      const float f = v - static_cast<float>(t);
+      const int r = t + (f >= 0.5f) - (f <= -0.5f), keep = -static_cast<int>(d16 == d16);
+      b.speckle_img[i] = static_cast<short>((r & keep) | (invalid & ~keep));
+    }
     cv::Mat img(H, W, CV_16SC1, b.speckle_img);
     const int buf_bytes = static_cast<int>(speckle_buffer_bytes(W, H));
     cv::Mat buf(1, buf_bytes, CV_8UC1, b.speckle_buf);

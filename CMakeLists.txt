@@ -34,7 +34,11 @@ set(TESSERA_SIMD "AUTO" CACHE STRING "SIMD dispatch: AUTO or PORTABLE")
 set_property(CACHE TESSERA_SIMD PROPERTY STRINGS AUTO PORTABLE)
 
 if(TESSERA_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  # -fno-sanitize=vptr: oneTBB's flow graph (graph_task::destruct_and_deallocate,
+  # Debian's 2021.8) destroys its tasks through a downcast the vptr check
+  # reports on every stream; the rest of UBSan stays on. Failures abort.
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize=vptr -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
 

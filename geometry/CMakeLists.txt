@@ -21,7 +21,7 @@ tessera_add_module(geometry SOURCES
 )
 target_link_libraries(tessera_geometry
   PUBLIC tessera::core Eigen3::Eigen
-  PRIVATE GDAL::GDAL ${OpenCV_LIBS})
+  PRIVATE GDAL::GDAL opencv_core opencv_features2d opencv_calib3d)
 # The RPC batch kernels are compiled for several instruction sets; without
 # contraction (no fused multiply-add) every clone gives the scalar path's bits.
 set_source_files_properties(src/rpc.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)

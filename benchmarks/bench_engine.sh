@@ -15,17 +15,10 @@
 # under, e.g. BENCH_PREFIX="chrt -f 10" (as root) so that other processes on
 # a shared 2-core machine do not preempt the timed run.
 set -euo pipefail
-build="${1:-build}"
-shift || true
-sizes=("$@")
+source "$(dirname "$0")/common.sh"
+bench_init "$@"
 [ ${#sizes[@]} -eq 0 ] && sizes=(5000 10000 20000)
-repeats="${REPEATS:-3}"
-read -r -a prefix <<< "${BENCH_PREFIX:-}"
-bin="$build/bin/tessera"
-work="$(mktemp -d "${TMPDIR:-/tmp}/tessera-bench.XXXXXX")"
-trap 'rm -rf "$work"' EXIT
 
-results="$work/results.jsonl"
 for ((rep = 0; rep < repeats; ++rep)); do
   for size in "${sizes[@]}"; do
     for threads in 1 2; do
@@ -33,11 +26,7 @@ for ((rep = 0; rep < repeats; ++rep)); do
         [ "$impl" = inmemory ] && [ "$size" -gt 10000 ] && continue  # 3.2 GB in RAM: skip
         rm -f "$work"/*.chip "$work"/*.partial-*
         sync
-        line=$(/usr/bin/time -v -o "$work/time.txt" "${prefix[@]}" "$bin" bench engine --impl "$impl" \
-                 --size "$size" --threads "$threads" --budget 128M --work-dir "$work")
-        rss_kb=$(awk -F: '/Maximum resident set size/ {gsub(/ /, "", $2); print $2}' "$work/time.txt")
-        python3 -c 'import json,sys; r=json.loads(sys.argv[1]); r["time_rss_mb"]=int(sys.argv[2])/1024; print(json.dumps(r))' \
-          "$line" "$rss_kb" >> "$results"
+        bench_run "$impl" engine --impl "$impl" --size "$size" --threads "$threads" --budget 128M --work-dir "$work"
       done
     done
   done

@@ -16,37 +16,21 @@
 # under, e.g. BENCH_PREFIX="chrt -f 10" (as root) so that other processes on
 # a shared 2-core machine do not preempt the timed run.
 set -euo pipefail
-build="${1:-build}"
-shift || true
-sizes=("$@")
+source "$(dirname "$0")/common.sh"
+bench_init "$@"
 [ ${#sizes[@]} -eq 0 ] && sizes=(1000 5000)
-repeats="${REPEATS:-3}"
-read -r -a prefix <<< "${BENCH_PREFIX:-}"
-bin="$build/bin/tessera"
-work="$(mktemp -d "${TMPDIR:-/tmp}/tessera-bench.XXXXXX")"
-trap 'rm -rf "$work"' EXIT
-
-results="$work/results.jsonl"
-run() {  # run LABEL ARGS...: one process, its JSON line plus the label and time's peak RSS
-  local label="$1"
-  shift
-  local line rss_kb
-  line=$(/usr/bin/time -v -o "$work/time.txt" "${prefix[@]}" "$bin" bench sgm --disparities 128 "$@")
-  rss_kb=$(awk -F: '/Maximum resident set size/ {gsub(/ /, "", $2); print $2}' "$work/time.txt")
-  python3 -c 'import json,sys; r=json.loads(sys.argv[1]); r["label"]=sys.argv[2]; r["time_rss_mb"]=int(sys.argv[3])/1024; print(json.dumps(r))' \
-    "$line" "$label" "$rss_kb" >> "$results"
-}
 
 for ((rep = 0; rep < repeats; ++rep)); do
   for size in "${sizes[@]}"; do
     for threads in 1 2; do
       for impl in tessera opencv-sgbm opencv-3way opencv-hh; do
         [ "$impl" = opencv-hh ] && [ "$size" -gt 1000 ] && continue
-        run "$impl" --impl "$impl" --size "$size" --threads "$threads" --budget 512M
+        bench_run "$impl" sgm --disparities 128 --impl "$impl" --size "$size" --threads "$threads" --budget 512M
       done
     done
   done
-  run "tessera files 256M" --impl tessera --size 5000 --threads 2 --budget 256M --files --work-dir "$work"
+  bench_run "tessera files 256M" sgm --disparities 128 --impl tessera --size 5000 --threads 2 --budget 256M \
+    --files --work-dir "$work"
 done
 
 python3 - "$results" <<'PY'

@@ -1,0 +1,32 @@
+# Shared set-up of the side-by-side scripts, sourced as
+#   source "$(dirname "$0")/common.sh"; bench_init "$@"
+# bench_init takes [BUILD_DIR] [SIZES...] from the arguments and sets build,
+# sizes (empty when none were given), bin, repeats (REPEATS, default 3),
+# prefix (BENCH_PREFIX split into words, e.g. "chrt -f 10" so that other
+# processes on a shared 2-core machine do not preempt the timed run), a
+# work folder removed on exit, and results (a JSON-lines file there).
+# bench_run LABEL ARGS... runs `tessera bench ARGS...` as its own process
+# under /usr/bin/time -v and appends its JSON line to $results with
+# "label" = LABEL and "time_rss_mb" = the peak RSS the kernel counted
+# (shared-library and file pages included).
+bench_init() {
+  build="${1:-build}"
+  shift || true
+  sizes=("$@")
+  bin="$build/bin/tessera"
+  repeats="${REPEATS:-3}"
+  read -r -a prefix <<< "${BENCH_PREFIX:-}"
+  work="$(mktemp -d "${TMPDIR:-/tmp}/tessera-bench.XXXXXX")"
+  trap 'rm -rf "$work"' EXIT
+  results="$work/results.jsonl"
+}
+
+bench_run() {
+  local label="$1"
+  shift
+  local line rss_kb
+  line=$(/usr/bin/time -v -o "$work/time.txt" "${prefix[@]}" "$bin" bench "$@")
+  rss_kb=$(awk -F: '/Maximum resident set size/ {gsub(/ /, "", $2); print $2}' "$work/time.txt")
+  python3 -c 'import json,sys; r=json.loads(sys.argv[1]); r["label"]=sys.argv[2]; r["time_rss_mb"]=int(sys.argv[3])/1024; print(json.dumps(r))' \
+    "$line" "$label" "$rss_kb" >> "$results"
+}

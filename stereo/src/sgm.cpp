@@ -676,17 +676,19 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
 
   if (options.speckle_max_size > 0) {
     const short invalid = std::numeric_limits<short>::min();
-    // 16 * D as lround (|16 D| < 2^15): truncate, then step away from zero
-    // when the (exact) fraction reaches one half. No floating-point
-    // operation under a condition and the choice of `invalid` by a mask (a
-    // selection would move the rounding into a branch), so that the loop
-    // vectorizes.
+    // 16 * D as lround (|16 D| < 2^15) without the libm call: truncate, then
+    // step away from zero when the (exact) fraction reaches one half (the
+    // rounding of round_half_away in sgm_rows.inc, which is compiled per
+    // instruction set and so not callable here).
     for (std::size_t i = 0; i < static_cast<std::size_t>(W) * H; ++i) {
-      const float d16 = b.disp[i] * 16.0f, v = d16 == d16 ? d16 : 0.0f;
-      const int t = static_cast<int>(v);
-      const float f = v - static_cast<float>(t);
-      const int r = t + (f >= 0.5f) - (f <= -0.5f), keep = -static_cast<int>(d16 == d16);
-      b.speckle_img[i] = static_cast<short>((r & keep) | (invalid & ~keep));
+      const float d16 = b.disp[i] * 16.0f;
+      if (std::isnan(d16)) {
+        b.speckle_img[i] = invalid;
+        continue;
+      }
+      const int t = static_cast<int>(d16);
+      const float f = d16 - static_cast<float>(t);
+      b.speckle_img[i] = static_cast<short>(t + (f >= 0.5f) - (f <= -0.5f));
     }
     cv::Mat img(H, W, CV_16SC1, b.speckle_img);
     const int buf_bytes = static_cast<int>(speckle_buffer_bytes(W, H));

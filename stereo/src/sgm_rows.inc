@@ -290,44 +290,64 @@ void aggregate_row(const AggregateArgs& a) {
 // Best-1..best+1 fall in three different lanes, so the least S outside them
 // is the lane minimum where the lane's own d lies outside that range and the
 // lane's second least where it lies inside.
-// The right candidates of indices x .. x + dp - 1 live in a sliding window
-// (the window buffers, reloaded at the same addresses every pixel so that
-// store forwarding works), updated with the same loads; index x is final
-// after pixel x and leaves the window.
-template <class V>
+// The right candidates of indices x .. x + dp - 1 live in a sliding window,
+// updated with the same loads; index x is final after pixel x and leaves
+// the window (every chunk shifts down by one lane). With Chunks > 0 (dp =
+// Chunks * N, few enough to fit) the window stays in registers; with
+// Chunks = 0 it lives in the window buffers, reloaded at the same addresses
+// every pixel so that store forwarding works. Both do the same operations
+// in the same order, so they give the same results.
+template <class V, int Chunks>
 void wta_costs(const WtaArgs& a) {
   using reg = typename V::reg;
-  const int width = a.width, dp = a.dp;
+  const int width = a.width, dp = Chunks > 0 ? Chunks * V::N : a.dp;
   // Local copies: the vector stores may alias anything, a's fields included.
   u16* const window_min = a.window_min;
   u16* const window_best = a.window_best;
   const reg inf = V::set1(0xFFFF), two = V::set1(2);
-  for (int d = 0; d < dp; d += V::N) {
-    V::store(window_min + d, inf);
-    V::store(window_best + d, inf);
-  }
+  constexpr int kRegs = Chunks > 0 ? Chunks : 1;
+  reg wmin[kRegs], wbest[kRegs];
+  for (int k = 0; k < kRegs; ++k) wmin[k] = wbest[k] = inf;
+  if (Chunks == 0)
+    for (int d = 0; d < dp; d += V::N) {
+      V::store(window_min + d, inf);
+      V::store(window_best + d, inf);
+    }
   for (int x = 0; x < width; ++x) {
     const u16* s = a.sum + static_cast<std::size_t>(x) * dp;
     reg c = V::load(s);
     reg m = c, arg = V::iota(0), m2 = inf;
     // Right view: update the window with S(x, .), emit index x, slide.
-    reg wm = V::load(window_min), wb = V::load(window_best);
+    reg wm = Chunks > 0 ? wmin[0] : V::load(window_min), wb = Chunks > 0 ? wbest[0] : V::load(window_best);
     V::lt_update(c, &wm, &wb, 0);
     a.right_min[x] = V::first(wm);
     a.right_best[x] = V::first(wb);
-    for (int d = V::N; d < dp; d += V::N) {
+    for (int d = V::N, k = 1; d < dp; d += V::N, ++k) {
       c = V::load(s + d);
       m2 = V::min(m2, V::max(m, c));
       V::lt_update(c, &m, &arg, static_cast<u16>(d));
-      reg nm = V::load(window_min + d), nb = V::load(window_best + d);
-      V::lt_update(c, &nm, &nb, static_cast<u16>(d));
-      V::store(window_min + d - V::N, V::shift_down(wm, nm));
-      V::store(window_best + d - V::N, V::shift_down(wb, nb));
-      wm = nm;
-      wb = nb;
+      if constexpr (Chunks > 0) {
+        V::lt_update(c, &wmin[k], &wbest[k], static_cast<u16>(d));
+        wmin[k - 1] = V::shift_down(wm, wmin[k]);
+        wbest[k - 1] = V::shift_down(wb, wbest[k]);
+        wm = wmin[k];
+        wb = wbest[k];
+      } else {
+        reg nm = V::load(window_min + d), nb = V::load(window_best + d);
+        V::lt_update(c, &nm, &nb, static_cast<u16>(d));
+        V::store(window_min + d - V::N, V::shift_down(wm, nm));
+        V::store(window_best + d - V::N, V::shift_down(wb, nb));
+        wm = nm;
+        wb = nb;
+      }
     }
-    V::store(window_min + dp - V::N, V::shift_down(wm, inf));
-    V::store(window_best + dp - V::N, V::shift_down(wb, inf));
+    if constexpr (Chunks > 0) {
+      wmin[Chunks - 1] = V::shift_down(wm, inf);
+      wbest[Chunks - 1] = V::shift_down(wb, inf);
+    } else {
+      V::store(window_min + dp - V::N, V::shift_down(wm, inf));
+      V::store(window_best + dp - V::N, V::shift_down(wb, inf));
+    }
     const std::uint32_t key = V::hmin_key(m, arg);
     const u16 best_cost = static_cast<u16>(key >> 16), best = static_cast<u16>(key);
     const reg near = V::sub(arg, V::set1(static_cast<u16>(best - 1)));  // 0..2 inside best-1..best+1
@@ -338,6 +358,11 @@ void wta_costs(const WtaArgs& a) {
     a.cost_above[x] = best + 1 < dp ? s[best + 1] : u16(0xFFFF);
   }
   // The window now holds indices width .. width + dp - 1.
+  if constexpr (Chunks > 0)
+    for (int k = 0; k < Chunks; ++k) {
+      V::store(window_min + k * V::N, wmin[k]);
+      V::store(window_best + k * V::N, wbest[k]);
+    }
   for (int d = 0; d < dp; ++d) {
     a.right_min[width + d] = window_min[d];
     a.right_best[width + d] = window_best[d];
@@ -485,7 +510,15 @@ inline void lr_check(const WtaArgs& a) {
 // left-right check.
 template <class V>
 void wta_row(const WtaArgs& a) {
-  wta_costs<V>(a);
+  // The window in registers when it takes at most 8 of them (4 chunks on
+  // AVX-512, 2 on AVX2), which leaves room for the rest of the loop.
+  switch (a.dp * 2 <= 8 * V::N ? a.dp / V::N : 0) {
+    case 1: wta_costs<V, 1>(a); break;
+    case 2: wta_costs<V, 2>(a); break;
+    case 3: wta_costs<V, 3>(a); break;
+    case 4: wta_costs<V, 4>(a); break;
+    default: wta_costs<V, 0>(a); break;
+  }
   left_disparities(a);
   right_disparities(a);
   if (a.lr_max_diff >= 0) lr_check(a);

@@ -28,6 +28,7 @@ struct V {
   static reg set1(u16 x) { return _mm256_set1_epi16(static_cast<short>(x)); }
   static reg adds(reg a, reg b) { return _mm256_adds_epu16(a, b); }
   static reg subs(reg a, reg b) { return _mm256_subs_epu16(a, b); }
+  static reg add(reg a, reg b) { return _mm256_add_epi16(a, b); }
   static reg sub(reg a, reg b) { return _mm256_sub_epi16(a, b); }
   static reg min(reg a, reg b) { return _mm256_min_epu16(a, b); }
   static reg max(reg a, reg b) { return _mm256_max_epu16(a, b); }

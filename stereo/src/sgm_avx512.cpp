@@ -31,6 +31,7 @@ struct V {
   static reg set1(u16 x) { return _mm512_set1_epi16(static_cast<short>(x)); }
   static reg adds(reg a, reg b) { return _mm512_adds_epu16(a, b); }
   static reg subs(reg a, reg b) { return _mm512_subs_epu16(a, b); }
+  static reg add(reg a, reg b) { return _mm512_add_epi16(a, b); }
   static reg sub(reg a, reg b) { return _mm512_sub_epi16(a, b); }
   static reg min(reg a, reg b) { return _mm512_min_epu16(a, b); }
   static reg max(reg a, reg b) { return _mm512_max_epu16(a, b); }
@@ -133,7 +134,7 @@ void census_cost_bitalg_planes(const CensusCostArgs& a) {
     for (int d = 0; d < dp; d += 32) {
       __m512i c = _mm512_popcnt_epi16(_mm512_xor_si512(l[0], _mm512_loadu_si512(a.right[0] + x + d)));
       for (int k = 1; k < Planes; ++k)
-        c = _mm512_adds_epu16(c, _mm512_popcnt_epi16(_mm512_xor_si512(l[k], _mm512_loadu_si512(a.right[k] + x + d))));
+        c = _mm512_add_epi16(c, _mm512_popcnt_epi16(_mm512_xor_si512(l[k], _mm512_loadu_si512(a.right[k] + x + d))));
       c = _mm512_max_epu16(c, _mm512_loadu_si512(floor + d));
       if (!valid) c = cmax;
       if (d >= full) c = _mm512_max_epu16(c, _mm512_loadu_si512(a.lane_pad + d));

@@ -41,6 +41,11 @@ struct V {
     for (int i = 0; i < N; ++i) r.v[i] = a.v[i] > b.v[i] ? u16(a.v[i] - b.v[i]) : u16(0);
     return r;
   }
+  static reg add(const reg& a, const reg& b) {
+    reg r;
+    for (int i = 0; i < N; ++i) r.v[i] = static_cast<u16>(a.v[i] + b.v[i]);
+    return r;
+  }
   static reg sub(const reg& a, const reg& b) {
     reg r;
     for (int i = 0; i < N; ++i) r.v[i] = static_cast<u16>(a.v[i] - b.v[i]);

@@ -5,7 +5,7 @@
 // code compiled for a wider instruction set can leak into other units.
 //
 // V provides: reg, N (lanes of u16), load/store (unaligned), set1, adds,
-// subs (saturating u16), sub (wrapping u16), min, max, bxor, hmin, first
+// subs (saturating u16), add, sub (wrapping u16), min, max, bxor, hmin, first
 // (lane 0), iota(d0) (lane i = d0 + i), popcnt16 (per lane; not used by
 // units that write their own census cost), shift_down(cur, next)
 // (lane i = cur[i + 1], lane N - 1 = next[0]), shift_up(cur, prev) (lane i =
@@ -27,6 +27,11 @@ using u16 = std::uint16_t;
 // (unaligned reloads of a just-stored vector stall store forwarding).
 // L = C + min(prev, min(below, above) + P1, min_prev + P2) - min_prev; the
 // saturating add is monotone, so min(b, a) + P1 = min(b + P1, a + P1).
+// Only that add can saturate (below and above are 0xFFFF beyond the ends):
+// t = min(...) lies in [min_prev, min_prev + P2], so L lies in [0, C + P2],
+// at most kPadCost + 1000 = 4072, and C + t below 2^16. Plain wrapping adds
+// (faster on some CPUs: Zen 5 issues them on twice as many ports) give the
+// same results, and sums of up to 16 such L fit in u16 too.
 template <class V>
 inline typename V::reg path_step(typename V::reg cost, typename V::reg prev, typename V::reg below,
                                  typename V::reg above, typename V::reg p1, typename V::reg prev_min,
@@ -34,7 +39,7 @@ inline typename V::reg path_step(typename V::reg cost, typename V::reg prev, typ
   typename V::reg t = V::adds(V::min(below, above), p1);
   t = V::min(t, prev);
   t = V::min(t, prev_min_p2);
-  return V::subs(V::adds(cost, t), prev_min);
+  return V::sub(V::add(cost, t), prev_min);
 }
 
 // Branch-free (intensity differences are random: a branch would mispredict
@@ -75,7 +80,7 @@ void census_cost_row_planes(const CensusCostArgs& a) {
     const bool valid = a.left_valid[x] != 0;
     for (int d = 0; d < dp; d += V::N) {
       reg c = V::popcnt16(V::bxor(l[0], V::load(a.right[0] + x + d)));
-      for (int k = 1; k < Planes; ++k) c = V::adds(c, V::popcnt16(V::bxor(l[k], V::load(a.right[k] + x + d))));
+      for (int k = 1; k < Planes; ++k) c = V::add(c, V::popcnt16(V::bxor(l[k], V::load(a.right[k] + x + d))));  // <= 64
       c = V::max(c, V::load(floor + d));
       if (!valid) c = cmax;
       if (d >= full) c = V::max(c, V::load(a.lane_pad + d));  // kPadCost in lanes d >= D
@@ -265,10 +270,10 @@ void aggregate_row(const AggregateArgs& a) {
         if (kRowDx[Set][k] > 0) V::store(save[k] + d, V::load(vcur[k] + d));  // the old value, read dx pixels later
         V::store(vcur[k] + d, l);
         v_acc[k] = V::min(v_acc[k], l);
-        s = V::adds(s, l);
+        s = V::add(s, l);  // at most 16 x 4072: no wrap
       }
       if (Accumulate) {
-        V::store(sum + d, V::adds(s, V::load(sum_in + d)));
+        V::store(sum + d, V::add(s, V::load(sum_in + d)));
       } else {
         V::store_stream(sum + d, s);  // S of pass 1 is read again only a pass later
       }

@@ -128,7 +128,7 @@ struct MatcherOptions {
   OpenCvSgbmOptions opencv;
   // Halo on every side of a tile, for path truncation and the census
   // window; 0..4096.
-  i64 path_margin = 32;
+  i64 path_margin = 24;
   bool right_disparity = false;  // SGM only
 
   // The per-algorithm options with the common fields applied (the range

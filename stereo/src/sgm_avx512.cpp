@@ -125,6 +125,11 @@ void census_cost_bitalg_planes(const CensusCostArgs& a) {
   const int dp = a.dp;
   const int full = a.disparities / 32 * 32;
   const __m512i cmax = _mm512_set1_epi16(static_cast<short>(a.cost_max));
+  // Local copies: the stores may alias anything, a's fields included (the
+  // compiler would reload every pointer for every chunk).
+  const std::uint16_t* right[Planes];
+  for (int k = 0; k < Planes; ++k) right[k] = a.right[k];
+  const std::uint16_t* const lane_pad = a.lane_pad;
   for (int x = 0; x < a.width; ++x) {
     __m512i l[Planes];
     for (int k = 0; k < Planes; ++k) l[k] = _mm512_set1_epi16(static_cast<short>(a.left[k][x]));
@@ -132,12 +137,12 @@ void census_cost_bitalg_planes(const CensusCostArgs& a) {
     const std::uint16_t* floor = a.floor + x;
     const bool valid = a.left_valid[x] != 0;
     for (int d = 0; d < dp; d += 32) {
-      __m512i c = _mm512_popcnt_epi16(_mm512_xor_si512(l[0], _mm512_loadu_si512(a.right[0] + x + d)));
+      __m512i c = _mm512_popcnt_epi16(_mm512_xor_si512(l[0], _mm512_loadu_si512(right[0] + x + d)));
       for (int k = 1; k < Planes; ++k)
-        c = _mm512_add_epi16(c, _mm512_popcnt_epi16(_mm512_xor_si512(l[k], _mm512_loadu_si512(a.right[k] + x + d))));
+        c = _mm512_add_epi16(c, _mm512_popcnt_epi16(_mm512_xor_si512(l[k], _mm512_loadu_si512(right[k] + x + d))));
       c = _mm512_max_epu16(c, _mm512_loadu_si512(floor + d));
       if (!valid) c = cmax;
-      if (d >= full) c = _mm512_max_epu16(c, _mm512_loadu_si512(a.lane_pad + d));
+      if (d >= full) c = _mm512_max_epu16(c, _mm512_loadu_si512(lane_pad + d));
       _mm512_storeu_si512(out + d, c);
     }
   }

@@ -72,6 +72,10 @@ void census_cost_row_planes(const CensusCostArgs& a) {
   const int dp = a.dp;
   const int full = a.disparities / V::N * V::N;  // chunks below hold real lanes only
   const reg cmax = V::set1(a.cost_max);
+  // Local copies: the stores may alias anything, a's fields included.
+  const u16* right[Planes];
+  for (int k = 0; k < Planes; ++k) right[k] = a.right[k];
+  const u16* const lane_pad = a.lane_pad;
   for (int x = 0; x < a.width; ++x) {
     reg l[Planes];
     for (int k = 0; k < Planes; ++k) l[k] = V::set1(a.left[k][x]);
@@ -79,11 +83,11 @@ void census_cost_row_planes(const CensusCostArgs& a) {
     const u16* floor = a.floor + x;
     const bool valid = a.left_valid[x] != 0;
     for (int d = 0; d < dp; d += V::N) {
-      reg c = V::popcnt16(V::bxor(l[0], V::load(a.right[0] + x + d)));
-      for (int k = 1; k < Planes; ++k) c = V::add(c, V::popcnt16(V::bxor(l[k], V::load(a.right[k] + x + d))));  // <= 64
+      reg c = V::popcnt16(V::bxor(l[0], V::load(right[0] + x + d)));
+      for (int k = 1; k < Planes; ++k) c = V::add(c, V::popcnt16(V::bxor(l[k], V::load(right[k] + x + d))));  // <= 64
       c = V::max(c, V::load(floor + d));
       if (!valid) c = cmax;
-      if (d >= full) c = V::max(c, V::load(a.lane_pad + d));  // kPadCost in lanes d >= D
+      if (d >= full) c = V::max(c, V::load(lane_pad + d));  // kPadCost in lanes d >= D
       V::store(out + d, c);
     }
   }

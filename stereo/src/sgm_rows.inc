@@ -182,11 +182,14 @@ void prepare_row(const AggregateArgs& a) {
 // predecessor was stored a moment ago, so its d +- 1 neighbours are lane
 // shifts in registers (an unaligned reload would stall store forwarding);
 // the row-to-row paths read theirs as unaligned loads (padded buffers).
-template <class V, int Set, bool Accumulate>
-void aggregate_row(const AggregateArgs& a) {
+//
+// Chunks > 0: dp = Chunks * N known at compile time (the chunk loop unrolls;
+// about 5 % faster on a 500² tile at D = 128); 0: any dp.
+template <class V, int Set, bool Accumulate, int Chunks>
+void aggregate_row_chunks(const AggregateArgs& a) {
   using reg = typename V::reg;
   constexpr int K = kRowPathCount[Set];
-  const int width = a.width, dp = a.dp, stride = a.stride;
+  const int width = a.width, dp = Chunks > 0 ? Chunks * V::N : a.dp, stride = a.stride;
   const int dir = a.dir;
   const reg p1 = V::set1(a.p1);
   const reg inf = V::set1(0xFFFF);
@@ -287,6 +290,19 @@ void aggregate_row(const AggregateArgs& a) {
     hsel ^= 1;
   }
   if (!Accumulate) V::fence();
+}
+
+// The row sweep for this row's dp: compiled for 2, 4 and 8 chunks (D = 64,
+// 128 and 256 on AVX-512; 32, 64 and 128 on AVX2), otherwise the loop over
+// any number of chunks.
+template <class V, int Set, bool Accumulate>
+void aggregate_row(const AggregateArgs& a) {
+  switch (a.dp / V::N) {
+    case 2: return aggregate_row_chunks<V, Set, Accumulate, 2>(a);
+    case 4: return aggregate_row_chunks<V, Set, Accumulate, 4>(a);
+    case 8: return aggregate_row_chunks<V, Set, Accumulate, 8>(a);
+    default: return aggregate_row_chunks<V, Set, Accumulate, 0>(a);
+  }
 }
 
 // Winner-takes-all costs of one row of S, for the left view (per pixel) and

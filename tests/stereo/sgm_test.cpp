@@ -206,7 +206,11 @@ TEST(Sgm, SimdPathsAreBitIdentical) {
     if (!simd_path_supported(simd)) continue;
     for (SgmCost cost : {SgmCost::Census, SgmCost::AdGradient})
       for (int paths : {4, 8, 16})
-        for (auto range : {std::pair{-24, 20}, std::pair{-40, 23}}) {
+        // Padded ranges of 32, 64, 96, 128 and 256 lanes: the row sweep and
+        // the winner-takes-all have loops compiled for some numbers of
+        // lane chunks and a general loop for the others.
+        for (auto range : {std::pair{-24, 20}, std::pair{-40, 23}, std::pair{-10, 5}, std::pair{-50, 40},
+                           std::pair{-64, 63}, std::pair{-130, 125}}) {
           SgmOptions o = base_options(range.first, range.second);
           o.cost = cost;
           o.paths = paths;

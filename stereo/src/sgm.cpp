@@ -314,11 +314,17 @@ void value_range(View<const T> img, double& lo, double& hi) {
 
 // Normalized intensity (0..255) and validity of every pixel of a view. For
 // 8- and 16-bit views larger than their value range, a table of every value
-// (the same formula) replaces the per-pixel libm lround.
+// (the same formula) replaces the per-pixel libm lround; float rows go
+// through the SIMD unit's loop (the same formula, vectorized).
 template <class T>
-void normalize(View<const T> img, double lo, double hi, u8* inten, u8* valid) {
+void normalize(View<const T> img, double lo, double hi, u8* inten, u8* valid, detail::NormalizeFn normalize_f32) {
   const double scale = 255.0 / (hi - lo);
   const i64 W = img.width(), H = img.height();
+  if constexpr (std::is_same_v<T, float>) {
+    for (i64 y = 0; y < H; ++y)
+      normalize_f32(img.row(img.y0() + y), static_cast<int>(W), lo, scale, inten + y * W, valid + y * W);
+    return;
+  }
   if constexpr (std::is_integral_v<T> && sizeof(T) <= 2) {
     constexpr std::size_t values = std::size_t{1} << (8 * sizeof(T));
     if (static_cast<std::size_t>(W * H) > values) {
@@ -479,8 +485,8 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
       hi = lo + 1.0;
     }
   }
-  normalize(left, lo, hi, b.inten_l, b.valid_l);
-  normalize(right, lo, hi, b.inten_r, b.valid_r);
+  normalize(left, lo, hi, b.inten_l, b.valid_l, kern.normalize_f32);
+  normalize(right, lo, hi, b.inten_r, b.valid_r, kern.normalize_f32);
   if (census) {
     detail::CensusBitsFn<T> shift_in;
     if constexpr (std::is_same_v<T, u8>) shift_in = kern.census_bits_u8;
@@ -676,20 +682,8 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
 
   if (options.speckle_max_size > 0) {
     const short invalid = std::numeric_limits<short>::min();
-    // 16 * D as lround (|16 D| < 2^15) without the libm call: truncate, then
-    // step away from zero when the (exact) fraction reaches one half (the
-    // rounding of round_half_away in sgm_rows.inc, which is compiled per
-    // instruction set and so not callable here).
-    for (std::size_t i = 0; i < static_cast<std::size_t>(W) * H; ++i) {
-      const float d16 = b.disp[i] * 16.0f;
-      if (std::isnan(d16)) {
-        b.speckle_img[i] = invalid;
-        continue;
-      }
-      const int t = static_cast<int>(d16);
-      const float f = d16 - static_cast<float>(t);
-      b.speckle_img[i] = static_cast<short>(t + (f >= 0.5f) - (f <= -0.5f));
-    }
+    // 16 * D as lround (|16 D| < 2^15), in the SIMD unit.
+    kern.disparity_fixed_point(b.disp, static_cast<std::size_t>(W) * H, invalid, b.speckle_img);
     cv::Mat img(H, W, CV_16SC1, b.speckle_img);
     const int buf_bytes = static_cast<int>(speckle_buffer_bytes(W, H));
     cv::Mat buf(1, buf_bytes, CV_8UC1, b.speckle_buf);

@@ -107,7 +107,9 @@ const SgmKernels& avx2_kernels() {
                             &avx2_isa::wta_row<V>,
                             &avx2_isa::census_bits_row<std::uint8_t>,
                             &avx2_isa::census_bits_row<std::uint16_t>,
-                            &avx2_isa::census_bits_row<float>};
+                            &avx2_isa::census_bits_row<float>,
+                            &avx2_isa::normalize_f32_row,
+                            &avx2_isa::disparity_fixed_point_row};
   return k;
 }
 }  // namespace tessera::stereo::detail

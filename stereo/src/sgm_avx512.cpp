@@ -170,7 +170,9 @@ const SgmKernels& avx512_kernels() {
                             &avx512_isa::wta_row<V>,
                             &avx512_isa::census_bits_row<std::uint8_t>,
                             &avx512_isa::census_bits_row<std::uint16_t>,
-                            &avx512_isa::census_bits_row<float>};
+                            &avx512_isa::census_bits_row<float>,
+                            &avx512_isa::normalize_f32_row,
+                            &avx512_isa::disparity_fixed_point_row};
   return k;
 }
 }  // namespace tessera::stereo::detail

@@ -61,6 +61,39 @@ void census_bits_row(u16* bits, const T* neighbour, const T* centre, int n) {
   for (int x = 0; x < n; ++x) bits[x] = static_cast<u16>((bits[x] << 1) | u16(neighbour[x] < centre[x]));
 }
 
+// NormalizeFn: the rounding of `normalized` in sgm.cpp as selections, so
+// that the compiler vectorizes the loop (the conversions only ever see
+// values in [0, 255]).
+void normalize_f32_row(const float* in, int n, double lo, double scale, std::uint8_t* intensity,
+                       std::uint8_t* valid) {
+  for (int x = 0; x < n; ++x) {
+    const float v = in[x];
+    const double t = (static_cast<double>(v) - lo) * scale;
+    const bool low = !(t >= 0.5);  // rounds to 0 or below, or NaN
+    const bool high = t >= 254.5;
+    const bool huge = t >= 0x1p63;
+    const double c = low ? 0.0 : high ? 255.0 : t;
+    const int r = static_cast<int>(c);  // c >= 0: truncation, then half up
+    const int rounded = r + (c - static_cast<double>(r) >= 0.5);
+    intensity[x] = static_cast<std::uint8_t>(low ? 0 : high ? (huge ? 0 : 255) : rounded);
+    valid[x] = v == v;
+  }
+}
+
+// FixedPointFn: truncate, then step away from zero when the (exact)
+// fraction reaches one half; NaN lanes compute on 0 and are replaced.
+void disparity_fixed_point_row(const float* disparity, std::size_t n, short invalid, short* out) {
+  for (std::size_t i = 0; i < n; ++i) {
+    const float d16 = disparity[i] * 16.0f;
+    const bool nan = d16 != d16;
+    const float z = nan ? 0.0f : d16;
+    const int t = static_cast<int>(z);
+    const float f = z - static_cast<float>(t);
+    const int r = t + (f >= 0.5f) - (f <= -0.5f);
+    out[i] = nan ? invalid : static_cast<short>(r);
+  }
+}
+
 // Census cost of one row: the Hamming distance of the left and right census
 // strings, plane by plane, raised to the floor of the right pixel, to
 // cost_max for an invalid left pixel and to kPadCost in the padded lanes.

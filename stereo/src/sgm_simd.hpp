@@ -172,6 +172,13 @@ template <class T>
 using CensusBitsFn = void (*)(std::uint16_t* bits, const T* neighbour, const T* centre, int n);
 using AggregateFn = void (*)(const AggregateArgs&);
 using WtaFn = void (*)(const WtaArgs&);
+// Normalized intensity (0..255, lround((v - lo) * scale) clamped, 0 for
+// t >= 2^63 as lround's overflow gave) and validity (not NaN) of n floats.
+using NormalizeFn = void (*)(const float* in, int n, double lo, double scale, std::uint8_t* intensity,
+                             std::uint8_t* valid);
+// 16 * disparity rounded half away from zero as short (|16 D| < 2^15), or
+// `invalid` for NaN, for n pixels (the input of cv::filterSpeckles).
+using FixedPointFn = void (*)(const float* disparity, std::size_t n, short invalid, short* out);
 
 struct SgmKernels {
   CensusCostFn census_cost;
@@ -182,6 +189,8 @@ struct SgmKernels {
   CensusBitsFn<std::uint8_t> census_bits_u8;
   CensusBitsFn<std::uint16_t> census_bits_u16;
   CensusBitsFn<float> census_bits_f32;
+  NormalizeFn normalize_f32;
+  FixedPointFn disparity_fixed_point;
 };
 
 const SgmKernels& portable_kernels();

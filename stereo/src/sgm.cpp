@@ -173,9 +173,9 @@ struct Buffers {
   short* speckle_img;
 };
 
-// u16 entries of a path row buffer: kLanes, then W + 2 * kPadPixels slots.
+// u16 entries of a path row buffer: W + 2 * kPadPixels slots of dp lanes.
 std::size_t path_row_size(i64 W, std::size_t path_stride) {
-  return kLanes + static_cast<std::size_t>(W + 2 * detail::kPadPixels) * path_stride;
+  return static_cast<std::size_t>(W + 2 * detail::kPadPixels) * path_stride;
 }
 
 std::size_t speckle_buffer_bytes(i64 w, i64 h) {
@@ -207,9 +207,8 @@ Buffers carve(Arena& arena, i64 W, i64 H, i64 Wr, i64 Hr, int dp, const SgmOptio
   b.cost = arena.take<u16>(static_cast<std::size_t>(W) * dp);
   b.floor = arena.take<u16>(row);
   b.lane_pad = arena.take<u16>(stride);
-  // Path rows and rings: kLanes of 0xFFFF before the first slot and after
-  // every slot; path rows have kPadPixels slots before and after the row.
-  const std::size_t path_stride = stride + kLanes;
+  // Path rows have kPadPixels slots before and after the row.
+  const std::size_t path_stride = stride;
   const int set = path_set(o.paths);
   for (int k = 0; k < detail::kRowPathCount[set]; ++k) {
     for (int parity = 0; parity < detail::kRowDy[set][k]; ++parity) {
@@ -217,13 +216,13 @@ Buffers carve(Arena& arena, i64 W, i64 H, i64 Wr, i64 Hr, int dp, const SgmOptio
       b.rows[k].path_min[parity] = arena.take<u16>(static_cast<std::size_t>(W));
     }
     const int dx = detail::kRowDx[set][k];
-    if (dx > 0) b.rows[k].ring = arena.take<u16>(kLanes + static_cast<std::size_t>(dx + 1) * path_stride);
+    if (dx > 0) b.rows[k].ring = arena.take<u16>(static_cast<std::size_t>(dx + 1) * path_stride);
     b.rows[k].pred_min = arena.take<u16>(static_cast<std::size_t>(W));
     b.rows[k].pred_min_p2 = arena.take<u16>(static_cast<std::size_t>(W));
   }
   b.horizontal[0] = arena.take<u16>(stride);
   b.horizontal[1] = arena.take<u16>(stride);
-  b.zero = arena.take<u16>(stride + 2 * kLanes);
+  b.zero = arena.take<u16>(stride);
   b.h_p2 = arena.take<u16>(static_cast<std::size_t>(W));
   b.best = arena.take<u16>(W);
   b.best_cost = arena.take<u16>(W);
@@ -509,26 +508,16 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
 
   const int set = path_set(options.paths);
   const int row_paths = detail::kRowPathCount[set];
-  // The paddings of the path rows, the rings and the zero predecessor hold
-  // 0xFFFF (they are never written); the lanes of the path rows are zeroed
-  // before each pass (reset_paths).
-  const int path_stride = dp + kLanes;
+  // The path rows are zeroed before each pass (reset_paths): the first rows
+  // of a pass (no predecessor row) and the pad slots read zeros.
+  const int path_stride = dp;
   const std::size_t path_row = path_row_size(W, static_cast<std::size_t>(path_stride));
-  for (int k = 0; k < row_paths; ++k) {
-    for (int parity = 0; parity < detail::kRowDy[set][k]; ++parity)
-      std::fill_n(b.rows[k].path[parity], path_row, u16(0xFFFF));
-    const int dx = detail::kRowDx[set][k];
-    if (dx > 0) std::fill_n(b.rows[k].ring, kLanes + static_cast<std::size_t>(dx + 1) * path_stride, u16(0xFFFF));
-  }
-  // The first rows of a pass (no predecessor row) read zeros.
   auto reset_paths = [&] {
     for (int k = 0; k < row_paths; ++k)
       for (int parity = 0; parity < detail::kRowDy[set][k]; ++parity)
-        for (i64 slot = 0; slot < W + 2 * detail::kPadPixels; ++slot)
-          std::fill_n(b.rows[k].path[parity] + kLanes + slot * path_stride, dp, u16(0));
+        std::fill_n(b.rows[k].path[parity], path_row, u16(0));
   };
-  std::fill_n(b.zero, dp + 2 * kLanes, u16(0xFFFF));
-  std::fill_n(b.zero + kLanes, dp, u16(0));
+  std::fill_n(b.zero, dp, u16(0));
   for (int d = 0; d < dp; ++d) b.lane_pad[d] = d < D ? u16(0) : kPadCost;
   const int planes = census_planes(options);
 
@@ -657,16 +646,16 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
       a.stride = path_stride;
       for (int k = 0; k < row_paths; ++k) {
         const int ry = detail::kRowDy[set][k], parity = n % ry;  // row n reads row n - ry: the same parity
-        a.rows[k].path = b.rows[k].path[parity] + kLanes + detail::kPadPixels * path_stride;
+        a.rows[k].path = b.rows[k].path[parity] + detail::kPadPixels * path_stride;
         a.rows[k].pred_min = b.rows[k].pred_min;
         a.rows[k].pred_min_p2 = b.rows[k].pred_min_p2;
         a.rows[k].path_min = b.rows[k].path_min[parity];
-        a.rows[k].ring = b.rows[k].ring ? b.rows[k].ring + kLanes : nullptr;
+        a.rows[k].ring = b.rows[k].ring;
         a.rows[k].intensity_prev = n < ry ? nullptr : b.inten_l + static_cast<std::size_t>(y - ry * dir) * W;
       }
       a.horizontal[0] = b.horizontal[0];
       a.horizontal[1] = b.horizontal[1];
-      a.zero = b.zero + kLanes;
+      a.zero = b.zero;
       u16* big_row = b.sum + static_cast<std::size_t>(y) * W * dp;
       a.sum = pass == 0 ? big_row : b.sum_row;
       a.sum_in = pass == 0 ? nullptr : big_row;

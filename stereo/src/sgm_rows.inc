@@ -223,7 +223,7 @@ template <class V, int Set, bool Accumulate, int Chunks>
 void aggregate_row_chunks(const AggregateArgs& a) {
   using reg = typename V::reg;
   constexpr int K = kRowPathCount[Set];
-  const int width = a.width, dp = Chunks > 0 ? Chunks * V::N : a.dp, stride = a.stride;
+  const int width = a.width, dp = Chunks > 0 ? Chunks * V::N : a.dp, stride = Chunks > 0 ? dp : a.stride;
   const int dir = a.dir;
   const reg p1 = V::set1(a.p1);
   const reg inf = V::set1(0xFFFF);

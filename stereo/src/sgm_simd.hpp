@@ -62,13 +62,12 @@ inline constexpr int kRowDy[3][kMaxRowPaths] = {{1}, {1, 1, 1}, {1, 1, 1, 1, 1, 
 // pixel x - dx * dir of the row `ry` rows back in pass order. The buffer is
 // updated in place: it holds that earlier row for the pixels this sweep has
 // not reached yet and this row for the others. Path buffers and rings have
-// a stride of dp + kLanes per pixel: the kLanes after each pixel's dp lanes
-// (and before the first slot) hold 0xFFFF, so the d - 1 and d + 1
-// neighbours are plain unaligned loads. A path buffer also has kPadPixels
-// slots before pixel 0 and after the last pixel whose dp lanes hold zeros
-// (never written): the predecessor of a path that starts afresh at the
-// row's ends. The driver sets the dp lanes of every slot to zero before
-// each pass (the first rows of a pass start afresh too).
+// a stride of dp per pixel (the d - 1 and d + 1 neighbours are lane shifts
+// in registers). A path buffer also has kPadPixels slots before pixel 0
+// and after the last pixel whose lanes hold zeros (never written): the
+// predecessor of a path that starts afresh at the row's ends. The driver
+// zeroes every slot before each pass (the first rows of a pass start afresh
+// too).
 inline constexpr int kPadPixels = 2;  // the largest |dx|
 
 struct RowPath {
@@ -96,11 +95,10 @@ struct AggregateArgs {
   std::uint16_t p1 = 0;
   const std::uint16_t* p2_table = nullptr;    // 256 entries: P2 by |dI|
   std::uint16_t* h_p2 = nullptr;              // scratch, width: the horizontal path's P2 by pixel
-  int stride = 0;                             // of path buffers and rings: dp + kLanes
+  int stride = 0;                             // of path buffers and rings: dp
   RowPath rows[kMaxRowPaths];                 // kRowPathCount[set] entries
   std::uint16_t* horizontal[2] = {nullptr, nullptr};         // dp each
-  // dp zeros with 0xFFFF in the kLanes before and after: the predecessor of
-  // a path that starts afresh.
+  // dp zeros: the predecessor of a horizontal path that starts afresh.
   const std::uint16_t* zero = nullptr;
   // First pass: the row of S. Second pass: sum = sum_in + the paths, sum
   // being a row buffer that stays in cache.

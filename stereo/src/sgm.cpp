@@ -352,11 +352,10 @@ void normalize(View<const T> img, double lo, double hi, u8* inten, u8* valid, de
 // darker than the centre, in 16-bit planes: window offset j (row-major,
 // centre skipped) goes to plane j / 16. Only popcounts of xors of two such
 // strings are used, so the order of bits inside a plane does not matter as
-// long as both views use the same. The view's edges are replicated. Loops
-// run over x innermost (one window offset at a time, 16-bit lanes) so that
-// the compiler vectorizes them, in the SIMD unit's instruction set (shift_in).
+// long as both views use the same. The view's edges are replicated; the
+// SIMD unit's census_row computes the planes of each row.
 template <class T>
-void census_transform(View<const T> img, int cw, int ch, u16* const* planes, detail::CensusBitsFn<T> shift_in) {
+void census_transform(View<const T> img, int cw, int ch, u16* const* planes, detail::CensusRowFn<T> census_row) {
   const i64 W = img.width(), H = img.height();
   const int rw = cw / 2, rh = ch / 2;
   const std::size_t padded_width = static_cast<std::size_t>(W + 2 * rw);
@@ -371,18 +370,9 @@ void census_transform(View<const T> img, int cw, int ch, u16* const* planes, det
       }
       std::copy(src, src + W, dst + rw);
     }
-    const T* centre = rows.data() + static_cast<std::size_t>(rh) * padded_width + rw;
-    int j = 0;
-    for (int k = 0; k * 16 < cw * ch - 1; ++k) std::fill_n(planes[k] + y * W, W, u16{0});
-    for (int dy = 0; dy < ch; ++dy) {
-      for (int dx = 0; dx < cw; ++dx) {
-        if (dy == rh && dx == rw) continue;
-        const T* r = rows.data() + static_cast<std::size_t>(dy) * padded_width + dx;
-        u16* bits = planes[j / 16] + y * W;
-        shift_in(bits, r, centre, static_cast<int>(W));
-        ++j;
-      }
-    }
+    u16* plane_rows[detail::kMaxCensusPlanes];
+    for (int k = 0; k * 16 < cw * ch - 1; ++k) plane_rows[k] = planes[k] + y * W;
+    census_row(rows.data(), padded_width, cw, ch, static_cast<int>(W), plane_rows);
   }
 }
 
@@ -487,12 +477,12 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
   normalize(left, lo, hi, b.inten_l, b.valid_l, kern.normalize_f32);
   normalize(right, lo, hi, b.inten_r, b.valid_r, kern.normalize_f32);
   if (census) {
-    detail::CensusBitsFn<T> shift_in;
-    if constexpr (std::is_same_v<T, u8>) shift_in = kern.census_bits_u8;
-    else if constexpr (std::is_same_v<T, u16>) shift_in = kern.census_bits_u16;
-    else shift_in = kern.census_bits_f32;
-    census_transform(left, options.census_width, options.census_height, b.census_l, shift_in);
-    census_transform(right, options.census_width, options.census_height, b.census_r, shift_in);
+    detail::CensusRowFn<T> row_fn;
+    if constexpr (std::is_same_v<T, u8>) row_fn = kern.census_row_u8;
+    else if constexpr (std::is_same_v<T, u16>) row_fn = kern.census_row_u16;
+    else row_fn = kern.census_row_f32;
+    census_transform(left, options.census_width, options.census_height, b.census_l, row_fn);
+    census_transform(right, options.census_width, options.census_height, b.census_r, row_fn);
   } else {
     gradient_x(b.inten_l, W, H, b.grad_l);
     gradient_x(b.inten_r, Wr, Hr, b.grad_r);

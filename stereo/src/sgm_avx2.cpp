@@ -105,9 +105,9 @@ const SgmKernels& avx2_kernels() {
                              {&avx2_isa::aggregate_row<V, 1, false>, &avx2_isa::aggregate_row<V, 1, true>},
                              {&avx2_isa::aggregate_row<V, 2, false>, &avx2_isa::aggregate_row<V, 2, true>}},
                             &avx2_isa::wta_row<V>,
-                            &avx2_isa::census_bits_row<std::uint8_t>,
-                            &avx2_isa::census_bits_row<std::uint16_t>,
-                            &avx2_isa::census_bits_row<float>,
+                            &avx2_isa::census_row<std::uint8_t>,
+                            &avx2_isa::census_row<std::uint16_t>,
+                            &avx2_isa::census_row<float>,
                             &avx2_isa::normalize_f32_row,
                             &avx2_isa::disparity_fixed_point_row};
   return k;

@@ -9,6 +9,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <type_traits>
 
 #include "sgm_simd.hpp"
 
@@ -107,6 +108,54 @@ struct V {
   }
   static reg select_le(reg a, reg b, reg x, reg y) { return _mm512_mask_mov_epi16(y, _mm512_cmple_epu16_mask(a, b), x); }
 };
+
+// CensusRowFn with the bits of each plane in a register: for 32 pixels at a
+// time, every offset of the plane is one compare into a mask and one
+// shift-in (acc = 2 acc + bit), and each plane is stored once (the generic
+// census_row reads and writes the plane once per offset). The remaining
+// pixels of the row go through census_row.
+template <class T>
+inline __mmask32 less_than32(const T* a, const T* b) {
+  if constexpr (std::is_same_v<T, std::uint8_t>) {
+    return _mm256_cmplt_epu8_mask(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(a)),
+                                  _mm256_loadu_si256(reinterpret_cast<const __m256i*>(b)));
+  } else if constexpr (std::is_same_v<T, std::uint16_t>) {
+    return _mm512_cmplt_epu16_mask(_mm512_loadu_si512(a), _mm512_loadu_si512(b));
+  } else {  // ordered and quiet: false for NaN, as the scalar <
+    const __mmask16 lo = _mm512_cmp_ps_mask(_mm512_loadu_ps(a), _mm512_loadu_ps(b), _CMP_LT_OQ);
+    const __mmask16 hi = _mm512_cmp_ps_mask(_mm512_loadu_ps(a + 16), _mm512_loadu_ps(b + 16), _CMP_LT_OQ);
+    return static_cast<__mmask32>(_mm512_kunpackw(hi, lo));
+  }
+}
+
+template <class T>
+void census_row_avx512(const T* rows, std::size_t padded_width, int cw, int ch, int n, u16* const* planes) {
+  const int rw = cw / 2, rh = ch / 2, offsets = cw * ch - 1;
+  const T* centre = rows + static_cast<std::size_t>(rh) * padded_width + rw;
+  const __m512i one = _mm512_set1_epi16(1);
+  const int blocks = n / 32 * 32;
+  for (int x = 0; x < blocks; x += 32) {
+    __m512i acc = _mm512_setzero_si512();
+    int j = 0;
+    for (int dy = 0; dy < ch; ++dy)
+      for (int dx = 0; dx < cw; ++dx) {
+        if (dy == rh && dx == rw) continue;
+        const __mmask32 lt = less_than32(rows + static_cast<std::size_t>(dy) * padded_width + dx + x, centre + x);
+        acc = _mm512_add_epi16(acc, acc);
+        acc = _mm512_mask_add_epi16(acc, lt, acc, one);
+        ++j;
+        if (j % 16 == 0 || j == offsets) {
+          _mm512_storeu_si512(planes[(j - 1) / 16] + x, acc);
+          acc = _mm512_setzero_si512();
+        }
+      }
+  }
+  if (blocks < n) {
+    u16* tail[kMaxCensusPlanes];
+    for (int k = 0; k * 16 < offsets; ++k) tail[k] = planes[k] + blocks;
+    census_row(rows + blocks, padded_width, cw, ch, n - blocks, tail);
+  }
+}
 
 }  // namespace avx512_isa
 }  // namespace tessera::stereo::detail
@@ -223,9 +272,9 @@ const SgmKernels& avx512_kernels() {
                              {&avx512_isa::aggregate_row<V, 1, false>, &avx512_isa::aggregate_row<V, 1, true>},
                              {&avx512_isa::aggregate_row<V, 2, false>, &avx512_isa::aggregate_row<V, 2, true>}},
                             &avx512_isa::wta_row<V>,
-                            &avx512_isa::census_bits_row<std::uint8_t>,
-                            &avx512_isa::census_bits_row<std::uint16_t>,
-                            &avx512_isa::census_bits_row<float>,
+                            &avx512_isa::census_row_avx512<std::uint8_t>,
+                            &avx512_isa::census_row_avx512<std::uint16_t>,
+                            &avx512_isa::census_row_avx512<float>,
                             &avx512_isa::normalize_f32_row,
                             &avx512_isa::disparity_fixed_point_row};
   return k;

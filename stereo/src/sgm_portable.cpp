@@ -140,9 +140,9 @@ const SgmKernels& portable_kernels() {
                              {&portable_isa::aggregate_row<V, 1, false>, &portable_isa::aggregate_row<V, 1, true>},
                              {&portable_isa::aggregate_row<V, 2, false>, &portable_isa::aggregate_row<V, 2, true>}},
                             &portable_isa::wta_row<V>,
-                            &portable_isa::census_bits_row<std::uint8_t>,
-                            &portable_isa::census_bits_row<std::uint16_t>,
-                            &portable_isa::census_bits_row<float>,
+                            &portable_isa::census_row<std::uint8_t>,
+                            &portable_isa::census_row<std::uint16_t>,
+                            &portable_isa::census_row<float>,
                             &portable_isa::normalize_f32_row,
                             &portable_isa::disparity_fixed_point_row};
   return k;

@@ -62,6 +62,22 @@ void census_bits_row(u16* bits, const T* neighbour, const T* centre, int n) {
   for (int x = 0; x < n; ++x) bits[x] = static_cast<u16>((bits[x] << 1) | u16(neighbour[x] < centre[x]));
 }
 
+// CensusRowFn: the planes cleared, then one census_bits_row per offset.
+template <class T>
+void census_row(const T* rows, std::size_t padded_width, int cw, int ch, int n, u16* const* planes) {
+  const int rw = cw / 2, rh = ch / 2;
+  const T* centre = rows + static_cast<std::size_t>(rh) * padded_width + rw;
+  for (int k = 0; k * 16 < cw * ch - 1; ++k)
+    for (int x = 0; x < n; ++x) planes[k][x] = 0;
+  int j = 0;
+  for (int dy = 0; dy < ch; ++dy)
+    for (int dx = 0; dx < cw; ++dx) {
+      if (dy == rh && dx == rw) continue;
+      census_bits_row(planes[j / 16], rows + static_cast<std::size_t>(dy) * padded_width + dx, centre, n);
+      ++j;
+    }
+}
+
 // NormalizeFn: the rounding of `normalized` in sgm.cpp as selections, so
 // that the compiler vectorizes the loop (the conversions only ever see
 // values in [0, 255]).

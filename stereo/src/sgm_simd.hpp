@@ -165,9 +165,15 @@ struct WtaArgs {
 };
 
 using CensusCostFn = void (*)(const CensusCostArgs&);
-// bits[x] = bits[x] << 1 | (neighbour[x] < centre[x]) for x < n.
+// The census planes of one row of n pixels from the ch rows around it:
+// rows + dy * padded_width + rw + x is pixel x of row y + dy - ch / 2 (edges
+// replicated, rw = cw / 2 pixels on each side). Window offset j (row-major,
+// centre skipped) is bit 15 - (j % 16) of plane j / 16 when that plane is
+// full, i.e. each offset shifts the bit "neighbour < centre" in at the
+// bottom; planes[k] is the row of plane k.
 template <class T>
-using CensusBitsFn = void (*)(std::uint16_t* bits, const T* neighbour, const T* centre, int n);
+using CensusRowFn = void (*)(const T* rows, std::size_t padded_width, int cw, int ch, int n,
+                             std::uint16_t* const* planes);
 using AggregateFn = void (*)(const AggregateArgs&);
 using WtaFn = void (*)(const WtaArgs&);
 // Normalized intensity (0..255, lround((v - lo) * scale) clamped, 0 for
@@ -184,9 +190,9 @@ struct SgmKernels {
   AggregateFn aggregate[3][2];
   WtaFn wta;
   // The census transform's inner loop by pixel type.
-  CensusBitsFn<std::uint8_t> census_bits_u8;
-  CensusBitsFn<std::uint16_t> census_bits_u16;
-  CensusBitsFn<float> census_bits_f32;
+  CensusRowFn<std::uint8_t> census_row_u8;
+  CensusRowFn<std::uint16_t> census_row_u16;
+  CensusRowFn<float> census_row_f32;
   NormalizeFn normalize_f32;
   FixedPointFn disparity_fixed_point;
 };

@@ -128,8 +128,25 @@ inline __mmask32 less_than32(const T* a, const T* b) {
   }
 }
 
-template <class T>
-void census_row_avx512(const T* rows, std::size_t padded_width, int cw, int ch, int n, u16* const* planes) {
+// Lanes dx .. dx + 15 of the pair (lo, hi) of 32-bit lanes (dx <= 8; the
+// switch folds away once the caller's loop over dx is unrolled).
+inline __m512i lanes_from(__m512i hi, __m512i lo, int dx) {
+  switch (dx) {
+    case 0: return lo;
+    case 1: return _mm512_alignr_epi32(hi, lo, 1);
+    case 2: return _mm512_alignr_epi32(hi, lo, 2);
+    case 3: return _mm512_alignr_epi32(hi, lo, 3);
+    case 4: return _mm512_alignr_epi32(hi, lo, 4);
+    case 5: return _mm512_alignr_epi32(hi, lo, 5);
+    case 6: return _mm512_alignr_epi32(hi, lo, 6);
+    case 7: return _mm512_alignr_epi32(hi, lo, 7);
+    default: return _mm512_alignr_epi32(hi, lo, 8);
+  }
+}
+
+template <class T, int CW>
+void census_row_avx512_cw(const T* rows, std::size_t padded_width, int ch, int n, u16* const* planes) {
+  constexpr int cw = CW;
   const int rw = cw / 2, rh = ch / 2, offsets = cw * ch - 1;
   const T* centre = rows + static_cast<std::size_t>(rh) * padded_width + rw;
   const __m512i one = _mm512_set1_epi16(1);
@@ -137,10 +154,34 @@ void census_row_avx512(const T* rows, std::size_t padded_width, int cw, int ch, 
   for (int x = 0; x < blocks; x += 32) {
     __m512i acc = _mm512_setzero_si512();
     int j = 0;
-    for (int dy = 0; dy < ch; ++dy)
+    // Float rows: the 32 + cw - 1 pixels of a window row as three vectors,
+    // each offset's neighbours as lane shifts (valignd) of them rather than
+    // two more unaligned loads.
+    __m512 c_lo, c_hi;
+    if constexpr (std::is_same_v<T, float>) {
+      c_lo = _mm512_loadu_ps(centre + x);
+      c_hi = _mm512_loadu_ps(centre + x + 16);
+    }
+    for (int dy = 0; dy < ch; ++dy) {
+      const T* row = rows + static_cast<std::size_t>(dy) * padded_width + x;
+      __m512i r0, r1, r2;
+      if constexpr (std::is_same_v<T, float>) {
+        r0 = _mm512_castps_si512(_mm512_loadu_ps(row));
+        r1 = _mm512_castps_si512(_mm512_loadu_ps(row + 16));
+        r2 = _mm512_castps_si512(_mm512_loadu_ps(row + 32));  // cw - 1 <= 8 < 16 of them are used
+      }
+#pragma GCC unroll 9
       for (int dx = 0; dx < cw; ++dx) {
         if (dy == rh && dx == rw) continue;
-        const __mmask32 lt = less_than32(rows + static_cast<std::size_t>(dy) * padded_width + dx + x, centre + x);
+        __mmask32 lt;
+        if constexpr (std::is_same_v<T, float>) {
+          const __m512 lo = _mm512_castsi512_ps(lanes_from(r1, r0, dx));
+          const __m512 hi = _mm512_castsi512_ps(lanes_from(r2, r1, dx));
+          lt = static_cast<__mmask32>(
+              _mm512_kunpackw(_mm512_cmp_ps_mask(hi, c_hi, _CMP_LT_OQ), _mm512_cmp_ps_mask(lo, c_lo, _CMP_LT_OQ)));
+        } else {
+          lt = less_than32(row + dx, centre + x);
+        }
         acc = _mm512_add_epi16(acc, acc);
         acc = _mm512_mask_add_epi16(acc, lt, acc, one);
         ++j;
@@ -149,11 +190,22 @@ void census_row_avx512(const T* rows, std::size_t padded_width, int cw, int ch, 
           acc = _mm512_setzero_si512();
         }
       }
+    }
   }
   if (blocks < n) {
     u16* tail[kMaxCensusPlanes];
     for (int k = 0; k * 16 < offsets; ++k) tail[k] = planes[k] + blocks;
     census_row(rows + blocks, padded_width, cw, ch, n - blocks, tail);
+  }
+}
+
+template <class T>
+void census_row_avx512(const T* rows, std::size_t padded_width, int cw, int ch, int n, u16* const* planes) {
+  switch (cw) {
+    case 3: return census_row_avx512_cw<T, 3>(rows, padded_width, ch, n, planes);
+    case 5: return census_row_avx512_cw<T, 5>(rows, padded_width, ch, n, planes);
+    case 7: return census_row_avx512_cw<T, 7>(rows, padded_width, ch, n, planes);
+    default: return census_row_avx512_cw<T, 9>(rows, padded_width, ch, n, planes);
   }
 }
 

@@ -109,6 +109,35 @@ struct V {
   static reg select_le(reg a, reg b, reg x, reg y) { return _mm512_mask_mov_epi16(y, _mm512_cmple_epu16_mask(a, b), x); }
 };
 
+// NormalizeFn: normalize_f32_row's arithmetic on 8 doubles at a time (the
+// same IEEE operations in the same order, so the same bytes); the tail goes
+// through normalize_f32_row.
+void normalize_f32_avx512(const float* in, int n, double lo, double scale, std::uint8_t* intensity,
+                          std::uint8_t* valid) {
+  const __m512d vlo = _mm512_set1_pd(lo), vscale = _mm512_set1_pd(scale);
+  const __m512d half = _mm512_set1_pd(0.5), high_from = _mm512_set1_pd(254.5), huge_from = _mm512_set1_pd(0x1p63);
+  const __m512d c255 = _mm512_set1_pd(255.0), zero = _mm512_setzero_pd();
+  const __m256i i255 = _mm256_set1_epi32(255), izero = _mm256_setzero_si256(), ione = _mm256_set1_epi32(1);
+  int x = 0;
+  for (; x + 8 <= n; x += 8) {
+    const __m256 v = _mm256_loadu_ps(in + x);
+    const __m512d t = _mm512_mul_pd(_mm512_sub_pd(_mm512_cvtps_pd(v), vlo), vscale);
+    const __mmask8 not_low = _mm512_cmp_pd_mask(t, half, _CMP_GE_OQ);  // false for NaN
+    const __mmask8 high = _mm512_cmp_pd_mask(t, high_from, _CMP_GE_OQ);
+    const __mmask8 huge = _mm512_cmp_pd_mask(t, huge_from, _CMP_GE_OQ);
+    const __m512d c = _mm512_mask_blend_pd(not_low, zero, _mm512_mask_blend_pd(high, t, c255));
+    const __m256i r = _mm512_cvttpd_epi32(c);
+    const __mmask8 up = _mm512_cmp_pd_mask(_mm512_sub_pd(c, _mm512_cvtepi32_pd(r)), half, _CMP_GE_OQ);
+    __m256i out = _mm256_mask_add_epi32(r, up, r, ione);
+    out = _mm256_mask_blend_epi32(high, out, _mm256_mask_blend_epi32(huge, i255, izero));
+    out = _mm256_mask_blend_epi32(not_low, izero, out);
+    _mm_storel_epi64(reinterpret_cast<__m128i*>(intensity + x), _mm256_cvtepi32_epi8(out));
+    const __mmask8 ok = _mm256_cmp_ps_mask(v, v, _CMP_ORD_Q);
+    _mm_storel_epi64(reinterpret_cast<__m128i*>(valid + x), _mm_maskz_set1_epi8(ok, 1));
+  }
+  if (x < n) normalize_f32_row(in + x, n - x, lo, scale, intensity + x, valid + x);
+}
+
 // CensusRowFn with the bits of each plane in a register: for 32 pixels at a
 // time, every offset of the plane is one compare into a mask and one
 // shift-in (acc = 2 acc + bit), and each plane is stored once (the generic
@@ -327,7 +356,7 @@ const SgmKernels& avx512_kernels() {
                             &avx512_isa::census_row_avx512<std::uint8_t>,
                             &avx512_isa::census_row_avx512<std::uint16_t>,
                             &avx512_isa::census_row_avx512<float>,
-                            &avx512_isa::normalize_f32_row,
+                            &avx512_isa::normalize_f32_avx512,
                             &avx512_isa::disparity_fixed_point_row};
   return k;
 }

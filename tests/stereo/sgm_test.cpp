@@ -231,6 +231,46 @@ TEST(Sgm, SimdPathsAreBitIdentical) {
   EXPECT_GT(compared, 0) << "no SIMD path on this CPU to compare with the portable one";
 }
 
+// Float views go through each SIMD path's own normalization (to 0..255)
+// and census loops: values on the rounding edges of the normalization
+// (k + 0.5, just below it, the clamps at 0.5 and 254.5), out of range, inf
+// and NaN give the same disparities on every path.
+TEST(Sgm, SimdPathsAreBitIdenticalOnFloatEdgeValues) {
+  const i64 w = 160, h = 60;
+  const float edges[] = {0.5f, 0.49999997f, 1.5f, 2.4999998f, 127.5f, 128.49998f, 254.5f, 254.49998f, 255.0f,
+                         300.0f, -5.0f, 1e30f, std::numeric_limits<float>::infinity(),
+                         -std::numeric_limits<float>::infinity(), std::numeric_limits<float>::quiet_NaN()};
+  const Image<std::uint8_t> texture = random_texture(w + 16, h, 5);
+  Image<float> left(w, h), right(w, h);
+  for (i64 y = 0; y < h; ++y)
+    for (i64 x = 0; x < w; ++x) {
+      // Mostly texture (so that matching has something to find), one pixel
+      // in five an edge value.
+      const std::uint8_t t = texture(x + 8, y);
+      left(x, y) = t % 5 == 0 ? edges[t % std::size(edges)] : float(t) + 0.5f;
+      const std::uint8_t u = texture(x + 13, y);  // the left view shifted by -5
+      right(x, y) = u % 5 == 0 ? edges[u % std::size(edges)] : float(u) + 0.5f;
+    }
+  int compared = 0;
+  for (SimdPath simd : {SimdPath::Avx2, SimdPath::Avx512}) {
+    if (!simd_path_supported(simd)) continue;
+    SgmOptions o = base_options(-12, 3);
+    o.intensity_min = 0;
+    o.intensity_max = 255;
+    o.p2_gradient_scale = 1;  // P2 = p2 / (1 + |dI|): one intensity level changes it a lot
+    Image<float> ref(w, h), out(w, h);
+    o.simd = SimdPath::Portable;
+    const SgmSummary r = sgm_match<float>(left.view(), right.view(), ref.view(), o);
+    o.simd = simd;
+    const SgmSummary s = sgm_match<float>(left.view(), right.view(), out.view(), o);
+    EXPECT_GT(r.valid, w * h / 2) << "the pair should mostly match";
+    EXPECT_EQ(s.valid, r.valid) << simd_path_name(simd);
+    EXPECT_EQ(std::memcmp(ref.data(), out.data(), sizeof(float) * w * h), 0) << simd_path_name(simd);
+    ++compared;
+  }
+  EXPECT_GT(compared, 0) << "no SIMD path on this CPU to compare with the portable one";
+}
+
 // The same intensities as 8-bit, 16-bit and float views give the same
 // disparities: the integer views normalize through a table and the float
 // view by arithmetic, and each type has its own census transform loop per

@@ -209,7 +209,7 @@ class MatcherKernel final : public TileKernel {
                  : opencv_sgbm_bytes(window.width, window.height, options_.opencv_options(r));
     };
     std::int64_t worst = 0;
-    if (options_.ranges.is_set() && !extent.empty()) {
+    if (!extent.empty()) {  // the grid's own tiles: windows clipped to the raster, ranges per tile
       const TileGrid grid(extent, tile_width, tile_height, halo_);
       for (i64 id = 0; id < grid.size(); ++id) {
         const Rect w = grid.tile(id).read;

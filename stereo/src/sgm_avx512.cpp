@@ -197,7 +197,10 @@ void census_row_avx512_cw(const T* rows, std::size_t padded_width, int ch, int n
       if constexpr (std::is_same_v<T, float>) {
         r0 = _mm512_castps_si512(_mm512_loadu_ps(row));
         r1 = _mm512_castps_si512(_mm512_loadu_ps(row + 16));
-        r2 = _mm512_castps_si512(_mm512_loadu_ps(row + 32));  // cw - 1 <= 8 < 16 of them are used
+        // Only lanes 0..7 (cw - 1 <= 8) are used, and only they exist at the
+        // end of the last window row: a masked load, which does not touch
+        // the others.
+        r2 = _mm512_castps_si512(_mm512_maskz_loadu_ps(0x00FF, row + 32));
       }
 #pragma GCC unroll 9
       for (int dx = 0; dx < cw; ++dx) {

@@ -193,7 +193,7 @@ Buffers carve(Arena& arena, i64 W, i64 H, i64 Wr, i64 Hr, int dp, const SgmOptio
   if (o.cost == SgmCost::Census) {
     for (int k = 0; k < census_planes(o); ++k) {
       b.census_l[k] = arena.take<u16>(n);
-      b.census_r[k] = arena.take<u16>(nr);
+      b.census_r[k] = arena.take<u16>(nr + row);  // + zeros: read in place past the last row (cost_row)
       b.plane_r[k] = arena.take<u16>(row);
     }
   } else {
@@ -483,6 +483,8 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
     else row_fn = kern.census_row_f32;
     census_transform(left, options.census_width, options.census_height, b.census_l, row_fn);
     census_transform(right, options.census_width, options.census_height, b.census_r, row_fn);
+    for (int k = 0; k < census_planes(options); ++k)
+      std::fill_n(b.census_r[k] + static_cast<std::size_t>(Wr) * Hr, row_len, u16(0));
   } else {
     gradient_x(b.inten_l, W, H, b.grad_l);
     gradient_x(b.inten_r, Wr, Hr, b.grad_r);
@@ -525,11 +527,18 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
     const std::size_t r0 = row_in_right ? static_cast<std::size_t>((gy - ry0) * Wr + (first_rx + i0 - rx0)) : 0;
     std::fill_n(b.floor, row_len, cost_max);
     for (int i = i0; i < i1; ++i) b.floor[i] = b.valid_r[r0 + (i - i0)] ? u16(0) : cost_max;
+    // When the row's right pixels start at index 0 (all but tiles clipped
+    // on the left) the census planes are read in place: the entries from i1
+    // to row_len (the next row's, or the zeros after the last row) have
+    // floor = cost_max, and any Hamming distance of census strings is at
+    // most cost_max, so they cost cost_max as the zeros of a copy would.
+    const bool planes_in_place = i0 == 0;
     if (census) {
-      for (int k = 0; k < planes; ++k) {
-        std::fill_n(b.plane_r[k], row_len, u16(0));
-        std::copy_n(b.census_r[k] + r0, i1 - i0, b.plane_r[k] + i0);
-      }
+      if (!planes_in_place)
+        for (int k = 0; k < planes; ++k) {
+          std::fill_n(b.plane_r[k], row_len, u16(0));
+          std::copy_n(b.census_r[k] + r0, i1 - i0, b.plane_r[k] + i0);
+        }
     } else {
       std::fill_n(b.inten_row, row_len, u8(0));
       std::fill_n(b.grad_row, row_len, u8(0));
@@ -545,7 +554,7 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
       a.planes = planes;
       for (int k = 0; k < planes; ++k) {
         a.left[k] = b.census_l[k] + static_cast<std::size_t>(y) * W;
-        a.right[k] = b.plane_r[k];
+        a.right[k] = planes_in_place ? b.census_r[k] + r0 : b.plane_r[k];
       }
       a.floor = b.floor;
       a.left_valid = vl;

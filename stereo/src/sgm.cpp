@@ -311,20 +311,11 @@ void value_range(View<const T> img, double& lo, double& hi) {
   }
 }
 
-// Normalized intensity (0..255) and validity of every pixel of a view. For
-// 8- and 16-bit views larger than their value range, a table of every value
-// (the same formula) replaces the per-pixel libm lround; float rows go
-// through the SIMD unit's loop (the same formula, vectorized).
+// The integer views of normalize(): every pixel is valid.
 template <class T>
-void normalize(View<const T> img, double lo, double hi, u8* inten, u8* valid, detail::NormalizeFn normalize_f32) {
-  const double scale = 255.0 / (hi - lo);
+void normalize_integers(View<const T> img, double lo, double scale, u8* inten, u8* valid) {
   const i64 W = img.width(), H = img.height();
-  if constexpr (std::is_same_v<T, float>) {
-    for (i64 y = 0; y < H; ++y)
-      normalize_f32(img.row(img.y0() + y), static_cast<int>(W), lo, scale, inten + y * W, valid + y * W);
-    return;
-  }
-  if constexpr (std::is_integral_v<T> && sizeof(T) <= 2) {
+  if constexpr (sizeof(T) <= 2) {
     constexpr std::size_t values = std::size_t{1} << (8 * sizeof(T));
     if (static_cast<std::size_t>(W * H) > values) {
       std::vector<u8> table(values);
@@ -339,14 +330,27 @@ void normalize(View<const T> img, double lo, double hi, u8* inten, u8* valid, de
   }
   for (i64 y = 0; y < H; ++y) {
     const T* row = img.row(img.y0() + y);
-    for (i64 x = 0; x < W; ++x) {
-      const T v = row[x];
-      const bool ok = is_valid_pixel(v);
-      valid[y * W + x] = ok;
-      inten[y * W + x] = ok ? normalized(static_cast<double>(v), lo, scale) : u8(0);
-    }
+    for (i64 x = 0; x < W; ++x) inten[y * W + x] = normalized(static_cast<double>(row[x]), lo, scale);
+  }
+  std::fill_n(valid, W * H, u8(1));
+}
+
+// Normalized intensity (0..255) and validity of every pixel of a view. For
+// 8- and 16-bit views larger than their value range, a table of every value
+// (the same formula) replaces the per-pixel libm lround; float rows go
+// through the SIMD unit's loop (the same formula, vectorized).
+template <class T>
+void normalize(View<const T> img, double lo, double hi, u8* inten, u8* valid, detail::NormalizeFn normalize_f32) {
+  const double scale = 255.0 / (hi - lo);
+  const i64 W = img.width(), H = img.height();
+  if constexpr (std::is_same_v<T, float>) {
+    for (i64 y = 0; y < H; ++y)
+      normalize_f32(img.row(img.y0() + y), static_cast<int>(W), lo, scale, inten + y * W, valid + y * W);
+  } else {
+    normalize_integers(img, lo, scale, inten, valid);
   }
 }
+
 
 // Census bit string of a cw x ch window (centre excluded), bit = neighbour
 // darker than the centre, in 16-bit planes: window offset j (row-major,

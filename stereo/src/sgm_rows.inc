@@ -97,17 +97,21 @@ void normalize_f32_row(const float* in, int n, double lo, double scale, std::uin
   }
 }
 
-// FixedPointFn: truncate, then step away from zero when the (exact)
-// fraction reaches one half; NaN lanes compute on 0 and are replaced.
+// lround of a float of magnitude below 2^31: truncate, then step away from
+// zero when the (exact) fraction reaches one half.
+inline int round_half_away(float v) {
+  const int t = static_cast<int>(v);
+  const float f = v - static_cast<float>(t);
+  return t + (f >= 0.5f) - (f <= -0.5f);
+}
+
+// FixedPointFn: round_half_away of 16 D; NaN lanes compute on 0 and are
+// replaced.
 void disparity_fixed_point_row(const float* disparity, std::size_t n, short invalid, short* out) {
   for (std::size_t i = 0; i < n; ++i) {
     const float d16 = disparity[i] * 16.0f;
     const bool nan = d16 != d16;
-    const float z = nan ? 0.0f : d16;
-    const int t = static_cast<int>(z);
-    const float f = z - static_cast<float>(t);
-    const int r = t + (f >= 0.5f) - (f <= -0.5f);
-    out[i] = nan ? invalid : static_cast<short>(r);
+    out[i] = nan ? invalid : static_cast<short>(round_half_away(nan ? 0.0f : d16));
   }
 }
 
@@ -305,8 +309,7 @@ void aggregate_row_chunks(const AggregateArgs& a) {
     // ahead, before this chunk's store (in place, dx = 0 overwrites it).
     reg v_cur[K], v_last[K];
     // The horizontal path: the previous, current and next chunk of the
-    // predecessor. Row-to-row paths: the d - 1 neighbour of the chunk, loaded
-    // before the previous chunk's store (in place, dx = 0 overwrites it).
+    // predecessor.
     reg h_last = inf, h_cur = V::load(hprev);
     for (int k = 0; k < K; ++k) {
       v_acc[k] = inf;
@@ -470,14 +473,6 @@ inline double subpixel_offset(int below, int at, int above, bool equiangular, bo
   // double into the branches of a selection.
   const int numerator = (below - above) & -static_cast<int>(use);
   return numerator / (2.0 * (denom > 0 ? denom : 1));
-}
-
-// lround of a float of magnitude below 2^31: truncate, then step away from
-// zero when the (exact) fraction reaches one half.
-inline int round_half_away(float v) {
-  const int t = static_cast<int>(v);
-  const float f = v - static_cast<float>(t);
-  return t + (f >= 0.5f) - (f <= -0.5f);
 }
 
 // The left disparity of each pixel: the best d, refined by the sub-pixel fit

@@ -2,6 +2,7 @@
 # (header-only) and zstd only: never GDAL, OpenCV or Ceres.
 tessera_add_module(core SOURCES
   src/error.cpp
+  src/arena.cpp
   src/rect.cpp
   src/pixel_type.cpp
   src/units.cpp
@@ -11,6 +12,7 @@ tessera_add_module(core SOURCES
   src/raster_source.cpp
   src/chip_file.cpp
   src/stream.cpp
+  src/reduce.cpp
   src/tile_store.cpp
   src/atomic_file.cpp
 )

@@ -5,6 +5,8 @@ tessera_add_test(core_tests
     chip_file_test.cpp
     tile_store_test.cpp
     stream_test.cpp
+    kernel_api_test.cpp
+    reduce_test.cpp
     budget_test.cpp
   LIBS tessera::core)
 target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../common)

@@ -57,41 +57,38 @@ TEST(MemoryBudget, HugeChipStreamsWithinBudget) {
   info.type = PixelType::F32;
   auto chip = ChipFile::create(dir / "huge.chip", info);
 
-  KernelSpec gen_spec;
-  gen_spec.name = "ramp";
-  gen_spec.outputs = {OutputPort{"ramp", PixelType::F32}};
-  auto gen = make_kernel(gen_spec, [](const TileContext& ctx, const TileInputs&, const TileOutputs& out,
-                                      std::span<std::byte>) {
-    const View<float> v = out.get<float>(0);
-    for (i64 y = v.y0(); y < v.rect().bottom(); ++y)
-      for (i64 x = v.x0(); x < v.rect().right(); ++x) v(x, y) = static_cast<float>((x + y) % 1024);
-  });
+  const Kernel<> gen{.spec = {.name = "ramp", .outputs = {{.name = "ramp"}}},
+                     .run = [](const auto&, const TileInputs&, const TileOutputs& out) {
+                       const View<float> v = out.get<float>(0);
+                       for (i64 y = v.y0(); y < v.rect().bottom(); ++y)
+                         for (i64 x = v.x0(); x < v.rect().right(); ++x) v(x, y) = static_cast<float>((x + y) % 1024);
+                     }};
   StreamOptions opt;
   opt.memory_budget = budget;
   opt.threads = 2;
   // Let the budget, not the default cap, decide how many tiles are in flight.
   opt.max_tiles_in_flight = 1000;
-  const StreamSummary written = stream(*gen, {}, {chip.get()}, opt);
+  const StreamSummary written = stream(gen, {}, {chip.get()}, opt);
   EXPECT_LE(written.accounted_peak, budget);
   EXPECT_GT(written.accounted_peak, budget / 2) << "the budget was not used: the test proves nothing";
 
   // Read everything back with a halo, summing per tile.
-  KernelSpec sum_spec;
-  sum_spec.name = "checksum";
-  sum_spec.halo = 8;
-  sum_spec.inputs = {InputPort{"in", PixelType::F32}};
-  std::atomic<std::int64_t> total{0};
-  auto sum = make_kernel(sum_spec, [&](const TileContext& ctx, const TileInputs& in, const TileOutputs&,
-                                       std::span<std::byte>) {
-    const View<const float> v = in.get<float>(0);
-    std::int64_t s = 0;
-    for (i64 y = ctx.tile.core.y; y < ctx.tile.core.bottom(); ++y)
-      for (i64 x = ctx.tile.core.x; x < ctx.tile.core.right(); ++x) s += static_cast<std::int64_t>(v(x, y));
-    total += s;
-  });
-  const StreamSummary read = stream(*sum, {chip.get()}, {}, opt);
-  EXPECT_LE(read.accounted_peak, budget);
-  EXPECT_EQ(read.tiles, 40 * 40);
+  struct Sum {
+    std::int64_t total = 0;
+    void operator+=(const Sum& o) { total += o.total; }
+  };
+  const Kernel<Sum> sum{.spec = {.name = "checksum", .halo = 8, .inputs = {{.name = "in"}}},
+                        .run = [](const auto& ctx, const TileInputs& in, const TileOutputs&) {
+                          const View<const float> v = in.get<float>(0);
+                          Sum s;
+                          for (i64 y = ctx.tile.core.y; y < ctx.tile.core.bottom(); ++y)
+                            for (i64 x = ctx.tile.core.x; x < ctx.tile.core.right(); ++x)
+                              s.total += static_cast<std::int64_t>(v(x, y));
+                          return s;
+                        }};
+  const auto read = stream(sum, {chip.get()}, {}, opt);
+  EXPECT_LE(read.stream.accounted_peak, budget);
+  EXPECT_EQ(read.stream.tiles, 40 * 40);
 
   // Expected sum of (x + y) % 1024 over the chip, computed by rows.
   std::int64_t expected = 0;
@@ -102,7 +99,7 @@ TEST(MemoryBudget, HugeChipStreamsWithinBudget) {
     const i64 start = (full * 1024 + y) % 1024;
     for (i64 i = 0; i < rest; ++i) expected += (start + i) % 1024;
   }
-  EXPECT_EQ(total.load(), expected);
+  EXPECT_EQ(read.summary.total, expected);
 
   const std::int64_t rss = peak_rss_bytes();
   ASSERT_GT(rss, 0);
@@ -113,7 +110,7 @@ TEST(MemoryBudget, HugeChipStreamsWithinBudget) {
       << "peak RSS " << format_byte_size(rss) << " (before: " << format_byte_size(rss_before) << ")";
   std::cout << "peak RSS " << format_byte_size(rss) << ", before the job " << format_byte_size(rss_before)
             << "; accounted peaks " << format_byte_size(written.accounted_peak) << " / "
-            << format_byte_size(read.accounted_peak) << "\n";
+            << format_byte_size(read.stream.accounted_peak) << "\n";
 }
 
 }  // namespace tessera

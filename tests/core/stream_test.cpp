@@ -53,21 +53,20 @@ Image<float> whole_image(const Image<float>& in, bool sobel) {
   return out;
 }
 
-std::unique_ptr<TileKernel> filter_kernel(bool sobel, i64 halo) {
-  KernelSpec spec;
-  spec.name = sobel ? "sobel" : "box7";
-  spec.halo = halo;
-  spec.inputs = {InputPort{"image", PixelType::F32}};
-  spec.outputs = {OutputPort{"filtered", PixelType::F32}};
-  return make_kernel(spec, [sobel](const TileContext& ctx, const TileInputs& in, const TileOutputs& out,
-                                   std::span<std::byte>) {
-    const View<const float> src = in.get<float>(0);
-    const View<float> dst = out.get<float>(0);
-    auto get = [&](i64 x, i64 y) { return src(x, y); };
-    for (i64 y = ctx.tile.core.y; y < ctx.tile.core.bottom(); ++y)
-      for (i64 x = ctx.tile.core.x; x < ctx.tile.core.right(); ++x)
-        dst(x, y) = sobel ? sobel_at(get, x, y) : box_at(get, x, y, 3);
-  });
+Kernel<> filter_kernel(bool sobel, i64 halo) {
+  return Kernel<>{
+      .spec = {.name = sobel ? "sobel" : "box7",
+               .halo = halo,
+               .inputs = {{.name = "image"}},
+               .outputs = {{.name = "filtered"}}},
+      .run = [sobel](const auto& ctx, const TileInputs& in, const TileOutputs& out) {
+        const View<const float> src = in.get<float>(0);
+        const View<float> dst = out.get<float>(0);
+        auto get = [&](i64 x, i64 y) { return src(x, y); };
+        for (i64 y = ctx.tile.core.y; y < ctx.tile.core.bottom(); ++y)
+          for (i64 x = ctx.tile.core.x; x < ctx.tile.core.right(); ++x)
+            dst(x, y) = sobel ? sobel_at(get, x, y) : box_at(get, x, y, 3);
+      }};
 }
 
 struct Case {
@@ -91,7 +90,7 @@ TEST_P(TileInvariance, TiledEqualsWholeImage) {
   StreamOptions opt;
   opt.tile_width = opt.tile_height = c.tile;
   opt.threads = c.threads;
-  const StreamSummary s = stream(*kernel, {&src}, {&dst}, opt);
+  const StreamSummary s = stream(kernel, {&src}, {&dst}, opt);
   EXPECT_EQ(s.tiles, ((613 + c.tile - 1) / c.tile) * ((421 + c.tile - 1) / c.tile));
   EXPECT_LE(s.accounted_peak, s.budget);
   for (i64 y = 0; y < 421; ++y)
@@ -126,7 +125,7 @@ TEST(Stream, ChipFilesWithTypeConversion) {
   auto kernel = filter_kernel(false, 3);
   StreamOptions opt;
   opt.tile_width = opt.tile_height = 100;
-  stream(*kernel, {reopened.get()}, {out.get()}, opt);
+  stream(kernel, {reopened.get()}, {out.get()}, opt);
   out->commit();
   const Image<float> expected = whole_image(as_float, false);
   const Image<float> got = ChipFile::open(dir / "out.chip")->read_image<float>(0, Rect{0, 0, 700, 300});
@@ -137,82 +136,76 @@ TEST(Stream, ChipFilesWithTypeConversion) {
 TEST(Stream, EdgePolicies) {
   ImageRaster<float> src(10, 10, 1, 5.f);
   for (auto policy : {EdgePolicy::Constant, EdgePolicy::Nodata, EdgePolicy::Replicate}) {
-    KernelSpec spec;
-    spec.name = "edges";
-    spec.halo = 2;
-    InputPort port{"in", PixelType::F32};
-    port.edge = policy;
-    port.constant = -3;
-    spec.inputs = {port};
-    std::atomic<int> checked{0};
-    auto k = make_kernel(spec, [&](const TileContext&, const TileInputs& in, const TileOutputs&, std::span<std::byte>) {
-      const View<const float> v = in.get<float>(0);
-      EXPECT_EQ(v.rect().width, 14);
-      const float corner = v(-2, -2), inside = v(0, 0);
-      EXPECT_EQ(inside, 5.f);
-      if (policy == EdgePolicy::Constant) {
-        EXPECT_EQ(corner, -3.f);
-      } else if (policy == EdgePolicy::Nodata) {
-        EXPECT_TRUE(std::isnan(corner));
-      } else {
-        EXPECT_EQ(corner, 5.f);
-      }
-      ++checked;
-    });
+    struct Checked {
+      int tiles = 0;
+      void operator+=(const Checked& o) { tiles += o.tiles; }
+    };
+    const Kernel<Checked> k{
+        .spec = {.name = "edges", .halo = 2, .inputs = {{.name = "in", .edge = policy, .constant = -3}}},
+        .run = [policy](const auto&, const TileInputs& in, const TileOutputs&) {
+          const View<const float> v = in.get<float>(0);
+          EXPECT_EQ(v.rect().width, 14);
+          const float corner = v(-2, -2), inside = v(0, 0);
+          EXPECT_EQ(inside, 5.f);
+          if (policy == EdgePolicy::Constant) {
+            EXPECT_EQ(corner, -3.f);
+          } else if (policy == EdgePolicy::Nodata) {
+            EXPECT_TRUE(std::isnan(corner));
+          } else {
+            EXPECT_EQ(corner, 5.f);
+          }
+          return Checked{1};
+        }};
     StreamOptions opt;
     opt.tile_width = opt.tile_height = 10;
-    stream(*k, {&src}, {}, opt);
-    EXPECT_EQ(checked.load(), 1);
+    EXPECT_EQ(stream(k, {&src}, {}, opt).summary.tiles, 1);
   }
 }
 
-TEST(Stream, DataDependentWindowOffTheRaster) {
+TEST(Stream, PlannedWindowOffTheRaster) {
   // A window entirely right of the raster replicates the last column.
   ImageRaster<float> src(20, 20, 1);
   for (i64 y = 0; y < 20; ++y)
     for (i64 x = 0; x < 20; ++x) src.band(0)(x, y) = float(x + 100 * y);
-  KernelSpec spec;
-  spec.name = "shifted";
-  InputPort port{"in", PixelType::F64};
-  port.window = [](const Tile& t) { return t.core.translated(50, 0); };
-  spec.inputs = {port};
-  spec.outputs = {OutputPort{"out", PixelType::F32}};
-  auto k = make_kernel(spec, [](const TileContext& ctx, const TileInputs& in, const TileOutputs& out,
-                                std::span<std::byte>) {
-    const View<const double> v = in.get<double>(0);
-    for (i64 y = ctx.tile.core.y; y < ctx.tile.core.bottom(); ++y)
-      for (i64 x = ctx.tile.core.x; x < ctx.tile.core.right(); ++x)
-        out.get<float>(0)(x, y) = static_cast<float>(v(x + 50, y));
-  });
+  const Kernel<> k{
+      .spec = {.name = "shifted",
+               .inputs = {{.name = "in", .type = PixelType::F64, .window = Window::Planned}},
+               .outputs = {{.name = "out"}}},
+      .plan = [](const PlanContext& p) { return TilePlan{.windows = {p.tile.core.translated(50, 0)}}; },
+      .run = [](const auto& ctx, const TileInputs& in, const TileOutputs& out) {
+        const View<const double> v = in.get<double>(0);
+        for (i64 y = ctx.tile.core.y; y < ctx.tile.core.bottom(); ++y)
+          for (i64 x = ctx.tile.core.x; x < ctx.tile.core.right(); ++x)
+            out.get<float>(0)(x, y) = static_cast<float>(v(x + 50, y));
+      }};
   ImageRaster<float> dst(20, 20, 1);
   StreamOptions opt;
   opt.tile_width = opt.tile_height = 8;
-  stream(*k, {&src}, {&dst}, opt);
+  stream(k, {&src}, {&dst}, opt);
   for (i64 y = 0; y < 20; ++y) EXPECT_EQ(dst.band(0)(3, y), float(19 + 100 * y));
 }
 
 // Accumulation: every tile adds values over its padded footprint. Sums are
 // formed in tile-id order, so they are identical for any thread count.
 Image<double> accumulate_with(int threads) {
-  KernelSpec spec;
-  spec.name = "splat";
-  spec.halo = 7;
-  spec.outputs = {OutputPort{"sum", PixelType::F64, 2, true}};
-  auto k = make_kernel(spec, [](const TileContext& ctx, const TileInputs&, const TileOutputs& out,
-                                std::span<std::byte>) {
-    const View<double> v = out.get<double>(0, 0), w = out.get<double>(0, 1);
-    for (i64 y = v.y0(); y < v.rect().bottom(); ++y)
-      for (i64 x = v.x0(); x < v.rect().right(); ++x) {
-        v(x, y) = 0.1 * double(x) + 0.37 * double(ctx.tile.id) + 1e-9 * double(y);
-        w(x, y) = 1.0;
-      }
-  });
+  const Kernel<> k{
+      .spec = {.name = "splat",
+               .halo = 7,
+               .outputs = {{.name = "sum", .type = PixelType::F64, .bands = 2, .accumulate = true}}},
+      .run = [](const auto& ctx, const TileInputs&, const TileOutputs& out) {
+        const View<double> v = out.get<double>(0, 0), w = out.get<double>(0, 1);
+        for (i64 y = v.y0(); y < v.rect().bottom(); ++y)
+          for (i64 x = v.x0(); x < v.rect().right(); ++x) {
+            v(x, y) = 0.1 * double(x) + 0.37 * double(ctx.tile.id) + 1e-9 * double(y);
+            w(x, y) = 1.0;
+          }
+      }};
   ImageRaster<double> dst(97, 61, 2, 0.0);
   StreamOptions opt;
   opt.tile_width = 16;
   opt.tile_height = 12;
   opt.threads = threads;
-  stream(*k, {}, {&dst}, opt);
+  stream(k, {}, {&dst}, opt);
   Image<double> result = dst.band(0).clone();
   // The weight band counts the tiles whose padded rect holds the pixel.
   const TileGrid grid(Rect{0, 0, 97, 61}, 16, 12, 7);
@@ -243,7 +236,7 @@ TEST(Stream, ProgressReachesTotal) {
     last = done;
     ++calls;
   };
-  stream(*k, {&src}, {&dst}, opt);
+  stream(k, {&src}, {&dst}, opt);
   EXPECT_EQ(calls, 16);
 }
 
@@ -255,19 +248,15 @@ TEST(Stream, FirstErrorCancelsAndNamesTheTile) {
   std::atomic<int> runs{0};
   {
     auto out = ChipFile::create(dir / "out.chip", info);
-    KernelSpec spec;
-    spec.name = "fragile";
-    spec.inputs = {InputPort{"in", PixelType::F32}};
-    spec.outputs = {OutputPort{"out", PixelType::F32}};
-    auto k = make_kernel(spec, [&](const TileContext& ctx, const TileInputs&, const TileOutputs&,
-                                   std::span<std::byte>) {
-      ++runs;
-      if (ctx.tile.id == 5) throw std::runtime_error("bad pixel");
-    });
+    const Kernel<> k{.spec = {.name = "fragile", .inputs = {{.name = "in"}}, .outputs = {{.name = "out"}}},
+                     .run = [&](const auto& ctx, const TileInputs&, const TileOutputs&) {
+                       ++runs;
+                       if (ctx.tile.id == 5) throw std::runtime_error("bad pixel");
+                     }};
     StreamOptions opt;
     opt.tile_width = opt.tile_height = 50;
     try {
-      stream(*k, {&src}, {out.get()}, opt);
+      stream(k, {&src}, {out.get()}, opt);
       FAIL() << "no error";
     } catch (const KernelError& e) {
       EXPECT_EQ(e.kernel(), "fragile");
@@ -283,18 +272,13 @@ TEST(Stream, FirstErrorCancelsAndNamesTheTile) {
 TEST(Stream, BudgetBelowOneTileFailsBeforeWork) {
   ImageRaster<float> src(1000, 1000, 1), dst(1000, 1000, 1);
   std::atomic<int> runs{0};
-  KernelSpec spec;
-  spec.name = "greedy";
-  spec.halo = 2;
-  spec.inputs = {InputPort{"in", PixelType::F32}};
-  spec.outputs = {OutputPort{"out", PixelType::F32}};
-  auto k = make_kernel(spec, [&](const TileContext&, const TileInputs&, const TileOutputs&, std::span<std::byte>) {
-    ++runs;
-  });
+  const Kernel<> k{
+      .spec = {.name = "greedy", .halo = 2, .inputs = {{.name = "in"}}, .outputs = {{.name = "out"}}},
+      .run = [&](const auto&, const TileInputs&, const TileOutputs&) { ++runs; }};
   StreamOptions opt;
   opt.memory_budget = 1 << 20;  // a 500 x 500 f32 tile needs ~2 MB in and out
   try {
-    stream(*k, {&src}, {&dst}, opt);
+    stream(k, {&src}, {&dst}, opt);
     FAIL();
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("cannot hold one tile"), std::string::npos) << e.what();
@@ -305,15 +289,13 @@ TEST(Stream, BudgetBelowOneTileFailsBeforeWork) {
 TEST(Stream, PortMismatchIsAnInputError) {
   ImageRaster<float> src(10, 10, 1), dst(12, 10, 1);
   auto k = filter_kernel(false, 3);
-  EXPECT_THROW(stream(*k, {&src}, {}, StreamOptions{}), InputError);
+  EXPECT_THROW(stream(k, {&src}, {}, StreamOptions{}), InputError);
   ImageRaster<float> dst2(10, 10, 1);
   ImageRaster<float> other(10, 12, 1);
   // Output size differing from the first output's extent.
-  KernelSpec spec;
-  spec.name = "two";
-  spec.outputs = {OutputPort{"a"}, OutputPort{"b"}};
-  auto k2 = make_kernel(spec, [](const TileContext&, const TileInputs&, const TileOutputs&, std::span<std::byte>) {});
-  EXPECT_THROW(stream(*k2, {}, {&dst2, &other}, StreamOptions{}), InputError);
+  const Kernel<> k2{.spec = {.name = "two", .outputs = {{.name = "a"}, {.name = "b"}}},
+                    .run = [](const auto&, const TileInputs&, const TileOutputs&) {}};
+  EXPECT_THROW(stream(k2, {}, {&dst2, &other}, StreamOptions{}), InputError);
 }
 
 }  // namespace

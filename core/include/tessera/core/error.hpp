@@ -9,19 +9,56 @@
 //    bug in Tessera: it throws tessera::InternalError with file and line, so
 //    that a running tile graph is cancelled cleanly instead of aborting.
 //
-// KernelError wraps any exception that escapes a tile kernel with the kernel
-// name, tile id and tile rectangle (see stream.hpp).
+// Where in a streamed job: when an Error leaves a tile kernel (or its plan
+// step), the engine attaches the site (kernel name, tile id, tile core) and
+// rethrows the same object, so the caller still catches it by its own type
+// (an InputError raised inside a kernel arrives as an InputError). what() then
+// reads "kernel 'remap' failed on tile 5 [x=.. y=.. w=.. h=..]: <message>";
+// message() is the message alone. Exceptions that are not tessera::Error
+// (std::bad_alloc, a library's own exception) arrive as KernelError, an
+// InternalError with the site and the original text (stream.hpp).
+//
+// The command line maps the tiers to exit codes: InputError and Error 1,
+// InternalError (and anything else) 2.
 #pragma once
 
+#include <memory>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 #include <string>
 
+#include "tessera/core/rect.hpp"
+
 namespace tessera {
+
+// The tile of a streamed job where an error arose.
+struct TileSite {
+  std::string kernel;
+  i64 tile_id = -1;
+  Rect rect;           // the tile's core
+  std::string stage;   // "planning" for the plan step, else empty
+};
 
 class Error : public std::runtime_error {
  public:
-  using std::runtime_error::runtime_error;
+  explicit Error(const std::string& message);
+
+  // The message, prefixed by the site when one is attached.
+  const char* what() const noexcept override;
+  // The message without the site.
+  const std::string& message() const noexcept;
+  const std::optional<TileSite>& site() const noexcept;
+  // Attaches the site (the engine does, once; a later call keeps the first).
+  void set_site(const TileSite& site);
+
+ private:
+  struct Text {
+    std::string message;
+    std::string full;
+    std::optional<TileSite> site;
+  };
+  std::shared_ptr<Text> text_;  // shared: copies of an exception stay nothrow
 };
 
 // Bad input from the caller: files, options, sizes, geometry.
@@ -66,3 +103,13 @@ template <class... Parts>
       ::tessera::detail::assertion_failed(#cond, __FILE__, __LINE__,               \
                                           ::tessera::detail::format_message("" __VA_OPT__(, ) __VA_ARGS__)); \
   } while (0)
+
+// TESSERA_ASSERT in debug builds only (NDEBUG undefined), for checks inside
+// per-pixel accessors that release builds cannot afford.
+#ifdef NDEBUG
+#define TESSERA_DEBUG_ASSERT(cond, ...) \
+  do {                                  \
+  } while (0)
+#else
+#define TESSERA_DEBUG_ASSERT(cond, ...) TESSERA_ASSERT(cond __VA_OPT__(, ) __VA_ARGS__)
+#endif

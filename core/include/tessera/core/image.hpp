@@ -12,8 +12,10 @@
 //    moves pixels of a type known only at run time; as<T>() gets the typed
 //    view back and throws InternalError on a type mismatch.
 //
-// Out-of-rect access is a bug: at() checks it with TESSERA_ASSERT, while
-// operator() and row() do not check (hot loops).
+// Out-of-rect access is a bug: at() checks it with TESSERA_ASSERT in every
+// build; operator() and row() check it in debug builds only (hot loops), which
+// is how the engine's footprint check catches a kernel reading outside its
+// views.
 #pragma once
 
 #include <cstring>
@@ -48,15 +50,22 @@ class View {
   i64 stride() const { return stride_; }
   bool empty() const { return rect_.empty(); }
 
-  // Pixel at global (x, y); unchecked.
-  T& operator()(i64 x, i64 y) const { return data_[(y - rect_.y) * stride_ + (x - rect_.x)]; }
+  // Pixel at global (x, y); checked in debug builds only.
+  T& operator()(i64 x, i64 y) const {
+    TESSERA_DEBUG_ASSERT(rect_.contains(x, y), "pixel (", x, ", ", y, ") outside view ", rect_);
+    return data_[(y - rect_.y) * stride_ + (x - rect_.x)];
+  }
   // Pixel at global (x, y); checked against rect().
   T& at(i64 x, i64 y) const {
     TESSERA_ASSERT(rect_.contains(x, y), "pixel (", x, ", ", y, ") outside view ", rect_);
     return (*this)(x, y);
   }
-  // Pointer to the first pixel (x = rect().x) of global row y.
-  T* row(i64 y) const { return data_ + (y - rect_.y) * stride_; }
+  // Pointer to the first pixel (x = rect().x) of global row y (a row of
+  // the view; checked in debug builds only).
+  T* row(i64 y) const {
+    TESSERA_DEBUG_ASSERT(y >= rect_.y && y < rect_.bottom(), "row ", y, " outside view ", rect_);
+    return data_ + (y - rect_.y) * stride_;
+  }
 
   // The part of this view inside r (r must lie inside rect()).
   View sub(const Rect& r) const {

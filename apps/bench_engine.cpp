@@ -58,16 +58,13 @@ BenchResult bench_files(const BenchArgs& a, Run&& run) {
   opt.threads = a.threads;
   opt.memory_budget = a.budget_bytes;
 
-  KernelSpec gen_spec;
-  gen_spec.name = "fill";
-  gen_spec.outputs = {OutputPort{"in", PixelType::F32}};
-  auto gen = make_kernel(gen_spec, [](const TileContext&, const TileInputs&, const TileOutputs& out,
-                                      std::span<std::byte>) {
-    const View<float> v = out.get<float>(0);
-    for (i64 y = v.y0(); y < v.rect().bottom(); ++y)
-      for (i64 x = v.x0(); x < v.rect().right(); ++x) v(x, y) = input_value(x, y);
-  });
-  stream(*gen, {}, {in.get()}, opt);
+  const Kernel<> gen{.spec = {.name = "fill", .outputs = {{.name = "in"}}},
+                     .run = [](const auto&, const TileInputs&, const TileOutputs& out) {
+                       const View<float> v = out.get<float>(0);
+                       for (i64 y = v.y0(); y < v.rect().bottom(); ++y)
+                         for (i64 x = v.x0(); x < v.rect().right(); ++x) v(x, y) = input_value(x, y);
+                     }};
+  stream(gen, {}, {in.get()}, opt);
   in->commit();
   auto src = ChipFile::open(dir / "engine_in.chip");
   auto out = ChipFile::create(dir / "engine_out.chip", info);
@@ -90,13 +87,11 @@ BenchResult bench_files(const BenchArgs& a, Run&& run) {
 
 BenchResult bench_streamed(const BenchArgs& a) {
   return bench_files(a, [](ChipFile& src, ChipFile& out, const StreamOptions& opt, BenchResult& r) {
-    KernelSpec spec;
-    spec.name = "scale_offset";
-    spec.inputs = {InputPort{"in", PixelType::F32}};
-    spec.outputs = {OutputPort{"out", PixelType::F32}};
-    auto kernel = make_kernel(spec, [](const TileContext&, const TileInputs& in, const TileOutputs& out,
-                                       std::span<std::byte>) { scale_offset_rows(in.get<float>(0), out.get<float>(0)); });
-    const StreamSummary summary = stream(*kernel, {&src}, {&out}, opt);
+    const Kernel<> kernel{.spec = {.name = "scale_offset", .inputs = {{.name = "in"}}, .outputs = {{.name = "out"}}},
+                          .run = [](const auto&, const TileInputs& in, const TileOutputs& out) {
+                            scale_offset_rows(in.get<float>(0), out.get<float>(0));
+                          }};
+    const StreamSummary summary = stream(kernel, {&src}, {&out}, opt);
     r.extra["tokens"] = summary.tokens;
     r.extra["accounted_peak_mb"] = static_cast<double>(summary.accounted_peak) / (1 << 20);
   });

@@ -55,24 +55,22 @@ void generate_chip(const fs::path& path, i64 size, bool map, const BenchArgs& ar
   ci.bands = map ? 2 : 1;
   ci.type = PixelType::F32;
   auto chip = ChipFile::create(path, ci);
-  KernelSpec spec;
-  spec.name = map ? "generate-map" : "generate-texture";
-  spec.outputs = {OutputPort{"out", PixelType::F32, ci.bands, false}};
   const RotationShear f(size);
-  auto kernel = make_kernel(spec, [&](const TileContext&, const TileInputs&, const TileOutputs& out,
-                                      std::span<std::byte>) {
-    const View<float> a = out.get<float>(0, 0);
-    for (i64 y = a.y0(); y < a.rect().bottom(); ++y)
-      for (i64 x = a.x0(); x < a.rect().right(); ++x) {
-        if (map) f(x, y, a(x, y), out.get<float>(0, 1)(x, y));
-        else a(x, y) = texture_value(x, y);
-      }
-  });
+  const Kernel<> kernel{.spec = {.name = map ? "generate-map" : "generate-texture",
+                                 .outputs = {{.name = "out", .bands = ci.bands}}},
+                        .run = [map, f](const auto&, const TileInputs&, const TileOutputs& out) {
+                          const View<float> a = out.get<float>(0, 0);
+                          for (i64 y = a.y0(); y < a.rect().bottom(); ++y)
+                            for (i64 x = a.x0(); x < a.rect().right(); ++x) {
+                              if (map) f(x, y, a(x, y), out.get<float>(0, 1)(x, y));
+                              else a(x, y) = texture_value(x, y);
+                            }
+                        }};
   StreamOptions so;
   so.tile_width = so.tile_height = args.tile;
   so.threads = args.threads;
   so.memory_budget = args.budget_bytes;
-  stream(*kernel, {}, {chip.get()}, so);
+  stream(kernel, {}, {chip.get()}, so);
   chip->commit();
 }
 
@@ -120,7 +118,7 @@ BenchResult run_remap(const BenchArgs& args) {
     r.extra["tile_bytes_mb"] = double(s.stream.tile_bytes) / double(1 << 20);
     r.extra["accounted_peak_mb"] = double(s.stream.accounted_peak) / double(1 << 20);
     r.extra["largest_window_px"] = s.largest_window;
-    r.extra["window_prepass_seconds"] = s.window_seconds;
+    r.extra["window_prepass_seconds"] = s.stream.plan_seconds;
     r.extra["stream_seconds"] = s.stream.seconds;
     r.extra["output"] = out_path.string();
     return r;
@@ -183,7 +181,7 @@ BenchResult run_remap(const BenchArgs& args) {
   t0 = std::chrono::steady_clock::now();
   const raster::RemapSummary s = raster::remap(src_raster, map_raster, out_raster, opt);
   r.extra["engine_seconds"] = since(t0);
-  r.extra["engine_window_prepass_seconds"] = s.window_seconds;
+  r.extra["engine_window_prepass_seconds"] = s.stream.plan_seconds;
   r.extra["tokens"] = s.stream.tokens;
   // Both paths compute the same pixels.
   r.extra["engine_equals_kernel"] =

@@ -134,7 +134,7 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
     r.extra["simd"] = stereo::simd_path_name(stereo::best_simd_path());
     r.extra["tiles"] = s.stream.tiles;
     r.extra["tokens"] = s.stream.tokens;
-    r.extra["scratch_mb"] = double(s.stream.scratch_bytes) / double(1 << 20);
+    r.extra["scratch_mb"] = double(s.stream.worker_bytes) / double(1 << 20);
     r.extra["accounted_peak_mb"] = double(s.stream.accounted_peak) / double(1 << 20);
   } else {
     options.opencv.mode = a.impl == "opencv-hh"     ? stereo::OpenCvSgbmMode::HH

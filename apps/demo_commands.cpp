@@ -18,17 +18,17 @@
 #include <malloc.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
-#include <thread>
 
 #include "commands.hpp"
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/core/chip_file.hpp"
+#include "tessera/core/stream.hpp"
+#include "tessera/core/timer.hpp"
 #include "tessera/core/units.hpp"
 #include "tessera/geometry/rpc_fit.hpp"
 #include "tessera/geometry/synth/pushbroom_camera.hpp"
@@ -44,8 +44,6 @@ namespace {
 
 namespace fs = std::filesystem;
 namespace synth = geometry::synth;
-using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 double peak_rss_mb() {
   rusage u{};
@@ -72,53 +70,54 @@ struct DemoArgs {
   EngineFlags engine;
 };
 
-struct View {
+// One rendered view: its camera, the RPC fitted to it, its image file.
+struct DemoView {
   std::unique_ptr<synth::PushbroomCamera> camera;
   geometry::RpcFit fit;
   fs::path image;
 };
 
-void run_demo(const DemoArgs& a) {
-  if (a.size < 400 || a.size > 20000) fail_input("demo: --size must be in 400..20000 pixels, got ", a.size);
-  const auto start = Clock::now();
-  const fs::path out = a.out;
-  fs::create_directories(out / "images");
-  fs::create_directories(out / "quicklooks");
-  StreamOptions so;
-  so.memory_budget = a.engine.memory_bytes();
-  so.threads = a.engine.threads;
-  nlohmann::json timings = nlohmann::json::object();
-  // Per step: the process's peak resident set so far (the step that raises
-  // it set it) and what the step leaves resident (MiB).
-  nlohmann::json memory = nlohmann::json::object();
-  auto mark = [&memory](const char* step) {
-    memory[step] = {{"peak_so_far_mb", peak_rss_mb()}, {"rss_after_mb", current_rss_mb()}};
-  };
+// What each step of the demo took: seconds, and per step the process's peak
+// resident set so far (the step that raises it set it) and what the step
+// leaves resident (MiB).
+class StepLog {
+ public:
+  void done(const char* step, const Stopwatch& watch) {
+    seconds_[step] = watch.seconds();
+    memory_[step] = {{"peak_so_far_mb", peak_rss_mb()}, {"rss_after_mb", current_rss_mb()}};
+  }
+  double seconds(const char* step) const { return seconds_.at(step).get<double>(); }
+  nlohmann::json& timings() { return seconds_; }
+  const nlohmann::json& memory() const { return memory_; }
 
-  // 1. The scene, a little larger than the images' footprint.
-  auto t = Clock::now();
-  synth::SceneOptions sco;
-  sco.seed = a.seed;
-  sco.size_m = double(a.size) * 0.3 * 1.6;
-  const synth::Scene scene(sco);
-  const synth::SceneRaster dsm(scene, synth::SceneBand::Dsm);
-  const auto& sum = scene.summary();
-  const double h_min = sum.ground_min_m - 5, h_max = sum.surface_max_m + 5;
-  const synth::Geodetic centre{sco.centre_lon_deg, sco.centre_lat_deg, sco.base_height_m};
-  timings["scene"] = since(t);
-  mark("scene");
-  std::cout << "scene: " << sum.brief() << "\n";
+ private:
+  nlohmann::json seconds_ = nlohmann::json::object();
+  nlohmann::json memory_ = nlohmann::json::object();
+};
 
-  // 2. Two views, their fitted RPCs and their rendered images.
-  t = Clock::now();
+// What a streamed step may use: the budget less what is resident when it
+// starts (the scene, the earlier steps' results), so that the process, not
+// only the step, stays near --memory.
+std::int64_t step_budget(const StreamOptions& so) {
+  malloc_trim(0);  // glibc keeps freed heap pages resident; hand them back first
+  const auto resident = static_cast<std::int64_t>(current_rss_mb() * double(MiB));
+  return std::max<std::int64_t>(so.memory_budget - resident, 64 * MiB);
+}
+
+// Two views of the scene: jittered pushbroom cameras, RPCs fitted to them,
+// rendered 11-bit images with the RPCs in their tags.
+std::vector<DemoView> render_views(const synth::Scene& scene, const synth::SceneRaster& dsm, const DemoArgs& a,
+                                   double h_min, double h_max, const fs::path& out, const StreamOptions& so) {
   struct Geometry {
     double off_nadir, azimuth;
     synth::DateTime when;
   };
   const Geometry geometries[2] = {{14, 110, synth::DateTime{2015, 6, 10, 16.0}},
                                   {24, 255, synth::DateTime{2015, 6, 28, 16.1}}};
-  View views[2];
+  const synth::SceneOptions& sco = scene.options();
+  const synth::Geodetic centre{sco.centre_lon_deg, sco.centre_lat_deg, sco.base_height_m};
   const char* names[2] = {"ref", "sec"};
+  std::vector<DemoView> views(2);
   for (int i = 0; i < 2; ++i) {
     synth::PushbroomOptions po;
     po.target = centre;
@@ -151,48 +150,34 @@ void run_demo(const DemoArgs& a) {
     raster::export_geotiff(*chip, views[i].image, gto);
     std::cout << names[i] << ": " << rs.brief() << "; RPC fit " << views[i].fit.summary.brief() << "\n";
   }
-  timings["render"] = since(t);
-  mark("render");
+  return views;
+}
 
-  // 3. Rectification.
-  t = Clock::now();
-  // Each streamed step below gets what the budget leaves beside what is
-  // resident when it starts (the scene, the earlier steps' results), so that
-  // the process, not only the step, stays near --memory.
-  auto step_budget = [&so] {
-    malloc_trim(0);  // glibc keeps freed heap pages resident; hand them back first
-    const auto resident = static_cast<std::int64_t>(current_rss_mb() * double(MiB));
-    return std::max<std::int64_t>(so.memory_budget - resident, 64 * MiB);
-  };
-  const stereo::RectifySummary rect = [&] {
-    // The unrectified images are closed when the step ends (their GDAL
-    // blocks with them).
-    auto ref_pixels = raster::GdalSource::open(views[0].image);
-    auto sec_pixels = raster::GdalSource::open(views[1].image);
-    const stereo::StereoImage ref{ref_pixels.get(), geometry::read_rpc(views[0].image), views[0].image.string()};
-    const stereo::StereoImage sec{sec_pixels.get(), geometry::read_rpc(views[1].image), views[1].image.string()};
-    stereo::RectifyOptions rop;
-    rop.height_min = h_min;
-    rop.height_max = h_max;
-    rop.stream = so;
-    rop.stream.memory_budget = step_budget();
-    return stereo::rectify_pair(ref, sec, rop, out / "rectified");
-  }();
-  timings["rectify"] = since(t);
-  mark("rectify");
-  std::cout << "rectify: " << rect.brief() << "\n";
+stereo::RectifySummary rectify_views(const std::vector<DemoView>& views, double h_min, double h_max,
+                                     const fs::path& out, const StreamOptions& so) {
+  // The unrectified images are closed when the step ends (their GDAL
+  // blocks with them).
+  auto ref_pixels = raster::GdalSource::open(views[0].image);
+  auto sec_pixels = raster::GdalSource::open(views[1].image);
+  const stereo::StereoImage ref{ref_pixels.get(), geometry::read_rpc(views[0].image), views[0].image.string()};
+  const stereo::StereoImage sec{sec_pixels.get(), geometry::read_rpc(views[1].image), views[1].image.string()};
+  stereo::RectifyOptions rop;
+  rop.height_min = h_min;
+  rop.height_max = h_max;
+  rop.stream = so;
+  rop.stream.memory_budget = step_budget(so);
+  return stereo::rectify_pair(ref, sec, rop, out / "rectified");
+}
 
-  // 4. SGM on the rectified pair, each tile over its own disparity range
-  // from the plan (--ranges). The matches' ranges miss the roofs of the
-  // tallest buildings, where SIFT finds few matches; the RPC bounds cover
-  // every height of the scene but are about eight times wider (without a
-  // DEM every tile spans the scene's whole height range, so the RPC bound
-  // is nearly the same for every tile). The SGM scratch grows with W x H x
-  // D, so the match gets what the budget leaves beside what is resident
-  // now, and tiles small enough that the workers' scratch for the widest
-  // tile takes at most 3/4 of that: results do not depend on the tile size
-  // (beyond SGM's path truncation, see matcher.hpp).
-  t = Clock::now();
+// SGM on the rectified pair, each tile over its own disparity range from the
+// plan (--ranges). The matches' ranges miss the roofs of the tallest
+// buildings, where SIFT finds few matches; the RPC bounds cover every height
+// of the scene but are about eight times wider (without a DEM every tile
+// spans the scene's whole height range, so the RPC bound is nearly the same
+// for every tile). The engine fits workers and tiles to what the budget
+// leaves beside what is resident now.
+stereo::MatchSummary match_rectified(const stereo::RectificationPlan& plan, const std::string& ranges,
+                                     const fs::path& out, const StreamOptions& so) {
   auto left = raster::GdalSource::open(out / "rectified" / "ref_rect.tif");
   auto right = raster::GdalSource::open(out / "rectified" / "sec_rect.tif");
   ChipInfo di;
@@ -204,65 +189,105 @@ void run_demo(const DemoArgs& a) {
   // The chip-wide range of the matches: the whole range with --ranges chip,
   // else the range of tiles the plan says nothing about (none, since the
   // grid's empty cells take their nearest neighbour's range).
-  mo.dmin = static_cast<int>(std::floor(rect.plan.disparity_min));
-  mo.dmax = static_cast<int>(std::ceil(rect.plan.disparity_max));
-  stereo::PlanRangeOptions pro;
-  if (a.ranges != "chip") {
-    pro.source = stereo::parse_range_source(a.ranges);
-    mo.ranges = stereo::plan_disparity_ranges(rect.plan, pro);
+  mo.dmin = static_cast<int>(std::floor(plan.disparity_min));
+  mo.dmax = static_cast<int>(std::ceil(plan.disparity_max));
+  if (ranges != "chip") {
+    stereo::PlanRangeOptions pro;
+    pro.source = stereo::parse_range_source(ranges);
+    mo.ranges = stereo::plan_disparity_ranges(plan, pro);
   }
   StreamOptions mso = so;
-  mso.memory_budget = step_budget();
-  {
-    const int threads = so.threads > 0 ? so.threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
-    stereo::MatcherOptions sized = mo;
-    sized.sgm.intensity_min = 0;  // any fixed range: only the kernel's memory is asked
-    sized.sgm.intensity_max = 1;
-    const Rect extent{0, 0, di.width, di.height};
-    for (const i64 side : {500, 400, 300, 250, 200, 150, 100}) {
-      mso.tile_width = mso.tile_height = side;
-      const i64 scratch = stereo::make_matcher_kernel(sized, side, side, extent)->spec().scratch_bytes;
-      if (4 * threads * scratch <= 3 * mso.memory_budget) break;
-    }
-  }
+  mso.memory_budget = step_budget(so);
   const stereo::MatchSummary ms = stereo::match_rasters(*left, *right, *disparity, nullptr, mo, mso);
+  // The chip is a scratch file: never committed, removed when it closes.
   raster::export_geotiff(*disparity, out / "disparity.tif");
-  timings["match"] = since(t);
-  mark("match");
-  // Density where there is image: the rectified frame is rotated, and its
-  // corners hold no pixels of the reference at all.
-  i64 image_pixels = 0, matched_pixels = 0;
-  for (i64 y0 = 0; y0 < di.height; y0 += 256) {
-    const Rect strip = Rect{0, y0, di.width, 256}.intersect(Rect{0, 0, di.width, di.height});
-    Image<float> l(strip), d(strip);
-    left->read_as(0, strip, AnyView::of(l.view()));
-    disparity->read(0, d.view());
-    for (i64 y = strip.y; y < strip.bottom(); ++y)
-      for (i64 x = 0; x < strip.width; ++x)
-        if (std::isfinite(l(x, y))) {
-          ++image_pixels;
-          matched_pixels += std::isfinite(d(x, y));
-        }
-  }
-  const double density = image_pixels ? double(matched_pixels) / double(image_pixels) : 0.0;
+  return ms;
+}
+
+// The fraction of the rectified reference's image pixels that have a
+// disparity: the rectified frame is rotated, and its corners hold no pixels
+// of the reference at all.
+double density_in_image(const RasterSource& left, const RasterSource& disparity, const StreamOptions& so) {
+  struct Density {
+    i64 image = 0, matched = 0;
+    void operator+=(const Density& o) { image += o.image, matched += o.matched; }
+  };
+  const Kernel<Density> kernel{.spec = {.name = "density", .inputs = {{.name = "left"}, {.name = "disparity"}}},
+                               .run = [](const auto& ctx, const TileInputs& in, const TileOutputs&) {
+                                 const View<const float> l = in.get<float>(0), d = in.get<float>(1);
+                                 Density n;
+                                 for (i64 y = ctx.tile.core.y; y < ctx.tile.core.bottom(); ++y)
+                                   for (i64 x = ctx.tile.core.x; x < ctx.tile.core.right(); ++x)
+                                     if (std::isfinite(l(x, y))) {
+                                       ++n.image;
+                                       n.matched += std::isfinite(d(x, y));
+                                     }
+                                 return n;
+                               }};
+  const Density n = stream(kernel, {&left, &disparity}, {}, so).summary;
+  return n.image ? double(n.matched) / double(n.image) : 0.0;
+}
+
+void run_demo(const DemoArgs& a) {
+  if (a.size < 400 || a.size > 20000) fail_input("demo: --size must be in 400..20000 pixels, got ", a.size);
+  const Stopwatch total;
+  const fs::path out = a.out;
+  if (out.empty()) fail_input("demo: --out must name a folder");
+  fs::create_directories(out / "images");
+  fs::create_directories(out / "quicklooks");
+  StreamOptions so;
+  so.memory_budget = a.engine.memory_bytes();
+  so.threads = a.engine.threads;
+  StepLog log;
+
+  // 1. The scene, a little larger than the images' footprint.
+  Stopwatch step;
+  synth::SceneOptions sco;
+  sco.seed = a.seed;
+  sco.size_m = double(a.size) * 0.3 * 1.6;
+  const synth::Scene scene(sco);
+  const synth::SceneRaster dsm(scene, synth::SceneBand::Dsm);
+  const auto& sum = scene.summary();
+  const double h_min = sum.ground_min_m - 5, h_max = sum.surface_max_m + 5;
+  log.done("scene", step);
+  std::cout << "scene: " << sum.brief() << "\n";
+
+  // 2. Two views, their fitted RPCs and their rendered images.
+  step.restart();
+  const std::vector<DemoView> views = render_views(scene, dsm, a, h_min, h_max, out, so);
+  log.done("render", step);
+
+  // 3. Rectification.
+  step.restart();
+  const stereo::RectifySummary rect = rectify_views(views, h_min, h_max, out, so);
+  log.done("rectify", step);
+  std::cout << "rectify: " << rect.brief() << "\n";
+
+  // 4. Matching.
+  step.restart();
+  const stereo::MatchSummary ms = match_rectified(rect.plan, a.ranges, out, so);
+  log.done("match", step);
   std::cout << "match: " << ms.brief() << "\n";
 
+  auto left = raster::GdalSource::open(out / "rectified" / "ref_rect.tif");
+  auto right = raster::GdalSource::open(out / "rectified" / "sec_rect.tif");
+  auto disparity = raster::GdalSource::open(out / "disparity.tif");
+  const double density = density_in_image(*left, *disparity, so);
+
   // 5. Quicklooks.
-  t = Clock::now();
+  step.restart();
   raster::QuicklookOptions gray;
   raster::write_quicklook(*left, out / "quicklooks" / "ref_rect.png", gray);
   raster::write_quicklook(*right, out / "quicklooks" / "sec_rect.png", gray);
   raster::QuicklookOptions colour;
   colour.colormap = raster::Colormap::Turbo;
   raster::write_quicklook(*disparity, out / "quicklooks" / "disparity.png", colour);
-  timings["quicklooks"] = since(t);
-  mark("quicklooks");
-  disparity.reset();
+  log.done("quicklooks", step);
   fs::remove(out / "images" / "ref.chip");
   fs::remove(out / "images" / "sec.chip");
 
   // 6. Summary.
-  timings["total"] = since(start);
+  log.timings()["total"] = total.seconds();
   const double valid = double(ms.valid) / double(ms.width * ms.height);
   nlohmann::json summary = {
       {"size", a.size},
@@ -279,7 +304,7 @@ void run_demo(const DemoArgs& a) {
       {"disparity_range", {ms.ranges.envelope.min, ms.ranges.envelope.max}},
       {"disparity_ranges",
        {{"source", a.ranges == "chip" ? std::string("chip-wide matches") : a.ranges},
-        {"grid_cell_px", a.ranges == "chip" ? 0 : pro.cell},
+        {"grid_cell_px", a.ranges == "chip" ? 0 : stereo::PlanRangeOptions{}.cell},
         {"matcher_tiles", ms.ranges.tiles},
         {"tiles_on_chip_wide_range", ms.ranges.fallback_tiles},
         {"widest_tile", ms.ranges.widest},
@@ -287,15 +312,17 @@ void run_demo(const DemoArgs& a) {
         {"mean_tile", ms.ranges.mean},
         {"chip_wide_matches", {rect.plan.disparity_min, rect.plan.disparity_max}},
         {"chip_wide_rpc", {rect.plan.rpc_disparity_min, rect.plan.rpc_disparity_max}},
-        {"match_tile_px", mso.tile_width},
-        {"match_budget_mb", double(mso.memory_budget) / double(MiB)},
-        {"sgm_scratch_mb_per_worker", double(ms.stream.scratch_bytes) / double(MiB)},
+        {"match_tile_px", ms.stream.tile_width},
+        {"match_workers", ms.stream.threads},
+        {"match_fit", ms.stream.fit},
+        {"match_budget_mb", double(ms.stream.budget) / double(MiB)},
+        {"sgm_workspace_mb_per_worker", double(ms.stream.worker_bytes) / double(MiB)},
         {"accounted_peak_mb", double(ms.stream.accounted_peak) / double(MiB)}}},
       {"disparity_valid_fraction", valid},
       {"disparity_density_in_image", density},
       {"sgm_mde_per_s", ms.mde_per_s()},
-      {"seconds", timings},
-      {"memory_by_step", memory},
+      {"seconds", log.timings()},
+      {"memory_by_step", log.memory()},
       {"peak_rss_mb", peak_rss_mb()}};
   write_file_atomically(out / "summary.json", summary.dump(2) + "\n");
 
@@ -310,9 +337,8 @@ void run_demo(const DemoArgs& a) {
             << (a.ranges == "chip" ? std::string("chip-wide, matches") : "per tile from " + a.ranges + ": " +
                     std::to_string(ms.ranges.narrowest) + ".." + std::to_string(ms.ranges.widest) + " disparities")
             << "), " << 100 * density << "% of the image matched\n"
-            << "  time                " << timings["total"].get<double>() << " s (render "
-            << timings["render"].get<double>() << ", rectify " << timings["rectify"].get<double>() << ", match "
-            << timings["match"].get<double>() << ")\n"
+            << "  time                " << total.seconds() << " s (render " << log.seconds("render") << ", rectify "
+            << log.seconds("rectify") << ", match " << log.seconds("match") << ")\n"
             << "  peak memory         " << peak_rss_mb() << " MiB (budget " << so.memory_budget / MiB << " MiB)\n"
             << "  outputs             " << fs::absolute(out).string() << "\n";
 }

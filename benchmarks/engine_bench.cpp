@@ -38,17 +38,14 @@ BENCHMARK(BM_BoxDirect)->Arg(1000)->Unit(benchmark::kMillisecond);
 void BM_BoxStreamed(benchmark::State& state) {
   const i64 n = state.range(0);
   ImageRaster<float> src(n, n, 1, 1.f), dst(n, n, 1);
-  KernelSpec spec;
-  spec.name = "box7";
-  spec.halo = 3;
-  spec.inputs = {InputPort{"in", PixelType::F32}};
-  spec.outputs = {OutputPort{"out", PixelType::F32}};
-  auto k = make_kernel(spec, [](const TileContext&, const TileInputs& in, const TileOutputs& out,
-                                std::span<std::byte>) { box7(in.get<float>(0), out.get<float>(0)); });
+  const Kernel<> k{.spec = {.name = "box7", .halo = 3, .inputs = {{.name = "in"}}, .outputs = {{.name = "out"}}},
+                   .run = [](const auto&, const TileInputs& in, const TileOutputs& out) {
+                     box7(in.get<float>(0), out.get<float>(0));
+                   }};
   StreamOptions opt;
   opt.tile_width = opt.tile_height = state.range(1);
   opt.threads = 1;
-  for (auto _ : state) stream(*k, {&src}, {&dst}, opt);
+  for (auto _ : state) stream(k, {&src}, {&dst}, opt);
   state.SetItemsProcessed(state.iterations() * n * n);
 }
 BENCHMARK(BM_BoxStreamed)->Args({1000, 100})->Args({1000, 250})->Args({1000, 500})->Unit(benchmark::kMillisecond);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <type_traits>
 
 namespace tessera {
 
@@ -11,29 +12,50 @@ void ValueRange::operator+=(const ValueRange& o) {
   invalid += o.invalid;
   min = std::min(min, o.min);
   max = std::max(max, o.max);
+  sum += o.sum;
 }
 
 template <class T>
 ValueRange value_range(View<const T> view, std::optional<double> nodata) {
   ValueRange r;
-  // Locals so the loop keeps them in registers.
-  double lo = r.min, hi = r.max;
-  i64 count = 0;
   const bool has_nodata = nodata.has_value() && !std::isnan(*nodata);
+  if constexpr (std::is_integral_v<T>) {
+    if (!has_nodata) {
+      // Every value is valid: reduce in T (the loop vectorizes).
+      if (view.empty()) return r;
+      T lo = std::numeric_limits<T>::max(), hi = std::numeric_limits<T>::min();
+      double sum = 0;
+      for (i64 y = view.y0(); y < view.rect().bottom(); ++y) {
+        const T* row = view.row(y);
+        i64 row_sum = 0;  // exact for rows of up to 2^31 values of 32 bits
+        for (i64 i = 0; i < view.width(); ++i) lo = std::min(lo, row[i]), hi = std::max(hi, row[i]), row_sum += row[i];
+        sum += static_cast<double>(row_sum);
+      }
+      r.min = lo;
+      r.max = hi;
+      r.sum = sum;
+      r.count = view.rect().area();
+      return r;
+    }
+  }
+  // Locals so the loop keeps them in registers.
+  double lo = r.min, hi = r.max, sum = 0;
+  i64 count = 0;
   const double nd = has_nodata ? *nodata : 0.0;
   for (i64 y = view.y0(); y < view.rect().bottom(); ++y) {
     const T* row = view.row(y);
     for (i64 i = 0; i < view.width(); ++i) {
       const double v = static_cast<double>(row[i]);
-      const bool ok = std::isfinite(v) && !(has_nodata && v == nd);
-      if (!ok) continue;
+      if (!std::isfinite(v) || (has_nodata && v == nd)) continue;
       lo = std::min(lo, v);
       hi = std::max(hi, v);
+      sum += v;
       ++count;
     }
   }
   r.min = lo;
   r.max = hi;
+  r.sum = sum;
   r.count = count;
   r.invalid = view.rect().area() - count;
   return r;

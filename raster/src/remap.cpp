@@ -1,22 +1,14 @@
 #include "tessera/raster/remap.hpp"
 
-#include <tbb/enumerable_thread_specific.h>
-#include <tbb/parallel_for.h>
-#include <tbb/task_arena.h>
-
 #include <algorithm>
-#include <atomic>
 #include <cctype>
-#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <limits>
-#include <mutex>
 #include <sstream>
 #include <vector>
 
 #include "tessera/core/error.hpp"
-#include "tessera/core/tile_grid.hpp"
 
 namespace tessera::raster {
 
@@ -32,18 +24,21 @@ const char* interpolation_name(Interpolation interp) {
   return interp == Interpolation::Bilinear ? "bilinear" : "bicubic";
 }
 
-std::string RemapOptions::validate() const {
-  if (!(cubic_a >= -1.0f && cubic_a < 0.0f))
-    return "cubic_a " + std::to_string(cubic_a) + ": must lie in [-1, 0)";
-  return stream.validate();
+void RemapOptions::validate() const {
+  if (!(cubic_a >= -1.0f && cubic_a < 0.0f)) fail_input("remap option cubic_a = ", cubic_a, ": must lie in [-1, 0)");
+  stream.validate();
 }
 
 std::string RemapSummary::brief() const {
   std::ostringstream out;
   out << "remapped " << output_pixels << " pixels per band in " << stream.tiles << " tiles (" << empty_tiles
-      << " outside the source), largest source window " << largest_window << " px, " << seconds << " s; "
+      << " outside the source), largest source window " << largest_window << " px, " << stream.seconds << " s; "
       << stream.brief();
   return out.str();
+}
+
+void RemapScratch::resize(std::size_t n) {
+  if (offset.size() < n) offset.resize(n), fx.resize(n), fy.resize(n), fast.resize(n);
 }
 
 namespace {
@@ -162,15 +157,6 @@ void bilinear_tile(View<const float> src, float nodata, View<const float> map_x,
 //   2. per pixel: the 4-tap interpolation (slow pixels read offset 0, a
 //      harmless valid pixel, and are overwritten next);
 //   3. pixels off the fast path or with a NaN result take sample_general.
-struct BilinearRowScratch {
-  std::vector<std::int32_t> offset;
-  std::vector<float> fx, fy;
-  std::vector<std::uint8_t> fast;
-  void resize(std::size_t n) {
-    if (offset.size() < n) offset.resize(n), fx.resize(n), fy.resize(n), fast.resize(n);
-  }
-};
-
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(TESSERA_SIMD_PORTABLE)
 #define TESSERA_REMAP_CLONES __attribute__((target_clones("avx2", "default")))
 #else
@@ -218,13 +204,13 @@ bool fits_int32(View<const float> src) {
   return r.width >= 2 && r.height >= 2 && r.x >= 0 && r.y >= 0 && r.right() < lim && r.bottom() < lim && src.stride() * (r.height + 1) < lim;
 }
 
-void bilinear_tile_rows(View<const float> src, View<const float> map_x, View<const float> map_y, View<float> out) {
+void bilinear_tile_rows(View<const float> src, View<const float> map_x, View<const float> map_y, View<float> out,
+                        RemapScratch& scratch) {
   const Rect& r = src.rect();
   const float lo_x = static_cast<float>(r.x), hi_x = static_cast<float>(r.right() - 1);
   const float lo_y = static_cast<float>(r.y), hi_y = static_cast<float>(r.bottom() - 1);
   const float* base = &src(r.x, r.y);
   const auto stride = static_cast<std::int32_t>(src.stride());
-  static thread_local BilinearRowScratch scratch;
   const i64 n = out.width();
   scratch.resize(static_cast<std::size_t>(n));
   for (i64 y = out.y0(); y < out.rect().bottom(); ++y) {
@@ -282,10 +268,6 @@ void bicubic_tile(View<const float> src, float nodata, View<const float> map_x, 
   }
 }
 
-double seconds_since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-
 }  // namespace
 
 namespace {
@@ -327,14 +309,18 @@ Rect remap_source_window(View<const float> map_x, View<const float> map_y, const
 }
 
 void remap_tile(View<const float> src, std::optional<float> nodata, View<const float> map_x,
-                View<const float> map_y, View<float> out, Interpolation interpolation, float cubic_a) {
+                View<const float> map_y, View<float> out, Interpolation interpolation, float cubic_a,
+                RemapScratch* scratch) {
   TESSERA_ASSERT(map_x.rect() == out.rect() && map_y.rect() == out.rect(), "map ", map_x.rect(), " / ",
                  map_y.rect(), " does not cover the output tile ", out.rect());
   const bool has_nodata = nodata.has_value() && !std::isnan(*nodata);
   const float nd = has_nodata ? *nodata : 0.0f;
   if (interpolation == Interpolation::Bilinear) {
     if (has_nodata) bilinear_tile<true>(src, nd, map_x, map_y, out);
-    else if (fits_int32(src)) bilinear_tile_rows(src, map_x, map_y, out);
+    else if (fits_int32(src)) {
+      RemapScratch own;
+      bilinear_tile_rows(src, map_x, map_y, out, scratch ? *scratch : own);
+    }
     else bilinear_tile<false>(src, nd, map_x, map_y, out);
   } else {
     if (has_nodata) bicubic_tile<true>(src, nd, map_x, map_y, out, cubic_a);
@@ -343,8 +329,7 @@ void remap_tile(View<const float> src, std::optional<float> nodata, View<const f
 }
 
 RemapSummary remap(const RasterSource& src, const RasterSource& map, RasterSink& out, const RemapOptions& options) {
-  if (auto e = options.validate(); !e.empty()) fail_input("remap: ", e);
-  const auto t0 = std::chrono::steady_clock::now();
+  options.validate();
   const RasterInfo si = src.info(), mi = map.info(), oi = out.info();
   if (mi.bands != 2)
     fail_input("remap: map '", map.describe(), "' has ", mi.bands, " bands: an x/y map has exactly 2 (x, y)");
@@ -358,86 +343,46 @@ RemapSummary remap(const RasterSource& src, const RasterSource& map, RasterSink&
     fail_input("remap: output '", out.describe(), "' is ", pixel_type_name(oi.type), ": it must be f32");
   if (si.width <= 0 || si.height <= 0) fail_input("remap: source '", src.describe(), "' is empty");
 
-  const RemapOptions& o = options;
-  const TileGrid grid(Rect{0, 0, oi.width, oi.height}, o.stream.tile_width, o.stream.tile_height, 0);
-  const Rect source_extent = si.extent();
-
-  // Pre-pass: each tile's source window from its map values.
-  std::vector<Rect> windows(static_cast<std::size_t>(grid.size()));
-  std::mutex map_read_mutex;
-  std::atomic<i64> empty_tiles{0};
-  auto read_map_band = [&](int band, const Rect& rect, View<float> dst) {
-    std::unique_lock<std::mutex> lock(map_read_mutex, std::defer_lock);
-    if (!map.concurrent_reads()) lock.lock();
-    if (mi.type == PixelType::F32) {
-      map.read(band, rect, AnyView::of(dst));
-    } else {
-      visit_pixel_type(mi.type, [&](auto zero) {
-        Image<decltype(zero)> raw(rect);
-        map.read(band, rect, AnyView::of(raw.view()));
-        convert_pixels(AnyView::of(raw.cview()), AnyView::of(dst));
-      });
-    }
-  };
-  // One pair of tile buffers per worker thread, reused for every tile (fresh
-  // buffers per tile would cost a page fault per 4 KiB).
-  struct MapBuffers {
-    std::vector<float> x, y;
-  };
-  tbb::enumerable_thread_specific<MapBuffers> buffers;
-  tbb::task_arena arena(o.stream.threads > 0 ? o.stream.threads : tbb::task_arena::automatic);
-  arena.execute([&] {
-    tbb::parallel_for(i64{0}, grid.size(), [&](i64 id) {
-      const Rect core = grid.tile(id).core;
-      MapBuffers& buf = buffers.local();
-      const auto n = static_cast<std::size_t>(core.area());
-      if (buf.x.size() < n) buf.x.resize(n), buf.y.resize(n);
-      const View<float> mx(buf.x.data(), core, core.width), my(buf.y.data(), core, core.width);
-      read_map_band(0, core, mx);
-      read_map_band(1, core, my);
-      Rect w = remap_source_window(mx, my, source_extent, o.interpolation);
-      if (w.empty()) {
-        // The engine needs a non-empty window; a pixel the tile's map cannot
-        // reach serves (no tap of this tile lies on the source at all).
-        w = Rect{0, 0, 1, 1};
-        ++empty_tiles;
-      }
-      windows[static_cast<std::size_t>(id)] = w;
-    });
-  });
-
-  const double window_seconds = seconds_since(t0);
-
-  KernelSpec spec;
-  spec.name = "remap";
-  spec.halo = 0;
-  InputPort map_port{"map", PixelType::F32, 2, 0, EdgePolicy::Nodata, 0.0, {}};
-  InputPort src_port{"source", PixelType::F32, si.bands, 0, EdgePolicy::Nodata, 0.0, {}};
-  src_port.window = [&windows](const Tile& t) { return windows.at(static_cast<std::size_t>(t.id)); };
-  spec.inputs = {map_port, src_port};
-  spec.outputs = {OutputPort{"remapped", PixelType::F32, si.bands, false}};
-
   std::optional<float> nodata;
   if (si.nodata && !is_floating(si.type)) nodata = static_cast<float>(*si.nodata);
-  const Interpolation interp = o.interpolation;
-  const float a = o.cubic_a;
+  const Interpolation interp = options.interpolation;
+  const float a = options.cubic_a;
   const int bands = si.bands;
-  auto kernel = make_kernel(spec, [=](const TileContext&, const TileInputs& in, const TileOutputs& outs,
-                                      std::span<std::byte>) {
-    const View<const float> mx = in.get<float>(0, 0), my = in.get<float>(0, 1);
-    for (int b = 0; b < bands; ++b)
-      remap_tile(in.get<float>(1, b), nodata, mx, my, outs.get<float>(0, b), interp, a);
-  });
+  const Rect source_extent = si.extent();
+  struct Windows {
+    i64 largest = 0, empty = 0;
+    void operator+=(const Windows& o) { largest = std::max(largest, o.largest), empty += o.empty; }
+  };
+  // Each output pixel depends on its own map value only: any tile size gives
+  // the same result, so the engine may shrink tiles to fit the budget.
+  const Kernel<Windows, RemapScratch> kernel{
+      .spec = {.name = "remap",
+               .inputs = {{.name = "map", .bands = 2, .halo = 0, .edge = EdgePolicy::Nodata, .in_plan = true},
+                          {.name = "source", .bands = bands, .edge = EdgePolicy::Nodata, .window = Window::Planned}},
+               .outputs = {{.name = "remapped", .bands = bands}},
+               .min_tile = 16},
+      .plan =
+          [=](const PlanContext& p) {
+            return TilePlan{.windows = {Rect{}, remap_source_window(p.in.get<float>(0, 0), p.in.get<float>(0, 1),
+                                                                    source_extent, interp)}};
+          },
+      .run =
+          [=](const auto& ctx, const TileInputs& in, const TileOutputs& outs) {
+            const View<const float> mx = in.get<float>(0, 0), my = in.get<float>(0, 1);
+            for (int b = 0; b < bands; ++b)
+              remap_tile(in.get<float>(1, b), nodata, mx, my, outs.get<float>(0, b), interp, a, &ctx.state);
+            const i64 area = ctx.plan.windows[1].area();
+            return Windows{area, area == 0};
+          }};
 
-  StreamOptions so = o.stream;
+  StreamOptions so = options.stream;
   so.extent = Rect{0, 0, oi.width, oi.height};
+  const auto result = stream(kernel, {&map, &src}, {&out}, so);
   RemapSummary summary;
-  summary.stream = stream(*kernel, {&map, &src}, {&out}, so);
+  summary.stream = result.stream;
   summary.output_pixels = oi.width * oi.height;
-  for (const Rect& w : windows) summary.largest_window = std::max(summary.largest_window, w.area());
-  summary.empty_tiles = empty_tiles.load();
-  summary.window_seconds = window_seconds;
-  summary.seconds = seconds_since(t0);
+  summary.largest_window = result.summary.largest;
+  summary.empty_tiles = result.summary.empty;
   return summary;
 }
 

@@ -1,29 +1,19 @@
 #include "tessera/raster/xy_map.hpp"
 
-#include <tbb/parallel_for.h>
-#include <tbb/task_arena.h>
-
 #include <algorithm>
-#include <atomic>
-#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <limits>
-#include <mutex>
 #include <sstream>
 
 #include "tessera/core/error.hpp"
-#include "tessera/core/tile_grid.hpp"
+#include "tessera/core/timer.hpp"
 
 namespace tessera::raster {
 
 namespace {
 
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
-
-double seconds_since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
 
 void check_map_sink(const RasterSink& sink, const char* what) {
   const RasterInfo info = sink.info();
@@ -33,37 +23,21 @@ void check_map_sink(const RasterSink& sink, const char* what) {
   if (info.width <= 0 || info.height <= 0) fail_input(what, " output '", sink.describe(), "' is empty");
 }
 
-// Reads band `band` of a map source over rect as float32.
-void read_as_float(const RasterSource& src, int band, const Rect& rect, Image<float>& dst, std::mutex& mutex) {
-  std::unique_lock<std::mutex> lock(mutex, std::defer_lock);
-  if (!src.concurrent_reads()) lock.lock();
-  const PixelType t = src.info().type;
-  if (t == PixelType::F32) {
-    src.read(band, rect, AnyView::of(dst.view()));
-    return;
-  }
-  visit_pixel_type(t, [&](auto zero) {
-    Image<decltype(zero)> raw(rect);
-    src.read(band, rect, AnyView::of(raw.view()));
-    convert_pixels(AnyView::of(raw.cview()), AnyView::of(dst.view()));
-  });
-}
-
 }  // namespace
 
 // ---------------------------------------------------------------------------
 // Map averaging
 
-std::string MapAveragingOptions::validate() const {
+void MapAveragingOptions::validate() const {
   if (!(feather_cap >= 0) || !std::isfinite(feather_cap))
-    return "feather_cap " + std::to_string(feather_cap) + ": must be a finite number >= 0 (0 = no cap)";
-  return stream.validate();
+    fail_input("map averaging option feather_cap = ", feather_cap, ": must be a finite number >= 0 (0 = no cap)");
+  stream.validate();
 }
 
 std::string MapAveragingSummary::brief() const {
   std::ostringstream out;
   out << "stitched " << pieces << " tile maps: " << covered_pixels << " pixels covered, " << uncovered_pixels
-      << " uncovered, up to " << max_overlap << " overlapping, " << seconds << " s";
+      << " uncovered, up to " << max_overlap << " overlapping, " << stream.seconds << " s";
   return out.str();
 }
 
@@ -80,9 +54,8 @@ double piece_weight(const Rect& footprint, i64 x, i64 y, const MapAveragingOptio
 
 MapAveragingSummary average_tile_maps(const std::vector<TileMapPiece>& pieces, RasterSink& map_out,
                                       const MapAveragingOptions& options) {
-  if (auto e = options.validate(); !e.empty()) fail_input("map averaging: ", e);
+  options.validate();
   check_map_sink(map_out, "map averaging");
-  const auto t0 = std::chrono::steady_clock::now();
   const RasterInfo oi = map_out.info();
   for (std::size_t i = 0; i < pieces.size(); ++i) {
     if (pieces[i].footprint.empty())
@@ -90,100 +63,108 @@ MapAveragingSummary average_tile_maps(const std::vector<TileMapPiece>& pieces, R
     for (double h : pieces[i].H)
       if (!std::isfinite(h)) fail_input("map averaging: tile piece ", i, " has a non-finite homography entry");
   }
-
   const Rect extent{0, 0, oi.width, oi.height};
-  const i64 tw = options.stream.tile_width, th = options.stream.tile_height;
-  const TileGrid grid(extent, tw, th, 0);
-  // Which pieces meet which tile, in list order.
-  std::vector<std::vector<std::uint32_t>> candidates(static_cast<std::size_t>(grid.size()));
-  for (std::size_t i = 0; i < pieces.size(); ++i) {
-    const Rect f = pieces[i].footprint.intersect(extent);
-    if (f.empty()) continue;
-    for (i64 id : grid.tiles_meeting(f)) candidates[static_cast<std::size_t>(id)].push_back(static_cast<std::uint32_t>(i));
-  }
 
-  std::atomic<i64> covered{0};
-  std::atomic<int> max_overlap{0};
-  KernelSpec spec;
-  spec.name = "map-averaging";
-  spec.outputs = {OutputPort{"map", PixelType::F32, 2, false}};
-  // Per pixel: sum w x', sum w y', sum w (doubles), contributors (int32).
-  const i64 per_pixel = 3 * 8 + 4;
-  spec.scratch_bytes = tw * th * per_pixel;
-  const MapAveragingOptions opt = options;
-  auto kernel = make_kernel(spec, [&, opt](const TileContext& ctx, const TileInputs&, const TileOutputs& out,
-                                           std::span<std::byte> scratch) {
-    const Rect core = ctx.tile.core;
-    const std::size_t n = static_cast<std::size_t>(core.area());
-    TESSERA_ASSERT(scratch.size() >= n * per_pixel, "scratch too small");
-    auto* sx = reinterpret_cast<double*>(scratch.data());
-    double* sy = sx + n;
-    double* sw = sy + n;
-    auto* count = reinterpret_cast<std::int32_t*>(sw + n);
-    std::fill(sx, sx + 3 * n, 0.0);
-    std::fill(count, count + n, 0);
-    for (std::uint32_t idx : candidates[static_cast<std::size_t>(ctx.tile.id)]) {
-      const TileMapPiece& piece = pieces[idx];
-      const Rect r = piece.footprint.intersect(core);
-      const Homography& H = piece.H;
-      for (i64 y = r.y; y < r.bottom(); ++y) {
-        for (i64 x = r.x; x < r.right(); ++x) {
-          const double xd = static_cast<double>(x), yd = static_cast<double>(y);
-          const double w = H[6] * xd + H[7] * yd + H[8];
-          if (!(w > 0)) continue;
-          const double X = (H[0] * xd + H[1] * yd + H[2]) / w, Y = (H[3] * xd + H[4] * yd + H[5]) / w;
-          const double weight = piece_weight(piece.footprint, x, y, opt);
-          const std::size_t k = static_cast<std::size_t>((y - core.y) * core.width + (x - core.x));
-          sx[k] += weight * X;
-          sy[k] += weight * Y;
-          sw[k] += weight;
-          ++count[k];
-        }
-      }
-    }
-    const View<float> ox = out.get<float>(0, 0), oy = out.get<float>(0, 1);
-    i64 tile_covered = 0;
-    int tile_overlap = 0;
-    for (i64 y = core.y; y < core.bottom(); ++y)
-      for (i64 x = core.x; x < core.right(); ++x) {
-        const std::size_t k = static_cast<std::size_t>((y - core.y) * core.width + (x - core.x));
-        if (count[k] == 0) {
-          ox(x, y) = kNaN, oy(x, y) = kNaN;
-          continue;
-        }
-        ox(x, y) = static_cast<float>(sx[k] / sw[k]);
-        oy(x, y) = static_cast<float>(sy[k] / sw[k]);
-        ++tile_covered;
-        tile_overlap = std::max(tile_overlap, static_cast<int>(count[k]));
-      }
-    covered += tile_covered;
-    int prev = max_overlap.load();
-    while (prev < tile_overlap && !max_overlap.compare_exchange_weak(prev, tile_overlap)) {
-    }
-  });
+  // The pieces that meet a tile, in list order (the order of the sums).
+  struct Plan : TilePlan {
+    std::vector<std::uint32_t> pieces;
+  };
+  // Per pixel of a tile: sum w x', sum w y', sum w (doubles), contributors.
+  struct Sums {
+    std::vector<double> x, y, w;
+    std::vector<std::int32_t> count;
+  };
+  constexpr i64 kPerPixel = 3 * 8 + 4;
+  struct Coverage {
+    i64 covered = 0;
+    int max_overlap = 0;
+    void operator+=(const Coverage& o) { covered += o.covered, max_overlap = std::max(max_overlap, o.max_overlap); }
+  };
+  // Each pixel sums its own pieces in list order: any tile size gives the
+  // same map, so the engine may shrink tiles to fit the budget.
+  const auto shared_pieces = std::make_shared<const std::vector<TileMapPiece>>(pieces);
+  const Kernel<Coverage, Sums, Plan> kernel{
+      .spec = {.name = "map-averaging", .outputs = {{.name = "map", .bands = 2}}, .min_tile = 16},
+      .plan =
+          [shared_pieces](const PlanContext& p) {
+            Plan plan;
+            for (std::size_t i = 0; i < shared_pieces->size(); ++i)
+              if (!(*shared_pieces)[i].footprint.intersect(p.tile.core).empty())
+                plan.pieces.push_back(static_cast<std::uint32_t>(i));
+            plan.worker_bytes = p.tile.core.area() * kPerPixel;
+            return plan;
+          },
+      .make_state =
+          [](const WorkerContext& w) {
+            const auto n = static_cast<std::size_t>(w.tile_width * w.tile_height);
+            return Sums{std::vector<double>(n), std::vector<double>(n), std::vector<double>(n),
+                        std::vector<std::int32_t>(n)};
+          },
+      .run =
+          [shared_pieces, opt = options](const auto& ctx, const TileInputs&, const TileOutputs& out) {
+            const Rect core = ctx.tile.core;
+            Sums& s = ctx.state;
+            const auto n = static_cast<std::size_t>(core.area());
+            std::fill_n(s.x.begin(), n, 0.0);
+            std::fill_n(s.y.begin(), n, 0.0);
+            std::fill_n(s.w.begin(), n, 0.0);
+            std::fill_n(s.count.begin(), n, 0);
+            for (std::uint32_t idx : ctx.plan.pieces) {
+              const TileMapPiece& piece = (*shared_pieces)[idx];
+              const Rect r = piece.footprint.intersect(core);
+              const Homography& H = piece.H;
+              for (i64 y = r.y; y < r.bottom(); ++y) {
+                for (i64 x = r.x; x < r.right(); ++x) {
+                  const double xd = static_cast<double>(x), yd = static_cast<double>(y);
+                  const double w = H[6] * xd + H[7] * yd + H[8];
+                  if (!(w > 0)) continue;
+                  const double X = (H[0] * xd + H[1] * yd + H[2]) / w, Y = (H[3] * xd + H[4] * yd + H[5]) / w;
+                  const double weight = piece_weight(piece.footprint, x, y, opt);
+                  const auto k = static_cast<std::size_t>((y - core.y) * core.width + (x - core.x));
+                  s.x[k] += weight * X;
+                  s.y[k] += weight * Y;
+                  s.w[k] += weight;
+                  ++s.count[k];
+                }
+              }
+            }
+            const View<float> ox = out.get<float>(0, 0), oy = out.get<float>(0, 1);
+            Coverage c;
+            for (i64 y = core.y; y < core.bottom(); ++y)
+              for (i64 x = core.x; x < core.right(); ++x) {
+                const auto k = static_cast<std::size_t>((y - core.y) * core.width + (x - core.x));
+                if (s.count[k] == 0) {
+                  ox(x, y) = kNaN, oy(x, y) = kNaN;
+                  continue;
+                }
+                ox(x, y) = static_cast<float>(s.x[k] / s.w[k]);
+                oy(x, y) = static_cast<float>(s.y[k] / s.w[k]);
+                ++c.covered;
+                c.max_overlap = std::max(c.max_overlap, static_cast<int>(s.count[k]));
+              }
+            return c;
+          }};
 
   StreamOptions so = options.stream;
   so.extent = extent;
+  const auto result = stream(kernel, {}, {&map_out}, so);
   MapAveragingSummary summary;
-  summary.stream = stream(*kernel, {}, {&map_out}, so);
+  summary.stream = result.stream;
   summary.pieces = static_cast<i64>(pieces.size());
-  summary.covered_pixels = covered.load();
+  summary.covered_pixels = result.summary.covered;
   summary.uncovered_pixels = extent.area() - summary.covered_pixels;
-  summary.max_overlap = max_overlap.load();
-  summary.seconds = seconds_since(t0);
+  summary.max_overlap = result.summary.max_overlap;
   return summary;
 }
 
 // ---------------------------------------------------------------------------
 // Map inversion
 
-std::string MapInversionOptions::validate() const {
-  std::ostringstream err;
-  if (block < 8 || block > 4096) err << "block " << block << ": must be in 8 .. 4096";
-  else if (newton_iterations < 2 || newton_iterations > 50)
-    err << "newton_iterations " << newton_iterations << ": must be in 2 .. 50";
-  else return stream.validate();
-  return err.str();
+void MapInversionOptions::validate() const {
+  if (block < 8 || block > 4096) fail_input("map inversion option block = ", block, ": must be in 8 .. 4096");
+  if (newton_iterations < 2 || newton_iterations > 50)
+    fail_input("map inversion option newton_iterations = ", newton_iterations, ": must be in 2 .. 50");
+  stream.validate();
 }
 
 std::string MapInversionSummary::brief() const {
@@ -360,9 +341,60 @@ void invert_map_tile(View<const float> fx, View<const float> fy, View<float> gx,
   invert_cells(fx, fy, gx, gy, newton_iterations, {CellSpan{in.y, in.bottom(), in.x, in.right()}});
 }
 
+namespace {
+
+// The box of the finite forward values of one block of cells (its pixels
+// plus one more row and column, so that the box holds every patch whose cell
+// starts in the block).
+struct Box {
+  double x0 = std::numeric_limits<double>::infinity(), y0 = std::numeric_limits<double>::infinity();
+  double x1 = -std::numeric_limits<double>::infinity(), y1 = -std::numeric_limits<double>::infinity();
+  bool any = false;
+  bool meets(const Rect& core) const {
+    return any && !(x1 < double(core.x) || x0 > double(core.right() - 1) || y1 < double(core.y) ||
+                    y0 > double(core.bottom() - 1));
+  }
+};
+
+// Boxes of the blocks, in block (tile-id) order.
+struct Boxes {
+  std::vector<Box> boxes;
+  void operator+=(const Boxes& o) { boxes.insert(boxes.end(), o.boxes.begin(), o.boxes.end()); }
+};
+
+// The blocks of B x B cells of the forward map, streamed as tiles of B x B
+// whose window reaches one pixel further right and down.
+Boxes block_boxes(const RasterSource& forward_map, i64 B, const StreamOptions& options) {
+  const Kernel<Boxes> kernel{
+      .spec = {.name = "map-inversion-boxes",
+               .inputs = {{.name = "forward-map", .bands = 2, .halo = 1, .window = Window::Clipped}}},
+      .run =
+          [](const auto& ctx, const TileInputs& in, const TileOutputs&) {
+            const View<const float> mx = in.get<float>(0, 0), my = in.get<float>(0, 1);
+            const Rect& c = ctx.tile.core;
+            const Rect r = Rect{c.x, c.y, c.width + 1, c.height + 1}.intersect(mx.rect());
+            Box box;
+            for (i64 y = r.y; y < r.bottom(); ++y)
+              for (i64 x = r.x; x < r.right(); ++x) {
+                const float vx = mx(x, y), vy = my(x, y);
+                if (!(std::isfinite(vx) && std::isfinite(vy))) continue;
+                box.x0 = std::min(box.x0, double(vx)), box.x1 = std::max(box.x1, double(vx));
+                box.y0 = std::min(box.y0, double(vy)), box.y1 = std::max(box.y1, double(vy));
+                box.any = true;
+              }
+            return Boxes{{box}};
+          }};
+  StreamOptions so = options;
+  so.tile_width = so.tile_height = B;
+  so.extent = forward_map.info().extent();
+  return stream(kernel, {&forward_map}, {}, so).summary;
+}
+
+}  // namespace
+
 MapInversionSummary invert_map(const RasterSource& forward_map, RasterSink& inverse_map,
                                const MapInversionOptions& options) {
-  if (auto e = options.validate(); !e.empty()) fail_input("map inversion: ", e);
+  options.validate();
   check_map_sink(inverse_map, "map inversion");
   const RasterInfo fi = forward_map.info();
   if (fi.bands != 2)
@@ -371,100 +403,83 @@ MapInversionSummary invert_map(const RasterSource& forward_map, RasterSink& inve
   if (fi.width < 2 || fi.height < 2)
     fail_input("map inversion: forward map '", forward_map.describe(), "' is ", fi.width, " x ", fi.height,
                ": it needs at least 2 x 2 pixels");
-  const auto t0 = std::chrono::steady_clock::now();
+  const Stopwatch watch;
   const RasterInfo oi = inverse_map.info();
   const Rect fwd_extent = fi.extent();
-
-  // Pre-pass: for every block of cells (top-left pixels in the block), the
-  // box of the forward values of its pixels plus one more row and column, so
-  // that the box holds every patch whose cell starts in the block.
   const i64 B = options.block;
-  const i64 bcols = (fi.width + B - 1) / B, brows = (fi.height + B - 1) / B;
-  struct Box {
-    double x0, y0, x1, y1;
-    bool any;
+  const i64 bcols = (fi.width + B - 1) / B;
+  const Boxes boxes = block_boxes(forward_map, B, options.stream);
+  const double box_seconds = watch.seconds();
+  TESSERA_ASSERT(static_cast<i64>(boxes.boxes.size()) == bcols * ((fi.height + B - 1) / B), "block boxes: ",
+                 boxes.boxes.size());
+
+  // An inverse tile reads the union of the blocks whose box meets its pixel
+  // centres, each grown by the one extra row/column, and visits only their
+  // cells: per block row, the span from the first to the last such block (a
+  // rotated tile's blocks fill a fraction of the window's bounding box).
+  struct Plan : TilePlan {
+    std::vector<CellSpan> spans;
   };
-  std::vector<Box> boxes(static_cast<std::size_t>(bcols * brows));
-  std::mutex read_mutex;
-  tbb::task_arena arena(options.stream.threads > 0 ? options.stream.threads : tbb::task_arena::automatic);
-  arena.execute([&] {
-    tbb::parallel_for(i64{0}, bcols * brows, [&](i64 k) {
-      const i64 bx = k % bcols, by = k / bcols;
-      const Rect r = Rect{bx * B, by * B, B + 1, B + 1}.intersect(fwd_extent);
-      Image<float> mx(r), my(r);
-      read_as_float(forward_map, 0, r, mx, read_mutex);
-      read_as_float(forward_map, 1, r, my, read_mutex);
-      Box box{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
-              -std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(), false};
-      for (i64 y = r.y; y < r.bottom(); ++y)
-        for (i64 x = r.x; x < r.right(); ++x) {
-          const float vx = mx(x, y), vy = my(x, y);
-          if (!(std::isfinite(vx) && std::isfinite(vy))) continue;
-          box.x0 = std::min(box.x0, double(vx)), box.x1 = std::max(box.x1, double(vx));
-          box.y0 = std::min(box.y0, double(vy)), box.y1 = std::max(box.y1, double(vy));
-          box.any = true;
-        }
-      boxes[static_cast<std::size_t>(k)] = box;
-    });
-  });
-
-  // Forward window of an inverse tile: the union of the blocks whose box
-  // meets the tile's pixel centres, each grown by the one extra row/column.
-  const Rect inv_extent{0, 0, oi.width, oi.height};
-  const TileGrid grid(inv_extent, options.stream.tile_width, options.stream.tile_height, 0);
-  // The kernel visits only the cells of the blocks that meet the tile: per
-  // block row, the span from the first to the last such block (a rotated
-  // tile's blocks fill a fraction of the window's bounding box).
-  std::vector<Rect> windows(static_cast<std::size_t>(grid.size()));
-  std::vector<std::vector<CellSpan>> spans(static_cast<std::size_t>(grid.size()));
-  for (i64 id = 0; id < grid.size(); ++id) {
-    const Rect core = grid.tile(id).core;
-    Rect w{};
-    auto& tile_spans = spans[static_cast<std::size_t>(id)];
-    for (i64 by = 0; by < brows; ++by) {
-      i64 lo = -1, hi = -1;
-      for (i64 bx = 0; bx < bcols; ++bx) {
-        const Box& b = boxes[static_cast<std::size_t>(by * bcols + bx)];
-        if (!b.any || b.x1 < double(core.x) || b.x0 > double(core.right() - 1) || b.y1 < double(core.y) ||
-            b.y0 > double(core.bottom() - 1))
-          continue;
-        if (lo < 0) lo = bx;
-        hi = bx;
-      }
-      if (lo < 0) continue;
-      w = w.unite(Rect{lo * B, by * B, (hi - lo + 1) * B + 1, B + 1}.intersect(fwd_extent));
-      tile_spans.push_back(CellSpan{by * B, (by + 1) * B, lo * B, (hi + 1) * B});
-    }
-    // The engine needs a non-empty window: one pixel holds no cell, so the
-    // tile then stays NaN, as it must.
-    windows[static_cast<std::size_t>(id)] = w.empty() ? Rect{0, 0, 1, 1} : w;
-  }
-
-  std::atomic<i64> inverted{0};
-  KernelSpec spec;
-  spec.name = "map-inversion";
-  InputPort port{"forward-map", PixelType::F32, 2, 0, EdgePolicy::Nodata, 0.0, {}};
-  port.window = [&windows](const Tile& t) { return windows.at(static_cast<std::size_t>(t.id)); };
-  spec.inputs = {port};
-  spec.outputs = {OutputPort{"inverse-map", PixelType::F32, 2, false}};
+  struct Counts {
+    i64 inverted = 0, largest_window = 0;
+    void operator+=(const Counts& o) { inverted += o.inverted, largest_window = std::max(largest_window, o.largest_window); }
+  };
+  const auto shared_boxes = std::make_shared<const std::vector<Box>>(boxes.boxes);
   const int iterations = options.newton_iterations;
-  auto kernel = make_kernel(spec, [&, iterations](const TileContext& ctx, const TileInputs& in, const TileOutputs& out,
-                                                  std::span<std::byte>) {
-    const View<float> gx = out.get<float>(0, 0), gy = out.get<float>(0, 1);
-    invert_cells(in.get<float>(0, 0), in.get<float>(0, 1), gx, gy, iterations, spans[static_cast<std::size_t>(ctx.tile.id)]);
-    i64 n = 0;
-    for (i64 y = gx.y0(); y < gx.rect().bottom(); ++y)
-      for (i64 x = gx.x0(); x < gx.rect().right(); ++x) n += !std::isnan(gx(x, y));
-    inverted += n;
-  });
+  // First cell in row-major order wins whatever the tiling: any tile size
+  // gives the same inverse map, so the engine may shrink tiles.
+  const Kernel<Counts, NoState, Plan> kernel{
+      .spec = {.name = "map-inversion",
+               .inputs = {{.name = "forward-map", .bands = 2, .edge = EdgePolicy::Nodata, .window = Window::Planned}},
+               .outputs = {{.name = "inverse-map", .bands = 2}},
+               .min_tile = 16},
+      .plan =
+          [shared_boxes, B, bcols, fwd_extent](const PlanContext& p) {
+            const Rect core = p.tile.core;
+            const std::vector<Box>& bx = *shared_boxes;
+            const i64 brows = static_cast<i64>(bx.size()) / bcols;
+            Plan plan;
+            Rect w{};
+            for (i64 by = 0; by < brows; ++by) {
+              i64 lo = -1, hi = -1;
+              for (i64 c = 0; c < bcols; ++c) {
+                if (!bx[static_cast<std::size_t>(by * bcols + c)].meets(core)) continue;
+                if (lo < 0) lo = c;
+                hi = c;
+              }
+              if (lo < 0) continue;
+              w = w.unite(Rect{lo * B, by * B, (hi - lo + 1) * B + 1, B + 1}.intersect(fwd_extent));
+              plan.spans.push_back(CellSpan{by * B, (by + 1) * B, lo * B, (hi + 1) * B});
+            }
+            plan.windows = {w};
+            return plan;
+          },
+      .run =
+          [iterations](const auto& ctx, const TileInputs& in, const TileOutputs& out) {
+            const View<float> gx = out.get<float>(0, 0), gy = out.get<float>(0, 1);
+            const View<const float> fx = in.get<float>(0, 0), fy = in.get<float>(0, 1);
+            Counts c;
+            c.largest_window = fx.rect().area();
+            if (fx.empty()) {
+              gx.fill(kNaN);
+              gy.fill(kNaN);
+              return c;
+            }
+            invert_cells(fx, fy, gx, gy, iterations, ctx.plan.spans);
+            for (i64 y = gx.y0(); y < gx.rect().bottom(); ++y)
+              for (i64 x = gx.x0(); x < gx.rect().right(); ++x) c.inverted += !std::isnan(gx(x, y));
+            return c;
+          }};
   StreamOptions so = options.stream;
-  so.extent = inv_extent;
+  so.extent = Rect{0, 0, oi.width, oi.height};
+  const auto result = stream(kernel, {&forward_map}, {&inverse_map}, so);
   MapInversionSummary summary;
-  summary.stream = stream(*kernel, {&forward_map}, {&inverse_map}, so);
-  summary.inverted_pixels = inverted.load();
-  summary.uncovered_pixels = inv_extent.area() - summary.inverted_pixels;
-  for (const Rect& w : windows) summary.largest_window = std::max(summary.largest_window, w.area());
-  summary.seconds = seconds_since(t0);
+  summary.stream = result.stream;
+  summary.inverted_pixels = result.summary.inverted;
+  summary.uncovered_pixels = so.extent.area() - summary.inverted_pixels;
+  summary.largest_window = result.summary.largest_window;
+  summary.box_seconds = box_seconds;
+  summary.seconds = watch.seconds();
   return summary;
 }
 

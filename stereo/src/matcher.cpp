@@ -3,8 +3,6 @@
 
 #include <algorithm>
 #include <array>
-#include <atomic>
-#include <chrono>
 #include <cmath>
 #include <deque>
 #include <fstream>
@@ -13,7 +11,8 @@
 #include <nlohmann/json.hpp>
 
 #include "tessera/core/error.hpp"
-#include "tessera/core/tile_grid.hpp"
+#include "tessera/core/reduce.hpp"
+#include "tessera/core/timer.hpp"
 #include "tessera/core/units.hpp"
 #include "tessera/stereo/rectify.hpp"
 
@@ -157,6 +156,34 @@ std::string MatchSummary::brief() const {
   return o.str();
 }
 
+TileRangeStats TileRangeStats::of_tile(const DisparityRange& range, bool fallback, i64 core_pixels) {
+  TileRangeStats s;
+  s.tiles = 1;
+  s.fallback_tiles = fallback;
+  s.envelope = range;
+  s.widest = s.narrowest = range.width();
+  s.sum_ = range.width();
+  s.weighted_sum_ = double(range.width()) * double(core_pixels);
+  s.pixels_ = core_pixels;
+  s.mean = s.sum_;
+  s.mean_weighted = s.widest;
+  return s;
+}
+
+void TileRangeStats::operator+=(const TileRangeStats& o) {
+  if (o.tiles == 0) return;
+  narrowest = tiles == 0 ? o.narrowest : std::min(narrowest, o.narrowest);
+  widest = std::max(widest, o.widest);
+  tiles += o.tiles;
+  fallback_tiles += o.fallback_tiles;
+  envelope = envelope.unite(o.envelope);
+  sum_ += o.sum_;
+  weighted_sum_ += o.weighted_sum_;
+  pixels_ += o.pixels_;
+  mean = sum_ / double(tiles);
+  mean_weighted = pixels_ > 0 ? weighted_sum_ / double(pixels_) : 0.0;
+}
+
 namespace {
 
 // The largest |D| any tile may use: the right-view disparity's halo.
@@ -171,144 +198,82 @@ i64 matcher_halo(const MatcherOptions& o) {
   return o.path_margin + (o.right_disparity ? largest_abs_disparity(o) : 0);
 }
 
-class MatcherKernel final : public TileKernel {
- public:
-  MatcherKernel(const MatcherOptions& options, i64 tile_width, i64 tile_height, const Rect& extent)
-      : options_(options) {
-    options_.check();
-    const bool sgm = options.algo == MatcherAlgo::Sgm;
-    const double lo = sgm ? options.sgm.intensity_min : options.opencv.intensity_min;
-    if (std::isnan(lo))
-      fail_input("matcher tile kernel: the intensity range must be set (the same for every tile); "
-                 "match_rasters() computes it from the left raster");
-    if (tile_width <= 0 || tile_height <= 0)
-      fail_input("matcher tile kernel: tile size ", tile_width, " x ", tile_height, " must be positive");
-    halo_ = matcher_halo(options_);
-    spec_.name = sgm ? "sgm" : "opencv-sgbm";
-    spec_.halo = halo_;
-    // The left window is the tile's read rect: core + halo clipped to the
-    // raster. Paths then start at the raster's edges exactly as in a
-    // whole-image run, and edge tiles do not match replicated pixels.
-    InputPort left{"left", PixelType::F32, 1, -1, EdgePolicy::Replicate, 0, {}};
-    left.window = [](const Tile& t) { return t.read; };
-    InputPort right{"right", PixelType::F32, 1, -1, EdgePolicy::Nodata, 0, {}};
-    // The right window follows the tile's own range (captured by value: the
-    // spec may outlive nothing but the kernel, yet stays self-contained).
-    right.window = [o = options_](const Tile& t) { return right_window(t.read, o.tile_range(t.read)); };
-    spec_.inputs = {left, right};
-    spec_.outputs.push_back(OutputPort{"disparity", PixelType::F32, 1, false});
-    if (options.right_disparity) spec_.outputs.push_back(OutputPort{"right_disparity", PixelType::F32, 1, false});
-
-    // Memory of the worst tile: per-worker scratch must hold any tile a
-    // worker may get, so it is sized for the widest range (and widest right
-    // window) over the tiles of the grid, or over any window when the grid
-    // is unknown.
-    auto bytes_for = [&](const Rect& window, const DisparityRange& r) -> std::int64_t {
-      const Rect rwin = right_window(window, r);
-      return sgm ? sgm_scratch_bytes(window.width, window.height, rwin.width, rwin.height, options_.sgm_options(r))
-                 : opencv_sgbm_bytes(window.width, window.height, options_.opencv_options(r));
-    };
-    std::int64_t worst = 0;
-    if (!extent.empty()) {  // the grid's own tiles: windows clipped to the raster, ranges per tile
-      const TileGrid grid(extent, tile_width, tile_height, halo_);
-      for (i64 id = 0; id < grid.size(); ++id) {
-        const Rect w = grid.tile(id).read;
-        worst = std::max(worst, bytes_for(w, options_.tile_range(w)));
-      }
-    } else {
-      const Rect padded = Rect{0, 0, tile_width, tile_height}.expanded(halo_);
-      DisparityRange r{options_.dmin, options_.dmax};
-      if (options_.ranges.is_set()) r = r.unite(options_.ranges.overall().widened(options_.range_margin));
-      worst = bytes_for(padded, r);
-    }
-    if (sgm) spec_.scratch_bytes = worst;
-    else spec_.extra_tile_bytes = worst;
-  }
-
-  const KernelSpec& spec() const override { return spec_; }
-
-  void run(const TileContext& ctx, const TileInputs& in, const TileOutputs& out,
-           std::span<std::byte> scratch) const override {
-    const View<const float> left = in.get<float>(0);
-    const View<const float> right = in.get<float>(1);
-    const View<float> disp = out.get<float>(0);
-    const DisparityRange r = options_.tile_range(ctx.tile.read);
-    i64 valid = 0;
-    if (options_.algo == MatcherAlgo::Sgm) {
-      const View<float> rdisp = options_.right_disparity ? out.get<float>(1) : View<float>{};
-      valid = sgm_match<float>(left, right, disp, options_.sgm_options(r), rdisp, scratch).valid;
-    } else {
-      valid = opencv_sgbm_match<float>(left, right, disp, options_.opencv_options(r)).valid;
-    }
-    valid_ += valid;
-  }
-
-  i64 valid() const { return valid_.load(); }
-
-  // The right input: the left window widened by the disparity range (and
-  // never narrower than the left window, so the right core is inside).
-  static Rect right_window(const Rect& left, const DisparityRange& r) {
-    const i64 x0 = std::min(left.x, left.x + r.min), x1 = std::max(left.right(), left.right() + r.max);
-    return Rect{x0, left.y, x1 - x0, left.height};
-  }
-
- private:
-  MatcherOptions options_;
-  KernelSpec spec_;
-  i64 halo_ = 0;
-  mutable std::atomic<i64> valid_{0};
-};
+// The right input: the left window widened by the disparity range (and
+// never narrower than the left window, so the right core is inside).
+Rect right_window(const Rect& left, const DisparityRange& r) {
+  const i64 x0 = std::min(left.x, left.x + r.min), x1 = std::max(left.right(), left.right() + r.max);
+  return Rect{x0, left.y, x1 - x0, left.height};
+}
 
 }  // namespace
 
-std::unique_ptr<TileKernel> make_matcher_kernel(const MatcherOptions& options, i64 tile_width, i64 tile_height,
-                                                const Rect& extent) {
-  return std::make_unique<MatcherKernel>(options, tile_width, tile_height, extent);
-}
+i64 min_tile_side(const MatcherOptions& options) { return std::max<i64>(64, 2 * options.path_margin); }
 
-TileRangeStats tile_range_stats(const MatcherOptions& options, const Rect& extent, i64 tile_width, i64 tile_height) {
-  TileRangeStats s;
+MatcherKernel matcher_kernel(const MatcherOptions& options) {
+  options.check();
+  const bool sgm = options.algo == MatcherAlgo::Sgm;
+  const double lo = sgm ? options.sgm.intensity_min : options.opencv.intensity_min;
+  if (std::isnan(lo))
+    fail_input("matcher tile kernel: the intensity range must be set (the same for every tile); "
+               "match_rasters() computes it from the left raster");
   const i64 halo = matcher_halo(options);
-  const TileGrid grid(extent, tile_width, tile_height, halo);
-  double sum = 0, weighted = 0;
-  s.narrowest = std::numeric_limits<int>::max();
-  for (i64 id = 0; id < grid.size(); ++id) {
-    const Tile t = grid.tile(id);
-    const Rect& w = t.read;
-    const DisparityRange r = options.tile_range(w);
-    s.fallback_tiles += !options.ranges.is_set() || options.ranges.over(w).empty();
-    s.envelope = s.envelope.unite(r);
-    s.widest = std::max(s.widest, r.width());
-    s.narrowest = std::min(s.narrowest, r.width());
-    sum += r.width();
-    weighted += double(r.width()) * double(t.core.area());
-  }
-  s.tiles = grid.size();
-  if (s.tiles == 0) s.narrowest = 0;
-  s.mean = s.tiles ? sum / double(s.tiles) : 0.0;
-  s.mean_weighted = extent.area() > 0 ? weighted / double(extent.area()) : 0.0;
-  return s;
+  std::vector<OutputPort> outputs{{.name = "disparity"}};
+  if (options.right_disparity) outputs.push_back({.name = "right_disparity"});
+  return MatcherKernel{
+      // The left window is the tile's core + halo clipped to the raster:
+      // paths then start at the raster's edges exactly as in a whole-image
+      // run, and edge tiles do not match replicated pixels. The right window
+      // follows the tile's own range (NaN outside the raster: no match).
+      .spec = {.name = sgm ? "sgm" : "opencv-sgbm",
+               .halo = halo,
+               .inputs = {{.name = "left", .window = Window::Clipped},
+                          {.name = "right", .edge = EdgePolicy::Nodata, .window = Window::Planned}},
+               .outputs = outputs,
+               .min_tile = min_tile_side(options)},
+      .plan =
+          [options, sgm](const PlanContext& p) {
+            MatcherPlan plan;
+            const Rect left = p.tile.read;
+            plan.range = options.tile_range(left);
+            plan.fallback = !options.ranges.is_set() || options.ranges.over(left).empty();
+            const Rect right = right_window(left, plan.range);
+            plan.windows = {left, right};
+            if (sgm)
+              plan.worker_bytes =
+                  sgm_scratch_bytes(left.width, left.height, right.width, right.height, options.sgm_options(plan.range));
+            else
+              plan.tile_bytes = opencv_sgbm_bytes(left.width, left.height, options.opencv_options(plan.range));
+            return plan;
+          },
+      .make_state =
+          [sgm](const WorkerContext& w) {
+            // Not populated: sized for the widest tile, most tiles touch less.
+            return MatcherWorkspace{sgm ? PageBuffer(w.worker_bytes) : PageBuffer()};
+          },
+      .run =
+          [options](const auto& ctx, const TileInputs& in, const TileOutputs& out) {
+            const View<const float> left = in.get<float>(0);
+            const View<const float> right = in.get<float>(1);
+            const View<float> disp = out.get<float>(0);
+            const DisparityRange& r = ctx.plan.range;
+            MatcherTileSummary s;
+            if (options.algo == MatcherAlgo::Sgm) {
+              const View<float> rdisp = options.right_disparity ? out.get<float>(1) : View<float>{};
+              PageBuffer& scratch = ctx.state.scratch;
+              s.valid = sgm_match<float>(left, right, disp, options.sgm_options(r), rdisp,
+                                         std::span<std::byte>(scratch.data(), static_cast<std::size_t>(scratch.size())))
+                            .valid;
+            } else {
+              s.valid = opencv_sgbm_match<float>(left, right, disp, options.opencv_options(r)).valid;
+            }
+            s.ranges = TileRangeStats::of_tile(r, ctx.plan.fallback, ctx.tile.core.area());
+            return s;
+          }};
 }
 
-std::pair<double, double> raster_intensity_range(const RasterSource& source) {
-  const RasterInfo info = source.info();
-  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
-  const i64 strip = std::max<i64>(1, (4 * MiB) / std::max<i64>(1, info.width * 8));
-  visit_pixel_type(info.type, [&](auto zero) {
-    using T = decltype(zero);
-    for (i64 y = 0; y < info.height; y += strip) {
-      const Rect window{0, y, info.width, std::min(strip, info.height - y)};
-      Image<T> buf(window);
-      source.read(0, window, AnyView::of(buf.view()));
-      for (i64 yy = window.y; yy < window.bottom(); ++yy)
-        for (i64 x = 0; x < info.width; ++x) {
-          const double v = static_cast<double>(buf(x, yy));
-          if (std::isnan(v) || (info.nodata && v == *info.nodata)) continue;
-          lo = std::min(lo, v);
-          hi = std::max(hi, v);
-        }
-    }
-  });
+std::pair<double, double> intensity_range(const RasterSource& source, const StreamOptions& stream_options) {
+  const ValueRange r = raster_range(source, 0, stream_options);
+  double lo = r.min, hi = r.max;
   if (!(hi > lo)) {
     lo = std::isfinite(lo) ? lo : 0.0;
     hi = lo + 1.0;
@@ -318,7 +283,7 @@ std::pair<double, double> raster_intensity_range(const RasterSource& source) {
 
 MatchSummary match_rasters(const RasterSource& left, const RasterSource& right, RasterSink& disparity,
                            RasterSink* right_disparity, MatcherOptions options, const StreamOptions& stream_options) {
-  const auto t0 = std::chrono::steady_clock::now();
+  const Stopwatch watch;
   options.right_disparity = right_disparity != nullptr;
   options.check();
   const RasterInfo li = left.info(), ri = right.info(), di = disparity.info();
@@ -337,9 +302,12 @@ MatchSummary match_rasters(const RasterSource& left, const RasterSource& right, 
       fail_input("match: the right disparity raster ", right_disparity->describe(), " must be f32 of ", ri.width,
                  " x ", ri.height, " (the right raster's size)");
   }
+  if (options.ranges.is_set() && (options.ranges.width() != li.width || options.ranges.height() != li.height))
+    fail_input("match: the disparity range grid covers ", options.ranges.width(), " x ", options.ranges.height(),
+               " pixels, the left raster ", left.describe(), " is ", li.width, " x ", li.height);
   double& lo = options.algo == MatcherAlgo::Sgm ? options.sgm.intensity_min : options.opencv.intensity_min;
   double& hi = options.algo == MatcherAlgo::Sgm ? options.sgm.intensity_max : options.opencv.intensity_max;
-  if (std::isnan(lo)) std::tie(lo, hi) = raster_intensity_range(left);
+  if (std::isnan(lo)) std::tie(lo, hi) = intensity_range(left, stream_options);
 
   MatchSummary summary;
   summary.algo = options.algo;
@@ -349,19 +317,14 @@ MatchSummary match_rasters(const RasterSource& left, const RasterSource& right, 
   summary.intensity_max = hi;
   StreamOptions so = stream_options;
   so.extent = li.extent();
-  if (options.ranges.is_set() && (options.ranges.width() != li.width || options.ranges.height() != li.height))
-    fail_input("match: the disparity range grid covers ", options.ranges.width(), " x ", options.ranges.height(),
-               " pixels, the left raster ", left.describe(), " is ", li.width, " x ", li.height);
-  // The engine's tile grid: the kernel sizes its memory for its widest tile.
-  const i64 tw = std::min(so.tile_width, li.width), th = std::min(so.tile_height, li.height);
-  summary.ranges = tile_range_stats(options, so.extent, tw, th);
-  summary.disparities = summary.ranges.widest;
-  auto kernel = make_matcher_kernel(options, tw, th, so.extent);
   std::vector<RasterSink*> outs{&disparity};
   if (right_disparity) outs.push_back(right_disparity);
-  summary.stream = stream(*kernel, {&left, &right}, outs, so);
-  summary.valid = static_cast<const MatcherKernel&>(*kernel).valid();
-  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const auto result = stream(matcher_kernel(options), {&left, &right}, outs, so);
+  summary.stream = result.stream;
+  summary.valid = result.summary.valid;
+  summary.ranges = result.summary.ranges;
+  summary.disparities = summary.ranges.widest;
+  summary.seconds = watch.seconds();
   return summary;
 }
 

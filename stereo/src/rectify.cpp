@@ -4,6 +4,7 @@
 #include <Eigen/LU>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <fstream>
@@ -11,10 +12,10 @@
 #include <mutex>
 #include <sstream>
 
-#include <opencv2/core/utility.hpp>
-
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/core/chip_file.hpp"
+#include "tessera/core/reduce.hpp"
+#include "tessera/core/timer.hpp"
 #include "tessera/geometry/affine.hpp"
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/raster/quicklook.hpp"
@@ -93,16 +94,6 @@ nlohmann::json matrix_json(const Matrix3d& M) {
 
 nlohmann::json rect_json(const Rect& r) { return {{"x", r.x}, {"y", r.y}, {"width", r.width}, {"height", r.height}}; }
 
-// Per-tile result of the parallel pass (SIFT + affine geometry).
-struct TileGeometry {
-  Matrix3d S1 = Matrix3d::Identity(), S2 = Matrix3d::Identity();
-  Vector2d centre, centre_secondary;
-  double affine_error_px = 0;
-  std::vector<Match> matches;
-  i64 rejected = 0;     // matches no height in the range explains
-  std::string problem;  // why the tile's own geometry is unusable
-};
-
 double quantile(std::vector<double> v, double q) {
   if (v.empty()) return 0;
   const std::size_t k = std::min(v.size() - 1, static_cast<std::size_t>(std::floor(q * double(v.size() - 1) + 0.5)));
@@ -143,378 +134,389 @@ struct TileHeights {
   double mid() const { return 0.5 * (lo + hi); }
 };
 
-// The heights of the DEM under each tile: the tile's read rect is localized
-// at the DEM's mean height, taken into the DEM's grid (GDAL/OGR transform
-// from WGS84 and the DEM's geotransform), grown by a margin for the
-// localization's height error, and the valid DEM heights there give the
-// range, plus options.dem_margin_m on both sides. A tile over no valid DEM
-// cell keeps the whole DEM's range.
-std::vector<TileHeights> tile_heights_from_dem(const StereoImage& ref, const TileGrid& grid,
-                                               const RectifyOptions& options) {
-  auto dem = raster::GdalSource::open(options.dem);
-  const auto gt = dem->geotransform();
-  if (!gt) fail_input(options.dem.string(), ": the DEM has no geotransform");
-  const RasterInfo info = dem->info();
-  // The DEM's own range (a coarse overview is enough for the mean).
-  const Image<float> coarse = raster::overview(*dem, 0, 512);
-  double dmin = std::numeric_limits<double>::infinity(), dmax = -dmin, sum = 0;
-  i64 n = 0;
-  for (i64 y = 0; y < coarse.height(); ++y)
-    for (i64 x = 0; x < coarse.width(); ++x)
-      if (std::isfinite(coarse(x, y))) {
-        dmin = std::min(dmin, double(coarse(x, y)));
-        dmax = std::max(dmax, double(coarse(x, y)));
-        sum += coarse(x, y);
-        ++n;
-      }
-  if (n == 0) fail_input(options.dem.string(), ": the DEM has no valid height");
-  const double mean = sum / double(n);
-  const double det = (*gt)[1] * (*gt)[5] - (*gt)[2] * (*gt)[4];
-  if (det == 0) fail_input(options.dem.string(), ": the DEM's geotransform is singular");
+// Per tile of the reference grid, in tile order.
+struct TileHeightList {
+  std::vector<TileHeights> heights;
+  void operator+=(const TileHeightList& o) { heights.insert(heights.end(), o.heights.begin(), o.heights.end()); }
+};
 
-  OGRSpatialReference wgs84, dem_srs;
-  wgs84.SetWellKnownGeogCS("WGS84");
-  wgs84.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
-  if (dem->srs_wkt().empty() || dem_srs.importFromWkt(dem->srs_wkt().c_str()) != OGRERR_NONE)
-    fail_input(options.dem.string(), ": the DEM has no usable spatial reference");
-  dem_srs.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
-  std::unique_ptr<OGRCoordinateTransformation> to_dem(OGRCreateCoordinateTransformation(&wgs84, &dem_srs));
-  if (!to_dem) fail_input(options.dem.string(), ": no coordinate transformation from WGS84 to the DEM's CRS");
+// Where a reference tile lies in the DEM's grid: its read rect localized at
+// the DEM's mean height and taken into the DEM's pixels (GDAL/OGR transform
+// from WGS84 and the DEM's geotransform).
+class DemLocator {
+ public:
+  DemLocator(const raster::GdalSource& dem, const fs::path& path, double mean_height)
+      : path_(path), mean_(mean_height), extent_(dem.info().extent()) {
+    const auto gt = dem.geotransform();
+    if (!gt) fail_input(path.string(), ": the DEM has no geotransform");
+    gt_ = *gt;
+    det_ = gt_[1] * gt_[5] - gt_[2] * gt_[4];
+    if (det_ == 0) fail_input(path.string(), ": the DEM's geotransform is singular");
+    OGRSpatialReference wgs84, dem_srs;
+    wgs84.SetWellKnownGeogCS("WGS84");
+    wgs84.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
+    if (dem.srs_wkt().empty() || dem_srs.importFromWkt(dem.srs_wkt().c_str()) != OGRERR_NONE)
+      fail_input(path.string(), ": the DEM has no usable spatial reference");
+    dem_srs.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
+    to_dem_.reset(OGRCreateCoordinateTransformation(&wgs84, &dem_srs));
+    if (!to_dem_) fail_input(path.string(), ": no coordinate transformation from WGS84 to the DEM's CRS");
+  }
 
-  std::vector<TileHeights> out;
-  for (i64 id = 0; id < grid.size(); ++id) {
-    const Tile t = grid.tile(id);
+  // The DEM cells under the reference rect, grown by a margin for the
+  // localization's height error (empty when it misses the DEM).
+  Rect window(const geometry::RpcModel& rpc, const Rect& read) const {
     std::vector<Vector2d> cells;
-    for (const auto& c : corners(t.read)) {
+    for (const auto& c : corners(read)) {
       double lon, lat;
-      if (!localize_at(ref.rpc, c, mean, lon, lat)) continue;
+      if (!localize_at(rpc, c, mean_, lon, lat)) continue;
       double x = lon, y = lat;
-      if (!to_dem->Transform(1, &x, &y)) continue;
+      {
+        // One transformation object for all tiles: not thread-safe.
+        std::lock_guard lock(mutex_);
+        if (!to_dem_->Transform(1, &x, &y)) continue;
+      }
       // Inverse geotransform (GDAL corner convention), to our pixel centres.
-      const double u = x - (*gt)[0], v = y - (*gt)[3];
-      const double col = ((*gt)[5] * u - (*gt)[2] * v) / det - 0.5;
-      const double row = (-(*gt)[4] * u + (*gt)[1] * v) / det - 0.5;
+      const double u = x - gt_[0], v = y - gt_[3];
+      const double col = (gt_[5] * u - gt_[2] * v) / det_ - 0.5;
+      const double row = (-gt_[4] * u + gt_[1] * v) / det_ - 0.5;
       cells.push_back(Vector2d(col, row));
     }
     const Rect box = bounding_rect(cells);
-    const Rect window = box.expanded(std::max<i64>(8, box.width / 5)).intersect(info.extent());
-    double lo = std::numeric_limits<double>::infinity(), hi = -lo;
-    if (!window.empty()) {
-      Image<float> h(window);
-      dem->read_as(0, window, AnyView::of(h.view()));
-      for (i64 y = window.y; y < window.bottom(); ++y)
-        for (i64 x = window.x; x < window.right(); ++x)
-          if (std::isfinite(h(x, y))) {
-            lo = std::min(lo, double(h(x, y)));
-            hi = std::max(hi, double(h(x, y)));
-          }
-    }
-    if (!std::isfinite(lo)) {
-      lo = dmin;
-      hi = dmax;
-    }
-    out.push_back(TileHeights{lo - options.dem_margin_m, hi + options.dem_margin_m});
+    return box.expanded(std::max<i64>(8, box.width / 5)).intersect(extent_);
   }
-  return out;
+
+ private:
+  fs::path path_;
+  double mean_;
+  Rect extent_;
+  std::array<double, 6> gt_{};
+  double det_ = 0;
+  std::unique_ptr<OGRCoordinateTransformation> to_dem_;
+  mutable std::mutex mutex_;
+};
+
+// The heights of the DEM under each reference tile (the tile grid of the
+// rectification: options.tile, options.overlap), plus options.dem_margin_m
+// on both sides; a tile over no valid DEM cell keeps the whole DEM's range.
+// A streamed job over the reference grid: the plan finds each tile's DEM
+// window, the kernel reduces it.
+std::vector<TileHeights> tile_heights_from_dem(const StereoImage& ref, const RectifyOptions& options) {
+  auto dem = raster::GdalSource::open(options.dem);
+  const ValueRange whole = raster_range(*dem, 0, options.stream);
+  if (whole.empty()) fail_input(options.dem.string(), ": the DEM has no valid height");
+  const auto locator = std::make_shared<const DemLocator>(*dem, options.dem, whole.sum / double(whole.count));
+  const geometry::RpcModel rpc = ref.rpc;
+  const double margin = options.dem_margin_m;
+  const Kernel<TileHeightList> kernel{
+      .spec = {.name = "dem-heights",
+               .halo = options.overlap,
+               .inputs = {{.name = "dem", .edge = EdgePolicy::Nodata, .window = Window::Planned}},
+               .min_tile = 0},
+      .plan = [locator, rpc](const PlanContext& p) { return TilePlan{.windows = {locator->window(rpc, p.tile.read)}}; },
+      .run =
+          [whole, margin](const auto&, const TileInputs& in, const TileOutputs&) {
+            const ValueRange r = value_range(in.get<float>(0));
+            const double lo = r.empty() ? whole.min : r.min, hi = r.empty() ? whole.max : r.max;
+            return TileHeightList{{TileHeights{lo - margin, hi + margin}}};
+          }};
+  StreamOptions so = options.stream;
+  so.tile_width = so.tile_height = options.tile;
+  so.extent = ref.pixels->info().extent();
+  return stream(kernel, {dem.get()}, {}, so).summary.heights;
 }
 
 }  // namespace
 
-std::string RectifyOptions::validate() const {
-  std::ostringstream e;
-  if (tile < 64) e << "tile must be >= 64 pixels, got " << tile;
-  else if (overlap < 0 || overlap >= tile) e << "overlap must be in [0, tile), got " << overlap;
-  else if (!dem.empty() && !(dem_margin_m >= 0)) e << "dem_margin_m must be >= 0, got " << dem_margin_m;
-  else if (!(height_min < height_max) || !std::isfinite(height_min) || !std::isfinite(height_max))
-    e << "height range must satisfy min < max, got [" << height_min << ", " << height_max << "]";
-  else if (min_matches < 3) e << "min_matches must be >= 3, got " << min_matches;
-  else if (!(sift_prior_px > 0)) e << "sift_prior_px must be > 0, got " << sift_prior_px;
-  else if (const std::string s = stream.validate(); !s.empty()) e << s;
-  return e.str();
+void RectifyOptions::validate() const {
+  if (tile < 64) fail_input("rectify option tile = ", tile, ": must be >= 64 pixels");
+  if (overlap < 0 || overlap >= tile) fail_input("rectify option overlap = ", overlap, ": must be in [0, tile = ", tile, ")");
+  if (!dem.empty() && !(dem_margin_m >= 0)) fail_input("rectify option dem_margin_m = ", dem_margin_m, ": must be >= 0");
+  if (!(height_min < height_max) || !std::isfinite(height_min) || !std::isfinite(height_max))
+    fail_input("rectify options height_min, height_max = [", height_min, ", ", height_max,
+               "]: the height range must be finite with min < max");
+  if (min_matches < 3) fail_input("rectify option min_matches = ", min_matches, ": must be >= 3");
+  if (!(sift_prior_px > 0)) fail_input("rectify option sift_prior_px = ", sift_prior_px, ": must be > 0");
+  sift.validate();
+  stream.validate();
 }
 
-std::pair<double, double> dem_height_range(const fs::path& path) {
+std::pair<double, double> dem_height_range(const fs::path& path, const StreamOptions& stream_options) {
   auto dem = raster::GdalSource::open(path);
-  const Image<float> coarse = raster::overview(*dem, 0, 1024);
-  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
-  for (i64 y = 0; y < coarse.height(); ++y)
-    for (i64 x = 0; x < coarse.width(); ++x)
-      if (std::isfinite(coarse(x, y))) {
-        lo = std::min(lo, double(coarse(x, y)));
-        hi = std::max(hi, double(coarse(x, y)));
-      }
-  if (!std::isfinite(lo)) fail_input(path.string(), ": the DEM has no valid height");
-  return {lo, hi};
+  const ValueRange r = raster_range(*dem, 0, stream_options);
+  if (r.empty()) fail_input(path.string(), ": the DEM has no valid height");
+  return {r.min, r.max};
 }
 
-RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& sec, const RectifyOptions& options) {
-  const auto start = Clock::now();
-  if (const std::string err = options.validate(); !err.empty()) fail_input("rectify: ", err);
-  TESSERA_ASSERT(ref.pixels && sec.pixels, "rectify: missing images");
-  const RasterInfo ri = ref.pixels->info(), si = sec.pixels->info();
-  const double h_mid = 0.5 * (options.height_min + options.height_max);
+namespace {
 
-  // The chip-centre rectification G1, G2 fixes the common frame.
+// The chip-centre rectification G1, G2: it fixes the common rectified frame
+// that every tile is placed in (disparity 0 at the chip centre, mid height).
+struct CommonFrame {
+  Matrix3d G1, G2;
+  double h_mid = 0;
+};
+
+CommonFrame chip_frame(const StereoImage& ref, const StereoImage& sec, const RectifyOptions& options) {
+  const RasterInfo ri = ref.pixels->info();
+  CommonFrame f;
+  f.h_mid = 0.5 * (options.height_min + options.height_max);
   const Vector2d chip_centre(0.5 * double(ri.width - 1), 0.5 * double(ri.height - 1));
   double lon0, lat0;
-  if (!localize_at(ref.rpc, chip_centre, h_mid, lon0, lat0))
-    fail_input("rectify: cannot localize the centre of ", ref.name, " at height ", h_mid, " m with its RPC");
-  const geometry::LocalFrame frame0(lon0, lat0, h_mid);
-  const auto A1g = geometry::affine_approximation(ref.rpc, lon0, lat0, h_mid, frame0);
-  const auto A2g = geometry::affine_approximation(sec.rpc, lon0, lat0, h_mid, frame0);
-  const geometry::RectifyingSimilarities G = geometry::rectifying_similarities(geometry::affine_fundamental_matrix(A1g, A2g));
-  Matrix3d G1 = G.S1, G2 = G.S2;
-  {
-    // Disparity 0 at the chip centre at mid height.
-    const Vector2d q0 = sec.rpc.project(lon0, lat0, h_mid);
-    G2 = translation(apply(G1, chip_centre).x() - apply(G2, q0).x(), 0) * G2;
+  if (!localize_at(ref.rpc, chip_centre, f.h_mid, lon0, lat0))
+    fail_input("rectify: cannot localize the centre of ", ref.name, " at height ", f.h_mid, " m with its RPC");
+  const geometry::LocalFrame frame0(lon0, lat0, f.h_mid);
+  const auto A1g = geometry::affine_approximation(ref.rpc, lon0, lat0, f.h_mid, frame0);
+  const auto A2g = geometry::affine_approximation(sec.rpc, lon0, lat0, f.h_mid, frame0);
+  const geometry::RectifyingSimilarities G =
+      geometry::rectifying_similarities(geometry::affine_fundamental_matrix(A1g, A2g));
+  f.G1 = G.S1;
+  const Vector2d q0 = sec.rpc.project(lon0, lat0, f.h_mid);
+  f.G2 = translation(apply(f.G1, chip_centre).x() - apply(G.S2, q0).x(), 0) * G.S2;
+  return f;
+}
+
+// Per-tile result of the streamed pass (affine geometry and SIFT matches).
+struct TileGeometry {
+  Tile tile;
+  TileHeights heights{0, 0};
+  Rect secondary_window;
+  Matrix3d S1 = Matrix3d::Identity(), S2 = Matrix3d::Identity();
+  Vector2d centre, centre_secondary;
+  double affine_error_px = 0;
+  std::vector<Match> matches;
+  i64 rejected = 0;     // matches no height in the range explains
+  std::string problem;  // why the tile's own geometry is unusable
+};
+
+struct TileGeometries {
+  std::vector<TileGeometry> tiles;  // in tile order
+  void operator+=(const TileGeometries& o) { tiles.insert(tiles.end(), o.tiles.begin(), o.tiles.end()); }
+};
+
+// Keeps the matches a world point inside the tile's height range can
+// explain: p2 must lie on the segment that p1 traces in the secondary
+// between the heights, give or take the prior's margin (RPC biases).
+// Repetitive texture (parking lots, roof patterns) otherwise yields
+// consistent-looking wrong matches that widen the disparity range and tilt
+// the vertical alignment.
+void keep_explained_matches(const StereoImage& ref, const StereoImage& sec, const std::vector<Match>& matches,
+                            const TileHeights& th, double prior_px, TileGeometry& g) {
+  for (const Match& mm : matches) {
+    const Vector2d lo = transfer(ref, sec, mm.p1, th.lo);
+    const Vector2d hi = transfer(ref, sec, mm.p1, th.hi);
+    const Vector2d seg = hi - lo;
+    const double len2 = seg.squaredNorm();
+    if (!lo.allFinite() || !hi.allFinite() || !(len2 > 0)) continue;
+    const double t = (mm.p2 - lo).dot(seg) / len2;
+    const double margin = prior_px / std::sqrt(len2);
+    if (t >= -margin && t <= 1 + margin) g.matches.push_back(mm);
+    else ++g.rejected;
   }
+}
 
-  const TileGrid grid(ri.width, ri.height, options.tile, options.overlap);
-  // Each tile's height range: the DEM's heights under it when a DEM is
-  // given, else the scene's range.
-  std::vector<TileHeights> tile_h(static_cast<std::size_t>(grid.size()),
-                                  TileHeights{options.height_min, options.height_max});
-  if (!options.dem.empty()) tile_h = tile_heights_from_dem(ref, grid, options);
-  RectificationPlan plan;
-  plan.tiles_cols = grid.cols();
-  plan.tiles_rows = grid.rows();
-  plan.tiles.resize(static_cast<std::size_t>(grid.size()));
-  std::vector<TileGeometry> geo(static_cast<std::size_t>(grid.size()));
-
-  // Where each tile is searched for in the secondary: its read rect through
-  // the RPCs at both ends of the height range, plus the SIFT prior margin.
-  const Rect sec_extent = si.extent();
-  std::vector<Rect> sec_windows(static_cast<std::size_t>(grid.size()));
-  for (i64 id = 0; id < grid.size(); ++id) {
-    const Tile t = grid.tile(id);
-    std::vector<Vector2d> pts;
-    const TileHeights& th = tile_h[static_cast<std::size_t>(id)];
-    for (const auto& c : corners(t.read))
-      for (double h : {th.lo, th.hi}) {
-        const Vector2d q = transfer(ref, sec, c, h);
-        if (q.allFinite()) pts.push_back(q);
-      }
-    Rect w = bounding_rect(pts, options.sift_prior_px + 8).intersect(sec_extent);
-    sec_windows[static_cast<std::size_t>(id)] = w;
-    auto& tr = plan.tiles[static_cast<std::size_t>(id)];
-    tr.id = id;
-    tr.core = t.core;
-    tr.secondary_window = w;
-    tr.height_min = th.lo;
-    tr.height_max = th.hi;
-  }
-
-  // Parallel pass over the tiles: affine approximation, F, similarities and
-  // SIFT matches. Reads the reference tile (core + overlap, NaN outside) and
-  // the secondary window through the engine, so memory is bounded.
-  KernelSpec spec;
-  spec.name = "tile_rectification";
-  spec.halo = options.overlap;
-  InputPort ref_port{"reference", PixelType::F32};
-  ref_port.edge = EdgePolicy::Nodata;
-  InputPort sec_port{"secondary", PixelType::F32};
-  sec_port.edge = EdgePolicy::Nodata;
-  sec_port.window = [&](const Tile& t) {
-    const Rect& w = sec_windows[static_cast<std::size_t>(t.id)];
-    return w.empty() ? Rect{0, 0, 1, 1} : w;
+// The streamed pass over the reference tiles: per tile, the affine
+// approximation, F, the similarities and the SIFT matches with the
+// secondary window the RPCs predict over the tile's heights. The engine
+// reads the reference tile (core + overlap, NaN outside) and the secondary
+// window inside the budget.
+std::vector<TileGeometry> tile_geometries(const StereoImage& ref, const StereoImage& sec,
+                                          const RectifyOptions& options, double h_mid,
+                                          const std::vector<TileHeights>& dem_heights) {
+  const Rect sec_extent = sec.pixels->info().extent();
+  const auto heights = std::make_shared<const std::vector<TileHeights>>(dem_heights);
+  const TileHeights scene{options.height_min, options.height_max};
+  auto heights_of = [heights, scene](const Tile& t) {
+    return heights->empty() ? scene : heights->at(static_cast<std::size_t>(t.id));
   };
-  spec.inputs = {ref_port, sec_port};
-  // SIFT's scale space holds about a dozen float images of each window.
-  i64 largest = 0;
-  for (const auto& w : sec_windows) largest = std::max(largest, w.area());
-  spec.extra_tile_bytes = 48 * (largest + (options.tile + 2 * options.overlap) * (options.tile + 2 * options.overlap));
-
-  auto kernel = make_kernel(spec, [&](const TileContext& ctx, const TileInputs& in, const TileOutputs&,
-                                      std::span<std::byte>) {
-    const Tile& t = ctx.tile;
-    TileGeometry& g = geo[static_cast<std::size_t>(t.id)];
-    const TileHeights& th = tile_h[static_cast<std::size_t>(t.id)];
-    const double h_tile = th.mid();
-    g.centre = Vector2d(0.5 * double(t.core.x + t.core.right() - 1), 0.5 * double(t.core.y + t.core.bottom() - 1));
-    double lon, lat;
-    if (!localize_at(ref.rpc, g.centre, h_mid, lon, lat)) {
-      g.problem = "the RPC cannot localize the tile centre";
-      return;
-    }
-    g.centre_secondary = sec.rpc.project(lon, lat, h_mid);
-    // The affine cameras are expanded at the tile's own height.
-    double lon_t = lon, lat_t = lat;
-    if (h_tile != h_mid && !localize_at(ref.rpc, g.centre, h_tile, lon_t, lat_t)) {
-      g.problem = "the RPC cannot localize the tile centre";
-      return;
-    }
-    const geometry::LocalFrame frame(lon_t, lat_t, h_tile);
-    const auto A1 = geometry::affine_approximation(ref.rpc, lon_t, lat_t, h_tile, frame);
-    const auto A2 = geometry::affine_approximation(sec.rpc, lon_t, lat_t, h_tile, frame);
-    const Matrix3d F = geometry::affine_fundamental_matrix(A1, A2);
-    const geometry::RectifyingSimilarities S = geometry::rectifying_similarities(F);
-    g.S1 = S.S1;
-    g.S2 = S.S2;
-    const auto e1 = geometry::affine_approximation_error(ref.rpc, A1, t.read, th.lo, th.hi);
-    g.affine_error_px = e1.max_px;
-    if (sec_windows[static_cast<std::size_t>(t.id)].empty()) {
-      g.problem = "the tile's secondary window lies outside the secondary image";
-      return;
-    }
-    geometry::SiftMatchOptions so = options.sift;
-    so.prior_F = F;
-    so.prior_threshold_px = options.sift_prior_px;
-    const auto m = geometry::match_sift(in.get<float>(0), in.get<float>(1), so);
-    // Keep the matches a world point inside the height range can explain:
-    // p2 must lie on the segment that p1 traces in the secondary between
-    // h_min and h_max, give or take the prior's margin (RPC biases).
-    // Repetitive texture (parking lots, roof patterns) otherwise yields
-    // consistent-looking wrong matches that widen the disparity range and
-    // tilt the vertical alignment.
-    for (const Match& mm : m.matches) {
-      const Vector2d lo = transfer(ref, sec, mm.p1, th.lo);
-      const Vector2d hi = transfer(ref, sec, mm.p1, th.hi);
-      const Vector2d seg = hi - lo;
-      const double len2 = seg.squaredNorm();
-      if (!lo.allFinite() || !hi.allFinite() || !(len2 > 0)) continue;
-      const double t = (mm.p2 - lo).dot(seg) / len2;
-      const double margin = options.sift_prior_px / std::sqrt(len2);
-      if (t >= -margin && t <= 1 + margin) g.matches.push_back(mm);
-      else ++g.rejected;
-    }
-  });
+  const i64 padded_side = options.tile + 2 * options.overlap;
+  const Kernel<TileGeometries> kernel{
+      .spec = {.name = "tile_rectification",
+               .halo = options.overlap,
+               .inputs = {{.name = "reference", .edge = EdgePolicy::Nodata},
+                          {.name = "secondary", .edge = EdgePolicy::Nodata, .window = Window::Planned}}},
+      .plan =
+          [&ref, &sec, options, heights_of, sec_extent, padded_side](const PlanContext& p) {
+            // Where the tile is searched for in the secondary: its read rect
+            // through the RPCs at both ends of its heights, plus the prior's margin.
+            std::vector<Vector2d> pts;
+            const TileHeights th = heights_of(p.tile);
+            for (const auto& c : corners(p.tile.read))
+              for (double h : {th.lo, th.hi}) {
+                const Vector2d q = transfer(ref, sec, c, h);
+                if (q.allFinite()) pts.push_back(q);
+              }
+            const Rect w = bounding_rect(pts, options.sift_prior_px + 8).intersect(sec_extent);
+            // SIFT's scale space holds about a dozen float images of each window.
+            return TilePlan{.windows = {Rect{}, w}, .tile_bytes = 48 * (w.area() + padded_side * padded_side)};
+          },
+      .run =
+          [&ref, &sec, options, heights_of, h_mid](const auto& ctx, const TileInputs& in, const TileOutputs&) {
+            const Tile& t = ctx.tile;
+            TileGeometry g;
+            g.tile = t;
+            g.heights = heights_of(t);
+            g.secondary_window = ctx.plan.windows[1];
+            const double h_tile = g.heights.mid();
+            g.centre = Vector2d(0.5 * double(t.core.x + t.core.right() - 1), 0.5 * double(t.core.y + t.core.bottom() - 1));
+            double lon, lat;
+            if (!localize_at(ref.rpc, g.centre, h_mid, lon, lat)) {
+              g.problem = "the RPC cannot localize the tile centre";
+              return TileGeometries{{std::move(g)}};
+            }
+            g.centre_secondary = sec.rpc.project(lon, lat, h_mid);
+            // The affine cameras are expanded at the tile's own height.
+            double lon_t = lon, lat_t = lat;
+            if (h_tile != h_mid && !localize_at(ref.rpc, g.centre, h_tile, lon_t, lat_t)) {
+              g.problem = "the RPC cannot localize the tile centre";
+              return TileGeometries{{std::move(g)}};
+            }
+            const geometry::LocalFrame frame(lon_t, lat_t, h_tile);
+            const auto A1 = geometry::affine_approximation(ref.rpc, lon_t, lat_t, h_tile, frame);
+            const auto A2 = geometry::affine_approximation(sec.rpc, lon_t, lat_t, h_tile, frame);
+            const Matrix3d F = geometry::affine_fundamental_matrix(A1, A2);
+            const geometry::RectifyingSimilarities S = geometry::rectifying_similarities(F);
+            g.S1 = S.S1;
+            g.S2 = S.S2;
+            g.affine_error_px = geometry::affine_approximation_error(ref.rpc, A1, t.read, g.heights.lo, g.heights.hi).max_px;
+            if (g.secondary_window.empty()) {
+              g.problem = "the tile's secondary window lies outside the secondary image";
+              return TileGeometries{{std::move(g)}};
+            }
+            geometry::SiftMatchOptions so = options.sift;
+            so.prior_F = F;
+            so.prior_threshold_px = options.sift_prior_px;
+            const auto m = geometry::match_sift(in.get<float>(0), in.get<float>(1), so);
+            keep_explained_matches(ref, sec, m.matches, g.heights, options.sift_prior_px, g);
+            return TileGeometries{{std::move(g)}};
+          }};
   StreamOptions so = options.stream;
   so.tile_width = so.tile_height = options.tile;
-  {
-    // The engine runs tiles in parallel; OpenCV's own thread pool inside
-    // each tile's SIFT would only oversubscribe the cores (measured: its
-    // idle workers spin). Restored afterwards, also on error.
-    struct OpenCvThreads {
-      int saved = cv::getNumThreads();
-      OpenCvThreads() { cv::setNumThreads(1); }
-      ~OpenCvThreads() { cv::setNumThreads(saved); }
-    } single_threaded_opencv;
-    stream(*kernel, {ref.pixels, sec.pixels}, {}, so);
+  so.extent = ref.pixels->info().extent();
+  std::vector<TileGeometry> out = stream(kernel, {ref.pixels, sec.pixels}, {}, so).summary.tiles;
+  for (std::size_t k = 0; k < out.size(); ++k)
+    TESSERA_ASSERT(out[k].tile.id == static_cast<i64>(k), "tile geometry ", k, " holds tile ", out[k].tile.id);
+  if (!heights->empty())
+    TESSERA_ASSERT(heights->size() == out.size(), "DEM heights for ", heights->size(), " tiles, ", out.size(), " tiles");
+  return out;
+}
+
+// The matches a tile's vertical alignment and range use: its own, or, with
+// fewer than options.min_matches, its 8 neighbours' as well; none when even
+// those are too few (the tile then falls back to the RPC-only rectification).
+std::vector<Match> matches_to_use(const std::vector<TileGeometry>& geo, std::size_t id, const RectifyOptions& options,
+                                  TileRectification& tr) {
+  const TileGeometry& g = geo[id];
+  i64 cols = 0;
+  for (const auto& t : geo) cols = std::max(cols, t.tile.col + 1);
+  const i64 rows = static_cast<i64>(geo.size()) / cols;
+  std::vector<Match> used = g.matches;
+  if (static_cast<int>(used.size()) < options.min_matches) {
+    for (i64 dr = -1; dr <= 1; ++dr)
+      for (i64 dc = -1; dc <= 1; ++dc) {
+        const i64 c = g.tile.col + dc, r = g.tile.row + dr;
+        if ((dr == 0 && dc == 0) || c < 0 || r < 0 || c >= cols || r >= rows) continue;
+        const auto& nm = geo[static_cast<std::size_t>(r * cols + c)].matches;
+        used.insert(used.end(), nm.begin(), nm.end());
+      }
+    tr.borrowed = static_cast<int>(used.size()) >= options.min_matches;
   }
+  if (static_cast<int>(used.size()) < options.min_matches) {
+    tr.fallback = true;
+    tr.fallback_reason = g.problem.empty() ? "too few SIFT matches (" + std::to_string(used.size()) +
+                                                 " with the neighbours', need " + std::to_string(options.min_matches) +
+                                                 ")"
+                                           : g.problem;
+    tr.borrowed = false;
+    used.clear();
+  }
+  return used;
+}
 
-  // Serial pass: borrow neighbours' matches where a tile has too few, fit V,
-  // place the tile in the common frame, and take its disparity range.
-  geometry::DisparityRangeOptions dro;
-  std::vector<std::vector<Match>> used_matches(static_cast<std::size_t>(grid.size()));
-  for (i64 id = 0; id < grid.size(); ++id) {
-    auto& tr = plan.tiles[static_cast<std::size_t>(id)];
-    const TileGeometry& g = geo[static_cast<std::size_t>(id)];
-    const Tile t = grid.tile(id);
-    tr.S1 = g.S1;
-    tr.S2 = g.S2;
-    tr.affine_error_px = g.affine_error_px;
-    tr.sift_matches = g.matches;
-    tr.matches = static_cast<i64>(g.matches.size());
-    tr.rejected_matches = g.rejected;
-    if (!g.problem.empty() && g.problem.find("localize") != std::string::npos)
-      fail_input("rectify: tile ", id, " ", to_string(t.core), " of ", ref.name, ": ", g.problem);
-
-    std::vector<Match> used = g.matches;
-    if (static_cast<int>(used.size()) < options.min_matches) {
-      for (i64 dr = -1; dr <= 1; ++dr)
-        for (i64 dc = -1; dc <= 1; ++dc) {
-          const i64 c = t.col + dc, r = t.row + dr;
-          if ((dr == 0 && dc == 0) || c < 0 || r < 0 || c >= grid.cols() || r >= grid.rows()) continue;
-          const auto& nm = geo[static_cast<std::size_t>(r * grid.cols() + c)].matches;
-          used.insert(used.end(), nm.begin(), nm.end());
-        }
-      tr.borrowed = static_cast<int>(used.size()) >= options.min_matches;
-    }
-    if (static_cast<int>(used.size()) < options.min_matches) {
-      tr.fallback = true;
-      tr.fallback_reason = g.problem.empty() ? "too few SIFT matches (" + std::to_string(used.size()) +
-                                                   " with the neighbours', need " +
-                                                   std::to_string(options.min_matches) + ")"
-                                             : g.problem;
-      tr.borrowed = false;
-      used.clear();
-    }
+// Fits the tile's vertical correction V from its matches and places the
+// tile in the common frame: its centre where G1 puts it, rows shared
+// between the views, the centre's mid-height disparity as G1/G2 give it.
+void place_tile(const CommonFrame& f, const TileGeometry& g, const std::vector<Match>& used, TileRectification& tr) {
+  if (!tr.fallback) {
     std::vector<Match> rectified;
     rectified.reserve(used.size());
     for (const auto& m : used) rectified.push_back(Match{apply(tr.S1, m.p1), apply(tr.S2, m.p2)});
-    if (!tr.fallback) {
-      const auto va = geometry::refine_vertical_alignment(rectified);
-      tr.V = geometry::vertical_correction(va);
-      tr.row_rms_before_px = va.rms_before_px;
-      tr.row_rms_after_px = va.rms_after_px;
-      tr.matches_used = static_cast<i64>(used.size());
-    }
-    // Place the tile: its centre where G1 puts it; rows shared; the centre's
-    // mid-height disparity as G1/G2 give it.
-    const Vector2d a = apply(G1, g.centre) - apply(tr.S1, g.centre);
-    const double a2x = apply(G2, g.centre_secondary).x() - apply(tr.V * tr.S2, g.centre_secondary).x();
-    tr.H1 = translation(a.x(), a.y()) * tr.S1;
-    tr.H2 = translation(a2x, a.y()) * tr.V * tr.S2;
-
-    used_matches[static_cast<std::size_t>(id)] = std::move(used);
+    const auto va = geometry::refine_vertical_alignment(rectified);
+    tr.V = geometry::vertical_correction(va);
+    tr.row_rms_before_px = va.rms_before_px;
+    tr.row_rms_after_px = va.rms_after_px;
+    tr.matches_used = static_cast<i64>(used.size());
   }
+  const Vector2d a = apply(f.G1, g.centre) - apply(tr.S1, g.centre);
+  const double a2x = apply(f.G2, g.centre_secondary).x() - apply(tr.V * tr.S2, g.centre_secondary).x();
+  tr.H1 = translation(a.x(), a.y()) * tr.S1;
+  tr.H2 = translation(a2x, a.y()) * tr.V * tr.S2;
+}
 
-  // One horizontal affine correction of every secondary homography,
-  // x2 <- x2 - (alpha x2 + beta y2 + gamma), fitted so that the mid-height
-  // plane has disparity ~0 all over the chip: without it the similarities
-  // leave a horizontal scale/shear between the views, a disparity gradient
-  // on flat ground that widens every tile's disparity range. Rows are
-  // untouched, so the rectification itself does not change.
-  {
-    Eigen::Matrix3d AtA = Eigen::Matrix3d::Zero();
-    Eigen::Vector3d Atb = Eigen::Vector3d::Zero();
-    for (const auto& tr : plan.tiles) {
-      for (const auto& c : corners(tr.core)) {
-        const Vector2d q = transfer(ref, sec, c, h_mid);
-        if (!q.allFinite()) continue;
-        const Vector2d r2 = apply(tr.H2, q);
-        const double d = r2.x() - apply(tr.H1, c).x();
-        const Eigen::Vector3d a(r2.x(), r2.y(), 1.0);
-        AtA += a * a.transpose();
-        Atb += a * d;
-      }
-    }
-    const Eigen::Vector3d abc = AtA.ldlt().solve(Atb);
-    if (abc.allFinite()) {
-      Matrix3d C = Matrix3d::Identity();
-      C(0, 0) = 1.0 - abc[0];
-      C(0, 1) = -abc[1];
-      C(0, 2) = -abc[2];
-      for (auto& tr : plan.tiles) tr.H2 = C * tr.H2;
+// One horizontal affine correction of every secondary homography,
+// x2 <- x2 - (alpha x2 + beta y2 + gamma), fitted so that the mid-height
+// plane has disparity ~0 all over the chip: without it the similarities
+// leave a horizontal scale/shear between the views, a disparity gradient on
+// flat ground that widens every tile's disparity range. Rows are untouched,
+// so the rectification itself does not change.
+void flatten_mid_height_disparity(const StereoImage& ref, const StereoImage& sec, double h_mid,
+                                  std::vector<TileRectification>& tiles) {
+  Eigen::Matrix3d AtA = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d Atb = Eigen::Vector3d::Zero();
+  for (const auto& tr : tiles) {
+    for (const auto& c : corners(tr.core)) {
+      const Vector2d q = transfer(ref, sec, c, h_mid);
+      if (!q.allFinite()) continue;
+      const Vector2d r2 = apply(tr.H2, q);
+      const double d = r2.x() - apply(tr.H1, c).x();
+      const Eigen::Vector3d a(r2.x(), r2.y(), 1.0);
+      AtA += a * a.transpose();
+      Atb += a * d;
     }
   }
+  const Eigen::Vector3d abc = AtA.ldlt().solve(Atb);
+  if (!abc.allFinite()) return;
+  Matrix3d C = Matrix3d::Identity();
+  C(0, 0) = 1.0 - abc[0];
+  C(0, 1) = -abc[1];
+  C(0, 2) = -abc[2];
+  for (auto& tr : tiles) tr.H2 = C * tr.H2;
+}
 
-  for (i64 id = 0; id < grid.size(); ++id) {
-    auto& tr = plan.tiles[static_cast<std::size_t>(id)];
-    const Tile t = grid.tile(id);
-    const std::vector<Match>& used = used_matches[static_cast<std::size_t>(id)];
-    // The range the RPCs allow over the height range (plus the prior's
-    // margin for RPC biases) bounds the range the matches give.
-    double rpc_min = std::numeric_limits<double>::infinity(), rpc_max = -rpc_min;
-    const TileHeights& th = tile_h[static_cast<std::size_t>(id)];
-    for (const auto& c : corners(t.read))
-      for (double h : {th.lo, th.mid(), th.hi}) {
-        const Vector2d q = transfer(ref, sec, c, h);
-        if (!q.allFinite()) continue;
-        const double d = apply(tr.H2, q).x() - apply(tr.H1, c).x();
-        rpc_min = std::min(rpc_min, d);
-        rpc_max = std::max(rpc_max, d);
-      }
-    if (!std::isfinite(rpc_min)) rpc_min = rpc_max = 0;
-    const double rpc_margin = dro.margin_px + dro.margin_fraction * (rpc_max - rpc_min);
-    rpc_min -= rpc_margin + options.sift_prior_px;
-    rpc_max += rpc_margin + options.sift_prior_px;
-    tr.disparity_min = tr.rpc_disparity_min = rpc_min;
-    tr.disparity_max = tr.rpc_disparity_max = rpc_max;
-    if (!tr.fallback) {
-      std::vector<Match> placed;
-      placed.reserve(used.size());
-      for (const auto& m : used) placed.push_back(Match{apply(tr.H1, m.p1), apply(tr.H2, m.p2)});
-      const auto range = geometry::disparity_range(placed, dro);
-      if (range.max > rpc_min && range.min < rpc_max) {
-        tr.disparity_min = std::max(range.min, rpc_min);
-        tr.disparity_max = std::min(range.max, rpc_max);
-      }
+// The tile's disparity range: the RPCs' over its heights (plus the prior's
+// margin for RPC biases) bounds what its matches give.
+void tile_disparity_range(const StereoImage& ref, const StereoImage& sec, const RectifyOptions& options,
+                          const TileGeometry& g, const std::vector<Match>& used, TileRectification& tr) {
+  const geometry::DisparityRangeOptions dro;
+  double rpc_min = std::numeric_limits<double>::infinity(), rpc_max = -rpc_min;
+  const TileHeights& th = g.heights;
+  for (const auto& c : corners(g.tile.read))
+    for (double h : {th.lo, th.mid(), th.hi}) {
+      const Vector2d q = transfer(ref, sec, c, h);
+      if (!q.allFinite()) continue;
+      const double d = apply(tr.H2, q).x() - apply(tr.H1, c).x();
+      rpc_min = std::min(rpc_min, d);
+      rpc_max = std::max(rpc_max, d);
     }
+  if (!std::isfinite(rpc_min)) rpc_min = rpc_max = 0;
+  const double rpc_margin = dro.margin_px + dro.margin_fraction * (rpc_max - rpc_min);
+  rpc_min -= rpc_margin + options.sift_prior_px;
+  rpc_max += rpc_margin + options.sift_prior_px;
+  tr.disparity_min = tr.rpc_disparity_min = rpc_min;
+  tr.disparity_max = tr.rpc_disparity_max = rpc_max;
+  if (tr.fallback) return;
+  std::vector<Match> placed;
+  placed.reserve(used.size());
+  for (const auto& m : used) placed.push_back(Match{apply(tr.H1, m.p1), apply(tr.H2, m.p2)});
+  const auto range = geometry::disparity_range(placed, dro);
+  if (range.max > rpc_min && range.min < rpc_max) {
+    tr.disparity_min = std::max(range.min, rpc_min);
+    tr.disparity_max = std::min(range.max, rpc_max);
   }
+}
 
-  // The common frame: the union of the tiles' rectified cores, shifted to (0, 0).
+// The common frame: the union of the tiles' rectified cores, shifted to
+// (0, 0); then each tile's footprints in it and the plan's totals.
+void frame_and_footprints(const std::vector<TileGeometry>& geo, RectificationPlan& plan) {
   Rect frame{};
   for (auto& tr : plan.tiles) {
     std::vector<Vector2d> pts;
@@ -526,13 +528,12 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
   plan.height = frame.height;
   plan.disparity_min = plan.rpc_disparity_min = std::numeric_limits<double>::infinity();
   plan.disparity_max = plan.rpc_disparity_max = -plan.disparity_min;
-  for (i64 id = 0; id < grid.size(); ++id) {
-    auto& tr = plan.tiles[static_cast<std::size_t>(id)];
+  for (std::size_t id = 0; id < plan.tiles.size(); ++id) {
+    auto& tr = plan.tiles[id];
     tr.H1 = T0 * tr.H1;
     tr.H2 = T0 * tr.H2;
-    const Tile t = grid.tile(id);
     std::vector<Vector2d> pts;
-    for (const auto& c : corners(t.read)) pts.push_back(apply(tr.H1, c));
+    for (const auto& c : corners(geo[id].tile.read)) pts.push_back(apply(tr.H1, c));
     tr.footprint1 = bounding_rect(pts);
     const i64 lo = static_cast<i64>(std::floor(tr.disparity_min)), hi = static_cast<i64>(std::ceil(tr.disparity_max));
     // Secondary pixels of the tile: reference columns shifted by D in [lo, hi].
@@ -544,7 +545,51 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
     plan.fallback_tiles += tr.fallback;
     plan.borrowed_tiles += tr.borrowed;
   }
-  plan.seconds = since(start);
+}
+
+}  // namespace
+
+RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& sec, const RectifyOptions& options) {
+  const Stopwatch watch;
+  options.validate();
+  TESSERA_ASSERT(ref.pixels && sec.pixels, "rectify: missing images");
+  const CommonFrame f = chip_frame(ref, sec, options);
+  // Each tile's height range: the DEM's heights under it when a DEM is
+  // given, else the scene's range.
+  const std::vector<TileHeights> dem_heights =
+      options.dem.empty() ? std::vector<TileHeights>{} : tile_heights_from_dem(ref, options);
+  const std::vector<TileGeometry> geo = tile_geometries(ref, sec, options, f.h_mid, dem_heights);
+
+  RectificationPlan plan;
+  for (const auto& g : geo) {
+    plan.tiles_cols = std::max(plan.tiles_cols, g.tile.col + 1);
+    plan.tiles_rows = std::max(plan.tiles_rows, g.tile.row + 1);
+  }
+  plan.tiles.resize(geo.size());
+  std::vector<std::vector<Match>> used(geo.size());
+  for (std::size_t id = 0; id < geo.size(); ++id) {
+    const TileGeometry& g = geo[id];
+    auto& tr = plan.tiles[id];
+    if (!g.problem.empty() && g.problem.find("localize") != std::string::npos)
+      fail_input("rectify: tile ", id, " ", to_string(g.tile.core), " of ", ref.name, ": ", g.problem);
+    tr.id = g.tile.id;
+    tr.core = g.tile.core;
+    tr.secondary_window = g.secondary_window;
+    tr.height_min = g.heights.lo;
+    tr.height_max = g.heights.hi;
+    tr.S1 = g.S1;
+    tr.S2 = g.S2;
+    tr.affine_error_px = g.affine_error_px;
+    tr.sift_matches = g.matches;
+    tr.matches = static_cast<i64>(g.matches.size());
+    tr.rejected_matches = g.rejected;
+    used[id] = matches_to_use(geo, id, options, tr);
+    place_tile(f, g, used[id], tr);
+  }
+  flatten_mid_height_disparity(ref, sec, f.h_mid, plan.tiles);
+  for (std::size_t id = 0; id < geo.size(); ++id) tile_disparity_range(ref, sec, options, geo[id], used[id], plan.tiles[id]);
+  frame_and_footprints(geo, plan);
+  plan.seconds = watch.seconds();
   return plan;
 }
 
@@ -869,7 +914,7 @@ nlohmann::json RectifySummary::to_json() const {
 RectifySummary rectify_pair(const StereoImage& ref, const StereoImage& sec, const RectifyOptions& options,
                             const fs::path& out_dir) {
   const auto start = Clock::now();
-  if (const std::string err = options.validate(); !err.empty()) fail_input("rectify: ", err);
+  options.validate();
   std::error_code ec;
   fs::create_directories(out_dir / "work", ec);
   if (ec) fail_input(out_dir.string(), ": cannot create the output folder: ", ec.message());

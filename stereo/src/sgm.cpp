@@ -15,11 +15,10 @@
 #include <vector>
 
 #include "sgm_simd.hpp"
+#include "tessera/core/arena.hpp"
 #include "tessera/core/error.hpp"
+#include "tessera/core/reduce.hpp"
 
-#ifdef __linux__
-#include <sys/mman.h>
-#endif
 
 namespace tessera::stereo {
 
@@ -119,27 +118,6 @@ std::string SgmSummary::brief() const {
 }
 
 namespace {
-
-// Carves 64-byte-aligned buffers out of one block; with no block it only
-// counts the bytes (so sizing and carving share one code path).
-class Arena {
- public:
-  explicit Arena(std::byte* base = nullptr, std::size_t size = 0) : base_(base), size_(size) {}
-  template <class T>
-  T* take(std::size_t count) {
-    used_ = (used_ + 63) & ~std::size_t{63};
-    T* p = base_ ? reinterpret_cast<T*>(base_ + used_) : nullptr;
-    used_ += count * sizeof(T);
-    TESSERA_ASSERT(!base_ || used_ <= size_, "SGM scratch overflow: ", used_, " > ", size_);
-    return p;
-  }
-  std::size_t used() const { return used_ + 64; }  // slack for aligning the base
-
- private:
-  std::byte* base_;
-  std::size_t size_;
-  std::size_t used_ = 0;
-};
 
 // The path set of an option: index into detail::kRowDx / kRowDy.
 int path_set(int paths) { return paths == 4 ? 0 : paths == 8 ? 1 : 2; }
@@ -258,12 +236,6 @@ const detail::SgmKernels& kernels_for(SimdPath p) {
   }
 }
 
-template <class T>
-bool is_valid_pixel(T v) {
-  if constexpr (std::is_floating_point_v<T>) return !std::isnan(v);
-  return true;
-}
-
 // The normalized intensity (0..255) of value v: lround((v - lo) * scale)
 // clamped to 0..255, without the libm call. lround gives LONG_MIN (x86-64)
 // for t >= 2^63, +inf and NaN, which the clamp made 0; kept as it was.
@@ -275,41 +247,6 @@ inline u8 normalized(double v, double lo, double scale) {
   return static_cast<u8>(r + (t - r >= 0.5));
 }
 
-// The least and greatest valid value of a view as doubles (inf and -inf
-// when it has none). Integer views reduce in their own type (vectorizes);
-// the comparisons are the same as on doubles, so the result is too.
-template <class T>
-void value_range(View<const T> img, double& lo, double& hi) {
-  if constexpr (std::is_integral_v<T>) {
-    if (img.empty()) {
-      lo = std::numeric_limits<double>::infinity();
-      hi = -lo;
-      return;
-    }
-    T mn = std::numeric_limits<T>::max(), mx = std::numeric_limits<T>::min();
-    for (i64 y = img.y0(); y < img.rect().bottom(); ++y) {
-      const T* r = img.row(y);
-      for (i64 x = 0; x < img.width(); ++x) {
-        mn = std::min(mn, r[x]);
-        mx = std::max(mx, r[x]);
-      }
-    }
-    lo = mn;
-    hi = mx;
-  } else {
-    double mn = std::numeric_limits<double>::infinity(), mx = -mn;  // locals: kept in registers
-    for (i64 y = img.y0(); y < img.rect().bottom(); ++y) {
-      const T* r = img.row(y);
-      for (i64 x = 0; x < img.width(); ++x)
-        if (is_valid_pixel(r[x])) {
-          mn = std::min(mn, static_cast<double>(r[x]));
-          mx = std::max(mx, static_cast<double>(r[x]));
-        }
-    }
-    lo = mn;
-    hi = mx;
-  }
-}
 
 // The integer views of normalize(): every pixel is valid.
 template <class T>
@@ -394,18 +331,6 @@ void gradient_x(const u8* inten, i64 W, i64 H, u8* grad) {
 // Asks for transparent huge pages on the 2 MiB-aligned interior of a block
 // (the summed cost volume is tens of MB touched once per tile: 4 KiB page
 // faults cost more than the arithmetic on a virtual machine). A hint only.
-void advise_huge_pages(std::byte* p, std::size_t size) {
-#ifdef __linux__
-  constexpr std::uintptr_t huge = std::uintptr_t{2} << 20;
-  const std::uintptr_t begin = (reinterpret_cast<std::uintptr_t>(p) + huge - 1) & ~(huge - 1);
-  const std::uintptr_t end = (reinterpret_cast<std::uintptr_t>(p) + size) & ~(huge - 1);
-  if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
-#else
-  (void)p;
-  (void)size;
-#endif
-}
-
 double seconds_since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
 }
@@ -417,7 +342,7 @@ std::int64_t sgm_scratch_bytes(i64 left_width, i64 left_height, i64 right_width,
   options.check();
   Arena count;
   carve(count, left_width, left_height, right_width, right_height, padded(options.disparities()), options);
-  return static_cast<std::int64_t>(count.used());
+  return count.used();
 }
 
 template <class T>
@@ -447,19 +372,15 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
 
   Arena counter;
   carve(counter, W, H, Wr, Hr, dp, options);
-  std::unique_ptr<std::byte[]> owned;  // default-initialised: no memset of the whole block
-  if (scratch.size() < counter.used()) {
+  const auto needed = static_cast<std::size_t>(counter.used());
+  PageBuffer owned;  // uninitialised, huge pages: no memset or 4 KiB faults of the whole block
+  if (scratch.size() < needed) {
     if (!scratch.empty())
-      fail_input("sgm_match: scratch of ", scratch.size(), " bytes is too small, sgm_scratch_bytes() says ",
-                 counter.used());
-    owned.reset(new std::byte[counter.used()]);
-    scratch = std::span<std::byte>(owned.get(), counter.used());
+      fail_input("sgm_match: scratch of ", scratch.size(), " bytes is too small, sgm_scratch_bytes() says ", needed);
+    owned = PageBuffer(counter.used());
+    scratch = std::span<std::byte>(owned.data(), needed);
   }
-  std::byte* base = scratch.data();
-  const std::size_t misalign = reinterpret_cast<std::uintptr_t>(base) % 64;
-  if (misalign) base += 64 - misalign;
-  Arena arena(base, scratch.size() - (base - scratch.data()));
-  if (counter.used() >= (std::size_t{8} << 20)) advise_huge_pages(base, counter.used());
+  Arena arena(scratch.data(), static_cast<i64>(scratch.size()));
   Buffers b = carve(arena, W, H, Wr, Hr, dp, options);
 
   SgmSummary summary;
@@ -472,7 +393,9 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
   // Intensity normalization.
   double lo = options.intensity_min, hi = options.intensity_max;
   if (std::isnan(lo)) {
-    value_range(left, lo, hi);
+    const ValueRange r = value_range(left);
+    lo = r.min;
+    hi = r.max;
     if (!(hi > lo)) {
       lo = std::isfinite(lo) ? lo : 0.0;
       hi = lo + 1.0;

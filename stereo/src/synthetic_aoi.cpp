@@ -170,9 +170,13 @@ std::string SyntheticAoiOptions::validate() const {
     e << "centre (" << centre_lon_deg << ", " << centre_lat_deg << ") must have |lat| < 70";
   else if (!(lidar_noise_m >= 0 && lidar_noise_m <= 5))
     e << "lidar_noise_m " << lidar_noise_m << " must lie in [0, 5]";
-  else if (const std::string s = stream.validate(); !s.empty())
-    e << s;
-  return e.str();
+  if (!e.str().empty()) return e.str();
+  try {
+    stream.validate();
+  } catch (const InputError& err) {
+    return err.message();
+  }
+  return {};
 }
 
 std::string SyntheticAoiSummary::brief() const {

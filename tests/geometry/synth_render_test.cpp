@@ -188,7 +188,7 @@ TEST(SynthRender, SunPositionAndBadOptions) {
   const PushbroomCamera cam(camera_options(scene, 5, 0, 50, 1));
   RenderOptions night;
   night.when = DateTime{2015, 6, 21, 4.0};
-  EXPECT_THROW(RenderKernel(scene, cam, night), InputError);
+  EXPECT_THROW(Renderer(scene, cam, night), InputError);
 }
 
 }  // namespace

@@ -21,29 +21,28 @@ int main(int argc, char** argv) {
   in->write<std::uint16_t>(0, pixels.cview());
   in->commit();
 
-  KernelSpec spec;
-  spec.name = "max3x3";
-  spec.halo = 1;
-  spec.inputs = {InputPort{"in", PixelType::U16}};
-  spec.outputs = {OutputPort{"out", PixelType::U16}};
-  auto kernel = make_kernel(spec, [](const TileContext& ctx, const TileInputs& in, const TileOutputs& out,
-                                     std::span<std::byte>) {
-    const auto src = in.get<std::uint16_t>(0);
-    const auto dst = out.get<std::uint16_t>(0);
-    for (i64 y = ctx.tile.core.y; y < ctx.tile.core.bottom(); ++y)
-      for (i64 x = ctx.tile.core.x; x < ctx.tile.core.right(); ++x) {
-        std::uint16_t m = 0;
-        for (i64 dy = -1; dy <= 1; ++dy)
-          for (i64 dx = -1; dx <= 1; ++dx) m = std::max(m, src(x + dx, y + dy));
-        dst(x, y) = m;
-      }
-  });
+  const Kernel<> kernel{
+      .spec = {.name = "max3x3",
+               .halo = 1,
+               .inputs = {{.name = "in", .type = PixelType::U16}},
+               .outputs = {{.name = "out", .type = PixelType::U16}}},
+      .run = [](const auto& ctx, const TileInputs& in, const TileOutputs& out) {
+        const auto src = in.get<std::uint16_t>(0);
+        const auto dst = out.get<std::uint16_t>(0);
+        for (i64 y = ctx.tile.core.y; y < ctx.tile.core.bottom(); ++y)
+          for (i64 x = ctx.tile.core.x; x < ctx.tile.core.right(); ++x) {
+            std::uint16_t m = 0;
+            for (i64 dy = -1; dy <= 1; ++dy)
+              for (i64 dx = -1; dx <= 1; ++dx) m = std::max(m, src(x + dx, y + dy));
+            dst(x, y) = m;
+          }
+      }};
   auto source = ChipFile::open(dir / "in.chip");
   auto out = ChipFile::create(dir / "out.chip", info);
   StreamOptions opt;
   opt.tile_width = opt.tile_height = 128;
   opt.memory_budget = 8 << 20;
-  const StreamSummary s = stream(*kernel, {source.get()}, {out.get()}, opt);
+  const StreamSummary s = stream(kernel, {source.get()}, {out.get()}, opt);
   out->commit();
   const Image<std::uint16_t> got = ChipFile::open(dir / "out.chip")->read_image<std::uint16_t>(0, info.extent());
   for (i64 y = 0; y < 555; ++y)

@@ -209,10 +209,10 @@ TEST_F(MatcherRanges, TilesWithoutInformationUseTheChipWideRange) {
     for (i64 c = 0; c < 10; ++c) o.ranges.set(c, r, DisparityRange{kLeftD - 6, kLeftD + 6});
   o.dmin = kRightD - 8;
   o.dmax = kRightD + 8;
-  const TileRangeStats st = tile_range_stats(o, Rect{0, 0, kW, kH}, 100, 100);
-  EXPECT_EQ(st.fallback_tiles, 2);
-  EXPECT_EQ(st.envelope, (DisparityRange{kLeftD - 8, kRightD + 8}));
-  const Image<float> d = run(o);
+  MatchSummary s;
+  const Image<float> d = run(o, &s);
+  EXPECT_EQ(s.ranges.fallback_tiles, 2);
+  EXPECT_EQ(s.ranges.envelope, (DisparityRange{kLeftD - 8, kRightD + 8}));
   EXPECT_GT(fraction_exact(d, 0, kW / 2), 0.97);
   // Columns 300..359 only (their matches run into the right view's edge):
   // measured 96.8 %.
@@ -229,36 +229,6 @@ TEST(MatcherRangesMemory, DeclaredMemoryFollowsTheWidestTile) {
   o.ranges = DisparityRangeGrid(kW, kH, 20);
   for (i64 r = 0; r < o.ranges.rows(); ++r)
     for (i64 c = 0; c < o.ranges.cols(); ++c) o.ranges.set(c, r, DisparityRange{0, 9});
-  const Rect extent{0, 0, kW, kH};
-  // A tile's left window is its core grown by the margin m on every side,
-  // clipped to the 400 x 160 raster: the largest, 100 + 2m wide (inner tile
-  // columns) and 100 + m tall (first tile row, clipped at the top), belongs
-  // to tiles (1, 0) and (2, 0); tile (2, 0) also touches the wide cell set
-  // below.
-  const i64 win = 100 + 2 * o.path_margin, win_h = 100 + o.path_margin;
-  const std::int64_t narrow = sgm_scratch_bytes(win, win_h, win + 9, win_h, o.sgm_options(DisparityRange{0, 9}));
-  EXPECT_EQ(make_matcher_kernel(o, 100, 100, extent)->spec().scratch_bytes, narrow);
-
-  // One wide cell: every tile whose window touches it matches over 0..199.
-  o.ranges.set(15, 3, DisparityRange{0, 199});
-  const std::int64_t wide = sgm_scratch_bytes(win, win_h, win + 199, win_h, o.sgm_options(DisparityRange{0, 199}));
-  EXPECT_GT(wide, 4 * narrow);
-  EXPECT_EQ(make_matcher_kernel(o, 100, 100, extent)->spec().scratch_bytes, wide);
-  // Without the grid's extent the bound is the widest range over an
-  // unclipped window.
-  EXPECT_EQ(make_matcher_kernel(o, 100, 100)->spec().scratch_bytes,
-            sgm_scratch_bytes(win, win, win + 199, win, o.sgm_options(DisparityRange{0, 199})));
-  const TileRangeStats st = tile_range_stats(o, extent, 100, 100);
-  EXPECT_EQ(st.widest, 200);
-  EXPECT_EQ(st.narrowest, 10);
-
-  MatcherOptions cv = o;
-  cv.algo = MatcherAlgo::OpenCvSgbm;
-  EXPECT_EQ(make_matcher_kernel(cv, 100, 100, extent)->spec().extra_tile_bytes,
-            opencv_sgbm_bytes(win, win_h, cv.opencv_options(DisparityRange{0, 199})));
-
-  // Streamed: the scratch is the widest tile's, the accounted peak within
-  // the budget; a budget for narrow tiles only is refused before any pixel.
   Image<float> tex = texture(3);
   std::vector<Image<float>> lb, rb;
   lb.push_back(tex.clone());
@@ -268,12 +238,50 @@ TEST(MatcherRangesMemory, DeclaredMemoryFollowsTheWidestTile) {
   StreamOptions so;
   so.tile_width = so.tile_height = 100;
   so.threads = 2;
+  // A tile's left window is its core grown by the margin m on every side,
+  // clipped to the 400 x 160 raster: the largest, 100 + 2m wide (inner tile
+  // columns) and 100 + m tall (first tile row, clipped at the top), belongs
+  // to tiles (1, 0) and (2, 0); tile (2, 0) also touches the wide cell set
+  // below.
+  const i64 win = 100 + 2 * o.path_margin, win_h = 100 + o.path_margin;
+  const std::int64_t narrow = sgm_scratch_bytes(win, win_h, win + 9, win_h, o.sgm_options(DisparityRange{0, 9}));
+  MatchSummary s = match_rasters(left, right, disp, nullptr, o, so);
+  EXPECT_EQ(s.stream.worker_bytes, narrow);
+  EXPECT_EQ(s.ranges.widest, 10);
+
+  // One wide cell: every tile whose window touches it matches over 0..199,
+  // and the workers' state is that tile's.
+  o.ranges.set(15, 3, DisparityRange{0, 199});
+  const std::int64_t wide = sgm_scratch_bytes(win, win_h, win + 199, win_h, o.sgm_options(DisparityRange{0, 199}));
+  EXPECT_GT(wide, 4 * narrow);
   so.memory_budget = 3 * wide;
-  const MatchSummary s = match_rasters(left, right, disp, nullptr, o, so);
-  EXPECT_EQ(s.stream.scratch_bytes, wide);
+  s = match_rasters(left, right, disp, nullptr, o, so);
+  EXPECT_EQ(s.stream.worker_bytes, wide);
+  EXPECT_EQ(s.stream.threads, 2);
   EXPECT_LE(s.stream.accounted_peak, so.memory_budget);
   EXPECT_EQ(s.disparities, 200);
-  so.memory_budget = 2 * narrow + (8 << 20);
+  EXPECT_EQ(s.ranges.widest, 200);
+  EXPECT_EQ(s.ranges.narrowest, 10);
+  const Image<float> two_workers = disp.band(0).clone();
+
+  // OpenCV's buffers are per-tile bytes, the widest tile's.
+  MatcherOptions cv = o;
+  cv.algo = MatcherAlgo::OpenCvSgbm;
+  const MatchSummary c = match_rasters(left, right, disp, nullptr, cv, so);
+  EXPECT_EQ(c.stream.worker_bytes, 0);
+  EXPECT_GE(c.stream.tile_bytes, opencv_sgbm_bytes(win, win_h, cv.opencv_options(DisparityRange{0, 199})));
+
+  // A budget that holds one worker's state beside a tile, not two: the
+  // engine runs one worker, with the same tiles and so the same result.
+  so.memory_budget = 2 * wide - (1 << 20);
+  s = match_rasters(left, right, disp, nullptr, o, so);
+  EXPECT_EQ(s.stream.threads, 1) << s.stream.fit;
+  EXPECT_EQ(s.stream.tile_width, 100) << s.stream.fit;
+  EXPECT_NE(s.stream.fit.find("1 of 2 workers"), std::string::npos) << s.stream.fit;
+  EXPECT_EQ(std::memcmp(two_workers.data(), disp.band(0).data(), sizeof(float) * kW * kH), 0);
+  // Not even one tile of the smallest side the matcher allows: refused
+  // before any pixel.
+  so.memory_budget = 4 << 20;
   EXPECT_THROW(match_rasters(left, right, disp, nullptr, o, so), InputError);
 }
 

@@ -134,24 +134,38 @@ TEST_F(MatcherTiles, OpenCvSgbmAsTileKernel) {
   EXPECT_LT(f, 0.02);
 }
 
-TEST_F(MatcherTiles, BudgetTooSmallIsAnInputError) {
+// The engine fits the job to the budget: a budget too small for tiles of
+// 200 with their SGM workspace runs smaller tiles (within the tiling
+// tolerance of the whole-image result); below one tile of the smallest side
+// the matcher allows, it refuses before any pixel.
+TEST_F(MatcherTiles, SmallBudgetsShrinkTheTilesOrFail) {
   MatcherOptions o = options(MatcherAlgo::Sgm);
+  const Image<float> whole = run(o, 1000, 1);
   ImageRaster<float> disp(width, height, 1, 0.0f);
   StreamOptions so;
   so.tile_width = so.tile_height = 200;
   so.threads = 1;
-  so.memory_budget = 4 << 20;  // SGM needs ~(200+96)^2 * 64 * 2 bytes of scratch alone
+  so.memory_budget = 12 << 20;  // a tile of 200 needs ~(200 + 48)^2 * 64 * 2 bytes of workspace alone
+  const MatchSummary s = match_rasters(*left, *right, disp, nullptr, o, so);
+  EXPECT_LT(s.stream.tile_width, 200) << s.stream.fit;
+  EXPECT_GE(s.stream.tile_width, min_tile_side(o));
+  EXPECT_NE(s.stream.fit.find("did not fit"), std::string::npos) << s.stream.fit;
+  const double f = fraction_differing(whole, disp.band(0));
+  std::printf("SGM tiled (%lld, fitted to 12 MiB) vs whole: %.4f %% differ by > 1 px\n",
+              static_cast<long long>(s.stream.tile_width), 100 * f);
+  EXPECT_LT(f, 0.005);
+  so.memory_budget = 1 << 20;
   EXPECT_THROW(match_rasters(*left, *right, disp, nullptr, o, so), InputError);
 }
 
 TEST_F(MatcherTiles, KernelNeedsAGlobalIntensityRange) {
-  EXPECT_THROW(make_matcher_kernel(options(MatcherAlgo::Sgm), 100, 100), InputError);
+  EXPECT_THROW(matcher_kernel(options(MatcherAlgo::Sgm)), InputError);
   MatcherOptions o = options(MatcherAlgo::Sgm);
   o.sgm.intensity_min = 0;
   o.sgm.intensity_max = 255;
-  const auto k = make_matcher_kernel(o, 100, 100);
-  EXPECT_EQ(k->spec().halo, o.path_margin);
-  EXPECT_GT(k->spec().scratch_bytes, (100 + 2 * o.path_margin) * (100 + 2 * o.path_margin) * 64 * 2);
+  const MatcherKernel k = matcher_kernel(o);
+  EXPECT_EQ(k.spec.halo, o.path_margin);
+  EXPECT_EQ(k.spec.min_tile, min_tile_side(o));
 }
 
 }  // namespace

@@ -175,7 +175,7 @@ std::string RenderSummary::brief() const {
   return buf;
 }
 
-RenderKernel::RenderKernel(const Scene& scene, const PushbroomCamera& camera, const RenderOptions& options)
+Renderer::Renderer(const Scene& scene, const PushbroomCamera& camera, const RenderOptions& options)
     : scene_(scene), camera_(camera), options_(options) {
   if (const std::string e = options.validate(); !e.empty()) fail_input("render options: ", e);
   const SceneOptions& so = scene.options();
@@ -198,19 +198,9 @@ RenderKernel::RenderKernel(const Scene& scene, const PushbroomCamera& camera, co
   h_top_ = scene.summary().surface_max_m + 0.5;
   h_bottom_ = scene.summary().ground_min_m - 0.5;
 
-  spec_.name = "synth_render";
-  InputPort dsm;
-  dsm.name = "dsm";
-  dsm.type = PixelType::F32;
-  dsm.edge = EdgePolicy::Replicate;
-  dsm.window = [this](const Tile& t) { return dsm_window(t.core); };
-  spec_.inputs.push_back(dsm);
-  spec_.outputs.push_back(OutputPort{"image", PixelType::U16, 1, false});
-  // Per tile: the block-max grid and the ray lattice (a few hundred KiB for 500 px tiles).
-  spec_.extra_tile_bytes = 2LL << 20;
 }
 
-Rect RenderKernel::dsm_window(const Rect& r) const {
+Rect Renderer::dsm_window(const Rect& r) const {
   double x0 = std::numeric_limits<double>::infinity(), y0 = x0, x1 = -x0, y1 = -x0;
   const i64 steps = 8;
   for (i64 i = 0; i <= steps; ++i) {
@@ -235,10 +225,7 @@ Rect RenderKernel::dsm_window(const Rect& r) const {
   return Rect{ix0, iy0, ix1 - ix0, iy1 - iy0};
 }
 
-void RenderKernel::run(const TileContext& ctx, const TileInputs& in, const TileOutputs& out,
-                       std::span<std::byte>) const {
-  const View<const float> dsm_view = in.get<float>(0);
-  const View<std::uint16_t> image = out.get<std::uint16_t>(0);
+Renderer::Counts Renderer::render_tile(View<const float> dsm_view, View<std::uint16_t> image) const {
   const Rect core = image.rect();
   const DsmSurface dsm{dsm_view};
   const BlockMax blocks(dsm_view);
@@ -408,9 +395,7 @@ void RenderKernel::run(const TileContext& ctx, const TileInputs& in, const TileO
       image(x, y) = static_cast<std::uint16_t>(std::clamp(q, 0.0, 2047.0));
     }
   }
-  (void)ctx;
-  shadowed_ += shadowed;
-  saturated_ += saturated;
+  return Counts{shadowed, saturated};
 }
 
 RenderSummary render_image(const Scene& scene, const RasterSource& dsm, const PushbroomCamera& camera,
@@ -423,14 +408,28 @@ RenderSummary render_image(const Scene& scene, const RasterSource& dsm, const Pu
   if (dsm_info.width != scene.width() || dsm_info.height != scene.height())
     fail_input("render: DSM '", dsm.describe(), "' must cover the scene grid (", scene.width(), " x ", scene.height(),
                "), it is ", dsm_info.width, " x ", dsm_info.height);
-  const RenderKernel kernel(scene, camera, options);
+  const Renderer renderer(scene, camera, options);
+  // Every pixel is rendered from its own ray (the ray lattice is anchored to
+  // the image): any tile size gives the same image.
+  const Kernel<Renderer::Counts> kernel{
+      .spec = {.name = "synth_render",
+               .inputs = {{.name = "dsm", .window = Window::Planned}},
+               .outputs = {{.name = "image", .type = PixelType::U16}},
+               // Per tile: the block-max grid and the ray lattice (a few hundred KiB for 500 px tiles).
+               .tile_bytes = 2LL << 20,
+               .min_tile = 16},
+      .plan = [&renderer](const PlanContext& p) { return TilePlan{.windows = {renderer.dsm_window(p.tile.core)}}; },
+      .run = [&renderer](const auto&, const TileInputs& in, const TileOutputs& out) {
+        return renderer.render_tile(in.get<float>(0), out.get<std::uint16_t>(0));
+      }};
+  const auto result = stream(kernel, {&dsm}, {&out}, stream_options);
   RenderSummary summary;
-  summary.stream = stream(kernel, {&dsm}, {&out}, stream_options);
-  summary.sun = kernel.sun();
-  summary.leaf_on = kernel.leaf_on();
+  summary.stream = result.stream;
+  summary.sun = renderer.sun();
+  summary.leaf_on = renderer.leaf_on();
   summary.pixels = camera.width() * camera.height();
-  summary.shadowed = kernel.shadowed();
-  summary.saturated = kernel.saturated();
+  summary.shadowed = result.summary.shadowed;
+  summary.saturated = result.summary.saturated;
   return summary;
 }
 

@@ -37,8 +37,10 @@ struct ValueRange {
   i64 invalid = 0;  // NaN, inf or nodata
   double min = std::numeric_limits<double>::infinity();
   double max = -std::numeric_limits<double>::infinity();
+  double sum = 0;   // of the valid values (tiles add in tile order)
 
   bool empty() const { return count == 0; }
+  double mean() const { return count ? sum / double(count) : std::numeric_limits<double>::quiet_NaN(); }
   void operator+=(const ValueRange& o);
 };
 

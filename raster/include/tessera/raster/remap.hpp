@@ -23,14 +23,14 @@
 //
 // Streaming: the output is cut into tiles; the source window each tile needs
 // is derived from that tile's map values (min/max of the finite values, grown
-// by the interpolation footprint, clipped to the source), computed in a
-// parallel pre-pass over the map, and read from the source by the engine.
-// So maps that rotate, shear or bend, and windows far from the tile's own
-// position, work; memory follows the budget (a tile whose window does not fit
-// is an InputError from the engine saying what it needs; the pre-pass holds
-// one map tile per worker thread besides). Each output pixel
-// is computed from its own map value and source pixels only, so results are
-// bit-identical for every tile size and thread count.
+// by the interpolation footprint, clipped to the source) by the kernel's plan
+// step, which the engine runs over its own grid inside the budget (it reads
+// the tile's map), and the engine then reads that window of the source. So
+// maps that rotate, shear or bend, and windows far from the tile's own
+// position, work; memory follows the budget, and when the largest window
+// does not fit the engine shrinks the tiles (each output pixel is computed
+// from its own map value and source pixels only, so results are
+// bit-identical for every tile size and thread count).
 //
 // Errors: InputError for invalid options, a map that is not 2 bands or whose
 // size differs from the output's, an output whose bands differ from the
@@ -39,8 +39,10 @@
 // thread invariance, nodata, rotated/sheared/bent maps, errors).
 #pragma once
 
+#include <cstdint>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "tessera/core/image.hpp"
 #include "tessera/core/raster_source.hpp"
@@ -60,18 +62,25 @@ struct RemapOptions {
   // Tile size, threads, memory budget of the streamed job.
   StreamOptions stream;
 
-  // Empty when valid, else what is wrong.
-  std::string validate() const;
+  // Throws InputError naming the option and what is allowed.
+  void validate() const;
 };
 
 struct RemapSummary {
-  StreamSummary stream;
+  StreamSummary stream;        // stream.plan_seconds: deriving the source windows from the map
   i64 output_pixels = 0;       // per band
   i64 largest_window = 0;      // pixels of the largest source window of a tile
   i64 empty_tiles = 0;         // tiles whose map reaches no source pixel
-  double window_seconds = 0;   // the pre-pass deriving source windows from the map
-  double seconds = 0;          // whole job, pre-pass included
   std::string brief() const;
+};
+
+// Per-row buffers of the vectorized bilinear path, reused across tiles (one
+// per worker in a streamed job).
+struct RemapScratch {
+  std::vector<std::int32_t> offset;
+  std::vector<float> fx, fy;
+  std::vector<std::uint8_t> fast;
+  void resize(std::size_t n);
 };
 
 // The part of the source a tile's map needs: the bounding box of every tap
@@ -84,9 +93,11 @@ Rect remap_source_window(View<const float> map_x, View<const float> map_y, const
 // map_y.rect(); src covers the part of the source raster available (taps
 // outside src.rect() count as outside the source, so src must hold at least
 // remap_source_window(...) of the tile). nodata: the source's integer nodata
-// value as converted to float, or nullopt.
+// value as converted to float, or nullopt. scratch: reused buffers (none:
+// the call makes its own).
 void remap_tile(View<const float> src, std::optional<float> nodata, View<const float> map_x,
-                View<const float> map_y, View<float> out, Interpolation interpolation, float cubic_a = -0.5f);
+                View<const float> map_y, View<float> out, Interpolation interpolation, float cubic_a = -0.5f,
+                RemapScratch* scratch = nullptr);
 
 // The streamed job: every band of src through map (2 bands: x, y) into out
 // (float32, src's bands, map's size). Pixels of any source type are

@@ -28,9 +28,10 @@
 // patch of the unrectified plane; every unrectified pixel centre inside a
 // patch gets the patch's (Newton-solved) rectified position. Where patches
 // overlap (a folded map) the first cell in row-major order wins, so results
-// do not depend on the tiling. Streamed per inverse tile: a pre-pass
-// computes the bounding box of the forward map's values per block of
-// cells, and each inverse tile reads only the blocks whose boxes meet it.
+// do not depend on the tiling. Streamed per inverse tile: a streamed
+// reduction over the forward map computes the bounding box of its values per
+// block of cells, and each inverse tile's plan step picks the blocks whose
+// boxes meet it: the engine reads only those.
 // forward(inverse(q)), with forward evaluated bilinearly, equals q to
 // float32 storage precision (tested < 0.01 px; measured 2.6e-5 px on a bent
 // rotation).
@@ -66,7 +67,7 @@ struct MapAveragingOptions {
   // (a plateau inside the tile); 0 = no cap. >= 0.
   double feather_cap = 0;
   StreamOptions stream;
-  std::string validate() const;
+  void validate() const;  // throws InputError naming the option
 };
 
 struct MapAveragingSummary {
@@ -75,7 +76,6 @@ struct MapAveragingSummary {
   i64 covered_pixels = 0;    // pixels with a value
   i64 uncovered_pixels = 0;  // NaN: no tile covers them
   int max_overlap = 0;       // most pieces contributing to one pixel
-  double seconds = 0;
   std::string brief() const;
 };
 
@@ -91,7 +91,7 @@ struct MapInversionOptions {
   i64 block = 64;  // cells per side of a pre-pass block; 8 .. 4096
   int newton_iterations = 12;  // per patch test; 2 .. 50
   StreamOptions stream;
-  std::string validate() const;
+  void validate() const;  // throws InputError naming the option
 };
 
 struct MapInversionSummary {
@@ -99,7 +99,8 @@ struct MapInversionSummary {
   i64 inverted_pixels = 0;   // inverse pixels with a value
   i64 uncovered_pixels = 0;  // NaN: no forward cell covers them
   i64 largest_window = 0;    // forward-map pixels read for one inverse tile
-  double seconds = 0;
+  double box_seconds = 0;    // the reduction of the forward map into block boxes
+  double seconds = 0;        // the whole job
   std::string brief() const;
 };
 

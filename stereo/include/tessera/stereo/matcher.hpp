@@ -27,17 +27,21 @@
 // differs from a whole-image run on a small fraction of pixels: tests/
 // stereo/matcher_tile_test.cpp measures it (the target is < 0.5 % of pixels
 // differing by more than 1 px). Results do not depend on the thread count.
-// Memory: SGM's summed cost volume (W x H x D x 2 bytes of the padded tile)
-// and path buffers are per-worker scratch (allocated once per worker, so
-// sized for the widest tile range of the grid: the budget accounts the
-// worst tile); OpenCV's buffers are declared as per-tile bytes (also the
-// widest tile's). tests/stereo/matcher_ranges_test.cpp checks both, and
-// that per-tile ranges find disparities a chip-wide range of the same width
-// cannot.
+// Memory: each tile's plan step (run by the engine over its own grid) gives
+// its range, its right window and its memory: SGM's summed cost volume (W x
+// H x D x 2 bytes of the padded tile) and path buffers are per-worker state
+// (made once per worker, sized for the widest tile of the grid), OpenCV's
+// buffers per-tile bytes. When the budget cannot hold them the engine runs
+// fewer workers, then smaller tiles (not below min_tile_side(): tiles much
+// smaller than the path margin would be mostly halo), which changes results
+// within the tiling tolerance above. tests/stereo/matcher_ranges_test.cpp
+// checks the memory, and that per-tile ranges find disparities a chip-wide
+// range of the same width cannot.
 //
 // The intensity normalization must be the same for every tile: the
 // kernel requires an explicit range, and match_rasters() computes the left
-// raster's min and max when the options leave it unset.
+// raster's finite min and max (a streamed reduction) when the options leave
+// it unset.
 // Failure modes: invalid options, mismatched rasters, a malformed plan file
 // or a budget too small for one tile throw InputError before any pixel
 // moves.
@@ -48,6 +52,7 @@
 #include <string>
 #include <vector>
 
+#include "tessera/core/arena.hpp"
 #include "tessera/core/kernel.hpp"
 #include "tessera/core/raster_source.hpp"
 #include "tessera/core/stream.hpp"
@@ -143,19 +148,8 @@ struct MatcherOptions {
   void check() const;
 };
 
-// A tile kernel for tiles of at most tile_width x tile_height pixels.
-// Inputs: 0 = left, 1 = right (f32, converted by the engine); outputs: 0 =
-// disparity (f32), and 1 = right-view disparity when requested. The
-// intensity range of the options must be set. With per-tile ranges, pass
-// the extent the kernel will be streamed over (the tile grid is the
-// engine's: that extent, these tile sizes, the kernel's halo) so that the
-// memory declared is that of the widest tile of that grid; with an empty
-// extent it is that of the widest range any window could get (the union of
-// all cells and [dmin, dmax]).
-std::unique_ptr<TileKernel> make_matcher_kernel(const MatcherOptions& options, i64 tile_width, i64 tile_height,
-                                                const Rect& extent = {});
-
-// How the tiles of a grid use their disparity ranges.
+// How the tiles of a job used their disparity ranges (per-tile summaries,
+// combined in tile order).
 struct TileRangeStats {
   i64 tiles = 0;
   i64 fallback_tiles = 0;          // touching no known cell: [dmin, dmax]
@@ -163,10 +157,37 @@ struct TileRangeStats {
   int widest = 0, narrowest = 0;   // disparities of the widest / narrowest tile
   double mean = 0;                 // disparities per tile, mean over tiles
   double mean_weighted = 0;        // ... weighted by the tile's core area
+  // One tile's range (fallback: it touched no known cell).
+  static TileRangeStats of_tile(const DisparityRange& range, bool fallback, i64 core_pixels);
+  void operator+=(const TileRangeStats& o);
+
+ private:
+  double sum_ = 0, weighted_sum_ = 0;
+  i64 pixels_ = 0;
 };
-// The stats for the tiles of the engine's grid over `extent` (tiles of
-// tile_width x tile_height, the matcher's halo).
-TileRangeStats tile_range_stats(const MatcherOptions& options, const Rect& extent, i64 tile_width, i64 tile_height);
+
+// The matcher as a tile kernel (what match_rasters() streams): inputs 0 =
+// left, 1 = right (f32, converted by the engine); outputs 0 = disparity
+// (f32), and 1 = right-view disparity when options.right_disparity. The
+// intensity range of the options must be set (InputError otherwise). The
+// plan of a tile holds its range; its summary the valid pixels and the
+// range statistics.
+struct MatcherPlan : TilePlan {
+  DisparityRange range;
+  bool fallback = false;  // no known cell under the tile: [dmin, dmax]
+};
+struct MatcherWorkspace {
+  PageBuffer scratch;  // SGM's (empty for OpenCV, which allocates per tile)
+};
+struct MatcherTileSummary {
+  i64 valid = 0;
+  TileRangeStats ranges;
+  void operator+=(const MatcherTileSummary& o) { valid += o.valid, ranges += o.ranges; }
+};
+using MatcherKernel = Kernel<MatcherTileSummary, MatcherWorkspace, MatcherPlan>;
+MatcherKernel matcher_kernel(const MatcherOptions& options);
+// The smallest tile side the engine may shrink the matcher's tiles to.
+i64 min_tile_side(const MatcherOptions& options);
 
 struct MatchSummary {
   StreamSummary stream;
@@ -176,15 +197,17 @@ struct MatchSummary {
   TileRangeStats ranges;                        // per-tile ranges (one range: all tiles alike)
   double intensity_min = 0, intensity_max = 0;  // the normalization used
   i64 valid = 0;                                // pixels with a disparity
-  double seconds = 0;                           // including the intensity scan
+  double seconds = 0;                           // including the intensity reduction
   // Million disparity evaluations per second: the sum over tiles of core
   // pixels x the tile's D, over seconds.
   double mde_per_s() const;
   std::string brief() const;
 };
 
-// The finite min and max of band 0 of a raster, read in strips of rows.
-std::pair<double, double> raster_intensity_range(const RasterSource& source);
+// The finite min and max of band 0 of a raster (its nodata excluded), as
+// a streamed reduction; [v, v + 1] when it holds a single value v, [0, 1] when
+// none.
+std::pair<double, double> intensity_range(const RasterSource& source, const StreamOptions& stream_options);
 
 // Streams the matcher over the left raster's extent. The sinks must have
 // the left (disparity) and right (right_disparity, may be null) raster sizes,

@@ -94,7 +94,7 @@ struct RectifyOptions {
   raster::Interpolation interpolation = raster::Interpolation::Bicubic;
   StreamOptions stream;            // tile size, threads and memory budget of the streamed steps
 
-  std::string validate() const;    // empty when valid
+  void validate() const;           // throws InputError naming the option (the SIFT and stream options too)
 };
 
 struct TileRectification {
@@ -130,8 +130,8 @@ struct RectificationPlan {
   nlohmann::json to_json() const;  // the tiles.json manifest
 };
 
-// The valid height range of a DEM (min, max), from a streamed overview.
-std::pair<double, double> dem_height_range(const std::filesystem::path& dem);
+// The valid height range of a DEM (min, max), a streamed reduction.
+std::pair<double, double> dem_height_range(const std::filesystem::path& dem, const StreamOptions& stream_options = {});
 
 // Step 1: the per-tile homographies. Reads tiles of both images (streamed).
 RectificationPlan plan_rectification(const StereoImage& reference, const StereoImage& secondary,

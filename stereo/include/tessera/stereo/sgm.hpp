@@ -105,8 +105,9 @@ struct SgmOptions {
   // g of P2(dI) = max(P1, P2 * g / (g + dI)); 0 disables; 0..255.
   double p2_gradient_scale = 32.0;
   // Input intensities mapped to 0..255 for the AD cost and the P2 adaptation.
-  // NaN (default): the finite min and max of the left view. Tiled runs must
-  // set them (the same for every tile) so that tiles agree.
+  // NaN (default): the finite min and max of the left view (NaN and +-inf
+  // are not intensities). Tiled runs must set them (the same for every tile)
+  // so that tiles agree.
   double intensity_min = std::numeric_limits<double>::quiet_NaN();
   double intensity_max = std::numeric_limits<double>::quiet_NaN();
   bool subpixel = true;

@@ -4,11 +4,12 @@
 // shadows, with seasonal vegetation, date-dependent cars in the parking lots
 // and sensor noise, and quantized to 11-bit DN in UInt16 like WorldView-3.
 //
-// It runs as a core TileKernel over the image grid, streamed by stream(): a
-// tile's DSM input window is its ground footprint between the scene's lowest
-// and highest surface heights, grown toward the sun by the longest possible
-// shadow; so an image of any size renders in the memory budget, the DSM
-// itself being any RasterSource (SceneRaster computes it on demand).
+// It runs as a tile kernel over the image grid, streamed by stream(): a
+// tile's plan step gives its DSM input window, its ground footprint between
+// the scene's lowest and highest surface heights, grown toward the sun by the
+// longest possible shadow; so an image of any size renders in the memory
+// budget, the DSM itself being any RasterSource (SceneRaster computes it on
+// demand).
 //
 // Method, per pixel:
 //  * the viewing ray is found exactly (PushbroomCamera::localize at the top
@@ -36,12 +37,10 @@
 // below 5 degrees of elevation is an InputError (no meaningful image).
 #pragma once
 
-#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <string>
 
-#include "tessera/core/kernel.hpp"
 #include "tessera/core/stream.hpp"
 #include "tessera/geometry/synth/pushbroom_camera.hpp"
 #include "tessera/geometry/synth/scene.hpp"
@@ -87,32 +86,33 @@ struct RenderSummary {
   std::string brief() const;
 };
 
-// The render kernel (one input port: the DSM as F32; one output: U16 DN).
-// `scene` and `camera` must outlive it.
-class RenderKernel final : public TileKernel {
+// The renderer of one camera's image: what every tile shares (sun, season,
+// height bounds). `scene` and `camera` must outlive it.
+class Renderer {
  public:
-  RenderKernel(const Scene& scene, const PushbroomCamera& camera, const RenderOptions& options);
-  const KernelSpec& spec() const override { return spec_; }
-  void run(const TileContext& ctx, const TileInputs& in, const TileOutputs& out,
-           std::span<std::byte> scratch) const override;
+  // Throws InputError for invalid options or a sun too low.
+  Renderer(const Scene& scene, const PushbroomCamera& camera, const RenderOptions& options);
 
   // The DSM cells a tile of image pixels needs (rays and shadows).
   Rect dsm_window(const Rect& image_rect) const;
+  struct Counts {
+    i64 shadowed = 0, saturated = 0;
+    void operator+=(const Counts& o) { shadowed += o.shadowed, saturated += o.saturated; }
+  };
+  // Renders image.rect() from the DSM cells in dsm (at least dsm_window(image.rect())).
+  Counts render_tile(View<const float> dsm, View<std::uint16_t> image) const;
+
   const SunPosition& sun() const { return sun_; }
   double leaf_on() const { return leaf_on_; }
-  i64 shadowed() const { return shadowed_.load(); }
-  i64 saturated() const { return saturated_.load(); }
 
  private:
   const Scene& scene_;
   const PushbroomCamera& camera_;
   RenderOptions options_;
-  KernelSpec spec_;
   SunPosition sun_;
   double leaf_on_ = 0;
   double sun_e_ = 0, sun_n_ = 0, sun_u_ = 0;  // sun direction in the grid's east/north/up
   double h_top_ = 0, h_bottom_ = 0;
-  mutable std::atomic<i64> shadowed_{0}, saturated_{0};
 };
 
 // Renders the camera's whole image into `out` (U16, camera width x height).

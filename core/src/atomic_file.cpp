@@ -11,35 +11,71 @@
 
 namespace tessera {
 
-void write_file_atomically(const std::filesystem::path& path, std::string_view bytes) {
-  namespace fs = std::filesystem;
-  const fs::path tmp = path.string() + ".partial-" + std::to_string(::getpid());
-  const int fd = ::open(tmp.c_str(), O_CREAT | O_TRUNC | O_WRONLY | O_CLOEXEC, 0644);
-  if (fd < 0) fail_input(path.string(), ": cannot create '", tmp.string(), "': ", std::strerror(errno));
-  auto fail = [&](const char* what) {
+namespace fs = std::filesystem;
+
+AtomicFile::AtomicFile(fs::path path)
+    : path_(std::move(path)), temporary_(path_.string() + ".partial-" + std::to_string(::getpid())) {}
+
+AtomicFile::~AtomicFile() {
+  if (published_) return;
+  std::error_code ec;
+  fs::remove(temporary_, ec);
+}
+
+void AtomicFile::publish() {
+  if (published_) return;
+  // The data reach the disk before the name does: a crash never leaves a
+  // complete-looking file with missing blocks under the final name.
+  const int fd = ::open(temporary_.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0)
+    fail_input(path_.string(), ": cannot publish: cannot open '", temporary_.string(), "': ", std::strerror(errno));
+  if (::fdatasync(fd) != 0) {
     const std::string reason = std::strerror(errno);
     ::close(fd);
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    fail_input(path.string(), ": ", what, ": ", reason);
-  };
+    fail_input(path_.string(), ": cannot flush '", temporary_.string(), "': ", reason);
+  }
+  ::close(fd);
+  std::error_code ec;
+  fs::rename(temporary_, path_, ec);
+  if (ec) fail_input(path_.string(), ": cannot publish (rename from '", temporary_.string(), "'): ", ec.message());
+  published_ = true;
+
+  // The rename is an entry in the folder: flushing the folder makes it
+  // survive a crash. File systems that cannot flush a folder (EINVAL) order
+  // their metadata themselves.
+  const fs::path folder = path_.has_parent_path() ? path_.parent_path() : fs::path(".");
+  const int dfd = ::open(folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd < 0)
+    fail_input(path_.string(), ": published, but cannot open its folder '", folder.string(),
+               "' to flush it: ", std::strerror(errno));
+  if (::fsync(dfd) != 0 && errno != EINVAL) {
+    const std::string reason = std::strerror(errno);
+    ::close(dfd);
+    fail_input(path_.string(), ": published, but flushing its folder '", folder.string(), "' failed: ", reason);
+  }
+  ::close(dfd);
+}
+
+void write_file_atomically(const fs::path& path, std::string_view bytes) {
+  AtomicFile out(path);
+  const fs::path& tmp = out.temporary();
+  const int fd = ::open(tmp.c_str(), O_CREAT | O_TRUNC | O_WRONLY | O_CLOEXEC, 0644);
+  if (fd < 0) fail_input(path.string(), ": cannot create '", tmp.string(), "': ", std::strerror(errno));
   const char* p = bytes.data();
   std::size_t left = bytes.size();
   while (left > 0) {
     const ssize_t w = ::write(fd, p, left);
     if (w < 0 && errno == EINTR) continue;
-    if (w <= 0) fail("write failed");
+    if (w <= 0) {
+      const std::string reason = w < 0 ? std::strerror(errno) : "no bytes written";
+      ::close(fd);
+      fail_input(path.string(), ": write to '", tmp.string(), "' failed: ", reason);
+    }
     p += w;
     left -= static_cast<std::size_t>(w);
   }
-  if (::fdatasync(fd) != 0) fail("flush failed");
   ::close(fd);
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    fail_input(path.string(), ": cannot publish (rename from '", tmp.string(), "'): ", ec.message());
-  }
+  out.publish();
 }
 
 }  // namespace tessera

@@ -132,9 +132,8 @@ struct ChipFile::Impl {
   }
 };
 
-ChipFile::ChipFile(fs::path path, fs::path file_path, ChipInfo info, bool writable, bool pending)
-    : path_(std::move(path)), file_path_(std::move(file_path)), info_(std::move(info)), writable_(writable),
-      pending_(pending) {
+ChipFile::ChipFile(fs::path path, ChipInfo info, bool writable)
+    : path_(std::move(path)), info_(std::move(info)), writable_(writable) {
   block_cols_ = (info_.width + info_.block_width - 1) / info_.block_width;
   block_rows_ = (info_.height + info_.block_height - 1) / info_.block_height;
   block_bytes_ = info_.block_width * info_.block_height * static_cast<i64>(pixel_size(info_.type));
@@ -142,10 +141,7 @@ ChipFile::ChipFile(fs::path path, fs::path file_path, ChipInfo info, bool writab
 
 ChipFile::~ChipFile() {
   impl_.reset();
-  if (pending_) {
-    std::error_code ec;
-    fs::remove(file_path_, ec);  // an uncommitted chip never survives under any name
-  }
+  pending_.reset();  // an uncommitted chip never survives under any name
 }
 
 std::unique_ptr<ChipFile> ChipFile::create(const fs::path& path, const ChipInfo& requested) {
@@ -155,9 +151,8 @@ std::unique_ptr<ChipFile> ChipFile::create(const fs::path& path, const ChipInfo&
   info.block_width = std::min(info.block_width, info.width);
   info.block_height = std::min(info.block_height, info.height);
   const std::string md = serialize_metadata(info.metadata, path);
-  const fs::path tmp = path.string() + ".partial-" + std::to_string(::getpid());
-
-  auto chip = std::unique_ptr<ChipFile>(new ChipFile(path, tmp, info, true, true));
+  auto chip = std::unique_ptr<ChipFile>(new ChipFile(path, info, true));
+  const fs::path& tmp = chip->pending_.emplace(path).temporary();
   RawHeader h{};
   std::memcpy(h.magic, kMagic, sizeof kMagic);
   h.version = kVersion;
@@ -182,8 +177,6 @@ std::unique_ptr<ChipFile> ChipFile::create(const fs::path& path, const ChipInfo&
   auto close_fail = [&](const char* what) {
     const int saved = errno;
     ::close(fd);
-    std::error_code ec;
-    fs::remove(tmp, ec);
     errno = saved;
     throw_errno(what, tmp);
   };
@@ -243,8 +236,7 @@ std::unique_ptr<ChipFile> ChipFile::open(const fs::path& path, Access access) {
   if (h.metadata_bytes < 0 || h.data_offset < kHeaderBytes + h.metadata_bytes || h.data_offset % kDataAlignment)
     fail_input(name, ": corrupt chip header: metadata/data offsets");
 
-  auto chip = std::unique_ptr<ChipFile>(
-      new ChipFile(path, path, info, access == Access::ReadWrite, false));
+  auto chip = std::unique_ptr<ChipFile>(new ChipFile(path, info, access == Access::ReadWrite));
   const i64 expected = h.data_offset + static_cast<i64>(info.bands) * chip->block_rows_ * chip->block_cols_ *
                                            chip->block_bytes_;
   if (h.file_size != expected) fail_input(name, ": corrupt chip header: file size field ", h.file_size,
@@ -271,20 +263,10 @@ std::unique_ptr<ChipFile> ChipFile::open(const fs::path& path, Access access) {
 
 void ChipFile::commit() {
   if (!pending_) return;
-  const int fd = ::open(file_path_.c_str(), O_RDWR | O_CLOEXEC);
-  if (fd < 0) throw_errno("cannot reopen chip to commit", file_path_);
-  // Data reach the disk before the name does: a crash never leaves a
-  // complete-looking chip with missing blocks.
-  if (::fdatasync(fd) != 0) {
-    ::close(fd);
-    throw_errno("cannot flush chip", file_path_);
-  }
-  ::close(fd);
-  std::error_code ec;
-  fs::rename(file_path_, path_, ec);
-  if (ec) fail_input(path_.string(), ": cannot publish chip (rename from ", file_path_.string(), "): ", ec.message());
-  file_path_ = path_;
-  pending_ = false;
+  // The open descriptor and mapping follow the file to its final name; the
+  // mapping's dirty pages are in the page cache that the flush writes out.
+  pending_->publish();
+  pending_.reset();
 }
 
 i64 ChipFile::mapped_bytes(const Rect& window) const {
@@ -415,7 +397,7 @@ void ChipFile::read_fully(void* data, std::size_t n, i64 offset, const Rect& win
     const ssize_t r = ::pread(impl_->fd, p, n, static_cast<off_t>(offset));
     if (r < 0 && errno == EINTR) continue;
     if (r <= 0)
-      fail_input(file_path_.string(), ": read of window ", to_string(window), " failed: ",
+      fail_input(file_path().string(), ": read of window ", to_string(window), " failed: ",
                  r == 0 ? "unexpected end of file" : std::strerror(errno));
     p += r;
     n -= static_cast<std::size_t>(r);
@@ -429,7 +411,7 @@ void ChipFile::write_fully(const void* data, std::size_t n, i64 offset, const Re
     const ssize_t w = ::pwrite(impl_->fd, p, n, static_cast<off_t>(offset));
     if (w < 0 && errno == EINTR) continue;
     if (w <= 0)
-      fail_input(file_path_.string(), ": write of window ", to_string(window), " failed: ", std::strerror(errno));
+      fail_input(file_path().string(), ": write of window ", to_string(window), " failed: ", std::strerror(errno));
     p += w;
     n -= static_cast<std::size_t>(w);
     offset += w;

@@ -11,6 +11,7 @@
 #include <mutex>
 #include <string>
 
+#include "tessera/core/atomic_file.hpp"
 #include "tessera/core/error.hpp"
 
 namespace tessera {
@@ -97,43 +98,37 @@ bool read_all(int fd, void* data, std::size_t n, std::uint64_t offset) {
 }  // namespace
 
 struct TileStoreWriter::Impl {
-  fs::path path, tmp;
+  explicit Impl(const fs::path& path) : out(path) {}
+  AtomicFile out;  // removes the temporary file unless finish() published it
   int fd = -1;
   int level = 3;
   std::mutex mutex;
   std::uint64_t end = sizeof(FileHeader);
   std::map<std::int64_t, IndexEntry> index;
-  bool finished = false;
 };
 
-TileStoreWriter::TileStoreWriter(const fs::path& path, int level) : impl_(std::make_unique<Impl>()) {
+TileStoreWriter::TileStoreWriter(const fs::path& path, int level) : impl_(std::make_unique<Impl>(path)) {
   if (level < 1 || level > ZSTD_maxCLevel())
     fail_input(path.string(), ": zstd level must be in 1..", ZSTD_maxCLevel(), ", got ", level);
-  impl_->path = path;
   impl_->level = level;
-  impl_->tmp = path.string() + ".partial-" + std::to_string(::getpid());
-  impl_->fd = ::open(impl_->tmp.c_str(), O_CREAT | O_TRUNC | O_RDWR | O_CLOEXEC, 0644);
-  if (impl_->fd < 0) fail_input(impl_->tmp.string(), ": cannot create tile store: ", std::strerror(errno));
+  impl_->fd = ::open(impl_->out.temporary().c_str(), O_CREAT | O_TRUNC | O_RDWR | O_CLOEXEC, 0644);
+  if (impl_->fd < 0) fail_input(impl_->out.temporary().string(), ": cannot create tile store: ", std::strerror(errno));
   FileHeader h{};
   std::memcpy(h.magic, kMagic, sizeof kMagic);
   h.version = kVersion;
-  write_all(impl_->fd, &h, sizeof h, 0, impl_->tmp);
+  write_all(impl_->fd, &h, sizeof h, 0, impl_->out.temporary());
 }
 
 TileStoreWriter::~TileStoreWriter() {
   if (impl_->fd >= 0) ::close(impl_->fd);
-  if (!impl_->finished) {
-    std::error_code ec;
-    fs::remove(impl_->tmp, ec);
-  }
 }
 
 void TileStoreWriter::put(std::int64_t tile_id, std::span<const std::byte> data) {
-  if (impl_->finished) fail_input(impl_->path.string(), ": tile store already finished");
+  if (impl_->out.published()) fail_input(impl_->out.path().string(), ": tile store already finished");
   // Compression runs outside the lock, so writers compress in parallel.
   std::vector<char> frame(ZSTD_compressBound(data.size()));
   const std::size_t n = ZSTD_compress(frame.data(), frame.size(), data.data(), data.size(), impl_->level);
-  if (ZSTD_isError(n)) fail_input(impl_->path.string(), ": zstd compression of tile ", tile_id, " failed: ",
+  if (ZSTD_isError(n)) fail_input(impl_->out.path().string(), ": zstd compression of tile ", tile_id, " failed: ",
                                   ZSTD_getErrorName(n));
   RecordHeader rec{tile_id, n, data.size(), crc32(data.data(), data.size()), 0};
   rec.header_crc = crc32(&rec, offsetof(RecordHeader, header_crc));
@@ -142,18 +137,18 @@ void TileStoreWriter::put(std::int64_t tile_id, std::span<const std::byte> data)
   {
     std::lock_guard lock(impl_->mutex);
     if (impl_->index.count(tile_id))
-      fail_input(impl_->path.string(), ": tile ", tile_id, " written twice");
+      fail_input(impl_->out.path().string(), ": tile ", tile_id, " written twice");
     offset = impl_->end;
     impl_->end += sizeof rec + n;
     impl_->index[tile_id] = IndexEntry{tile_id, offset, n, data.size(), rec.raw_crc, 0};
   }
   // Disjoint ranges: pwrite needs no lock.
-  write_all(impl_->fd, &rec, sizeof rec, offset, impl_->tmp);
-  write_all(impl_->fd, frame.data(), n, offset + sizeof rec, impl_->tmp);
+  write_all(impl_->fd, &rec, sizeof rec, offset, impl_->out.temporary());
+  write_all(impl_->fd, frame.data(), n, offset + sizeof rec, impl_->out.temporary());
 }
 
 void TileStoreWriter::finish() {
-  if (impl_->finished) return;
+  if (impl_->out.published()) return;
   std::lock_guard lock(impl_->mutex);
   std::vector<IndexEntry> entries;
   entries.reserve(impl_->index.size());
@@ -164,15 +159,11 @@ void TileStoreWriter::finish() {
   f.count = entries.size();
   f.index_crc = crc32(entries.data(), index_bytes);
   std::memcpy(f.magic, kEndMagic, sizeof kEndMagic);
-  write_all(impl_->fd, entries.data(), index_bytes, impl_->end, impl_->tmp);
-  write_all(impl_->fd, &f, sizeof f, impl_->end + index_bytes, impl_->tmp);
-  if (::fdatasync(impl_->fd) != 0) fail_input(impl_->tmp.string(), ": flush failed: ", std::strerror(errno));
+  write_all(impl_->fd, entries.data(), index_bytes, impl_->end, impl_->out.temporary());
+  write_all(impl_->fd, &f, sizeof f, impl_->end + index_bytes, impl_->out.temporary());
   ::close(impl_->fd);
   impl_->fd = -1;
-  std::error_code ec;
-  fs::rename(impl_->tmp, impl_->path, ec);
-  if (ec) fail_input(impl_->path.string(), ": cannot publish tile store: ", ec.message());
-  impl_->finished = true;
+  impl_->out.publish();
 }
 
 struct TileStoreReader::Impl {

@@ -4,7 +4,6 @@
 #include <cpl_error.h>
 #include <cpl_string.h>
 #include <gdal.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cctype>
@@ -18,6 +17,7 @@
 #include <sstream>
 #include <system_error>
 
+#include "tessera/core/atomic_file.hpp"
 #include "tessera/core/error.hpp"
 
 namespace tessera::raster {
@@ -81,26 +81,6 @@ GDALDatasetH open_dataset(const fs::path& path) {
   }
   return ds;
 }
-
-fs::path temporary_path(const fs::path& out) {
-  return fs::path(out.string() + ".partial-" + std::to_string(::getpid()));
-}
-
-// Removes a file when the scope is left without release() (failed exports).
-class RemoveOnFailure {
- public:
-  explicit RemoveOnFailure(fs::path p) : path_(std::move(p)) {}
-  ~RemoveOnFailure() {
-    if (!path_.empty()) {
-      std::error_code ec;
-      fs::remove(path_, ec);
-    }
-  }
-  void release() { path_.clear(); }
-
- private:
-  fs::path path_;
-};
 
 std::string one_line(std::string s) {
   std::replace(s.begin(), s.end(), '\n', ' ');
@@ -538,8 +518,13 @@ ExportSummary export_geotiff(const RasterSource& src, const fs::path& out_path, 
   GDALDriverH gtiff = GDALGetDriverByName("GTiff");
   TESSERA_ASSERT(gtiff, "GDAL has no GTiff driver");
 
-  const fs::path tiled_path = temporary_path(out_path);
-  RemoveOnFailure remove_tiled(tiled_path);
+  // GDAL writes the tiled GeoTIFF under the output's temporary name, or,
+  // for a COG (a copy of that GeoTIFF by GDAL's COG driver), under a second
+  // temporary name that is never published and goes away with this scope.
+  AtomicFile out(out_path);
+  std::optional<AtomicFile> cog_source;
+  if (options.cog) cog_source.emplace(fs::path(out_path.string() + ".tiled"));
+  const fs::path& tiled_path = options.cog ? cog_source->temporary() : out.temporary();
   const bool floating = is_floating(info.type);
   {
     GdalErrorScope errors;
@@ -595,14 +580,10 @@ ExportSummary export_geotiff(const RasterSource& src, const fs::path& out_path, 
       fail_input("finishing GeoTIFF '", out_path.string(), "' failed", GdalErrorScope::last());
   }
 
-  fs::path final_tmp = tiled_path;
-  std::optional<RemoveOnFailure> remove_cog;
   if (options.cog) {
     GdalErrorScope errors;
     GDALDriverH cog = GDALGetDriverByName("COG");
     if (!cog) fail_input("export to '", out_path.string(), "': this GDAL has no COG driver");
-    final_tmp = fs::path(tiled_path.string() + ".cog");
-    remove_cog.emplace(final_tmp);
     StringList co;
     co.set("BLOCKSIZE", std::to_string(options.block_size));
     co.set("COMPRESS", compression_name(options.compression));
@@ -612,19 +593,16 @@ ExportSummary export_geotiff(const RasterSource& src, const fs::path& out_path, 
     if (options.predictor && options.compression != Compression::None) co.set("PREDICTOR", "YES");
     GDALDatasetH tiled = GDALOpen(tiled_path.c_str(), GA_ReadOnly);
     if (!tiled) fail_input("cannot reopen '", tiled_path.string(), "'", GdalErrorScope::last());
-    GDALDatasetH out = GDALCreateCopy(cog, final_tmp.c_str(), tiled, FALSE, co.list, nullptr, nullptr);
+    GDALDatasetH copy = GDALCreateCopy(cog, out.temporary().c_str(), tiled, FALSE, co.list, nullptr, nullptr);
     GDALClose(tiled);
-    if (!out) fail_input("writing COG '", out_path.string(), "' failed", GdalErrorScope::last());
+    if (!copy) fail_input("writing COG '", out_path.string(), "' failed", GdalErrorScope::last());
     CPLErrorReset();
-    GDALClose(out);
+    GDALClose(copy);
     if (GdalErrorScope::failed()) fail_input("finishing COG '", out_path.string(), "' failed", GdalErrorScope::last());
   }
+  out.publish();
 
   std::error_code ec;
-  fs::rename(final_tmp, out_path, ec);
-  if (ec) fail_input("cannot rename '", final_tmp.string(), "' to '", out_path.string(), "': ", ec.message());
-  if (remove_cog) remove_cog->release();
-  else remove_tiled.release();
 
   ExportSummary summary;
   summary.info = info;

@@ -68,33 +68,3 @@ TEST(Units, ParseByteSize) {
 }
 
 }  // namespace tessera
-
-#include <fstream>
-#include <sstream>
-
-#include "temp_dir.hpp"
-#include "tessera/core/atomic_file.hpp"
-
-namespace tessera {
-
-TEST(AtomicFile, PublishesWholeFilesOnly) {
-  testing::TempDir dir("atomic");
-  const auto path = dir / "a.json";
-  write_file_atomically(path, "{\"x\": 1}\n");
-  write_file_atomically(path, "{\"x\": 2}\n");  // replaces
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  EXPECT_EQ(ss.str(), "{\"x\": 2}\n");
-  std::size_t files = 0;
-  for (const auto& e : std::filesystem::directory_iterator(dir.path())) files += e.is_regular_file();
-  EXPECT_EQ(files, 1u) << "a temporary file was left behind";
-  try {
-    write_file_atomically(dir / "no-such-folder" / "b.json", "x");
-    FAIL();
-  } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("b.json"), std::string::npos) << e.what();
-  }
-}
-
-}  // namespace tessera

@@ -21,9 +21,9 @@
 // open() validates the header (magic, version, type, sizes, checksum) and the
 // file size; a truncated or corrupt file throws InputError naming the file and
 // the field. create() writes to "<path>.partial-<pid>" and commit() publishes it
-// under <path> by rename; a ChipFile destroyed without commit() removes its
-// temporary file, so a failed run never leaves a half-written chip under the
-// final name.
+// under <path> (an AtomicFile, atomic_file.hpp: flush, rename, flush of the
+// folder); a ChipFile destroyed without commit() removes its temporary file,
+// so a failed run never leaves a half-written chip under the final name.
 //
 // Thread safety: read() and write() may be called concurrently from several
 // threads on one ChipFile; concurrent writes must touch disjoint pixels.
@@ -36,6 +36,7 @@
 #include <utility>
 #include <vector>
 
+#include "tessera/core/atomic_file.hpp"
 #include "tessera/core/raster_source.hpp"
 
 namespace tessera {
@@ -90,7 +91,7 @@ class ChipFile final : public RasterSource, public RasterSink {
   const std::filesystem::path& path() const { return path_; }
   bool committed() const { return !pending_; }
 
-  // Flushes and renames the temporary file to path(). Idempotent.
+  // Publishes the temporary file as path() (AtomicFile::publish). Idempotent.
   void commit();
 
   // RasterSource / RasterSink.
@@ -120,7 +121,9 @@ class ChipFile final : public RasterSource, public RasterSink {
 
  private:
   struct Impl;
-  ChipFile(std::filesystem::path path, std::filesystem::path file_path, ChipInfo info, bool writable, bool pending);
+  ChipFile(std::filesystem::path path, ChipInfo info, bool writable);
+  // Where the bytes are now: the temporary file until commit(), then path().
+  const std::filesystem::path& file_path() const { return pending_ ? pending_->temporary() : path_; }
   struct BlockPart {
     int band;
     i64 bx, by;
@@ -134,11 +137,10 @@ class ChipFile final : public RasterSource, public RasterSink {
   void write_fully(const void* data, std::size_t n, i64 offset, const Rect& window) const;
   ReadMethod read_method_ = ReadMethod::Pread;
 
-  std::filesystem::path path_;       // final name
-  std::filesystem::path file_path_;  // where the bytes are now (temporary until commit)
+  std::filesystem::path path_;  // final name
   ChipInfo info_;
   bool writable_;
-  bool pending_;
+  std::optional<AtomicFile> pending_;  // set from create() until commit()
   i64 data_offset_ = 0;
   i64 block_cols_ = 0, block_rows_ = 0, block_bytes_ = 0;
   std::unique_ptr<Impl> impl_;

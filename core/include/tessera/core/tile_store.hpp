@@ -12,7 +12,8 @@
 // Writing: TileStoreWriter::put() may be called from many threads at once
 // (records are appended under a lock after compression, which runs in
 // parallel). The file lives under "<path>.partial-<pid>" until finish()
-// renames it; a writer destroyed without finish() removes it. Writing the
+// publishes it (an AtomicFile, atomic_file.hpp: flush, rename, flush of the
+// folder); a writer destroyed without finish() removes it. Writing the
 // same id twice is an InputError.
 // Reading: TileStoreReader::get(id) is random access and thread-safe; a
 // corrupt record, index or footer (bad CRC, impossible sizes, truncation)

@@ -47,8 +47,10 @@
 //
 // Errors: a missing, unreadable or unsupported file, a band or window out
 // of range, and I/O failures throw tessera::InputError naming the file and
-// what is allowed. Outputs are written under "<out>.partial-<pid>" and
-// renamed when complete; on failure the temporary file is removed.
+// what is allowed. Outputs are published atomically (AtomicFile,
+// tessera/core/atomic_file.hpp): written under "<out>.partial-<pid>",
+// flushed and renamed when complete; on failure the temporary files are
+// removed.
 // Tested by tests/raster/gdal_io_test.cpp.
 #pragma once
 

@@ -15,3 +15,10 @@ tessera_add_module(core SOURCES
   src/atomic_file.cpp
 )
 target_link_libraries(tessera_core PUBLIC TBB::tbb Boost::boost PRIVATE PkgConfig::ZSTD)
+# TESSERA_SIMD=PORTABLE: no run-time SIMD dispatch anywhere (the clone
+# macros of simd.hpp expand to nothing; SGM's automatic choice is its
+# portable path). PUBLIC, so that every module and every consumer of the
+# headers sees the same choice.
+if(TESSERA_SIMD STREQUAL "PORTABLE")
+  target_compile_definitions(tessera_core PUBLIC TESSERA_SIMD_PORTABLE=1)
+endif()

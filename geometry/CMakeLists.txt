@@ -25,6 +25,3 @@ target_link_libraries(tessera_geometry
 # The RPC batch kernels are compiled for several instruction sets; without
 # contraction (no fused multiply-add) every clone gives the scalar path's bits.
 set_source_files_properties(src/rpc.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
-if(TESSERA_SIMD STREQUAL "PORTABLE")
-  target_compile_definitions(tessera_geometry PRIVATE TESSERA_SIMD_PORTABLE)
-endif()

@@ -22,9 +22,6 @@ target_link_libraries(tessera_raster_kernels
 # The remap kernel's results must not depend on the instruction set chosen at
 # run time: no contraction of a * b + c into FMA on any path.
 set_source_files_properties(src/remap.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off;-fopenmp-simd")
-if(TESSERA_SIMD STREQUAL "PORTABLE")
-  target_compile_definitions(tessera_raster_kernels PRIVATE TESSERA_SIMD_PORTABLE=1)
-endif()
 
 tessera_add_module(raster NO_HEADERS SOURCES
   src/gdal_io.cpp

@@ -18,6 +18,3 @@ target_link_libraries(tessera_stereo
   PRIVATE opencv_core opencv_imgproc opencv_calib3d)
 # The synthetic AOI writer asks GDAL/OGR for the UTM zone's WKT.
 target_link_libraries(tessera_stereo PRIVATE GDAL::GDAL)
-if(TESSERA_SIMD STREQUAL "PORTABLE")
-  target_compile_definitions(tessera_stereo PRIVATE TESSERA_SIMD_PORTABLE=1)
-endif()

@@ -22,6 +22,7 @@
 #include <oneapi/tbb/parallel_for.h>
 
 #include "tessera/core/error.hpp"
+#include "tessera/core/simd.hpp"
 #include "gdal_init.hpp"
 
 namespace tessera::geometry {
@@ -120,12 +121,6 @@ inline void project_normalised_jacobian(const RpcModel& r, double L, double P, d
 // clones give the same bits.
 constexpr int kBlock = 8;
 
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(TESSERA_SIMD_PORTABLE)
-#define TESSERA_RPC_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
-#else
-#define TESSERA_RPC_CLONES
-#endif
-
 // x, y of a block of normalised ground points; with kJacobian also
 // d(x, y)/d(L, P) (pixels per normalised unit). Each lane is straight-line
 // code that consumes every term as soon as it is formed (few live registers),
@@ -187,7 +182,7 @@ __attribute__((always_inline)) inline void eval_block(const RpcModel& r, const d
   }
 }
 
-TESSERA_RPC_CLONES
+TESSERA_SIMD_CLONES_AVX512
 void project_batch(const RpcModel& r, const double* lon, const double* lat, const double* h, double* x, double* y,
                    std::size_t n) {
   const double ilon = 1.0 / r.lon_scale, ilat = 1.0 / r.lat_scale, ih = 1.0 / r.height_scale;
@@ -477,7 +472,7 @@ LocalizationSeed fit_seed(const RpcModel& r, std::span<const double> x, std::spa
 // careful scalar path. Same guarantee: a point is Converged only if its
 // residual at the returned position, evaluated with the exact model, is <=
 // tolerance.
-TESSERA_RPC_CLONES
+TESSERA_SIMD_CLONES_AVX512
 void localize_range(const RpcModel& r, const LocalizationSeed& seed, const double* x, const double* y,
                     const double* h, double* lon, double* lat, LocalizeStatus* status, std::size_t begin,
                     std::size_t end, const LocalizeOptions& o, LocalizeSummary& s) {

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "tessera/core/error.hpp"
+#include "tessera/core/simd.hpp"
 #include "tessera/core/tile_grid.hpp"
 
 namespace tessera::raster {
@@ -171,13 +172,7 @@ struct BilinearRowScratch {
   }
 };
 
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(TESSERA_SIMD_PORTABLE)
-#define TESSERA_REMAP_CLONES __attribute__((target_clones("avx2", "default")))
-#else
-#define TESSERA_REMAP_CLONES
-#endif
-
-TESSERA_REMAP_CLONES
+TESSERA_SIMD_CLONES_AVX2
 void bilinear_plan_row(const float* __restrict mx, const float* __restrict my, i64 n, float lo_x, float hi_x,
                        float lo_y, float hi_y, std::int32_t origin_x, std::int32_t origin_y, std::int32_t stride,
                        std::int32_t* __restrict offset, float* __restrict fxo, float* __restrict fyo,
@@ -195,7 +190,7 @@ void bilinear_plan_row(const float* __restrict mx, const float* __restrict my, i
   }
 }
 
-TESSERA_REMAP_CLONES
+TESSERA_SIMD_CLONES_AVX2
 void bilinear_gather_row(const float* __restrict base, std::int32_t stride, i64 n,
                          const std::int32_t* __restrict offset, const float* __restrict fxa,
                          const float* __restrict fya, float* __restrict o) {
@@ -291,7 +286,7 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 namespace {
 // Min/max of the finite (x, y) pairs of one row, folded into lo/hi. Non-finite
 // pairs are replaced by +-inf so the reduction vectorizes (OpenMP SIMD).
-TESSERA_REMAP_CLONES
+TESSERA_SIMD_CLONES_AVX2
 void row_bounds(const float* __restrict mx, const float* __restrict my, i64 n, float& lo_x, float& hi_x, float& lo_y,
                 float& hi_y) {
   constexpr float inf = std::numeric_limits<float>::infinity();

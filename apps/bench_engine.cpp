@@ -16,7 +16,6 @@
 #include <oneapi/tbb/parallel_for.h>
 #include <oneapi/tbb/task_arena.h>
 
-#include <chrono>
 #include <filesystem>
 #include <vector>
 
@@ -24,12 +23,11 @@
 #include "tessera/core/chip_file.hpp"
 #include "tessera/core/stream.hpp"
 #include "tessera/core/tile_grid.hpp"
+#include "tessera/core/timer.hpp"
 
 namespace tessera::app {
 namespace {
 
-using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 constexpr float kScale = 1.5f, kOffset = 2.0f;
 
@@ -73,13 +71,13 @@ BenchResult bench_files(const BenchArgs& a, Run&& run) {
   auto out = ChipFile::create(dir / "engine_out.chip", info);
 
   BenchResult r;
-  const auto t0 = Clock::now();
+  const Stopwatch run_timer;
   run(*src, *out, opt, r);
-  r.seconds = since(t0);
-  const auto t1 = Clock::now();
+  r.seconds = run_timer.seconds();
+  const Stopwatch commit_timer;
   out->commit();
   r.megapixels = static_cast<double>(a.size) * static_cast<double>(a.size) / 1e6;
-  r.extra["commit_seconds"] = since(t1);
+  r.extra["commit_seconds"] = commit_timer.seconds();
   // Spot check, so that a broken engine cannot post a good number.
   const Image<float> check = ChipFile::open(dir / "engine_out.chip")->read_image<float>(0, Rect{a.size - 3, a.size - 2, 3, 2});
   for (i64 y = check.rect().y; y < check.rect().bottom(); ++y)
@@ -133,7 +131,7 @@ BenchResult bench_inmemory(const BenchArgs& a) {
         for (i64 x = 0; x < n; ++x) in[static_cast<std::size_t>(y * n + x)] = input_value(x, y);
     });
   });
-  const auto t0 = Clock::now();
+  const Stopwatch timer;
   arena.execute([&] {
     tbb::parallel_for(tbb::blocked_range<i64>(0, n), [&](const tbb::blocked_range<i64>& rows) {
       for (i64 y = rows.begin(); y < rows.end(); ++y) {
@@ -144,7 +142,7 @@ BenchResult bench_inmemory(const BenchArgs& a) {
     });
   });
   BenchResult r;
-  r.seconds = since(t0);
+  r.seconds = timer.seconds();
   r.megapixels = static_cast<double>(n) * static_cast<double>(n) / 1e6;
   TESSERA_ASSERT(out.back() == in.back() * kScale + kOffset, "wrong in-memory result");
   return r;

@@ -33,7 +33,6 @@
 #include <oneapi/tbb/task_arena.h>
 #include <unistd.h>
 
-#include <chrono>
 #include <ctime>
 #include <cmath>
 #include <cstdlib>
@@ -43,14 +42,13 @@
 
 #include "bench.hpp"
 #include "tessera/core/error.hpp"
+#include "tessera/core/timer.hpp"
 #include "tessera/geometry/raycast.hpp"
 #include "tessera/geometry/rpc.hpp"
 
 namespace tessera::app {
 namespace {
 
-using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 // Process CPU seconds: on a shared, loaded machine the wall clock counts the
 // time other processes hold the cores; "cpu_mpts_per_s" (points per CPU
@@ -64,10 +62,10 @@ double cpu_now() {
 // Runs f, recording its wall seconds and process CPU seconds in out.
 template <class F>
 void time_into(BenchResult& out, F&& f) {
-  const auto t0 = Clock::now();
+  const Stopwatch wall;
   const double c0 = cpu_now();
   f();
-  out.seconds = since(t0);
+  out.seconds = wall.seconds();
   out.extra["cpu_seconds"] = cpu_now() - c0;
 }
 

@@ -18,7 +18,6 @@
 #include <tbb/task_arena.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -33,6 +32,7 @@
 #include "tessera/core/raster_source.hpp"
 #include "tessera/core/stream.hpp"
 #include "tessera/core/tile_grid.hpp"
+#include "tessera/core/timer.hpp"
 #include "tessera/raster/remap.hpp"
 
 namespace tessera::app {
@@ -44,9 +44,6 @@ namespace {
 using bench_remap::RotationShear;
 using bench_remap::texture_value;
 
-double since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
 
 // Writes the texture (1 band) or the map (2 bands) into a new chip, streamed.
 void generate_chip(const fs::path& path, i64 size, bool map, const BenchArgs& args) {
@@ -102,7 +99,7 @@ BenchResult run_remap(const BenchArgs& args) {
     if (!chip_matches(map_path, n, 2)) generate_chip(map_path, n, true, args);
     std::error_code ec;
     fs::remove(out_path, ec);
-    const auto t0 = std::chrono::steady_clock::now();
+    const Stopwatch timer;
     auto src = ChipFile::open(src_path);
     auto map = ChipFile::open(map_path);
     ChipInfo ci = map->chip_info();
@@ -115,7 +112,7 @@ BenchResult run_remap(const BenchArgs& args) {
     opt.stream.memory_budget = args.budget_bytes;
     const raster::RemapSummary s = raster::remap(*src, *map, *out, opt);
     out->commit();
-    r.seconds = since(t0);
+    r.seconds = timer.seconds();
     r.extra["tokens"] = s.stream.tokens;
     r.extra["tile_bytes_mb"] = double(s.stream.tile_bytes) / double(1 << 20);
     r.extra["accounted_peak_mb"] = double(s.stream.accounted_peak) / double(1 << 20);
@@ -156,14 +153,14 @@ BenchResult run_remap(const BenchArgs& args) {
       });
     });
   };
-  auto t0 = std::chrono::steady_clock::now();
+  Stopwatch timer;
   run_once();
-  r.extra["first_call_seconds"] = since(t0);
+  r.extra["first_call_seconds"] = timer.seconds();
   double best = 1e30;
   for (int k = 0; k < 3; ++k) {
-    t0 = std::chrono::steady_clock::now();
+    timer.restart();
     run_once();
-    best = std::min(best, since(t0));
+    best = std::min(best, timer.seconds());
   }
   r.seconds = best;
   // The same job through the streaming engine over in-memory rasters
@@ -180,9 +177,9 @@ BenchResult run_remap(const BenchArgs& args) {
   opt.stream.threads = args.threads;
   opt.stream.memory_budget = args.budget_bytes;
   raster::remap(src_raster, map_raster, out_raster, opt);  // warm-up
-  t0 = std::chrono::steady_clock::now();
+  timer.restart();
   const raster::RemapSummary s = raster::remap(src_raster, map_raster, out_raster, opt);
-  r.extra["engine_seconds"] = since(t0);
+  r.extra["engine_seconds"] = timer.seconds();
   r.extra["engine_window_prepass_seconds"] = s.window_seconds;
   r.extra["tokens"] = s.stream.tokens;
   // Both paths compute the same pixels.

@@ -7,18 +7,15 @@
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
-#include <chrono>
 #include <limits>
 
 #include "bench_remap_scene.hpp"
 #include "plugins.hpp"
 #include "tessera/core/error.hpp"
+#include "tessera/core/timer.hpp"
 
 tessera::app::BenchResult tessera_opencv_bench_remap(const tessera::app::BenchArgs& args) {
   using namespace tessera::app::bench_remap;
-  const auto since = [](std::chrono::steady_clock::time_point t0) {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  };
   const tessera::i64 n = args.size;
   if (n >= 32767) tessera::fail_input("bench remap --impl opencv: --size ", n, " is too large: cv::remap takes sides < 32767");
   tessera::app::BenchResult r;
@@ -34,14 +31,14 @@ tessera::app::BenchResult tessera_opencv_bench_remap(const tessera::app::BenchAr
     }
   cv::Mat dst;
   const float nan = std::numeric_limits<float>::quiet_NaN();
-  auto t0 = std::chrono::steady_clock::now();
+  tessera::Stopwatch timer;
   cv::remap(src, dst, mx, my, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(nan));
-  r.extra["first_call_seconds"] = since(t0);
+  r.extra["first_call_seconds"] = timer.seconds();
   double best = 1e30;
   for (int k = 0; k < 3; ++k) {
-    t0 = std::chrono::steady_clock::now();
+    timer.restart();
     cv::remap(src, dst, mx, my, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(nan));
-    best = std::min(best, since(t0));
+    best = std::min(best, timer.seconds());
   }
   r.seconds = best;
   return r;

@@ -17,7 +17,6 @@
 // "simd" (tessera) and the stream's tile figures.
 #include <opencv2/core.hpp>
 
-#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <random>
@@ -25,13 +24,12 @@
 #include "bench.hpp"
 #include "tessera/core/chip_file.hpp"
 #include "tessera/core/error.hpp"
+#include "tessera/core/timer.hpp"
 #include "tessera/stereo/matcher.hpp"
 
 namespace tessera::app {
 namespace {
 
-using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 // The true disparity of the synthetic pair at left pixel (x, y).
 double synthetic_disparity(i64 x, i64 y, i64 size, int dmin, int dmax) {
@@ -127,9 +125,9 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
       mem_out = std::make_unique<ImageRaster<float>>(n, n, 1, 0.0f);
       out = mem_out.get();
     }
-    const auto t0 = Clock::now();
+    const Stopwatch timer;
     const stereo::MatchSummary s = stereo::match_rasters(left, right, *out, nullptr, options, so);
-    r.seconds = since(t0);
+    r.seconds = timer.seconds();
     valid = s.valid;
     r.extra["simd"] = stereo::simd_path_name(stereo::best_simd_path());
     r.extra["tiles"] = s.stream.tiles;
@@ -142,10 +140,10 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
                                                     : stereo::OpenCvSgbmMode::ThreeWay;
     cv::setNumThreads(a.threads);
     Image<float> disp(n, n);
-    const auto t0 = Clock::now();
+    const Stopwatch timer;
     const stereo::OpenCvSgbmSummary s = stereo::opencv_sgbm_match<std::uint8_t>(
         pair.left.view(), pair.right.view(), disp.view(), options.opencv_options());
-    r.seconds = since(t0);
+    r.seconds = timer.seconds();
     valid = s.valid;
   }
   r.extra["disparities"] = D;

@@ -9,7 +9,6 @@
 //   --impl tessera   the only implementation;
 //   --files          render into a memory-mapped chip in --work-dir instead
 //                    of an in-memory image.
-#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <memory>
@@ -17,6 +16,7 @@
 #include "bench.hpp"
 #include "tessera/core/chip_file.hpp"
 #include "tessera/core/error.hpp"
+#include "tessera/core/timer.hpp"
 #include "tessera/geometry/synth/render.hpp"
 
 namespace tessera::app {
@@ -61,10 +61,10 @@ BenchResult bench_render(const BenchArgs& args) {
     memory = std::make_unique<ImageRaster<std::uint16_t>>(args.size, args.size, 1);
     out = memory.get();
   }
-  const auto start = std::chrono::steady_clock::now();
+  const Stopwatch timer;
   const RenderSummary summary = render_image(scene, dsm, camera, ro, *out, stream);
   BenchResult r;
-  r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  r.seconds = timer.seconds();
   r.megapixels = static_cast<double>(args.size) * static_cast<double>(args.size) / 1e6;
   r.extra["tiles"] = summary.stream.tiles;
   r.extra["accounted_peak_mb"] = static_cast<double>(summary.stream.accounted_peak) / (1 << 20);

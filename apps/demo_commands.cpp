@@ -18,7 +18,6 @@
 #include <malloc.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -29,6 +28,7 @@
 #include "commands.hpp"
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/core/chip_file.hpp"
+#include "tessera/core/timer.hpp"
 #include "tessera/core/units.hpp"
 #include "tessera/geometry/rpc_fit.hpp"
 #include "tessera/geometry/synth/pushbroom_camera.hpp"
@@ -44,8 +44,6 @@ namespace {
 
 namespace fs = std::filesystem;
 namespace synth = geometry::synth;
-using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 double peak_rss_mb() {
   rusage u{};
@@ -80,7 +78,7 @@ struct View {
 
 void run_demo(const DemoArgs& a) {
   if (a.size < 400 || a.size > 20000) fail_input("demo: --size must be in 400..20000 pixels, got ", a.size);
-  const auto start = Clock::now();
+  const Stopwatch total;
   const fs::path out = a.out;
   fs::create_directories(out / "images");
   fs::create_directories(out / "quicklooks");
@@ -96,7 +94,7 @@ void run_demo(const DemoArgs& a) {
   };
 
   // 1. The scene, a little larger than the images' footprint.
-  auto t = Clock::now();
+  Stopwatch step;
   synth::SceneOptions sco;
   sco.seed = a.seed;
   sco.size_m = double(a.size) * 0.3 * 1.6;
@@ -105,12 +103,12 @@ void run_demo(const DemoArgs& a) {
   const auto& sum = scene.summary();
   const double h_min = sum.ground_min_m - 5, h_max = sum.surface_max_m + 5;
   const synth::Geodetic centre{sco.centre_lon_deg, sco.centre_lat_deg, sco.base_height_m};
-  timings["scene"] = since(t);
+  timings["scene"] = step.seconds();
   mark("scene");
   std::cout << "scene: " << sum.brief() << "\n";
 
   // 2. Two views, their fitted RPCs and their rendered images.
-  t = Clock::now();
+  step.restart();
   struct Geometry {
     double off_nadir, azimuth;
     synth::DateTime when;
@@ -151,11 +149,11 @@ void run_demo(const DemoArgs& a) {
     raster::export_geotiff(*chip, views[i].image, gto);
     std::cout << names[i] << ": " << rs.brief() << "; RPC fit " << views[i].fit.summary.brief() << "\n";
   }
-  timings["render"] = since(t);
+  timings["render"] = step.seconds();
   mark("render");
 
   // 3. Rectification.
-  t = Clock::now();
+  step.restart();
   // Each streamed step below gets what the budget leaves beside what is
   // resident when it starts (the scene, the earlier steps' results), so that
   // the process, not only the step, stays near --memory.
@@ -178,7 +176,7 @@ void run_demo(const DemoArgs& a) {
     rop.stream.memory_budget = step_budget();
     return stereo::rectify_pair(ref, sec, rop, out / "rectified");
   }();
-  timings["rectify"] = since(t);
+  timings["rectify"] = step.seconds();
   mark("rectify");
   std::cout << "rectify: " << rect.brief() << "\n";
 
@@ -192,7 +190,7 @@ void run_demo(const DemoArgs& a) {
   // now, and tiles small enough that the workers' scratch for the widest
   // tile takes at most 3/4 of that: results do not depend on the tile size
   // (beyond SGM's path truncation, see matcher.hpp).
-  t = Clock::now();
+  step.restart();
   auto left = raster::GdalSource::open(out / "rectified" / "ref_rect.tif");
   auto right = raster::GdalSource::open(out / "rectified" / "sec_rect.tif");
   ChipInfo di;
@@ -227,7 +225,7 @@ void run_demo(const DemoArgs& a) {
   }
   const stereo::MatchSummary ms = stereo::match_rasters(*left, *right, *disparity, nullptr, mo, mso);
   raster::export_geotiff(*disparity, out / "disparity.tif");
-  timings["match"] = since(t);
+  timings["match"] = step.seconds();
   mark("match");
   // Density where there is image: the rectified frame is rotated, and its
   // corners hold no pixels of the reference at all.
@@ -248,21 +246,21 @@ void run_demo(const DemoArgs& a) {
   std::cout << "match: " << ms.brief() << "\n";
 
   // 5. Quicklooks.
-  t = Clock::now();
+  step.restart();
   raster::QuicklookOptions gray;
   raster::write_quicklook(*left, out / "quicklooks" / "ref_rect.png", gray);
   raster::write_quicklook(*right, out / "quicklooks" / "sec_rect.png", gray);
   raster::QuicklookOptions colour;
   colour.colormap = raster::Colormap::Turbo;
   raster::write_quicklook(*disparity, out / "quicklooks" / "disparity.png", colour);
-  timings["quicklooks"] = since(t);
+  timings["quicklooks"] = step.seconds();
   mark("quicklooks");
   disparity.reset();
   fs::remove(out / "images" / "ref.chip");
   fs::remove(out / "images" / "sec.chip");
 
   // 6. Summary.
-  timings["total"] = since(start);
+  timings["total"] = total.seconds();
   const double valid = double(ms.valid) / double(ms.width * ms.height);
   nlohmann::json summary = {
       {"size", a.size},

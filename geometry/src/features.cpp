@@ -4,12 +4,12 @@
 #include <opencv2/features2d.hpp>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <limits>
 #include <tuple>
 
 #include "tessera/core/error.hpp"
+#include "tessera/core/timer.hpp"
 
 namespace tessera::geometry {
 
@@ -216,11 +216,12 @@ std::vector<Match> ratio_matches(const KeypointSet& k1, const KeypointSet& k2, c
 
 SiftMatchSummary match_sift(View<const float> window1, View<const float> window2, const SiftMatchOptions& options) {
   options.validate();
-  const auto start = std::chrono::steady_clock::now();
+  const Stopwatch total;
+  Stopwatch step;
   const KeypointSet k1 = detect_sift(window1, options.sift), k2 = detect_sift(window2, options.sift);
-  const auto detected = std::chrono::steady_clock::now();
   SiftMatchSummary s;
-  s.detect_seconds = std::chrono::duration<double>(detected - start).count();
+  s.detect_seconds = step.seconds();
+  step.restart();
   s.keypoints1 = static_cast<i64>(k1.keypoints.size());
   s.keypoints2 = static_cast<i64>(k2.keypoints.size());
   std::vector<Match> candidates;
@@ -231,7 +232,7 @@ SiftMatchSummary match_sift(View<const float> window1, View<const float> window2
       candidates = ratio_matches(k1, k2, options);
     }
   }
-  s.match_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - detected).count();
+  s.match_seconds = step.seconds();
   s.ratio_matches = static_cast<i64>(candidates.size());
   if (options.prior_F) {
     std::vector<Match> kept;
@@ -255,7 +256,7 @@ SiftMatchSummary match_sift(View<const float> window1, View<const float> window2
   } else if (!options.ransac) {
     s.matches = std::move(candidates);
   }
-  s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  s.seconds = total.seconds();
   return s;
 }
 

@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <array>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -12,6 +11,7 @@
 #include <vector>
 
 #include "tessera/core/error.hpp"
+#include "tessera/core/timer.hpp"
 
 namespace tessera::geometry {
 namespace {
@@ -165,7 +165,7 @@ GroundBox ground_box_of_image(const ImageToGround& localize, i64 width, i64 heig
 }
 
 RpcFit fit_rpc(const GroundToImage& camera, const GroundBox& box, const RpcFitOptions& options) {
-  const auto start = std::chrono::steady_clock::now();
+  const Stopwatch timer;
   if (const std::string e = options.validate(); !e.empty()) fail_input("RPC fit options: ", e);
   if (const std::string e = box.validate(); !e.empty()) fail_input("RPC fit: ", e);
 
@@ -229,7 +229,7 @@ RpcFit fit_rpc(const GroundToImage& camera, const GroundBox& box, const RpcFitOp
   result.summary.fit_max_px = on_fit.max;
   result.summary.check_rms_px = on_check.rms;
   result.summary.check_max_px = on_check.max;
-  result.summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  result.summary.seconds = timer.seconds();
   return result;
 }
 

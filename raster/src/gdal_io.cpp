@@ -7,7 +7,6 @@
 
 #include <algorithm>
 #include <cctype>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -19,6 +18,7 @@
 
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/core/error.hpp"
+#include "tessera/core/timer.hpp"
 
 namespace tessera::raster {
 
@@ -103,10 +103,6 @@ void replace_nodata_by_nan(const AnyView& dst, double nodata) {
     }
   };
   visit_pixel_type(dst.type, apply);
-}
-
-double seconds_since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
 }  // namespace
@@ -349,7 +345,7 @@ std::string ImportSummary::brief() const {
 ImportSummary copy_to_chip(const RasterSource& src, const fs::path& chip_path, const Metadata& metadata,
                            const ImportOptions& options) {
   if (auto e = options.validate(); !e.empty()) fail_input("copy of '", src.describe(), "' to a chip: ", e);
-  const auto t0 = std::chrono::steady_clock::now();
+  const Stopwatch timer;
   const RasterInfo info = src.info();
   if (info.width <= 0 || info.height <= 0 || info.bands < 1)
     fail_input("copy of '", src.describe(), "' to a chip: the raster is empty");
@@ -395,7 +391,7 @@ ImportSummary copy_to_chip(const RasterSource& src, const fs::path& chip_path, c
     }
   });
   chip->commit();
-  summary.seconds = seconds_since(t0);
+  summary.seconds = timer.seconds();
   return summary;
 }
 
@@ -508,7 +504,7 @@ void apply_metadata(GDALDatasetH ds, const Metadata& md, const fs::path& out) {
 ExportSummary export_geotiff(const RasterSource& src, const fs::path& out_path, const GeoTiffOptions& options) {
   if (auto e = options.validate(); !e.empty()) fail_input("export to '", out_path.string(), "': ", e);
   ensure_gdal_registered();
-  const auto t0 = std::chrono::steady_clock::now();
+  const Stopwatch timer;
   const RasterInfo info = src.info();
   if (info.width <= 0 || info.height <= 0 || info.bands < 1)
     fail_input("export to '", out_path.string(), "': source ", src.describe(), " is empty");
@@ -608,7 +604,7 @@ ExportSummary export_geotiff(const RasterSource& src, const fs::path& out_path, 
   summary.info = info;
   summary.path = out_path;
   summary.file_bytes = static_cast<std::int64_t>(fs::file_size(out_path, ec));
-  summary.seconds = seconds_since(t0);
+  summary.seconds = timer.seconds();
   return summary;
 }
 

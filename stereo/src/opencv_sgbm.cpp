@@ -3,11 +3,11 @@
 #include <opencv2/core.hpp>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <sstream>
 
 #include "tessera/core/error.hpp"
+#include "tessera/core/timer.hpp"
 #include "tessera/stereo/matcher_opencv.hpp"
 
 namespace tessera::stereo {
@@ -108,7 +108,7 @@ std::int64_t opencv_sgbm_bytes(i64 width, i64 height, const OpenCvSgbmOptions& o
 template <class T>
 OpenCvSgbmSummary opencv_sgbm_match(View<const T> left, View<const T> right, View<float> disparity,
                                     const OpenCvSgbmOptions& options) {
-  const auto t0 = std::chrono::steady_clock::now();
+  const Stopwatch timer;
   options.check();
   if (left.empty() || right.empty())
     fail_input("opencv_sgbm_match: empty view (left ", left.rect(), ", right ", right.rect(), ")");
@@ -171,7 +171,7 @@ OpenCvSgbmSummary opencv_sgbm_match(View<const T> left, View<const T> right, Vie
       s.valid += !std::isnan(d);
     }
   }
-  s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  s.seconds = timer.seconds();
   return s;
 }
 

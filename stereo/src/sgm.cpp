@@ -7,7 +7,6 @@
 #include <opencv2/core.hpp>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <memory>
@@ -16,6 +15,7 @@
 
 #include "sgm_simd.hpp"
 #include "tessera/core/error.hpp"
+#include "tessera/core/timer.hpp"
 
 #ifdef __linux__
 #include <sys/mman.h>
@@ -406,10 +406,6 @@ void advise_huge_pages(std::byte* p, std::size_t size) {
 #endif
 }
 
-double seconds_since(std::chrono::steady_clock::time_point t) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-}
-
 }  // namespace
 
 std::int64_t sgm_scratch_bytes(i64 left_width, i64 left_height, i64 right_width, i64 right_height,
@@ -423,7 +419,7 @@ std::int64_t sgm_scratch_bytes(i64 left_width, i64 left_height, i64 right_width,
 template <class T>
 SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> disparity, const SgmOptions& options,
                      View<float> right_disparity, std::span<std::byte> scratch) {
-  const auto t_start = std::chrono::steady_clock::now();
+  const Stopwatch total;
   options.check();
   if (left.empty() || right.empty()) fail_input("sgm_match: empty view (left ", left.rect(), ", right ", right.rect(), ")");
   if (!left.rect().contains(disparity.rect()))
@@ -499,8 +495,8 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
     const double p2 = g > 0 ? options.p2 * g / (g + i) : options.p2;
     p2_table[i] = static_cast<u16>(std::max<long>(options.p1, std::lround(p2)));
   }
-  summary.seconds_cost = seconds_since(t_start);
-  const auto t_agg = std::chrono::steady_clock::now();
+  summary.seconds_cost = total.seconds();
+  const Stopwatch aggregation;
 
   const int set = path_set(options.paths);
   const int row_paths = detail::kRowPathCount[set];
@@ -705,8 +701,8 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
       }
     }
   }
-  summary.seconds_aggregation = seconds_since(t_agg);
-  summary.seconds_total = seconds_since(t_start);
+  summary.seconds_aggregation = aggregation.seconds();
+  summary.seconds_total = total.seconds();
   return summary;
 }
 

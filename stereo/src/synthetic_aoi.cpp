@@ -6,7 +6,6 @@
 #include <ogr_spatialref.h>
 #include <unistd.h>
 
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -16,6 +15,7 @@
 
 #include "tessera/core/chip_file.hpp"
 #include "tessera/core/error.hpp"
+#include "tessera/core/timer.hpp"
 #include "tessera/geometry/rpc.hpp"
 #include "tessera/geometry/rpc_fit.hpp"
 #include "tessera/geometry/synth/random.hpp"
@@ -28,7 +28,6 @@ namespace {
 namespace fs = std::filesystem;
 namespace gs = tessera::geometry::synth;
 using json = nlohmann::json;
-using Clock = std::chrono::steady_clock;
 
 // WorldView-3 panchromatic band (DigitalGlobe radiometric use notes).
 constexpr double kEffectiveBandwidth = 0.2896;  // um
@@ -186,7 +185,7 @@ std::string SyntheticAoiSummary::brief() const {
 }
 
 SyntheticAoiSummary write_synthetic_aoi(const SyntheticAoiOptions& options) {
-  const auto start = Clock::now();
+  const Stopwatch timer;
   if (const std::string e = options.validate(); !e.empty()) fail_input("synthetic AOI: ", e);
   const fs::path dir = options.out_dir;
   std::error_code ec;
@@ -253,9 +252,9 @@ SyntheticAoiSummary write_synthetic_aoi(const SyntheticAoiOptions& options) {
     chip_info.block_height = options.stream.tile_height;
     auto chip = ChipFile::create(dir / ".work" / (id + ".chip"), chip_info);
     const gs::SceneRaster dsm(scene, gs::SceneBand::Dsm);
-    const auto t0 = Clock::now();
+    const Stopwatch render;
     const gs::RenderSummary rendered = gs::render_image(scene, dsm, camera, ro, *chip, options.stream);
-    summary.render_seconds += std::chrono::duration<double>(Clock::now() - t0).count();
+    summary.render_seconds += render.seconds();
 
     const geometry::GroundBox box = geometry::ground_box_of_image(
         [&](double x, double y, double h) {
@@ -389,7 +388,7 @@ SyntheticAoiSummary write_synthetic_aoi(const SyntheticAoiOptions& options) {
   };
   write_text(dir / "aoi.json", config.dump(2) + "\n");
   summary.files.push_back(dir / "aoi.json");
-  summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  summary.seconds = timer.seconds();
   return summary;
 }
 

@@ -1,0 +1,32 @@
+// Stopwatch: the wall-clock time of a step, for the timings that summaries
+// report (DESIGN.md section 3: "returns a summary (counts, residuals,
+// timings)").
+//
+// Starts on construction; seconds() is the time elapsed since then (or since
+// the last restart()), as a double, read from std::chrono::steady_clock:
+// monotonic, so a clock adjustment never makes a step take negative time.
+// Wall-clock, not CPU time: a step waiting on I/O or on other processes
+// counts. Cheap enough (one clock read) to time every tile; never throws.
+// Tests: tests/core/timer_test.cpp.
+#pragma once
+
+#include <chrono>
+
+namespace tessera {
+
+class Stopwatch {
+ public:
+  using Clock = std::chrono::steady_clock;
+
+  Stopwatch() : start_(Clock::now()) {}
+
+  // Seconds since construction or the last restart().
+  double seconds() const { return std::chrono::duration<double>(Clock::now() - start_).count(); }
+  // Starts again from now.
+  void restart() { start_ = Clock::now(); }
+
+ private:
+  Clock::time_point start_;
+};
+
+}  // namespace tessera

@@ -202,8 +202,9 @@ void run_demo(const DemoArgs& a) {
   // The chip-wide range of the matches: the whole range with --ranges chip,
   // else the range of tiles the plan says nothing about (none, since the
   // grid's empty cells take their nearest neighbour's range).
-  mo.dmin = static_cast<int>(std::floor(rect.plan.disparity_min));
-  mo.dmax = static_cast<int>(std::ceil(rect.plan.disparity_max));
+  const auto chip_range = stereo::DisparityRange::covering(rect.plan.disparity_min, rect.plan.disparity_max);
+  mo.dmin = chip_range.min;
+  mo.dmax = chip_range.max;
   stereo::PlanRangeOptions pro;
   if (a.ranges != "chip") {
     pro.source = stereo::parse_range_source(a.ranges);

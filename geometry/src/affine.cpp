@@ -316,7 +316,7 @@ void DisparityRangeOptions::validate() const {
   if (!(margin_fraction >= 0)) fail_input("DisparityRangeOptions.margin_fraction = ", margin_fraction, ": must be >= 0");
 }
 
-DisparityRange disparity_range(std::span<const Match> m, const DisparityRangeOptions& options) {
+DisparityRangeSummary disparity_range(std::span<const Match> m, const DisparityRangeOptions& options) {
   options.validate();
   if (m.empty()) fail_input("disparity_range: no matches given, at least 1 is needed");
   std::vector<double> d;
@@ -325,7 +325,7 @@ DisparityRange disparity_range(std::span<const Match> m, const DisparityRangeOpt
   std::vector<double> dev;
   for (double v : d) dev.push_back(std::abs(v - med));
   const double sigma = std::max(1.4826 * median_of(dev), options.min_sigma_px);
-  DisparityRange r;
+  DisparityRangeSummary r;
   double lo = med, hi = med;
   for (double v : d) {
     if (std::abs(v - med) <= options.outlier_sigmas * sigma) {

@@ -19,12 +19,6 @@
 
 namespace tessera::stereo {
 
-DisparityRange DisparityRange::unite(const DisparityRange& o) const {
-  if (o.empty()) return *this;
-  if (empty()) return o;
-  return DisparityRange{std::min(min, o.min), std::max(max, o.max)};
-}
-
 DisparityRangeGrid::DisparityRangeGrid(i64 width, i64 height, i64 cell) : width_(width), height_(height), cell_(cell) {
   if (width <= 0 || height <= 0 || cell <= 0)
     fail_input("disparity range grid: size ", width, " x ", height, " and cell ", cell, " must be positive");
@@ -446,7 +440,7 @@ DisparityRangeGrid paint_ranges(i64 width, i64 height, const std::vector<RangeFo
   const double m = options.footprint_margin_px, cs = double(options.cell);
   for (const auto& t : tiles) {
     if (!(std::isfinite(t.min) && std::isfinite(t.max) && t.min <= t.max)) continue;  // no information
-    const DisparityRange r{static_cast<int>(std::floor(t.min)), static_cast<int>(std::ceil(t.max))};
+    const DisparityRange r = DisparityRange::covering(t.min, t.max);
     double qx0 = t.quad[0][0], qx1 = qx0, qy0 = t.quad[0][1], qy1 = qy0;
     for (const auto& p : t.quad) {
       qx0 = std::min(qx0, p[0]);

@@ -111,7 +111,7 @@ TEST(Affine, RealPairTaylorExpansionAndRectification) {
   EXPECT_GT(worst, 0.0005);
   EXPECT_LT(worst, 0.005);
   EXPECT_LE(v.rms_after_px, v.rms_before_px);
-  const DisparityRange d = disparity_range(matches);
+  const DisparityRangeSummary d = disparity_range(matches);
   EXPECT_EQ(d.outliers, 0);
   EXPECT_LT(d.min, d.max);
 }
@@ -172,11 +172,11 @@ TEST(Affine, OneOutlierDoesNotBlowUpTheDisparityRange) {
   DisparityRangeOptions o;
   o.margin_px = 2;
   o.margin_fraction = 0;
-  const DisparityRange clean = disparity_range(m, o);
+  const DisparityRangeSummary clean = disparity_range(m, o);
   EXPECT_NEAR(clean.min, -22, 1e-9);
   EXPECT_NEAR(clean.max, -16, 1e-9);
   m.push_back({{300, 50}, {900, 50}});  // D = 600
-  const DisparityRange with_outlier = disparity_range(m, o);
+  const DisparityRangeSummary with_outlier = disparity_range(m, o);
   EXPECT_EQ(with_outlier.outliers, 1);
   EXPECT_NEAR(with_outlier.min, clean.min, 1e-9);
   EXPECT_NEAR(with_outlier.max, clean.max, 1e-9);

@@ -17,9 +17,11 @@
 //  * refine_vertical_alignment(): from matches, the vertical shear and
 //    translation (y' = y + s x + t) of the rectified secondary that removes
 //    the residual row offsets left by the affine approximation (robust refit).
-//  * disparity_range(): a robust [min, max] of D = x2 - x1 over rectified
-//    matches: outliers by the median absolute deviation, then a margin. One
-//    wild match does not widen the range.
+//  * disparity_range(): a robust real-valued [min, max] of D = x2 - x1 over
+//    rectified matches: outliers by the median absolute deviation, then a
+//    margin. One wild match does not widen the range. The integer search
+//    range over it is DisparityRange::covering(min, max)
+//    (disparity_range.hpp).
 //
 // Conventions: image points (x, y) = (column, row), centre of the top-left
 // pixel at (0, 0) (the RPC convention of rpc.hpp); disparity D = q_x - p_x in
@@ -142,11 +144,12 @@ struct DisparityRangeOptions {
   double margin_fraction = 0.2;  // plus this fraction of the inlier span
   void validate() const;
 };
-struct DisparityRange {
-  double min = 0, max = 0;
+struct DisparityRangeSummary {
+  double min = 0, max = 0;  // the range, margins included (real-valued)
   i64 inliers = 0, outliers = 0;
 };
 // Robust disparity range of rectified matches (D = p2.x - p1.x). Needs >= 1 match.
-DisparityRange disparity_range(std::span<const Match> rectified_matches, const DisparityRangeOptions& options = {});
+DisparityRangeSummary disparity_range(std::span<const Match> rectified_matches,
+                                      const DisparityRangeOptions& options = {});
 
 }  // namespace tessera::geometry

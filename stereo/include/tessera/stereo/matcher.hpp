@@ -51,6 +51,7 @@
 #include "tessera/core/kernel.hpp"
 #include "tessera/core/raster_source.hpp"
 #include "tessera/core/stream.hpp"
+#include "tessera/geometry/disparity_range.hpp"
 #include "tessera/stereo/matcher_opencv.hpp"
 #include "tessera/stereo/sgm.hpp"
 
@@ -58,17 +59,9 @@ namespace tessera::stereo {
 
 struct RectificationPlan;  // rectify.hpp
 
-// An inclusive range of integer disparities; empty when min > max.
-struct DisparityRange {
-  int min = 0;
-  int max = -1;
-  bool empty() const { return min > max; }
-  int width() const { return empty() ? 0 : max - min + 1; }
-  // The smallest range holding both (an empty operand adds nothing).
-  DisparityRange unite(const DisparityRange& o) const;
-  DisparityRange widened(int margin) const { return empty() ? *this : DisparityRange{min - margin, max + margin}; }
-  bool operator==(const DisparityRange&) const = default;
-};
+// An inclusive range of integer disparities; empty when min > max
+// (tessera/geometry/disparity_range.hpp).
+using geometry::DisparityRange;
 
 // Disparity ranges per region of the left raster: cells of cell x cell
 // pixels from (0, 0) covering width x height pixels (the last column and row

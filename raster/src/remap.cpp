@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "tessera/core/error.hpp"
+#include "tessera/core/simd.hpp"
 
 namespace tessera::raster {
 
@@ -157,13 +158,7 @@ void bilinear_tile(View<const float> src, float nodata, View<const float> map_x,
 //   2. per pixel: the 4-tap interpolation (slow pixels read offset 0, a
 //      harmless valid pixel, and are overwritten next);
 //   3. pixels off the fast path or with a NaN result take sample_general.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(TESSERA_SIMD_PORTABLE)
-#define TESSERA_REMAP_CLONES __attribute__((target_clones("avx2", "default")))
-#else
-#define TESSERA_REMAP_CLONES
-#endif
-
-TESSERA_REMAP_CLONES
+TESSERA_SIMD_CLONES_AVX2
 void bilinear_plan_row(const float* __restrict mx, const float* __restrict my, i64 n, float lo_x, float hi_x,
                        float lo_y, float hi_y, std::int32_t origin_x, std::int32_t origin_y, std::int32_t stride,
                        std::int32_t* __restrict offset, float* __restrict fxo, float* __restrict fyo,
@@ -181,7 +176,7 @@ void bilinear_plan_row(const float* __restrict mx, const float* __restrict my, i
   }
 }
 
-TESSERA_REMAP_CLONES
+TESSERA_SIMD_CLONES_AVX2
 void bilinear_gather_row(const float* __restrict base, std::int32_t stride, i64 n,
                          const std::int32_t* __restrict offset, const float* __restrict fxa,
                          const float* __restrict fya, float* __restrict o) {
@@ -273,7 +268,7 @@ void bicubic_tile(View<const float> src, float nodata, View<const float> map_x, 
 namespace {
 // Min/max of the finite (x, y) pairs of one row, folded into lo/hi. Non-finite
 // pairs are replaced by +-inf so the reduction vectorizes (OpenMP SIMD).
-TESSERA_REMAP_CLONES
+TESSERA_SIMD_CLONES_AVX2
 void row_bounds(const float* __restrict mx, const float* __restrict my, i64 n, float& lo_x, float& hi_x, float& lo_y,
                 float& hi_y) {
   constexpr float inf = std::numeric_limits<float>::infinity();

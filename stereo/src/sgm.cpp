@@ -7,7 +7,6 @@
 #include <opencv2/core.hpp>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <memory>
@@ -18,6 +17,7 @@
 #include "tessera/core/arena.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/core/reduce.hpp"
+#include "tessera/core/timer.hpp"
 
 
 namespace tessera::stereo {
@@ -328,13 +328,6 @@ void gradient_x(const u8* inten, i64 W, i64 H, u8* grad) {
   }
 }
 
-// Asks for transparent huge pages on the 2 MiB-aligned interior of a block
-// (the summed cost volume is tens of MB touched once per tile: 4 KiB page
-// faults cost more than the arithmetic on a virtual machine). A hint only.
-double seconds_since(std::chrono::steady_clock::time_point t) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-}
-
 }  // namespace
 
 std::int64_t sgm_scratch_bytes(i64 left_width, i64 left_height, i64 right_width, i64 right_height,
@@ -348,7 +341,7 @@ std::int64_t sgm_scratch_bytes(i64 left_width, i64 left_height, i64 right_width,
 template <class T>
 SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> disparity, const SgmOptions& options,
                      View<float> right_disparity, std::span<std::byte> scratch) {
-  const auto t_start = std::chrono::steady_clock::now();
+  const Stopwatch total;
   options.check();
   if (left.empty() || right.empty()) fail_input("sgm_match: empty view (left ", left.rect(), ", right ", right.rect(), ")");
   if (!left.rect().contains(disparity.rect()))
@@ -422,8 +415,8 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
     const double p2 = g > 0 ? options.p2 * g / (g + i) : options.p2;
     p2_table[i] = static_cast<u16>(std::max<long>(options.p1, std::lround(p2)));
   }
-  summary.seconds_cost = seconds_since(t_start);
-  const auto t_agg = std::chrono::steady_clock::now();
+  summary.seconds_cost = total.seconds();
+  const Stopwatch aggregation;
 
   const int set = path_set(options.paths);
   const int row_paths = detail::kRowPathCount[set];
@@ -628,8 +621,8 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
       }
     }
   }
-  summary.seconds_aggregation = seconds_since(t_agg);
-  summary.seconds_total = seconds_since(t_start);
+  summary.seconds_aggregation = aggregation.seconds();
+  summary.seconds_total = total.seconds();
   return summary;
 }
 

@@ -6,10 +6,12 @@
 # tessera::raster_kernels: the GDAL- and OpenCV-free part: the remap kernel,
 #   x/y-map averaging and inversion (remap.hpp, xy_map.hpp). Depends on core
 #   (public API) and TBB only. The `tessera` executable links this one.
-# tessera::raster: GDAL import/export (gdal_io.hpp) and quicklooks
-#   (quicklook.hpp), plus everything of raster_kernels (PUBLIC), so that
-#   linking tessera::raster still gives the whole module. GDAL and OpenCV
-#   (colour maps, PNG writing) are PRIVATE: its headers include neither.
+# tessera::raster: everything that talks to GDAL/OGR: import/export
+#   (gdal_io.hpp), dataset metadata and .RPB sidecars (metadata.hpp), CRS
+#   transforms through OGR/PROJ (crs.hpp); and quicklooks (quicklook.hpp),
+#   plus everything of raster_kernels (PUBLIC), so that linking
+#   tessera::raster still gives the whole module. GDAL and OpenCV (colour
+#   maps, PNG writing) are PRIVATE: its headers include neither.
 #
 # Both share the headers in raster/include (installed once).
 tessera_add_module(raster_kernels SOURCES
@@ -27,7 +29,10 @@ if(TESSERA_SIMD STREQUAL "PORTABLE")
 endif()
 
 tessera_add_module(raster NO_HEADERS SOURCES
+  src/gdal_common.cpp
   src/gdal_io.cpp
+  src/metadata.cpp
+  src/crs.cpp
   src/quicklook.cpp
 )
 target_link_libraries(tessera_raster

@@ -18,31 +18,17 @@
 #include <sstream>
 #include <system_error>
 
+#include "gdal_common.hpp"
 #include "tessera/core/error.hpp"
 
 namespace tessera::raster {
 
 namespace fs = std::filesystem;
+using detail::GdalErrorScope;
+using detail::one_line;
+using detail::open_dataset;
 
 namespace {
-
-// Silences GDAL's stderr printing on this thread and gives the last message,
-// so that failures come back as exceptions with GDAL's own words instead.
-class GdalErrorScope {
- public:
-  GdalErrorScope() {
-    CPLPushErrorHandler(CPLQuietErrorHandler);
-    CPLErrorReset();
-  }
-  ~GdalErrorScope() { CPLPopErrorHandler(); }
-  GdalErrorScope(const GdalErrorScope&) = delete;
-  GdalErrorScope& operator=(const GdalErrorScope&) = delete;
-  static std::string last() {
-    const char* msg = CPLGetLastErrorMsg();
-    return (msg && *msg) ? std::string(": ") + msg : std::string();
-  }
-  static bool failed() { return CPLGetLastErrorType() >= CE_Failure; }
-};
 
 std::optional<PixelType> pixel_type_from_gdal(GDALDataType t) {
   switch (t) {
@@ -71,16 +57,6 @@ GDALDataType gdal_type_of(PixelType t) {
   return GDT_Unknown;
 }
 
-GDALDatasetH open_dataset(const fs::path& path) {
-  GdalErrorScope errors;
-  GDALDatasetH ds = GDALOpenEx(path.c_str(), GDAL_OF_RASTER | GDAL_OF_READONLY, nullptr, nullptr, nullptr);
-  if (!ds) {
-    std::error_code ec;
-    if (!fs::exists(path, ec)) fail_input("raster file '", path.string(), "' does not exist");
-    fail_input("cannot open '", path.string(), "' as a raster GDAL can read", GdalErrorScope::last());
-  }
-  return ds;
-}
 
 fs::path temporary_path(const fs::path& out) {
   return fs::path(out.string() + ".partial-" + std::to_string(::getpid()));
@@ -101,12 +77,6 @@ class RemoveOnFailure {
  private:
   fs::path path_;
 };
-
-std::string one_line(std::string s) {
-  std::replace(s.begin(), s.end(), '\n', ' ');
-  std::replace(s.begin(), s.end(), '\r', ' ');
-  return s;
-}
 
 void replace_nodata_by_nan(const AnyView& dst, double nodata) {
   if (std::isnan(nodata)) return;

@@ -8,8 +8,10 @@
 // geotransform is stored and handed on unchanged, in GDAL's order
 // (x0, dx/dcol, dx/drow, y0, dy/dcol, dy/drow), so the world position of
 // our pixel centre (x, y) is gt(x + 0.5, y + 0.5). RPC metadata is handed on
-// verbatim (GDAL's RPC domain: LINE_OFF and SAMP_OFF are in GDAL's pixel
-// convention, see the geometry module for the conversion).
+// verbatim (GDAL's RPC domain: LINE_OFF and SAMP_OFF are in the RPC00B
+// convention, 0 = the centre of the first pixel; geometry/rpc.hpp relates it
+// to GDAL's RPC transformer). Other metadata domains, .RPB sidecars:
+// metadata.hpp; CRS transforms: crs.hpp.
 //
 // Pixel types: GDAL Byte, UInt16, Int16, UInt32, Int32, Float32, Float64 map
 // to u8, u16, i16, u32, i32, f32, f64. Any other GDAL type (complex, Int8,
@@ -82,7 +84,8 @@ GeoTransform parse_geotransform(const std::string& text);
 Metadata rpc_metadata(const Metadata& md);
 
 // Makes sure GDAL's drivers are registered (idempotent, thread-safe). Every
-// function of this header calls it; other modules that use GDAL directly may.
+// function of this module that opens a dataset calls it; tests and apps that
+// use GDAL directly may.
 void ensure_gdal_registered();
 
 class GdalSource final : public RasterSource {

@@ -205,8 +205,8 @@ geometry::Dsm bench_dsm(const geometry::RpcModel& r) {
   if (!c.ok()) fail_input("raycast benchmark: the RPC cannot localize the image centre");
   const geometry::UtmZone zone = geometry::utm_zone_for(c.lon, c.lat);
   const geometry::UtmProjection utm(zone);
-  double e, n;
-  utm.to_utm(c.lon, c.lat, e, n);
+  const Eigen::Vector2d en = utm.to_grid(c.lon, c.lat);
+  const double e = en.x(), n = en.y();
   geometry::Dsm d;
   d.zone = zone, d.dx = 0.5, d.dy = -0.5;
   const i64 side = 1000;
@@ -232,11 +232,10 @@ BenchResult bench_raycast(const BenchArgs& a) {
   const geometry::Dsm dsm = bench_dsm(r);
   // Image points over the DSM: the projections of its inner 90 % at 2300 m.
   const geometry::UtmProjection utm(dsm.zone);
-  double lon0, lat0, lon1, lat1;
   const double w = 0.5 * 1000 * 0.9;
-  utm.to_wgs84(dsm.e0 + 0.05 * 1000 * dsm.dx, dsm.n0 - 0.05 * 1000 * dsm.dx, lon0, lat0);
-  utm.to_wgs84(dsm.e0 + 0.05 * 1000 * dsm.dx + w, dsm.n0 - 0.05 * 1000 * dsm.dx - w, lon1, lat1);
-  const Eigen::Vector2d p0 = r.project(lon0, lat0, 2300), p1 = r.project(lon1, lat1, 2300);
+  const Eigen::Vector2d g0 = utm.to_geodetic(dsm.e0 + 0.05 * 1000 * dsm.dx, dsm.n0 - 0.05 * 1000 * dsm.dx);
+  const Eigen::Vector2d g1 = utm.to_geodetic(dsm.e0 + 0.05 * 1000 * dsm.dx + w, dsm.n0 - 0.05 * 1000 * dsm.dx - w);
+  const Eigen::Vector2d p0 = r.project(g0.x(), g0.y(), 2300), p1 = r.project(g1.x(), g1.y(), 2300);
   const std::int64_t n = std::max<std::int64_t>(1, a.size * a.size / 250);
   const auto side = static_cast<std::int64_t>(std::ceil(std::sqrt(static_cast<double>(n))));
   std::vector<double> x, y;

@@ -266,7 +266,8 @@ bool exact_point(const RpcModel& rpc, const UtmProjection& utm, double x, double
   const Localization l = localize(rpc, x, y, h, lo);
   if (!l.ok()) return false;
   lon = l.lon, lat = l.lat;
-  utm.to_utm(l.lon, l.lat, e, n);
+  const Eigen::Vector2d en = utm.to_grid(l.lon, l.lat);
+  e = en.x(), n = en.y();
   return true;
 }
 
@@ -426,14 +427,14 @@ void raycast_cached_range(const RpcModel& rpc, const Dsm& dsm, const UtmProjecti
       xs[q] = x[i], ys[q] = y[i], hs[q] = height_of_sample(k, top, bottom);
     }
   localize_many(rpc, xs, ys, hs, lon, lat, st, o.localize);
-  // Failed localizations stay NaN; PROJ must not see them.
+  // Failed localizations stay NaN and are not projected.
   std::vector<double> e(lon), n(lat);
   {
     std::vector<double> pe, pn;
     std::vector<std::size_t> where;
     for (std::size_t q = 0; q < m; ++q)
       if (st[q] == LocalizeStatus::Converged) pe.push_back(lon[q]), pn.push_back(lat[q]), where.push_back(q);
-    utm.to_utm(pe, pn);
+    utm.to_grid(pe, pn);
     for (std::size_t k = 0; k < where.size(); ++k) e[where[k]] = pe[k], n[where[k]] = pn[k];
   }
   std::vector<Bracket> brackets(count);
@@ -472,7 +473,7 @@ void raycast_cached_range(const RpcModel& rpc, const Dsm& dsm, const UtmProjecti
     std::vector<std::size_t> where;
     for (std::size_t q = 0; q < mb; ++q)
       if (st[q] == LocalizeStatus::Converged) pe.push_back(lon[q]), pn.push_back(lat[q]), where.push_back(q);
-    utm.to_utm(pe, pn);
+    utm.to_grid(pe, pn);
     for (std::size_t k = 0; k < where.size(); ++k) e[where[k]] = pe[k], n[where[k]] = pn[k];
   }
   for (std::size_t w = 0; w < which.size(); ++w) {
@@ -520,12 +521,12 @@ RaycastSummary raycast_many(const RpcModel& rpc, const Dsm& dsm, std::span<const
   if (n == 0) return s;
   const auto [h_min, h_max] = dsm.height_range();
   const double top = h_max + o.margin_m, bottom = h_min - o.margin_m;
-  // Batches of rays: big enough for localize_many's vectorised path and one
-  // PROJ call per batch, small enough to spread over the threads.
+  // Batches of rays: big enough for localize_many's vectorised path, small
+  // enough to spread over the threads.
   constexpr std::size_t kBatch = 512;
   const std::size_t batches = (n + kBatch - 1) / kBatch;
+  const UtmProjection utm(dsm.zone);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, batches, 1), [&](const tbb::blocked_range<std::size_t>& r) {
-    const UtmProjection utm(dsm.zone);  // one per task: PROJ objects are not thread-safe
     for (std::size_t b = r.begin(); b != r.end(); ++b) {
       const std::size_t begin = b * kBatch, count = std::min(kBatch, n - begin);
       if (o.method == RaycastMethod::Exact) {

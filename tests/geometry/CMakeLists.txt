@@ -14,7 +14,7 @@ tessera_add_test(geometry_tests
     synth_scene_test.cpp
     synth_render_test.cpp
     rpc_fit_test.cpp
-  LIBS tessera::geometry GDAL::GDAL Eigen3::Eigen)
+  LIBS tessera::geometry tessera::raster GDAL::GDAL Eigen3::Eigen)
 
 # The `tessera rpc` subcommands end to end (needs the tessera command).
 if(TARGET tessera)

@@ -33,8 +33,8 @@ struct Scene {
   RpcModel rpc;
 
   Scene() {
-    double ec, nc;
-    utm.to_utm(55.65, -21.23, ec, nc);
+    const Eigen::Vector2d c = utm.to_grid(55.65, -21.23);
+    const double ec = c.x(), nc = c.y();
     dsm.zone = utm.zone();
     dsm.dx = 1, dsm.dy = -1;
     dsm.e0 = std::round(ec) - 200, dsm.n0 = std::round(nc) + 200;
@@ -46,9 +46,8 @@ struct Scene {
     rpc.lon_off = 55.65, rpc.lat_off = -21.23, rpc.height_off = 20;
     rpc.lon_scale = 0.01, rpc.lat_scale = 0.01, rpc.height_scale = 500;
     rpc.samp_off = 2000, rpc.line_off = 2000, rpc.samp_scale = 2000, rpc.line_scale = 2000;
-    double e1, n1;
-    utm.to_utm(55.66, -21.23, e1, n1);
-    const double metres_per_lon_unit = std::hypot(e1 - ec, n1 - nc);
+    const Eigen::Vector2d c1 = utm.to_grid(55.66, -21.23);
+    const double metres_per_lon_unit = std::hypot(c1.x() - ec, c1.y() - nc);
     rpc.samp_num[1] = 1, rpc.samp_num[3] = -kLean * 500 / metres_per_lon_unit;
     rpc.line_num[2] = -1;
     rpc.samp_den[0] = 1, rpc.line_den[0] = 1;
@@ -56,9 +55,8 @@ struct Scene {
   }
   // Image point whose ray passes through cell coordinates (i, j) at height h.
   Eigen::Vector2d image_point(double i, double j, double h) const {
-    double lon, lat;
-    utm.to_wgs84(dsm.e0 + i * dsm.dx, dsm.n0 + j * dsm.dy, lon, lat);
-    return rpc.project(lon, lat, h);
+    const Eigen::Vector2d g = utm.to_geodetic(dsm.e0 + i * dsm.dx, dsm.n0 + j * dsm.dy);
+    return rpc.project(g.x(), g.y(), h);
   }
   RayHit cast(double i, double j, double h, const Dsm* other = nullptr,
               RaycastMethod method = RaycastMethod::Cached) const {

@@ -74,12 +74,15 @@ std::string SceneSummary::brief() const {
   return buf;
 }
 
-Scene::Scene(const SceneOptions& options)
-    : options_(options), projection_(UtmZone{}) {
+namespace {
+// The projection of the scene's grid, once the options are known to be valid.
+UtmProjection grid_projection(const SceneOptions& options) {
   if (const std::string e = options.validate(); !e.empty()) fail_input("synthetic scene: ", e);
-  projection_ = UtmProjection(utm_zone_of(options.centre_lon_deg, options.centre_lat_deg));
-  build();
+  return UtmProjection(utm_zone_for(options.centre_lon_deg, options.centre_lat_deg));
 }
+}  // namespace
+
+Scene::Scene(const SceneOptions& options) : options_(options), projection_(grid_projection(options)) { build(); }
 
 double Scene::terrain(double e, double n) const {
   const std::uint64_t s = hash_coords(options_.seed, kTerrain);

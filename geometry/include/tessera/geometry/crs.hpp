@@ -1,34 +1,58 @@
-// CRS: WGS84 geographic <-> UTM through GDAL's OGR (PROJ underneath).
+// WGS84 <-> UTM, analytic: the one UTM of the tree (DSM grids, ray casting,
+// the synthetic scene and its cameras all use it). No GDAL: CRSs in general
+// (DEMs in other projections, WKT) go through tessera::raster's CrsTransform.
 //
-// utm_zone_for() picks the standard 6-degree zone of a point (with the
-// Norway and Svalbard exceptions); a whole AOI uses the zone of its centre.
-// UtmProjection converts arrays of points both ways in one PROJ call.
+// Zones: utm_zone_for() picks the zone of a point by the standard rule,
+// zone = floor((lon + 180) / 6) + 1 (longitude taken to [-180, 180)), with
+// the two exceptions of the UTM grid (as in NGA's and Snyder's definition):
+//  * Norway, band V (56 <= lat < 64): zone 32 is widened to 3 <= lon < 12,
+//    so 31V covers only 0 <= lon < 3;
+//  * Svalbard, band X (72 <= lat <= 84): zones 32X, 34X and 36X are unused;
+//    31X covers 0 <= lon < 9, 33X 9..21, 35X 21..33, 37X 33..42.
+// Boundaries belong to the zone (or band) on their east (north) side, e.g.
+// (3.0, 56.0) is in 32V and (3.0, 64.0) in 31W; latitude 84 itself is in X.
+// The hemisphere is north for lat >= 0. A whole AOI uses the zone of its
+// centre. UTM is defined on -80 <= lat <= 84; outside, utm_zone_for() fails.
 //
-// Conventions: lon, lat in degrees (longitude first, whatever the EPSG axis
-// order says: OAMS_TRADITIONAL_GIS_ORDER), easting/northing in metres of the
-// zone's EPSG code (326zz north, 327zz south). Heights are not changed.
-// Failure modes: a latitude outside [-80, 84] for UTM, a bad zone, or PROJ
-// failing on a point throw InputError naming the point.
-// Thread safety: a UtmProjection holds a PROJ transformation, which is not
-// thread-safe: use one per thread (they are cheap to create).
+// Projection: transverse Mercator on the WGS84 ellipsoid, scale 0.9996 on
+// the zone's central meridian (-183 + 6 * zone degrees, also for the widened
+// zones), false easting 500 km, false northing 0 (north) or 10000 km
+// (south): EPSG:326zz / 327zz. to_grid() is Krueger's series to fourth order
+// in the third flattening (Karney 2011), whose truncation error is far below
+// a micrometre; to_geodetic() inverts it by Newton iteration on the forward
+// series, consistent with to_grid() to better than 1e-8 m. Against PROJ
+// (raster::CrsTransform), out to 6 degrees from the central meridian (the
+// widest zone exceptions) and up to 84 N, both directions agree to 2e-7 m
+// (crs_test.cpp, which also checks the zone rule at every exception boundary).
+//
+// Conventions: longitude, latitude in degrees (longitude first, east and
+// north positive); easting, northing in metres. Heights are not involved.
+// Failure modes (InputError): utm_zone_for() with a non-finite point or a
+// latitude outside [-80, 84]; a zone number outside 1..60; projecting a
+// latitude outside [-90, 90] (NaN included), naming the point.
+// Thread safety: UtmProjection is a small immutable value; copy it freely
+// and use it from any thread.
 #pragma once
 
-#include <memory>
+#include <Eigen/Core>
+
 #include <span>
 #include <string>
 
 namespace tessera::geometry {
 
 struct UtmZone {
-  int zone = 0;       // 1..60
+  int number = 0;  // 1..60
   bool north = true;
-  int epsg() const { return (north ? 32600 : 32700) + zone; }
-  std::string name() const { return std::to_string(zone) + (north ? "N" : "S"); }
+  int epsg() const { return (north ? 32600 : 32700) + number; }
+  // "31N", "40S".
+  std::string name() const { return std::to_string(number) + (north ? "N" : "S"); }
+  double central_meridian_deg() const { return -183.0 + 6.0 * number; }
   bool operator==(const UtmZone&) const = default;
 };
 
-// The UTM zone of (lon, lat). Throws InputError outside -80..84 degrees of
-// latitude or for a non-finite point.
+// The zone of (lon, lat) by the rule above (with the Norway and Svalbard
+// exceptions).
 UtmZone utm_zone_for(double lon, double lat);
 // The zone of an EPSG code 326zz / 327zz, or InputError.
 UtmZone utm_zone_from_epsg(int epsg);
@@ -36,26 +60,27 @@ UtmZone utm_zone_from_epsg(int epsg);
 class UtmProjection {
  public:
   explicit UtmProjection(UtmZone zone);
-  ~UtmProjection();
-  UtmProjection(UtmProjection&&) noexcept;
-  UtmProjection& operator=(UtmProjection&&) noexcept;
-  UtmProjection(const UtmProjection&) = delete;
-  UtmProjection& operator=(const UtmProjection&) = delete;
-
   const UtmZone& zone() const { return zone_; }
 
-  // In place: on entry x = lon, y = lat; on return x = easting, y = northing.
-  void to_utm(std::span<double> x, std::span<double> y) const;
-  // In place: on entry x = easting, y = northing; on return x = lon, y = lat.
-  void to_wgs84(std::span<double> x, std::span<double> y) const;
+  // (lon, lat) degrees -> (easting, northing) metres.
+  Eigen::Vector2d to_grid(double lon, double lat) const;
+  // (easting, northing) metres -> (lon, lat) degrees.
+  Eigen::Vector2d to_geodetic(double easting, double northing) const;
+  // d(easting, northing) / d(lon, lat) in metres per degree.
+  Eigen::Matrix2d jacobian(double lon, double lat) const;
 
-  void to_utm(double lon, double lat, double& easting, double& northing) const;
-  void to_wgs84(double easting, double northing, double& lon, double& lat) const;
+  // In place, many points: on entry x = lon, y = lat; on return x = easting,
+  // y = northing. x and y must have the same size (InputError).
+  void to_grid(std::span<double> x, std::span<double> y) const;
+  // In place: on entry x = easting, y = northing; on return x = lon, y = lat.
+  void to_geodetic(std::span<double> x, std::span<double> y) const;
 
  private:
-  struct Impl;
   UtmZone zone_;
-  std::unique_ptr<Impl> impl_;
+  double lon0_rad_;
+  double k0A_;
+  double alpha_[4];
+  double n_;
 };
 
 }  // namespace tessera::geometry

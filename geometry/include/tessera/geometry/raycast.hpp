@@ -36,9 +36,9 @@
 //
 // raycast_many(): the same for many image points at once: the Chebyshev and
 // final localizations go through localize_many() and the UTM conversions
-// through one PROJ call per batch; batches run in parallel on TBB's threads
-// (each with its own UtmProjection: PROJ objects are not thread-safe), and the
-// result of a point does not depend on the batch or the thread count.
+// through UtmProjection's batch call; batches run in parallel on TBB's
+// threads, and the result of a point does not depend on the batch or the
+// thread count.
 //
 // Status, never a silent wrong answer:
 //   Hit                 the highest crossing (lon, lat, h, easting, northing);

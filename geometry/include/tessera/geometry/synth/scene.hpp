@@ -13,7 +13,8 @@
 // SceneRaster exposes the grid as a RasterSource for core's stream().
 //
 // Conventions:
-//  * The grid is north-up on the UTM zone of the centre: cell (x, y) has its
+//  * The grid is north-up on the UTM zone of the centre (utm_zone_for(), so
+//    with the Norway and Svalbard exceptions): cell (x, y) has its
 //    centre at easting origin_e + x * gsd, northing origin_n - y * gsd (the
 //    centre of the top-left cell is (0, 0), x = column, y = row).
 //  * Heights are metres above the WGS84 ellipsoid. The surface is the top of
@@ -37,6 +38,7 @@
 
 #include "tessera/core/image.hpp"
 #include "tessera/core/raster_source.hpp"
+#include "tessera/geometry/crs.hpp"
 #include "tessera/geometry/synth/wgs84.hpp"
 
 namespace tessera::geometry::synth {

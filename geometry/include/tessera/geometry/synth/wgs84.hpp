@@ -1,5 +1,5 @@
-// WGS84 geodesy for the synthetic AOI generator: geodetic <-> ECEF, the local
-// east-north-up frame, and a UTM (transverse Mercator) projection.
+// WGS84 geodesy for the synthetic AOI generator: geodetic <-> ECEF and the
+// local east-north-up frame. Map coordinates (UTM) are geometry/crs.hpp's.
 //
 // Conventions:
 //  * Geodetic coordinates are longitude and latitude in degrees (east and
@@ -8,20 +8,11 @@
 //    (0 E, 0 N), z towards the north pole).
 //  * ENU at a point: columns of enu_basis() are the unit east, north and up
 //    vectors there, expressed in ECEF.
-//  * UTM coordinates are easting/northing in metres (false easting 500 km,
-//    false northing 10000 km in the southern hemisphere, scale 0.9996), the
-//    same as EPSG:326zz / 327zz.
 //
 // Accuracy: ecef_to_geodetic inverts geodetic_to_ecef to better than 1e-9 m
-// anywhere from the ground to orbit heights; the transverse Mercator forward
-// series (Krueger, to fourth order in the third flattening) agrees with
-// PROJ to better than 0.1 mm within the zone (measured 3.8e-5 m 3 deg off the
-// central meridian), and to_geodetic() inverts to_grid()
-// by Newton iteration on the forward series, so the pair is self-consistent
-// to nanometres (synth_wgs84_test checks both against GDAL/PROJ).
+// anywhere from the ground to orbit heights (synth_wgs84_test).
 //
-// Failure modes: a latitude outside [-90, 90], or a UTM zone outside 1..60,
-// is an InputError.
+// Failure modes: a latitude outside [-90, 90] is an InputError.
 #pragma once
 
 #include <Eigen/Core>
@@ -49,35 +40,5 @@ Eigen::Matrix3d enu_basis(double lon_deg, double lat_deg);
 
 // The outward ellipsoid normal at a geodetic point (= the up vector).
 Eigen::Vector3d ellipsoid_normal(double lon_deg, double lat_deg);
-
-// A UTM zone: number 1..60 and hemisphere.
-struct UtmZone {
-  int number = 31;
-  bool north = true;
-  int epsg() const { return (north ? 32600 : 32700) + number; }
-  double central_meridian_deg() const { return -183.0 + 6.0 * number; }
-};
-// The standard zone of a point (no Norway/Svalbard exceptions).
-UtmZone utm_zone_of(double lon_deg, double lat_deg);
-
-// Transverse Mercator in one UTM zone. Cheap to copy; thread-safe.
-class UtmProjection {
- public:
-  explicit UtmProjection(UtmZone zone);
-  const UtmZone& zone() const { return zone_; }
-  // (lon, lat) degrees -> (easting, northing) metres.
-  Eigen::Vector2d to_grid(double lon_deg, double lat_deg) const;
-  // (easting, northing) -> (lon, lat) degrees.
-  Eigen::Vector2d to_geodetic(double easting, double northing) const;
-  // Jacobian d(easting, northing) / d(lon_deg, lat_deg).
-  Eigen::Matrix2d jacobian(double lon_deg, double lat_deg) const;
-
- private:
-  UtmZone zone_;
-  double lon0_rad_;
-  double k0A_;
-  double alpha_[4];
-  double n_;
-};
 
 }  // namespace tessera::geometry::synth

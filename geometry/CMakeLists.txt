@@ -1,13 +1,14 @@
 # tessera::geometry: RPC cameras, affine approximation and epipolar geometry,
-# feature matching, triangulation, CRS, ray casting onto DSMs, viewing angles.
-# Depends on core, Eigen, GDAL (with PROJ through OGR) and OpenCV; never on
-# raster or stereo.
+# feature matching, triangulation, the analytic WGS84/UTM, ray casting onto
+# DSMs, viewing angles, the synthetic scene and cameras.
+# Depends on core and Eigen (public headers), raster (PRIVATE: RPC metadata,
+# DSM rasters and CRS descriptions come from its GDAL-facing API) and OpenCV
+# (PRIVATE); never on GDAL directly, never on stereo.
 tessera_add_module(geometry SOURCES
   src/affine.cpp
   src/crs.cpp
   src/features.cpp
   src/fundamental.cpp
-  src/gdal_init.cpp
   src/local_frame.cpp
   src/raycast.cpp
   src/rpc.cpp
@@ -21,7 +22,7 @@ tessera_add_module(geometry SOURCES
 )
 target_link_libraries(tessera_geometry
   PUBLIC tessera::core Eigen3::Eigen
-  PRIVATE GDAL::GDAL opencv_core opencv_features2d opencv_calib3d)
+  PRIVATE tessera::raster opencv_core opencv_features2d opencv_calib3d)
 # The RPC batch kernels are compiled for several instruction sets; without
 # contraction (no fused multiply-add) every clone gives the scalar path's bits.
 set_source_files_properties(src/rpc.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)

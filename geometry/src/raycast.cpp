@@ -1,8 +1,5 @@
 #include "tessera/geometry/raycast.hpp"
 
-#include <gdal.h>
-#include <ogr_srs_api.h>
-
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -12,8 +9,9 @@
 #include <oneapi/tbb/blocked_range.h>
 #include <oneapi/tbb/parallel_for.h>
 
-#include "gdal_init.hpp"
 #include "tessera/core/error.hpp"
+#include "tessera/raster/crs.hpp"
+#include "tessera/raster/gdal_io.hpp"
 
 namespace tessera::geometry {
 
@@ -50,46 +48,29 @@ std::pair<double, double> Dsm::height_range() const {
 }
 
 Dsm read_dsm(const std::filesystem::path& path) {
-  ensure_gdal_registered();
   const std::string name = path.string();
   if (!std::filesystem::exists(path)) fail_input(name, ": no such DSM file");
-  GDALDatasetH ds = GDALOpen(path.c_str(), GA_ReadOnly);
-  if (!ds) fail_input(name, ": GDAL cannot open the DSM");
-  struct Close {
-    GDALDatasetH d;
-    ~Close() { GDALClose(d); }
-  } close{ds};
-  double gt[6];
-  if (GDALGetGeoTransform(ds, gt) != CE_None) fail_input(name, ": the DSM has no geotransform");
-  if (gt[2] != 0 || gt[4] != 0) fail_input(name, ": the DSM grid is rotated (geotransform terms 2 and 4 must be 0)");
-  OGRSpatialReferenceH srs = GDALGetSpatialRef(ds);
-  if (!srs) fail_input(name, ": the DSM has no CRS (a WGS84 UTM zone is required)");
-  int north = 0;
-  const int zone = OSRGetUTMZone(srs, &north);
-  const char* auth = OSRGetAuthorityName(srs, nullptr);
-  const char* geo_auth = OSRGetAuthorityCode(srs, "GEOGCS");
-  if (zone == 0) fail_input(name, ": the DSM's CRS is not UTM (a WGS84 UTM zone is required)");
-  if (geo_auth && std::string(geo_auth) != "4326")
-    fail_input(name, ": the DSM's UTM zone is not on WGS84 (datum EPSG:", geo_auth, ")");
-  (void)auth;
-  const int w = GDALGetRasterXSize(ds), h = GDALGetRasterYSize(ds);
+  const auto src = raster::GdalSource::open(path);
+  const auto gt = src->geotransform();
+  if (!gt) fail_input(name, ": the DSM has no geotransform");
+  if ((*gt)[2] != 0 || (*gt)[4] != 0)
+    fail_input(name, ": the DSM grid is rotated (geotransform terms 2 and 4 must be 0)");
+  if (src->srs_wkt().empty()) fail_input(name, ": the DSM has no CRS (a WGS84 UTM zone is required)");
+  const raster::CrsInfo crs = raster::describe_crs(src->srs_wkt(), name);
+  if (crs.utm_zone == 0)
+    fail_input(name, ": the DSM's CRS '", crs.name, "' is not UTM (a WGS84 UTM zone is required)");
+  // A CRS without an EPSG code for its datum is taken as WGS84.
+  if (crs.geographic_epsg != 0 && crs.geographic_epsg != 4326)
+    fail_input(name, ": the DSM's UTM zone is not on WGS84 (datum EPSG:", crs.geographic_epsg, ")");
   Dsm dsm;
-  dsm.zone = UtmZone{zone, north != 0};
-  dsm.dx = gt[1], dsm.dy = gt[5];
-  dsm.e0 = gt[0] + 0.5 * gt[1];
-  dsm.n0 = gt[3] + 0.5 * gt[5];
-  dsm.heights = Image<float>(w, h);
-  GDALRasterBandH band = GDALGetRasterBand(ds, 1);
-  if (GDALRasterIO(band, GF_Read, 0, 0, w, h, dsm.heights.data(), w, h, GDT_Float32, 0, 0) != CE_None)
-    fail_input(name, ": reading the DSM's band 1 failed");
-  int has_nodata = 0;
-  const double nodata = GDALGetRasterNoDataValue(band, &has_nodata);
-  if (has_nodata) {
-    const float nd = static_cast<float>(nodata);
-    for (i64 j = 0; j < h; ++j)
-      for (i64 i = 0; i < w; ++i)
-        if (dsm.heights(i, j) == nd) dsm.heights(i, j) = std::numeric_limits<float>::quiet_NaN();
-  }
+  dsm.zone = UtmZone{crs.utm_zone, crs.utm_north};
+  dsm.dx = (*gt)[1], dsm.dy = (*gt)[5];
+  dsm.e0 = (*gt)[0] + 0.5 * (*gt)[1];
+  dsm.n0 = (*gt)[3] + 0.5 * (*gt)[5];
+  const RasterInfo info = src->info();
+  dsm.heights = Image<float>(info.width, info.height);
+  // Float reads give NaN at the band's nodata value, whatever the file's type.
+  src->read_as(0, info.extent(), AnyView::of(dsm.heights.view()));
   return dsm;
 }
 

@@ -1,10 +1,5 @@
 #include "tessera/geometry/rpc.hpp"
 
-#include <cpl_conv.h>
-#include <cpl_minixml.h>
-#include <cpl_string.h>
-#include <gdal.h>
-
 #include <Eigen/Dense>
 
 #include <algorithm>
@@ -12,17 +7,14 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <fstream>
 #include <iomanip>
 #include <limits>
-#include <memory>
 #include <sstream>
-#include <unistd.h>
 
 #include <oneapi/tbb/parallel_for.h>
 
 #include "tessera/core/error.hpp"
-#include "gdal_init.hpp"
+#include "tessera/raster/metadata.hpp"
 
 namespace tessera::geometry {
 
@@ -703,47 +695,36 @@ Metadata rpc_to_metadata(const RpcModel& r) {
 }
 
 RpcModel read_rpc(const std::filesystem::path& image) {
-  ensure_gdal_registered();
   if (!std::filesystem::exists(image)) fail_input(image.string(), ": no such file (reading its RPC)");
-  CPLPushErrorHandler(CPLQuietErrorHandler);
-  GDALDatasetH ds = GDALOpen(image.c_str(), GA_ReadOnly);
-  CPLPopErrorHandler();
-  if (!ds) fail_input(image.string(), ": GDAL cannot open it (", CPLGetLastErrorMsg(), ")");
-  std::unique_ptr<void, void (*)(void*)> guard(ds, [](void* p) { GDALClose(static_cast<GDALDatasetH>(p)); });
-  char** md = GDALGetMetadata(ds, "RPC");
-  if (!md || CSLCount(md) == 0)
+  const Metadata md = raster::read_metadata_domain(image, "RPC");
+  if (md.empty())
     fail_input(image.string(), ": no RPC metadata (GeoTIFF RPC tags, .RPB, _RPC.TXT or NITF RPC00B expected)");
-  Metadata kv;
-  for (char** p = md; *p; ++p) {
-    char* key = nullptr;
-    const char* value = CPLParseNameValue(*p, &key);
-    if (key && value) kv.emplace_back(key, value);
-    CPLFree(key);
-  }
-  return rpc_from_metadata(kv, image.string());
+  return rpc_from_metadata(md, image.string());
 }
 
 RpcModel read_rpc_digitalglobe_xml(const std::filesystem::path& xml) {
   const std::string source = xml.string();
   if (!std::filesystem::exists(xml)) fail_input(source, ": no such file (reading a DigitalGlobe RPC .XML)");
-  CPLPushErrorHandler(CPLQuietErrorHandler);
-  CPLXMLNode* root = CPLParseXMLFile(xml.c_str());
-  CPLPopErrorHandler();
-  if (!root) fail_input(source, ": not a well-formed XML file (", CPLGetLastErrorMsg(), ")");
-  std::unique_ptr<CPLXMLNode, void (*)(CPLXMLNode*)> guard(root, CPLDestroyXMLNode);
-  const CPLXMLNode* image = CPLSearchXMLNode(root, "=RPB");
-  if (image) image = CPLGetXMLNode(image, "IMAGE");
-  if (!image) fail_input(source, ": no <RPB><IMAGE> element (DigitalGlobe RPC expected)");
+  const std::optional<Metadata> rpb = raster::read_xml_elements(xml, "RPB");
+  const bool has_image = rpb && std::any_of(rpb->begin(), rpb->end(), [](const auto& kv) {
+                           return kv.first.rfind("IMAGE.", 0) == 0;
+                         });
+  if (!has_image) fail_input(source, ": no <RPB><IMAGE> element (DigitalGlobe RPC expected)");
+  auto value = [&](const std::string& path) -> const std::string& {
+    const std::string* v = lookup(*rpb, "IMAGE." + path);
+    if (!v) {
+      std::string shown = path;
+      std::replace(shown.begin(), shown.end(), '.', '/');
+      fail_input(source, ": element RPB/IMAGE/", shown, " is missing");
+    }
+    return *v;
+  };
   auto number = [&](const char* element) {
-    const char* v = CPLGetXMLValue(image, element, nullptr);
-    if (!v) fail_input(source, ": element RPB/IMAGE/", element, " is missing");
-    return parse_number(v, source, std::string("RPB/IMAGE/") + element);
+    return parse_number(value(element), source, std::string("RPB/IMAGE/") + element);
   };
   auto coefficients = [&](const char* list, const char* item) {
-    const std::string path = std::string(list) + "." + item;
-    const char* v = CPLGetXMLValue(image, path.c_str(), nullptr);
-    if (!v) fail_input(source, ": element RPB/IMAGE/", list, "/", item, " is missing");
-    return parse_coefficients(v, source, std::string("RPB/IMAGE/") + list + "/" + item);
+    return parse_coefficients(value(std::string(list) + "." + item), source,
+                              std::string("RPB/IMAGE/") + list + "/" + item);
   };
   RpcModel r;
   r.line_off = number("LINEOFFSET");
@@ -760,55 +741,14 @@ RpcModel read_rpc_digitalglobe_xml(const std::filesystem::path& xml) {
   r.line_den = coefficients("LINEDENCOEFList", "LINEDENCOEF");
   r.samp_num = coefficients("SAMPNUMCOEFList", "SAMPNUMCOEF");
   r.samp_den = coefficients("SAMPDENCOEFList", "SAMPDENCOEF");
-  if (const char* v = CPLGetXMLValue(image, "ERRBIAS", nullptr)) r.err_bias = parse_number(v, source, "ERRBIAS");
-  if (const char* v = CPLGetXMLValue(image, "ERRRAND", nullptr)) r.err_rand = parse_number(v, source, "ERRRAND");
+  if (const std::string* v = lookup(*rpb, "IMAGE.ERRBIAS")) r.err_bias = parse_number(*v, source, "ERRBIAS");
+  if (const std::string* v = lookup(*rpb, "IMAGE.ERRRAND")) r.err_rand = parse_number(*v, source, "ERRRAND");
   validate(r, source);
   return r;
 }
 
 void write_rpb(const RpcModel& r, const std::filesystem::path& rpb_path) {
-  namespace fs = std::filesystem;
-  const fs::path tmp = rpb_path.string() + ".partial-" + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp);
-    if (!out) fail_input(rpb_path.string(), ": cannot create (", tmp.string(), ")");
-    out << std::setprecision(17);
-    out << "satId = \"UNKNOWN\";\nbandId = \"P\";\nSpecId = \"RPC00B\";\nBEGIN_GROUP = IMAGE\n";
-    out << "\terrBias = " << r.err_bias << ";\n";
-    out << "\terrRand = " << r.err_rand << ";\n";
-    out << "\tlineOffset = " << r.line_off << ";\n";
-    out << "\tsampOffset = " << r.samp_off << ";\n";
-    out << "\tlatOffset = " << r.lat_off << ";\n";
-    out << "\tlongOffset = " << r.lon_off << ";\n";
-    out << "\theightOffset = " << r.height_off << ";\n";
-    out << "\tlineScale = " << r.line_scale << ";\n";
-    out << "\tsampScale = " << r.samp_scale << ";\n";
-    out << "\tlatScale = " << r.lat_scale << ";\n";
-    out << "\tlongScale = " << r.lon_scale << ";\n";
-    out << "\theightScale = " << r.height_scale << ";\n";
-    auto coefs = [&](const char* name, const std::array<double, 20>& c) {
-      out << "\t" << name << " = (\n";
-      for (int i = 0; i < 20; ++i) out << "\t\t\t" << c[i] << (i < 19 ? ",\n" : ");\n");
-    };
-    coefs("lineNumCoef", r.line_num);
-    coefs("lineDenCoef", r.line_den);
-    coefs("sampNumCoef", r.samp_num);
-    coefs("sampDenCoef", r.samp_den);
-    out << "END_GROUP = IMAGE\nEND;\n";
-    out.flush();
-    if (!out) {
-      out.close();
-      std::error_code ec;
-      fs::remove(tmp, ec);
-      fail_input(rpb_path.string(), ": write failed");
-    }
-  }
-  std::error_code ec;
-  fs::rename(tmp, rpb_path, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    fail_input(rpb_path.string(), ": cannot publish (rename failed: ", ec.message(), ")");
-  }
+  raster::write_rpb(rpc_to_metadata(r), rpb_path);
 }
 
 RpcModel crop(const RpcModel& rpc, double x0, double y0) {

@@ -265,5 +265,45 @@ TEST(Raycast, ReadsAUtmGeoTiffDsm) {
   std::filesystem::remove_all(dir);
 }
 
+// A DSM that is not on a WGS84 UTM grid is refused, and the message names
+// the file and what is wrong.
+TEST(Raycast, RefusesDsmsOffAWgs84UtmGrid) {
+  const auto dir = test::scratch_dir("dsm-crs");
+  GDALAllRegister();
+  auto write = [&](const char* name, int epsg) {
+    const auto path = dir / name;
+    GDALDatasetH ds = GDALCreate(GDALGetDriverByName("GTiff"), path.c_str(), 8, 8, 1, GDT_Float32, nullptr);
+    double gt[6] = {500000, 1, 0, 4000000, 0, -1};
+    GDALSetGeoTransform(ds, gt);
+    if (epsg) {
+      OGRSpatialReferenceH srs = OSRNewSpatialReference(nullptr);
+      OSRImportFromEPSG(srs, epsg);
+      GDALSetSpatialRef(ds, srs);
+      OSRDestroySpatialReference(srs);
+    }
+    GDALClose(ds);
+    return path;
+  };
+  auto message = [](const std::filesystem::path& p) -> std::string {
+    try {
+      read_dsm(p);
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "";
+  };
+  const std::string geographic = message(write("lonlat.tif", 4326));
+  EXPECT_NE(geographic.find("lonlat.tif"), std::string::npos) << geographic;
+  EXPECT_NE(geographic.find("not UTM"), std::string::npos) << geographic;
+  const std::string nad83 = message(write("nad83.tif", 26917));  // NAD83 / UTM zone 17N
+  EXPECT_NE(nad83.find("nad83.tif"), std::string::npos) << nad83;
+  EXPECT_NE(nad83.find("not on WGS84"), std::string::npos) << nad83;
+  const std::string none = message(write("nocrs.tif", 0));
+  EXPECT_NE(none.find("no CRS"), std::string::npos) << none;
+  const Dsm ok = read_dsm(write("utm.tif", 32617));
+  EXPECT_EQ(ok.zone, (UtmZone{17, true}));
+  std::filesystem::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace tessera::geometry

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs the build tree into a temporary prefix, then configures, builds and
-# runs the outside project in this folder against it.
+# runs the outside projects in this folder against it: the core-only one
+# (CMakeLists.txt here) and the geometry component one (geometry/).
 #   run.sh BUILD_DIR SOURCE_DIR
 set -euo pipefail
 build="$1"
@@ -12,3 +13,7 @@ cmake -S "$src" -B "$work/build" -DCMAKE_PREFIX_PATH="$work/prefix" -DCMAKE_BUIL
 cmake --build "$work/build" -j 2 >/dev/null
 mkdir -p "$work/run"
 "$work/build/consumer" "$work/run"
+cmake -S "$src/geometry" -B "$work/build-geometry" -DCMAKE_PREFIX_PATH="$work/prefix" -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake --build "$work/build-geometry" -j 2 >/dev/null
+mkdir -p "$work/run-geometry"
+"$work/build-geometry/geometry_consumer" "$work/run-geometry"

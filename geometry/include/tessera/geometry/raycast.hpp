@@ -2,8 +2,8 @@
 // where the viewing ray meets the surface (DESIGN.md section 5 step 10, the
 // ground truth from LiDAR).
 //
-// The DSM is a north-up grid of heights on a UTM zone (read_dsm() takes a
-// GeoTIFF through GDAL). Heights between cell centres are bilinear; a cell
+// The DSM is a north-up grid of heights on a UTM zone (read_dsm() reads any
+// raster tessera::raster opens, e.g. a GeoTIFF). Heights between cell centres are bilinear; a cell
 // without data (NaN) makes the four cells around it unusable, so LiDAR gaps
 // (walls, water, occlusions) should first be bridged with fill_gaps(), which
 // interpolates linearly across each gap along its row and its column and
@@ -51,8 +51,9 @@
 // Conventions: cell (i, j) = (column, row); the DSM's (e0, n0) is the CENTRE
 // of cell (0, 0) (GDAL's geotransform origin is its top-left corner: read_dsm
 // converts). Heights in metres above the WGS84 ellipsoid.
-// Failure modes: read_dsm throws InputError for a missing file, a rotated
-// geotransform, or a CRS that is not WGS84 / UTM; raycast throws InputError if
+// Failure modes: read_dsm throws InputError for a missing or unreadable file,
+// a missing or rotated geotransform, or a CRS that is not WGS84 / UTM (a UTM
+// CRS whose datum has no EPSG code is taken as WGS84); raycast throws InputError if
 // the projection's zone differs from the DSM's or options are invalid.
 #pragma once
 
@@ -79,8 +80,9 @@ struct Dsm {
   std::pair<double, double> height_range() const;
 };
 
-// Reads band 1 of a GeoTIFF (or any GDAL raster) on a WGS84 UTM grid; the
-// band's nodata value becomes NaN.
+// Reads band 1 of a raster on a WGS84 UTM grid (raster::GdalSource: a
+// GeoTIFF or anything GDAL reads), converted to float; the band's nodata
+// value becomes NaN.
 Dsm read_dsm(const std::filesystem::path& path);
 
 struct GapFillOptions {

@@ -139,7 +139,8 @@ LocalizeSummary localize_many(const RpcModel& rpc, std::span<const double> x, st
 // Throws InputError naming source and the offending field.
 void validate(const RpcModel& rpc, const std::string& source);
 
-// From GDAL's "RPC" metadata domain keys (LINE_OFF, SAMP_OFF, LAT_OFF,
+// From the keys of the "RPC" metadata domain (GDAL's names, as
+// raster::read_metadata_domain gives them: LINE_OFF, SAMP_OFF, LAT_OFF,
 // LONG_OFF, HEIGHT_OFF, LINE_SCALE, ..., LINE_NUM_COEFF, LINE_DEN_COEFF,
 // SAMP_NUM_COEFF, SAMP_DEN_COEFF: 20 space-separated numbers each; optional
 // ERR_BIAS, ERR_RAND). Values may carry a trailing unit word ("pixels").
@@ -148,17 +149,21 @@ RpcModel rpc_from_metadata(const Metadata& md, const std::string& source);
 // The same keys, numbers written with 17 significant digits (lossless).
 Metadata rpc_to_metadata(const RpcModel& rpc);
 
-// Reads the RPC of an image through GDAL: GeoTIFF RPC tags, a sidecar .RPB or
-// _RPC.TXT, NITF RPC00B. Throws InputError if the file cannot be opened or has
-// no (valid) RPC.
+// Reads the RPC of an image (raster::read_metadata_domain(image, "RPC"):
+// GeoTIFF RPC tags, a sidecar .RPB or _RPC.TXT, NITF RPC00B) and parses it
+// with rpc_from_metadata. Throws InputError if the file is missing, cannot be
+// opened, or has no (valid) RPC.
 RpcModel read_rpc(const std::filesystem::path& image);
 
 // Reads a DigitalGlobe/WorldView .XML (<RPB><IMAGE> with LINEOFFSET, ...,
-// LINENUMCOEFList/LINENUMCOEF). Throws InputError naming the file and element.
+// LINENUMCOEFList/LINENUMCOEF; the elements through
+// raster::read_xml_elements). Throws InputError naming the file and element.
 RpcModel read_rpc_digitalglobe_xml(const std::filesystem::path& xml);
 
-// Writes a .RPB sidecar (the format GDAL reads next to an image), published
-// atomically (temporary name, then rename). Throws InputError on I/O failure.
+// Writes a .RPB sidecar (the format GDAL reads next to an image):
+// raster::write_rpb(rpc_to_metadata(rpc), rpb_path), so the numbers are
+// lossless and the file is flushed to disk before it is renamed into place.
+// Throws InputError naming the file on I/O failure.
 void write_rpb(const RpcModel& rpc, const std::filesystem::path& rpb_path);
 
 // The RPC of a chip cut out of the image at pixel (x0, y0): chip pixel (0, 0)

@@ -1,6 +1,8 @@
 # tessera::stereo: the pipeline's stereo steps (rectification, SGM and other
 # matchers, the synthetic AOI, ...). Depends on core, raster and geometry
-# publicly; OpenCV privately (StereoSGBM reference matcher, speckle filter). The SGM row loops are built once per instruction set
+# publicly; OpenCV privately (StereoSGBM reference matcher, speckle filter);
+# never on GDAL: rasters, metadata and CRSs go through tessera::raster.
+# The SGM row loops are built once per instruction set
 # (sgm_portable/avx2/avx512.cpp, target pragmas) and chosen at run time;
 # TESSERA_SIMD=PORTABLE makes the automatic choice the portable one.
 tessera_add_module(stereo SOURCES
@@ -16,8 +18,6 @@ tessera_add_module(stereo SOURCES
 target_link_libraries(tessera_stereo
   PUBLIC tessera::core tessera::raster tessera::geometry nlohmann_json::nlohmann_json
   PRIVATE opencv_core opencv_imgproc opencv_calib3d)
-# The synthetic AOI writer asks GDAL/OGR for the UTM zone's WKT.
-target_link_libraries(tessera_stereo PRIVATE GDAL::GDAL)
 if(TESSERA_SIMD STREQUAL "PORTABLE")
   target_compile_definitions(tessera_stereo PRIVATE TESSERA_SIMD_PORTABLE=1)
 endif()

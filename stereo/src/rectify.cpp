@@ -16,10 +16,9 @@
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/core/chip_file.hpp"
 #include "tessera/geometry/affine.hpp"
+#include "tessera/raster/crs.hpp"
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/raster/quicklook.hpp"
-
-#include <ogr_spatialref.h>
 
 namespace tessera::stereo {
 
@@ -144,8 +143,8 @@ struct TileHeights {
 };
 
 // The heights of the DEM under each tile: the tile's read rect is localized
-// at the DEM's mean height, taken into the DEM's grid (GDAL/OGR transform
-// from WGS84 and the DEM's geotransform), grown by a margin for the
+// at the DEM's mean height, taken into the DEM's grid (raster::CrsTransform
+// from WGS84, then the DEM's geotransform), grown by a margin for the
 // localization's height error, and the valid DEM heights there give the
 // range, plus options.dem_margin_m on both sides. A tile over no valid DEM
 // cell keeps the whole DEM's range.
@@ -172,14 +171,8 @@ std::vector<TileHeights> tile_heights_from_dem(const StereoImage& ref, const Til
   const double det = (*gt)[1] * (*gt)[5] - (*gt)[2] * (*gt)[4];
   if (det == 0) fail_input(options.dem.string(), ": the DEM's geotransform is singular");
 
-  OGRSpatialReference wgs84, dem_srs;
-  wgs84.SetWellKnownGeogCS("WGS84");
-  wgs84.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
-  if (dem->srs_wkt().empty() || dem_srs.importFromWkt(dem->srs_wkt().c_str()) != OGRERR_NONE)
-    fail_input(options.dem.string(), ": the DEM has no usable spatial reference");
-  dem_srs.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
-  std::unique_ptr<OGRCoordinateTransformation> to_dem(OGRCreateCoordinateTransformation(&wgs84, &dem_srs));
-  if (!to_dem) fail_input(options.dem.string(), ": no coordinate transformation from WGS84 to the DEM's CRS");
+  if (dem->srs_wkt().empty()) fail_input(options.dem.string(), ": the DEM has no spatial reference");
+  const raster::CrsTransform to_dem(dem->srs_wkt(), options.dem.string());
 
   std::vector<TileHeights> out;
   for (i64 id = 0; id < grid.size(); ++id) {
@@ -189,7 +182,7 @@ std::vector<TileHeights> tile_heights_from_dem(const StereoImage& ref, const Til
       double lon, lat;
       if (!localize_at(ref.rpc, c, mean, lon, lat)) continue;
       double x = lon, y = lat;
-      if (!to_dem->Transform(1, &x, &y)) continue;
+      if (!to_dem.from_wgs84(x, y)) continue;
       // Inverse geotransform (GDAL corner convention), to our pixel centres.
       const double u = x - (*gt)[0], v = y - (*gt)[3];
       const double col = ((*gt)[5] * u - (*gt)[2] * v) / det - 0.5;

@@ -3,7 +3,6 @@
 #include "tessera/core/atomic_file.hpp"
 
 #include <nlohmann/json.hpp>
-#include <ogr_spatialref.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -20,6 +19,7 @@
 #include "tessera/geometry/rpc_fit.hpp"
 #include "tessera/geometry/synth/random.hpp"
 #include "tessera/geometry/synth/render.hpp"
+#include "tessera/raster/crs.hpp"
 #include "tessera/raster/gdal_io.hpp"
 
 namespace tessera::stereo {
@@ -51,22 +51,13 @@ void civil_from_days(std::int64_t z, int& y, int& m, int& d) {
   y = static_cast<int>(static_cast<std::int64_t>(yoe) + era * 400 + (m <= 2));
 }
 
-std::string utm_wkt(int epsg) {
-  OGRSpatialReference srs;
-  if (srs.importFromEPSG(epsg) != OGRERR_NONE) fail_input("synthetic AOI: GDAL does not know EPSG:", epsg);
-  char* wkt = nullptr;
-  srs.exportToWkt(&wkt);
-  std::string out = wkt ? wkt : "";
-  CPLFree(wkt);
-  return out;
-}
-
 Metadata grid_metadata(const gs::Scene& scene) {
   const double g = scene.gsd();
   char buf[256];
   std::snprintf(buf, sizeof buf, "%.17g %.17g 0 %.17g 0 %.17g", scene.origin_easting() - 0.5 * g, g,
                 scene.origin_northing() + 0.5 * g, -g);
-  return {{raster::kGeoTransformKey, buf}, {raster::kSrsWktKey, utm_wkt(scene.projection().zone().epsg())}};
+  const geometry::UtmZone& zone = scene.projection().zone();
+  return {{raster::kGeoTransformKey, buf}, {raster::kSrsWktKey, raster::utm_zone_wkt(zone.number, zone.north)}};
 }
 
 // The LiDAR DSM: the scene's surface shifted by (dx, dy, dz), with noise and

@@ -12,8 +12,6 @@
 // '#' are skipped. A malformed line is an error naming its line number; points
 // that fail (no convergence) print "nan" and make the command exit non-zero
 // after all lines are processed.
-#include <gdal.h>
-
 #include <cmath>
 #include <cstdio>
 #include <iostream>
@@ -27,6 +25,7 @@
 #include "tessera/geometry/rpc.hpp"
 #include "tessera/geometry/triangulation.hpp"
 #include "tessera/geometry/viewing.hpp"
+#include "tessera/raster/gdal_io.hpp"
 
 namespace tessera::app {
 
@@ -155,11 +154,13 @@ void register_angles(CLI::App& rpc) {
     if (!a->at.empty()) {
       lon = a->at[0], lat = a->at[1], h = a->at[2];
     } else {
-      GDALAllRegister();
-      GDALDatasetH ds = GDALOpen(a->images[0].c_str(), GA_ReadOnly);
-      if (!ds) fail_input(a->images[0], ": GDAL cannot open it to find its centre pixel (give --at LON LAT H)");
-      const double cx = 0.5 * (GDALGetRasterXSize(ds) - 1), cy = 0.5 * (GDALGetRasterYSize(ds) - 1);
-      GDALClose(ds);
+      RasterInfo info;
+      try {
+        info = raster::GdalSource::open(a->images[0])->info();
+      } catch (const InputError& e) {
+        fail_input(e.what(), " (to find the centre pixel of ", a->images[0], "; or give --at LON LAT H)");
+      }
+      const double cx = 0.5 * static_cast<double>(info.width - 1), cy = 0.5 * static_cast<double>(info.height - 1);
       h = rpcs[0].height_off;
       const geometry::Localization l = geometry::localize(rpcs[0], cx, cy, h);
       if (!l.ok()) fail_input(a->images[0], ": cannot localize the centre pixel (", geometry::to_string(l.status), ")");

@@ -4,7 +4,7 @@
 //
 // Zones: utm_zone_for() picks the zone of a point by the standard rule,
 // zone = floor((lon + 180) / 6) + 1 (longitude taken to [-180, 180)), with
-// the two exceptions of the UTM grid (as in NGA's and Snyder's definition):
+// the two standard exceptions of the UTM grid:
 //  * Norway, band V (56 <= lat < 64): zone 32 is widened to 3 <= lon < 12,
 //    so 31V covers only 0 <= lon < 3;
 //  * Svalbard, band X (72 <= lat <= 84): zones 32X, 34X and 36X are unused;
@@ -28,8 +28,9 @@
 // Conventions: longitude, latitude in degrees (longitude first, east and
 // north positive); easting, northing in metres. Heights are not involved.
 // Failure modes (InputError): utm_zone_for() with a non-finite point or a
-// latitude outside [-80, 84]; a zone number outside 1..60; projecting a
-// latitude outside [-90, 90] (NaN included), naming the point.
+// latitude outside [-80, 84]; a zone number outside 1..60; to_grid() of a
+// latitude outside [-90, 90] (NaN included) and to_geodetic() of a
+// non-finite point, naming the point (its index in the batch calls).
 // Thread safety: UtmProjection is a small immutable value; copy it freely
 // and use it from any thread.
 #pragma once

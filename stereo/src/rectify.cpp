@@ -17,10 +17,9 @@
 #include "tessera/core/reduce.hpp"
 #include "tessera/core/timer.hpp"
 #include "tessera/geometry/affine.hpp"
+#include "tessera/raster/crs.hpp"
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/raster/quicklook.hpp"
-
-#include <ogr_spatialref.h>
 
 namespace tessera::stereo {
 
@@ -141,8 +140,8 @@ struct TileHeightList {
 };
 
 // Where a reference tile lies in the DEM's grid: its read rect localized at
-// the DEM's mean height and taken into the DEM's pixels (GDAL/OGR transform
-// from WGS84 and the DEM's geotransform).
+// the DEM's mean height and taken into the DEM's pixels (raster::CrsTransform
+// from WGS84, then the DEM's geotransform).
 class DemLocator {
  public:
   DemLocator(const raster::GdalSource& dem, const fs::path& path, double mean_height)
@@ -152,14 +151,8 @@ class DemLocator {
     gt_ = *gt;
     det_ = gt_[1] * gt_[5] - gt_[2] * gt_[4];
     if (det_ == 0) fail_input(path.string(), ": the DEM's geotransform is singular");
-    OGRSpatialReference wgs84, dem_srs;
-    wgs84.SetWellKnownGeogCS("WGS84");
-    wgs84.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
-    if (dem.srs_wkt().empty() || dem_srs.importFromWkt(dem.srs_wkt().c_str()) != OGRERR_NONE)
-      fail_input(path.string(), ": the DEM has no usable spatial reference");
-    dem_srs.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
-    to_dem_.reset(OGRCreateCoordinateTransformation(&wgs84, &dem_srs));
-    if (!to_dem_) fail_input(path.string(), ": no coordinate transformation from WGS84 to the DEM's CRS");
+    if (dem.srs_wkt().empty()) fail_input(path.string(), ": the DEM has no spatial reference");
+    to_dem_ = std::make_unique<raster::CrsTransform>(dem.srs_wkt(), path.string());
   }
 
   // The DEM cells under the reference rect, grown by a margin for the
@@ -173,7 +166,7 @@ class DemLocator {
       {
         // One transformation object for all tiles: not thread-safe.
         std::lock_guard lock(mutex_);
-        if (!to_dem_->Transform(1, &x, &y)) continue;
+        if (!to_dem_->from_wgs84(x, y)) continue;
       }
       // Inverse geotransform (GDAL corner convention), to our pixel centres.
       const double u = x - gt_[0], v = y - gt_[3];
@@ -191,7 +184,7 @@ class DemLocator {
   Rect extent_;
   std::array<double, 6> gt_{};
   double det_ = 0;
-  std::unique_ptr<OGRCoordinateTransformation> to_dem_;
+  std::unique_ptr<raster::CrsTransform> to_dem_;
   mutable std::mutex mutex_;
 };
 

@@ -33,8 +33,8 @@ struct Scene {
   RpcModel rpc;
 
   Scene() {
-    double ec, nc;
-    utm.to_utm(55.65, -21.23, ec, nc);
+    const Eigen::Vector2d c = utm.to_grid(55.65, -21.23);
+    const double ec = c.x(), nc = c.y();
     dsm.zone = utm.zone();
     dsm.dx = 1, dsm.dy = -1;
     dsm.e0 = std::round(ec) - 200, dsm.n0 = std::round(nc) + 200;
@@ -46,9 +46,8 @@ struct Scene {
     rpc.lon_off = 55.65, rpc.lat_off = -21.23, rpc.height_off = 20;
     rpc.lon_scale = 0.01, rpc.lat_scale = 0.01, rpc.height_scale = 500;
     rpc.samp_off = 2000, rpc.line_off = 2000, rpc.samp_scale = 2000, rpc.line_scale = 2000;
-    double e1, n1;
-    utm.to_utm(55.66, -21.23, e1, n1);
-    const double metres_per_lon_unit = std::hypot(e1 - ec, n1 - nc);
+    const Eigen::Vector2d c1 = utm.to_grid(55.66, -21.23);
+    const double metres_per_lon_unit = std::hypot(c1.x() - ec, c1.y() - nc);
     rpc.samp_num[1] = 1, rpc.samp_num[3] = -kLean * 500 / metres_per_lon_unit;
     rpc.line_num[2] = -1;
     rpc.samp_den[0] = 1, rpc.line_den[0] = 1;
@@ -56,9 +55,8 @@ struct Scene {
   }
   // Image point whose ray passes through cell coordinates (i, j) at height h.
   Eigen::Vector2d image_point(double i, double j, double h) const {
-    double lon, lat;
-    utm.to_wgs84(dsm.e0 + i * dsm.dx, dsm.n0 + j * dsm.dy, lon, lat);
-    return rpc.project(lon, lat, h);
+    const Eigen::Vector2d g = utm.to_geodetic(dsm.e0 + i * dsm.dx, dsm.n0 + j * dsm.dy);
+    return rpc.project(g.x(), g.y(), h);
   }
   RayHit cast(double i, double j, double h, const Dsm* other = nullptr,
               RaycastMethod method = RaycastMethod::Cached) const {
@@ -264,6 +262,46 @@ TEST(Raycast, ReadsAUtmGeoTiffDsm) {
   EXPECT_EQ(read.heights(200, 200), 30.0f);
   EXPECT_DOUBLE_EQ(read.sample(s.dsm.e0 + 100.25, s.dsm.n0 - 100.5), 10.0);
   EXPECT_THROW(read_dsm(dir / "missing.tif"), InputError);
+  std::filesystem::remove_all(dir);
+}
+
+// A DSM that is not on a WGS84 UTM grid is refused, and the message names
+// the file and what is wrong.
+TEST(Raycast, RefusesDsmsOffAWgs84UtmGrid) {
+  const auto dir = test::scratch_dir("dsm-crs");
+  GDALAllRegister();
+  auto write = [&](const char* name, int epsg) {
+    const auto path = dir / name;
+    GDALDatasetH ds = GDALCreate(GDALGetDriverByName("GTiff"), path.c_str(), 8, 8, 1, GDT_Float32, nullptr);
+    double gt[6] = {500000, 1, 0, 4000000, 0, -1};
+    GDALSetGeoTransform(ds, gt);
+    if (epsg) {
+      OGRSpatialReferenceH srs = OSRNewSpatialReference(nullptr);
+      OSRImportFromEPSG(srs, epsg);
+      GDALSetSpatialRef(ds, srs);
+      OSRDestroySpatialReference(srs);
+    }
+    GDALClose(ds);
+    return path;
+  };
+  auto message = [](const std::filesystem::path& p) -> std::string {
+    try {
+      read_dsm(p);
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "";
+  };
+  const std::string geographic = message(write("lonlat.tif", 4326));
+  EXPECT_NE(geographic.find("lonlat.tif"), std::string::npos) << geographic;
+  EXPECT_NE(geographic.find("not UTM"), std::string::npos) << geographic;
+  const std::string nad83 = message(write("nad83.tif", 26917));  // NAD83 / UTM zone 17N
+  EXPECT_NE(nad83.find("nad83.tif"), std::string::npos) << nad83;
+  EXPECT_NE(nad83.find("not on WGS84"), std::string::npos) << nad83;
+  const std::string none = message(write("nocrs.tif", 0));
+  EXPECT_NE(none.find("no CRS"), std::string::npos) << none;
+  const Dsm ok = read_dsm(write("utm.tif", 32617));
+  EXPECT_EQ(ok.zone, (UtmZone{17, true}));
   std::filesystem::remove_all(dir);
 }
 

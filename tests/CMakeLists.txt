@@ -4,9 +4,10 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-# Where the shared third-party data lives (../shared/data from the project
-# root); tests that need it fail with a clear message when it is missing.
-set(TESSERA_SHARED_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" CACHE PATH "Shared real test data")
+# The real files the tests read, shipped in the repository (tests/data/,
+# sources and licences in its README.md). Tests name them through
+# tests/common/test_data.hpp, which makes a missing file a test failure.
+set(TESSERA_TEST_DATA_DIR "${CMAKE_CURRENT_SOURCE_DIR}/data")
 
 # tessera_add_test(NAME SOURCES ... LIBS ...)
 function(tessera_add_test name)
@@ -14,8 +15,9 @@ function(tessera_add_test name)
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
   target_compile_options(${name} PRIVATE ${TESSERA_WARNINGS})
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_FUNCTION_LIST_DIR}/common)
   target_compile_definitions(${name} PRIVATE
-    TESSERA_SHARED_DATA_DIR="${TESSERA_SHARED_DATA_DIR}"
+    TESSERA_TEST_DATA_DIR="${TESSERA_TEST_DATA_DIR}"
     TESSERA_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
     TESSERA_BINARY_DIR="${CMAKE_BINARY_DIR}")
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)

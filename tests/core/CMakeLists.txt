@@ -7,4 +7,3 @@ tessera_add_test(core_tests
     stream_test.cpp
     budget_test.cpp
   LIBS tessera::core)
-target_include_directories(core_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../common)

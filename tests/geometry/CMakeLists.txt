@@ -19,5 +19,5 @@ tessera_add_test(geometry_tests
 # The `tessera rpc` subcommands end to end (needs the tessera command).
 if(TARGET tessera)
   add_test(NAME geometry_rpc_cli
-           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/rpc_cli_test.sh $<TARGET_FILE:tessera> ${TESSERA_SHARED_DATA_DIR})
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/rpc_cli_test.sh $<TARGET_FILE:tessera> ${TESSERA_TEST_DATA_DIR})
 endif()

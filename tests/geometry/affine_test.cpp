@@ -71,7 +71,7 @@ TEST(Affine, RejectsDegenerateInput) {
 // The first-order expansion of a real RPC reproduces it at the point and stays
 // close nearby; two of them give an F whose rectification aligns the RPC rows.
 TEST(Affine, RealPairTaylorExpansionAndRectification) {
-  const RpcModel r1 = read_rpc(test::pleiades(1)), r2 = read_rpc(test::pleiades(2));
+  const RpcModel r1 = read_rpc(testing::pleiades(1)), r2 = read_rpc(testing::pleiades(2));
   const Localization centre = localize(r1, 512, 512, 2300);
   ASSERT_TRUE(centre.ok());
   const LocalFrame frame(centre.lon, centre.lat, 2300);

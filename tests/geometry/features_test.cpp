@@ -31,7 +31,7 @@ Image<float> read_window(const std::filesystem::path& path, const Rect& window) 
 }
 
 TEST(Features, TranslatedCopyMatchesAtTheExactOffset) {
-  const Image<float> a = read_window(test::pleiades(1), Rect{300, 300, 300, 300});
+  const Image<float> a = read_window(testing::pleiades(1), Rect{300, 300, 300, 300});
   // The same pixels placed 7 columns right and 3 rows down in global coordinates.
   Image<float> b(Rect{307, 303, 300, 300});
   for (i64 y = 0; y < 300; ++y)
@@ -57,7 +57,7 @@ TEST(Features, TranslatedCopyMatchesAtTheExactOffset) {
 }
 
 TEST(Features, NanPixelsAreMaskedOut) {
-  Image<float> a = read_window(test::pleiades(1), Rect{300, 300, 200, 200});
+  Image<float> a = read_window(testing::pleiades(1), Rect{300, 300, 200, 200});
   for (i64 y = 300; y < 500; ++y)
     for (i64 x = 300; x < 400; ++x) a(x, y) = std::numeric_limits<float>::quiet_NaN();
   const KeypointSet k = detect_sift(a.cview());
@@ -74,14 +74,14 @@ struct RealWindowPair {
 };
 
 RealWindowPair real_window_pair(i64 half) {
-  const RpcModel r1 = read_rpc(test::pleiades(1)), r2 = read_rpc(test::pleiades(2));
+  const RpcModel r1 = read_rpc(testing::pleiades(1)), r2 = read_rpc(testing::pleiades(2));
   const Localization c = localize(r1, 512, 512, 2300);
   TESSERA_ASSERT(c.ok(), "the centre of the real reference does not localize");
   const Eigen::Vector2d c2 = r2.project(c.lon, c.lat, 2300);
   const Rect w1{512 - half, 512 - half, 2 * half, 2 * half};
   const Rect w2{static_cast<i64>(c2.x()) - half, static_cast<i64>(c2.y()) - half, 2 * half, 2 * half};
   const LocalFrame frame(c.lon, c.lat, 2300);
-  RealWindowPair pair{read_window(test::pleiades(1), w1), read_window(test::pleiades(2), w2), {}};
+  RealWindowPair pair{read_window(testing::pleiades(1), w1), read_window(testing::pleiades(2), w2), {}};
   pair.options.prior_F = affine_fundamental_matrix(affine_approximation(r1, c.lon, c.lat, 2300, frame),
                                                    affine_approximation(r2, c.lon, c.lat, 2300, frame));
   return pair;

@@ -92,7 +92,7 @@ TEST(Fundamental, PerspectivePairWithOutliers) {
 }
 
 TEST(Fundamental, RealRpcPairIsFittedToAHundredthOfAPixel) {
-  const RpcModel r1 = read_rpc(test::pleiades(1)), r2 = read_rpc(test::pleiades(2));
+  const RpcModel r1 = read_rpc(testing::pleiades(1)), r2 = read_rpc(testing::pleiades(2));
   std::mt19937 rng(8);
   std::uniform_real_distribution<double> u(0, 1);
   std::vector<Match> matches;

@@ -20,7 +20,7 @@
 #include <oneapi/tbb/task_arena.h>
 
 #include "tessera/core/error.hpp"
-#include "test_data.hpp"
+#include "temp_dir.hpp"
 
 namespace tessera::geometry {
 namespace {
@@ -239,7 +239,7 @@ TEST(Raycast, CachedAndExactAgreeToOneCentimetreOnATown) {
 
 TEST(Raycast, ReadsAUtmGeoTiffDsm) {
   const Scene s;
-  const auto dir = test::scratch_dir("dsm");
+  const testing::TempDir dir("geometry-dsm");
   const auto path = dir / "dsm.tif";
   GDALAllRegister();
   GDALDatasetH ds = GDALCreate(GDALGetDriverByName("GTiff"), path.c_str(), 400, 400, 1, GDT_Float32, nullptr);
@@ -264,7 +264,6 @@ TEST(Raycast, ReadsAUtmGeoTiffDsm) {
   EXPECT_EQ(read.heights(200, 200), 30.0f);
   EXPECT_DOUBLE_EQ(read.sample(s.dsm.e0 + 100.25, s.dsm.n0 - 100.5), 10.0);
   EXPECT_THROW(read_dsm(dir / "missing.tif"), InputError);
-  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

@@ -4,12 +4,16 @@
 # point back to its height (1 mm), the angles JSON, and the error paths
 # (malformed line: non-zero exit naming the line; a point that cannot be
 # localized, here a NaN coordinate, prints nan and the command exits non-zero).
-#   rpc_cli_test.sh TESSERA_BINARY SHARED_DATA_DIR
+# A missing image fails the test with its name (never a skip).
+#   rpc_cli_test.sh TESSERA_BINARY TEST_DATA_DIR   (TEST_DATA_DIR: the repository's tests/data)
 set -euo pipefail
 bin="$1"
 img1="$2/pleiades-reunion-pair/img_01.tif"
 img2="$2/pleiades-reunion-pair/img_02.tif"
 fail() { echo "FAIL: $*" >&2; exit 1; }
+for img in "$img1" "$img2"; do
+  [ -f "$img" ] || fail "test data missing: $img (the repository ships it under tests/data/; see tests/data/README.md)"
+done
 
 ground=$'55.71 -21.23 2300\n# a comment\n\n55.712 -21.228 2250.5'
 xy=$(printf '%s\n' "$ground" | "$bin" rpc project "$img1")

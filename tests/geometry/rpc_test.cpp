@@ -15,6 +15,7 @@
 #include <random>
 
 #include "tessera/core/error.hpp"
+#include "temp_dir.hpp"
 #include "test_data.hpp"
 
 namespace tessera::geometry {
@@ -74,7 +75,7 @@ struct PairCase {
 const PairCase kPair[] = {{1, 1024, 1024}, {2, 1031, 1102}};
 
 TEST(Rpc, ReadsThePleiadesRpcThroughGdal) {
-  const RpcModel r = read_rpc(test::pleiades(1));
+  const RpcModel r = read_rpc(testing::pleiades(1));
   EXPECT_DOUBLE_EQ(r.line_off, 19403.5);
   EXPECT_DOUBLE_EQ(r.samp_off, 19999.5);
   EXPECT_DOUBLE_EQ(r.line_scale, 512);
@@ -88,7 +89,7 @@ TEST(Rpc, ReadsThePleiadesRpcThroughGdal) {
 // in projection and 1e-9 deg in localization, over the image and 2200-2400 m.
 TEST(Rpc, AgreesWithGdalRpcTransformerOnRealPair) {
   for (const PairCase& c : kPair) {
-    const auto path = test::pleiades(c.index);
+    const auto path = testing::pleiades(c.index);
     const RpcModel r = read_rpc(path);
     GdalRpcTransformer gdal(path);
     double max_px = 0, max_deg = 0;
@@ -128,7 +129,7 @@ TEST(Rpc, AgreesWithGdalRpcTransformerOnRealPair) {
 }
 
 TEST(Rpc, AnalyticJacobianMatchesFiniteDifferences) {
-  const RpcModel r = read_rpc(test::pleiades(2));
+  const RpcModel r = read_rpc(testing::pleiades(2));
   std::mt19937 rng(4);
   std::uniform_real_distribution<double> u(-1, 1);
   double worst = 0;
@@ -152,7 +153,7 @@ TEST(Rpc, AnalyticJacobianMatchesFiniteDifferences) {
 }
 
 TEST(Rpc, ProjectManyEqualsScalarProjection) {
-  const RpcModel r = read_rpc(test::pleiades(1));
+  const RpcModel r = read_rpc(testing::pleiades(1));
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> u(-1, 1);
   const int n = 1001;
@@ -175,7 +176,7 @@ TEST(Rpc, ProjectManyEqualsScalarProjection) {
 // Round trips over the whole normalised validity cube of both images.
 TEST(Rpc, LocalizeInvertsProjectOverTheValidityDomain) {
   for (const PairCase& c : kPair) {
-    const RpcModel r = read_rpc(test::pleiades(c.index));
+    const RpcModel r = read_rpc(testing::pleiades(c.index));
     std::vector<double> lon, lat, h, x, y;
     for (int a = 0; a <= 8; ++a)
       for (int b = 0; b <= 8; ++b)
@@ -206,7 +207,7 @@ TEST(Rpc, LocalizeInvertsProjectOverTheValidityDomain) {
 // chord steps (none takes the careful path, at most one step), and agrees
 // with the careful scalar localize().
 TEST(Rpc, LocalizeManyConvergesInOneChordStepOnTheRealImage) {
-  const RpcModel r = read_rpc(test::pleiades(1));
+  const RpcModel r = read_rpc(testing::pleiades(1));
   std::vector<double> x, y, h;
   for (int j = 0; j < 120; ++j)
     for (int i = 0; i < 120; ++i) x.push_back(1023.0 * i / 119), y.push_back(1023.0 * j / 119), h.push_back(2200 + 200.0 * ((i + j) % 7) / 6);
@@ -236,7 +237,7 @@ TEST(Rpc, LocalizeManyConvergesInOneChordStepOnTheRealImage) {
 }
 
 TEST(Rpc, LocalizationReportsNonConvergence) {
-  const RpcModel r = read_rpc(test::pleiades(1));
+  const RpcModel r = read_rpc(testing::pleiades(1));
   LocalizeOptions o;
   o.max_iterations = 1;
   o.tolerance_px = 1e-12;
@@ -255,7 +256,7 @@ TEST(Rpc, LocalizationReportsNonConvergence) {
 }
 
 TEST(Rpc, CropAndBiasShiftTheImageCoordinates) {
-  const RpcModel r = read_rpc(test::pleiades(1));
+  const RpcModel r = read_rpc(testing::pleiades(1));
   const double lon = 55.65, lat = -21.23, h = 2300;
   const Eigen::Vector2d p = r.project(lon, lat, h);
   const Eigen::Vector2d pc = crop(r, 100, 250).project(lon, lat, h);
@@ -267,7 +268,7 @@ TEST(Rpc, CropAndBiasShiftTheImageCoordinates) {
 }
 
 TEST(Rpc, MetadataRoundTripIsLossless) {
-  const RpcModel r = read_rpc(test::pleiades(2));
+  const RpcModel r = read_rpc(testing::pleiades(2));
   const RpcModel back = rpc_from_metadata(rpc_to_metadata(r), "round trip");
   EXPECT_EQ(back.line_off, r.line_off);
   EXPECT_EQ(back.lon_scale, r.lon_scale);
@@ -279,8 +280,8 @@ TEST(Rpc, MetadataRoundTripIsLossless) {
 }
 
 TEST(Rpc, RpbSidecarIsReadBackByGdal) {
-  const auto dir = test::scratch_dir("rpb");
-  const RpcModel r = crop(read_rpc(test::pleiades(1)), 10, 20);
+  const testing::TempDir dir("geometry-rpb");
+  const RpcModel r = crop(read_rpc(testing::pleiades(1)), 10, 20);
   // A small GeoTIFF without RPC, plus our .RPB beside it.
   GDALAllRegister();
   const auto tif = dir / "chip.tif";
@@ -299,12 +300,11 @@ TEST(Rpc, RpbSidecarIsReadBackByGdal) {
   }
   const Eigen::Vector2d a = r.project(55.65, -21.23, 2300), b = back.project(55.65, -21.23, 2300);
   EXPECT_LT((a - b).norm(), 1e-8);
-  std::filesystem::remove_all(dir);
 }
 
 TEST(Rpc, ReadsDigitalGlobeXml) {
-  const auto dir = test::scratch_dir("dgxml");
-  const RpcModel r = read_rpc(test::pleiades(2));
+  const testing::TempDir dir("geometry-dgxml");
+  const RpcModel r = read_rpc(testing::pleiades(2));
   auto list = [](const std::array<double, 20>& c) {
     std::ostringstream s;
     s << std::setprecision(17);
@@ -340,12 +340,11 @@ TEST(Rpc, ReadsDigitalGlobeXml) {
   const std::string msg = input_error_of([&] { read_rpc_digitalglobe_xml(dir / "bad.XML"); });
   EXPECT_NE(msg.find("bad.XML"), std::string::npos) << msg;
   EXPECT_NE(msg.find("SAMPOFFSET"), std::string::npos) << msg;
-  std::filesystem::remove_all(dir);
 }
 
 // Malformed RPCs: every error names the source and the field.
 TEST(Rpc, MalformedRpcMetadataGivesClearErrors) {
-  const Metadata good = rpc_to_metadata(read_rpc(test::pleiades(1)));
+  const Metadata good = rpc_to_metadata(read_rpc(testing::pleiades(1)));
   auto with = [&](const std::string& key, const std::string& value) {
     Metadata md = good;
     for (auto& [k, v] : md)
@@ -380,12 +379,11 @@ TEST(Rpc, MalformedRpcMetadataGivesClearErrors) {
   EXPECT_NO_THROW(rpc_from_metadata(with("LINE_OFF", "19403.5 pixels"), "units"));
   // Files: missing, and without RPC.
   EXPECT_NE(input_error_of([] { read_rpc("/nonexistent/x.tif"); }).find("/nonexistent/x.tif"), std::string::npos);
-  const auto dir = test::scratch_dir("norpc");
+  const testing::TempDir dir("geometry-norpc");
   GDALAllRegister();
   const auto tif = dir / "plain.tif";
   GDALClose(GDALCreate(GDALGetDriverByName("GTiff"), tif.c_str(), 4, 4, 1, GDT_Byte, nullptr));
   EXPECT_NE(input_error_of([&] { read_rpc(tif); }).find("no RPC"), std::string::npos);
-  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

@@ -14,7 +14,7 @@ namespace tessera::geometry {
 namespace {
 
 TEST(Triangulation, RoundTripOnTheRealPair) {
-  const RpcModel r1 = read_rpc(test::pleiades(1)), r2 = read_rpc(test::pleiades(2));
+  const RpcModel r1 = read_rpc(testing::pleiades(1)), r2 = read_rpc(testing::pleiades(2));
   std::vector<double> x1, y1, x2, y2, lon0, lat0, h0;
   for (double h = 2150; h <= 2450; h += 75)
     for (int j = 0; j <= 8; ++j)
@@ -42,7 +42,7 @@ TEST(Triangulation, RoundTripOnTheRealPair) {
 }
 
 TEST(Triangulation, ResidualMeasuresTheEpipolarMismatch) {
-  const RpcModel r1 = read_rpc(test::pleiades(1)), r2 = read_rpc(test::pleiades(2));
+  const RpcModel r1 = read_rpc(testing::pleiades(1)), r2 = read_rpc(testing::pleiades(2));
   const Localization l = localize(r1, 400, 600, 2300);
   ASSERT_TRUE(l.ok());
   const Eigen::Vector2d q = r2.project(l.lon, l.lat, 2300);

@@ -58,7 +58,7 @@ TEST(Viewing, KnownDirectionOfASyntheticCamera) {
 }
 
 TEST(Viewing, RealPairAngles) {
-  const RpcModel r1 = read_rpc(test::pleiades(1)), r2 = read_rpc(test::pleiades(2));
+  const RpcModel r1 = read_rpc(testing::pleiades(1)), r2 = read_rpc(testing::pleiades(2));
   const Localization c = localize(r1, 512, 512, 2300);
   ASSERT_TRUE(c.ok());
   const ViewDirection a = satellite_direction(r1, c.lon, c.lat, 2300);

@@ -17,6 +17,7 @@
 
 #include "tessera/core/chip_file.hpp"
 #include "tessera/core/error.hpp"
+#include "test_data.hpp"
 
 namespace fs = std::filesystem;
 using namespace tessera;
@@ -28,12 +29,6 @@ fs::path scratch_dir() {
   const fs::path dir = fs::path(TESSERA_BINARY_DIR) / "test-scratch" / ("raster-gdal-" + std::to_string(::getpid()));
   fs::create_directories(dir);
   return dir;
-}
-
-fs::path pleiades(const char* name) {
-  const fs::path p = fs::path(TESSERA_SHARED_DATA_DIR) / "pleiades-reunion-pair" / name;
-  if (!fs::exists(p)) ADD_FAILURE() << "shared test data missing: " << p << " (see ../shared/data/README.md)";
-  return p;
 }
 
 template <class T>
@@ -136,8 +131,7 @@ TEST(GdalIo, FloatNodataBecomesNanOnRead) {
 }
 
 TEST(GdalIo, PleiadesRpcSurvivesImportAndExport) {
-  const fs::path in = pleiades("img_01.tif");
-  ASSERT_TRUE(fs::exists(in));
+  const fs::path in = tessera::testing::pleiades(1);
   const auto src = GdalSource::open(in);
   EXPECT_EQ(src->info().width, 1024);
   EXPECT_EQ(src->info().height, 1024);
@@ -179,8 +173,7 @@ TEST(GdalIo, PleiadesRpcSurvivesImportAndExport) {
 }
 
 TEST(GdalIo, WindowedReadsFromSeveralThreadsMatchWholeRead) {
-  const fs::path in = pleiades("img_02.tif");
-  ASSERT_TRUE(fs::exists(in));
+  const fs::path in = tessera::testing::pleiades(2);
   const auto src = GdalSource::open(in);
   const Image<std::uint16_t> whole = read_image<std::uint16_t>(in);
   std::vector<std::thread> threads;
@@ -219,7 +212,7 @@ TEST(GdalIo, ClearErrors) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("CFloat32"), std::string::npos) << e.what();
   }
-  const auto src = GdalSource::open(pleiades("img_01.tif"));
+  const auto src = GdalSource::open(tessera::testing::pleiades(1));
   Image<std::uint16_t> buf(Rect{1000, 1000, 50, 50});
   EXPECT_THROW(src->read(0, buf.rect(), AnyView::of(buf.view())), InputError);  // window off the raster
   EXPECT_THROW(src->read(1, Rect{0, 0, 50, 50}, AnyView::of(buf.view())), InputError);  // no band 1

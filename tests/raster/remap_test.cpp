@@ -15,6 +15,7 @@
 #include "tessera/core/error.hpp"
 #include "tessera/core/raster_source.hpp"
 #include "tessera/raster/gdal_io.hpp"
+#include "test_data.hpp"
 
 #include <filesystem>
 #include <unistd.h>
@@ -315,9 +316,7 @@ TEST(Remap, ClearErrors) {
 TEST(Remap, StreamsStraightFromAGeoTiff) {
   // The Pleiades crop (u16, GDAL) as the remap source, read window by window
   // through GdalSource from 2 threads, equals the same job on the pixels in memory.
-  const std::filesystem::path tif =
-      std::filesystem::path(TESSERA_SHARED_DATA_DIR) / "pleiades-reunion-pair" / "img_01.tif";
-  ASSERT_TRUE(std::filesystem::exists(tif)) << "shared test data missing: " << tif << " (see ../shared/data/README.md)";
+  const std::filesystem::path tif = tessera::testing::pleiades(1);
   const auto gdal = GdalSource::open(tif);
   std::vector<Image<float>> bands;
   bands.push_back(read_image<float>(tif));

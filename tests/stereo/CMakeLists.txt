@@ -13,4 +13,3 @@ tessera_add_test(synthetic_aoi_tests
 tessera_add_test(rectify_tests
   SOURCES rectify_test.cpp
   LIBS tessera::stereo tessera::geometry tessera::raster GDAL::GDAL)
-target_include_directories(rectify_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../common)

@@ -1,7 +1,7 @@
 // The matchers as streamed tile kernels (matcher.hpp): tiled output against
 // a whole-image run (one tile), thread-count independence, the OpenCV
 // wrapper as a kernel, and budget errors. Uses the Middlebury Cones pair
-// (../shared/data/middlebury-cones), which must be present.
+// (tests/data/middlebury-cones), which must be present.
 #include <gtest/gtest.h>
 
 #include <opencv2/imgcodecs.hpp>
@@ -11,12 +11,13 @@
 #include <filesystem>
 
 #include "tessera/stereo/matcher.hpp"
+#include "test_data.hpp"
 
 namespace tessera::stereo {
 namespace {
 
 Image<float> load_grey(const std::string& name) {
-  const auto path = std::filesystem::path(TESSERA_SHARED_DATA_DIR) / "middlebury-cones" / name;
+  const auto path = testing::test_data("middlebury-cones/" + name);
   const cv::Mat m = cv::imread(path.string(), cv::IMREAD_GRAYSCALE);
   if (m.empty()) return Image<float>();
   Image<float> img(m.cols, m.rows);
@@ -30,7 +31,8 @@ class MatcherTiles : public ::testing::Test {
   void SetUp() override {
     Image<float> l = load_grey("left.png"), r = load_grey("right.png");
     ASSERT_FALSE(l.rect().empty() || r.rect().empty())
-        << "Middlebury Cones images missing under " << TESSERA_SHARED_DATA_DIR << "/middlebury-cones";
+        << "Middlebury Cones images unreadable under " << testing::test_data_dir() / "middlebury-cones"
+        << " (see tests/data/README.md)";
     width = l.width();
     height = l.height();
     std::vector<Image<float>> lb, rb;

@@ -5,7 +5,7 @@
 //    seams, the inverse maps consistent with the forward maps, the result
 //    nearly independent of the tile size, and untextured tiles flagged as
 //    RPC-only fallbacks;
-//  * the real Pleiades pair (../shared/data/pleiades-reunion-pair): the rows
+//  * the real Pleiades pair (tests/data/pleiades-reunion-pair): the rows
 //    of SIFT matches between the rectified chips agree to sub-pixel.
 #include <gtest/gtest.h>
 
@@ -17,6 +17,7 @@
 #include <ogr_spatialref.h>
 
 #include "temp_dir.hpp"
+#include "test_data.hpp"
 #include "tessera/geometry/rpc_fit.hpp"
 #include "tessera/geometry/synth/pushbroom_camera.hpp"
 #include "tessera/raster/gdal_io.hpp"
@@ -299,13 +300,11 @@ TEST(Rectify, RejectsBadOptions) {
 }
 
 TEST(Rectify, RealPleiadesPair) {
-  const std::filesystem::path data = std::filesystem::path(TESSERA_SHARED_DATA_DIR) / "pleiades-reunion-pair";
-  ASSERT_TRUE(std::filesystem::exists(data / "img_01.tif"))
-      << "missing real test data: " << (data / "img_01.tif") << " (see ../shared/data/README.md)";
-  auto p1 = raster::GdalSource::open(data / "img_01.tif");
-  auto p2 = raster::GdalSource::open(data / "img_02.tif");
-  const StereoImage ref{p1.get(), geometry::read_rpc(data / "img_01.tif"), "img_01.tif"};
-  const StereoImage sec{p2.get(), geometry::read_rpc(data / "img_02.tif"), "img_02.tif"};
+  const std::filesystem::path img1 = testing::pleiades(1), img2 = testing::pleiades(2);
+  auto p1 = raster::GdalSource::open(img1);
+  auto p2 = raster::GdalSource::open(img2);
+  const StereoImage ref{p1.get(), geometry::read_rpc(img1), "img_01.tif"};
+  const StereoImage sec{p2.get(), geometry::read_rpc(img2), "img_02.tif"};
   RectifyOptions o;
   o.tile = 256;
   o.overlap = 32;

@@ -1,6 +1,6 @@
 // Accuracy of sgm_match() and of the OpenCV StereoSGBM wrapper on the
-// Middlebury 2003 Cones pair (../shared/data/middlebury-cones; see its
-// README). Middlebury's disparity d >= 0 means x_right = x_left - d, so the
+// Middlebury 2003 Cones pair (tests/data/middlebury-cones; see
+// tests/data/README.md). Middlebury's disparity d >= 0 means x_right = x_left - d, so the
 // ground truth in this project's convention is D = -d. Figures: over the
 // non-occluded pixels with known truth, bad-1 / bad-2 = percentage with
 // |error| > 1 / > 2 px, a missing (NaN) disparity counting as bad, and the
@@ -15,6 +15,7 @@
 
 #include "tessera/stereo/matcher_opencv.hpp"
 #include "tessera/stereo/sgm.hpp"
+#include "test_data.hpp"
 
 namespace tessera::stereo {
 namespace {
@@ -23,13 +24,14 @@ struct Cones {
   cv::Mat left, right, truth, visible;
 };
 
+// Fails the test when a file is missing (testing::test_data).
 Cones load_cones() {
-  const std::filesystem::path dir = std::filesystem::path(TESSERA_SHARED_DATA_DIR) / "middlebury-cones";
+  const auto file = [](const char* name) { return testing::test_data(std::string("middlebury-cones/") + name).string(); };
   Cones c;
-  c.left = cv::imread((dir / "left.png").string(), cv::IMREAD_GRAYSCALE);
-  c.right = cv::imread((dir / "right.png").string(), cv::IMREAD_GRAYSCALE);
-  c.truth = cv::imread((dir / "disp_left.tif").string(), cv::IMREAD_UNCHANGED);
-  c.visible = cv::imread((dir / "occlusion.png").string(), cv::IMREAD_GRAYSCALE);
+  c.left = cv::imread(file("left.png"), cv::IMREAD_GRAYSCALE);
+  c.right = cv::imread(file("right.png"), cv::IMREAD_GRAYSCALE);
+  c.truth = cv::imread(file("disp_left.tif"), cv::IMREAD_UNCHANGED);
+  c.visible = cv::imread(file("occlusion.png"), cv::IMREAD_GRAYSCALE);
   return c;
 }
 
@@ -69,8 +71,8 @@ class Middlebury : public ::testing::Test {
   void SetUp() override {
     cones = load_cones();
     ASSERT_FALSE(cones.left.empty() || cones.right.empty() || cones.truth.empty() || cones.visible.empty())
-        << "Middlebury Cones data missing or unreadable under " << TESSERA_SHARED_DATA_DIR
-        << "/middlebury-cones (left.png, right.png, disp_left.tif, occlusion.png)";
+        << "Middlebury Cones data unreadable under " << testing::test_data_dir() / "middlebury-cones"
+        << " (left.png, right.png, disp_left.tif, occlusion.png; see tests/data/README.md)";
     ASSERT_EQ(cones.truth.type(), CV_32FC1);
   }
   Cones cones;

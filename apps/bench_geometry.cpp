@@ -1,8 +1,6 @@
 // `tessera bench rpc-project` and `tessera bench rpc-localize`: RPC points
-// per second, Tessera against GDAL's RPC transformer, on the real RPC of
-// ../shared/data/pleiades-reunion-pair/img_01.tif (found through
-// $TESSERA_SHARED_DATA_DIR, else next to the build tree or the working
-// directory).
+// per second, Tessera against GDAL's RPC transformer, on the real RPC of the
+// repository's tests/data/pleiades-reunion-pair/img_01.tif (see bench_image()).
 //
 //   --size S      S * S / 25 points (one million at the default 5000): a grid
 //                 over the image at heights 2200..2400 m.
@@ -39,6 +37,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "bench.hpp"
@@ -71,22 +70,28 @@ void time_into(BenchResult& out, F&& f) {
   out.extra["cpu_seconds"] = cpu_now() - c0;
 }
 
+// The benchmarks' RPC image, pleiades-reunion-pair/img_01.tif of the
+// repository's tests/data (tests/data/README.md), looked for in this order:
+// under $TESSERA_TEST_DATA_DIR when set; next to the build tree of the running
+// command (<root>/<build>/bin/tessera -> <root>/tests/data); under the working
+// directory's tests/data (a run from the repository root). Throws InputError
+// listing the places tried when none has it.
 std::filesystem::path bench_image() {
   namespace fs = std::filesystem;
   const fs::path rel = "pleiades-reunion-pair/img_01.tif";
   std::vector<fs::path> candidates;
-  if (const char* env = std::getenv("TESSERA_SHARED_DATA_DIR")) candidates.push_back(fs::path(env) / rel);
+  if (const char* env = std::getenv("TESSERA_TEST_DATA_DIR")) candidates.push_back(fs::path(env) / rel);
   std::error_code ec;
   const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  if (!ec) {
-    // <root>/<build>/bin/tessera -> <root>/../shared/data
-    candidates.push_back(exe.parent_path().parent_path().parent_path().parent_path() / "shared/data" / rel);
+  if (!ec) candidates.push_back(exe.parent_path().parent_path().parent_path() / "tests/data" / rel);
+  candidates.push_back(fs::current_path() / "tests/data" / rel);
+  std::string tried;
+  for (const auto& c : candidates) {
+    if (fs::is_regular_file(c)) return c;
+    tried += (tried.empty() ? "" : ", ") + c.string();
   }
-  candidates.push_back(fs::current_path() / "../shared/data" / rel);
-  for (const auto& c : candidates)
-    if (fs::exists(c)) return c;
-  fail_input("rpc benchmarks: cannot find ", rel.string(),
-             " (set TESSERA_SHARED_DATA_DIR to the shared data folder)");
+  fail_input("rpc benchmarks: cannot find the test image ", rel.string(), " (tried ", tried,
+             "; run from the repository root or set TESSERA_TEST_DATA_DIR to its tests/data)");
 }
 
 struct Points {

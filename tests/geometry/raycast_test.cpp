@@ -267,7 +267,8 @@ TEST(Raycast, ReadsAUtmGeoTiffDsm) {
 // A DSM that is not on a WGS84 UTM grid is refused, and the message names
 // the file and what is wrong.
 TEST(Raycast, RefusesDsmsOffAWgs84UtmGrid) {
-  const auto dir = test::scratch_dir("dsm-crs");
+  const testing::TempDir scratch("dsm-crs");
+  const auto dir = scratch.path();
   GDALAllRegister();
   auto write = [&](const char* name, int epsg) {
     const auto path = dir / name;

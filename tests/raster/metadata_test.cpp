@@ -15,6 +15,7 @@
 #include "tessera/core/error.hpp"
 #include "tessera/raster/gdal_io.hpp"
 #include "temp_dir.hpp"
+#include "test_data.hpp"
 
 namespace fs = std::filesystem;
 using namespace tessera;
@@ -22,11 +23,7 @@ using namespace tessera::raster;
 
 namespace {
 
-fs::path pleiades(const char* name) {
-  const fs::path p = fs::path(TESSERA_SHARED_DATA_DIR) / "pleiades-reunion-pair" / name;
-  if (!fs::exists(p)) ADD_FAILURE() << "shared test data missing: " << p << " (see ../shared/data/README.md)";
-  return p;
-}
+fs::path pleiades(const char* name) { return tessera::testing::test_data(std::string("pleiades-reunion-pair/") + name); }
 
 template <class F>
 std::string input_error_of(F&& f) {

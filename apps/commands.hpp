@@ -11,8 +11,11 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+
 #include <cstdint>
 #include <string>
+
+#include "tessera/core/stream.hpp"
 
 namespace tessera::app {
 
@@ -22,8 +25,21 @@ struct EngineFlags {
   std::string memory = "512M";
   int threads = 0;
   std::int64_t memory_bytes() const;
+  // What a command that reads or writes through GDAL gives GDAL's block
+  // cache out of --memory: an eighth of it, at most 16 MiB.
+  std::int64_t gdal_cache_bytes() const;
+  // The engine's share: --threads, and --memory less the GDAL cache when
+  // the command uses GDAL.
+  StreamOptions stream(bool uses_gdal) const;
 };
 void add_engine_flags(CLI::App& cmd, EngineFlags& flags);
+
+// In libtessera-gdal.so, at the start of every command: the process-wide
+// settings a command of the tessera tool owns (the library never changes
+// them): GDAL's block cache to flags.gdal_cache_bytes(), and OpenCV's own
+// threads to one, since the engine's workers are the parallelism (OpenCV's
+// TBB arena beside them only competes for the cores).
+void apply_gdal_process_settings(const EngineFlags& flags);
 
 // tessera bench KERNEL ... (bench.cpp; executable)
 void register_bench_command(CLI::App& app);

@@ -235,9 +235,8 @@ void run_demo(const DemoArgs& a) {
   if (out.empty()) fail_input("demo: --out must name a folder");
   fs::create_directories(out / "images");
   fs::create_directories(out / "quicklooks");
-  StreamOptions so;
-  so.memory_budget = a.engine.memory_bytes();
-  so.threads = a.engine.threads;
+  apply_gdal_process_settings(a.engine);
+  const StreamOptions so = a.engine.stream(/*uses_gdal=*/true);
   StepLog log;
 
   // 1. The scene, a little larger than the images' footprint.
@@ -292,7 +291,8 @@ void run_demo(const DemoArgs& a) {
   nlohmann::json summary = {
       {"size", a.size},
       {"seed", a.seed},
-      {"memory_budget_mb", double(so.memory_budget) / double(MiB)},
+      {"memory_budget_mb", double(a.engine.memory_bytes()) / double(MiB)},
+      {"gdal_cache_mb", double(a.engine.gdal_cache_bytes()) / double(MiB)},
       {"height_range_m", {h_min, h_max}},
       {"rpc_fit_check_rms_px", {views[0].fit.summary.check_rms_px, views[1].fit.summary.check_rms_px}},
       {"rectified", {rect.plan.width, rect.plan.height}},
@@ -339,7 +339,8 @@ void run_demo(const DemoArgs& a) {
             << "), " << 100 * density << "% of the image matched\n"
             << "  time                " << total.seconds() << " s (render " << log.seconds("render") << ", rectify "
             << log.seconds("rectify") << ", match " << log.seconds("match") << ")\n"
-            << "  peak memory         " << peak_rss_mb() << " MiB (budget " << so.memory_budget / MiB << " MiB)\n"
+            << "  peak memory         " << peak_rss_mb() << " MiB (--memory " << a.engine.memory_bytes() / MiB
+            << " MiB)\n"
             << "  outputs             " << fs::absolute(out).string() << "\n";
 }
 

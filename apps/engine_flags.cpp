@@ -4,9 +4,20 @@
 #include "commands.hpp"
 #include "tessera/core/units.hpp"
 
+#include <algorithm>
+
 namespace tessera::app {
 
 std::int64_t EngineFlags::memory_bytes() const { return parse_byte_size(memory); }
+
+std::int64_t EngineFlags::gdal_cache_bytes() const { return std::min<std::int64_t>(memory_bytes() / 8, 16 * MiB); }
+
+StreamOptions EngineFlags::stream(bool uses_gdal) const {
+  StreamOptions so;
+  so.threads = threads;
+  so.memory_budget = memory_bytes() - (uses_gdal ? gdal_cache_bytes() : 0);
+  return so;
+}
 
 void add_engine_flags(CLI::App& cmd, EngineFlags& flags) {
   cmd.add_option("--memory", flags.memory, "Memory budget for tiles in flight (e.g. 256M, 2G)")

@@ -7,16 +7,24 @@
 // that `tessera bench` looks up. tests/raster/cli_test.cpp checks the names
 // against kGdalCommands / kGdalBenchKernels, the lists `tessera --help` shows
 // when this library is not loaded.
+#include <opencv2/core/utility.hpp>
+
 #include "bench.hpp"
 #include "commands.hpp"
 #include "plugins.hpp"
 #include "tessera/core/error.hpp"
+#include "tessera/raster/gdal_io.hpp"
 
 namespace tessera::app {
 
 namespace {
 BenchRegistrar g_registrar = nullptr;
 }  // namespace
+
+void apply_gdal_process_settings(const EngineFlags& flags) {
+  raster::set_gdal_cache_bytes(flags.gdal_cache_bytes());
+  cv::setNumThreads(1);
+}
 
 void register_bench_case(BenchCase c) {
   TESSERA_ASSERT(g_registrar != nullptr, "bench case '", c.kernel, "' registered before the library was loaded");

@@ -137,10 +137,9 @@ void run_match(const MatchFlags& f) {
   std::unique_ptr<ChipFile> rdisp;
   if (!f.right_out.empty()) rdisp = scratch_chip(f.right_out, "disparity", ri.width, ri.height, f.tile);
 
-  StreamOptions so;
+  apply_gdal_process_settings(f.engine);
+  StreamOptions so = f.engine.stream(/*uses_gdal=*/true);
   so.tile_width = so.tile_height = f.tile;
-  so.threads = f.engine.threads;
-  so.memory_budget = f.engine.memory_bytes();
   i64 last_percent = -1;
   so.progress = [&last_percent](i64 done, i64 total) {
     const i64 percent = total > 0 ? 100 * done / total : 100;

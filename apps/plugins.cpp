@@ -62,6 +62,7 @@ const GdalLibrary& gdal_library() {
     l.open_raster = resolve<decltype(tessera_gdal_open_raster)>("gdal", why, "tessera_gdal_open_raster");
     l.check_tiff = resolve<decltype(tessera_gdal_check_tiff)>("gdal", why, "tessera_gdal_check_tiff");
     l.export_tiff = resolve<decltype(tessera_gdal_export_tiff)>("gdal", why, "tessera_gdal_export_tiff");
+    l.apply_settings = resolve<decltype(tessera_gdal_apply_settings)>("gdal", why, "tessera_gdal_apply_settings");
     lib = l;
   });
   return lib;

@@ -83,6 +83,9 @@ struct GdalLibrary {
   // merged under `metadata`); returns the summary line.
   std::string (*export_tiff)(const ChipFile& chip, const std::string& out, const TiffFlags& flags, int threads,
                              const Metadata& metadata);
+  // apply_gdal_process_settings (commands.hpp) for a command of the executable
+  // that reads or writes through GDAL.
+  void (*apply_settings)(const std::string& memory, int threads);
 };
 const GdalLibrary& gdal_library();
 
@@ -106,6 +109,7 @@ void tessera_gdal_register_commands(CLI::App& app);
 void tessera_gdal_register_bench_cases(tessera::app::BenchRegistrar registrar);
 std::unique_ptr<tessera::RasterSource> tessera_gdal_open_raster(const std::string& path);
 void tessera_gdal_check_tiff(const tessera::app::TiffFlags& flags);
+void tessera_gdal_apply_settings(const std::string& memory, int threads);
 std::string tessera_gdal_export_tiff(const tessera::ChipFile& chip, const std::string& out,
                                      const tessera::app::TiffFlags& flags, int threads,
                                      const tessera::Metadata& metadata);

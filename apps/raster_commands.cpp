@@ -70,10 +70,11 @@ void register_raster_commands(CLI::App& app) {
   add_engine_flags(*cmd, *engine);
   cmd->callback([=] {
     opt->interpolation = raster::parse_interpolation(*interp);
-    opt->stream.tile_width = opt->stream.tile_height = *tile;
-    opt->stream.threads = engine->threads;
-    opt->stream.memory_budget = engine->memory_bytes();
     const bool to_tiff = is_geotiff_name(*out_path);
+    const bool uses_gdal = to_tiff || !starts_with_chip_magic(*src_path) || !starts_with_chip_magic(*map_path);
+    if (uses_gdal) gdal_library().apply_settings(engine->memory, engine->threads);
+    opt->stream = engine->stream(uses_gdal);
+    opt->stream.tile_width = opt->stream.tile_height = *tile;
     if (to_tiff) gdal_library().check_tiff(*tiff);  // before any pixel moves
     const auto src = open_input(*src_path);
     const auto map = open_input(*map_path);

@@ -51,6 +51,7 @@ void register_raster_gdal_commands(CLI::App& app) {
     add_tiff_flags(*cmd, *tiff);
     add_engine_flags(*cmd, *engine);
     cmd->callback([in, out, engine, tiff] {
+      apply_gdal_process_settings(*engine);
       const auto src = raster::open_raster(*in);
       if (is_geotiff_name(*out)) {
         raster::GeoTiffOptions o = tiff_options(*tiff, engine->threads);
@@ -88,6 +89,7 @@ void register_raster_gdal_commands(CLI::App& app) {
     cmd->add_flag("--no-legend", *no_legend, "Do not write the OUT.json legend");
     add_engine_flags(*cmd, *engine);
     cmd->callback([=] {
+      apply_gdal_process_settings(*engine);
       opt->colormap = raster::parse_colormap(*colormap);
       if (!percentiles->empty()) opt->low_percentile = (*percentiles)[0], opt->high_percentile = (*percentiles)[1];
       if (!range->empty()) opt->low_value = (*range)[0], opt->high_value = (*range)[1];
@@ -107,6 +109,13 @@ std::unique_ptr<tessera::RasterSource> tessera_gdal_open_raster(const std::strin
 }
 
 void tessera_gdal_check_tiff(const tessera::app::TiffFlags& flags) { tessera::app::tiff_options(flags, 1); }
+
+void tessera_gdal_apply_settings(const std::string& memory, int threads) {
+  tessera::app::EngineFlags flags;
+  flags.memory = memory;
+  flags.threads = threads;
+  tessera::app::apply_gdal_process_settings(flags);
+}
 
 std::string tessera_gdal_export_tiff(const tessera::ChipFile& chip, const std::string& out,
                                      const tessera::app::TiffFlags& flags, int threads,

@@ -60,8 +60,8 @@ void register_rectify_commands(CLI::App& app) {
     }
     o.min_matches = a->min_matches;
     o.interpolation = raster::parse_interpolation(a->interp);
-    o.stream.memory_budget = a->engine.memory_bytes();
-    o.stream.threads = a->engine.threads;
+    apply_gdal_process_settings(a->engine);
+    o.stream = a->engine.stream(/*uses_gdal=*/true);
     auto ref_pixels = raster::GdalSource::open(a->ref);
     auto sec_pixels = raster::GdalSource::open(a->sec);
     stereo::StereoImage ref{ref_pixels.get(), geometry::read_rpc(a->ref), a->ref};

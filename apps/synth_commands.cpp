@@ -40,9 +40,9 @@ void register_synth_commands(CLI::App& app) {
   cmd->callback([args] {
     stereo::SyntheticAoiOptions o = args->options;
     o.out_dir = args->out;
+    apply_gdal_process_settings(args->engine);
+    o.stream = args->engine.stream(/*uses_gdal=*/true);
     o.stream.tile_width = o.stream.tile_height = args->tile;
-    o.stream.threads = args->engine.threads;
-    o.stream.memory_budget = args->engine.memory_bytes();
     const stereo::SyntheticAoiSummary s = stereo::write_synthetic_aoi(o);
     std::printf("%s\n", s.brief().c_str());
   });

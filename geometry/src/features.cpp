@@ -100,6 +100,26 @@ KeypointSet detect_sift(View<const float> window, const SiftOptions& options) {
   return out;
 }
 
+std::int64_t sift_detect_bytes(i64 width, i64 height, const SiftOptions& options) {
+  const double pixels = double(std::max<i64>(width, 0)) * double(std::max<i64>(height, 0));
+  const double pyramid = double(2 * options.octave_layers + 5) * 4.0 * 4.0 / 3.0 * sizeof(float);
+  const double doubling = (1.0 + 4.0 + 4.0) * sizeof(float);  // float copy, upscaled, blurred base
+  const double ours = 2.0;                                     // 8-bit image and mask
+  const double raw_keypoints = double(sizeof(cv::KeyPoint)) * 2.0 / 16.0;  // vector growth x2
+  const double kept = double(options.max_keypoints) * (128 * sizeof(float) + sizeof(Keypoint) + sizeof(cv::KeyPoint));
+  return static_cast<std::int64_t>(pixels * (pyramid + doubling + ours + raw_keypoints) + kept);
+}
+
+std::int64_t sift_match_bytes(const Rect& window1, const Rect& window2, const SiftMatchOptions& options) {
+  const std::int64_t one = sift_detect_bytes(window1.width, window1.height, options.sift);
+  const std::int64_t two = sift_detect_bytes(window2.width, window2.height, options.sift);
+  // The first set is kept while the second is detected; matching keeps a
+  // nearest-pair record per keypoint each way and the candidate matches.
+  const std::int64_t kept = std::int64_t{options.sift.max_keypoints} * (128 * 4 + 64);
+  const std::int64_t matching = std::int64_t{options.sift.max_keypoints} * (2 * 32 + sizeof(Match));
+  return std::max({one, two + kept, 2 * kept + matching});
+}
+
 namespace {
 
 // The reference: OpenCV's brute-force matcher both ways (two full passes).

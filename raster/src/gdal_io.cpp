@@ -77,24 +77,15 @@ void replace_nodata_by_nan(const AnyView& dst, double nodata) {
 
 }  // namespace
 
-namespace {
-constexpr GIntBig kGdalCacheBytes = 16LL << 20;
-}  // namespace
-
 void ensure_gdal_registered() {
   static std::once_flag once;
-  std::call_once(once, [] {
-    GDALAllRegister();
-    // GDAL's block cache defaults to 5% of physical memory (1.2 GB on our
-    // 24 GB machines), outside any budget of ours: a streamed job reads each
-    // block about once, so a small cache costs nothing and keeps peak RSS
-    // near the budget. Measured on `tessera remap` GeoTIFF -> GeoTIFF, 5000^2,
-    // --memory 32M: a 64 MiB cache gave 0.87 s and 160 MiB peak RSS, 16 MiB
-    // 0.66 s and 112 MiB, 4 MiB 0.70 s and 100 MiB (overlapping source
-    // windows re-read some blocks, so a little cache still pays).
-    // GDAL_CACHEMAX (environment or config) still wins.
-    if (CPLGetConfigOption("GDAL_CACHEMAX", nullptr) == nullptr) GDALSetCacheMax64(kGdalCacheBytes);
-  });
+  std::call_once(once, [] { GDALAllRegister(); });
+}
+
+std::int64_t set_gdal_cache_bytes(std::int64_t bytes) {
+  ensure_gdal_registered();
+  if (CPLGetConfigOption("GDAL_CACHEMAX", nullptr) == nullptr) GDALSetCacheMax64(std::max<std::int64_t>(bytes, 0));
+  return GDALGetCacheMax64();
 }
 
 std::string format_geotransform(const GeoTransform& gt) {

@@ -321,14 +321,13 @@ std::vector<TileGeometry> tile_geometries(const StereoImage& ref, const StereoIm
   auto heights_of = [heights, scene](const Tile& t) {
     return heights->empty() ? scene : heights->at(static_cast<std::size_t>(t.id));
   };
-  const i64 padded_side = options.tile + 2 * options.overlap;
   const Kernel<TileGeometries> kernel{
       .spec = {.name = "tile_rectification",
                .halo = options.overlap,
                .inputs = {{.name = "reference", .edge = EdgePolicy::Nodata},
                           {.name = "secondary", .edge = EdgePolicy::Nodata, .window = Window::Planned}}},
       .plan =
-          [&ref, &sec, options, heights_of, sec_extent, padded_side](const PlanContext& p) {
+          [&ref, &sec, options, heights_of, sec_extent](const PlanContext& p) {
             // Where the tile is searched for in the secondary: its read rect
             // through the RPCs at both ends of its heights, plus the prior's margin.
             std::vector<Vector2d> pts;
@@ -339,8 +338,9 @@ std::vector<TileGeometry> tile_geometries(const StereoImage& ref, const StereoIm
                 if (q.allFinite()) pts.push_back(q);
               }
             const Rect w = bounding_rect(pts, options.sift_prior_px + 8).intersect(sec_extent);
-            // SIFT's scale space holds about a dozen float images of each window.
-            return TilePlan{.windows = {Rect{}, w}, .tile_bytes = 48 * (w.area() + padded_side * padded_side)};
+            const Rect padded = p.tile.core.expanded(options.overlap);
+            return TilePlan{.windows = {Rect{}, w},
+                            .tile_bytes = w.empty() ? 0 : geometry::sift_match_bytes(padded, w, options.sift)};
           },
       .run =
           [&ref, &sec, options, heights_of, h_mid](const auto& ctx, const TileInputs& in, const TileOutputs&) {
@@ -782,33 +782,63 @@ RectificationEvaluation evaluate_rectification(const StereoImage& ref, const Ste
     ++ev.histogram[b];
   }
 
-  // SIFT between the rectified chips on up to 3 x 3 windows spread over the
-  // frame; the secondary window is widened by the disparity range.
+  // SIFT between the rectified chips on 3 x 3 windows spread over the
+  // frame; the secondary window is widened by the disparity range. Streamed:
+  // a grid of 3 x 3 one-pixel tiles carries the nine jobs (in the order of
+  // the windows, row by row), each tile's plan giving its windows and the
+  // SIFT memory they need.
   std::vector<double> sift_dy, refined_dy;
-  const i64 win = std::min<i64>(options.tile, std::min(plan.width, plan.height));
-  for (int j = 0; j < 3; ++j)
-    for (int i = 0; i < 3; ++i) {
-      const i64 x = (plan.width - win) * i / 2, y = (plan.height - win) * j / 2;
-      const Rect w1 = Rect{x, y, win, win}.intersect(ref_rectified.info().extent());
-      const Rect w2 = w1.expanded(std::max<i64>(0, -static_cast<i64>(std::floor(plan.disparity_min))), 0,
-                                  std::max<i64>(0, static_cast<i64>(std::ceil(plan.disparity_max))), 0)
-                          .intersect(sec_rectified.info().extent());
-      if (w1.empty() || w2.empty()) continue;
-      Image<float> a(w1), b(w2);
-      ref_rectified.read(0, w1, AnyView::of(a.view()));
-      sec_rectified.read(0, w2, AnyView::of(b.view()));
-      geometry::SiftMatchOptions mo = options.sift;
-      mo.prior_F.reset();
-      try {
-        const auto m = geometry::match_sift(a.cview(), b.cview(), mo);
-        for (Match mm : m.matches) {
-          sift_dy.push_back(mm.p1.y() - mm.p2.y());
-          if (refine_ncc(a.cview(), b.cview(), mm)) refined_dy.push_back(mm.p1.y() - mm.p2.y());
-        }
-      } catch (const InputError&) {
-        // A window without texture has nothing to say here.
+  {
+    const Rect frame = ref_rectified.info().extent();
+    const i64 win = std::min<i64>(options.tile, std::min(plan.width, plan.height));
+    const i64 widen_left = std::max<i64>(0, -static_cast<i64>(std::floor(plan.disparity_min)));
+    const i64 widen_right = std::max<i64>(0, static_cast<i64>(std::ceil(plan.disparity_max)));
+    const Rect sec_frame = sec_rectified.info().extent();
+    struct RowDifferences {
+      std::vector<double> sift, refined;
+      void operator+=(const RowDifferences& o) {
+        sift.insert(sift.end(), o.sift.begin(), o.sift.end());
+        refined.insert(refined.end(), o.refined.begin(), o.refined.end());
       }
-    }
+    };
+    geometry::SiftMatchOptions mo = options.sift;
+    mo.prior_F.reset();
+    const i64 W = plan.width, H = plan.height;
+    const Kernel<RowDifferences> kernel{
+        .spec = {.name = "rectified-sift-rows",
+                 .inputs = {{.name = "reference", .edge = EdgePolicy::Nodata, .window = Window::Planned},
+                            {.name = "secondary", .edge = EdgePolicy::Nodata, .window = Window::Planned}}},
+        .plan =
+            [=](const PlanContext& p) {
+              const i64 x = (W - win) * p.tile.col / 2, y = (H - win) * p.tile.row / 2;
+              const Rect w1 = Rect{x, y, win, win}.intersect(frame);
+              const Rect w2 = w1.expanded(widen_left, 0, widen_right, 0).intersect(sec_frame);
+              if (w1.empty() || w2.empty()) return TilePlan{.windows = {Rect{}, Rect{}}};
+              return TilePlan{.windows = {w1, w2}, .tile_bytes = geometry::sift_match_bytes(w1, w2, mo)};
+            },
+        .run =
+            [mo](const auto&, const TileInputs& in, const TileOutputs&) {
+              const View<const float> a = in.get<float>(0), b = in.get<float>(1);
+              RowDifferences d;
+              if (a.empty() || b.empty()) return d;
+              try {
+                const auto m = geometry::match_sift(a, b, mo);
+                for (Match mm : m.matches) {
+                  d.sift.push_back(mm.p1.y() - mm.p2.y());
+                  if (refine_ncc(a, b, mm)) d.refined.push_back(mm.p1.y() - mm.p2.y());
+                }
+              } catch (const InputError&) {
+                // A window without texture has nothing to say here.
+              }
+              return d;
+            }};
+    StreamOptions so = options.stream;
+    so.extent = Rect{0, 0, 3, 3};
+    so.tile_width = so.tile_height = 1;
+    const RowDifferences d = stream(kernel, {&ref_rectified, &sec_rectified}, {}, so).summary;
+    sift_dy = d.sift;
+    refined_dy = d.refined;
+  }
   const RowStats sift = row_stats(sift_dy), refined = row_stats(refined_dy);
   ev.sift_matches = sift.count;
   ev.sift_mean_dy = sift.mean_abs;

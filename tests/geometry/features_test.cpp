@@ -7,7 +7,11 @@
 #include <gdal.h>
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <cstdio>
+#include <fstream>
 
 #include "tessera/core/error.hpp"
 #include "test_data.hpp"
@@ -169,6 +173,61 @@ TEST(Features, BandSearchAgreesWithBruteForceOnTheRealPair) {
               0.01 * static_cast<double>(all_cv.ratio_matches) + 1);
   EXPECT_NEAR(static_cast<double>(all.matches.size()), static_cast<double>(all_cv.matches.size()),
               0.01 * static_cast<double>(all_cv.matches.size()) + 1);
+}
+
+}  // namespace
+}  // namespace tessera::geometry
+
+namespace tessera::geometry {
+namespace {
+
+// Resident-set figures of this process from /proc/self/status (KiB).
+long status_kib(const char* key) {
+  std::ifstream in("/proc/self/status");
+  std::string k;
+  long v = -1;
+  while (in >> k) {
+    if (k == key) {
+      in >> v;
+      return v;
+    }
+    std::getline(in, k);
+  }
+  return -1;
+}
+
+// The declared SIFT memory bounds what detection really holds: measured in a
+// forked child (its peak resident set reset first, through clear_refs) on a
+// real textured window, two-sided so that a gross overestimate fails too.
+TEST(Features, DeclaredSiftMemoryBoundsTheMeasuredPeak) {
+  const Image<float> win = read_window(tessera::testing::pleiades(1), Rect{0, 0, 1000, 1000});
+  SiftOptions o;
+  o.max_keypoints = 2000;
+  const std::int64_t declared = sift_detect_bytes(1000, 1000, o);
+  int fds[2];
+  ASSERT_EQ(pipe(fds), 0);
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    { std::ofstream("/proc/self/clear_refs") << "5"; }
+    const long before = status_kib("VmRSS:");
+    const KeypointSet k = detect_sift(win.cview(), o);
+    const long grown = status_kib("VmHWM:") - before;
+    const long out[2] = {grown, static_cast<long>(k.keypoints.size())};
+    if (write(fds[1], out, sizeof out) != sizeof out) _exit(2);
+    _exit(0);
+  }
+  long got[2] = {0, 0};
+  ASSERT_EQ(read(fds[0], got, sizeof got), static_cast<ssize_t>(sizeof got));
+  int status = 0;
+  waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+  const double measured = double(got[0]) * 1024.0;
+  std::printf("SIFT on 1000 x 1000: %ld keypoints, peak growth %.1f MiB, declared %.1f MiB\n", got[1],
+              measured / double(1 << 20), double(declared) / double(1 << 20));
+  EXPECT_GT(got[1], 100);
+  EXPECT_LE(measured, double(declared));
+  EXPECT_GE(measured, 0.4 * double(declared)) << "the declaration is far above what SIFT holds";
 }
 
 }  // namespace

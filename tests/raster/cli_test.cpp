@@ -186,6 +186,32 @@ TEST(Cli, MissingFilesAreClearErrors) {
   EXPECT_TRUE(mentions(r.err, "does not exist")) << r.err;
 }
 
+// Bad input found inside a tile (a corrupt compressed block of the source,
+// read by the engine in the middle of the job) keeps its tier: exit code 1,
+// a message naming the file and the kernel's tile, and no output file.
+TEST(Cli, InputErrorsInsideATileExitWithOne) {
+  TempDir dir("cli");
+  write_chip(dir / "src.chip", 256, false);
+  write_chip(dir / "map.chip", 256, true);
+  RunResult r = run(dir, "convert '" + (dir / "src.chip").string() + "' '" + (dir / "src.tif").string() +
+                             "' --compression deflate --block 64");
+  ASSERT_EQ(r.code, 0) << r.err;
+  {
+    // Overwrite the middle of the file (compressed tile data) with garbage.
+    std::fstream f(dir / "src.tif", std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(static_cast<std::streamoff>(fs::file_size(dir / "src.tif") / 2));
+    const std::string junk(4096, '\x5a');
+    f.write(junk.data(), static_cast<std::streamsize>(junk.size()));
+  }
+  r = run(dir, "remap '" + (dir / "src.tif").string() + "' '" + (dir / "map.chip").string() + "' '" +
+                   (dir / "out.chip").string() + "'");
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_TRUE(mentions(r.err, "src.tif")) << r.err;
+  EXPECT_TRUE(mentions(r.err, "kernel 'remap' failed on tile")) << r.err;
+  EXPECT_FALSE(mentions(r.err, "internal error")) << r.err;
+  EXPECT_FALSE(fs::exists(dir / "out.chip"));
+}
+
 TEST(Cli, GdalLibraryRegistersWhatTheExecutableAnnounces) {
   const fs::path lib = fs::path(TESSERA_BINARY_DIR) / "bin" / TESSERA_PLUGIN_RELDIR / "libtessera-gdal.so";
   void* handle = dlopen(lib.c_str(), RTLD_NOW | RTLD_LOCAL);

@@ -73,6 +73,16 @@ struct KeypointSet {
 // Detects SIFT keypoints (and descriptors) in one window.
 KeypointSet detect_sift(View<const float> window, const SiftOptions& options = {});
 
+// The memory detect_sift holds at its peak for a window of width x height
+// pixels, to declare in a memory budget. OpenCV's SIFT doubles the image
+// first, then keeps octave_layers + 3 Gaussian and octave_layers + 2
+// difference-of-Gaussian float images per octave, each octave a quarter of
+// the one before: (2 L + 5) x 4 x 4/3 floats per window pixel, plus the
+// doubling's temporaries, our 8-bit copy and mask, every raw keypoint it
+// finds (bounded here by one per 16 pixels, far above what textured tiles
+// give) and the descriptors of the kept ones.
+std::int64_t sift_detect_bytes(i64 width, i64 height, const SiftOptions& options = {});
+
 enum class SiftMatcher {
   OnePass,           // every pair compared once for both directions (default; same matches as the reference)
   EpipolarBand,      // only pairs inside the prior's epipolar band (one-pass without a prior)
@@ -106,5 +116,8 @@ struct SiftMatchSummary {
 
 SiftMatchSummary match_sift(View<const float> window1, View<const float> window2,
                             const SiftMatchOptions& options = {});
+// The same for match_sift on two windows: one detection at a time, then
+// both kept sets and the matching.
+std::int64_t sift_match_bytes(const Rect& window1, const Rect& window2, const SiftMatchOptions& options = {});
 
 }  // namespace tessera::geometry

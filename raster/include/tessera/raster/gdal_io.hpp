@@ -87,8 +87,18 @@ Metadata rpc_metadata(const Metadata& md);
 
 // Makes sure GDAL's drivers are registered (idempotent, thread-safe). Every
 // function of this module that opens a dataset calls it; tests and apps that
-// use GDAL directly may.
+// use GDAL directly may. It changes no other setting of GDAL's.
 void ensure_gdal_registered();
+
+// Sets GDAL's block cache, a process-wide setting that the library itself
+// never changes (GDAL's default is 5 % of physical memory, outside any
+// budget). Applications that stream under a memory budget set it once and
+// count it in their budget: a streamed job reads each block about once, so a
+// small cache costs little (measured on `tessera remap` GeoTIFF -> GeoTIFF,
+// 5000^2, --memory 32M: 64 MiB 0.87 s and 160 MiB peak RSS, 16 MiB 0.66 s
+// and 112 MiB, 4 MiB 0.70 s and 100 MiB). GDAL_CACHEMAX (environment or
+// config) wins: then nothing changes. Returns the cache size in effect.
+std::int64_t set_gdal_cache_bytes(std::int64_t bytes);
 
 class GdalSource final : public RasterSource {
  public:

@@ -9,11 +9,17 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <fstream>
+#include <functional>
+#include <iostream>
 #include <limits>
 #include <random>
 
 #include "tessera/core/error.hpp"
+#include "tessera/core/chip_file.hpp"
 #include "tessera/core/raster_source.hpp"
+#include "tessera/core/units.hpp"
+#include "temp_dir.hpp"
 #include "tessera/raster/gdal_io.hpp"
 #include "test_data.hpp"
 
@@ -341,3 +347,97 @@ TEST(Remap, StreamsStraightFromAGeoTiff) {
     for (i64 x = 0; x < 600; ++x) valid += !std::isnan(from_file(x, y));
   EXPECT_EQ(valid, 600 * 500);  // the map stays inside the 1024 x 1024 crop
 }
+
+namespace tessera::raster {
+namespace {
+
+std::int64_t peak_rss_bytes() {
+  std::ifstream status("/proc/self/status");
+  std::string key;
+  while (status >> key) {
+    if (key == "VmHWM:") {
+      std::int64_t kib = 0;
+      status >> kib;
+      return kib * 1024;
+    }
+    std::getline(status, key);
+  }
+  return -1;
+}
+
+// A raster computed on demand: the pixels of a function of (x, y), any size,
+// no memory beyond the window asked for.
+class FunctionRaster final : public RasterSource {
+ public:
+  using Fn = std::function<float(int band, i64 x, i64 y)>;
+  FunctionRaster(i64 size, int bands, Fn fn) : size_(size), bands_(bands), fn_(std::move(fn)) {}
+  RasterInfo info() const override { return RasterInfo{size_, size_, bands_, PixelType::F32, std::nullopt}; }
+  void read(int band, const Rect& window, const AnyView& dst) const override {
+    const View<float> v = dst.as<float>();
+    for (i64 y = window.y; y < window.bottom(); ++y)
+      for (i64 x = window.x; x < window.right(); ++x) v(x, y) = fn_(band, x, y);
+  }
+  std::string describe() const override { return "function raster"; }
+
+ private:
+  i64 size_;
+  int bands_;
+  Fn fn_;
+};
+
+// A kernel with data-dependent windows on a chip far larger than the budget:
+// a 20000 x 20000 output (1.6 GB on disk) through a rotated, shifted map,
+// with 64 MiB. The windows are planned inside the budget from the map; the
+// process's peak resident set (planning included) grows by at most the
+// budget plus 64 MiB.
+TEST(Remap, HugeChipStreamsWithinBudgetIncludingItsPlanning) {
+  testing::TempDir dir("remap-budget");
+  constexpr i64 side = 20000;
+  const std::int64_t budget = 64 << 20;
+  // A slight rotation about the centre plus a shift: every tile's window is
+  // its own, displaced from the tile.
+  const double c = std::cos(0.01), s = std::sin(0.01), mid = side / 2.0;
+  const FunctionRaster map(side, 2, [=](int band, i64 x, i64 y) {
+    const double dx = double(x) - mid, dy = double(y) - mid;
+    return static_cast<float>(band == 0 ? mid + c * dx - s * dy + 37.25 : mid + s * dx + c * dy - 11.5);
+  });
+  const FunctionRaster source(side, 1, [](int, i64 x, i64 y) { return static_cast<float>(0.001 * x + 0.002 * y); });
+  const std::int64_t rss_before = peak_rss_bytes();
+  ChipInfo info;
+  info.width = info.height = side;
+  info.type = PixelType::F32;
+  auto out = ChipFile::create(dir / "out.chip", info);
+  RemapOptions o;
+  o.stream.memory_budget = budget;
+  o.stream.threads = 2;
+  // Let the budget, not the default cap, decide how many tiles are in flight.
+  o.stream.max_tiles_in_flight = 1000;
+  const RemapSummary r = remap(source, map, *out, o);
+  EXPECT_LE(r.stream.accounted_peak, budget);
+  EXPECT_GT(r.stream.accounted_peak, budget / 2) << "the budget was not used: the test proves nothing";
+  EXPECT_GT(r.stream.plan_bytes, 0);
+  EXPECT_EQ(r.stream.tiles, 40 * 40);
+  EXPECT_GT(r.largest_window, 500 * 500);
+  const std::int64_t rss = peak_rss_bytes();
+  EXPECT_LE(rss - rss_before, budget + (64 << 20))
+      << "peak RSS " << format_byte_size(rss) << " (before: " << format_byte_size(rss_before) << ")";
+  std::cout << "remap 20000^2 under " << format_byte_size(budget) << ": peak RSS " << format_byte_size(rss)
+            << ", before " << format_byte_size(rss_before) << "; " << r.brief() << "\n";
+  // The linear source is reproduced exactly by bilinear interpolation.
+  for (const auto& [x, y] : {std::pair<i64, i64>{5000, 7000}, {123, 19876}, {19999, 1}, {10000, 10000}}) {
+    Image<float> px(Rect{x, y, 1, 1});
+    out->read<float>(0, px.view());
+    Image<float> m(Rect{x, y, 1, 1}), n(Rect{x, y, 1, 1});
+    map.read(0, px.rect(), AnyView::of(m.view()));
+    map.read(1, px.rect(), AnyView::of(n.view()));
+    const double sx = m(x, y), sy = n(x, y);
+    if (sx < 0 || sy < 0 || sx > side - 1 || sy > side - 1) {
+      EXPECT_TRUE(std::isnan(px(x, y))) << x << "," << y;
+    } else {
+      EXPECT_NEAR(px(x, y), 0.001 * sx + 0.002 * sy, 1e-3) << x << "," << y;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace tessera::raster

@@ -133,19 +133,48 @@ struct TileHeights {
   double mid() const { return 0.5 * (lo + hi); }
 };
 
-// Per tile of the reference grid, in tile order.
-struct TileHeightList {
-  std::vector<TileHeights> heights;
-  void operator+=(const TileHeightList& o) { heights.insert(heights.end(), o.heights.begin(), o.heights.end()); }
+// The DEM's heights under the reference chip, per cell of a fixed grid (so
+// that they do not depend on the rectification's tiles, whose size the
+// engine may change to fit the budget): for each cell, the DEM cells any of
+// its pixels' rays can meet between the DEM's lowest and highest heights
+// (its corners localized at both, taken into the DEM's grid), and the valid
+// heights there.
+class HeightCells {
+ public:
+  static constexpr i64 kCell = 100;  // reference pixels
+
+  struct Cell {
+    Rect core;  // reference pixels
+    TileHeights heights{0, 0};
+    bool known = false;  // valid DEM heights under it
+  };
+  struct List {
+    std::vector<Cell> cells;  // in grid order
+    void operator+=(const List& o) { cells.insert(cells.end(), o.cells.begin(), o.cells.end()); }
+  };
+
+  explicit HeightCells(std::vector<Cell> cells, TileHeights whole) : cells_(std::move(cells)), whole_(whole) {}
+
+  // The heights under a reference rect: the union of the known cells it
+  // meets, or the whole DEM's range when it meets none.
+  TileHeights over(const Rect& r) const {
+    TileHeights h{std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()};
+    for (const Cell& c : cells_)
+      if (c.known && !c.core.intersect(r).empty()) h = TileHeights{std::min(h.lo, c.heights.lo), std::max(h.hi, c.heights.hi)};
+    return std::isfinite(h.lo) ? h : whole_;
+  }
+
+ private:
+  std::vector<Cell> cells_;
+  TileHeights whole_;
 };
 
-// Where a reference tile lies in the DEM's grid: its read rect localized at
-// the DEM's mean height and taken into the DEM's pixels (raster::CrsTransform
+// Where reference pixels' rays meet the DEM's grid (raster::CrsTransform
 // from WGS84, then the DEM's geotransform).
 class DemLocator {
  public:
-  DemLocator(const raster::GdalSource& dem, const fs::path& path, double mean_height)
-      : path_(path), mean_(mean_height), extent_(dem.info().extent()) {
+  DemLocator(const raster::GdalSource& dem, const fs::path& path, TileHeights range)
+      : range_(range), extent_(dem.info().extent()) {
     const auto gt = dem.geotransform();
     if (!gt) fail_input(path.string(), ": the DEM has no geotransform");
     gt_ = *gt;
@@ -155,32 +184,33 @@ class DemLocator {
     to_dem_ = std::make_unique<raster::CrsTransform>(dem.srs_wkt(), path.string());
   }
 
-  // The DEM cells under the reference rect, grown by a margin for the
-  // localization's height error (empty when it misses the DEM).
-  Rect window(const geometry::RpcModel& rpc, const Rect& read) const {
+  // The DEM cells the rays of a reference rect's pixels can meet: its
+  // corners localized at the DEM's lowest and highest heights, plus two
+  // cells for the interpolation between DEM posts (empty when it misses the
+  // DEM).
+  Rect window(const geometry::RpcModel& rpc, const Rect& r) const {
     std::vector<Vector2d> cells;
-    for (const auto& c : corners(read)) {
-      double lon, lat;
-      if (!localize_at(rpc, c, mean_, lon, lat)) continue;
-      double x = lon, y = lat;
-      {
-        // One transformation object for all tiles: not thread-safe.
-        std::lock_guard lock(mutex_);
-        if (!to_dem_->from_wgs84(x, y)) continue;
+    for (const auto& c : corners(r))
+      for (double h : {range_.lo, range_.hi}) {
+        double lon, lat;
+        if (!localize_at(rpc, c, h, lon, lat)) continue;
+        double x = lon, y = lat;
+        {
+          // One transformation object for all tiles: not thread-safe.
+          std::lock_guard lock(mutex_);
+          if (!to_dem_->from_wgs84(x, y)) continue;
+        }
+        // Inverse geotransform (GDAL corner convention), to our pixel centres.
+        const double u = x - gt_[0], v = y - gt_[3];
+        const double col = (gt_[5] * u - gt_[2] * v) / det_ - 0.5;
+        const double row = (-gt_[4] * u + gt_[1] * v) / det_ - 0.5;
+        cells.push_back(Vector2d(col, row));
       }
-      // Inverse geotransform (GDAL corner convention), to our pixel centres.
-      const double u = x - gt_[0], v = y - gt_[3];
-      const double col = (gt_[5] * u - gt_[2] * v) / det_ - 0.5;
-      const double row = (-gt_[4] * u + gt_[1] * v) / det_ - 0.5;
-      cells.push_back(Vector2d(col, row));
-    }
-    const Rect box = bounding_rect(cells);
-    return box.expanded(std::max<i64>(8, box.width / 5)).intersect(extent_);
+    return bounding_rect(cells, 2).intersect(extent_);
   }
 
  private:
-  fs::path path_;
-  double mean_;
+  TileHeights range_;
   Rect extent_;
   std::array<double, 6> gt_{};
   double det_ = 0;
@@ -188,34 +218,30 @@ class DemLocator {
   mutable std::mutex mutex_;
 };
 
-// The heights of the DEM under each reference tile (the tile grid of the
-// rectification: options.tile, options.overlap), plus options.dem_margin_m
-// on both sides; a tile over no valid DEM cell keeps the whole DEM's range.
-// A streamed job over the reference grid: the plan finds each tile's DEM
-// window, the kernel reduces it.
-std::vector<TileHeights> tile_heights_from_dem(const StereoImage& ref, const RectifyOptions& options) {
+// The DEM's heights under the reference, a streamed job over cells of the
+// reference: each cell's plan finds its DEM window, the kernel reduces it;
+// options.dem_margin_m is added on both sides.
+HeightCells height_cells_from_dem(const StereoImage& ref, const RectifyOptions& options) {
   auto dem = raster::GdalSource::open(options.dem);
   const ValueRange whole = raster_range(*dem, 0, options.stream);
   if (whole.empty()) fail_input(options.dem.string(), ": the DEM has no valid height");
-  const auto locator = std::make_shared<const DemLocator>(*dem, options.dem, whole.sum / double(whole.count));
+  const auto locator = std::make_shared<const DemLocator>(*dem, options.dem, TileHeights{whole.min, whole.max});
   const geometry::RpcModel rpc = ref.rpc;
   const double margin = options.dem_margin_m;
-  const Kernel<TileHeightList> kernel{
-      .spec = {.name = "dem-heights",
-               .halo = options.overlap,
-               .inputs = {{.name = "dem", .edge = EdgePolicy::Nodata, .window = Window::Planned}},
-               .min_tile = 0},
-      .plan = [locator, rpc](const PlanContext& p) { return TilePlan{.windows = {locator->window(rpc, p.tile.read)}}; },
+  const Kernel<HeightCells::List> kernel{
+      .spec = {.name = "dem-heights", .inputs = {{.name = "dem", .edge = EdgePolicy::Nodata, .window = Window::Planned}}},
+      .plan = [locator, rpc](const PlanContext& p) { return TilePlan{.windows = {locator->window(rpc, p.tile.core)}}; },
       .run =
-          [whole, margin](const auto&, const TileInputs& in, const TileOutputs&) {
+          [margin](const auto& ctx, const TileInputs& in, const TileOutputs&) {
             const ValueRange r = value_range(in.get<float>(0));
-            const double lo = r.empty() ? whole.min : r.min, hi = r.empty() ? whole.max : r.max;
-            return TileHeightList{{TileHeights{lo - margin, hi + margin}}};
+            HeightCells::Cell c{ctx.tile.core, TileHeights{r.min - margin, r.max + margin}, !r.empty()};
+            return HeightCells::List{{c}};
           }};
   StreamOptions so = options.stream;
-  so.tile_width = so.tile_height = options.tile;
+  so.tile_width = so.tile_height = HeightCells::kCell;
   so.extent = ref.pixels->info().extent();
-  return stream(kernel, {dem.get()}, {}, so).summary.heights;
+  return HeightCells(stream(kernel, {dem.get()}, {}, so).summary.cells,
+                     TileHeights{whole.min - margin, whole.max + margin});
 }
 
 }  // namespace
@@ -314,18 +340,19 @@ void keep_explained_matches(const StereoImage& ref, const StereoImage& sec, cons
 // window inside the budget.
 std::vector<TileGeometry> tile_geometries(const StereoImage& ref, const StereoImage& sec,
                                           const RectifyOptions& options, double h_mid,
-                                          const std::vector<TileHeights>& dem_heights) {
+                                          std::shared_ptr<const HeightCells> dem_heights, StreamSummary& run) {
   const Rect sec_extent = sec.pixels->info().extent();
-  const auto heights = std::make_shared<const std::vector<TileHeights>>(dem_heights);
   const TileHeights scene{options.height_min, options.height_max};
-  auto heights_of = [heights, scene](const Tile& t) {
-    return heights->empty() ? scene : heights->at(static_cast<std::size_t>(t.id));
-  };
+  auto heights_of = [dem_heights, scene](const Tile& t) { return dem_heights ? dem_heights->over(t.read) : scene; };
   const Kernel<TileGeometries> kernel{
+      // Smaller tiles rectify as well (a finer piecewise approximation),
+      // so the engine may shrink them to fit the budget, down to twice the
+      // overlap.
       .spec = {.name = "tile_rectification",
                .halo = options.overlap,
                .inputs = {{.name = "reference", .edge = EdgePolicy::Nodata},
-                          {.name = "secondary", .edge = EdgePolicy::Nodata, .window = Window::Planned}}},
+                          {.name = "secondary", .edge = EdgePolicy::Nodata, .window = Window::Planned}},
+               .min_tile = std::max<i64>(64, 2 * options.overlap)},
       .plan =
           [&ref, &sec, options, heights_of, sec_extent](const PlanContext& p) {
             // Where the tile is searched for in the secondary: its read rect
@@ -385,11 +412,11 @@ std::vector<TileGeometry> tile_geometries(const StereoImage& ref, const StereoIm
   StreamOptions so = options.stream;
   so.tile_width = so.tile_height = options.tile;
   so.extent = ref.pixels->info().extent();
-  std::vector<TileGeometry> out = stream(kernel, {ref.pixels, sec.pixels}, {}, so).summary.tiles;
+  auto result = stream(kernel, {ref.pixels, sec.pixels}, {}, so);
+  run = result.stream;
+  std::vector<TileGeometry> out = std::move(result.summary.tiles);
   for (std::size_t k = 0; k < out.size(); ++k)
     TESSERA_ASSERT(out[k].tile.id == static_cast<i64>(k), "tile geometry ", k, " holds tile ", out[k].tile.id);
-  if (!heights->empty())
-    TESSERA_ASSERT(heights->size() == out.size(), "DEM heights for ", heights->size(), " tiles, ", out.size(), " tiles");
   return out;
 }
 
@@ -549,11 +576,11 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
   const CommonFrame f = chip_frame(ref, sec, options);
   // Each tile's height range: the DEM's heights under it when a DEM is
   // given, else the scene's range.
-  const std::vector<TileHeights> dem_heights =
-      options.dem.empty() ? std::vector<TileHeights>{} : tile_heights_from_dem(ref, options);
-  const std::vector<TileGeometry> geo = tile_geometries(ref, sec, options, f.h_mid, dem_heights);
-
+  std::shared_ptr<const HeightCells> dem_heights;
+  if (!options.dem.empty()) dem_heights = std::make_shared<const HeightCells>(height_cells_from_dem(ref, options));
   RectificationPlan plan;
+  const std::vector<TileGeometry> geo = tile_geometries(ref, sec, options, f.h_mid, dem_heights, plan.stream);
+
   for (const auto& g : geo) {
     plan.tiles_cols = std::max(plan.tiles_cols, g.tile.col + 1);
     plan.tiles_rows = std::max(plan.tiles_rows, g.tile.row + 1);
@@ -619,6 +646,8 @@ nlohmann::json RectificationPlan::to_json() const {
           {"rpc_disparity_range", {rpc_disparity_min, rpc_disparity_max}},
           {"fallback_tiles", fallback_tiles},
           {"borrowed_tiles", borrowed_tiles},
+          {"tile_size", {stream.tile_width, stream.tile_height}},
+          {"fit", stream.fit},
           {"convention",
            "H1, H2 map unrectified (x, y, 1) to the common rectified frame; S1, S2, V are the tile's "
            "rectification before its translation; pixel centres at integers; D = x_sec - x_ref"},

@@ -76,7 +76,11 @@ struct RectifyOptions {
   // force, quadratic in the count) stays a fraction of the job.
   RectifyOptions() { sift.sift.max_keypoints = 2000; }
 
-  i64 tile = 500;                  // tile side on the reference chip (>= 64)
+  // Tile side on the reference chip (>= 64). When the budget cannot hold one
+  // tile of this side with its SIFT windows (about 260 bytes per window
+  // pixel, geometry::sift_detect_bytes), the engine uses smaller tiles, down
+  // to max(64, 2 overlap): RectificationPlan::stream says what it ran.
+  i64 tile = 500;
   i64 overlap = 50;                // pixels added on every side of a tile's core (>= 0)
   double height_min = 0;           // world heights (m above the ellipsoid) the scene spans
   double height_max = 0;           // (height_min < height_max)
@@ -126,6 +130,7 @@ struct RectificationPlan {
   double disparity_min = 0, disparity_max = 0;  // over all tiles
   double rpc_disparity_min = 0, rpc_disparity_max = 0;  // the RPC bounds over all tiles
   i64 fallback_tiles = 0, borrowed_tiles = 0;
+  StreamSummary stream;            // the tile pass: the tile size it ran with, and what fitting the budget changed
   double seconds = 0;
   nlohmann::json to_json() const;  // the tiles.json manifest
 };

@@ -9,6 +9,7 @@
 // `tessera --help` lists every command while start-up loads nothing but the
 // executable's own few libraries.
 #include <CLI/CLI.hpp>
+#include <malloc.h>
 
 #include <algorithm>
 #include <cstdio>
@@ -39,6 +40,13 @@ bool is_gdal_command(std::string_view name) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // One malloc arena for the process. glibc's default (8 per core) lets each
+  // thread's arena keep its own high-water mark of freed memory, and the
+  // large temporaries of OpenCV's SIFT, freed after every tile, are then
+  // resident several times over: `tessera rectify` of a 1500^2 pair under
+  // --memory 128M peaked at 213-273 MiB with the default, 187 MiB with one
+  // arena, at the same CPU time.
+  mallopt(M_ARENA_MAX, 1);
   CLI::App app{"Tessera: out-of-core tiled raster processing and satellite stereo"};
   app.set_version_flag("--version", std::string("tessera ") + TESSERA_VERSION);
   app.require_subcommand(1);

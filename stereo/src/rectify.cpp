@@ -819,7 +819,17 @@ RectificationEvaluation evaluate_rectification(const StereoImage& ref, const Ste
   std::vector<double> sift_dy, refined_dy;
   {
     const Rect frame = ref_rectified.info().extent();
-    const i64 win = std::min<i64>(options.tile, std::min(plan.width, plan.height));
+    // The window side: the plan's tile side, smaller when the budget cannot
+    // hold SIFT on such a window and its widened secondary (each window is
+    // one tile in flight).
+    i64 win = std::min<i64>(plan.stream.tile_width > 0 ? plan.stream.tile_width : options.tile,
+                            std::min(plan.width, plan.height));
+    const i64 widen = std::max<i64>(0, -static_cast<i64>(std::floor(plan.disparity_min))) +
+                      std::max<i64>(0, static_cast<i64>(std::ceil(plan.disparity_max)));
+    while (win > 64 && geometry::sift_match_bytes(Rect{0, 0, win, win}, Rect{0, 0, win + widen, win}, options.sift) >
+                           options.stream.memory_budget / 2)
+      win -= 16;
+    ev.sift_window_px = win;
     const i64 widen_left = std::max<i64>(0, -static_cast<i64>(std::floor(plan.disparity_min)));
     const i64 widen_right = std::max<i64>(0, static_cast<i64>(std::ceil(plan.disparity_max)));
     const Rect sec_frame = sec_rectified.info().extent();
@@ -922,7 +932,8 @@ nlohmann::json RectificationEvaluation::to_json() const {
              "world points on a 3D grid projected with the RPCs into both unrectified chips, through the "
              "inverse maps; |y_ref - y_sec| in rectified pixels"}}},
           {"sift_rows_px",
-           {{"matches", sift_matches},
+           {{"window_px", sift_window_px},
+            {"matches", sift_matches},
             {"mean", sift_mean_dy},
             {"median", sift_median_dy},
             {"mean_signed", sift_mean_signed_dy},

@@ -148,6 +148,7 @@ struct RectificationEvaluation {
   double mean_signed_dy = 0;       // y_ref - y_sec: a constant part is a relative RPC bias
   std::vector<double> histogram_edges;  // px
   std::vector<i64> histogram;
+  i64 sift_window_px = 0;          // side of the 3 x 3 windows SIFT matched the rectified chips on
   i64 sift_matches = 0;            // between the rectified chips
   double sift_mean_dy = 0, sift_median_dy = 0, sift_mean_signed_dy = 0;
   // The same matches refined to sub-pixel by normalised cross-correlation

@@ -33,7 +33,7 @@ raster::GeoTiffOptions tiff_options(const TiffFlags& f, int threads) {
   o.predictor = f.predictor;
   o.block_size = f.block;
   o.threads = threads > 0 ? threads : 1;
-  if (auto e = o.validate(); !e.empty()) fail_input("GeoTIFF output: ", e);
+  o.validate();
   return o;
 }
 

@@ -284,14 +284,14 @@ template Image<double> read_image(const fs::path&, int);
 // ---------------------------------------------------------------------------
 // Import
 
-std::string ImportOptions::validate() const {
-  std::ostringstream err;
-  if (block_width < 16 || block_width > 8192 || block_height < 16 || block_height > 8192)
-    err << "block size " << block_width << " x " << block_height << ": each side must be in 16 .. 8192";
-  else if (buffer_bytes < block_width * block_height * 8)
-    err << "buffer_bytes " << buffer_bytes << ": must hold at least one block (" << block_width * block_height * 8
-        << " bytes for 8-byte pixels)";
-  return err.str();
+void ImportOptions::validate() const {
+  if (block_width < 16 || block_width > 8192)
+    fail_input("import option block_width = ", block_width, ": must be in 16 .. 8192");
+  if (block_height < 16 || block_height > 8192)
+    fail_input("import option block_height = ", block_height, ": must be in 16 .. 8192");
+  if (buffer_bytes < block_width * block_height * 8)
+    fail_input("import option buffer_bytes = ", buffer_bytes, ": must hold at least one block of ", block_width, " x ",
+               block_height, " 8-byte pixels (", block_width * block_height * 8, " bytes)");
 }
 
 std::string ImportSummary::brief() const {
@@ -305,7 +305,7 @@ std::string ImportSummary::brief() const {
 
 ImportSummary copy_to_chip(const RasterSource& src, const fs::path& chip_path, const Metadata& metadata,
                            const ImportOptions& options) {
-  if (auto e = options.validate(); !e.empty()) fail_input("copy of '", src.describe(), "' to a chip: ", e);
+  options.validate();
   const Stopwatch timer;
   const RasterInfo info = src.info();
   if (info.width <= 0 || info.height <= 0 || info.bands < 1)
@@ -357,7 +357,7 @@ ImportSummary copy_to_chip(const RasterSource& src, const fs::path& chip_path, c
 }
 
 ImportSummary import_to_chip(const fs::path& in_path, const fs::path& chip_path, const ImportOptions& options) {
-  if (auto e = options.validate(); !e.empty()) fail_input("import of '", in_path.string(), "': ", e);
+  options.validate();
   const auto src = GdalSource::open(in_path);
   ImportSummary summary = copy_to_chip(*src, chip_path, src->chip_metadata(), options);
   summary.driver = src->driver();
@@ -397,18 +397,15 @@ Compression parse_compression(const std::string& name) {
   fail_input("unknown compression '", name, "': expected none, deflate, zstd or lzw");
 }
 
-std::string GeoTiffOptions::validate() const {
-  std::ostringstream err;
+void GeoTiffOptions::validate() const {
   if (block_size < 16 || block_size > 4096 || block_size % 16 != 0)
-    err << "block_size " << block_size << ": must be a multiple of 16 in 16 .. 4096";
-  else if (compression_level < 0 || (compression == Compression::Deflate && compression_level > 9) ||
-           (compression == Compression::Zstd && compression_level > 22))
-    err << "compression_level " << compression_level << ": allowed 0 (default), deflate 1..9, zstd 1..22";
-  else if (rows_per_write < 0)
-    err << "rows_per_write " << rows_per_write << ": must be >= 0";
-  else if (threads < 1)
-    err << "threads " << threads << ": must be >= 1";
-  return err.str();
+    fail_input("geotiff option block_size = ", block_size, ": must be a multiple of 16 in 16 .. 4096");
+  if (compression_level < 0 || (compression == Compression::Deflate && compression_level > 9) ||
+      (compression == Compression::Zstd && compression_level > 22))
+    fail_input("geotiff option compression_level = ", compression_level,
+               ": allowed are 0 (GDAL's default), deflate 1..9, zstd 1..22");
+  if (rows_per_write < 0) fail_input("geotiff option rows_per_write = ", rows_per_write, ": must be >= 0");
+  if (threads < 1) fail_input("geotiff option threads = ", threads, ": must be >= 1");
 }
 
 std::string ExportSummary::brief() const {
@@ -463,7 +460,7 @@ void apply_metadata(GDALDatasetH ds, const Metadata& md, const fs::path& out) {
 }  // namespace
 
 ExportSummary export_geotiff(const RasterSource& src, const fs::path& out_path, const GeoTiffOptions& options) {
-  if (auto e = options.validate(); !e.empty()) fail_input("export to '", out_path.string(), "': ", e);
+  options.validate();
   ensure_gdal_registered();
   const Stopwatch timer;
   const RasterInfo info = src.info();

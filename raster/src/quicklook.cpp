@@ -49,18 +49,18 @@ const char* colormap_name(Colormap c) {
   return "gray";
 }
 
-std::string QuicklookOptions::validate() const {
-  std::ostringstream err;
-  if (band < 0) err << "band " << band << ": must be >= 0";
-  else if (!(low_percentile >= 0 && low_percentile < high_percentile && high_percentile <= 100))
-    err << "percentiles " << low_percentile << ", " << high_percentile << ": need 0 <= low < high <= 100";
-  else if (low_value.has_value() != high_value.has_value())
-    err << "a fixed range needs both low_value and high_value";
-  else if (low_value && !(std::isfinite(*low_value) && std::isfinite(*high_value) && *low_value < *high_value))
-    err << "range " << *low_value << ", " << *high_value << ": need finite low < high";
-  else if (max_size < 16 || max_size > 65536)
-    err << "max_size " << max_size << ": must be in 16 .. 65536";
-  return err.str();
+void QuicklookOptions::validate() const {
+  if (band < 0) fail_input("quicklook option band = ", band, ": must be >= 0");
+  if (!(low_percentile >= 0 && low_percentile < high_percentile && high_percentile <= 100))
+    fail_input("quicklook options low_percentile, high_percentile = ", low_percentile, ", ", high_percentile,
+               ": need 0 <= low < high <= 100");
+  if (low_value.has_value() != high_value.has_value())
+    fail_input("quicklook options low_value, high_value: a fixed range needs both (", low_value ? "low" : "high",
+               "_value alone is set)");
+  if (low_value && !(std::isfinite(*low_value) && std::isfinite(*high_value) && *low_value < *high_value))
+    fail_input("quicklook options low_value, high_value = ", *low_value, ", ", *high_value,
+               ": need finite low < high");
+  if (max_size < 16 || max_size > 65536) fail_input("quicklook option max_size = ", max_size, ": must be in 16 .. 65536");
 }
 
 std::string QuicklookSummary::brief() const {
@@ -134,7 +134,7 @@ void publish(const fs::path& path, const void* data, std::size_t size) {
 }  // namespace
 
 QuicklookSummary write_quicklook(const RasterSource& src, const fs::path& png_path, const QuicklookOptions& options) {
-  if (auto e = options.validate(); !e.empty()) fail_input("quicklook '", png_path.string(), "': ", e);
+  options.validate();
   QuicklookSummary summary;
   Image<float> ov = overview(src, options.band, options.max_size, &summary.factor);
   summary.width = ov.width();

@@ -13,6 +13,7 @@
 #include <fstream>
 #include <limits>
 #include <random>
+#include <string>
 #include <thread>
 
 #include "tessera/core/chip_file.hpp"
@@ -220,6 +221,29 @@ TEST(GdalIo, ClearErrors) {
   bad.block_size = 100;
   EXPECT_THROW(export_geotiff(Image<float>(4, 4, 0.f), dir / "x.tif", bad), InputError);
   EXPECT_FALSE(fs::exists(dir / "x.tif"));
+  // Bad options: the message names the option, its value and what is allowed.
+  auto message = [](const auto& options) -> std::string {
+    try {
+      options.validate();
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "no error";
+  };
+  EXPECT_EQ(message(bad), "geotiff option block_size = 100: must be a multiple of 16 in 16 .. 4096");
+  EXPECT_EQ(message(GeoTiffOptions{.compression = Compression::Deflate, .compression_level = 10}),
+            "geotiff option compression_level = 10: allowed are 0 (GDAL's default), deflate 1..9, zstd 1..22");
+  EXPECT_EQ(message(GeoTiffOptions{.rows_per_write = -1}), "geotiff option rows_per_write = -1: must be >= 0");
+  EXPECT_EQ(message(GeoTiffOptions{.threads = 0}), "geotiff option threads = 0: must be >= 1");
+  EXPECT_EQ(message(GeoTiffOptions{}), "no error");
+  EXPECT_EQ(message(ImportOptions{.block_width = 8}), "import option block_width = 8: must be in 16 .. 8192");
+  EXPECT_EQ(message(ImportOptions{.block_height = 9000}), "import option block_height = 9000: must be in 16 .. 8192");
+  EXPECT_EQ(message(ImportOptions{.block_width = 16, .block_height = 16, .buffer_bytes = 100}),
+            "import option buffer_bytes = 100: must hold at least one block of 16 x 16 8-byte pixels (2048 bytes)");
+  EXPECT_EQ(message(ImportOptions{}), "no error");
+  EXPECT_THROW(import_to_chip(tessera::testing::pleiades(1), dir / "x.chip", ImportOptions{.block_width = 8}),
+               InputError);
+  EXPECT_FALSE(fs::exists(dir / "x.chip"));
   EXPECT_THROW(parse_geotransform("1 2 3"), InputError);
   fs::remove_all(dir);
 }

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <string>
 #include <limits>
 #include <nlohmann/json.hpp>
 
@@ -128,5 +129,23 @@ TEST(Quicklook, ClearErrors) {
   bad_pct.high_percentile = 40;
   EXPECT_THROW(write_quicklook(src, dir / "x.png", bad_pct), InputError);
   EXPECT_FALSE(fs::exists(dir / "x.png"));
+  // Bad options: the message names the option, its value and what is allowed.
+  auto message = [](const QuicklookOptions& options) -> std::string {
+    try {
+      options.validate();
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "no error";
+  };
+  EXPECT_EQ(message(QuicklookOptions{}), "no error");
+  EXPECT_EQ(message(QuicklookOptions{.band = -1}), "quicklook option band = -1: must be >= 0");
+  EXPECT_EQ(message(bad_pct),
+            "quicklook options low_percentile, high_percentile = 60, 40: need 0 <= low < high <= 100");
+  EXPECT_EQ(message(QuicklookOptions{.low_value = 3}),
+            "quicklook options low_value, high_value: a fixed range needs both (low_value alone is set)");
+  EXPECT_EQ(message(QuicklookOptions{.low_value = 3, .high_value = 1}),
+            "quicklook options low_value, high_value = 3, 1: need finite low < high");
+  EXPECT_EQ(message(QuicklookOptions{.max_size = 8}), "quicklook option max_size = 8: must be in 16 .. 65536");
   fs::remove_all(dir);
 }

@@ -49,10 +49,11 @@
 //
 // Errors: a missing, unreadable or unsupported file, a band or window out
 // of range, and I/O failures throw tessera::InputError naming the file and
-// what is allowed. Outputs are published atomically (AtomicFile,
-// tessera/core/atomic_file.hpp): written under "<out>.partial-<pid>",
-// flushed and renamed when complete; on failure the temporary files are
-// removed.
+// what is allowed; invalid ImportOptions / GeoTiffOptions throw it naming
+// the option (their validate()), before any file is opened. Outputs are
+// published atomically (AtomicFile, tessera/core/atomic_file.hpp): written
+// under "<out>.partial-<pid>", flushed and renamed when complete; on
+// failure the temporary files are removed.
 // Tested by tests/raster/gdal_io_test.cpp.
 #pragma once
 
@@ -168,8 +169,9 @@ struct ImportOptions {
   // under this size. >= one block.
   std::int64_t buffer_bytes = 64LL << 20;
 
-  // Empty when valid, else what is wrong.
-  std::string validate() const;
+  // Throws InputError naming the option, its value and what is allowed
+  // ("import option block_width = 8: must be in 16 .. 8192").
+  void validate() const;
 };
 
 struct ImportSummary {
@@ -228,7 +230,9 @@ struct GeoTiffOptions {
   i64 rows_per_write = 0;
   int threads = 1;             // GDAL compression threads (NUM_THREADS)
 
-  std::string validate() const;
+  // Throws InputError naming the option, its value and what is allowed
+  // ("geotiff option block_size = 100: must be a multiple of 16 in 16 .. 4096").
+  void validate() const;
 };
 
 struct ExportSummary {

@@ -128,7 +128,7 @@ std::unique_ptr<ChipFile> scratch_chip(const fs::path& out, const char* tag, i64
 
 void run_match(const MatchFlags& f) {
   const stereo::MatcherOptions options = matcher_options(f);
-  options.check();
+  options.validate();
   if (f.tile < 16) fail_input("--tile ", f.tile, " must be >= 16");
   const auto left = raster::open_raster(f.left);
   const auto right = raster::open_raster(f.right);

@@ -114,25 +114,26 @@ DisparityRange MatcherOptions::tile_range(const Rect& window) const {
   return DisparityRange{dmin, dmax};
 }
 
-std::string MatcherOptions::validate() const {
-  if (path_margin < 0 || path_margin > 4096)
-    return "matcher option path_margin = " + std::to_string(path_margin) + " must lie in 0..4096";
-  if (right_disparity && algo != MatcherAlgo::Sgm)
-    return "the right-view disparity is available with --algo sgm only";
+void MatcherOptions::validate() const {
+  if (dmin > dmax) fail_input("matcher option dmin = ", dmin, ": must be <= dmax = ", dmax);
+  if (dmin < -2000) fail_input("matcher option dmin = ", dmin, ": must be >= -2000");
+  if (dmax > 2000) fail_input("matcher option dmax = ", dmax, ": must be <= 2000");
   if (range_margin < 0 || range_margin > 500)
-    return "matcher option range_margin = " + std::to_string(range_margin) + " must lie in 0..500";
+    fail_input("matcher option range_margin = ", range_margin, ": must lie in 0..500");
   if (ranges.is_set()) {
     const DisparityRange all = ranges.overall().widened(range_margin);
     if (!all.empty() && (all.min < -2000 || all.max > 2000))
-      return "the per-tile disparity ranges span [" + std::to_string(all.min) + ", " + std::to_string(all.max) +
-             "] (with the margin " + std::to_string(range_margin) + "), which must lie in [-2000, 2000]";
+      fail_input("matcher option ranges = [", all.min, ", ", all.max, "] overall (with range_margin = ",
+                 range_margin, "): must lie in [-2000, 2000]");
   }
-  return algo == MatcherAlgo::Sgm ? sgm_options().validate() : opencv_options().validate();
-}
-
-void MatcherOptions::check() const {
-  const std::string e = validate();
-  if (!e.empty()) throw InputError(e);
+  if (path_margin < 0 || path_margin > 4096)
+    fail_input("matcher option path_margin = ", path_margin, ": must lie in 0..4096");
+  if (right_disparity && algo != MatcherAlgo::Sgm)
+    fail_input("matcher option right_disparity = true: needs algo = sgm (algo = ", matcher_algo_name(algo), ")");
+  if (algo == MatcherAlgo::Sgm)
+    sgm_options().validate();
+  else
+    opencv_options().validate();
 }
 
 double MatchSummary::mde_per_s() const {
@@ -204,7 +205,7 @@ Rect right_window(const Rect& left, const DisparityRange& r) {
 i64 min_tile_side(const MatcherOptions& options) { return std::max<i64>(64, 2 * options.path_margin); }
 
 MatcherKernel matcher_kernel(const MatcherOptions& options) {
-  options.check();
+  options.validate();
   const bool sgm = options.algo == MatcherAlgo::Sgm;
   const double lo = sgm ? options.sgm.intensity_min : options.opencv.intensity_min;
   if (std::isnan(lo))
@@ -279,7 +280,7 @@ MatchSummary match_rasters(const RasterSource& left, const RasterSource& right, 
                            RasterSink* right_disparity, MatcherOptions options, const StreamOptions& stream_options) {
   const Stopwatch watch;
   options.right_disparity = right_disparity != nullptr;
-  options.check();
+  options.validate();
   const RasterInfo li = left.info(), ri = right.info(), di = disparity.info();
   if (li.height != ri.height)
     fail_input("match: the left (", left.describe(), ", ", li.width, " x ", li.height, ") and right (",
@@ -330,11 +331,10 @@ RangeSource parse_range_source(const std::string& name) {
   fail_input("unknown disparity range source '", name, "': allowed are matches, rpc");
 }
 
-std::string PlanRangeOptions::validate() const {
-  if (cell < 8) return "range grid cell = " + std::to_string(cell) + " must be >= 8 pixels";
+void PlanRangeOptions::validate() const {
+  if (cell < 8) fail_input("plan range option cell = ", cell, ": must be >= 8 pixels");
   if (!(footprint_margin_px >= 0 && footprint_margin_px <= 1000))
-    return "range footprint margin = " + std::to_string(footprint_margin_px) + " must lie in [0, 1000] pixels";
-  return {};
+    fail_input("plan range option footprint_margin_px = ", footprint_margin_px, ": must lie in [0, 1000] pixels");
 }
 
 namespace {
@@ -396,7 +396,6 @@ bool quad_meets_box(const std::array<std::array<double, 2>, 4>& q, double bx0, d
 
 DisparityRangeGrid paint_ranges(i64 width, i64 height, const std::vector<RangeFootprint>& tiles,
                                 const PlanRangeOptions& options, const std::string& what) {
-  if (const std::string e = options.validate(); !e.empty()) fail_input(what, ": ", e);
   if (width <= 0 || height <= 0)
     fail_input(what, ": the rectified frame is ", width, " x ", height, " pixels; it must be non-empty");
   DisparityRangeGrid grid(width, height, options.cell);
@@ -431,6 +430,7 @@ DisparityRangeGrid paint_ranges(i64 width, i64 height, const std::vector<RangeFo
 }  // namespace
 
 DisparityRangeGrid plan_disparity_ranges(const RectificationPlan& plan, const PlanRangeOptions& options) {
+  options.validate();
   std::vector<RangeFootprint> tiles;
   for (const auto& t : plan.tiles) {
     RangeFootprint f;
@@ -444,6 +444,7 @@ DisparityRangeGrid plan_disparity_ranges(const RectificationPlan& plan, const Pl
 }
 
 DisparityRangeGrid read_plan_disparity_ranges(const std::filesystem::path& path, const PlanRangeOptions& options) {
+  options.validate();
   const std::string file = path.string();
   std::ifstream in(path);
   if (!in) fail_input(file, ": cannot open the rectification plan (tiles.json written by tessera rectify)");

@@ -28,30 +28,27 @@ OpenCvSgbmMode parse_opencv_sgbm_mode(const std::string& name) {
   fail_input("unknown OpenCV SGBM mode '", name, "': allowed are hh, sgbm, 3way, hh4");
 }
 
-std::string OpenCvSgbmOptions::validate() const {
-  std::ostringstream e;
-  if (dmin > dmax) e << "opencv-sgbm option dmin = " << dmin << " must be <= dmax = " << dmax;
-  else if (dmin < -2000 || dmax > 2000) e << "opencv-sgbm disparity range [" << dmin << ", " << dmax << "] must lie in [-2000, 2000]";
-  else if (block_size < 1 || block_size > 11 || block_size % 2 == 0)
-    e << "opencv-sgbm option block_size = " << block_size << " must be odd, 1..11";
-  else if (p1 < 0 || p2 < 0 || (p2 != 0 && p2 <= p1))
-    e << "opencv-sgbm penalties p1 = " << p1 << ", p2 = " << p2 << " must be >= 0 with p2 > p1 (0 = default)";
-  else if (pre_filter_cap < 1 || pre_filter_cap > 63)
-    e << "opencv-sgbm option pre_filter_cap = " << pre_filter_cap << " must lie in 1..63";
-  else if (uniqueness_ratio < 0 || uniqueness_ratio > 100)
-    e << "opencv-sgbm option uniqueness_ratio = " << uniqueness_ratio << " must lie in 0..100 (percent)";
-  else if (speckle_window < 0 || speckle_range < 0)
-    e << "opencv-sgbm speckle_window and speckle_range must be >= 0";
-  else if (std::isnan(intensity_min) != std::isnan(intensity_max) ||
-           (!std::isnan(intensity_min) && !(intensity_max > intensity_min)))
-    e << "opencv-sgbm intensity range [" << intensity_min << ", " << intensity_max
-      << "] must be unset (NaN) or finite with max > min";
-  return e.str();
-}
-
-void OpenCvSgbmOptions::check() const {
-  const std::string e = validate();
-  if (!e.empty()) throw InputError(e);
+void OpenCvSgbmOptions::validate() const {
+  if (dmin > dmax) fail_input("opencv-sgbm option dmin = ", dmin, ": must be <= dmax = ", dmax);
+  if (dmin < -2000) fail_input("opencv-sgbm option dmin = ", dmin, ": must be >= -2000");
+  if (dmax > 2000) fail_input("opencv-sgbm option dmax = ", dmax, ": must be <= 2000");
+  if (block_size < 1 || block_size > 11 || block_size % 2 == 0)
+    fail_input("opencv-sgbm option block_size = ", block_size, ": must be odd, 1..11");
+  if (p1 < 0) fail_input("opencv-sgbm option p1 = ", p1, ": must be >= 0 (0 = 8 * block_size^2)");
+  if (p2 < 0 || (p2 != 0 && p2 <= p1))
+    fail_input("opencv-sgbm option p2 = ", p2, ": must be 0 (= 32 * block_size^2) or > p1 = ", p1);
+  if (pre_filter_cap < 1 || pre_filter_cap > 63)
+    fail_input("opencv-sgbm option pre_filter_cap = ", pre_filter_cap, ": must lie in 1..63");
+  if (uniqueness_ratio < 0 || uniqueness_ratio > 100)
+    fail_input("opencv-sgbm option uniqueness_ratio = ", uniqueness_ratio, ": must lie in 0..100 (percent)");
+  if (speckle_window < 0)
+    fail_input("opencv-sgbm option speckle_window = ", speckle_window, ": must be >= 0 (0 disables)");
+  if (speckle_range < 0) fail_input("opencv-sgbm option speckle_range = ", speckle_range, ": must be >= 0");
+  if (std::isnan(intensity_min) != std::isnan(intensity_max) ||
+      (!std::isnan(intensity_min) &&
+       !(std::isfinite(intensity_min) && std::isfinite(intensity_max) && intensity_max > intensity_min)))
+    fail_input("opencv-sgbm options intensity_min, intensity_max = [", intensity_min, ", ", intensity_max,
+               "]: must be both unset (NaN) or finite with max > min");
 }
 
 std::string OpenCvSgbmSummary::brief() const {
@@ -98,7 +95,7 @@ cv::Mat to_8bit(View<const T> v, i64 x0, i64 y0, i64 width, i64 height, double l
 }  // namespace
 
 std::int64_t opencv_sgbm_bytes(i64 width, i64 height, const OpenCvSgbmOptions& options) {
-  options.check();
+  options.validate();
   const i64 w = width + left_margin(options), d = num_disparities(options);
   // Cost and aggregated-cost buffers: full image in MODE_HH, a few rows otherwise.
   const i64 volume = options.mode == OpenCvSgbmMode::HH ? 2 * 2 * w * height * d : 2 * 2 * 8 * w * d;
@@ -109,7 +106,7 @@ template <class T>
 OpenCvSgbmSummary opencv_sgbm_match(View<const T> left, View<const T> right, View<float> disparity,
                                     const OpenCvSgbmOptions& options) {
   const Stopwatch timer;
-  options.check();
+  options.validate();
   if (left.empty() || right.empty())
     fail_input("opencv_sgbm_match: empty view (left ", left.rect(), ", right ", right.rect(), ")");
   if (!left.rect().contains(disparity.rect()))

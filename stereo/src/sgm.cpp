@@ -75,36 +75,33 @@ SimdPath best_simd_path() {
 #endif
 }
 
-std::string SgmOptions::validate() const {
-  std::ostringstream e;
-  if (dmin > dmax) e << "sgm option dmin = " << dmin << " must be <= dmax = " << dmax;
-  else if (dmin < -2000 || dmax > 2000) e << "sgm disparity range [" << dmin << ", " << dmax << "] must lie in [-2000, 2000]";
-  else if (census_width < 3 || census_width > 9 || census_width % 2 == 0)
-    e << "sgm option census_width = " << census_width << " must be odd, 3..9";
-  else if (census_height < 3 || census_height > 7 || census_height % 2 == 0)
-    e << "sgm option census_height = " << census_height << " must be odd, 3..7";
-  else if (paths != 4 && paths != 8 && paths != 16) e << "sgm option paths = " << paths << " must be 4, 8 or 16";
-  else if (p1 < 1) e << "sgm option p1 = " << p1 << " must be >= 1";
-  else if (p2 <= p1 || p2 > 1000) e << "sgm option p2 = " << p2 << " must be > p1 = " << p1 << " and <= 1000";
-  else if (!(p2_gradient_scale >= 0 && p2_gradient_scale <= 255))
-    e << "sgm option p2_gradient_scale = " << p2_gradient_scale << " must lie in [0, 255]";
-  else if (std::isnan(intensity_min) != std::isnan(intensity_max))
-    e << "sgm options intensity_min and intensity_max must be both set or both unset (NaN)";
-  else if (!std::isnan(intensity_min) && !(std::isfinite(intensity_min) && std::isfinite(intensity_max) &&
-                                           intensity_max > intensity_min))
-    e << "sgm intensity range [" << intensity_min << ", " << intensity_max << "] must be finite with max > min";
-  else if (!(uniqueness_ratio >= 0 && uniqueness_ratio < 1))
-    e << "sgm option uniqueness_ratio = " << uniqueness_ratio << " must lie in [0, 1)";
-  else if (std::isnan(lr_max_diff)) e << "sgm option lr_max_diff must be a number (negative disables the check)";
-  else if (speckle_max_size < 0) e << "sgm option speckle_max_size = " << speckle_max_size << " must be >= 0";
-  else if (!(speckle_max_diff >= 0 && speckle_max_diff <= 100))
-    e << "sgm option speckle_max_diff = " << speckle_max_diff << " must lie in [0, 100]";
-  return e.str();
-}
-
-void SgmOptions::check() const {
-  const std::string e = validate();
-  if (!e.empty()) throw InputError(e);
+void SgmOptions::validate() const {
+  if (dmin > dmax) fail_input("sgm option dmin = ", dmin, ": must be <= dmax = ", dmax);
+  if (dmin < -2000) fail_input("sgm option dmin = ", dmin, ": must be >= -2000");
+  if (dmax > 2000) fail_input("sgm option dmax = ", dmax, ": must be <= 2000");
+  if (census_width < 3 || census_width > 9 || census_width % 2 == 0)
+    fail_input("sgm option census_width = ", census_width, ": must be odd, 3..9");
+  if (census_height < 3 || census_height > 7 || census_height % 2 == 0)
+    fail_input("sgm option census_height = ", census_height, ": must be odd, 3..7");
+  if (paths != 4 && paths != 8 && paths != 16) fail_input("sgm option paths = ", paths, ": must be 4, 8 or 16");
+  if (p1 < 1) fail_input("sgm option p1 = ", p1, ": must be >= 1");
+  if (p2 <= p1 || p2 > 1000) fail_input("sgm option p2 = ", p2, ": must be > p1 = ", p1, " and <= 1000");
+  if (!(p2_gradient_scale >= 0 && p2_gradient_scale <= 255))
+    fail_input("sgm option p2_gradient_scale = ", p2_gradient_scale, ": must lie in [0, 255]");
+  if (std::isnan(intensity_min) != std::isnan(intensity_max))
+    fail_input("sgm options intensity_min, intensity_max = [", intensity_min, ", ", intensity_max,
+               "]: must be both set or both unset (NaN)");
+  if (!std::isnan(intensity_min) &&
+      !(std::isfinite(intensity_min) && std::isfinite(intensity_max) && intensity_max > intensity_min))
+    fail_input("sgm options intensity_min, intensity_max = [", intensity_min, ", ", intensity_max,
+               "]: must be finite with max > min");
+  if (!(uniqueness_ratio >= 0 && uniqueness_ratio < 1))
+    fail_input("sgm option uniqueness_ratio = ", uniqueness_ratio, ": must lie in [0, 1)");
+  if (std::isnan(lr_max_diff))
+    fail_input("sgm option lr_max_diff = ", lr_max_diff, ": must be a number (negative disables the check)");
+  if (speckle_max_size < 0) fail_input("sgm option speckle_max_size = ", speckle_max_size, ": must be >= 0");
+  if (!(speckle_max_diff >= 0 && speckle_max_diff <= 100))
+    fail_input("sgm option speckle_max_diff = ", speckle_max_diff, ": must lie in [0, 100]");
 }
 
 std::string SgmSummary::brief() const {
@@ -332,7 +329,7 @@ void gradient_x(const u8* inten, i64 W, i64 H, u8* grad) {
 
 std::int64_t sgm_scratch_bytes(i64 left_width, i64 left_height, i64 right_width, i64 right_height,
                                const SgmOptions& options) {
-  options.check();
+  options.validate();
   Arena count;
   carve(count, left_width, left_height, right_width, right_height, padded(options.disparities()), options);
   return count.used();
@@ -342,7 +339,7 @@ template <class T>
 SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> disparity, const SgmOptions& options,
                      View<float> right_disparity, std::span<std::byte> scratch) {
   const Stopwatch total;
-  options.check();
+  options.validate();
   if (left.empty() || right.empty()) fail_input("sgm_match: empty view (left ", left.rect(), ", right ", right.rect(), ")");
   if (!left.rect().contains(disparity.rect()))
     fail_input("sgm_match: disparity rect ", disparity.rect(), " must lie inside the left view ", left.rect());

@@ -20,6 +20,7 @@
 #include <filesystem>
 #include <fstream>
 #include <random>
+#include <string>
 
 #include "tessera/stereo/matcher.hpp"
 #include "tessera/stereo/rectify.hpp"
@@ -285,15 +286,27 @@ TEST(MatcherRangesMemory, DeclaredMemoryFollowsTheWidestTile) {
   EXPECT_THROW(match_rasters(left, right, disp, nullptr, o, so), InputError);
 }
 
+// The message of the InputError options.validate() throws ("no error" if none).
+template <class Options>
+std::string validation_message(const Options& options) {
+  try {
+    options.validate();
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
 TEST(MatcherRangesOptions, BadRangesAreInputErrors) {
   EXPECT_THROW(DisparityRangeGrid(0, 10, 10), InputError);
   MatcherOptions o;
   o.ranges = DisparityRangeGrid(100, 100, 10);
   o.ranges.set(0, 0, DisparityRange{-1999, 1999});
   o.range_margin = 5;
-  EXPECT_NE(o.validate().find("[-2000, 2000]"), std::string::npos) << o.validate();
+  EXPECT_EQ(validation_message(o),
+            "matcher option ranges = [-2004, 2004] overall (with range_margin = 5): must lie in [-2000, 2000]");
   o.range_margin = 501;
-  EXPECT_NE(o.validate().find("range_margin"), std::string::npos);
+  EXPECT_EQ(validation_message(o), "matcher option range_margin = 501: must lie in 0..500");
   EXPECT_THROW(parse_range_source("lidar"), InputError);
   EXPECT_EQ(parse_range_source("rpc"), RangeSource::Rpc);
 }

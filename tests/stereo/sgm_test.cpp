@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstring>
 #include <random>
+#include <string>
 #include <utility>
 #include <vector>
 #include <algorithm>
@@ -382,15 +383,26 @@ TEST(Sgm, RejectsBadOptionsAndViews) {
   o.dmin = 5;
   o.dmax = 4;
   EXPECT_THROW(sgm_match<std::uint8_t>(img.view(), img.view(), disp.view(), o), InputError);
+  // validate() throws InputError naming the option, its value and what is
+  // allowed.
+  auto message = [](const SgmOptions& bad) -> std::string {
+    try {
+      bad.validate();
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "no error";
+  };
+  EXPECT_EQ(message(o), "sgm option dmin = 5: must be <= dmax = 4");
   o = SgmOptions{};
   o.p2 = o.p1;
-  EXPECT_THROW(o.check(), InputError);
-  o = SgmOptions{};
-  o.census_width = 8;
-  EXPECT_NE(o.validate().find("census_width"), std::string::npos);
-  o = SgmOptions{};
-  o.paths = 12;
-  EXPECT_THROW(o.check(), InputError);
+  EXPECT_EQ(message(o), "sgm option p2 = 7: must be > p1 = 7 and <= 1000");
+  EXPECT_EQ(message(SgmOptions{.census_width = 8}), "sgm option census_width = 8: must be odd, 3..9");
+  EXPECT_NE(message(SgmOptions{.paths = 12}).find("paths = 12"), std::string::npos);
+  EXPECT_NE(message(SgmOptions{.dmin = -2001}).find("dmin = -2001"), std::string::npos);
+  EXPECT_NE(message(SgmOptions{.intensity_min = 0}).find("intensity_max"), std::string::npos);
+  EXPECT_NE(message(SgmOptions{.uniqueness_ratio = 1}).find("uniqueness_ratio = 1"), std::string::npos);
+  EXPECT_NO_THROW(SgmOptions{}.validate());
   Image<float> big(Rect{0, 0, 41, 30});
   EXPECT_THROW(sgm_match<std::uint8_t>(img.view(), img.view(), big.view(), SgmOptions{}), InputError);
   EXPECT_THROW(parse_sgm_cost("sad"), InputError);

@@ -44,7 +44,8 @@
 // it unset.
 // Failure modes: invalid options, mismatched rasters, a malformed plan file
 // or a budget too small for one tile throw InputError before any pixel
-// moves.
+// moves. tests/stereo/matcher_options_test.cpp checks that the options'
+// messages name the option.
 #pragma once
 
 #include <filesystem>
@@ -137,8 +138,11 @@ struct MatcherOptions {
   OpenCvSgbmOptions opencv_options(const DisparityRange& r) const;
   // The range a tile whose left window is `window` matches over.
   DisparityRange tile_range(const Rect& window) const;
-  std::string validate() const;  // empty when valid
-  void check() const;
+  // Throws InputError naming the first option out of range, its value and
+  // what is allowed ("matcher option range_margin = 501: must lie in
+  // 0..500"), then validates the options of `algo` (sgm_options() or
+  // opencv_options(): "sgm option p2 = 3: must be > p1 = 7 and <= 1000").
+  void validate() const;
 };
 
 // How the tiles of a job used their disparity ranges (per-tile summaries,
@@ -227,7 +231,9 @@ struct PlanRangeOptions {
   // Nearest-cell fill of cells no plan tile covers (see
   // DisparityRangeGrid::fill_unknown_from_nearest).
   bool fill_unknown = true;
-  std::string validate() const;  // empty when valid
+  // Throws InputError naming the option, its value and what is allowed
+  // ("plan range option cell = 4: must be >= 8 pixels").
+  void validate() const;
 };
 
 // The plan's per-tile ranges as a grid over its rectified frame (plan.width

@@ -15,7 +15,8 @@
 //    not fill them), so that every pixel of the left view gets a disparity;
 //  * invalidates pixels whose match falls outside the right view.
 // Failure modes: bad options or views throw InputError before OpenCV runs.
-// Tests: tests/stereo/matcher_opencv_test.cpp, sgm_middlebury_test.cpp.
+// Tests: tests/stereo/sgm_middlebury_test.cpp (accuracy), matcher_tile_test.cpp
+// (as a tile kernel), matcher_options_test.cpp (the options' messages).
 #pragma once
 
 #include <limits>
@@ -46,8 +47,9 @@ struct OpenCvSgbmOptions {
   double intensity_min = std::numeric_limits<double>::quiet_NaN();
   double intensity_max = std::numeric_limits<double>::quiet_NaN();
 
-  std::string validate() const;  // empty when valid
-  void check() const;            // throws InputError
+  // Throws InputError naming the first option out of range, its value and
+  // what is allowed ("opencv-sgbm option block_size = 4: must be odd, 1..11").
+  void validate() const;
 };
 
 struct OpenCvSgbmSummary {

@@ -123,10 +123,9 @@ struct SgmOptions {
   SimdPath simd = SimdPath::Auto;
 
   int disparities() const { return dmax - dmin + 1; }
-  // Empty when valid, else the first problem ("sgm option p2 = 3 must be > p1 = 7").
-  std::string validate() const;
-  // Throws InputError with validate()'s message.
-  void check() const;
+  // Throws InputError naming the first option out of range, its value and
+  // what is allowed ("sgm option p2 = 3: must be > p1 = 7 and <= 1000").
+  void validate() const;
 };
 
 struct SgmSummary {

@@ -114,6 +114,21 @@ DisparityRange MatcherOptions::tile_range(const Rect& window) const {
   return DisparityRange{dmin, dmax};
 }
 
+namespace {
+
+// A nested algorithm's range is not an option of the matcher: it must be
+// left at its default or equal the matcher's [dmin, dmax].
+void validate_nested_range(const char* name, const DisparityRange& nested, const DisparityRange& default_range,
+                           const DisparityRange& matcher) {
+  if (nested != default_range && nested != matcher)
+    fail_input("matcher options ", name, ".dmin, ", name, ".dmax = [", nested.min, ", ", nested.max,
+               "]: not read by the matcher, whose range is dmin, dmax = [", matcher.min, ", ", matcher.max,
+               "] (or ranges); leave them at their default [", default_range.min, ", ", default_range.max,
+               "] or equal to [dmin, dmax]");
+}
+
+}  // namespace
+
 void MatcherOptions::validate() const {
   if (dmin > dmax) fail_input("matcher option dmin = ", dmin, ": must be <= dmax = ", dmax);
   if (dmin < -2000) fail_input("matcher option dmin = ", dmin, ": must be >= -2000");
@@ -126,6 +141,11 @@ void MatcherOptions::validate() const {
       fail_input("matcher option ranges = [", all.min, ", ", all.max, "] overall (with range_margin = ",
                  range_margin, "): must lie in [-2000, 2000]");
   }
+  const SgmOptions sgm_default;
+  const OpenCvSgbmOptions opencv_default;
+  validate_nested_range("sgm", {sgm.dmin, sgm.dmax}, {sgm_default.dmin, sgm_default.dmax}, {dmin, dmax});
+  validate_nested_range("opencv", {opencv.dmin, opencv.dmax}, {opencv_default.dmin, opencv_default.dmax},
+                        {dmin, dmax});
   if (path_margin < 0 || path_margin > 4096)
     fail_input("matcher option path_margin = ", path_margin, ": must lie in 0..4096");
   if (right_disparity && algo != MatcherAlgo::Sgm)

@@ -45,7 +45,8 @@
 // Failure modes: invalid options, mismatched rasters, a malformed plan file
 // or a budget too small for one tile throw InputError before any pixel
 // moves. tests/stereo/matcher_options_test.cpp checks that the options'
-// messages name the option.
+// messages name the option, and that the disparity range has one place
+// (MatcherOptions::dmin/dmax and ranges, never the nested options' own).
 #pragma once
 
 #include <filesystem>
@@ -113,8 +114,10 @@ MatcherAlgo parse_matcher_algo(const std::string& name);
 
 struct MatcherOptions {
   MatcherAlgo algo = MatcherAlgo::Sgm;
-  // The disparity range; copied into sgm and opencv (their own dmin/dmax
-  // are ignored). With `ranges`, the range of tiles that touch no known cell.
+  // The disparity range, inclusive, -2000 <= dmin <= dmax <= 2000: the one
+  // place the matcher takes its range from. Without `ranges`, every tile
+  // matches over [dmin, dmax]; with `ranges`, the tiles that touch no known
+  // cell do.
   int dmin = 0;
   int dmax = 63;
   // Optional per-region ranges over the left raster (see above); a tile's
@@ -123,6 +126,14 @@ struct MatcherOptions {
   // [-2000, 2000].
   DisparityRangeGrid ranges;
   int range_margin = 2;
+  // The parameters of each algorithm; those of `algo` are used (and
+  // validated). Their dmin/dmax are not options of the matcher: each call of
+  // sgm_match / opencv_sgbm_match gets a copy holding the tile's range
+  // (sgm_options(range), opencv_options(range)). Leave sgm.dmin/dmax and
+  // opencv.dmin/dmax at their defaults [0, 63], or equal to [dmin, dmax]:
+  // validate() throws otherwise, so that a range set there is never
+  // silently ignored (one set to exactly [0, 63] cannot be told from the
+  // default).
   SgmOptions sgm;
   OpenCvSgbmOptions opencv;
   // Halo on every side of a tile, for path truncation and the census
@@ -130,8 +141,8 @@ struct MatcherOptions {
   i64 path_margin = 24;
   bool right_disparity = false;  // SGM only
 
-  // The per-algorithm options with the common fields applied (the range
-  // [dmin, dmax], or the given one).
+  // The options sgm_match / opencv_sgbm_match get for a tile of range r:
+  // sgm (opencv) with its range replaced by r; without r, by [dmin, dmax].
   SgmOptions sgm_options() const;
   SgmOptions sgm_options(const DisparityRange& r) const;
   OpenCvSgbmOptions opencv_options() const;

@@ -32,6 +32,9 @@ std::string opencv_sgbm_mode_name(OpenCvSgbmMode m);
 OpenCvSgbmMode parse_opencv_sgbm_mode(const std::string& name);
 
 struct OpenCvSgbmOptions {
+  // Disparity search range, inclusive; dmin <= dmax, |dmin|, |dmax| <= 2000.
+  // In MatcherOptions::opencv, leave it at its default: the matcher's own
+  // dmin/dmax (or a tile's range) is passed per call (matcher.hpp).
   int dmin = 0;
   int dmax = 63;
   OpenCvSgbmMode mode = OpenCvSgbmMode::HH;

@@ -89,6 +89,8 @@ bool simd_path_supported(SimdPath p);
 
 struct SgmOptions {
   // Disparity search range, inclusive; dmin <= dmax, |dmin|, |dmax| <= 2000.
+  // In MatcherOptions::sgm, leave it at its default: the matcher's own
+  // dmin/dmax (or a tile's range) is passed per call (matcher.hpp).
   int dmin = 0;
   int dmax = 63;
   SgmCost cost = SgmCost::Census;

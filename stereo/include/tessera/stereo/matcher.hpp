@@ -44,7 +44,9 @@
 // it unset.
 // Failure modes: invalid options, mismatched rasters, a malformed plan file
 // or a budget too small for one tile throw InputError before any pixel
-// moves.
+// moves. tests/stereo/matcher_options_test.cpp checks that the options'
+// messages name the option, and that the disparity range has one place
+// (MatcherOptions::dmin/dmax and ranges, never the nested options' own).
 #pragma once
 
 #include <filesystem>
@@ -112,8 +114,10 @@ MatcherAlgo parse_matcher_algo(const std::string& name);
 
 struct MatcherOptions {
   MatcherAlgo algo = MatcherAlgo::Sgm;
-  // The disparity range; copied into sgm and opencv (their own dmin/dmax
-  // are ignored). With `ranges`, the range of tiles that touch no known cell.
+  // The disparity range, inclusive, -2000 <= dmin <= dmax <= 2000: the one
+  // place the matcher takes its range from. Without `ranges`, every tile
+  // matches over [dmin, dmax]; with `ranges`, the tiles that touch no known
+  // cell do.
   int dmin = 0;
   int dmax = 63;
   // Optional per-region ranges over the left raster (see above); a tile's
@@ -122,6 +126,14 @@ struct MatcherOptions {
   // [-2000, 2000].
   DisparityRangeGrid ranges;
   int range_margin = 2;
+  // The parameters of each algorithm; those of `algo` are used (and
+  // validated). Their dmin/dmax are not options of the matcher: each call of
+  // sgm_match / opencv_sgbm_match gets a copy holding the tile's range
+  // (sgm_options(range), opencv_options(range)). Leave sgm.dmin/dmax and
+  // opencv.dmin/dmax at their defaults [0, 63], or equal to [dmin, dmax]:
+  // validate() throws otherwise, so that a range set there is never
+  // silently ignored (one set to exactly [0, 63] cannot be told from the
+  // default).
   SgmOptions sgm;
   OpenCvSgbmOptions opencv;
   // Halo on every side of a tile, for path truncation and the census
@@ -129,16 +141,19 @@ struct MatcherOptions {
   i64 path_margin = 24;
   bool right_disparity = false;  // SGM only
 
-  // The per-algorithm options with the common fields applied (the range
-  // [dmin, dmax], or the given one).
+  // The options sgm_match / opencv_sgbm_match get for a tile of range r:
+  // sgm (opencv) with its range replaced by r; without r, by [dmin, dmax].
   SgmOptions sgm_options() const;
   SgmOptions sgm_options(const DisparityRange& r) const;
   OpenCvSgbmOptions opencv_options() const;
   OpenCvSgbmOptions opencv_options(const DisparityRange& r) const;
   // The range a tile whose left window is `window` matches over.
   DisparityRange tile_range(const Rect& window) const;
-  std::string validate() const;  // empty when valid
-  void check() const;
+  // Throws InputError naming the first option out of range, its value and
+  // what is allowed ("matcher option range_margin = 501: must lie in
+  // 0..500"), then validates the options of `algo` (sgm_options() or
+  // opencv_options(): "sgm option p2 = 3: must be > p1 = 7 and <= 1000").
+  void validate() const;
 };
 
 // How the tiles of a job used their disparity ranges (per-tile summaries,
@@ -227,7 +242,9 @@ struct PlanRangeOptions {
   // Nearest-cell fill of cells no plan tile covers (see
   // DisparityRangeGrid::fill_unknown_from_nearest).
   bool fill_unknown = true;
-  std::string validate() const;  // empty when valid
+  // Throws InputError naming the option, its value and what is allowed
+  // ("plan range option cell = 4: must be >= 8 pixels").
+  void validate() const;
 };
 
 // The plan's per-tile ranges as a grid over its rectified frame (plan.width

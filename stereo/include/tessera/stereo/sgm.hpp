@@ -89,6 +89,8 @@ bool simd_path_supported(SimdPath p);
 
 struct SgmOptions {
   // Disparity search range, inclusive; dmin <= dmax, |dmin|, |dmax| <= 2000.
+  // In MatcherOptions::sgm, leave it at its default: the matcher's own
+  // dmin/dmax (or a tile's range) is passed per call (matcher.hpp).
   int dmin = 0;
   int dmax = 63;
   SgmCost cost = SgmCost::Census;
@@ -123,10 +125,9 @@ struct SgmOptions {
   SimdPath simd = SimdPath::Auto;
 
   int disparities() const { return dmax - dmin + 1; }
-  // Empty when valid, else the first problem ("sgm option p2 = 3 must be > p1 = 7").
-  std::string validate() const;
-  // Throws InputError with validate()'s message.
-  void check() const;
+  // Throws InputError naming the first option out of range, its value and
+  // what is allowed ("sgm option p2 = 3: must be > p1 = 7 and <= 1000").
+  void validate() const;
 };
 
 struct SgmSummary {

@@ -3,7 +3,7 @@
 // sun shading, cast shadows, seasonal vegetation, cars, sensor noise) through
 // the streaming engine, the DSM computed on demand per tile window (the scene
 // is never in memory whole). Reports the render time and, through the bench
-// driver, the process's peak RSS. Target (issue 5): 5000 x 5000 in under 60 s
+// driver, the process's peak RSS. Target: 5000 x 5000 in under 60 s
 // at 2 threads with a peak RSS under 512 MiB.
 //
 //   --impl tessera   the only implementation;

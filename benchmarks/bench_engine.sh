@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Side-by-side table for the streaming engine (issue: foundation):
+# Side-by-side table for the streaming engine:
 # `tessera bench engine` in three implementations of y = 1.5 x + 2,
 #   inmemory  a plain parallel loop over pixels held in RAM (the ceiling);
 #   floor     the same tile reads and writes on the same chip files in a plain

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Rectification benchmark (issue: tile-to-chip rectification): a synthetic
+# Rectification benchmark: a synthetic
 # SIZE x SIZE pair (jittered pushbroom cameras, fitted RPCs) rendered once by
 # `tessera demo`, then `tessera rectify` on it alone under --memory and 2
 # threads, in its own process under /usr/bin/time -v. Prints the time per

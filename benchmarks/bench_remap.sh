@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Side-by-side table for the remap kernel (issue 3): a SIZE x SIZE float32
+# Side-by-side table for the remap kernel: a SIZE x SIZE float32
 # image through a rotation (20 deg) + shear (0.15) map, bilinear.
 #   * opencv  : cv::remap in memory (best of 3 warm calls; first call noted)
 #   * tessera : raster::remap's kernel over the tiles in memory (same timing)

@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
-# Side-by-side table for the SGM matcher (issue: SGM stereo matcher):
+# Side-by-side table for the SGM matcher:
 # `tessera bench sgm` on the synthetic textured pair, D = 128, in
 #   tessera      our SGM (8 paths, census 9x7) streamed by the engine in
 #                tiles of 500 under --budget 512M;
 #   opencv-sgbm  OpenCV StereoSGBM MODE_SGBM (5 paths, single pass);
 #   opencv-3way  MODE_SGBM_3WAY (3 paths);
 #   opencv-hh    MODE_HH (8 paths; whole cost volume, so sizes <= 1000 only);
-# at each size with 1 and 2 threads, then the memory case of the issue: our
+# at each size with 1 and 2 threads, then a memory case: our
 # matcher on a 5000 x 5000 pair streamed from and to chip files under
 # --budget 256M. Each run is its own process under /usr/bin/time -v (peak
 # RSS as the kernel counts it). Runs are repeated REPEATS times, interleaved,

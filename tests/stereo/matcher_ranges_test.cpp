@@ -134,7 +134,7 @@ TEST_F(MatcherRanges, PerTileRangesFindWhatOneNarrowRangeCannot) {
   EXPECT_EQ(s.ranges.tiles, 8);
   EXPECT_EQ(s.ranges.fallback_tiles, 0);
   EXPECT_EQ(s.ranges.narrowest, 17);
-  // Tiles whose window (core + 48 px halo) straddles the jump take the union.
+  // Tiles whose window (core + the path margin) straddles the jump take the union.
   EXPECT_EQ(s.ranges.widest, kRightD + 8 - (kLeftD - 8) + 1);
   EXPECT_EQ(s.disparities, s.ranges.widest);
 

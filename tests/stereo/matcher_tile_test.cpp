@@ -147,7 +147,7 @@ TEST_F(MatcherTiles, SmallBudgetsShrinkTheTilesOrFail) {
   StreamOptions so;
   so.tile_width = so.tile_height = 200;
   so.threads = 1;
-  so.memory_budget = 12 << 20;  // a tile of 200 needs ~(200 + 48)^2 * 64 * 2 bytes of workspace alone
+  so.memory_budget = 12 << 20;  // a tile of 200 needs ~(200 + 2 * 24)^2 * 64 * 2 bytes of workspace alone
   const MatchSummary s = match_rasters(*left, *right, disp, nullptr, o, so);
   EXPECT_LT(s.stream.tile_width, 200) << s.stream.fit;
   EXPECT_GE(s.stream.tile_width, min_tile_side(o));

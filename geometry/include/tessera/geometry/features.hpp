@@ -18,8 +18,8 @@
 //     so the ratio test passes more often (more, slightly weaker matches);
 //  4. matches far from the prior are dropped (none remain with the band
 //     search); then RANSAC fits an affine F to the rest and keeps its inliers.
-// SiftMatcher::OpenCvBruteForce is the previous matcher (cv::BFMatcher both
-// ways over all pairs, then the prior filter), kept as a reference. On two
+// SiftMatcher::OpenCvBruteForce is the reference matcher (cv::BFMatcher both
+// ways over all pairs, then the prior filter). On two
 // 600 x 600 windows of the real pair with 2000 keypoints each and a 30 px
 // prior the band search matched in 0.27 s against 0.87 s (the one-pass brute
 // force without a prior 0.55 s against 0.90 s), finding 690 of the 691

@@ -1,5 +1,5 @@
 // write_synthetic_aoi(): a complete synthetic AOI with exact truth, laid out
-// like the real inputs of the pipeline (issue 5):
+// like the real inputs of the pipeline:
 //
 //   DIR/images/<id>.tif    11-bit UInt16 GeoTIFF per image, rendered from the
 //                          scene by its physical pushbroom camera, with the

@@ -82,7 +82,9 @@ void register_bench_command(CLI::App& app) {
       fail_input("kernel '", c.kernel, "' has no implementation '", args->impl, "': available are ", names);
     }
     args->budget_bytes = parse_byte_size(*budget);
-    const int threads = args->threads > 0 ? args->threads : static_cast<int>(std::thread::hardware_concurrency());
+    StreamOptions resolved;
+    resolved.threads = args->threads;
+    const int threads = resolved.resolved_threads();
     args->threads = threads;
     namespace fs = std::filesystem;
     fs::path created;

@@ -1,6 +1,10 @@
 // Rendering synthetic images: the same unchanged ground texture is seen
 // alike in two images located through their fitted RPCs (NCC), results do
 // not depend on tiles or threads, and the sun/shadow figures are plausible.
+// The steps of a tile (render_steps.hpp) one by one: the ray lattice, the
+// march down to the surface and the shadow march on hand-made DSMs (and their
+// independence of the DSM window), the normal, the albedo with season and
+// cars, the radiance and the sensor's noise, quantization and clamping.
 #include <gtest/gtest.h>
 
 #include <Eigen/LU>
@@ -14,6 +18,7 @@
 #include "tessera/core/error.hpp"
 #include "tessera/geometry/rpc_fit.hpp"
 #include "tessera/geometry/synth/render.hpp"
+#include "tessera/geometry/synth/render_steps.hpp"
 
 namespace tessera::geometry::synth {
 namespace {
@@ -189,6 +194,221 @@ TEST(SynthRender, SunPositionAndBadOptions) {
   RenderOptions night;
   night.when = DateTime{2015, 6, 21, 4.0};
   EXPECT_THROW(Renderer(scene, cam, night), InputError);
+}
+
+
+// ---- The steps of a tile, one by one ------------------------------------
+
+using namespace render_steps;
+
+// A DSM of `rect` (global cells) with the heights of f(x, y).
+template <class F>
+Image<float> hand_made_dsm(const Rect& rect, F f) {
+  Image<float> dsm(rect);
+  for (i64 y = rect.y; y < rect.bottom(); ++y)
+    for (i64 x = rect.x; x < rect.right(); ++x) dsm(x, y) = static_cast<float>(f(x, y));
+  return dsm;
+}
+
+TEST(SynthRenderSteps, RayLatticeNodesAreAnchoredToTheImage) {
+  EXPECT_EQ(RayLattice::nodes(13, 20, 100), (std::vector<double>{8, 16, 24, 32}));
+  EXPECT_EQ(RayLattice::nodes(16, 8, 100), (std::vector<double>{16, 24}));
+  EXPECT_EQ(RayLattice::nodes(96, 4, 100), (std::vector<double>{96, 99}));  // the last column is a node
+  EXPECT_EQ(RayLattice::nodes(0, 1, 1), (std::vector<double>{0}));
+
+  // An affine pixel-to-ray map is interpolated exactly, and its steps are its gradient.
+  const auto affine = [](double x, double y) { return Eigen::Vector4d(3 + 0.5 * x - 0.1 * y, 7 + 0.2 * x + 0.6 * y, x, y); };
+  const Rect tile{13, 5, 20, 30};
+  const RayLattice lattice(tile, 100, 100, affine);
+  for (i64 y = tile.y; y < tile.bottom(); ++y)
+    for (i64 x = tile.x; x < tile.right(); ++x) {
+      const PixelRay r = lattice.ray(lattice.locate_x(x), lattice.locate_y(y));
+      EXPECT_LT((r.cells - affine(static_cast<double>(x), static_cast<double>(y))).norm(), 1e-12) << x << ", " << y;
+      EXPECT_LT((r.step_x - Eigen::Vector2d(0.5, 0.2)).norm(), 1e-12);
+      EXPECT_LT((r.step_y - Eigen::Vector2d(-0.1, 0.6)).norm(), 1e-12);
+    }
+
+  // Any tile interpolates a curved map exactly as the whole image does.
+  const auto curved = [](double x, double y) {
+    return Eigen::Vector4d(std::sin(0.01 * x) * 50 + y, std::cos(0.013 * y) * 40 + 0.3 * x, 0.001 * x * y, x - y);
+  };
+  const RayLattice whole(Rect{0, 0, 61, 47}, 61, 47, curved);
+  for (const Rect& t : {Rect{0, 0, 20, 20}, Rect{13, 9, 17, 23}, Rect{40, 30, 21, 17}, Rect{60, 46, 1, 1}}) {
+    const RayLattice part(t, 61, 47, curved);
+    for (i64 y = t.y; y < t.bottom(); ++y)
+      for (i64 x = t.x; x < t.right(); ++x) {
+        const PixelRay a = part.ray(part.locate_x(x), part.locate_y(y));
+        const PixelRay b = whole.ray(whole.locate_x(x), whole.locate_y(y));
+        ASSERT_TRUE(a.cells == b.cells && a.step_x == b.step_x && a.step_y == b.step_y) << x << ", " << y;
+      }
+  }
+}
+
+TEST(SynthRenderSteps, MarchStopsAtTheFirstWallOnTheRay) {
+  // Flat ground at 0 m, a 20 m building over cells x in [30, 40).
+  const auto heights = [](i64 x, i64) { return x >= 30 && x < 40 ? 20.0 : 0.0; };
+  const Image<float> dsm = hand_made_dsm(Rect{0, 0, 64, 64}, heights);
+  const BlockMax blocks(dsm.view());
+  // From (10, 32) at 30 m down to (50, 32) at -1 m: the bilinear wall rises
+  // from 0 at x = 29 to 20 m at x = 30, where 30 - 31 s = 20 (10 + 40 s - 29).
+  const Eigen::Vector4d ray(10, 32, 50, 32);
+  const SurfaceHit hit = march_to_surface(ray, DsmSurface{dsm.view()}, blocks, 30.0, 31.0);
+  const double s = 410.0 / 831.0;
+  EXPECT_NEAR(hit.s, s, 1e-5);
+  EXPECT_NEAR(hit.cx, 10 + 40 * s, 1e-4);
+  EXPECT_EQ(hit.cy, 32.0);
+  EXPECT_NEAR(hit.h, 30 - 31 * s, 1e-4);
+
+  // The same DSM in a window that starts elsewhere (other blocks, other
+  // skips) gives the same bits.
+  const Image<float> shifted = hand_made_dsm(Rect{-5, -3, 77, 70}, heights);
+  const SurfaceHit again = march_to_surface(ray, DsmSurface{shifted.view()}, BlockMax(shifted.view()), 30.0, 31.0);
+  EXPECT_EQ(again.s, hit.s);
+
+  // A ray over a surface below its bottom ends at its bottom point.
+  const Image<float> low = hand_made_dsm(Rect{0, 0, 64, 64}, [](i64, i64) { return -5.0; });
+  const SurfaceHit through = march_to_surface(ray, DsmSurface{low.view()}, BlockMax(low.view()), 30.0, 31.0);
+  EXPECT_EQ(through.s, 1.0);
+  EXPECT_EQ(through.cx, 50.0);
+  EXPECT_EQ(through.h, -1.0);
+}
+
+TEST(SynthRenderSteps, MarchIsIndependentOfTheDsmWindow) {
+  // A rough random DSM (0 to 30 m); many random rays; the hit is the same bits
+  // in a window of another origin.
+  const auto heights = [](i64 x, i64 y) { return 30.0 * hash_uniform(5, x, y) * hash_uniform(6, x / 7, y / 5); };
+  const Image<float> a = hand_made_dsm(Rect{0, 0, 120, 120}, heights);
+  const Image<float> b = hand_made_dsm(Rect{-3, -11, 130, 140}, heights);
+  const BlockMax blocks_a(a.view()), blocks_b(b.view());
+  Rng rng(17);
+  for (int i = 0; i < 300; ++i) {
+    const Eigen::Vector4d ray(rng.uniform(10, 110), rng.uniform(10, 110), rng.uniform(10, 110), rng.uniform(10, 110));
+    const SurfaceHit ha = march_to_surface(ray, DsmSurface{a.view()}, blocks_a, 31.0, 33.0);
+    const SurfaceHit hb = march_to_surface(ray, DsmSurface{b.view()}, blocks_b, 31.0, 33.0);
+    ASSERT_EQ(ha.s, hb.s) << i;
+    if (ha.s < 1) {
+      EXPECT_NEAR(ha.h, DsmSurface{a.view()}(ha.cx, ha.cy), 0.05) << i;  // on the surface
+    }
+  }
+}
+
+TEST(SynthRenderSteps, NormalOfATiltedPlane) {
+  // h = 0.2 x - 0.1 y metres on 0.5 m cells (y runs south): dz/dE = 0.4, dz/dN = 0.2.
+  const Image<float> dsm = hand_made_dsm(Rect{0, 0, 20, 20}, [](i64 x, i64 y) { return 0.2 * x - 0.1 * y; });
+  const Eigen::Vector3d n = surface_normal(DsmSurface{dsm.view()}, 9.3, 7.6, 0.5);
+  EXPECT_LT((n - Eigen::Vector3d(-0.4, -0.2, 1.0).normalized()).norm(), 1e-6);
+}
+
+TEST(SynthRenderSteps, SunMarchCastsTheShadowOfAWall) {
+  // Ground at 0 m, a 10 m wall over cells x in [50, 52], 1 m cells.
+  const auto heights = [](i64 x, i64) { return x >= 50 && x <= 52 ? 10.0 : 0.0; };
+  const Image<float> dsm = hand_made_dsm(Rect{0, 0, 80, 40}, heights);
+  const Image<float> shifted = hand_made_dsm(Rect{-7, -2, 90, 45}, heights);
+  const DsmSurface surface{dsm.view()}, shifted_surface{shifted.view()};
+  const BlockMax blocks(dsm.view()), shifted_blocks(shifted.view());
+  const double el = 45 * std::numbers::pi / 180, h_top = 10.5;
+  // Sun in the east at 45 deg: the wall's shadow reaches about 10 m west of it.
+  const SunStep east = sun_step(std::cos(el), 0.0, std::sin(el), 1.0);
+  EXPECT_NEAR(east.dx, 1.0, 1e-12);
+  EXPECT_NEAR(east.dy, 0.0, 1e-12);
+  EXPECT_NEAR(east.rise, 1.0, 1e-12);
+  for (const double x : {42.0, 45.0, 48.5}) {
+    EXPECT_FALSE(sunlit(surface, blocks, x, 20, 0.0, east, h_top)) << x;
+    EXPECT_FALSE(sunlit(shifted_surface, shifted_blocks, x, 20, 0.0, east, h_top)) << x;
+  }
+  for (const double x : {10.0, 30.0, 38.0, 55.0, 70.0}) {
+    EXPECT_TRUE(sunlit(surface, blocks, x, 20, 0.0, east, h_top)) << x;
+    EXPECT_TRUE(sunlit(shifted_surface, shifted_blocks, x, 20, 0.0, east, h_top)) << x;
+  }
+  EXPECT_TRUE(sunlit(surface, blocks, 51, 20, 10.0, east, h_top));  // the wall's top
+  // Sun in the west: the shadow falls east of the wall.
+  const SunStep west = sun_step(-std::cos(el), 0.0, std::sin(el), 1.0);
+  EXPECT_TRUE(sunlit(surface, blocks, 45, 20, 0.0, west, h_top));
+  EXPECT_FALSE(sunlit(surface, blocks, 55, 20, 0.0, west, h_top));
+  // Sun in the north (cell y runs south): the shadow falls south, at larger y,
+  // of a wall along x.
+  const Image<float> ew = hand_made_dsm(Rect{0, 0, 40, 80}, [](i64, i64 y) { return y >= 30 && y <= 31 ? 10.0 : 0.0; });
+  const SunStep north = sun_step(0.0, std::cos(el), std::sin(el), 1.0);
+  EXPECT_FALSE(sunlit(DsmSurface{ew.view()}, BlockMax(ew.view()), 20, 35, 0.0, north, h_top));
+  EXPECT_TRUE(sunlit(DsmSurface{ew.view()}, BlockMax(ew.view()), 20, 25, 0.0, north, h_top));
+}
+
+TEST(SynthRenderSteps, SeasonalAlbedoAndCars) {
+  SurfaceSample grass;
+  grass.albedo = 0.1f;
+  grass.vegetation = 1.0f;
+  EXPECT_NEAR(seasonal_albedo(grass, 1.0, 0, 0.6), 0.1, 1e-7);   // leaf-on
+  EXPECT_NEAR(seasonal_albedo(grass, 0.0, 0, 0.6), 0.16, 1e-7);  // leaf-off: 60% brighter
+  SurfaceSample road;
+  road.albedo = 0.12f;
+  EXPECT_NEAR(seasonal_albedo(road, 0.0, 0, 0.6), 0.12, 1e-7);  // no vegetation, no season
+
+  // Stalls: occupancy 0 keeps the asphalt, occupancy 1 parks a car in every
+  // stall, of a car tone inside the painted lines, dark at the windscreen.
+  SurfaceSample stall = road;
+  stall.stall_u = 1.0f;
+  stall.stall_v = 3.0f;
+  int cars = 0, changed = 0;
+  for (std::int64_t id = 0; id < 2000; ++id) {
+    stall.parking_stall = id;
+    EXPECT_NEAR(seasonal_albedo(stall, 0.5, 16600, 0.0), 0.12, 1e-7);
+    const double a = seasonal_albedo(stall, 0.5, 16600, 1.0);
+    EXPECT_NE(std::find(std::begin(kCarAlbedo), std::end(kCarAlbedo), static_cast<float>(a)), std::end(kCarAlbedo));
+    const double on_date = seasonal_albedo(stall, 0.5, 16600, 0.6), next_date = seasonal_albedo(stall, 0.5, 16601, 0.6);
+    cars += on_date != 0.12f ? 1 : 0;
+    changed += (on_date != 0.12f) != (next_date != 0.12f) ? 1 : 0;
+  }
+  EXPECT_NEAR(cars / 2000.0, 0.6, 0.05);
+  EXPECT_NEAR(changed / 2000.0, 2 * 0.6 * 0.4, 0.05);  // cars come and go between dates
+  stall.parking_stall = 7;
+  stall.stall_v = 2.0f;
+  EXPECT_EQ(seasonal_albedo(stall, 0.5, 16600, 1.0), 0.05);  // windscreen
+  stall.stall_u = 0.2f;  // on the painted line
+  EXPECT_NEAR(seasonal_albedo(stall, 0.5, 16600, 1.0), 0.12, 1e-7);
+}
+
+TEST(SynthRenderSteps, SensorQuantizesClampsAndAddsNoise) {
+  // Radiance: a unit albedo facing the sun gives 1; in shadow only the sky.
+  EXPECT_NEAR(sensor_radiance(1.0, 1.0, true, 1.0, 0.2), 1.0, 1e-15);
+  EXPECT_NEAR(sensor_radiance(0.5, 1.0, false, 1.0, 0.2), 0.5 * 0.2 / 1.2, 1e-15);
+  EXPECT_NEAR(sensor_radiance(1.0, 0.6, true, 0.0, 0.2), (0.6 + 0.1) / 1.2, 1e-15);
+
+  // Without noise: DN = gain x radiance + path radiance, rounded, clamped to [0, 2047].
+  RenderOptions quiet;
+  quiet.read_noise_dn = 0;
+  quiet.electrons_per_dn = 1e30;
+  EXPECT_EQ(sense(0.5, quiet, 3, 4).dn, 1145);  // 2200 x 0.5 + 45
+  EXPECT_FALSE(sense(0.5, quiet, 3, 4).saturated);
+  EXPECT_EQ(sense((1000.4 - 45) / 2200, quiet, 0, 0).dn, 1000);
+  EXPECT_EQ(sense((1000.6 - 45) / 2200, quiet, 0, 0).dn, 1001);
+  EXPECT_EQ(sense((2046.4 - 45) / 2200, quiet, 0, 0).dn, 2046);
+  EXPECT_FALSE(sense((2046.4 - 45) / 2200, quiet, 0, 0).saturated);
+  EXPECT_EQ(sense((2046.6 - 45) / 2200, quiet, 0, 0).dn, 2047);  // rounds to 2047: saturated
+  EXPECT_TRUE(sense((2046.6 - 45) / 2200, quiet, 0, 0).saturated);
+  EXPECT_EQ(sense(3.0, quiet, 0, 0).dn, 2047);
+  EXPECT_TRUE(sense(3.0, quiet, 0, 0).saturated);
+  quiet.path_radiance_dn = 0;
+  EXPECT_EQ(sense(-0.01, quiet, 0, 0).dn, 0);  // clamped at 0
+  EXPECT_FALSE(sense(-0.01, quiet, 0, 0).saturated);
+
+  // With noise: per pixel a fixed draw of the seed; mean DN and variance read^2 + DN / e-.
+  const RenderOptions noisy;
+  EXPECT_EQ(sense(0.3, noisy, 10, 20).dn, sense(0.3, noisy, 10, 20).dn);
+  double sum = 0, sum2 = 0;
+  int differ = 0;
+  RenderOptions other = noisy;
+  other.noise_seed = noisy.noise_seed + 1;
+  const int n = 40000;
+  for (int i = 0; i < n; ++i) {
+    const double dn = sense(0.3, noisy, i % 200, i / 200).dn;
+    sum += dn, sum2 += dn * dn;
+    differ += sense(0.3, other, i % 200, i / 200).dn != dn ? 1 : 0;
+  }
+  const double mean = sum / n, sd = std::sqrt(sum2 / n - mean * mean);
+  const double expected_dn = 2200 * 0.3 + 45, expected_sd = std::sqrt(2.0 * 2.0 + expected_dn / 8.0);
+  EXPECT_NEAR(mean, expected_dn, 0.3);
+  EXPECT_NEAR(sd, std::sqrt(expected_sd * expected_sd + 1.0 / 12), 0.03 * expected_sd);  // + rounding
+  EXPECT_GT(differ, n / 2);  // another seed, other noise
 }
 
 }  // namespace

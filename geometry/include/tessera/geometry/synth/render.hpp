@@ -11,7 +11,8 @@
 // budget, the DSM itself being any RasterSource (SceneRaster computes it on
 // demand).
 //
-// Method, per pixel:
+// Method, per pixel (each step a function of render_steps.hpp with its own
+// test):
 //  * the viewing ray is found exactly (PushbroomCamera::localize at the top
 //    and bottom heights, converted to the scene's UTM grid) on a lattice of
 //    every 8th pixel, and interpolated bilinearly in between (the pixel-to-ray
@@ -99,13 +100,24 @@ class Renderer {
     i64 shadowed = 0, saturated = 0;
     void operator+=(const Counts& o) { shadowed += o.shadowed, saturated += o.saturated; }
   };
-  // Renders image.rect() from the DSM cells in dsm (at least dsm_window(image.rect())).
+  // Renders image.rect() from the DSM cells in dsm (at least dsm_window(image.rect())):
+  // per pixel its ray, the march down to the surface, the normal, the shadow
+  // march, the albedo and the sensor (render_steps.hpp).
   Counts render_tile(View<const float> dsm, View<std::uint16_t> image) const;
 
   const SunPosition& sun() const { return sun_; }
   double leaf_on() const { return leaf_on_; }
 
  private:
+  // The exact viewing ray of image point (x, y) in DSM cells: (cx, cy) where
+  // it crosses h_top_, then where it crosses h_bottom_.
+  Eigen::Vector4d exact_ray(double x, double y) const;
+  // The albedo seen by the detector whose ray hits cell position (cx, cy):
+  // seasonal_albedo averaged over 2 x 2 samples of the pixel's ground
+  // footprint (step_x, step_y: cells per pixel step), on day date_key.
+  double footprint_albedo(double cx, double cy, const Eigen::Vector2d& step_x, const Eigen::Vector2d& step_y,
+                          std::int64_t date_key) const;
+
   const Scene& scene_;
   const PushbroomCamera& camera_;
   RenderOptions options_;

@@ -37,12 +37,19 @@
 // failures are InputError naming the file.
 #pragma once
 
+#include <Eigen/Core>
+
 #include <cstdint>
 #include <filesystem>
 #include <string>
 #include <vector>
 
+#include "tessera/core/raster_source.hpp"
 #include "tessera/core/stream.hpp"
+#include "tessera/geometry/synth/pushbroom_camera.hpp"
+#include "tessera/geometry/synth/random.hpp"
+#include "tessera/geometry/synth/render.hpp"
+#include "tessera/geometry/synth/scene.hpp"
 
 namespace tessera::stereo {
 
@@ -69,5 +76,94 @@ struct SyntheticAoiSummary {
 };
 
 SyntheticAoiSummary write_synthetic_aoi(const SyntheticAoiOptions& options);
+
+// The steps of write_synthetic_aoi() that hold logic of their own, exposed
+// for their tests (tests/stereo/synthetic_aoi_test.cpp). The random draws of
+// an AOI come from one sequential Rng, taken in a fixed order (per image:
+// acquisition, camera, then injected bias; after the images: the LiDAR
+// shift), so each step that draws takes the generator and draws a fixed
+// number of values.
+namespace synthetic_aoi_steps {
+
+namespace gs = geometry::synth;
+
+// The civil date (UTC midnight) of a day number (days since 1970-01-01).
+gs::DateTime date_of_day(std::int64_t day);
+
+// One image's acquisition: its date and time, and the same as fractional
+// days since 1970-01-01.
+struct Acquisition {
+  gs::DateTime when;
+  double day = 0;
+};
+
+// The acquisition of image k (0-based) of an AOI centred at longitude
+// centre_lon_deg: images come in pairs, image 2m + 1 6 to 20 days after
+// image 2m, pairs ~115 days apart from base_day, each date jittered by 0 to 4
+// days; so pairs fewer than 25 days apart and pairs 100 to 250 days apart
+// both exist. The time is 10:45 local solar time +- 0.3 h (sun-synchronous
+// morning pass). Draws three values.
+Acquisition acquisition(gs::Rng& rng, std::int64_t base_day, int k, double centre_lon_deg);
+
+// Where the AOI lies: its square's corners and the heights of its surface.
+struct AoiFrame {
+  std::vector<Eigen::Vector2d> corners_lonlat;  // NW, NE, SE, SW corners (lon, lat degrees)
+  double h_min = 0, h_max = 0;                  // the scene's heights with 5 m margins (RPC fits, pipeline config)
+  int utm_epsg = 0;                             // of the scene's grid
+};
+
+// The AOI square of side aoi_m metres centred on the scene's grid, in lon/lat.
+AoiFrame aoi_frame(const gs::Scene& scene, double aoi_m);
+
+// The DigitalGlobe-style .IMD of image `id` seen by `camera` at `when`:
+// product fields, the image's corners (UL, UR, LR, LL at the target height,
+// lon/lat), WorldView-3 panchromatic calibration (absCalFactor chosen so that
+// the ToA reflectance of the renderer's DN equals the albedo: see the
+// header's top), line timing, the sun and the satellite's view angles.
+std::string imd_text(const std::string& id, const gs::DateTime& when, const gs::SunPosition& sun,
+                     const gs::PushbroomCamera::ViewAngles& view, const gs::PushbroomCamera& camera,
+                     const std::vector<Eigen::Vector2d>& corners_lonlat);
+
+// aoi.kml: the AOI square as a closed lon/lat polygon (height 0).
+std::string kml_text(std::uint64_t seed, const AoiFrame& frame);
+
+// aoi.json: the pipeline's configuration of the AOI, paths relative to the
+// AOI's folder (images/<id>.tif and images/<id>.IMD for each id, aoi.kml,
+// lidar.tif, truth/truth.json), with the AOI's corners, height range, UTM
+// EPSG code and ground sample.
+std::string aoi_config_text(const SyntheticAoiOptions& options, const AoiFrame& frame,
+                            const std::vector<std::string>& image_ids);
+
+// The known shift of the LiDAR against the true DSM, in metres:
+// lidar(E, N) = dsm(E - dx, N - dy) + dz.
+struct LidarShift {
+  double dx = 0, dy = 0, dz = 0;
+};
+
+// About a metre horizontally (0.8 to 1.2 m) in a random direction, half a
+// metre to a metre vertically, up or down. Draws four values.
+LidarShift draw_lidar_shift(gs::Rng& rng);
+
+// The LiDAR DSM on the scene's grid, computed per window read: the scene's
+// surface shifted by `shift`, plus Gaussian noise of sigma metres (a
+// counter-based draw of (seed, cell), so any window gives the same values),
+// NaN where the shifted surface is water (a LiDAR sees no return there).
+class SyntheticLidar final : public RasterSource {
+ public:
+  // `scene` must outlive the raster.
+  SyntheticLidar(const gs::Scene& scene, const LidarShift& shift, double sigma_m, std::uint64_t seed)
+      : scene_(scene), shift_(shift), sigma_(sigma_m), seed_(seed) {}
+  RasterInfo info() const override;
+  void read(int band, const Rect& window, const AnyView& dst) const override;
+  std::string describe() const override { return "synthetic LiDAR"; }
+
+ private:
+  const gs::Scene& scene_;
+  LidarShift shift_;
+  double sigma_;
+  std::uint64_t seed_;
+};
+
+}  // namespace synthetic_aoi_steps
 
 }  // namespace tessera::stereo

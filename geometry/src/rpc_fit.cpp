@@ -7,7 +7,6 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
-#include <sstream>
 #include <vector>
 
 #include "tessera/core/error.hpp"
@@ -105,32 +104,24 @@ Residuals residuals(const RpcModel& m, const std::vector<Sample>& samples) {
 
 }  // namespace
 
-std::string GroundBox::validate() const {
-  std::ostringstream e;
-  const bool finite = std::isfinite(lon_min) && std::isfinite(lon_max) && std::isfinite(lat_min) &&
-                      std::isfinite(lat_max) && std::isfinite(h_min) && std::isfinite(h_max);
-  if (!finite)
-    e << "ground box bounds must be finite";
-  else if (!(lon_max > lon_min) || !(lat_max > lat_min))
-    e << "ground box lon [" << lon_min << ", " << lon_max << "] and lat [" << lat_min << ", " << lat_max
-      << "] must be non-empty intervals";
-  else if (lat_min < -90 || lat_max > 90)
-    e << "ground box latitudes must lie in [-90, 90]";
-  else if (!(h_max > h_min))
-    e << "ground box height range [" << h_min << ", " << h_max << "] must be a non-empty interval";
-  return e.str();
+void GroundBox::validate() const {
+  const auto interval = [](double lo, double hi) { return std::isfinite(lo) && std::isfinite(hi) && lo < hi; };
+  if (!interval(lon_min, lon_max))
+    fail_input("ground box lon_min, lon_max = [", lon_min, ", ", lon_max, "] deg: must be finite with lon_min < lon_max");
+  if (!interval(lat_min, lat_max) || lat_min < -90 || lat_max > 90)
+    fail_input("ground box lat_min, lat_max = [", lat_min, ", ", lat_max,
+               "] deg: must be finite with -90 <= lat_min < lat_max <= 90");
+  if (!interval(h_min, h_max))
+    fail_input("ground box h_min, h_max = [", h_min, ", ", h_max, "] m: must be finite with h_min < h_max");
 }
 
-std::string RpcFitOptions::validate() const {
-  std::ostringstream e;
-  if (grid_lon < 4 || grid_lat < 4 || grid_height < 4 || grid_lon > 1000 || grid_lat > 1000 || grid_height > 1000)
-    e << "grid_lon, grid_lat, grid_height (" << grid_lon << ", " << grid_lat << ", " << grid_height
-      << ") must lie in [4, 1000]";
-  else if (!(regularization >= 0 && regularization < 1))
-    e << "regularization " << regularization << " must lie in [0, 1)";
-  else if (max_iterations < 1 || max_iterations > 1000)
-    e << "max_iterations " << max_iterations << " must lie in [1, 1000]";
-  return e.str();
+void RpcFitOptions::validate() const {
+  for (const auto& [name, nodes] : {std::pair{"grid_lon", grid_lon}, {"grid_lat", grid_lat}, {"grid_height", grid_height}})
+    if (nodes < 4 || nodes > 1000) fail_input("RPC fit option ", name, " = ", nodes, ": must lie in [4, 1000] nodes");
+  if (!(regularization >= 0 && regularization < 1))
+    fail_input("RPC fit option regularization = ", regularization, ": must lie in [0, 1)");
+  if (max_iterations < 1 || max_iterations > 1000)
+    fail_input("RPC fit option max_iterations = ", max_iterations, ": must lie in [1, 1000]");
 }
 
 std::string RpcFitSummary::brief() const {
@@ -160,14 +151,22 @@ GroundBox ground_box_of_image(const ImageToGround& localize, i64 width, i64 heig
         box.lat_max = std::max(box.lat_max, g.y());
       }
     }
-  if (const std::string e = box.validate(); !e.empty()) fail_input("ground box of image: ", e);
+  try {
+    box.validate();
+  } catch (const InputError& e) {
+    fail_input("ground box of image (", width, " x ", height, " px): the localized border gives ", e.message());
+  }
   return box;
 }
 
 RpcFit fit_rpc(const GroundToImage& camera, const GroundBox& box, const RpcFitOptions& options) {
   const Stopwatch timer;
-  if (const std::string e = options.validate(); !e.empty()) fail_input("RPC fit options: ", e);
-  if (const std::string e = box.validate(); !e.empty()) fail_input("RPC fit: ", e);
+  options.validate();
+  try {
+    box.validate();
+  } catch (const InputError& e) {
+    fail_input("RPC fit: ", e.message());
+  }
 
   const Normalisation n{0.5 * (box.lon_min + box.lon_max), 0.5 * (box.lon_max - box.lon_min),
                         0.5 * (box.lat_min + box.lat_max), 0.5 * (box.lat_max - box.lat_min),

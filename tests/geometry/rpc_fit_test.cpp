@@ -80,13 +80,32 @@ TEST(RpcFit, RecoversARationalCameraExactly) {
   EXPECT_LT(fit.summary.check_max_px, 1e-4);
 }
 
+// The message of the InputError that f throws ("" when it throws none).
+template <class F>
+std::string input_error(F&& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.message();
+  }
+  return "";
+}
+
 TEST(RpcFit, BadInputIsAnInputError) {
   const auto cam = [](double lon, double lat, double h) { return Eigen::Vector2d(lon, lat); };
-  EXPECT_THROW(fit_rpc(cam, GroundBox{1, 1, 0, 1, 0, 10}), InputError);
-  EXPECT_THROW(fit_rpc(cam, GroundBox{0, 1, 0, 1, 5, 5}), InputError);
+  EXPECT_EQ(input_error([&] { fit_rpc(cam, GroundBox{1, 1, 0, 1, 0, 10}); }),
+            "RPC fit: ground box lon_min, lon_max = [1, 1] deg: must be finite with lon_min < lon_max");
+  EXPECT_EQ(input_error([&] { fit_rpc(cam, GroundBox{0, 1, 0, 1, 5, 5}); }),
+            "RPC fit: ground box h_min, h_max = [5, 5] m: must be finite with h_min < h_max");
+  EXPECT_EQ(input_error([] { GroundBox{0, 1, 80, 91, 0, 10}.validate(); }),
+            "ground box lat_min, lat_max = [80, 91] deg: must be finite with -90 <= lat_min < lat_max <= 90");
   RpcFitOptions o;
   o.grid_height = 3;
-  EXPECT_THROW(fit_rpc(cam, GroundBox{0, 1, 0, 1, 0, 10}, o), InputError);
+  EXPECT_EQ(input_error([&] { fit_rpc(cam, GroundBox{0, 1, 0, 1, 0, 10}, o); }),
+            "RPC fit option grid_height = 3: must lie in [4, 1000] nodes");
+  o = RpcFitOptions{};
+  o.regularization = -1;
+  EXPECT_EQ(input_error([&] { o.validate(); }), "RPC fit option regularization = -1: must lie in [0, 1)");
   const auto nan_cam = [](double, double, double) { return Eigen::Vector2d(std::nan(""), 0); };
   EXPECT_THROW(fit_rpc(nan_cam, GroundBox{0, 1, 0, 1, 0, 10}), InputError);
 }

@@ -121,6 +121,17 @@ TEST(SynthPushbroomCamera, JitterBendsTheEpipolarCurves) {
   EXPECT_LT(dev_jitter, 2.0);
 }
 
+// The message of the InputError that f throws ("" when it throws none).
+template <class F>
+std::string input_error(F&& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.message();
+  }
+  return "";
+}
+
 TEST(SynthPushbroomCamera, BadOptionsAreInputErrors) {
   PushbroomOptions o = camera_options(10, 0, false);
   o.off_nadir_deg = 60;
@@ -130,7 +141,15 @@ TEST(SynthPushbroomCamera, BadOptionsAreInputErrors) {
   EXPECT_THROW(PushbroomCamera{o}, InputError);
   o = camera_options(10, 0, false);
   o.width = 0;
-  EXPECT_NE(o.validate().find("image size"), std::string::npos);
+  EXPECT_EQ(input_error([&] { o.validate(); }), "pushbroom camera option width = 0: must lie in [1, 1000000] pixels");
+  o = camera_options(10, 0, true);
+  ASSERT_GT(o.jitter.size(), 1u);
+  o.jitter[1].frequency_hz = -1;
+  EXPECT_EQ(input_error([&] { o.validate(); }),
+            "pushbroom camera option jitter[1].frequency_hz = -1: must lie in [0, 1000] Hz");
+  o = camera_options(10, 0, false);
+  o.target.lat_deg = 86;
+  EXPECT_EQ(input_error([&] { PushbroomCamera{o}; }), "pushbroom camera option target.lat_deg = 86: must lie in (-85, 85) deg");
 }
 
 }  // namespace

@@ -175,6 +175,17 @@ TEST(SynthRender, IndependentOfTilesAndThreads) {
   EXPECT_LT(shadow_share, 0.5);
 }
 
+// The message of the InputError that f throws ("" when it throws none).
+template <class F>
+std::string input_error(F&& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.message();
+  }
+  return "";
+}
+
 TEST(SynthRender, SunPositionAndBadOptions) {
   // Jacksonville, summer solstice, solar noon (~17:27 UTC): elevation 90 - (30.3 - 23.4).
   const SunPosition noon = sun_position(DateTime{2015, 6, 21, 17.45}, -81.66, 30.32);
@@ -185,10 +196,16 @@ TEST(SynthRender, SunPositionAndBadOptions) {
   EXPECT_NEAR(sun_position(DateTime{2015, 1, 3, 12}, 0, 0).earth_sun_distance_au, 0.9833, 0.001);
   EXPECT_NEAR(sun_position(DateTime{2015, 7, 4, 12}, 0, 0).earth_sun_distance_au, 1.0167, 0.001);
   EXPECT_EQ(DateTime({2016, 3, 1, 0}).day_of_year(), 61);
-  EXPECT_NE(DateTime({2015, 2, 29, 0}).validate(), "");
+  EXPECT_EQ(input_error([] { DateTime({2015, 2, 29, 0}).validate(); }), "date option day = 29: must lie in [1, 28] in 2015-02");
+  EXPECT_EQ(input_error([] { DateTime({2016, 2, 29, 0}).validate(); }), "");
+  EXPECT_EQ(input_error([] { sun_position(DateTime{2015, 6, 1, 24.0}, 0, 0); }),
+            "date option hour_utc = 24: must lie in [0, 24) h");
   RenderOptions o;
   o.car_occupancy = 2;
-  EXPECT_NE(o.validate().find("car_occupancy"), std::string::npos);
+  EXPECT_EQ(input_error([&] { o.validate(); }), "render option car_occupancy = 2: must lie in [0, 1]");
+  o = RenderOptions{};
+  o.when.month = 13;  // the nested date is validated too
+  EXPECT_EQ(input_error([&] { o.validate(); }), "date option month = 13: must lie in [1, 12]");
   const Scene scene(scene_options());
   const PushbroomCamera cam(camera_options(scene, 5, 0, 50, 1));
   RenderOptions night;

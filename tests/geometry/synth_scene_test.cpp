@@ -127,6 +127,17 @@ TEST(SynthScene, AlbedoHasTextureAndWeakTextureAreas) {
   EXPECT_LT(static_cast<double>(textured) / windows, 0.80);
 }
 
+// The message of the InputError that f throws ("" when it throws none).
+template <class F>
+std::string input_error(F&& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.message();
+  }
+  return "";
+}
+
 TEST(SynthScene, BadOptionsAreInputErrors) {
   SceneOptions o;
   o.gsd_m = 0;
@@ -134,7 +145,15 @@ TEST(SynthScene, BadOptionsAreInputErrors) {
   o = SceneOptions{};
   o.block_min_m = 200;
   o.block_max_m = 100;
-  EXPECT_NE(o.validate().find("block_min_m"), std::string::npos);
+  EXPECT_EQ(input_error([&] { o.validate(); }),
+            "synthetic scene options block_min_m, block_max_m = 200, 100: must satisfy 40 <= block_min_m <= "
+            "block_max_m <= 500 m");
+  o = SceneOptions{};
+  o.gsd_m = 0.01;
+  EXPECT_EQ(input_error([&] { Scene{o}; }), "synthetic scene option gsd_m = 0.01: must lie in [0.05, 10] m");
+  o = SceneOptions{};
+  o.centre_lat_deg = 85;
+  EXPECT_EQ(input_error([&] { o.validate(); }), "synthetic scene option centre_lat_deg = 85: must lie in (-80, 84) deg (UTM)");
 }
 
 }  // namespace

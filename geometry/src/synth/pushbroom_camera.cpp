@@ -6,7 +6,6 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
-#include <sstream>
 
 #include "tessera/core/error.hpp"
 #include "tessera/geometry/synth/random.hpp"
@@ -62,40 +61,37 @@ std::vector<JitterTerm> default_jitter(std::uint64_t seed) {
   return terms;
 }
 
-std::string PushbroomOptions::validate() const {
-  std::ostringstream e;
-  if (!(target.lat_deg > -85.0 && target.lat_deg < 85.0) || !finite(target.lon_deg))
-    e << "target lon/lat (" << target.lon_deg << ", " << target.lat_deg << ") must be finite with |lat| < 85 deg";
-  else if (!(target.height >= -500.0 && target.height <= 9000.0))
-    e << "target height " << target.height << " m must lie in [-500, 9000]";
-  else if (!(altitude_m >= 200e3 && altitude_m <= 2000e3))
-    e << "altitude_m " << altitude_m << " must lie in [200000, 2000000]";
-  else if (!(ground_speed_mps > 100.0 && ground_speed_mps <= 10000.0))
-    e << "ground_speed_mps " << ground_speed_mps << " must lie in (100, 10000]";
-  else if (!finite(heading_deg))
-    e << "heading_deg must be finite";
-  else if (!(off_nadir_deg >= 0.0 && off_nadir_deg <= 45.0))
-    e << "off_nadir_deg " << off_nadir_deg << " must lie in [0, 45]";
-  else if (!finite(satellite_azimuth_deg))
-    e << "satellite_azimuth_deg must be finite";
-  else if (!(gsd_m >= 0.05 && gsd_m <= 10.0))
-    e << "gsd_m " << gsd_m << " must lie in [0.05, 10]";
-  else if (width < 1 || width > 1000000 || height < 1 || height > 1000000)
-    e << "image size " << width << " x " << height << " must lie in [1, 1000000] per side";
-  else
-    for (const JitterTerm& t : jitter)
-      if (!(t.amplitude_urad >= 0 && t.amplitude_urad <= 1000 && t.frequency_hz >= 0 &&
-            t.frequency_hz <= 1000 && finite(t.phase_rad))) {
-        e << "jitter term (amplitude " << t.amplitude_urad << " urad, frequency " << t.frequency_hz
-          << " Hz) must have amplitude in [0, 1000] urad, frequency in [0, 1000] Hz, finite phase";
-        break;
-      }
-  return e.str();
+void PushbroomOptions::validate() const {
+  const char* what = "pushbroom camera option ";
+  if (!finite(target.lon_deg)) fail_input(what, "target.lon_deg = ", target.lon_deg, ": must be finite");
+  if (!(target.lat_deg > -85.0 && target.lat_deg < 85.0))
+    fail_input(what, "target.lat_deg = ", target.lat_deg, ": must lie in (-85, 85) deg");
+  if (!(target.height >= -500.0 && target.height <= 9000.0))
+    fail_input(what, "target.height = ", target.height, ": must lie in [-500, 9000] m");
+  if (!(altitude_m >= 200e3 && altitude_m <= 2000e3))
+    fail_input(what, "altitude_m = ", altitude_m, ": must lie in [200000, 2000000] m");
+  if (!(ground_speed_mps > 100.0 && ground_speed_mps <= 10000.0))
+    fail_input(what, "ground_speed_mps = ", ground_speed_mps, ": must lie in (100, 10000] m/s");
+  if (!finite(heading_deg)) fail_input(what, "heading_deg = ", heading_deg, ": must be finite");
+  if (!(off_nadir_deg >= 0.0 && off_nadir_deg <= 45.0))
+    fail_input(what, "off_nadir_deg = ", off_nadir_deg, ": must lie in [0, 45] deg");
+  if (!finite(satellite_azimuth_deg))
+    fail_input(what, "satellite_azimuth_deg = ", satellite_azimuth_deg, ": must be finite");
+  if (!(gsd_m >= 0.05 && gsd_m <= 10.0)) fail_input(what, "gsd_m = ", gsd_m, ": must lie in [0.05, 10] m");
+  if (width < 1 || width > 1000000) fail_input(what, "width = ", width, ": must lie in [1, 1000000] pixels");
+  if (height < 1 || height > 1000000) fail_input(what, "height = ", height, ": must lie in [1, 1000000] lines");
+  for (std::size_t i = 0; i < jitter.size(); ++i) {
+    const JitterTerm& t = jitter[i];
+    if (!(t.amplitude_urad >= 0 && t.amplitude_urad <= 1000))
+      fail_input(what, "jitter[", i, "].amplitude_urad = ", t.amplitude_urad, ": must lie in [0, 1000] urad");
+    if (!(t.frequency_hz >= 0 && t.frequency_hz <= 1000))
+      fail_input(what, "jitter[", i, "].frequency_hz = ", t.frequency_hz, ": must lie in [0, 1000] Hz");
+    if (!finite(t.phase_rad)) fail_input(what, "jitter[", i, "].phase_rad = ", t.phase_rad, ": must be finite");
+  }
 }
 
 PushbroomCamera::PushbroomCamera(const PushbroomOptions& options) : options_(options) {
-  if (const std::string error = options.validate(); !error.empty())
-    fail_input("pushbroom camera: ", error);
+  options.validate();
   const Eigen::Vector3d target = geodetic_to_ecef(options.target);
   const Eigen::Matrix3d enu = enu_basis(options.target.lon_deg, options.target.lat_deg);
   orbit_radius_ = target.norm() + options.altitude_m;

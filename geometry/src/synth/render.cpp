@@ -4,7 +4,6 @@
 #include <cmath>
 #include <cstdio>
 #include <numbers>
-#include <sstream>
 #include <vector>
 
 #include "tessera/core/error.hpp"
@@ -30,16 +29,14 @@ bool leap(int y) { return (y % 4 == 0 && y % 100 != 0) || y % 400 == 0; }
 
 }  // namespace
 
-std::string DateTime::validate() const {
-  std::ostringstream e;
+void DateTime::validate() const {
   static constexpr int days[] = {31, 28, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31};
-  if (year < 1990 || year > 2100 || month < 1 || month > 12)
-    e << "date " << year << "-" << month << " must have a year in [1990, 2100] and a month in [1, 12]";
-  else if (day < 1 || day > days[month - 1] + (month == 2 && leap(year) ? 1 : 0))
-    e << "day " << day << " does not exist in " << year << "-" << month;
-  else if (!(hour_utc >= 0 && hour_utc < 24))
-    e << "hour_utc " << hour_utc << " must lie in [0, 24)";
-  return e.str();
+  if (year < 1990 || year > 2100) fail_input("date option year = ", year, ": must lie in [1990, 2100]");
+  if (month < 1 || month > 12) fail_input("date option month = ", month, ": must lie in [1, 12]");
+  const int last = days[month - 1] + (month == 2 && leap(year) ? 1 : 0);
+  if (day < 1 || day > last)
+    fail_input("date option day = ", day, ": must lie in [1, ", last, "] in ", year, "-", month < 10 ? "0" : "", month);
+  if (!(hour_utc >= 0 && hour_utc < 24)) fail_input("date option hour_utc = ", hour_utc, ": must lie in [0, 24) h");
 }
 
 double DateTime::days_since_epoch() const {
@@ -63,7 +60,7 @@ std::string DateTime::iso8601() const {
 }
 
 SunPosition sun_position(const DateTime& when, double lon_deg, double lat_deg) {
-  if (const std::string e = when.validate(); !e.empty()) fail_input("sun position: ", e);
+  when.validate();
   const double days_in_year = leap(when.year) ? 366.0 : 365.0;
   const double g = 2.0 * kPi / days_in_year * (when.day_of_year() - 1 + (when.hour_utc - 12.0) / 24.0);
   const double eqtime = 229.18 * (0.000075 + 0.001868 * std::cos(g) - 0.032077 * std::sin(g) -
@@ -86,23 +83,20 @@ SunPosition sun_position(const DateTime& when, double lon_deg, double lat_deg) {
   return s;
 }
 
-std::string RenderOptions::validate() const {
-  std::ostringstream e;
-  if (const std::string w = when.validate(); !w.empty())
-    e << w;
-  else if (!(sky_fraction >= 0 && sky_fraction <= 2))
-    e << "sky_fraction " << sky_fraction << " must lie in [0, 2]";
-  else if (!(dn_per_reflectance > 0 && dn_per_reflectance <= 1e5))
-    e << "dn_per_reflectance " << dn_per_reflectance << " must lie in (0, 100000]";
-  else if (!(path_radiance_dn >= 0 && path_radiance_dn < 2047))
-    e << "path_radiance_dn " << path_radiance_dn << " must lie in [0, 2047)";
-  else if (!(read_noise_dn >= 0 && read_noise_dn <= 100))
-    e << "read_noise_dn " << read_noise_dn << " must lie in [0, 100]";
-  else if (!(electrons_per_dn > 0))
-    e << "electrons_per_dn " << electrons_per_dn << " must be positive";
-  else if (!(car_occupancy >= 0 && car_occupancy <= 1))
-    e << "car_occupancy " << car_occupancy << " must lie in [0, 1]";
-  return e.str();
+void RenderOptions::validate() const {
+  when.validate();
+  const char* what = "render option ";
+  if (!(sky_fraction >= 0 && sky_fraction <= 2))
+    fail_input(what, "sky_fraction = ", sky_fraction, ": must lie in [0, 2]");
+  if (!(dn_per_reflectance > 0 && dn_per_reflectance <= 1e5))
+    fail_input(what, "dn_per_reflectance = ", dn_per_reflectance, ": must lie in (0, 100000] DN");
+  if (!(path_radiance_dn >= 0 && path_radiance_dn < 2047))
+    fail_input(what, "path_radiance_dn = ", path_radiance_dn, ": must lie in [0, 2047) DN");
+  if (!(read_noise_dn >= 0 && read_noise_dn <= 100))
+    fail_input(what, "read_noise_dn = ", read_noise_dn, ": must lie in [0, 100] DN");
+  if (!(electrons_per_dn > 0)) fail_input(what, "electrons_per_dn = ", electrons_per_dn, ": must be > 0");
+  if (!(car_occupancy >= 0 && car_occupancy <= 1))
+    fail_input(what, "car_occupancy = ", car_occupancy, ": must lie in [0, 1]");
 }
 
 std::string RenderSummary::brief() const {
@@ -118,7 +112,7 @@ std::string RenderSummary::brief() const {
 
 Renderer::Renderer(const Scene& scene, const PushbroomCamera& camera, const RenderOptions& options)
     : scene_(scene), camera_(camera), options_(options) {
-  if (const std::string e = options.validate(); !e.empty()) fail_input("render options: ", e);
+  options.validate();
   const SceneOptions& so = scene.options();
   sun_ = sun_position(options.when, so.centre_lon_deg, so.centre_lat_deg);
   if (sun_.elevation_deg < 5.0)

@@ -7,7 +7,6 @@
 #include <cstdio>
 #include <limits>
 #include <numbers>
-#include <sstream>
 
 #include "tessera/core/error.hpp"
 #include "tessera/geometry/synth/random.hpp"
@@ -44,23 +43,25 @@ double value_noise(std::uint64_t seed, double x, double y) {
   return top + ty * (bottom - top);
 }
 
-std::string SceneOptions::validate() const {
-  std::ostringstream e;
-  if (!(centre_lat_deg > -80 && centre_lat_deg < 84) || !std::isfinite(centre_lon_deg))
-    e << "centre (" << centre_lon_deg << ", " << centre_lat_deg << ") must have a finite longitude and a UTM latitude in (-80, 84)";
-  else if (!(base_height_m >= -500 && base_height_m <= 8000))
-    e << "base_height_m " << base_height_m << " must lie in [-500, 8000]";
-  else if (!(gsd_m >= 0.05 && gsd_m <= 10))
-    e << "gsd_m " << gsd_m << " must lie in [0.05, 10]";
-  else if (!(size_m >= 20 && size_m <= 50000) || size_m / gsd_m > 200000)
-    e << "size_m " << size_m << " must lie in [20, 50000] with at most 200000 cells per side";
-  else if (!(terrain_relief_m >= 0 && terrain_relief_m <= 200))
-    e << "terrain_relief_m " << terrain_relief_m << " must lie in [0, 200]";
-  else if (!(block_min_m >= 40 && block_max_m >= block_min_m && block_max_m <= 500))
-    e << "block_min_m/block_max_m (" << block_min_m << ", " << block_max_m << ") must satisfy 40 <= min <= max <= 500";
-  else if (!(max_building_height_m >= 10 && max_building_height_m <= 300))
-    e << "max_building_height_m " << max_building_height_m << " must lie in [10, 300]";
-  return e.str();
+void SceneOptions::validate() const {
+  const char* what = "synthetic scene option ";
+  if (!std::isfinite(centre_lon_deg)) fail_input(what, "centre_lon_deg = ", centre_lon_deg, ": must be finite");
+  if (!(centre_lat_deg > -80 && centre_lat_deg < 84))
+    fail_input(what, "centre_lat_deg = ", centre_lat_deg, ": must lie in (-80, 84) deg (UTM)");
+  if (!(base_height_m >= -500 && base_height_m <= 8000))
+    fail_input(what, "base_height_m = ", base_height_m, ": must lie in [-500, 8000] m");
+  if (!(gsd_m >= 0.05 && gsd_m <= 10)) fail_input(what, "gsd_m = ", gsd_m, ": must lie in [0.05, 10] m");
+  if (!(size_m >= 20 && size_m <= 50000)) fail_input(what, "size_m = ", size_m, ": must lie in [20, 50000] m");
+  if (size_m / gsd_m > 200000)
+    fail_input("synthetic scene options size_m / gsd_m = ", size_m, " / ", gsd_m, " = ", size_m / gsd_m,
+               " cells: must be at most 200000 cells per side");
+  if (!(terrain_relief_m >= 0 && terrain_relief_m <= 200))
+    fail_input(what, "terrain_relief_m = ", terrain_relief_m, ": must lie in [0, 200] m");
+  if (!(block_min_m >= 40 && block_max_m >= block_min_m && block_max_m <= 500))
+    fail_input("synthetic scene options block_min_m, block_max_m = ", block_min_m, ", ", block_max_m,
+               ": must satisfy 40 <= block_min_m <= block_max_m <= 500 m");
+  if (!(max_building_height_m >= 10 && max_building_height_m <= 300))
+    fail_input(what, "max_building_height_m = ", max_building_height_m, ": must lie in [10, 300] m");
 }
 
 std::string SceneSummary::brief() const {
@@ -77,7 +78,7 @@ std::string SceneSummary::brief() const {
 namespace {
 // The projection of the scene's grid, once the options are known to be valid.
 UtmProjection grid_projection(const SceneOptions& options) {
-  if (const std::string e = options.validate(); !e.empty()) fail_input("synthetic scene: ", e);
+  options.validate();
   return UtmProjection(utm_zone_for(options.centre_lon_deg, options.centre_lat_deg));
 }
 }  // namespace

@@ -44,7 +44,9 @@ struct GroundBox {
   double lon_min = 0, lon_max = 0;  // degrees
   double lat_min = 0, lat_max = 0;  // degrees
   double h_min = 0, h_max = 0;      // metres above WGS84
-  std::string validate() const;     // empty when valid
+  // Throws InputError naming the bounds and what is allowed: each interval
+  // finite and non-empty, latitudes inside [-90, 90].
+  void validate() const;
 };
 
 using GroundToImage = std::function<Eigen::Vector2d(double lon_deg, double lat_deg, double h)>;
@@ -56,12 +58,12 @@ using ImageToGround = std::function<Eigen::Vector2d(double x, double y, double h
 GroundBox ground_box_of_image(const ImageToGround& localize, i64 width, i64 height, double h_min, double h_max);
 
 struct RpcFitOptions {
-  int grid_lon = 15;              // fit grid nodes per ground axis (>= 4)
+  int grid_lon = 15;              // fit grid nodes per ground axis (4 .. 1000)
   int grid_lat = 15;
-  int grid_height = 7;            // (>= 4: a cubic needs four levels)
-  double regularization = 1e-9;   // ridge weight per coefficient, relative to the mean row (>= 0)
-  int max_iterations = 15;        // reweighting passes (>= 1)
-  std::string validate() const;   // empty when valid
+  int grid_height = 7;            // (4 .. 1000: a cubic needs four levels)
+  double regularization = 1e-9;   // ridge weight per coefficient, relative to the mean row, in [0, 1)
+  int max_iterations = 15;        // reweighting passes (1 .. 1000)
+  void validate() const;          // throws InputError naming the option and what is allowed
 };
 
 struct RpcFitSummary {

@@ -38,8 +38,9 @@
 // synth_pushbroom_camera_test checks round trips to < 1e-6 px and < 1e-6 m.
 //
 // Failure modes: invalid options (validate()) are InputError naming the
-// option; a point behind the camera, or one the iteration cannot place on a
-// line (the sensor plane never sweeps over it), is an InputError.
+// option and what is allowed; a point behind the camera, or one the
+// iteration cannot place on a line (the sensor plane never sweeps over it),
+// is an InputError.
 #pragma once
 
 #include <Eigen/Core>
@@ -81,8 +82,9 @@ struct PushbroomOptions {
   i64 height = 5000;                // lines
   std::vector<JitterTerm> jitter;   // empty: no jitter
 
-  // Empty when valid, else what is wrong (names the option and what is allowed).
-  std::string validate() const;
+  // Throws InputError naming the option (target.lat_deg, jitter[2].frequency_hz,
+  // ...) and what is allowed.
+  void validate() const;
 };
 
 class PushbroomCamera {

@@ -52,7 +52,9 @@ namespace tessera::geometry::synth {
 struct DateTime {
   int year = 2015, month = 6, day = 15;
   double hour_utc = 16.0;  // decimal hours
-  std::string validate() const;
+  // Throws InputError naming the field and what is allowed: a year in
+  // [1990, 2100], a day that exists in its month, an hour in [0, 24).
+  void validate() const;
   // Days since 1970-01-01 00:00 UTC (fractional).
   double days_since_epoch() const;
   int day_of_year() const;  // 1..366
@@ -64,7 +66,8 @@ struct SunPosition {
   double elevation_deg = 0;  // above the horizon
   double earth_sun_distance_au = 1;
 };
-// Solar position (NOAA's fractional-year formulas, ~0.1 degree).
+// Solar position (NOAA's fractional-year formulas, ~0.1 degree). Throws
+// InputError for an invalid date (DateTime::validate()).
 SunPosition sun_position(const DateTime& when, double lon_deg, double lat_deg);
 
 struct RenderOptions {
@@ -76,7 +79,7 @@ struct RenderOptions {
   double electrons_per_dn = 8.0;       // shot noise: sigma^2 = DN / electrons_per_dn
   double car_occupancy = 0.6;          // share of parking stalls holding a car on a date
   std::uint64_t noise_seed = 1;        // of this image's sensor noise
-  std::string validate() const;        // empty when valid
+  void validate() const;               // throws InputError naming the option (when's fields too)
 };
 
 struct RenderSummary {

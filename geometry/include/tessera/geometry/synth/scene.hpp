@@ -27,7 +27,8 @@
 //    `parking_stall` identifies a parking space (or -1) where the renderer
 //    places date-dependent cars.
 //
-// Failure modes: invalid options are InputError naming the option.
+// Failure modes: invalid options are InputError naming the option and what
+// is allowed (SceneOptions::validate()).
 #pragma once
 
 #include <Eigen/Core>
@@ -58,7 +59,7 @@ struct SceneOptions {
   double max_building_height_m = 60.0;
   bool lake = true;                // a water body
 
-  std::string validate() const;    // empty when valid
+  void validate() const;           // throws InputError naming the option and what is allowed
 };
 
 // What the surface is at one ground point.

@@ -471,29 +471,21 @@ void SyntheticLidar::read(int, const Rect& window, const AnyView& dst) const {
 
 }  // namespace synthetic_aoi_steps
 
-std::string SyntheticAoiOptions::validate() const {
-  std::ostringstream e;
-  if (out_dir.empty())
-    e << "out_dir must be given";
-  else if (size < 64 || size > 50000)
-    e << "size " << size << " must lie in [64, 50000] pixels";
-  else if (images < 2 || images > 40)
-    e << "images " << images << " must lie in [2, 40]";
-  else if (!(gsd_m >= 0.1 && gsd_m <= 5))
-    e << "gsd " << gsd_m << " must lie in [0.1, 5] m";
-  else if (static_cast<double>(size) * gsd_m < 16)
-    e << "size x gsd (" << static_cast<double>(size) * gsd_m << " m) must be at least 16 m";
-  else if (!(centre_lat_deg > -70 && centre_lat_deg < 70) || !std::isfinite(centre_lon_deg))
-    e << "centre (" << centre_lon_deg << ", " << centre_lat_deg << ") must have |lat| < 70";
-  else if (!(lidar_noise_m >= 0 && lidar_noise_m <= 5))
-    e << "lidar_noise_m " << lidar_noise_m << " must lie in [0, 5]";
-  if (!e.str().empty()) return e.str();
-  try {
-    stream.validate();
-  } catch (const InputError& err) {
-    return err.message();
-  }
-  return {};
+void SyntheticAoiOptions::validate() const {
+  const char* what = "synthetic AOI option ";
+  if (out_dir.empty()) fail_input(what, "out_dir is empty: must name the output folder");
+  if (size < 64 || size > 50000) fail_input(what, "size = ", size, ": must lie in [64, 50000] pixels");
+  if (images < 2 || images > 40) fail_input(what, "images = ", images, ": must lie in [2, 40]");
+  if (!(gsd_m >= 0.1 && gsd_m <= 5)) fail_input(what, "gsd_m = ", gsd_m, ": must lie in [0.1, 5] m");
+  if (static_cast<double>(size) * gsd_m < 16)
+    fail_input("synthetic AOI options size x gsd_m = ", size, " x ", gsd_m, " = ", static_cast<double>(size) * gsd_m,
+               " m: the AOI must be at least 16 m on a side");
+  if (!std::isfinite(centre_lon_deg)) fail_input(what, "centre_lon_deg = ", centre_lon_deg, ": must be finite");
+  if (!(centre_lat_deg > -70 && centre_lat_deg < 70))
+    fail_input(what, "centre_lat_deg = ", centre_lat_deg, ": must lie in (-70, 70) deg");
+  if (!(lidar_noise_m >= 0 && lidar_noise_m <= 5))
+    fail_input(what, "lidar_noise_m = ", lidar_noise_m, ": must lie in [0, 5] m");
+  stream.validate();
 }
 
 std::string SyntheticAoiSummary::brief() const {
@@ -511,7 +503,7 @@ std::string SyntheticAoiSummary::brief() const {
 // The order of the steps that draw from `rng` fixes the AOI of a seed.
 SyntheticAoiSummary write_synthetic_aoi(const SyntheticAoiOptions& options) {
   const Stopwatch timer;
-  if (const std::string e = options.validate(); !e.empty()) fail_input("synthetic AOI: ", e);
+  options.validate();
   const AoiFolder folder = make_folders(options.out_dir);
   SyntheticAoiSummary summary;
   summary.size = options.size;

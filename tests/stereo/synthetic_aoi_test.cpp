@@ -137,13 +137,38 @@ TEST(SyntheticAoi, DeterministicForASeed) {
   EXPECT_EQ(nlohmann::json::parse(ja), nlohmann::json::parse(jb));
 }
 
+// The message of the InputError that f throws ("" when it throws none).
+template <class F>
+std::string input_error(F&& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.message();
+  }
+  return "";
+}
+
 TEST(SyntheticAoi, BadOptionsAreInputErrors) {
   SyntheticAoiOptions o;
-  EXPECT_THROW(write_synthetic_aoi(o), InputError);  // no out_dir
+  EXPECT_EQ(input_error([&] { write_synthetic_aoi(o); }),
+            "synthetic AOI option out_dir is empty: must name the output folder");
   o.out_dir = fresh_dir("synth_aoi_bad");
   o.images = 1;
-  EXPECT_NE(o.validate().find("images"), std::string::npos);
+  EXPECT_EQ(input_error([&] { o.validate(); }), "synthetic AOI option images = 1: must lie in [2, 40]");
   EXPECT_THROW(write_synthetic_aoi(o), InputError);
+  EXPECT_FALSE(fs::exists(o.out_dir));  // validated before anything is written
+  o.images = 2;
+  o.size = 20;
+  EXPECT_EQ(input_error([&] { o.validate(); }), "synthetic AOI option size = 20: must lie in [64, 50000] pixels");
+  o.size = 100;
+  o.gsd_m = 0.1;
+  EXPECT_EQ(input_error([&] { o.validate(); }),
+            "synthetic AOI options size x gsd_m = 100 x 0.1 = 10 m: the AOI must be at least 16 m on a side");
+  o.gsd_m = 0.3;
+  o.stream.threads = -1;  // the stream's options are validated too
+  EXPECT_EQ(input_error([&] { o.validate(); }), "stream option threads = -1: must be >= 0 (0 = all cores)");
+  o.stream.threads = 0;
+  EXPECT_EQ(input_error([&] { o.validate(); }), "");
 }
 
 

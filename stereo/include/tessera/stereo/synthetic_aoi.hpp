@@ -58,12 +58,14 @@ struct SyntheticAoiOptions {
   i64 size = 5000;                 // AOI side in pixels (= image side), 64 .. 50000
   int images = 6;                  // 2 .. 40
   std::uint64_t seed = 1;
-  double gsd_m = 0.3;              // ground sample at nadir and DSM cell size
+  double gsd_m = 0.3;              // ground sample at nadir and DSM cell size, 0.1 .. 5 m (size x gsd_m >= 16 m)
   double centre_lon_deg = -81.66;  // AOI centre
-  double centre_lat_deg = 30.32;
-  double lidar_noise_m = 0.05;
+  double centre_lat_deg = 30.32;   // |lat| < 70
+  double lidar_noise_m = 0.05;     // 0 .. 5
   StreamOptions stream;            // tiles, threads, memory budget
-  std::string validate() const;    // empty when valid
+  // Throws InputError naming the option and what is allowed ("synthetic AOI
+  // option size = 20: must lie in [64, 50000] pixels"), the stream's too.
+  void validate() const;
 };
 
 struct SyntheticAoiSummary {

@@ -91,6 +91,7 @@ std::int64_t schedule_base_day(gs::Rng& rng) {
   return static_cast<std::int64_t>(gs::DateTime{2015, 1, 5, 0}.days_since_epoch()) + rng.integer(0, 20);
 }
 
+// Image k's id (0-based k): synth_01, synth_02, ... (its files' base name).
 std::string image_id(int k) {
   char id[32];
   std::snprintf(id, sizeof id, "synth_%02d", k + 1);
@@ -183,6 +184,7 @@ std::vector<Eigen::Vector2d> image_corners(const gs::PushbroomCamera& camera, do
   return corners;
 }
 
+// The camera's jitter terms as truth.json records them.
 json jitter_json(const std::vector<gs::JitterTerm>& terms) {
   json jitter = json::array();
   for (const gs::JitterTerm& t : terms)

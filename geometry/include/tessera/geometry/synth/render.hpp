@@ -11,7 +11,8 @@
 // budget, the DSM itself being any RasterSource (SceneRaster computes it on
 // demand).
 //
-// Method, per pixel:
+// Method, per pixel (each step a function of render_steps.hpp with its own
+// test):
 //  * the viewing ray is found exactly (PushbroomCamera::localize at the top
 //    and bottom heights, converted to the scene's UTM grid) on a lattice of
 //    every 8th pixel, and interpolated bilinearly in between (the pixel-to-ray
@@ -51,7 +52,9 @@ namespace tessera::geometry::synth {
 struct DateTime {
   int year = 2015, month = 6, day = 15;
   double hour_utc = 16.0;  // decimal hours
-  std::string validate() const;
+  // Throws InputError naming the field and what is allowed: a year in
+  // [1990, 2100], a day that exists in its month, an hour in [0, 24).
+  void validate() const;
   // Days since 1970-01-01 00:00 UTC (fractional).
   double days_since_epoch() const;
   int day_of_year() const;  // 1..366
@@ -63,7 +66,8 @@ struct SunPosition {
   double elevation_deg = 0;  // above the horizon
   double earth_sun_distance_au = 1;
 };
-// Solar position (NOAA's fractional-year formulas, ~0.1 degree).
+// Solar position (NOAA's fractional-year formulas, ~0.1 degree). Throws
+// InputError for an invalid date (DateTime::validate()).
 SunPosition sun_position(const DateTime& when, double lon_deg, double lat_deg);
 
 struct RenderOptions {
@@ -75,7 +79,7 @@ struct RenderOptions {
   double electrons_per_dn = 8.0;       // shot noise: sigma^2 = DN / electrons_per_dn
   double car_occupancy = 0.6;          // share of parking stalls holding a car on a date
   std::uint64_t noise_seed = 1;        // of this image's sensor noise
-  std::string validate() const;        // empty when valid
+  void validate() const;               // throws InputError naming the option (when's fields too)
 };
 
 struct RenderSummary {
@@ -99,13 +103,24 @@ class Renderer {
     i64 shadowed = 0, saturated = 0;
     void operator+=(const Counts& o) { shadowed += o.shadowed, saturated += o.saturated; }
   };
-  // Renders image.rect() from the DSM cells in dsm (at least dsm_window(image.rect())).
+  // Renders image.rect() from the DSM cells in dsm (at least dsm_window(image.rect())):
+  // per pixel its ray, the march down to the surface, the normal, the shadow
+  // march, the albedo and the sensor (render_steps.hpp).
   Counts render_tile(View<const float> dsm, View<std::uint16_t> image) const;
 
   const SunPosition& sun() const { return sun_; }
   double leaf_on() const { return leaf_on_; }
 
  private:
+  // The exact viewing ray of image point (x, y) in DSM cells: (cx, cy) where
+  // it crosses h_top_, then where it crosses h_bottom_.
+  Eigen::Vector4d exact_ray(double x, double y) const;
+  // The albedo seen by the detector whose ray hits cell position (cx, cy):
+  // seasonal_albedo averaged over 2 x 2 samples of the pixel's ground
+  // footprint (step_x, step_y: cells per pixel step), on day date_key.
+  double footprint_albedo(double cx, double cy, const Eigen::Vector2d& step_x, const Eigen::Vector2d& step_y,
+                          std::int64_t date_key) const;
+
   const Scene& scene_;
   const PushbroomCamera& camera_;
   RenderOptions options_;

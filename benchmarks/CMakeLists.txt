@@ -14,3 +14,12 @@ endfunction()
 
 tessera_add_benchmark(engine_bench SOURCES engine_bench.cpp LIBS tessera::core)
 tessera_add_benchmark(sgm_bench SOURCES sgm_bench.cpp LIBS tessera::stereo)
+
+# sgm_golden: prints a hash of sgm_match()'s outputs per case, to diff two
+# builds (see the comment at the top of sgm_golden.cpp). Not a test.
+add_executable(sgm_golden sgm_golden.cpp)
+target_link_libraries(sgm_golden PRIVATE tessera::stereo opencv_core opencv_imgcodecs)
+target_compile_options(sgm_golden PRIVATE ${TESSERA_WARNINGS})
+target_compile_definitions(sgm_golden PRIVATE
+  TESSERA_SGM_GOLDEN_CONES_DIR="${PROJECT_SOURCE_DIR}/tests/data/middlebury-cones")
+set_target_properties(sgm_golden PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/benchmarks)

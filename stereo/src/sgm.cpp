@@ -441,7 +441,11 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
     // cost the maximum and see an empty census / intensity.
     const int i0 = row_in_right ? static_cast<int>(std::clamp<i64>(rx0 - first_rx, 0, row_len)) : 0;
     const int i1 = row_in_right ? static_cast<int>(std::clamp<i64>(rx0 + Wr - first_rx, i0, row_len)) : 0;
-    const std::size_t r0 = row_in_right ? static_cast<std::size_t>((gy - ry0) * Wr + (first_rx + i0 - rx0)) : 0;
+    // r0: the right pixel of index i0; 0 when no index has one, so that the
+    // in-place read below (row_len entries from r0) stays inside the planes
+    // even when the right view lies left of every match.
+    const std::size_t r0 =
+        row_in_right && i1 > i0 ? static_cast<std::size_t>((gy - ry0) * Wr + (first_rx + i0 - rx0)) : 0;
     std::fill_n(b.floor, row_len, cost_max);
     for (int i = i0; i < i1; ++i) b.floor[i] = b.valid_r[r0 + (i - i0)] ? u16(0) : cost_max;
     // When the row's right pixels start at index 0 (all but tiles clipped

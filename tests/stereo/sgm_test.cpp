@@ -376,6 +376,29 @@ TEST(Sgm, ViewsInGlobalCoordinates) {
   EXPECT_EQ(std::memcmp(a.data(), b.data(), sizeof(float) * w * h), 0);
 }
 
+// A left view whose matches all fall beside the right view (a tile far from
+// its secondary window, on either side, the right view also missing the
+// first rows): every pixel is rejected at the border, on both costs, and
+// nothing is read outside the right view's buffers.
+TEST(Sgm, MatchesBesideTheRightViewAreRejectedAtTheBorder) {
+  const i64 w = 40, h = 24;
+  const Image<std::uint8_t> left = random_texture(w, h, 9), right = random_texture(w, h, 10);
+  for (const auto& [lx, rx] : {std::pair<i64, i64>{i64{1} << 30, 0}, std::pair<i64, i64>{0, i64{1} << 30}})
+    for (SgmCost cost : {SgmCost::Census, SgmCost::AdGradient}) {
+      const View<const std::uint8_t> lv(left.data(), Rect{lx, 0, w, h}, w), rv(right.data(), Rect{rx, 3, w, h}, w);
+      SgmOptions o = base_options(-8, 8);
+      o.cost = cost;
+      Image<float> disp(lv.rect()), rdisp(rv.rect());
+      const SgmSummary s = sgm_match<std::uint8_t>(lv, rv, disp.view(), o, rdisp.view());
+      EXPECT_EQ(s.valid, 0) << s.brief();
+      EXPECT_EQ(s.rejected_border, w * h) << s.brief();
+      for (i64 i = 0; i < w * h; ++i) {
+        ASSERT_TRUE(std::isnan(disp.data()[i])) << i;
+        ASSERT_TRUE(std::isnan(rdisp.data()[i])) << i;
+      }
+    }
+}
+
 TEST(Sgm, RejectsBadOptionsAndViews) {
   const Image<std::uint8_t> img = random_texture(40, 30, 1);
   Image<float> disp(40, 30);

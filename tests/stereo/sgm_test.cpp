@@ -1,6 +1,8 @@
 // Tests of sgm_match(): exact disparities on shifted random textures,
 // bit-identical SIMD paths and pixel types, the left-right check on a synthetic occlusion,
-// and option validation.
+// and option validation; then its steps one by one (stereo/src/sgm_steps.hpp:
+// intensity range, P2 table, right span of a row, speckle filter, right-view
+// output; the ISA units' per-row winner-takes-all and checks).
 #include "tessera/stereo/sgm.hpp"
 
 #include <gtest/gtest.h>
@@ -12,6 +14,9 @@
 #include <utility>
 #include <vector>
 #include <algorithm>
+
+#include "../../stereo/src/sgm_steps.hpp"
+#include "tessera/core/arena.hpp"
 
 namespace tessera::stereo {
 namespace {
@@ -431,5 +436,263 @@ TEST(Sgm, RejectsBadOptionsAndViews) {
   EXPECT_THROW(parse_sgm_cost("sad"), InputError);
 }
 
+
+// --- The steps, in isolation ------------------------------------------------
+
+TEST(SgmSteps, IntensityRangeIsTheSetOneOrTheFiniteRangeOfTheLeftView) {
+  const float inf = std::numeric_limits<float>::infinity();
+  Image<float> img(4, 2);
+  const float values[] = {3.0f, kNaN, 10.0f, -inf, inf, 5.5f, 7.0f, kNaN};
+  std::copy(std::begin(values), std::end(values), img.data());
+  SgmOptions o;
+  detail::IntensityRange r = detail::intensity_range(img.cview(), o);
+  EXPECT_EQ(r.lo, 3.0);  // NaN and +-inf are not intensities
+  EXPECT_EQ(r.hi, 10.0);
+  o.intensity_min = -2;
+  o.intensity_max = 300;
+  r = detail::intensity_range(img.cview(), o);
+  EXPECT_EQ(r.lo, -2.0);
+  EXPECT_EQ(r.hi, 300.0);
+  // A constant view: [v, v + 1]; no finite value at all: [0, 1].
+  const Image<float> flat(3, 3, 42.0f);
+  r = detail::intensity_range(flat.cview(), SgmOptions{});
+  EXPECT_EQ(r.lo, 42.0);
+  EXPECT_EQ(r.hi, 43.0);
+  Image<float> none(3, 1);
+  none(0, 0) = kNaN;
+  none(1, 0) = inf;
+  none(2, 0) = -inf;
+  r = detail::intensity_range(none.cview(), SgmOptions{});
+  EXPECT_EQ(r.lo, 0.0);
+  EXPECT_EQ(r.hi, 1.0);
+  Image<std::uint16_t> u16(2, 1);
+  u16(0, 0) = 700;
+  u16(1, 0) = 65535;
+  r = detail::intensity_range(u16.cview(), SgmOptions{});
+  EXPECT_EQ(r.lo, 700.0);
+  EXPECT_EQ(r.hi, 65535.0);
+}
+
+TEST(SgmSteps, P2TableFallsWithTheIntensityStepAndStaysAtLeastP1) {
+  SgmOptions o;
+  o.p1 = 7;
+  o.p2 = 100;
+  o.p2_gradient_scale = 0;  // no adaptation
+  detail::P2Table t = detail::p2_table(o);
+  for (int i = 0; i < 256; ++i) ASSERT_EQ(t.p2[i], 100) << i;
+  o.p2_gradient_scale = 32;
+  t = detail::p2_table(o);
+  EXPECT_EQ(t.p2[0], 100);
+  EXPECT_EQ(t.p2[32], 50);       // P2 g / (g + dI) = 100 * 32 / 64
+  EXPECT_EQ(t.p2[96], 25);
+  EXPECT_EQ(t.p2[255], 11);      // 11.15
+  for (int i = 1; i < 256; ++i) ASSERT_LE(t.p2[i], t.p2[i - 1]) << i;
+  o.p2_gradient_scale = 1;
+  t = detail::p2_table(o);
+  EXPECT_EQ(t.p2[12], 8);        // 7.69 rounds to 8
+  EXPECT_EQ(t.p2[13], 7);        // 7.14
+  EXPECT_EQ(t.p2[200], 7);       // 0.50, raised to P1
+  o.p1 = 1;
+  o.p2 = 5;
+  o.p2_gradient_scale = 2;
+  t = detail::p2_table(o);
+  EXPECT_EQ(t.p2[2], 3);         // 2.5: half away from zero
+}
+
+TEST(SgmSteps, RightSpanIsTheIndicesWithARightPixel) {
+  // The left view starts at x = 100 and dmin = -10: index i looks at right x = 90 + i.
+  const i64 first_rx = 90;
+  const int row_len = 64;  // 32 pixels + 32 padded disparities
+  const Rect right{80, 20, 50, 10};  // right x 80..129, rows 20..29
+  detail::RightSpan s = detail::right_span(25, first_rx, row_len, right);
+  EXPECT_EQ(s.begin, 0);
+  EXPECT_EQ(s.end, 40);  // x = 129 is index 39
+  EXPECT_EQ(s.offset, std::size_t{5 * 50 + 10});  // row 5 of the view, x = 90
+  // Clipped on the left: the right view starts at x = 95, index 5.
+  s = detail::right_span(20, first_rx, row_len, Rect{95, 20, 100, 10});
+  EXPECT_EQ(s.begin, 5);
+  EXPECT_EQ(s.end, row_len);
+  EXPECT_EQ(s.offset, std::size_t{0});
+  // Rows above and below the right view, and right views beside every
+  // index: nothing, and an offset that keeps reads inside the view.
+  for (const auto& [row, r] : {std::pair<i64, Rect>{19, right}, std::pair<i64, Rect>{30, right},
+                               std::pair<i64, Rect>{25, Rect{0, 20, 90, 10}},
+                               std::pair<i64, Rect>{25, Rect{90 + row_len, 20, 10, 10}}}) {
+    s = detail::right_span(row, first_rx, row_len, r);
+    EXPECT_EQ(s.begin, 0) << row << " " << r;
+    EXPECT_EQ(s.end, 0) << row << " " << r;
+    EXPECT_EQ(s.offset, std::size_t{0}) << row << " " << r;
+  }
+}
+
+// Regions of at most max_size pixels go (cv::filterSpeckles' rule), larger
+// ones stay; neighbours within max_diff join a region; NaN pixels are no
+// region and are not counted.
+TEST(SgmSteps, RemoveSpecklesDropsRegionsOfAtMostMaxSizePixels) {
+  const int w = 12, h = 8, max_size = 4;
+  Image<float> disp(w, h, 3.0f);  // the background: one region of its own
+  for (i64 x = 1; x < 3; ++x)
+    for (i64 y = 1; y < 3; ++y) disp(x, y) = 9.0f;  // 4 pixels: removed
+  for (i64 x = 6; x < 11; ++x) disp(x, 2) = 15.0f + 0.75f * float(x % 2);  // 5 pixels joined by steps of 0.75: kept
+  disp(8, 5) = -4.0f;                                // 1 pixel: removed
+  disp(9, 5) = kNaN;                                 // stays NaN, not counted
+  std::vector<short> fixed(static_cast<std::size_t>(w * h));
+  std::vector<std::uint8_t> buffer(detail::speckle_buffer_bytes(w, h));
+  const i64 removed = detail::remove_speckles(disp.data(), w, h, max_size, 1.0,
+                                              detail::portable_kernels().disparity_fixed_point, fixed.data(),
+                                              buffer.data());
+  EXPECT_EQ(removed, 5);
+  EXPECT_TRUE(std::isnan(disp(1, 1)) && std::isnan(disp(2, 2)) && std::isnan(disp(8, 5)));
+  EXPECT_TRUE(std::isnan(disp(9, 5)));
+  EXPECT_EQ(disp(6, 2), 15.0f);
+  EXPECT_EQ(disp(7, 2), 15.75f);
+  EXPECT_EQ(disp(0, 0), 3.0f);
+  i64 nan = 0;
+  for (i64 i = 0; i < w * h; ++i) nan += std::isnan(disp.data()[i]);
+  EXPECT_EQ(nan, 6);
+}
+
+TEST(SgmSteps, RightDisparityIsReadAtIndexXMinusFirstRx) {
+  // Two left rows (y = 10, 11) of row_len = 4 indices; index i is right x = 7 + i.
+  const Rect left{50, 10, 2, 2};
+  const std::vector<float> rows = {1, 2, 3, 4, 5, 6, 7, 8};
+  Image<float> out(Rect{6, 9, 7, 3}, -100.0f);  // x 6..12, rows 9..11
+  detail::write_right_disparity(rows.data(), left, 7, 4, out.view());
+  for (i64 x = 6; x < 13; ++x) {
+    EXPECT_TRUE(std::isnan(out(x, 9))) << x;  // not a left row
+    const bool inside = x >= 7 && x < 11;
+    for (i64 y = 10; y < 12; ++y) {
+      if (inside) EXPECT_EQ(out(x, y), rows[static_cast<std::size_t>((y - 10) * 4 + (x - 7))]) << x << "," << y;
+      else EXPECT_TRUE(std::isnan(out(x, y))) << x << "," << y;
+    }
+  }
+}
+
+// One row of the winner-takes-all and its checks (steps 3 and 4, the ISA
+// units' wta_row) on a hand-made S of 5 pixels and 4 disparities (dmin = -1),
+// on every SIMD path: ties go to the least d (left) and the least x (right),
+// the uniqueness test ignores best - 1..best + 1, the left-right check
+// compares D(p) with D_R(p + round(D(p))).
+struct WtaRow {
+  static constexpr int W = 5, D = 4, dp = detail::kLanes, row_len = W + dp, dmin = -1;
+  PageBuffer block{i64{1} << 16};
+  Arena arena{block.data(), block.size()};
+  detail::WtaCounts counts;
+  detail::WtaArgs a;
+  std::uint16_t* sum = arena.take<std::uint16_t>(W * dp);
+  std::uint8_t* left_valid = arena.take<std::uint8_t>(W);
+  std::uint16_t* floor = arena.take<std::uint16_t>(row_len);
+
+  WtaRow() {
+    const std::uint16_t s[W][D] = {{9, 5, 5, 7}, {5, 8, 1, 4}, {2, 9, 9, 2}, {7, 7, 1, 7}, {7, 0, 9, 9}};
+    for (int x = 0; x < W; ++x)
+      for (int d = 0; d < dp; ++d) sum[x * dp + d] = d < D ? s[x][d] : std::uint16_t{3000};  // padded lanes: large
+    std::fill_n(left_valid, W, std::uint8_t{1});
+    std::fill_n(floor, row_len, std::uint16_t{0});
+    a.width = W;
+    a.dp = dp;
+    a.disparities = D;
+    a.dmin = dmin;
+    a.sum = sum;
+    a.left_valid = left_valid;
+    a.right_begin = 0;
+    a.right_end = row_len;
+    a.right_floor = floor;
+    a.unique_factor = 1.0 - 0.05;
+    a.lr_max_diff = 0.5;
+    a.best = arena.take<std::uint16_t>(W);
+    a.best_cost = arena.take<std::uint16_t>(W);
+    a.second_cost = arena.take<std::uint16_t>(W);
+    a.cost_below = arena.take<std::uint16_t>(W);
+    a.cost_above = arena.take<std::uint16_t>(W);
+    a.right_min = arena.take<std::uint16_t>(row_len);
+    a.right_best = arena.take<std::uint16_t>(row_len);
+    a.window_min = arena.take<std::uint16_t>(dp);
+    a.window_best = arena.take<std::uint16_t>(dp);
+    a.winner_valid = arena.take<std::uint8_t>(row_len);
+    a.right_below = arena.take<std::uint16_t>(row_len);
+    a.right_above = arena.take<std::uint16_t>(row_len);
+    a.match_floor = arena.take<std::uint16_t>(W);
+    a.lr_index = arena.take<int>(W);
+    a.lr_right = arena.take<float>(W);
+    a.disparity = arena.take<float>(W);
+    a.right_disparity = arena.take<float>(row_len);
+    a.counts = &counts;
+  }
+};
+
+// Expects `got` (n values) to equal `want`, NaN matching NaN.
+void expect_disparities(const float* got, const std::vector<float>& want, const std::string& what) {
+  for (std::size_t i = 0; i < want.size(); ++i) {
+    if (std::isnan(want[i])) EXPECT_TRUE(std::isnan(got[i])) << what << " [" << i << "] = " << got[i];
+    else EXPECT_EQ(got[i], want[i]) << what << " [" << i << "]";
+  }
+}
+
+TEST(SgmSteps, WinnerTakesAllRowFollowsItsTieRulesAndChecks) {
+  const float n = kNaN;
+  for (SimdPath simd : {SimdPath::Portable, SimdPath::Avx2, SimdPath::Avx512}) {
+    if (!simd_path_supported(simd)) continue;
+    const detail::SgmKernels& k = simd == SimdPath::Avx512 ? detail::avx512_kernels()
+                                  : simd == SimdPath::Avx2 ? detail::avx2_kernels()
+                                                           : detail::portable_kernels();
+    const std::string path = simd_path_name(simd);
+    {
+      // x = 0: d = 1 and 2 tie, the first wins; x = 2: its best (2) ties with
+      // a lane outside best - 1..best + 1: not unique; x = 3: D = 1 points at
+      // index 5, whose winner is x = 4 (D_R = 0): |1 + 0| > 0.5, rejected.
+      // Right index 1: (x, d) = (0, 1) and (1, 0) tie, the first x wins.
+      WtaRow r;
+      k.wta(r.a);
+      expect_disparities(r.a.disparity, {0, 1, n, n, 0}, path + " left");
+      std::vector<float> right = {1, 0, 1, -1, -2, 0, -2, -2};
+      right.resize(WtaRow::row_len, n);  // beyond: only padded lanes or no candidate
+      expect_disparities(r.a.right_disparity, right, path + " right");
+      EXPECT_EQ(r.counts.input, 0) << path;
+      EXPECT_EQ(r.counts.border, 0) << path;
+      EXPECT_EQ(r.counts.uniqueness, 1) << path;
+      EXPECT_EQ(r.counts.lr, 1) << path;
+    }
+    {
+      // Index 3 (the match of x = 1) has no valid right pixel, x = 4 is an
+      // invalid left pixel (so is the right winner it was: index 5 and 7),
+      // and the right pixels end before index 7.
+      WtaRow r;
+      r.floor[3] = 48;
+      r.left_valid[4] = 0;
+      r.a.right_end = 7;
+      k.wta(r.a);
+      expect_disparities(r.a.disparity, {0, n, n, n, n}, path + " left, checks");
+      std::vector<float> right = {1, 0, 1, -1, -2, n, -2, n};
+      right.resize(WtaRow::row_len, n);
+      expect_disparities(r.a.right_disparity, right, path + " right, checks");
+      EXPECT_EQ(r.counts.input, 1) << path;
+      EXPECT_EQ(r.counts.border, 1) << path;
+      EXPECT_EQ(r.counts.uniqueness, 1) << path;
+      EXPECT_EQ(r.counts.lr, 1) << path;  // x = 3: D_R at index 5 is unknown
+    }
+    {
+      // Sub-pixel fits without the left-right check: a parabola through
+      // S(d - 1), S(d), S(d + 1), and two lines of opposite slopes.
+      WtaRow r;
+      r.a.lr_max_diff = -1;
+      r.a.subpixel = true;
+      k.wta(r.a);
+      expect_disparities(r.a.disparity,
+                         {static_cast<float>(0 + 4.0 / 8), static_cast<float>(1 + 4.0 / 20), n, 1.0f,
+                          static_cast<float>(0 - 2.0 / 32)},
+                         path + " parabola");
+      WtaRow e;
+      e.a.lr_max_diff = -1;
+      e.a.subpixel = true;
+      e.a.equiangular = true;
+      k.wta(e.a);
+      expect_disparities(e.a.disparity,
+                         {static_cast<float>(0 + 4.0 / 8), static_cast<float>(1 + 4.0 / 14), n, 1.0f,
+                          static_cast<float>(0 - 2.0 / 18)},
+                         path + " equiangular");
+    }
+  }
+}
 }  // namespace
 }  // namespace tessera::stereo

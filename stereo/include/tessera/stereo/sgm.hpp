@@ -39,7 +39,7 @@
 //     same S (no second matching run) and a left-right consistency check:
 //     keep D(p) when |D(p) + D_R(q)| <= lr_max_diff with q = p + round(D(p)).
 //  5. Removal of speckles: connected regions (4-neighbours, disparity steps
-//     <= speckle_max_diff) of fewer than speckle_max_size pixels.
+//     <= speckle_max_diff) of at most speckle_max_size pixels.
 //
 // SIMD: the census transform's inner loop, the cost, the aggregation and
 // the winner-takes-all with the checks of steps 3-4 have AVX-512 (avx512bw/vl/dq; VPOPCNTW where the CPU
@@ -58,7 +58,8 @@
 // Failure modes: bad options or mismatched views throw InputError naming the
 // option and what is allowed (before any pixel is touched); broken internal
 // invariants throw InternalError.
-// Tests: tests/stereo/sgm_test.cpp (exact shifts, SIMD identity, occlusion),
+// Tests: tests/stereo/sgm_test.cpp (exact shifts, SIMD identity, occlusion,
+// and the steps of sgm_match one by one),
 // tests/stereo/sgm_middlebury_test.cpp (Middlebury Cones accuracy).
 #pragma once
 
@@ -118,7 +119,7 @@ struct SgmOptions {
   double uniqueness_ratio = 0.05;
   // Left-right check threshold in pixels; negative disables the check.
   double lr_max_diff = 1.0;
-  // Speckle filter: regions smaller than speckle_max_size pixels (0 disables)
+  // Speckle filter: regions of at most speckle_max_size pixels (0 disables)
   // whose disparities differ by at most speckle_max_diff between neighbours.
   int speckle_max_size = 100;
   double speckle_max_diff = 1.0;

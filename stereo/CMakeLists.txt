@@ -1,20 +1,23 @@
-# tessera::stereo: the pipeline's stereo steps (rectification, SGM and other
-# matchers, the synthetic AOI, ...). Depends on core, raster and geometry
-# publicly; OpenCV privately (StereoSGBM reference matcher, speckle filter);
-# never on GDAL: rasters, metadata and CRSs go through tessera::raster.
-# The SGM row loops are built once per instruction set
-# (sgm_portable/avx2/avx512.cpp, target pragmas) and chosen at run time;
-# TESSERA_SIMD=PORTABLE makes the automatic choice the portable one.
-tessera_add_module(stereo SOURCES
-  src/sgm.cpp
-  src/sgm_portable.cpp
-  src/sgm_avx2.cpp
-  src/sgm_avx512.cpp
-  src/opencv_sgbm.cpp
-  src/matcher.cpp
-  src/rectify.cpp
-  src/synthetic_aoi.cpp
-)
-target_link_libraries(tessera_stereo
-  PUBLIC tessera::core tessera::raster tessera::geometry nlohmann_json::nlohmann_json
-  PRIVATE opencv_core opencv_imgproc opencv_calib3d)
+# tessera::stereo: the pipeline's stages, one sub-folder and one library
+# each (DESIGN.md section 2), in their order of dependence:
+#
+#   rectify/   tessera::stereo_rectify  tile-to-chip rectification and its evaluation
+#   match/     tessera::stereo_match    SGM and OpenCV's StereoSGBM as tile kernels,
+#                                       per-tile disparity ranges from a rectification plan
+#   synth/     tessera::stereo_synth    the synthetic AOI writer
+#
+# and the folders of the stages to come (dsm/, truth/, eval/, dataset/,
+# prepare/, pipeline/), each with a README saying what lands there.
+# tessera::stereo links every stage, for programs that want them all. Stages
+# depend on core, raster and geometry; never on GDAL (rasters, metadata and
+# CRSs go through tessera::raster).
+add_subdirectory(rectify)
+add_subdirectory(match)
+add_subdirectory(synth)
+
+add_library(tessera_stereo INTERFACE)
+add_library(tessera::stereo ALIAS tessera_stereo)
+set_target_properties(tessera_stereo PROPERTIES EXPORT_NAME stereo)
+target_link_libraries(tessera_stereo INTERFACE tessera::stereo_rectify tessera::stereo_match tessera::stereo_synth)
+install(TARGETS tessera_stereo EXPORT TesseraTargets-stereo)
+install(EXPORT TesseraTargets-stereo NAMESPACE tessera:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/Tessera)

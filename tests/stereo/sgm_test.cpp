@@ -1,6 +1,6 @@
 // Tests of sgm_match(): exact disparities on shifted random textures,
 // bit-identical SIMD paths and pixel types, the left-right check on a synthetic occlusion,
-// and option validation; then its steps one by one (stereo/src/sgm_steps.hpp:
+// and option validation; then its steps one by one (stereo/match/src/sgm_steps.hpp:
 // intensity range, P2 table, right span of a row, speckle filter, right-view
 // output; the ISA units' per-row winner-takes-all and checks).
 #include "tessera/stereo/sgm.hpp"
@@ -15,7 +15,7 @@
 #include <vector>
 #include <algorithm>
 
-#include "../../stereo/src/sgm_steps.hpp"
+#include "../../stereo/match/src/sgm_steps.hpp"
 #include "tessera/core/arena.hpp"
 
 namespace tessera::stereo {

@@ -1,7 +1,6 @@
 #include "tessera/core/stream.hpp"
 
 #include <oneapi/tbb/blocked_range.h>
-#include <oneapi/tbb/concurrent_queue.h>
 #include <oneapi/tbb/flow_graph.h>
 #include <oneapi/tbb/info.h>
 #include <oneapi/tbb/parallel_for.h>
@@ -295,6 +294,33 @@ struct GridPlan {
 
 constexpr i64 kGuardBytes = 64;
 
+// The free tile slots, last freed first: the next tile reuses the arena that
+// is still in the caches (a queue would cycle through every slot's memory:
+// `tessera bench engine`, 5000^2 chip copy on 2 threads, 6 tiles in flight:
+// round robin ran at 0.73 of the plain loop's speed, last freed first at
+// 0.96-1.04).
+class SlotStack {
+ public:
+  explicit SlotStack(int n) {
+    for (int s = n - 1; s >= 0; --s) free_.push_back(s);
+  }
+  int pop() {
+    std::lock_guard lock(mutex_);
+    TESSERA_ASSERT(!free_.empty(), "no free tile slot: more tiles in flight than tokens");
+    const int s = free_.back();
+    free_.pop_back();
+    return s;
+  }
+  void push(int s) {
+    std::lock_guard lock(mutex_);
+    free_.push_back(s);
+  }
+
+ private:
+  std::mutex mutex_;
+  std::vector<int> free_;
+};
+
 TileSite site_of(const KernelSpec& spec, const Tile& t, const char* stage = "") {
   return TileSite{spec.name, t.id, t.core, stage};
 }
@@ -537,8 +563,7 @@ class Engine {
       std::unique_ptr<Arena> carver;
     };
     std::vector<Slot> slots(static_cast<std::size_t>(tokens));
-    tbb::concurrent_bounded_queue<int> free_slots;
-    for (int s = 0; s < tokens; ++s) free_slots.push(s);
+    SlotStack free_slots(tokens);
     std::vector<std::shared_ptr<void>> states(static_cast<std::size_t>(workers));
 
     bool any_accumulate = false;
@@ -551,7 +576,7 @@ class Engine {
     auto run_tile = [&](i64 id) -> TileDone {
       const Tile t = gp.grid.tile(id);
       int slot_index = -1;
-      free_slots.pop(slot_index);  // never blocks: the limiter admits at most `tokens` tiles
+      slot_index = free_slots.pop();  // never empty: the limiter admits at most `tokens` tiles
       Slot& slot = slots[static_cast<std::size_t>(slot_index)];
       try {
         at_site(spec_, t, "", [&] {

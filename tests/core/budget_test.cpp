@@ -6,7 +6,8 @@
 // allowance for the test binary itself.
 #include <gtest/gtest.h>
 
-#include <atomic>
+#include <chrono>
+#include <thread>
 #include <fstream>
 #include <string>
 
@@ -70,15 +71,18 @@ TEST(MemoryBudget, HugeChipStreamsWithinBudget) {
   opt.max_tiles_in_flight = 1000;
   const StreamSummary written = stream(gen, {}, {chip.get()}, opt);
   EXPECT_LE(written.accounted_peak, budget);
-  EXPECT_GT(written.accounted_peak, budget / 2) << "the budget was not used: the test proves nothing";
 
-  // Read everything back with a halo, summing per tile.
+  // Read everything back with a halo, summing per tile. Summaries are
+  // combined in tile order, so while the first tile is slow every later tile
+  // finishes and waits, holding its memory: the budget, not the default cap,
+  // bounds how many tiles are in flight, and the test can tell.
   struct Sum {
     std::int64_t total = 0;
     void operator+=(const Sum& o) { total += o.total; }
   };
   const Kernel<Sum> sum{.spec = {.name = "checksum", .halo = 8, .inputs = {{.name = "in"}}},
                         .run = [](const auto& ctx, const TileInputs& in, const TileOutputs&) {
+                          if (ctx.tile.id == 0) std::this_thread::sleep_for(std::chrono::milliseconds(500));
                           const View<const float> v = in.get<float>(0);
                           Sum s;
                           for (i64 y = ctx.tile.core.y; y < ctx.tile.core.bottom(); ++y)
@@ -88,6 +92,7 @@ TEST(MemoryBudget, HugeChipStreamsWithinBudget) {
                         }};
   const auto read = stream(sum, {chip.get()}, {}, opt);
   EXPECT_LE(read.stream.accounted_peak, budget);
+  EXPECT_GT(read.stream.accounted_peak, budget / 2) << "the budget was not used: the test proves nothing";
   EXPECT_EQ(read.stream.tiles, 40 * 40);
 
   // Expected sum of (x + y) % 1024 over the chip, computed by rows.

@@ -10,7 +10,10 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <atomic>
+#include <chrono>
 #include <functional>
+#include <thread>
 #include <iostream>
 #include <limits>
 #include <random>
@@ -366,13 +369,17 @@ std::int64_t peak_rss_bytes() {
 }
 
 // A raster computed on demand: the pixels of a function of (x, y), any size,
-// no memory beyond the window asked for.
+// no memory beyond the window asked for. Reads of `slow` after the first
+// `fast_reads` take half a second (a slow disk, for the budget's sake).
 class FunctionRaster final : public RasterSource {
  public:
   using Fn = std::function<float(int band, i64 x, i64 y)>;
-  FunctionRaster(i64 size, int bands, Fn fn) : size_(size), bands_(bands), fn_(std::move(fn)) {}
+  FunctionRaster(i64 size, int bands, Fn fn, Rect slow = {}, int fast_reads = 0)
+      : size_(size), bands_(bands), fn_(std::move(fn)), slow_(slow), fast_reads_(fast_reads) {}
   RasterInfo info() const override { return RasterInfo{size_, size_, bands_, PixelType::F32, std::nullopt}; }
   void read(int band, const Rect& window, const AnyView& dst) const override {
+    if (!slow_.empty() && window == slow_ && band == 0 && reads_++ >= fast_reads_)
+      std::this_thread::sleep_for(std::chrono::milliseconds(500));
     const View<float> v = dst.as<float>();
     for (i64 y = window.y; y < window.bottom(); ++y)
       for (i64 x = window.x; x < window.right(); ++x) v(x, y) = fn_(band, x, y);
@@ -383,6 +390,9 @@ class FunctionRaster final : public RasterSource {
   i64 size_;
   int bands_;
   Fn fn_;
+  Rect slow_;
+  int fast_reads_;
+  mutable std::atomic<int> reads_{0};
 };
 
 // A kernel with data-dependent windows on a chip far larger than the budget:
@@ -395,12 +405,18 @@ TEST(Remap, HugeChipStreamsWithinBudgetIncludingItsPlanning) {
   constexpr i64 side = 20000;
   const std::int64_t budget = 64 << 20;
   // A slight rotation about the centre plus a shift: every tile's window is
-  // its own, displaced from the tile.
+  // its own, displaced from the tile. The first tile's map is slow to read in
+  // the main pass (its plan read is the first), so that the later tiles
+  // finish and wait for it to be combined first, holding their memory: the
+  // budget bounds them, and the test can tell.
   const double c = std::cos(0.01), s = std::sin(0.01), mid = side / 2.0;
-  const FunctionRaster map(side, 2, [=](int band, i64 x, i64 y) {
-    const double dx = double(x) - mid, dy = double(y) - mid;
-    return static_cast<float>(band == 0 ? mid + c * dx - s * dy + 37.25 : mid + s * dx + c * dy - 11.5);
-  });
+  const FunctionRaster map(
+      side, 2,
+      [=](int band, i64 x, i64 y) {
+        const double dx = double(x) - mid, dy = double(y) - mid;
+        return static_cast<float>(band == 0 ? mid + c * dx - s * dy + 37.25 : mid + s * dx + c * dy - 11.5);
+      },
+      Rect{0, 0, 500, 500}, 1);
   const FunctionRaster source(side, 1, [](int, i64 x, i64 y) { return static_cast<float>(0.001 * x + 0.002 * y); });
   const std::int64_t rss_before = peak_rss_bytes();
   ChipInfo info;

@@ -35,6 +35,8 @@ void register_synth_commands(CLI::App& app) {
   cmd->add_option("--lat", args->options.centre_lat_deg, "AOI centre latitude (deg)")->capture_default_str();
   cmd->add_option("--lidar-noise", args->options.lidar_noise_m, "LiDAR height noise (m, 1 sigma)")
       ->capture_default_str();
+  cmd->add_flag("--no-bias{false}", args->options.inject_bias,
+               "Write the true RPCs, without the injected biases (truth.json records it)");
   cmd->add_option("--tile", args->tile, "Tile side in pixels")->capture_default_str();
   add_engine_flags(*cmd, args->engine);
   cmd->callback([args] {

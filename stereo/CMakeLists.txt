@@ -4,7 +4,8 @@
 #   rectify/   tessera::stereo_rectify  tile-to-chip rectification and its evaluation
 #   match/     tessera::stereo_match    SGM and OpenCV's StereoSGBM as tile kernels,
 #                                       per-tile disparity ranges from a rectification plan
-#   synth/     tessera::stereo_synth    the synthetic AOI writer
+#   synth/     tessera::stereo_synth    the synthetic AOI writer (its RPC records
+#                                       are rectified_pair.hpp's JSON)
 #
 # and the folders of the stages to come (dsm/, truth/, eval/, dataset/,
 # prepare/, pipeline/), each with a README saying what lands there.

@@ -3,6 +3,7 @@
 # evaluation (rectify.hpp).
 tessera_add_module(stereo_rectify SOURCES
   src/rectify.cpp
+  src/rectified_pair.cpp
 )
 target_link_libraries(tessera_stereo_rectify
   PUBLIC tessera::core tessera::raster tessera::geometry nlohmann_json::nlohmann_json

@@ -18,11 +18,13 @@
 
 #include "temp_dir.hpp"
 #include "test_data.hpp"
+#include "tessera/core/atomic_file.hpp"
 #include "tessera/geometry/rpc_fit.hpp"
 #include "tessera/geometry/synth/pushbroom_camera.hpp"
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/raster/xy_map.hpp"
 #include "tessera/stereo/rectify.hpp"
+#include "tessera/stereo/rectified_pair.hpp"
 
 namespace tessera::stereo {
 namespace {
@@ -166,10 +168,37 @@ TEST(Rectify, SyntheticPushbroomPairIsRectifiedToSubTenthPixel) {
   EXPECT_EQ(s.plan.fallback_tiles, 0);
   // Files.
   for (const char* f : {"ref_rect.tif", "sec_rect.tif", "ref_map.tif", "sec_map.tif", "ref_invmap.tif",
-                        "sec_invmap.tif", "tiles.json", "rect_eval.json"})
+                        "sec_invmap.tif", "tiles.json", "rect_eval.json", "pair.json"})
     EXPECT_TRUE(std::filesystem::exists(dir / f)) << f;
   EXPECT_FALSE(std::filesystem::exists(dir / "work"));
   const auto eval = read_json(dir / "rect_eval.json");
+
+  // pair.json records what was rectified: the RPCs in full (the same
+  // projections), sizes and heights; the tiles' H1 agree with the maps.
+  const RectifiedPair recorded = read_rectified_pair(dir.path());
+  EXPECT_EQ(recorded.reference.image, "synthetic ref");
+  EXPECT_EQ(recorded.reference.width, pair.ref.pixels->info().width);
+  EXPECT_EQ(recorded.secondary.height, pair.sec.pixels->info().height);
+  EXPECT_EQ(recorded.width, s.plan.width);
+  EXPECT_EQ(recorded.height_min, synthetic_options(300).height_min);
+  EXPECT_EQ(recorded.tiles.size(), s.plan.tiles.size());
+  for (const double h : {recorded.height_min, recorded.height_max}) {
+    const double lon = pair.sec.rpc.lon_off, lat = pair.sec.rpc.lat_off;
+    EXPECT_EQ(recorded.secondary.rpc.project(lon, lat, h), pair.sec.rpc.project(lon, lat, h));
+    EXPECT_EQ(recorded.reference.rpc.project(lon, lat, h), pair.ref.rpc.project(lon, lat, h));
+  }
+  {
+    const Image<float> mx = raster::read_image<float>(dir / "ref_map.tif", 0);
+    const Image<float> my = raster::read_image<float>(dir / "ref_map.tif", 1);
+    double worst_h1 = 0;
+    for (i64 y = 30; y < mx.height() - 30; y += 53)
+      for (i64 x = 30; x < mx.width() - 30; x += 53) {
+        if (!std::isfinite(mx(x, y))) continue;
+        const Eigen::Vector2d r = recorded.reference_to_rectified(mx(x, y), my(x, y));
+        worst_h1 = std::max(worst_h1, std::hypot(r.x() - double(x), r.y() - double(y)));
+      }
+    EXPECT_LT(worst_h1, 1.0);  // the maps average the tiles; H1 is one tile's
+  }
   EXPECT_NEAR(eval["rectification_error_px"]["mean"].get<double>(), s.evaluation.mean_dy, 1e-12);
 
   // inverse(forward(p)) = p: sample the forward map at rectified pixels, then
@@ -297,6 +326,25 @@ TEST(Rectify, RejectsBadOptions) {
   o = synthetic_options(300);
   o.overlap = 300;
   EXPECT_THROW(plan_rectification(ref, sec, o), InputError);
+}
+
+TEST(Rectify, AFolderWithoutItsManifestIsAnInputErrorThatSaysSo) {
+  testing::TempDir dir("rectify-no-manifest");
+  try {
+    read_rectified_pair(dir.path());
+    FAIL();
+  } catch (const InputError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("pair.json: missing or unreadable"), std::string::npos) << m;
+    EXPECT_NE(m.find("rerun tessera rectify"), std::string::npos) << m;
+  }
+  write_file_atomically(dir / "pair.json", "{\"format\": \"tessera-rectified-pair\", \"reference\": {}}");
+  try {
+    read_rectified_pair(dir.path());
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("pair.json: missing \"image\""), std::string::npos) << e.what();
+  }
 }
 
 TEST(Rectify, RealPleiadesPair) {

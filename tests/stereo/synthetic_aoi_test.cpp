@@ -137,6 +137,35 @@ TEST(SyntheticAoi, DeterministicForASeed) {
   EXPECT_EQ(nlohmann::json::parse(ja), nlohmann::json::parse(jb));
 }
 
+TEST(SyntheticAoi, NoBiasWritesTheTrueRpcsAndTheSameScene) {
+  const fs::path a = fresh_dir("synth_aoi_c1"), b = fresh_dir("synth_aoi_c2");
+  SyntheticAoiOptions oa = small(a, 5), ob = small(b, 5);
+  oa.images = ob.images = 2;
+  oa.size = ob.size = 128;
+  ob.inject_bias = false;
+  write_synthetic_aoi(oa);
+  write_synthetic_aoi(ob);
+  std::ifstream ja(a / "truth" / "truth.json"), jb(b / "truth" / "truth.json");
+  const nlohmann::json biased = nlohmann::json::parse(ja), unbiased = nlohmann::json::parse(jb);
+  EXPECT_TRUE(biased["biases_injected"].get<bool>());
+  EXPECT_FALSE(unbiased["biases_injected"].get<bool>());
+  EXPECT_EQ(biased["lidar_shift_m"], unbiased["lidar_shift_m"]);  // the same draws elsewhere
+  for (std::size_t i = 0; i < 2; ++i) {
+    const auto& img = unbiased["images"][i];
+    EXPECT_EQ(img["injected_bias_px"]["dx"].get<double>(), 0.0);
+    EXPECT_EQ(img["injected_bias_px"]["dy"].get<double>(), 0.0);
+    EXPECT_GT(std::abs(biased["images"][i]["injected_bias_px"]["dx"].get<double>()), 0.0);
+    EXPECT_EQ(img["true_rpc"], biased["images"][i]["true_rpc"]);
+    const geometry::RpcModel written = geometry::read_rpc(b / "images" / (img["id"].get<std::string>() + ".tif"));
+    Metadata md;
+    for (const auto& [k, v] : img["true_rpc"].items()) md.emplace_back(k, v.get<std::string>());
+    const geometry::RpcModel true_rpc = geometry::rpc_from_metadata(md, "truth.json");
+    const Eigen::Vector2d d = written.project(true_rpc.lon_off, true_rpc.lat_off, true_rpc.height_off) -
+                              true_rpc.project(true_rpc.lon_off, true_rpc.lat_off, true_rpc.height_off);
+    EXPECT_LT(d.norm(), 1e-6);
+  }
+}
+
 // The message of the InputError that f throws ("" when it throws none).
 template <class F>
 std::string input_error(F&& f) {

@@ -1,4 +1,5 @@
 #include "tessera/stereo/rectify.hpp"
+#include "tessera/stereo/rectified_pair.hpp"
 
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
@@ -1052,6 +1053,9 @@ RectifySummary rectify_pair(const StereoImage& ref, const StereoImage& sec, cons
   raster::export_geotiff(*sec_inv, out_dir / "sec_invmap.tif", gto);
   s.seconds = since(start);
   write_json_atomically(plan.to_json(), out_dir / "tiles.json");
+  write_json_atomically(pair_manifest({ref.name, ri.width, ri.height, ref.rpc}, {sec.name, si.width, si.height, sec.rpc}, options.height_min,
+                                      options.height_max, plan.width, plan.height),
+                        out_dir / "pair.json");
   nlohmann::json eval = s.evaluation.to_json();
   eval["summary"] = s.to_json();
   write_json_atomically(eval, out_dir / "rect_eval.json");

@@ -1,4 +1,5 @@
 #include "tessera/stereo/synthetic_aoi.hpp"
+#include "tessera/stereo/rectified_pair.hpp"
 
 #include "tessera/core/atomic_file.hpp"
 
@@ -46,13 +47,6 @@ Metadata grid_metadata(const gs::Scene& scene) {
                 scene.origin_northing() + 0.5 * g, -g);
   const geometry::UtmZone& zone = scene.projection().zone();
   return {{raster::kGeoTransformKey, buf}, {raster::kSrsWktKey, raster::utm_zone_wkt(zone.number, zone.north)}};
-}
-
-// An RPC as a JSON object of its RPC-domain items (the GeoTIFF tags' keys).
-json rpc_json(const geometry::RpcModel& rpc) {
-  json j = json::object();
-  for (const auto& [k, v] : geometry::rpc_to_metadata(rpc)) j[k] = v;
-  return j;
 }
 
 // The output folder and its sub-folders, created if missing; .work holds the
@@ -220,7 +214,7 @@ json image_truth_json(const std::string& id, const Acquisition& acq, const gs::R
       {"rpc_fit", {{"fit_points", fit.summary.fit_points}, {"check_points", fit.summary.check_points},
                    {"fit_rms_px", fit.summary.fit_rms_px}, {"fit_max_px", fit.summary.fit_max_px},
                    {"check_rms_px", fit.summary.check_rms_px}, {"check_max_px", fit.summary.check_max_px}}},
-      {"true_rpc", rpc_json(fit.rpc)},
+      {"true_rpc", rpc_to_json(fit.rpc)},
       {"camera", {{"altitude_m", po.altitude_m}, {"ground_speed_mps", po.ground_speed_mps},
                   {"heading_deg", po.heading_deg}, {"off_nadir_deg", po.off_nadir_deg},
                   {"satellite_azimuth_deg", po.satellite_azimuth_deg}, {"gsd_m", po.gsd_m},
@@ -257,7 +251,9 @@ WrittenImage write_image(const AoiContext& aoi, int k, gs::Rng& rng, SyntheticAo
   const geometry::RpcFit fit = fit_camera_rpc(camera, aoi.frame.h_min, aoi.frame.h_max);
   summary.worst_fit_rms_px = std::max(summary.worst_fit_rms_px, fit.summary.check_rms_px);
   summary.worst_fit_max_px = std::max(summary.worst_fit_max_px, fit.summary.check_max_px);
-  const InjectedBias bias = draw_bias(rng);
+  // Drawn even when not injected, so that the rest of the AOI is the same.
+  const InjectedBias drawn = draw_bias(rng);
+  const InjectedBias bias = options.inject_bias ? drawn : InjectedBias{};
   const fs::path image_path = aoi.folder.images / (id + ".tif");
   export_image(*rendered.chip, geometry::apply_bias(fit.rpc, bias.dx, bias.dy), image_path,
                std::max(1, options.stream.threads));
@@ -315,6 +311,7 @@ json truth_json(const SyntheticAoiOptions& options, const gs::Scene& scene, cons
                  {"labels", {{"ground", 2}, {"tree", 5}, {"building", 6}, {"water", 9}, {"road", 11}}}}},
       {"lidar_shift_m", {{"dx", shift.dx}, {"dy", shift.dy}, {"dz", shift.dz}}},
       {"lidar_noise_m", options.lidar_noise_m},
+      {"biases_injected", options.inject_bias},
       {"bias_convention", "written RPC(lon, lat, h) = true projection + (dx, dy) pixels"},
       {"lidar_convention", "lidar(E, N) = true DSM(E - dx, N - dy) + dz"},
       {"images", truth_images},

@@ -171,7 +171,8 @@ struct RectifySummary {
 
 // Steps 1-3 with files: writes into out_dir ref_rect.tif, sec_rect.tif,
 // ref_map.tif, sec_map.tif (2-band x/y), ref_invmap.tif, sec_invmap.tif,
-// tiles.json and rect_eval.json, each published atomically; intermediate
+// tiles.json, rect_eval.json and pair.json (the images, RPCs and heights it
+// rectified: rectified_pair.hpp), each published atomically; intermediate
 // chip files live in out_dir/work and are removed at the end.
 RectifySummary rectify_pair(const StereoImage& reference, const StereoImage& secondary,
                             const RectifyOptions& options, const std::filesystem::path& out_dir);

@@ -5,7 +5,10 @@
 //                          scene by its physical pushbroom camera, with the
 //                          RPC fitted to that camera in the RPC tags, offset by
 //                          a known injected bias (dx, dy) of a few pixels:
-//                          written RPC(X) = true projection(X) + bias.
+//                          written RPC(X) = true projection(X) + bias
+//                          (none when inject_bias is false: truth.json's
+//                          "biases_injected" says which, and the biases it
+//                          lists are then zero).
 //   DIR/images/<id>.IMD    DigitalGlobe-style metadata: acquisition time, sun
 //                          and satellite azimuth/elevation, off-nadir angle,
 //                          absCalFactor and effectiveBandwidth (WorldView-3
@@ -62,6 +65,7 @@ struct SyntheticAoiOptions {
   double centre_lon_deg = -81.66;  // AOI centre
   double centre_lat_deg = 30.32;   // |lat| < 70
   double lidar_noise_m = 0.05;     // 0 .. 5
+  bool inject_bias = true;         // false: the written RPCs are the true ones (the rest of the AOI is unchanged)
   StreamOptions stream;            // tiles, threads, memory budget
   // Throws InputError naming the option and what is allowed ("synthetic AOI
   // option size = 20: must lie in [64, 50000] pixels"), the stream's too.

@@ -7,6 +7,7 @@
 tessera_add_module(geometry SOURCES
   src/affine.cpp
   src/crs.cpp
+  src/dsm_grid.cpp
   src/features.cpp
   src/fundamental.cpp
   src/local_frame.cpp

@@ -1,4 +1,5 @@
 #include "tessera/geometry/raycast.hpp"
+#include "tessera/geometry/dsm_grid.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -48,29 +49,15 @@ std::pair<double, double> Dsm::height_range() const {
 }
 
 Dsm read_dsm(const std::filesystem::path& path) {
-  const std::string name = path.string();
-  if (!std::filesystem::exists(path)) fail_input(name, ": no such DSM file");
-  const auto src = raster::GdalSource::open(path);
-  const auto gt = src->geotransform();
-  if (!gt) fail_input(name, ": the DSM has no geotransform");
-  if ((*gt)[2] != 0 || (*gt)[4] != 0)
-    fail_input(name, ": the DSM grid is rotated (geotransform terms 2 and 4 must be 0)");
-  if (src->srs_wkt().empty()) fail_input(name, ": the DSM has no CRS (a WGS84 UTM zone is required)");
-  const raster::CrsInfo crs = raster::describe_crs(src->srs_wkt(), name);
-  if (crs.utm_zone == 0)
-    fail_input(name, ": the DSM's CRS '", crs.name, "' is not UTM (a WGS84 UTM zone is required)");
-  // A CRS without an EPSG code for its datum is taken as WGS84.
-  if (crs.geographic_epsg != 0 && crs.geographic_epsg != 4326)
-    fail_input(name, ": the DSM's UTM zone is not on WGS84 (datum EPSG:", crs.geographic_epsg, ")");
+  const DsmGrid grid = read_dsm_grid(path);
   Dsm dsm;
-  dsm.zone = UtmZone{crs.utm_zone, crs.utm_north};
-  dsm.dx = (*gt)[1], dsm.dy = (*gt)[5];
-  dsm.e0 = (*gt)[0] + 0.5 * (*gt)[1];
-  dsm.n0 = (*gt)[3] + 0.5 * (*gt)[5];
-  const RasterInfo info = src->info();
-  dsm.heights = Image<float>(info.width, info.height);
+  dsm.zone = grid.zone;
+  dsm.dx = grid.dx, dsm.dy = grid.dy;
+  dsm.e0 = grid.e0, dsm.n0 = grid.n0;
+  const auto src = raster::GdalSource::open(path);
+  dsm.heights = Image<float>(grid.width, grid.height);
   // Float reads give NaN at the band's nodata value, whatever the file's type.
-  src->read_as(0, info.extent(), AnyView::of(dsm.heights.view()));
+  src->read_as(0, grid.extent(), AnyView::of(dsm.heights.view()));
   return dsm;
 }
 

@@ -96,6 +96,53 @@ Triangulation triangulate(const RpcModel& rpc1, const RpcModel& rpc2, const Eige
   return triangulate_checked(rpc1, rpc2, p1, p2, options);
 }
 
+LocalTriangulator::LocalTriangulator(const RpcModel& rpc1, const RpcModel& rpc2, double lon, double lat, double h,
+                                     const TriangulationOptions& options)
+    : rpc1_(&rpc1), rpc2_(&rpc2), options_(options) {
+  options.validate();
+  scale_ = Eigen::Vector3d(rpc1.lon_scale, rpc1.lat_scale, rpc1.height_scale);
+  offset_ = Eigen::Vector3d(rpc1.lon_off, rpc1.lat_off, rpc1.height_off);
+  const double cos_lat = std::cos(rpc1.lat_off * std::numbers::pi / 180.0);
+  metres_ = Eigen::Vector3d(rpc1.lon_scale * 111320.0 * cos_lat, rpc1.lat_scale * 110574.0, rpc1.height_scale);
+  centre_ = (Eigen::Vector3d(lon, lat, h) - offset_).cwiseQuotient(scale_);
+  Eigen::Matrix<double, 2, 3> J1, J2;
+  const Eigen::Vector2d a = rpc1.project(lon, lat, h, J1), b = rpc2.project(lon, lat, h, J2);
+  f_centre_ << a, b;
+  Eigen::Matrix<double, 4, 3> J;
+  J << J1, J2;
+  J = J * scale_.asDiagonal();
+  const Eigen::Matrix3d normal = J.transpose() * J;
+  const Eigen::FullPivLU<Eigen::Matrix3d> lu(normal);
+  if (!J.allFinite() || lu.rank() < 3)
+    fail_input("triangulation: the two cameras' rays are parallel (or an RPC is singular) at lon ", lon, ", lat ",
+               lat, ", h ", h);
+  pinv_ = lu.inverse() * J.transpose();
+}
+
+Triangulation LocalTriangulator::operator()(double x1, double y1, double x2, double y2) const {
+  const Eigen::Vector4d p(x1, y1, x2, y2);
+  Eigen::Vector3d X = centre_ + pinv_ * (p - f_centre_);
+  Triangulation out;
+  Eigen::Vector4d r;
+  for (int it = 1; it <= kChordSteps; ++it) {
+    const Eigen::Vector3d g = offset_ + scale_.cwiseProduct(X);
+    const Eigen::Vector2d a = rpc1_->project(g[0], g[1], g[2]), b = rpc2_->project(g[0], g[1], g[2]);
+    r << p[0] - a[0], p[1] - a[1], p[2] - b[0], p[3] - b[1];
+    if (!r.allFinite()) break;
+    const Eigen::Vector3d step = pinv_ * r;
+    if (step.cwiseProduct(metres_).norm() < options_.tolerance_m) {
+      // The step is below tolerance: the residual at X stands for the solution's.
+      out.lon = g[0], out.lat = g[1], out.h = g[2];
+      out.residual_px = std::sqrt(0.5 * r.squaredNorm());
+      out.iterations = it;
+      out.status = TriangulationStatus::Converged;
+      return out;
+    }
+    X += step;
+  }
+  return triangulate_checked(*rpc1_, *rpc2_, {x1, y1}, {x2, y2}, options_);
+}
+
 TriangulationSummary triangulate_many(const RpcModel& rpc1, const RpcModel& rpc2, std::span<const double> x1,
                                       std::span<const double> y1, std::span<const double> x2,
                                       std::span<const double> y2, std::span<double> lon, std::span<double> lat,

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 
 #include "tessera/core/error.hpp"
@@ -63,6 +64,46 @@ TEST(Triangulation, ResidualMeasuresTheEpipolarMismatch) {
   const Triangulation same = triangulate(r1, r1, {400, 600}, {400, 600});
   EXPECT_FALSE(same.ok());
   EXPECT_EQ(same.status, TriangulationStatus::Singular);
+}
+
+TEST(Triangulation, LocalTriangulatorAgreesWithGaussNewton) {
+  // The real pair, linearized once at the centre of a 1000-pixel region and
+  // mid height; points over the region and 300 m of heights, exact and with
+  // 0.3 px of epipolar mismatch (a residual like a rectification error).
+  const RpcModel r1 = read_rpc(testing::pleiades(1)), r2 = read_rpc(testing::pleiades(2));
+  const Localization c = localize(r1, 511, 511, 2300);
+  ASSERT_TRUE(c.ok());
+  const LocalTriangulator local(r1, r2, c.lon, c.lat, 2300);
+  double worst_m = 0, worst_res = 0, worst_h = 0;
+  int chord_steps = 0, points = 0;
+  for (double h = 2150; h <= 2450; h += 50)
+    for (int j = 0; j <= 6; ++j)
+      for (int i = 0; i <= 6; ++i)
+        for (const double mismatch : {0.0, 0.3}) {
+          const double x = 1023.0 * i / 6, y = 1023.0 * j / 6;
+          const Localization l = localize(r1, x, y, h);
+          ASSERT_TRUE(l.ok());
+          const Eigen::Vector2d q = r2.project(l.lon, l.lat, h) + Eigen::Vector2d(0, mismatch);
+          const Triangulation a = local(x, y, q.x(), q.y());
+          const Triangulation b = triangulate(r1, r2, {x, y}, q);
+          ASSERT_TRUE(a.ok() && b.ok());
+          const double m = std::hypot((a.lon - b.lon) * 111320.0 * std::cos(b.lat * 3.14159265358979 / 180),
+                                      (a.lat - b.lat) * 110574.0, a.h - b.h);
+          worst_m = std::max(worst_m, m);
+          worst_res = std::max(worst_res, std::abs(a.residual_px - b.residual_px));
+          if (mismatch == 0) worst_h = std::max(worst_h, std::abs(a.h - h));
+          chord_steps = std::max(chord_steps, a.iterations);
+          ++points;
+        }
+  std::printf("local triangulator over %d points: max distance to Gauss-Newton %.3g m, max residual difference "
+              "%.3g px, exact points max |dh| %.3g m, at most %d chord evaluations\n",
+              points, worst_m, worst_res, worst_h, chord_steps);
+  EXPECT_LT(worst_m, 1e-3);
+  EXPECT_LT(worst_res, 1e-6);
+  EXPECT_LT(worst_h, 1e-4);
+  EXPECT_LT(chord_steps, LocalTriangulator::kChordSteps);  // no point needed the Gauss-Newton fallback
+  // The same camera twice has no intersection.
+  EXPECT_THROW(LocalTriangulator(r1, r1, c.lon, c.lat, 2300), InputError);
 }
 
 }  // namespace

@@ -2,7 +2,7 @@
 // where the viewing ray meets the surface (DESIGN.md section 5 step 10, the
 // ground truth from LiDAR).
 //
-// The DSM is a north-up grid of heights on a UTM zone (read_dsm() reads any
+// The DSM is a north-up grid of heights on a UTM zone (dsm_grid.hpp; read_dsm() reads any
 // raster tessera::raster opens, e.g. a GeoTIFF). Heights between cell centres are bilinear; a cell
 // without data (NaN) makes the four cells around it unusable, so LiDAR gaps
 // (walls, water, occlusions) should first be bridged with fill_gaps(), which
@@ -51,8 +51,8 @@
 // Conventions: cell (i, j) = (column, row); the DSM's (e0, n0) is the CENTRE
 // of cell (0, 0) (GDAL's geotransform origin is its top-left corner: read_dsm
 // converts). Heights in metres above the WGS84 ellipsoid.
-// Failure modes: read_dsm throws InputError for a missing or unreadable file,
-// a missing or rotated geotransform, or a CRS that is not WGS84 / UTM (a UTM
+// Failure modes: read_dsm throws InputError as read_dsm_grid (dsm_grid.hpp) does: for a missing or unreadable file,
+// a missing, rotated or not north-up geotransform, or a CRS that is not WGS84 / UTM (a UTM
 // CRS whose datum has no EPSG code is taken as WGS84); raycast throws InputError if
 // the projection's zone differs from the DSM's or options are invalid.
 #pragma once

@@ -33,12 +33,6 @@ void register_bench_case(BenchCase c) {
   registry().emplace(c.kernel, std::move(c));
 }
 
-double peak_rss_mib() {
-  rusage usage{};
-  getrusage(RUSAGE_SELF, &usage);
-  return static_cast<double>(usage.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
-}
-
 void register_bench_command(CLI::App& app) {
   register_engine_bench_cases();
   register_raster_bench_cases();

@@ -49,7 +49,4 @@ struct BenchCase {
 
 void register_bench_case(BenchCase c);
 
-// Peak resident set size of this process in MiB (getrusage ru_maxrss).
-double peak_rss_mib();
-
 }  // namespace tessera::app

@@ -34,6 +34,12 @@ struct EngineFlags {
 };
 void add_engine_flags(CLI::App& cmd, EngineFlags& flags);
 
+// The process's peak resident set (getrusage ru_maxrss) and its resident set
+// now (/proc/self/statm; 0 where there is none), in MiB: what a command's
+// summary reports beside its budget.
+double peak_rss_mib();
+double current_rss_mib();
+
 // In libtessera-gdal.so, at the start of every command: the process-wide
 // settings a command of the tessera tool owns (the library never changes
 // them): GDAL's block cache to flags.gdal_cache_bytes(), and OpenCV's own
@@ -63,6 +69,9 @@ void register_demo_commands(CLI::App& app);
 
 // tessera rectify (rectify_commands.cpp)
 void register_rectify_commands(CLI::App& app);
+
+// tessera dsm: the pairwise DSM of a rectified pair (dsm_commands.cpp)
+void register_dsm_commands(CLI::App& app);
 
 // tessera synth: a synthetic AOI with exact truth (synth_commands.cpp)
 void register_synth_commands(CLI::App& app);

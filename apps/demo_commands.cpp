@@ -45,20 +45,6 @@ namespace {
 namespace fs = std::filesystem;
 namespace synth = geometry::synth;
 
-double peak_rss_mb() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return double(u.ru_maxrss) / 1024.0;
-}
-
-// Resident set now (Linux /proc/self/statm; 0 elsewhere): what a step
-// leaves behind for the next one.
-double current_rss_mb() {
-  std::ifstream statm("/proc/self/statm");
-  long pages = 0, resident = 0;
-  if (!(statm >> pages >> resident)) return 0.0;
-  return double(resident) * double(sysconf(_SC_PAGESIZE)) / double(MiB);
-}
 
 struct DemoArgs {
   std::string out = "tessera-demo";
@@ -84,7 +70,7 @@ class StepLog {
  public:
   void done(const char* step, const Stopwatch& watch) {
     seconds_[step] = watch.seconds();
-    memory_[step] = {{"peak_so_far_mb", peak_rss_mb()}, {"rss_after_mb", current_rss_mb()}};
+    memory_[step] = {{"peak_so_far_mb", peak_rss_mib()}, {"rss_after_mb", current_rss_mib()}};
   }
   double seconds(const char* step) const { return seconds_.at(step).get<double>(); }
   nlohmann::json& timings() { return seconds_; }
@@ -100,7 +86,7 @@ class StepLog {
 // only the step, stays near --memory.
 std::int64_t step_budget(const StreamOptions& so) {
   malloc_trim(0);  // glibc keeps freed heap pages resident; hand them back first
-  const auto resident = static_cast<std::int64_t>(current_rss_mb() * double(MiB));
+  const auto resident = static_cast<std::int64_t>(current_rss_mib() * double(MiB));
   return std::max<std::int64_t>(so.memory_budget - resident, 64 * MiB);
 }
 
@@ -323,7 +309,7 @@ void run_demo(const DemoArgs& a) {
       {"sgm_mde_per_s", ms.mde_per_s()},
       {"seconds", log.timings()},
       {"memory_by_step", log.memory()},
-      {"peak_rss_mb", peak_rss_mb()}};
+      {"peak_rss_mb", peak_rss_mib()}};
   write_file_atomically(out / "summary.json", summary.dump(2) + "\n");
 
   std::cout << std::fixed << std::setprecision(3) << "\n"
@@ -339,7 +325,7 @@ void run_demo(const DemoArgs& a) {
             << "), " << 100 * density << "% of the image matched\n"
             << "  time                " << total.seconds() << " s (render " << log.seconds("render") << ", rectify "
             << log.seconds("rectify") << ", match " << log.seconds("match") << ")\n"
-            << "  peak memory         " << peak_rss_mb() << " MiB (--memory " << a.engine.memory_bytes() / MiB
+            << "  peak memory         " << peak_rss_mib() << " MiB (--memory " << a.engine.memory_bytes() / MiB
             << " MiB)\n"
             << "  outputs             " << fs::absolute(out).string() << "\n";
 }

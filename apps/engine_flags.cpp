@@ -1,7 +1,13 @@
-// --memory / --threads, shared by every streaming command. Built into both
+// --memory / --threads, shared by every streaming command, and the process's
+// resident set for the commands' summaries. Built into both
 // the executable and libtessera-gdal.so (plugins.hpp): stateless, so each
 // side has its own copy.
 #include "commands.hpp"
+
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <fstream>
 #include "tessera/core/units.hpp"
 
 #include <algorithm>
@@ -17,6 +23,19 @@ StreamOptions EngineFlags::stream(bool uses_gdal) const {
   so.threads = threads;
   so.memory_budget = memory_bytes() - (uses_gdal ? gdal_cache_bytes() : 0);
   return so;
+}
+
+double peak_rss_mib() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return static_cast<double>(usage.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
+}
+
+double current_rss_mib() {
+  std::ifstream statm("/proc/self/statm");
+  long pages = 0, resident = 0;
+  if (!(statm >> pages >> resident)) return 0.0;
+  return static_cast<double>(resident) * static_cast<double>(sysconf(_SC_PAGESIZE)) / static_cast<double>(MiB);
 }
 
 void add_engine_flags(CLI::App& cmd, EngineFlags& flags) {

@@ -50,13 +50,14 @@ struct PluginCommand {
 };
 
 // The top-level commands libtessera-gdal.so registers, as --help lists them.
-inline constexpr std::array<PluginCommand, 7> kGdalCommands{{
+inline constexpr std::array<PluginCommand, 8> kGdalCommands{{
     {"convert", "Convert a raster (GDAL formats, chips) to a chip or a GeoTIFF"},
     {"quicklook", "Write an 8-bit PNG preview of a raster band (+ a JSON legend)"},
     {"match", "Dense stereo matching of a rectified pair (float32 disparity, NaN invalid)"},
     {"rpc", "RPC camera tools: project, localize, triangulate, angles"},
     {"rectify", "Stereo-rectify a pair of images with RPCs (tile-to-chip)"},
     {"synth", "Write a synthetic AOI (images, RPCs, IMD, KML, LiDAR, truth, config)"},
+    {"dsm", "Pairwise DSM of a rectified pair: triangulate the disparities, rasterize on UTM"},
     {"demo", "The main job on a synthetic AOI: render, rectify, match, report"},
 }};
 // The bench kernels libtessera-gdal.so registers (sorted), for `bench --help`;

@@ -6,8 +6,10 @@
 #                                       per-tile disparity ranges from a rectification plan
 #   synth/     tessera::stereo_synth    the synthetic AOI writer (its RPC records
 #                                       are rectified_pair.hpp's JSON)
+#   dsm/       tessera::stereo_dsm      pairwise DSMs from disparities (triangulation,
+#                                       gather rasterization on a UTM grid)
 #
-# and the folders of the stages to come (dsm/, truth/, eval/, dataset/,
+# and the folders of the stages to come (truth/, eval/, dataset/,
 # prepare/, pipeline/), each with a README saying what lands there.
 # tessera::stereo links every stage, for programs that want them all. Stages
 # depend on core, raster and geometry; never on GDAL (rasters, metadata and
@@ -15,10 +17,12 @@
 add_subdirectory(rectify)
 add_subdirectory(match)
 add_subdirectory(synth)
+add_subdirectory(dsm)
 
 add_library(tessera_stereo INTERFACE)
 add_library(tessera::stereo ALIAS tessera_stereo)
 set_target_properties(tessera_stereo PROPERTIES EXPORT_NAME stereo)
-target_link_libraries(tessera_stereo INTERFACE tessera::stereo_rectify tessera::stereo_match tessera::stereo_synth)
+target_link_libraries(tessera_stereo INTERFACE tessera::stereo_rectify tessera::stereo_match tessera::stereo_synth
+                                                tessera::stereo_dsm)
 install(TARGETS tessera_stereo EXPORT TesseraTargets-stereo)
 install(EXPORT TesseraTargets-stereo NAMESPACE tessera:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/Tessera)

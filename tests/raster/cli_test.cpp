@@ -17,6 +17,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -24,6 +25,7 @@
 
 #include "../common/temp_dir.hpp"
 #include "plugins.hpp"
+#include <nlohmann/json.hpp>
 #include "tessera/core/chip_file.hpp"
 #include "tessera/raster/remap.hpp"
 
@@ -210,6 +212,44 @@ TEST(Cli, InputErrorsInsideATileExitWithOne) {
   EXPECT_TRUE(mentions(r.err, "kernel 'remap' failed on tile")) << r.err;
   EXPECT_FALSE(mentions(r.err, "internal error")) << r.err;
   EXPECT_FALSE(fs::exists(dir / "out.chip"));
+}
+
+// The DSM stage from the command line: a rectify folder and a disparity are
+// all it needs (pair.json holds the images' RPCs); the summary is one JSON
+// line; a folder without pair.json is an input error that says so.
+TEST(Cli, DsmNeedsOnlyTheRectifyFolderAndTheDisparity) {
+  TempDir dir("cli-dsm");
+  const std::string aoi = (dir / "aoi").string(), rect = (dir / "rect").string();
+  RunResult r = run(dir, "synth --out '" + aoi + "' --size 256 --images 2 --no-bias --threads 2");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json config = nlohmann::json::parse(slurp(dir / "aoi" / "aoi.json"));
+  const double h0 = config["height_range_m"][0], h1 = config["height_range_m"][1];
+  r = run(dir, "rectify '" + aoi + "/images/synth_01.tif' '" + aoi + "/images/synth_02.tif' --out '" + rect +
+                   "' --height-range " + std::to_string(h0) + " " + std::to_string(h1) + " --threads 2");
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = run(dir, "match '" + rect + "/ref_rect.tif' '" + rect + "/sec_rect.tif' '" + (dir / "disp.tif").string() +
+                   "' --ranges '" + rect + "/tiles.json' --range-source rpc --threads 2");
+  ASSERT_EQ(r.code, 0) << r.err;
+  // The images are moved away: the folder must not need them.
+  fs::rename(dir / "aoi" / "images", dir / "aoi" / "moved");
+  r = run(dir, "dsm '" + rect + "' '" + (dir / "disp.tif").string() + "' --out '" + (dir / "dsm.tif").string() +
+                   "' --counts '" + (dir / "counts.tif").string() + "' --fill-holes 16 --memory 64M --threads 2");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json line = nlohmann::json::parse(r.out);
+  EXPECT_GT(line["points"].get<long long>(), 10000);
+  EXPECT_GT(line["completeness"].get<double>(), 0.3);
+  EXPECT_LE(line["peak_rss_mb"].get<double>(), 64 + 200);
+  EXPECT_EQ(line["grid"]["utm_epsg"].get<int>(), config["utm_epsg"].get<int>());
+  for (const char* f : {"dsm.tif", "dsm.json", "counts.tif"}) EXPECT_TRUE(fs::exists(dir / f)) << f;
+  const nlohmann::json written = nlohmann::json::parse(slurp(dir / "dsm.json"));
+  EXPECT_EQ(written["points"], line["points"]);
+
+  fs::create_directories(dir / "empty");
+  r = run(dir, "dsm '" + (dir / "empty").string() + "' '" + (dir / "disp.tif").string() + "' --out '" +
+                   (dir / "dsm2.tif").string() + "'");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_TRUE(mentions(r.err, "pair.json: missing or unreadable")) << r.err;
+  EXPECT_FALSE(fs::exists(dir / "dsm2.tif"));
 }
 
 TEST(Cli, GdalLibraryRegistersWhatTheExecutableAnnounces) {

@@ -14,3 +14,7 @@ tessera_add_test(synthetic_aoi_tests
 tessera_add_test(rectify_tests
   SOURCES rectify_test.cpp
   LIBS tessera::stereo tessera::geometry tessera::raster GDAL::GDAL)
+
+tessera_add_test(pairwise_dsm_tests
+  SOURCES pairwise_dsm_test.cpp dsm_holes_test.cpp
+  LIBS tessera::stereo tessera::geometry tessera::raster nlohmann_json::nlohmann_json)

@@ -1,0 +1,100 @@
+// The steps of pairwise_dsm() (pairwise_dsm.hpp), exposed for their tests
+// (tests/stereo/pairwise_dsm_test.cpp) and for the stages that triangulate
+// the same way. Conventions and failure modes: pairwise_dsm.hpp.
+#pragma once
+
+#include <memory>
+#include <span>
+#include <vector>
+
+#include "tessera/core/chip_file.hpp"
+#include "tessera/core/raster_source.hpp"
+#include "tessera/core/reduce.hpp"
+#include "tessera/core/stream.hpp"
+#include "tessera/geometry/crs.hpp"
+#include "tessera/geometry/dsm_grid.hpp"
+#include "tessera/geometry/triangulation.hpp"
+#include "tessera/stereo/pairwise_dsm.hpp"
+#include "tessera/stereo/rectified_pair.hpp"
+
+namespace tessera::stereo::dsm_steps {
+
+// The UTM box an image's footprint covers over a height range: its corners
+// and edge midpoints localized at both heights.
+struct FootprintBox {
+  double e_min = 0, e_max = 0, n_min = 0, n_max = 0;
+};
+FootprintBox image_footprint(const PairImage& image, double h_min, double h_max, const geometry::UtmProjection& utm,
+                             const std::string& what);
+
+// Side of the rectified-frame blocks that share one linearization of the
+// triangulation (a fixed grid: results do not depend on the DSM's tiles).
+inline constexpr i64 kTriangulationBlock = 128;
+
+// What every step needs of the pair, made once.
+struct PairGeometry {
+  PairGeometry(const RectifiedPair& p, const geometry::DsmGrid& g) : pair(&p), grid(g), utm(g.zone) {}
+  const RectifiedPair* pair;
+  geometry::DsmGrid grid;
+  geometry::UtmProjection utm;              // the grid's zone
+  double height_lo = 0, height_hi = 0;      // allowed heights (pair's range + margin)
+  i64 disparity_floor = 0, disparity_ceil = 0;  // the disparity raster's range, rounded outward
+  bool has_disparities = false;
+  double max_residual_px = 0;               // in effect for the gather (set after the residual pass)
+  i64 blocks_x = 0, blocks_y = 0;
+  std::vector<geometry::LocalTriangulator> triangulators;  // per block, row-major
+  const geometry::LocalTriangulator& triangulator(i64 x, i64 y) const {
+    return triangulators[static_cast<std::size_t>((y / kTriangulationBlock) * blocks_x + x / kTriangulationBlock)];
+  }
+};
+PairGeometry pair_geometry(const RectifiedPair& pair, const geometry::DsmGrid& grid, const ValueRange& disparities,
+                           const PairwiseDsmOptions& options);
+
+// The window of the secondary's map that the disparities of `window` reach
+// (with the linear interpolation's right neighbour), clipped to the frame.
+Rect secondary_map_window(const PairGeometry& geo, const Rect& window);
+
+// The rectified pixels whose points can land in `cells` (a rect of the DSM
+// grid) at the allowed heights, padded and clipped to the frame (empty when
+// none).
+Rect rectified_window(const PairGeometry& geo, const Rect& cells);
+
+// One pixel's ground point. False (and nothing written) when a map value is
+// missing, q leaves the secondary's window or the triangulation fails.
+struct GroundPoint {
+  double easting = 0, northing = 0, h = 0, residual_px = 0;
+};
+bool triangulate_pixel(const PairGeometry& geo, i64 x, i64 y, float disparity, View<const float> ref_mx,
+                       View<const float> ref_my, View<const float> sec_mx, View<const float> sec_my,
+                       GroundPoint& point);
+
+// The residual distribution of every 4th pixel of every 4th row (global
+// coordinates), streamed over the rectified frame: a histogram over
+// [0, 4) px in 0.002 px bins plus an overflow bin, and its median, NMAD and
+// 95th percentile.
+struct ResidualPass {
+  std::vector<double> edges;
+  std::vector<i64> counts;  // edges.size() - 1 bins; the last is [4 px, inf)
+  i64 samples = 0;
+  double median = 0, nmad = 0, p95 = 0;
+  StreamSummary stream;
+};
+ResidualPass residual_distribution(const PairGeometry& geo, const RasterSource& disparity, const RasterSource& ref_map,
+                                   const RasterSource& sec_map, const StreamOptions& stream);
+// max(0.1, median + 5 NMAD): pairwise_dsm.hpp.
+double automatic_residual_threshold(const ResidualPass& residuals);
+
+// The gather pass's per-tile counts.
+struct GatherSummary {
+  i64 kept = 0, dropped_residual = 0, dropped_height = 0, dropped_mask = 0;
+  ValueRange heights;  // of the cells written
+  void operator+=(const GatherSummary& o);
+};
+StreamResult<GatherSummary> gather_dsm(const PairGeometry& geo, const RasterSource& disparity,
+                                       const RasterSource& ref_map, const RasterSource& sec_map,
+                                       const PairwiseDsmOptions& options, ChipFile& heights, ChipFile* counts);
+
+// The statistic of one cell's heights (reorders them); NaN for none.
+float cell_value(std::span<float> heights, CellStatistic statistic);
+
+}  // namespace tessera::stereo::dsm_steps

@@ -1,0 +1,354 @@
+// Pairwise DSMs (pairwise_dsm.hpp) on a synthetic AOI with exact truth:
+// synth (true RPCs) -> rectify -> SGM -> DSM on the truth's grid, against
+// truth/dsm.tif over roofs and open ground, completeness over the cells both
+// images see; bit-identical for every tile size and thread count, no seams;
+// the steps (cell statistic, windows) and bad input.
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <tuple>
+
+#include "tessera/core/error.hpp"
+#include "tessera/geometry/raycast.hpp"
+#include "tessera/raster/gdal_io.hpp"
+#include "tessera/stereo/dsm_steps.hpp"
+#include "tessera/stereo/matcher.hpp"
+#include "tessera/stereo/pairwise_dsm.hpp"
+#include "tessera/stereo/rectify.hpp"
+#include "tessera/stereo/synthetic_aoi.hpp"
+
+namespace tessera::stereo {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr int kLabelGround = 2, kLabelBuilding = 6, kLabelWater = 9, kLabelRoad = 11;
+
+// One synthetic AOI for the tests of this binary: two images with their true
+// RPCs, rectified and matched. ctest runs each test in a process of its own,
+// so the AOI is made once per build of this binary and kept in the build
+// tree (test_output/pairwise_dsm), under a lock for tests run in parallel;
+// a marker holding the binary's size and time says it is complete and current.
+struct MatchedAoi {
+  fs::path dir, aoi, rect, disparity;
+  RectifiedPair pair;
+};
+
+std::string binary_stamp() {
+  const fs::path self = fs::read_symlink("/proc/self/exe");
+  return std::to_string(fs::file_size(self)) + " " +
+         std::to_string(fs::last_write_time(self).time_since_epoch().count());
+}
+
+void make_matched_aoi(const MatchedAoi& m) {
+  SyntheticAoiOptions so;
+  so.out_dir = m.aoi;
+  so.size = 700;
+  so.images = 2;
+  so.seed = 3;
+  so.inject_bias = false;
+  so.stream.threads = 2;
+  write_synthetic_aoi(so);
+  std::ifstream in(m.aoi / "aoi.json");
+  const nlohmann::json aoi = nlohmann::json::parse(in);
+  auto ref_pixels = raster::GdalSource::open(m.aoi / "images" / "synth_01.tif");
+  auto sec_pixels = raster::GdalSource::open(m.aoi / "images" / "synth_02.tif");
+  const StereoImage ref{ref_pixels.get(), geometry::read_rpc(m.aoi / "images" / "synth_01.tif"), "synth_01"};
+  const StereoImage sec{sec_pixels.get(), geometry::read_rpc(m.aoi / "images" / "synth_02.tif"), "synth_02"};
+  RectifyOptions ro;
+  ro.height_min = aoi["height_range_m"][0];
+  ro.height_max = aoi["height_range_m"][1];
+  ro.stream.threads = 2;
+  const RectifySummary rs = rectify_pair(ref, sec, ro, m.rect);
+  auto left = raster::GdalSource::open(m.rect / "ref_rect.tif");
+  auto right = raster::GdalSource::open(m.rect / "sec_rect.tif");
+  ChipInfo di;
+  di.width = left->info().width;
+  di.height = left->info().height;
+  di.type = PixelType::F32;
+  auto disparity = ChipFile::create(m.dir / "disparity.chip", di);
+  MatcherOptions mo;
+  mo.dmin = static_cast<int>(std::floor(rs.plan.disparity_min));
+  mo.dmax = static_cast<int>(std::ceil(rs.plan.disparity_max));
+  // The RPC bounds over the heights: the SIFT matches' ranges miss tall
+  // roofs (measured here: 5806 roof cells against 10215).
+  PlanRangeOptions pro;
+  pro.source = RangeSource::Rpc;
+  mo.ranges = plan_disparity_ranges(rs.plan, pro);
+  StreamOptions mso;
+  mso.threads = 2;
+  match_rasters(*left, *right, *disparity, nullptr, mo, mso);
+  raster::export_geotiff(*disparity, m.disparity);
+}
+
+const MatchedAoi& matched_aoi() {
+  static const MatchedAoi* made = [] {
+    auto* m = new MatchedAoi;
+    m->dir = fs::path(TESSERA_BINARY_DIR) / "test_output" / "pairwise_dsm";
+    m->aoi = m->dir / "aoi";
+    m->rect = m->dir / "rect";
+    m->disparity = m->dir / "disparity.tif";
+    fs::create_directories(m->dir.parent_path());
+    const int lock = ::open((m->dir.string() + ".lock").c_str(), O_CREAT | O_RDWR, 0644);
+    if (lock < 0 || ::flock(lock, LOCK_EX) != 0) throw std::runtime_error("cannot lock " + m->dir.string() + ".lock");
+    const std::string stamp = binary_stamp();
+    std::string found;
+    if (std::ifstream marker(m->dir / "complete"); marker) std::getline(marker, found);
+    if (found != stamp) {
+      fs::remove_all(m->dir);
+      fs::create_directories(m->dir);
+      make_matched_aoi(*m);
+      std::ofstream(m->dir / "complete") << stamp << "\n";
+    }
+    ::flock(lock, LOCK_UN);
+    ::close(lock);
+    m->pair = read_rectified_pair(m->rect);
+    return m;
+  }();
+  return *made;
+}
+
+// Whether both images see the truth's surface point at (easting, northing):
+// the point, projected into each image, is what that pixel's ray meets first
+// (within 0.3 m plus a cell and a half, the DSM's own resolution).
+std::vector<bool> seen_by_both(const MatchedAoi& m, const geometry::Dsm& truth, const std::vector<Eigen::Vector3d>& points) {
+  const geometry::UtmProjection utm(truth.zone);
+  std::vector<double> xs[2], ys[2];
+  std::vector<std::size_t> inside;
+  for (std::size_t c = 0; c < points.size(); ++c) {
+    const Eigen::Vector2d ll = utm.to_geodetic(points[c].x(), points[c].y());
+    Eigen::Vector2d p[2];
+    bool in = true;
+    for (int k = 0; k < 2; ++k) {
+      const PairImage& img = k == 0 ? m.pair.reference : m.pair.secondary;
+      p[k] = img.rpc.project(ll.x(), ll.y(), points[c].z());
+      in = in && p[k].x() >= 0 && p[k].y() >= 0 && p[k].x() <= double(img.width - 1) && p[k].y() <= double(img.height - 1);
+    }
+    if (!in) continue;
+    for (int k = 0; k < 2; ++k) xs[k].push_back(p[k].x()), ys[k].push_back(p[k].y());
+    inside.push_back(c);
+  }
+  std::vector<geometry::RayHit> hits[2];
+  for (int k = 0; k < 2; ++k) {
+    hits[k].resize(inside.size());
+    geometry::raycast_many(k == 0 ? m.pair.reference.rpc : m.pair.secondary.rpc, truth, xs[k], ys[k], hits[k]);
+  }
+  std::vector<bool> seen(points.size(), false);
+  for (std::size_t n = 0; n < inside.size(); ++n) {
+    const Eigen::Vector3d& pt = points[inside[n]];
+    bool both = true;
+    for (int k = 0; k < 2; ++k)
+      both = both && hits[k][n].ok() &&
+             std::hypot(hits[k][n].easting - pt.x(), hits[k][n].northing - pt.y(), hits[k][n].h - pt.z()) <
+                 0.3 + 1.5 * truth.dx;
+    seen[inside[n]] = both;
+  }
+  return seen;
+}
+
+TEST(PairwiseDsm, MatchesTheTruthOverRoofsAndGround) {
+  // The DSM as a user gets it: on the pair's own grid (the reference's ground
+  // sample), water masked by the truth's labels, holes under 64 cells filled.
+  const MatchedAoi& m = matched_aoi();
+  PairwiseDsmOptions o;
+  o.stream.threads = 2;
+  auto labels_source = raster::GdalSource::open(m.aoi / "truth" / "labels.tif");
+  o.mask = labels_source.get();
+  o.mask_grid = geometry::read_dsm_grid(m.aoi / "truth" / "labels.tif");
+  o.mask_values = {kLabelWater};
+  o.fill_holes_cells = 64;
+  const fs::path out = m.dir / "dsm.tif", counts = m.dir / "counts.tif";
+  const PairwiseDsmSummary s = write_pairwise_dsm(m.pair, m.disparity, out, counts, o);
+  std::printf("%s\n", s.brief().c_str());
+  ASSERT_TRUE(fs::exists(out) && fs::exists(counts) && fs::exists(m.dir / "dsm.json"));
+  const geometry::DsmGrid grid = geometry::read_dsm_grid(out);
+  EXPECT_TRUE(grid.same_as(default_pair_grid(m.pair, 0)));
+  EXPECT_EQ(grid.dx, reference_gsd(m.pair));
+  EXPECT_LT(std::abs(std::remainder(grid.e0 - 0.5 * grid.dx, grid.dx)), 1e-6);  // cell edges on multiples of the cell
+
+  const geometry::Dsm truth = geometry::read_dsm(m.aoi / "truth" / "dsm.tif");
+  const geometry::DsmGrid truth_grid = geometry::read_dsm_grid(m.aoi / "truth" / "dsm.tif");
+  const Image<std::uint8_t> labels = raster::read_image<std::uint8_t>(m.aoi / "truth" / "labels.tif");
+  const Image<float> dsm = raster::read_image<float>(out);
+  const Image<std::uint16_t> count = raster::read_image<std::uint16_t>(counts);
+  i64 counted = 0, water_points = 0;
+  // Every other cell, against the truth cell under its centre.
+  std::vector<Eigen::Vector3d> points;
+  std::vector<std::pair<i64, i64>> cells, truth_cells;
+  for (i64 j = 0; j < dsm.height(); ++j)
+    for (i64 i = 0; i < dsm.width(); ++i) {
+      if (count(i, j) > 0) {
+        EXPECT_TRUE(std::isfinite(dsm(i, j)));
+      }
+      counted += count(i, j);
+      const Eigen::Vector2d t = truth_grid.cell_of(grid.easting(double(i)), grid.northing(double(j)));
+      const i64 ti = std::lround(t.x()), tj = std::lround(t.y());
+      if (!truth_grid.extent().contains(ti, tj)) continue;
+      if (labels(ti, tj) == kLabelWater) {
+        water_points += count(i, j);
+        continue;
+      }
+      if (i % 2 || j % 2) continue;
+      points.emplace_back(grid.easting(double(i)), grid.northing(double(j)), truth.heights(ti, tj));
+      cells.emplace_back(i, j);
+      truth_cells.emplace_back(ti, tj);
+    }
+  EXPECT_EQ(counted, s.points);
+  EXPECT_LT(water_points, s.dropped_mask / 20);  // the mask's cells are not the DSM's: a few points at the shore
+  const std::vector<bool> seen = seen_by_both(m, truth, points);
+  std::vector<double> roof, ground;
+  i64 seen_cells = 0, seen_valid = 0;
+  for (std::size_t c = 0; c < cells.size(); ++c) {
+    if (!seen[c]) continue;
+    ++seen_cells;
+    const float h = dsm(cells[c].first, cells[c].second);
+    if (!std::isfinite(h)) continue;
+    ++seen_valid;
+    const double dh = std::abs(double(h) - points[c].z());
+    const int label = labels(truth_cells[c].first, truth_cells[c].second);
+    if (label == kLabelBuilding) roof.push_back(dh);
+    if (label == kLabelGround || label == kLabelRoad) ground.push_back(dh);
+  }
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+    return v[v.size() / 2];
+  };
+  ASSERT_GT(roof.size(), 500u);
+  ASSERT_GT(ground.size(), 2000u);
+  const double completeness = double(seen_valid) / double(seen_cells);
+  std::printf("against truth: roofs median |dh| %.3f m over %zu cells, ground %.3f m over %zu cells; completeness "
+              "%.1f %% of %lld cells both images see\n",
+              median(roof), roof.size(), median(ground), ground.size(), 100 * completeness,
+              static_cast<long long>(seen_cells));
+  EXPECT_LE(median(roof), 0.5);
+  EXPECT_LE(median(ground), 0.5);
+  EXPECT_GE(completeness, 0.85);
+  // The summary adds up and says why points went.
+  EXPECT_EQ(s.points + s.dropped_residual + s.dropped_height + s.dropped_mask + s.outside_or_failed, s.disparities);
+  EXPECT_GT(s.dropped_mask, 0);
+  EXPECT_GT(s.filled_cells, 0);
+  EXPECT_NEAR(s.residual_threshold_px, std::max(0.1, s.residual_median_px + 5 * s.residual_nmad_px), 1e-12);
+}
+
+
+// The DSM of a tile size and thread count, as a float image.
+Image<float> dsm_with(const MatchedAoi& m, i64 tile, int threads, i64 fill, PairwiseDsmSummary* summary = nullptr) {
+  PairwiseDsmOptions o;
+  o.stream.tile_width = o.stream.tile_height = tile;
+  o.stream.threads = threads;
+  o.fill_holes_cells = fill;
+  const fs::path out = m.dir / ("dsm-" + std::to_string(tile) + "-" + std::to_string(threads) + ".tif");
+  const PairwiseDsmSummary s = write_pairwise_dsm(m.pair, m.disparity, out, {}, o);
+  if (summary) *summary = s;
+  return raster::read_image<float>(out);
+}
+
+bool same_bits(const Image<float>& a, const Image<float>& b) {
+  return a.width() == b.width() && a.height() == b.height() &&
+         std::memcmp(a.data(), b.data(), static_cast<std::size_t>(a.rect().area()) * sizeof(float)) == 0;
+}
+
+TEST(PairwiseDsm, TheSameForEveryTileSizeAndThreadCount) {
+  const MatchedAoi& m = matched_aoi();
+  PairwiseDsmSummary big, small;
+  const Image<float> a = dsm_with(m, 500, 2, 0, &big);
+  const Image<float> b = dsm_with(m, 96, 1, 0, &small);
+  const Image<float> c = dsm_with(m, 173, 2, 0);
+  EXPECT_TRUE(same_bits(a, b));
+  EXPECT_TRUE(same_bits(a, c));
+  EXPECT_EQ(big.points, small.points);
+  EXPECT_EQ(big.dropped_height, small.dropped_height);
+  EXPECT_GT(small.dsm_stream.tiles, big.dsm_stream.tiles);
+  // Hole filling too (its tiles read a halo of max_cells + 1 cells).
+  EXPECT_TRUE(same_bits(dsm_with(m, 500, 2, 40), dsm_with(m, 64, 1, 40)));
+}
+
+TEST(PairwiseDsm, NoSeamsAtTileBorders) {
+  // Height steps between horizontal and vertical neighbours across the
+  // borders of 64-cell tiles, against the steps inside the tiles: the same
+  // distribution (medians and 90th percentiles within 15 %).
+  const MatchedAoi& m = matched_aoi();
+  const i64 tile = 64;
+  const Image<float> d = dsm_with(m, tile, 2, 0);
+  std::vector<double> across, within;
+  for (i64 j = 0; j + 1 < d.height(); ++j)
+    for (i64 i = 0; i + 1 < d.width(); ++i) {
+      const float h = d(i, j);
+      for (const auto& [ni, nj, border] : {std::tuple{i + 1, j, (i + 1) % tile == 0}, std::tuple{i, j + 1, (j + 1) % tile == 0}}) {
+        const float g = d(ni, nj);
+        if (!std::isfinite(h) || !std::isfinite(g)) continue;
+        (border ? across : within).push_back(std::abs(double(g) - double(h)));
+      }
+    }
+  auto quantile = [](std::vector<double> v, double q) {
+    const auto k = static_cast<std::ptrdiff_t>(q * double(v.size() - 1));
+    std::nth_element(v.begin(), v.begin() + k, v.end());
+    return v[static_cast<std::size_t>(k)];
+  };
+  ASSERT_GT(across.size(), 5000u);
+  const double ma = quantile(across, 0.5), mw = quantile(within, 0.5), pa = quantile(across, 0.9), pw = quantile(within, 0.9);
+  std::printf("height steps: across tile borders median %.3f m, p90 %.3f m (%zu); within median %.3f m, p90 %.3f m\n", ma,
+              pa, across.size(), mw, pw);
+  EXPECT_NEAR(ma / mw, 1.0, 0.15);
+  EXPECT_NEAR(pa / pw, 1.0, 0.15);
+}
+
+TEST(PairwiseDsm, CellStatistics) {
+  std::vector<float> odd{3, 1, 2}, even{4, 1, 3, 2}, none;
+  EXPECT_EQ(dsm_steps::cell_value(odd, CellStatistic::Median), 2.0f);
+  EXPECT_EQ(dsm_steps::cell_value(even, CellStatistic::Median), 2.5f);
+  EXPECT_EQ(dsm_steps::cell_value(even, CellStatistic::Max), 4.0f);
+  EXPECT_TRUE(std::isnan(dsm_steps::cell_value(none, CellStatistic::Median)));
+  EXPECT_EQ(parse_cell_statistic("max"), CellStatistic::Max);
+  EXPECT_THROW(parse_cell_statistic("mean"), InputError);
+}
+
+// The message of the InputError that f throws ("" when it throws none).
+template <class F>
+std::string input_error(F&& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(PairwiseDsm, BadInputIsAnInputErrorNamingIt) {
+  const MatchedAoi& m = matched_aoi();
+  // A disparity of another frame.
+  const fs::path wrong = m.dir / "wrong.tif";
+  Image<float> small(100, 80);
+  std::fill_n(small.data(), small.rect().area(), 1.0f);
+  raster::export_geotiff(small, wrong);
+  const std::string e = input_error([&] { write_pairwise_dsm(m.pair, wrong, m.dir / "x.tif", {}, PairwiseDsmOptions{}); });
+  EXPECT_NE(e.find("wrong.tif: the disparity is 100 x 80 pixels but the rectified frame"), std::string::npos) << e;
+  EXPECT_FALSE(fs::exists(m.dir / "x.tif"));
+  PairwiseDsmOptions o;
+  o.height_margin_m = -1;
+  EXPECT_NE(input_error([&] { o.validate(); }).find("height_margin_m = -1"), std::string::npos);
+  o = {};
+  o.fill_holes_cells = -3;
+  EXPECT_NE(input_error([&] { o.validate(); }).find("fill_holes_cells = -3"), std::string::npos);
+  o = {};
+  auto labels = raster::GdalSource::open(m.aoi / "truth" / "labels.tif");
+  o.mask = labels.get();
+  EXPECT_NE(input_error([&] { o.validate(); }).find("needs mask_grid"), std::string::npos);
+  o.mask_grid = geometry::read_dsm_grid(m.aoi / "truth" / "labels.tif");
+  o.mask_grid->zone.number += 1;
+  EXPECT_NE(input_error([&] { write_pairwise_dsm(m.pair, m.disparity, m.dir / "y.tif", {}, o); }).find("UTM zone"),
+            std::string::npos);
+  EXPECT_FALSE(fs::exists(m.dir / "y.tif"));
+}
+
+}  // namespace
+}  // namespace tessera::stereo

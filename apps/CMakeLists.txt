@@ -58,6 +58,7 @@ tessera_add_plugin(gdal
   bench_synth.cpp
   synth_commands.cpp
   dsm_commands.cpp
+  fuse_commands.cpp
 )
 target_link_libraries(tessera_plugin_gdal PRIVATE tessera::core tessera::raster tessera::stereo tessera::geometry
                                                   GDAL::GDAL opencv_core CLI11::CLI11 nlohmann_json::nlohmann_json)

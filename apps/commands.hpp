@@ -73,6 +73,9 @@ void register_rectify_commands(CLI::App& app);
 // tessera dsm: the pairwise DSM of a rectified pair (dsm_commands.cpp)
 void register_dsm_commands(CLI::App& app);
 
+// tessera fuse: median fusion of DSMs (fuse_commands.cpp)
+void register_fuse_commands(CLI::App& app);
+
 // tessera synth: a synthetic AOI with exact truth (synth_commands.cpp)
 void register_synth_commands(CLI::App& app);
 

@@ -46,6 +46,7 @@ void tessera_gdal_register_commands(CLI::App& app) {
   register_rectify_commands(app);
   register_synth_commands(app);
   register_dsm_commands(app);
+  register_fuse_commands(app);
   register_demo_commands(app);
 }
 

@@ -83,6 +83,28 @@ Eigen::Matrix2d UtmProjection::jacobian(double lon_deg, double lat_deg) const {
   return j;
 }
 
+LocalUtmModel UtmProjection::local_model(double lon, double lat) const {
+  // Central differences on a 3 x 3 stencil of 1e-3 degrees (~100 m): the
+  // series is analytic, so truncation is ~1e-9 relative, and rounding in
+  // the second differences (~1e-5 m per degree^2) is ~1e-10 m at 300 m.
+  const double s = 1e-3;
+  LocalUtmModel m;
+  m.lon0 = lon, m.lat0 = lat;
+  m.grid0 = to_grid(lon, lat);
+  const Eigen::Vector2d east = to_grid(lon + s, lat), west = to_grid(lon - s, lat);
+  const Eigen::Vector2d north = to_grid(lon, lat + s), south = to_grid(lon, lat - s);
+  const Eigen::Vector2d ne = to_grid(lon + s, lat + s), nw = to_grid(lon - s, lat + s);
+  const Eigen::Vector2d se = to_grid(lon + s, lat - s), sw = to_grid(lon - s, lat - s);
+  m.jacobian.col(0) = (east - west) / (2 * s);
+  m.jacobian.col(1) = (north - south) / (2 * s);
+  const Eigen::Vector2d d_ll = (east - 2 * m.grid0 + west) / (s * s);
+  const Eigen::Vector2d d_pp = (north - 2 * m.grid0 + south) / (s * s);
+  const Eigen::Vector2d d_lp = (ne - nw - se + sw) / (4 * s * s);
+  m.hessian_e << d_ll.x(), d_lp.x(), d_lp.x(), d_pp.x();
+  m.hessian_n << d_ll.y(), d_lp.y(), d_lp.y(), d_pp.y();
+  return m;
+}
+
 Eigen::Vector2d UtmProjection::to_geodetic(double easting, double northing) const {
   if (!std::isfinite(easting) || !std::isfinite(northing))
     fail_input("UTM ", zone_.name(), ": grid point (", easting, ", ", northing, ") is not finite");

@@ -161,6 +161,30 @@ TEST(Crs, RoundTripsOutToSixDegreesFromTheCentralMeridian) {
 
 // Against PROJ (OGR, raster::CrsTransform to EPSG:326zz / 327zz), forward and
 // inverse, over the same points.
+TEST(Crs, LocalModelAgreesWithTheSeriesNearItsPoint) {
+  // At the equator, mid latitudes and far north, on and 3 degrees off the
+  // central meridian.
+  double worst_300 = 0, worst_1000 = 0;
+  for (const double lat : {0.5, 30.32, 45.0, 71.0})
+    for (const double dlon : {0.0, 3.0}) {
+      const UtmZone zone = utm_zone_for(-81.0 + dlon, lat);
+      const UtmProjection utm(zone);
+      const double lon = zone.central_meridian_deg() + dlon - 0.1;
+      const LocalUtmModel model = utm.local_model(lon, lat);
+      const double deg_lat = 1.0 / 110574.0, deg_lon = deg_lat / std::cos(lat * 3.14159265358979 / 180);
+      for (const double r : {300.0, 1000.0})
+        for (int k = 0; k < 16; ++k) {
+          const double a = k * 3.14159265358979 / 8;
+          const double l = lon + r * std::cos(a) * deg_lon, p = lat + r * std::sin(a) * deg_lat;
+          const double err = (model.to_grid(l, p) - utm.to_grid(l, p)).norm();
+          (r < 500 ? worst_300 : worst_1000) = std::max(r < 500 ? worst_300 : worst_1000, err);
+        }
+    }
+  std::printf("local UTM model: worst %.3g m at 300 m, %.3g m at 1000 m\n", worst_300, worst_1000);
+  EXPECT_LT(worst_300, 2e-6);
+  EXPECT_LT(worst_1000, 1e-4);
+}
+
 TEST(Crs, AgreesWithProj) {
   double worst_forward = 0, worst_inverse = 0;
   for (const ZoneCase& c : {ZoneCase{{31, true}, {56.0, 60.0, 63.99}}, ZoneCase{{32, true}, {56.0, 60.0, 63.99}},

@@ -59,7 +59,7 @@ PairGeometry pair_geometry(const RectifiedPair& pair, const DsmGrid& grid, const
   geo.blocks_y = (pair.height + kTriangulationBlock - 1) / kTriangulationBlock;
   geometry::TriangulationOptions to;
   to.tolerance_m = options.triangulation_tolerance_m;
-  geo.triangulators.reserve(static_cast<std::size_t>(geo.blocks_x * geo.blocks_y));
+  geo.blocks.reserve(static_cast<std::size_t>(geo.blocks_x * geo.blocks_y));
   for (i64 by = 0; by < geo.blocks_y; ++by)
     for (i64 bx = 0; bx < geo.blocks_x; ++bx) {
       const Eigen::Vector3d u = to_reference * Eigen::Vector3d(static_cast<double>(bx * kTriangulationBlock) + 64.0,
@@ -67,7 +67,8 @@ PairGeometry pair_geometry(const RectifiedPair& pair, const DsmGrid& grid, const
       geometry::Localization l = geometry::localize(ref.rpc, u.x() / u.z(), u.y() / u.z(), h_mid);
       if (!l.ok()) l = geometry::localize(ref.rpc, cx, cy, h_mid);
       if (!l.ok()) l.lon = ref.rpc.lon_off, l.lat = ref.rpc.lat_off;
-      geo.triangulators.emplace_back(ref.rpc, pair.secondary.rpc, l.lon, l.lat, h_mid, to);
+      geo.blocks.push_back({geometry::LocalTriangulator(ref.rpc, pair.secondary.rpc, l.lon, l.lat, h_mid, to),
+                            geo.utm.local_model(l.lon, l.lat)});
     }
   return geo;
 }
@@ -80,12 +81,62 @@ Rect secondary_map_window(const PairGeometry& geo, const Rect& window) {
       .intersect(frame);
 }
 
-Rect rectified_window(const PairGeometry& geo, const Rect& cells) {
-  constexpr double kPadPx = 4;
+namespace {
+
+double cross(const Eigen::Vector2d& o, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
+}
+
+// Andrew's monotone chain: the convex hull, counter-clockwise.
+std::vector<Eigen::Vector2d> convex_hull(std::vector<Eigen::Vector2d> p) {
+  std::sort(p.begin(), p.end(), [](const auto& a, const auto& b) { return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y()); });
+  if (p.size() < 3) return p;
+  std::vector<Eigen::Vector2d> h(2 * p.size());
+  std::size_t k = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    while (k >= 2 && cross(h[k - 2], h[k - 1], p[i]) <= 0) --k;
+    h[k++] = p[i];
+  }
+  for (std::size_t i = p.size() - 1, t = k + 1; i > 0; --i) {
+    while (k >= t && cross(h[k - 2], h[k - 1], p[i - 1]) <= 0) --k;
+    h[k++] = p[i - 1];
+  }
+  h.resize(k - 1);
+  return h;
+}
+
+}  // namespace
+
+std::pair<i64, i64> RectifiedRegion::rows(i64 y) const {
+  if (window.empty() || y < window.y || y >= window.bottom()) return {1, 0};
+  // The hull's x-range over the band of rows [y - pad, y + pad], grown by pad:
+  // on each edge the extremes are at the band's ends (clamped to the edge).
+  const double y0 = static_cast<double>(y) - kWindowPadPx, y1 = static_cast<double>(y) + kWindowPadPx;
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (std::size_t k = 0; k < hull.size(); ++k) {
+    const Eigen::Vector2d& a = hull[k];
+    const Eigen::Vector2d& b = hull[(k + 1) % hull.size()];
+    const double ey0 = std::max(std::min(a.y(), b.y()), y0), ey1 = std::min(std::max(a.y(), b.y()), y1);
+    if (ey0 > ey1) continue;
+    if (a.y() == b.y()) {  // a horizontal edge inside the band
+      lo = std::min({lo, a.x(), b.x()}), hi = std::max({hi, a.x(), b.x()});
+      continue;
+    }
+    for (const double ey : {ey0, ey1}) {
+      const double ex = a.x() + (ey - a.y()) / (b.y() - a.y()) * (b.x() - a.x());
+      lo = std::min(lo, ex), hi = std::max(hi, ex);
+    }
+  }
+  if (!(lo <= hi)) return {1, 0};
+  return {std::max(window.x, static_cast<i64>(std::floor(lo - kWindowPadPx))),
+          std::min(window.right() - 1, static_cast<i64>(std::ceil(hi + kWindowPadPx)))};
+}
+
+RectifiedRegion rectified_region(const PairGeometry& geo, const Rect& cells) {
   const RectifiedPair& pair = *geo.pair;
-  double x0 = std::numeric_limits<double>::infinity(), x1 = -x0, y0 = x0, y1 = -x0;
-  // The cells' outer edges, corners and edge midpoints (the RPC is smooth
-  // over a tile: its image of the box is bounded by these).
+  std::vector<Eigen::Vector2d> points;
+  // The cells' outer edges: corners and edge midpoints (the RPC is smooth
+  // over a tile: its image of the box is bounded by these and the padding).
   for (const double fy : {0.0, 0.5, 1.0})
     for (const double fx : {0.0, 0.5, 1.0}) {
       const double i = static_cast<double>(cells.x) - 0.5 + fx * static_cast<double>(cells.width);
@@ -94,18 +145,22 @@ Rect rectified_window(const PairGeometry& geo, const Rect& cells) {
       for (const double h : {geo.height_lo, geo.height_hi}) {
         const Eigen::Vector2d u = pair.reference.rpc.project(ll.x(), ll.y(), h);
         const Eigen::Vector2d r = pair.reference_to_rectified(u.x(), u.y());
-        if (!r.allFinite()) continue;
-        x0 = std::min(x0, r.x()), x1 = std::max(x1, r.x());
-        y0 = std::min(y0, r.y()), y1 = std::max(y1, r.y());
+        if (r.allFinite()) points.push_back(r);
       }
     }
-  if (!(x0 <= x1 && y0 <= y1)) return Rect{};
+  RectifiedRegion region;
+  if (points.empty()) return region;
+  region.hull = convex_hull(points);
+  double x0 = std::numeric_limits<double>::infinity(), x1 = -x0, y0 = x0, y1 = -x0;
+  for (const Eigen::Vector2d& p : region.hull)
+    x0 = std::min(x0, p.x()), x1 = std::max(x1, p.x()), y0 = std::min(y0, p.y()), y1 = std::max(y1, p.y());
   const Rect frame{0, 0, pair.width, pair.height};
-  const double lo_x = std::max(std::floor(x0 - kPadPx), -1.0), hi_x = std::min(std::ceil(x1 + kPadPx), double(pair.width));
-  const double lo_y = std::max(std::floor(y0 - kPadPx), -1.0), hi_y = std::min(std::ceil(y1 + kPadPx), double(pair.height));
-  if (!(lo_x < hi_x && lo_y < hi_y)) return Rect{};
+  const double lo_x = std::max(std::floor(x0 - kWindowPadPx), -1.0), hi_x = std::min(std::ceil(x1 + kWindowPadPx), double(pair.width));
+  const double lo_y = std::max(std::floor(y0 - kWindowPadPx), -1.0), hi_y = std::min(std::ceil(y1 + kWindowPadPx), double(pair.height));
+  if (!(lo_x < hi_x && lo_y < hi_y)) return region;
   const i64 ax = static_cast<i64>(lo_x), ay = static_cast<i64>(lo_y);
-  return Rect{ax, ay, static_cast<i64>(hi_x) - ax + 1, static_cast<i64>(hi_y) - ay + 1}.intersect(frame);
+  region.window = Rect{ax, ay, static_cast<i64>(hi_x) - ax + 1, static_cast<i64>(hi_y) - ay + 1}.intersect(frame);
+  return region;
 }
 
 bool triangulate_pixel(const PairGeometry& geo, i64 x, i64 y, float disparity, View<const float> ref_mx,
@@ -128,9 +183,10 @@ bool triangulate_pixel(const PairGeometry& geo, i64 x, i64 y, float disparity, V
     v2 += t * (v2r - v2);
   }
   if (!std::isfinite(u2) || !std::isfinite(v2)) return false;
-  const geometry::Triangulation tr = geo.triangulator(x, y)(u1, v1, u2, v2);
+  const PairGeometry::Block& block = geo.block(x, y);
+  const geometry::Triangulation tr = block.triangulator(u1, v1, u2, v2);
   if (!tr.ok()) return false;
-  const Eigen::Vector2d en = geo.utm.to_grid(tr.lon, tr.lat);
+  const Eigen::Vector2d en = block.utm.to_grid(tr.lon, tr.lat);
   point.easting = en.x();
   point.northing = en.y();
   point.h = tr.h;
@@ -230,6 +286,7 @@ void GatherSummary::operator+=(const GatherSummary& o) {
   dropped_residual += o.dropped_residual;
   dropped_height += o.dropped_height;
   dropped_mask += o.dropped_mask;
+  triangulated += o.triangulated;
   heights += o.heights;
 }
 
@@ -257,7 +314,9 @@ struct GatherState {
   std::vector<float> sorted;          // heights grouped by cell
 };
 
-struct GatherPlan : TilePlan {};
+struct GatherPlan : TilePlan {
+  std::vector<Eigen::Vector2d> hull;  // the tile's RectifiedRegion
+};
 
 }  // namespace
 
@@ -298,7 +357,9 @@ StreamResult<GatherSummary> gather_dsm(const PairGeometry& geo, const RasterSour
       .plan =
           [&geo, masked, mask_window](const PlanContext& ctx) {
             GatherPlan p;
-            const Rect w = rectified_window(geo, ctx.tile.core);
+            RectifiedRegion region = rectified_region(geo, ctx.tile.core);
+            const Rect w = region.window;
+            p.hull = std::move(region.hull);
             p.windows = {w, w, secondary_map_window(geo, w)};
             if (masked) p.windows.push_back(mask_window(ctx.tile.core));
             // Points (8 bytes), their sorted heights (4) and the cells' offsets (4).
@@ -317,13 +378,18 @@ StreamResult<GatherSummary> gather_dsm(const PairGeometry& geo, const RasterSour
         View<const float> mask;
         if (masked) mask = in.get<float>(3);
         st.points.clear();
-        const Rect& w = d.rect();
+        RectifiedRegion region;
+        region.window = d.rect();
+        region.hull = ctx.plan.hull;
         GroundPoint pt;
         if (!smx.rect().empty())
-          for (i64 y = w.y; y < w.bottom(); ++y)
-            for (i64 x = w.x; x < w.right(); ++x) {
+          for (i64 y = region.window.y; y < region.window.bottom(); ++y) {
+            const auto [first, last] = region.rows(y);
+            for (i64 x = first; x <= last; ++x) {
               const float dv = d(x, y);
-              if (!std::isfinite(dv) || !triangulate_pixel(geo, x, y, dv, rmx, rmy, smx, smy, pt)) continue;
+              if (!std::isfinite(dv)) continue;
+              ++sum.triangulated;
+              if (!triangulate_pixel(geo, x, y, dv, rmx, rmy, smx, smy, pt)) continue;
               const Eigen::Vector2d c = geo.grid.cell_of(pt.easting, pt.northing);
               const i64 ci = static_cast<i64>(std::floor(c.x() + 0.5)), cj = static_cast<i64>(std::floor(c.y() + 0.5));
               if (!core.contains(ci, cj)) continue;
@@ -351,6 +417,7 @@ StreamResult<GatherSummary> gather_dsm(const PairGeometry& geo, const RasterSour
               st.points.push_back({static_cast<std::int32_t>((cj - core.y) * core.width + (ci - core.x)),
                                    static_cast<float>(pt.h)});
             }
+          }
         sum.kept = static_cast<i64>(st.points.size());
         // Group the heights by cell (counting sort), then one statistic per cell.
         const std::size_t cells = static_cast<std::size_t>(core.area());

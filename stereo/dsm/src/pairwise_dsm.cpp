@@ -95,6 +95,7 @@ nlohmann::json PairwiseDsmSummary::to_json() const {
                     {"cell_m", grid.dx}, {"geotransform", grid.geotransform()}}},
           {"disparities", disparities},
           {"points", points},
+          {"triangulations", triangulations},
           {"dropped", {{"residual", dropped_residual}, {"height", dropped_height}, {"mask", dropped_mask},
                        {"outside_grid_or_failed", outside_or_failed}}},
           {"residual_px", {{"threshold", finite_or_null(residual_threshold_px)}, {"median", residual_median_px},
@@ -166,6 +167,7 @@ PairwiseDsmSummary pairwise_dsm(const RectifiedPair& pair, const RasterSource& d
   s.dropped_residual = gathered.summary.dropped_residual;
   s.dropped_height = gathered.summary.dropped_height;
   s.dropped_mask = gathered.summary.dropped_mask;
+  s.triangulations = gathered.summary.triangulated;
   s.outside_or_failed = s.disparities - s.points - s.dropped_residual - s.dropped_height - s.dropped_mask;
   s.cells = s.grid.width * s.grid.height;
   s.valid_cells = gathered.summary.heights.count;

@@ -58,6 +58,23 @@ UtmZone utm_zone_for(double lon, double lat);
 // The zone of an EPSG code 326zz / 327zz, or InputError.
 UtmZone utm_zone_from_epsg(int epsg);
 
+// A quadratic model of UtmProjection::to_grid() around one point, for the
+// many points of a small region (the ground points of one triangulation
+// block): a few multiplications instead of the series' transcendental
+// functions. It agrees with to_grid() to 2e-6 m within 300 m of its point
+// and 1e-4 m within 1 km (crs_test.cpp: 1.2e-6 and 4.1e-5 m measured); the
+// error grows with the cube of the distance.
+struct LocalUtmModel {
+  double lon0 = 0, lat0 = 0;         // degrees
+  Eigen::Vector2d grid0;             // to_grid(lon0, lat0)
+  Eigen::Matrix2d jacobian;          // d(E, N) / d(lon, lat), m per degree
+  Eigen::Matrix2d hessian_e, hessian_n;  // second derivatives of E and N, m per degree^2
+  Eigen::Vector2d to_grid(double lon, double lat) const {
+    const Eigen::Vector2d d(lon - lon0, lat - lat0);
+    return grid0 + jacobian * d + 0.5 * Eigen::Vector2d(d.dot(hessian_e * d), d.dot(hessian_n * d));
+  }
+};
+
 class UtmProjection {
  public:
   explicit UtmProjection(UtmZone zone);
@@ -69,6 +86,8 @@ class UtmProjection {
   Eigen::Vector2d to_geodetic(double easting, double northing) const;
   // d(easting, northing) / d(lon, lat) in metres per degree.
   Eigen::Matrix2d jacobian(double lon, double lat) const;
+  // The quadratic model of to_grid() around (lon, lat).
+  LocalUtmModel local_model(double lon, double lat) const;
 
   // In place, many points: on entry x = lon, y = lat; on return x = easting,
   // y = northing. x and y must have the same size (InputError).

@@ -41,10 +41,16 @@ struct PairGeometry {
   i64 disparity_floor = 0, disparity_ceil = 0;  // the disparity raster's range, rounded outward
   bool has_disparities = false;
   double max_residual_px = 0;               // in effect for the gather (set after the residual pass)
+  // Per block of the rectified frame (row-major): the triangulation and the
+  // UTM projection, both linearized at the block centre's ground point.
+  struct Block {
+    geometry::LocalTriangulator triangulator;
+    geometry::LocalUtmModel utm;
+  };
   i64 blocks_x = 0, blocks_y = 0;
-  std::vector<geometry::LocalTriangulator> triangulators;  // per block, row-major
-  const geometry::LocalTriangulator& triangulator(i64 x, i64 y) const {
-    return triangulators[static_cast<std::size_t>((y / kTriangulationBlock) * blocks_x + x / kTriangulationBlock)];
+  std::vector<Block> blocks;
+  const Block& block(i64 x, i64 y) const {
+    return blocks[static_cast<std::size_t>((y / kTriangulationBlock) * blocks_x + x / kTriangulationBlock)];
   }
 };
 PairGeometry pair_geometry(const RectifiedPair& pair, const geometry::DsmGrid& grid, const ValueRange& disparities,
@@ -54,10 +60,19 @@ PairGeometry pair_geometry(const RectifiedPair& pair, const geometry::DsmGrid& g
 // (with the linear interpolation's right neighbour), clipped to the frame.
 Rect secondary_map_window(const PairGeometry& geo, const Rect& window);
 
-// The rectified pixels whose points can land in `cells` (a rect of the DSM
-// grid) at the allowed heights, padded and clipped to the frame (empty when
-// none).
-Rect rectified_window(const PairGeometry& geo, const Rect& cells);
+// Where in the rectified frame the points of `cells` (a rect of the DSM
+// grid) at the allowed heights come from: the convex hull of the cells'
+// corners and edge midpoints at both heights, projected into the reference
+// and taken into the rectified frame, grown by kWindowPadPx. rows(y) is the
+// pixel range [first, last] of row y inside it (first > last when none);
+// window is the bounding box of it all, clipped to the frame.
+inline constexpr double kWindowPadPx = 4;
+struct RectifiedRegion {
+  std::vector<Eigen::Vector2d> hull;  // counter-clockwise, not grown
+  Rect window;
+  std::pair<i64, i64> rows(i64 y) const;
+};
+RectifiedRegion rectified_region(const PairGeometry& geo, const Rect& cells);
 
 // One pixel's ground point. False (and nothing written) when a map value is
 // missing, q leaves the secondary's window or the triangulation fails.
@@ -84,9 +99,11 @@ ResidualPass residual_distribution(const PairGeometry& geo, const RasterSource& 
 // max(0.1, median + 5 NMAD): pairwise_dsm.hpp.
 double automatic_residual_threshold(const ResidualPass& residuals);
 
-// The gather pass's per-tile counts.
+// The gather pass's per-tile counts (pixels: the rectified pixels it
+// triangulated, a measure of the windows' overlap).
 struct GatherSummary {
   i64 kept = 0, dropped_residual = 0, dropped_height = 0, dropped_mask = 0;
+  i64 triangulated = 0;
   ValueRange heights;  // of the cells written
   void operator+=(const GatherSummary& o);
 };

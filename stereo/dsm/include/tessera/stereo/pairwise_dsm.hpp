@@ -8,7 +8,8 @@
 //   its two neighbouring pixels: q is on p's row) -> the two-ray
 //   least-squares intersection of the RPCs (geometry::LocalTriangulator,
 //   linearized once per 128 x 128 block of the rectified frame) -> (E, N, h)
-//   on the grid's UTM zone, with the ray residual (px).
+//   on the grid's UTM zone (geometry::LocalUtmModel of the block, within a
+//   micrometre of the series), with the ray residual (px).
 // A point is dropped when its residual exceeds max_residual_px, when its
 // height lies outside the pair's rectification height range widened by
 // height_margin_m (a point outside is a mismatch, and the bound is what makes
@@ -17,12 +18,14 @@
 // values for an even count) or their maximum.
 //
 // Streaming: the engine streams the DSM grid in tiles and gathers, for each
-// tile, the rectified pixels whose points can land in it: the tile's corners
-// at the lowest and highest allowed heights, projected into the reference
-// with its RPC and taken into the rectified frame with the rectification
-// tiles' homographies, padded by 4 pixels (the stitched maps differ from one
-// tile's homography by well under a pixel: rect_eval.json's
-// max_tile_disagreement_px). Every point is triangulated by every DSM tile
+// tile, the rectified pixels whose points can land in it: the convex hull of
+// the tile's corners and edge midpoints at the lowest and highest allowed
+// heights, projected into the reference with its RPC and taken into the
+// rectified frame with the rectification tiles' homographies, grown by 4
+// pixels (the stitched maps differ from one tile's homography by well under
+// a pixel: rect_eval.json's max_tile_disagreement_px). The hull, not its
+// bounding box, is scanned: the rectified frame is rotated against the UTM
+// grid, and a box would triangulate up to twice as many pixels. Every point is triangulated by every DSM tile
 // whose window holds its pixel and kept only by the tile whose core holds its
 // cell, so a cell's value depends on nothing but the points in it: the DSM is
 // the same, bit for bit, for every tile size and thread count, with no seams;
@@ -93,6 +96,7 @@ struct PairwiseDsmSummary {
   i64 dropped_height = 0;           // in the grid, height outside the allowed range
   i64 dropped_mask = 0;             // in the grid, on a masked cell
   i64 outside_or_failed = 0;        // the rest: outside the grid, or triangulation failed
+  i64 triangulations = 0;           // by the gather (pixels in more than one tile's window count more than once)
   double residual_threshold_px = 0; // in effect (inf when off)
   double residual_median_px = 0, residual_nmad_px = 0, residual_p95_px = 0;  // of the subsample
   std::vector<double> residual_histogram_edges;  // px

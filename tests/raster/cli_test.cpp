@@ -217,7 +217,7 @@ TEST(Cli, InputErrorsInsideATileExitWithOne) {
 // The DSM stage from the command line: a rectify folder and a disparity are
 // all it needs (pair.json holds the images' RPCs); the summary is one JSON
 // line; a folder without pair.json is an input error that says so.
-TEST(Cli, DsmNeedsOnlyTheRectifyFolderAndTheDisparity) {
+TEST(Cli, DsmNeedsOnlyTheRectifyFolderAndTheDisparityAndFuses) {
   TempDir dir("cli-dsm");
   const std::string aoi = (dir / "aoi").string(), rect = (dir / "rect").string();
   RunResult r = run(dir, "synth --out '" + aoi + "' --size 256 --images 2 --no-bias --threads 2");
@@ -243,6 +243,16 @@ TEST(Cli, DsmNeedsOnlyTheRectifyFolderAndTheDisparity) {
   for (const char* f : {"dsm.tif", "dsm.json", "counts.tif"}) EXPECT_TRUE(fs::exists(dir / f)) << f;
   const nlohmann::json written = nlohmann::json::parse(slurp(dir / "dsm.json"));
   EXPECT_EQ(written["points"], line["points"]);
+  // Fusing the DSM with itself keeps its cells, with two heights each.
+  r = run(dir, "fuse '" + (dir / "dsm.tif").string() + "' '" + (dir / "dsm.tif").string() + "' --out '" +
+                   (dir / "fused.tif").string() + "' --counts '" + (dir / "fused_counts.tif").string() +
+                   "' --nmad '" + (dir / "fused_nmad.tif").string() + "' --memory 32M");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json fused = nlohmann::json::parse(r.out);
+  EXPECT_EQ(fused["inputs"].get<int>(), 2);
+  EXPECT_NEAR(fused["completeness"].get<double>(), line["completeness"].get<double>(), 1e-12);
+  EXPECT_DOUBLE_EQ(fused["mean_count"].get<double>(), 2.0);
+  for (const char* f : {"fused.tif", "fused.json", "fused_counts.tif", "fused_nmad.tif"}) EXPECT_TRUE(fs::exists(dir / f)) << f;
 
   fs::create_directories(dir / "empty");
   r = run(dir, "dsm '" + (dir / "empty").string() + "' '" + (dir / "disp.tif").string() + "' --out '" +

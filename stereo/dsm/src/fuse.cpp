@@ -99,9 +99,10 @@ InputMapping mapping_of(const DsmGrid& out, const DsmGrid& in) {
   const bool same_cells = std::abs(in.dx - out.dx) < 1e-9 * out.dx && std::abs(in.dy - out.dy) < 1e-9 * out.dx;
   if (m.same_zone && same_cells && std::abs(ox - std::round(ox)) < 1e-6 && std::abs(oy - std::round(oy)) < 1e-6) {
     m.aligned = true;
-    // Output cell i is input cell i - offset_x.
-    m.offset_x = -static_cast<i64>(std::llround(ox));
-    m.offset_y = -static_cast<i64>(std::llround(oy));
+    // Output cell i is input cell i - offset_x (offset: where the input's
+    // cell (0, 0) lies in the output).
+    m.offset_x = static_cast<i64>(std::llround(ox));
+    m.offset_y = static_cast<i64>(std::llround(oy));
   }
   return m;
 }

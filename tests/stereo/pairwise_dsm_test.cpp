@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <tuple>
@@ -21,6 +22,7 @@
 #include "tessera/geometry/raycast.hpp"
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/stereo/dsm_steps.hpp"
+#include "tessera/stereo/fuse.hpp"
 #include "tessera/stereo/matcher.hpp"
 #include "tessera/stereo/pairwise_dsm.hpp"
 #include "tessera/stereo/rectify.hpp"
@@ -49,45 +51,70 @@ std::string binary_stamp() {
          std::to_string(fs::last_write_time(self).time_since_epoch().count());
 }
 
-void make_matched_aoi(const MatchedAoi& m) {
-  SyntheticAoiOptions so;
-  so.out_dir = m.aoi;
-  so.size = 700;
-  so.images = 2;
-  so.seed = 3;
-  so.inject_bias = false;
-  so.stream.threads = 2;
-  write_synthetic_aoi(so);
-  std::ifstream in(m.aoi / "aoi.json");
+// Rectifies images a and b of the AOI in aoi_dir into rect and matches them
+// (SGM over the RPC bounds of each tile: the SIFT matches' ranges miss tall
+// roofs, measured here: 5806 roof cells against 10215) into disparity.
+void rectify_and_match(const fs::path& aoi_dir, const std::string& a, const std::string& b, const fs::path& rect,
+                       const fs::path& disparity_path) {
+  std::ifstream in(aoi_dir / "aoi.json");
   const nlohmann::json aoi = nlohmann::json::parse(in);
-  auto ref_pixels = raster::GdalSource::open(m.aoi / "images" / "synth_01.tif");
-  auto sec_pixels = raster::GdalSource::open(m.aoi / "images" / "synth_02.tif");
-  const StereoImage ref{ref_pixels.get(), geometry::read_rpc(m.aoi / "images" / "synth_01.tif"), "synth_01"};
-  const StereoImage sec{sec_pixels.get(), geometry::read_rpc(m.aoi / "images" / "synth_02.tif"), "synth_02"};
+  const fs::path pa = aoi_dir / "images" / (a + ".tif"), pb = aoi_dir / "images" / (b + ".tif");
+  auto ref_pixels = raster::GdalSource::open(pa);
+  auto sec_pixels = raster::GdalSource::open(pb);
+  const StereoImage ref{ref_pixels.get(), geometry::read_rpc(pa), a};
+  const StereoImage sec{sec_pixels.get(), geometry::read_rpc(pb), b};
   RectifyOptions ro;
   ro.height_min = aoi["height_range_m"][0];
   ro.height_max = aoi["height_range_m"][1];
   ro.stream.threads = 2;
-  const RectifySummary rs = rectify_pair(ref, sec, ro, m.rect);
-  auto left = raster::GdalSource::open(m.rect / "ref_rect.tif");
-  auto right = raster::GdalSource::open(m.rect / "sec_rect.tif");
+  const RectifySummary rs = rectify_pair(ref, sec, ro, rect);
+  auto left = raster::GdalSource::open(rect / "ref_rect.tif");
+  auto right = raster::GdalSource::open(rect / "sec_rect.tif");
   ChipInfo di;
   di.width = left->info().width;
   di.height = left->info().height;
   di.type = PixelType::F32;
-  auto disparity = ChipFile::create(m.dir / "disparity.chip", di);
+  fs::path chip_path = disparity_path;
+  auto disparity = ChipFile::create(chip_path.replace_extension(".chip"), di);
   MatcherOptions mo;
   mo.dmin = static_cast<int>(std::floor(rs.plan.disparity_min));
   mo.dmax = static_cast<int>(std::ceil(rs.plan.disparity_max));
-  // The RPC bounds over the heights: the SIFT matches' ranges miss tall
-  // roofs (measured here: 5806 roof cells against 10215).
   PlanRangeOptions pro;
   pro.source = RangeSource::Rpc;
   mo.ranges = plan_disparity_ranges(rs.plan, pro);
   StreamOptions mso;
   mso.threads = 2;
   match_rasters(*left, *right, *disparity, nullptr, mo, mso);
-  raster::export_geotiff(*disparity, m.disparity);
+  raster::export_geotiff(*disparity, disparity_path);
+}
+
+SyntheticAoiOptions aoi_options(const fs::path& dir, int images) {
+  SyntheticAoiOptions so;
+  so.out_dir = dir;
+  so.size = 700;
+  so.images = images;
+  so.seed = 3;
+  so.inject_bias = false;
+  so.stream.threads = 2;
+  return so;
+}
+
+// Runs make(dir) once per build of this binary (see MatchedAoi).
+void cached(const fs::path& dir, const std::function<void()>& make) {
+  fs::create_directories(dir.parent_path());
+  const int lock = ::open((dir.string() + ".lock").c_str(), O_CREAT | O_RDWR, 0644);
+  if (lock < 0 || ::flock(lock, LOCK_EX) != 0) throw std::runtime_error("cannot lock " + dir.string() + ".lock");
+  const std::string stamp = binary_stamp();
+  std::string found;
+  if (std::ifstream marker(dir / "complete"); marker) std::getline(marker, found);
+  if (found != stamp) {
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    make();
+    std::ofstream(dir / "complete") << stamp << "\n";
+  }
+  ::flock(lock, LOCK_UN);
+  ::close(lock);
 }
 
 const MatchedAoi& matched_aoi() {
@@ -97,20 +124,10 @@ const MatchedAoi& matched_aoi() {
     m->aoi = m->dir / "aoi";
     m->rect = m->dir / "rect";
     m->disparity = m->dir / "disparity.tif";
-    fs::create_directories(m->dir.parent_path());
-    const int lock = ::open((m->dir.string() + ".lock").c_str(), O_CREAT | O_RDWR, 0644);
-    if (lock < 0 || ::flock(lock, LOCK_EX) != 0) throw std::runtime_error("cannot lock " + m->dir.string() + ".lock");
-    const std::string stamp = binary_stamp();
-    std::string found;
-    if (std::ifstream marker(m->dir / "complete"); marker) std::getline(marker, found);
-    if (found != stamp) {
-      fs::remove_all(m->dir);
-      fs::create_directories(m->dir);
-      make_matched_aoi(*m);
-      std::ofstream(m->dir / "complete") << stamp << "\n";
-    }
-    ::flock(lock, LOCK_UN);
-    ::close(lock);
+    cached(m->dir, [m] {
+      write_synthetic_aoi(aoi_options(m->aoi, 2));
+      rectify_and_match(m->aoi, "synth_01", "synth_02", m->rect, m->disparity);
+    });
     m->pair = read_rectified_pair(m->rect);
     return m;
   }();
@@ -300,6 +317,80 @@ TEST(PairwiseDsm, NoSeamsAtTileBorders) {
               pa, across.size(), mw, pw);
   EXPECT_NEAR(ma / mw, 1.0, 0.15);
   EXPECT_NEAR(pa / pw, 1.0, 0.15);
+}
+
+TEST(PairwiseDsm, FusionOfFourImagesBeatsTheBestPair) {
+  // Four images, four pairs (two close in time, two across seasons), each
+  // pair's DSM on the truth's grid with water masked, fused by the median.
+  const fs::path dir = fs::path(TESSERA_BINARY_DIR) / "test_output" / "pairwise_dsm_fusion";
+  const std::vector<std::pair<std::string, std::string>> pairs{
+      {"synth_01", "synth_02"}, {"synth_03", "synth_04"}, {"synth_01", "synth_03"}, {"synth_02", "synth_04"}};
+  cached(dir, [&] {
+    write_synthetic_aoi(aoi_options(dir / "aoi", 4));
+    for (std::size_t k = 0; k < pairs.size(); ++k)
+      rectify_and_match(dir / "aoi", pairs[k].first, pairs[k].second, dir / ("rect" + std::to_string(k)),
+                        dir / ("disparity" + std::to_string(k) + ".tif"));
+  });
+  const fs::path truth_path = dir / "aoi" / "truth" / "dsm.tif", labels_path = dir / "aoi" / "truth" / "labels.tif";
+  auto labels_source = raster::GdalSource::open(labels_path);
+  PairwiseDsmOptions o;
+  o.grid = geometry::read_dsm_grid(truth_path);
+  o.mask = labels_source.get();
+  o.mask_grid = o.grid;
+  o.mask_values = {kLabelWater};
+  o.stream.threads = 2;
+  std::vector<fs::path> dsms;
+  for (std::size_t k = 0; k < pairs.size(); ++k) {
+    dsms.push_back(dir / ("dsm" + std::to_string(k) + ".tif"));
+    write_pairwise_dsm(read_rectified_pair(dir / ("rect" + std::to_string(k))), dir / ("disparity" + std::to_string(k) + ".tif"),
+                       dsms.back(), {}, o);
+  }
+  FuseOptions fo;
+  fo.stream.threads = 2;
+  const FuseSummary fs_summary = write_fused_dsm(dsms, dir / "fused.tif", {}, {}, fo);
+  std::printf("%s\n", fs_summary.brief().c_str());
+  EXPECT_TRUE(fs_summary.grid.same_as(*o.grid));
+
+  const Image<float> truth = raster::read_image<float>(truth_path);
+  const Image<std::uint8_t> labels = raster::read_image<std::uint8_t>(labels_path);
+  // The AOI: the middle of the scene's grid (the scene is 1.3 times the AOI).
+  const i64 w = truth.width(), h = truth.height();
+  const Image<float> fused = raster::read_image<float>(dir / "fused.tif");
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+    return v[v.size() / 2];
+  };
+  // Over the AOI (the middle of the scene's grid: the scene is 1.3 times the
+  // AOI) less water: completeness, and |dh| where the DSM has a height.
+  auto completeness = [&](const Image<float>& d) {
+    i64 cells = 0, valid = 0;
+    for (i64 j = h * 3 / 20; j < h * 17 / 20; ++j)
+      for (i64 i = w * 3 / 20; i < w * 17 / 20; ++i)
+        if (labels(i, j) != kLabelWater) ++cells, valid += std::isfinite(d(i, j));
+    return double(valid) / double(cells);
+  };
+  const double fused_completeness = completeness(fused);
+  double best_completeness = 0;
+  for (std::size_t k = 0; k < dsms.size(); ++k) {
+    const Image<float> d = raster::read_image<float>(dsms[k]);
+    // Accuracy on the cells both DSMs have: the fused heights are the
+    // better ones there, for every pair.
+    std::vector<double> pair_err, fused_err;
+    for (i64 j = h * 3 / 20; j < h * 17 / 20; ++j)
+      for (i64 i = w * 3 / 20; i < w * 17 / 20; ++i)
+        if (labels(i, j) != kLabelWater && std::isfinite(d(i, j)) && std::isfinite(fused(i, j))) {
+          pair_err.push_back(std::abs(double(d(i, j)) - truth(i, j)));
+          fused_err.push_back(std::abs(double(fused(i, j)) - truth(i, j)));
+        }
+    const double c = completeness(d);
+    std::printf("pair %s-%s: completeness %.1f %%; on its %zu cells median |dh| %.3f m, fused %.3f m\n",
+                pairs[k].first.c_str(), pairs[k].second.c_str(), 100 * c, pair_err.size(), median(pair_err),
+                median(fused_err));
+    EXPECT_LT(median(fused_err), median(pair_err)) << pairs[k].first << "-" << pairs[k].second;
+    best_completeness = std::max(best_completeness, c);
+  }
+  std::printf("fused: completeness %.1f %%\n", 100 * fused_completeness);
+  EXPECT_GT(fused_completeness, best_completeness + 0.1);
 }
 
 TEST(PairwiseDsm, CellStatistics) {

@@ -31,19 +31,29 @@ void FuseOptions::validate() const {
 DsmGrid union_grid(const std::vector<FuseInput>& inputs) {
   if (inputs.empty()) fail_input("fuse: no input DSMs");
   const DsmGrid& first = inputs.front().grid;
-  double e_min = std::numeric_limits<double>::infinity(), e_max = -e_min, n_min = e_min, n_max = -e_min;
+  // The union of the inputs' extents in the first input's cells (so that
+  // inputs on its lattice are read as they are, not resampled).
+  double i0 = std::numeric_limits<double>::infinity(), i1 = -i0, j0 = i0, j1 = -i0;
   for (const FuseInput& in : inputs) {
     if (!(in.grid.zone == first.zone))
       fail_input("fuse: the inputs are on UTM zones ", first.zone.name(), " and ", in.grid.zone.name(),
                  ": give the output grid (--like) to fuse across zones");
     const DsmGrid& g = in.grid;
-    e_min = std::min(e_min, g.e0 - 0.5 * g.dx), e_max = std::max(e_max, g.easting(double(g.width) - 0.5));
-    n_max = std::max(n_max, g.n0 - 0.5 * g.dy), n_min = std::min(n_min, g.northing(double(g.height) - 0.5));
+    for (const double ci : {-0.5, double(g.width) - 0.5})
+      for (const double cj : {-0.5, double(g.height) - 0.5}) {
+        const Eigen::Vector2d c = first.cell_of(g.easting(ci), g.northing(cj));
+        i0 = std::min(i0, c.x()), i1 = std::max(i1, c.x()), j0 = std::min(j0, c.y()), j1 = std::max(j1, c.y());
+      }
   }
-  // Shrink by a thousandth of a cell so that edges on the cell lines do not
-  // add a row of cells.
-  const double eps = 1e-3 * first.dx;
-  return DsmGrid::covering(first.zone, e_min + eps, e_max - eps, n_min + eps, n_max - eps, first.dx);
+  // Cell edges are at half-integers; a thousandth of a cell absorbs rounding.
+  const i64 a0 = static_cast<i64>(std::ceil(i0 + 0.5 - 1e-3)), a1 = static_cast<i64>(std::floor(i1 - 0.5 + 1e-3));
+  const i64 b0 = static_cast<i64>(std::ceil(j0 + 0.5 - 1e-3)), b1 = static_cast<i64>(std::floor(j1 - 0.5 + 1e-3));
+  DsmGrid g = first;
+  g.e0 = first.easting(double(a0));
+  g.n0 = first.northing(double(b0));
+  g.width = std::max<i64>(1, a1 - a0 + 1);
+  g.height = std::max<i64>(1, b1 - b0 + 1);
+  return g;
 }
 
 std::string FuseSummary::brief() const {

@@ -8,7 +8,7 @@
 // resampled at the output cells' centres: bilinear between its four cell
 // centres around the point (NaN when one of them is), through the analytic
 // UTM when its zone differs. The default output grid covers every input's
-// extent with the first input's cells.
+// extent with the first input's cells (its lattice, extended).
 //
 // Streaming: one tile kernel over the output grid whose input ports are the
 // DSMs, each read over the window the tile needs of it (empty, and not read,

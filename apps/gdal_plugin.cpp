@@ -35,6 +35,7 @@ void register_bench_case(BenchCase c) {
 void register_sgm_bench_cases();
 void register_geometry_bench_cases();
 void register_synth_bench_cases();
+void register_dsm_bench_cases();
 
 }  // namespace tessera::app
 
@@ -56,4 +57,5 @@ void tessera_gdal_register_bench_cases(tessera::app::BenchRegistrar registrar) {
   register_sgm_bench_cases();
   register_geometry_bench_cases();
   register_synth_bench_cases();
+  register_dsm_bench_cases();
 }

@@ -63,7 +63,7 @@ inline constexpr std::array<PluginCommand, 9> kGdalCommands{{
 }};
 // The bench kernels libtessera-gdal.so registers (sorted), for `bench --help`;
 // `tessera bench K` loads the library for any K the executable lacks.
-inline constexpr std::array<const char*, 5> kGdalBenchKernels{{"raycast", "rpc-localize", "rpc-project", "sgm", "synth"}};
+inline constexpr std::array<const char*, 6> kGdalBenchKernels{{"dsm", "raycast", "rpc-localize", "rpc-project", "sgm", "synth"}};
 
 using BenchRegistrar = void (*)(BenchCase);
 

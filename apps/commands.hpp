@@ -76,6 +76,9 @@ void register_dsm_commands(CLI::App& app);
 // tessera fuse: median fusion of DSMs (fuse_commands.cpp)
 void register_fuse_commands(CLI::App& app);
 
+// tessera align: LiDAR-to-DSM alignment (align_commands.cpp)
+void register_align_commands(CLI::App& app);
+
 // tessera synth: a synthetic AOI with exact truth (synth_commands.cpp)
 void register_synth_commands(CLI::App& app);
 

@@ -21,6 +21,7 @@
 #include "tessera/core/error.hpp"
 #include "tessera/geometry/raycast.hpp"
 #include "tessera/raster/gdal_io.hpp"
+#include "tessera/stereo/align.hpp"
 #include "tessera/stereo/dsm_steps.hpp"
 #include "tessera/stereo/fuse.hpp"
 #include "tessera/stereo/matcher.hpp"
@@ -319,38 +320,48 @@ TEST(PairwiseDsm, NoSeamsAtTileBorders) {
   EXPECT_NEAR(pa / pw, 1.0, 0.15);
 }
 
-TEST(PairwiseDsm, FusionOfFourImagesBeatsTheBestPair) {
-  // Four images, four pairs (two close in time, two across seasons), each
-  // pair's DSM on the truth's grid with water masked, fused by the median.
-  const fs::path dir = fs::path(TESSERA_BINARY_DIR) / "test_output" / "pairwise_dsm_fusion";
-  const std::vector<std::pair<std::string, std::string>> pairs{
-      {"synth_01", "synth_02"}, {"synth_03", "synth_04"}, {"synth_01", "synth_03"}, {"synth_02", "synth_04"}};
-  cached(dir, [&] {
-    write_synthetic_aoi(aoi_options(dir / "aoi", 4));
-    for (std::size_t k = 0; k < pairs.size(); ++k)
-      rectify_and_match(dir / "aoi", pairs[k].first, pairs[k].second, dir / ("rect" + std::to_string(k)),
-                        dir / ("disparity" + std::to_string(k) + ".tif"));
-  });
-  const fs::path truth_path = dir / "aoi" / "truth" / "dsm.tif", labels_path = dir / "aoi" / "truth" / "labels.tif";
-  auto labels_source = raster::GdalSource::open(labels_path);
-  PairwiseDsmOptions o;
-  o.grid = geometry::read_dsm_grid(truth_path);
-  o.mask = labels_source.get();
-  o.mask_grid = o.grid;
-  o.mask_values = {kLabelWater};
-  o.stream.threads = 2;
-  std::vector<fs::path> dsms;
-  for (std::size_t k = 0; k < pairs.size(); ++k) {
-    dsms.push_back(dir / ("dsm" + std::to_string(k) + ".tif"));
-    write_pairwise_dsm(read_rectified_pair(dir / ("rect" + std::to_string(k))), dir / ("disparity" + std::to_string(k) + ".tif"),
-                       dsms.back(), {}, o);
-  }
-  FuseOptions fo;
-  fo.stream.threads = 2;
-  const FuseSummary fs_summary = write_fused_dsm(dsms, dir / "fused.tif", {}, {}, fo);
-  std::printf("%s\n", fs_summary.brief().c_str());
-  EXPECT_TRUE(fs_summary.grid.same_as(*o.grid));
+// Four images, four pairs (two close in time, two across seasons), each
+// pair's DSM on the truth's grid with water masked, fused by the median:
+// made once per build (cached), for the tests below.
+const std::vector<std::pair<std::string, std::string>> kFusionPairs{
+    {"synth_01", "synth_02"}, {"synth_03", "synth_04"}, {"synth_01", "synth_03"}, {"synth_02", "synth_04"}};
 
+const fs::path& fused_aoi() {
+  static const fs::path dir = [] {
+    const fs::path d = fs::path(TESSERA_BINARY_DIR) / "test_output" / "pairwise_dsm_fusion";
+    cached(d, [&d] {
+      write_synthetic_aoi(aoi_options(d / "aoi", 4));
+      auto labels_source = raster::GdalSource::open(d / "aoi" / "truth" / "labels.tif");
+      PairwiseDsmOptions o;
+      o.grid = geometry::read_dsm_grid(d / "aoi" / "truth" / "dsm.tif");
+      o.mask = labels_source.get();
+      o.mask_grid = o.grid;
+      o.mask_values = {kLabelWater};
+      o.stream.threads = 2;
+      std::vector<fs::path> dsms;
+      for (std::size_t k = 0; k < kFusionPairs.size(); ++k) {
+        const std::string n = std::to_string(k);
+        rectify_and_match(d / "aoi", kFusionPairs[k].first, kFusionPairs[k].second, d / ("rect" + n), d / ("disparity" + n + ".tif"));
+        dsms.push_back(d / ("dsm" + n + ".tif"));
+        write_pairwise_dsm(read_rectified_pair(d / ("rect" + n)), d / ("disparity" + n + ".tif"), dsms.back(), {}, o);
+      }
+      FuseOptions fo;
+      fo.stream.threads = 2;
+      const FuseSummary f = write_fused_dsm(dsms, d / "fused.tif", {}, {}, fo);
+      std::printf("%s\n", f.brief().c_str());
+    });
+    return d;
+  }();
+  return dir;
+}
+
+TEST(PairwiseDsm, FusionOfFourImagesBeatsTheBestPair) {
+  const fs::path& dir = fused_aoi();
+  const auto& pairs = kFusionPairs;
+  const fs::path truth_path = dir / "aoi" / "truth" / "dsm.tif", labels_path = dir / "aoi" / "truth" / "labels.tif";
+  std::vector<fs::path> dsms;
+  for (std::size_t k = 0; k < pairs.size(); ++k) dsms.push_back(dir / ("dsm" + std::to_string(k) + ".tif"));
+  EXPECT_TRUE(geometry::read_dsm_grid(dir / "fused.tif").same_as(geometry::read_dsm_grid(truth_path)));
   const Image<float> truth = raster::read_image<float>(truth_path);
   const Image<std::uint8_t> labels = raster::read_image<std::uint8_t>(labels_path);
   // The AOI: the middle of the scene's grid (the scene is 1.3 times the AOI).
@@ -391,6 +402,45 @@ TEST(PairwiseDsm, FusionOfFourImagesBeatsTheBestPair) {
   }
   std::printf("fused: completeness %.1f %%\n", 100 * fused_completeness);
   EXPECT_GT(fused_completeness, best_completeness + 0.1);
+}
+
+TEST(PairwiseDsm, LidarShiftRecoveredByAlignment) {
+  // The generator's LiDAR is the true DSM shifted by truth.json's
+  // lidar_shift_m, with noise and gaps. Against the true DSM the search must
+  // find that shift to a centimetre; against the fused stereo DSM to 0.1 m in
+  // y and 0.05 m in z. In x the fused DSM itself sits 0.1 to 0.15 m east of
+  // the truth (every pair shows it; the true DSM does not): a disagreement
+  // between the synthetic images and their RPCs along the image rows that the
+  // ground-truth issue investigates, so x is held to 0.2 m here.
+  const fs::path& dir = fused_aoi();
+  std::ifstream in(dir / "aoi" / "truth" / "truth.json");
+  const nlohmann::json truth = nlohmann::json::parse(in);
+  const double dx = truth["lidar_shift_m"]["dx"], dy = truth["lidar_shift_m"]["dy"], dz = truth["lidar_shift_m"]["dz"];
+  AlignOptions o;
+  o.stream.threads = 2;
+  const AlignSummary exact = write_aligned_lidar(dir / "aoi" / "lidar.tif", dir / "aoi" / "truth" / "dsm.tif", dir / "aligned_truth.tif", o);
+  std::printf("against the true DSM: %s\n", exact.brief().c_str());
+  EXPECT_NEAR(exact.dx, dx, 0.01);
+  EXPECT_NEAR(exact.dy, dy, 0.01);
+  EXPECT_NEAR(exact.dz, dz, 0.01);
+  EXPECT_LT(exact.after.median_abs_m, 0.05);  // the LiDAR's noise (0.05 m sigma)
+  const AlignSummary fused = write_aligned_lidar(dir / "aoi" / "lidar.tif", dir / "fused.tif", dir / "aligned.tif", o);
+  std::printf("against the fused DSM: %s\n", fused.brief().c_str());
+  EXPECT_NEAR(fused.dx, dx, 0.2);
+  EXPECT_NEAR(fused.dy, dy, 0.1);
+  EXPECT_NEAR(fused.dz, dz, 0.05);
+  EXPECT_LT(fused.after.median_abs_m, fused.before.median_abs_m / 4);
+  EXPECT_GT(fused.after.within_1m, 0.9);
+  // The aligned LiDAR on the fused grid is the true DSM again (where the
+  // LiDAR has data and the truth is smooth: median over all cells).
+  const Image<float> aligned = raster::read_image<float>(dir / "aligned_truth.tif");
+  const Image<float> true_dsm = raster::read_image<float>(dir / "aoi" / "truth" / "dsm.tif");
+  std::vector<double> err;
+  for (i64 k = 0; k < aligned.rect().area(); ++k)
+    if (std::isfinite(aligned.data()[k])) err.push_back(std::abs(double(aligned.data()[k]) - true_dsm.data()[k]));
+  std::nth_element(err.begin(), err.begin() + static_cast<std::ptrdiff_t>(err.size() / 2), err.end());
+  EXPECT_LT(err[err.size() / 2], 0.06);
+  EXPECT_TRUE(fs::exists(dir / "aligned.json"));
 }
 
 TEST(PairwiseDsm, CellStatistics) {

@@ -221,7 +221,8 @@ FuseSummary fuse_dsms(const std::vector<FuseInput>& inputs, ChipFile& heights, C
               const InputMapping& m = maps[k];
               if (m.aligned) {
                 const i64 ix = x - m.offset_x, iy = y - m.offset_y;
-                if (r.contains(ix, iy) && std::isfinite(v(ix, iy))) st.values.push_back(v(ix, iy));
+                if (r.contains(ix, iy) && std::isfinite(v(ix, iy)))
+                  st.values.push_back(static_cast<float>(v(ix, iy) + inputs[k].height_offset_m));
                 continue;
               }
               const Eigen::Vector2d c = m.cell(out, out_utm, zones[k], double(x), double(y));
@@ -231,7 +232,7 @@ FuseSummary fuse_dsms(const std::vector<FuseInput>& inputs, ChipFile& heights, C
               const double a = c.x() - fx, b = c.y() - fy;
               const double h = (1 - b) * ((1 - a) * v(ix, iy) + a * v(ix + 1, iy)) +
                                b * ((1 - a) * v(ix, iy + 1) + a * v(ix + 1, iy + 1));
-              if (std::isfinite(h)) st.values.push_back(static_cast<float>(h));
+              if (std::isfinite(h)) st.values.push_back(static_cast<float>(h + inputs[k].height_offset_m));
             }
             const int n = static_cast<int>(st.values.size());
             float median = std::numeric_limits<float>::quiet_NaN(), spread = median;

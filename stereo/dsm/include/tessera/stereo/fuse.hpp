@@ -50,6 +50,7 @@ struct FuseOptions {
 struct FuseInput {
   const RasterSource* heights = nullptr;
   geometry::DsmGrid grid;
+  double height_offset_m = 0;  // added to every height it gives (align.hpp moves a LiDAR with it)
 };
 
 struct FuseSummary {

@@ -1,0 +1,43 @@
+// tessera align LIDAR.tif FUSED.tif --out ALIGNED.tif: the translation that
+// aligns a LiDAR DSM to the fused stereo DSM and the LiDAR moved by it onto
+// the fused grid (thin front end over tessera::stereo::write_aligned_lidar,
+// align.hpp); prints the summary as one JSON line and writes ALIGNED.json.
+#include <iostream>
+
+#include "commands.hpp"
+#include "tessera/core/timer.hpp"
+#include "tessera/core/units.hpp"
+#include "tessera/stereo/align.hpp"
+
+namespace tessera::app {
+
+void register_align_commands(CLI::App& app) {
+  auto* cmd = app.add_subcommand("align", "Align a LiDAR DSM to a fused DSM (dx, dy, dz) and resample it onto its grid");
+  struct Args {
+    std::string lidar, fused, out;
+    stereo::AlignOptions options;
+    EngineFlags engine;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("LIDAR", a->lidar, "LiDAR DSM (a raster on a UTM grid)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("FUSED", a->fused, "Fused stereo DSM (tessera fuse)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--out", a->out, "Aligned LiDAR on the fused grid (float32 GeoTIFF)")->required();
+  cmd->add_option("--max-shift", a->options.max_shift_m, "Horizontal search radius (m)")->capture_default_str();
+  cmd->add_option("--clip", a->options.clip_m, "Truncation of the robust cost (m)")->capture_default_str();
+  cmd->add_option("--samples", a->options.max_samples, "Cells the cost is evaluated on")->capture_default_str();
+  add_engine_flags(*cmd, a->engine);
+  cmd->callback([a] {
+    const Stopwatch watch;
+    apply_gdal_process_settings(a->engine);
+    stereo::AlignOptions o = a->options;
+    o.stream = a->engine.stream(/*uses_gdal=*/true);
+    const stereo::AlignSummary s = stereo::write_aligned_lidar(a->lidar, a->fused, a->out, o);
+    nlohmann::json j = s.to_json();
+    j["peak_rss_mb"] = peak_rss_mib();
+    j["memory_budget_mb"] = static_cast<double>(a->engine.memory_bytes()) / double(MiB);
+    j["command_seconds"] = watch.seconds();
+    std::cout << j.dump() << "\n";
+  });
+}
+
+}  // namespace tessera::app

@@ -1,0 +1,76 @@
+// LiDAR-to-DSM alignment (DESIGN.md section 5, step 9): the translation
+// (dx, dy, dz) between a LiDAR DSM and the fused stereo DSM, found by a
+// coarse-to-fine search in the manner of JHU/APL's align3d, and the LiDAR
+// moved by it onto the fused DSM's grid.
+//
+// Convention (the synthetic truth's): lidar(E, N) = fused(E - dx, N - dy) + dz,
+// so the aligned LiDAR is aligned(E, N) = lidar(E + dx, N + dy) - dz.
+//
+// Method. Both DSMs are held in memory on their own grids (each decimated by
+// block means of its valid cells, by the smallest factor that lets the two
+// fit in the memory budget; factor 1 for the sizes of the paper's AOIs at a
+// few hundred MiB). For a candidate (dx, dy) the height differences
+// d = lidar(E + dx, N + dy) - fused(E, N) (bilinear in the LiDAR) over a
+// lattice of at most max_samples fused cells valid in both give
+// dz = median(d) and the cost mean(min(|d - dz|, clip_m)): a robust,
+// truncated L1 that buildings, trees and changes between the dates cannot
+// drag. The search: an exhaustive grid over +-max_shift_m at the coarsest
+// level of a pyramid (factor 2 per level, block means), then +-2 cells
+// around the best at each finer level, then sub-cell steps of 1/2, 1/4, ...,
+// 1/32 cell (3 x 3 around the best) on the full-resolution DSMs.
+//
+// Statistics before (no shift) and after: median |dh|, RMSE, NMAD of dh and
+// the fraction of cells within 1 m, over the sampled cells valid in both.
+//
+// Failure modes: DSMs on different UTM zones (InputError), fewer than 1000
+// cells valid in both (InputError: the DSMs do not overlap), invalid options.
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <string>
+
+#include "tessera/core/raster_source.hpp"
+#include "tessera/core/stream.hpp"
+#include "tessera/geometry/dsm_grid.hpp"
+
+namespace tessera::stereo {
+
+struct AlignOptions {
+  double max_shift_m = 5;        // horizontal search radius (> 0)
+  double clip_m = 1;             // the cost's truncation (> 0)
+  i64 max_samples = 1000000;     // fused cells the cost is evaluated on (>= 1000)
+  StreamOptions stream;          // memory budget (and threads of the writing pass)
+  void validate() const;
+};
+
+struct DsmDifference {
+  i64 cells = 0;                 // valid in both
+  double median_abs_m = 0, rmse_m = 0, nmad_m = 0, within_1m = 0;
+  nlohmann::json to_json() const;
+};
+
+struct AlignSummary {
+  double dx = 0, dy = 0, dz = 0;  // lidar(E, N) = fused(E - dx, N - dy) + dz
+  double cost_m = 0;              // at the shift
+  int decimation = 1;             // of the in-memory copies
+  int levels = 0;                 // of the pyramid
+  i64 evaluations = 0;            // cost evaluations
+  DsmDifference before, after;
+  double seconds = 0;
+  std::string brief() const;
+  nlohmann::json to_json() const;
+};
+
+// The shift of `lidar` against `fused` (each with its grid).
+AlignSummary align_dsms(const RasterSource& lidar, const geometry::DsmGrid& lidar_grid, const RasterSource& fused,
+                        const geometry::DsmGrid& fused_grid, const AlignOptions& options);
+
+// align_dsms() with files: LIDAR (any raster on a UTM grid) against FUSED;
+// writes OUT.tif, the aligned LiDAR on the fused DSM's grid (float32, NaN
+// nodata; streamed), and OUT.json (the summary); published atomically.
+AlignSummary write_aligned_lidar(const std::filesystem::path& lidar, const std::filesystem::path& fused,
+                                 const std::filesystem::path& out, const AlignOptions& options);
+
+}  // namespace tessera::stereo

@@ -1,0 +1,302 @@
+#include "tessera/stereo/align.hpp"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+#include <vector>
+
+#include "tessera/core/atomic_file.hpp"
+#include "tessera/core/error.hpp"
+#include "tessera/core/timer.hpp"
+#include "tessera/raster/gdal_io.hpp"
+#include "tessera/stereo/fuse.hpp"
+
+namespace tessera::stereo {
+
+namespace fs = std::filesystem;
+using geometry::DsmGrid;
+
+void AlignOptions::validate() const {
+  if (!(max_shift_m > 0) || !std::isfinite(max_shift_m)) fail_input("align option max_shift_m = ", max_shift_m, ": must be > 0");
+  if (!(clip_m > 0) || !std::isfinite(clip_m)) fail_input("align option clip_m = ", clip_m, ": must be > 0");
+  if (max_samples < 1000) fail_input("align option max_samples = ", max_samples, ": must be >= 1000");
+  stream.validate();
+}
+
+nlohmann::json DsmDifference::to_json() const {
+  return {{"cells", cells}, {"median_abs_m", median_abs_m}, {"rmse_m", rmse_m}, {"nmad_m", nmad_m},
+          {"within_1m", within_1m}};
+}
+
+std::string AlignSummary::brief() const {
+  std::ostringstream s;
+  s << "LiDAR shift dx " << dx << " m, dy " << dy << " m, dz " << dz << " m (lidar(E, N) = fused(E - dx, N - dy) + dz); "
+    << "median |dh| " << before.median_abs_m << " -> " << after.median_abs_m << " m, within 1 m " << 100 * before.within_1m
+    << " -> " << 100 * after.within_1m << " % over " << after.cells << " cells; " << evaluations << " evaluations, "
+    << seconds << " s";
+  return s.str();
+}
+
+nlohmann::json AlignSummary::to_json() const {
+  return {{"shift_m", {{"dx", dx}, {"dy", dy}, {"dz", dz}}},
+          {"convention", "lidar(E, N) = fused(E - dx, N - dy) + dz; aligned(E, N) = lidar(E + dx, N + dy) - dz"},
+          {"cost_m", cost_m},
+          {"decimation", decimation},
+          {"levels", levels},
+          {"evaluations", evaluations},
+          {"before", before.to_json()},
+          {"after", after.to_json()},
+          {"seconds", seconds}};
+}
+
+namespace {
+
+struct Level {
+  Image<float> h;
+  DsmGrid grid;
+};
+
+// Band 0 of `source`, decimated by block means of valid cells (factor f),
+// read a band of f rows at a time.
+Level load(const RasterSource& source, const DsmGrid& grid, i64 f) {
+  const RasterInfo info = source.info();
+  if (info.type != PixelType::F32)
+    fail_input(source.describe(), ": align reads float32 heights; this raster is ", pixel_type_name(info.type),
+               " (convert it, e.g. tessera convert ... or gdal_translate -ot Float32)");
+  Level out;
+  out.grid = grid;
+  out.grid.width = (grid.width + f - 1) / f;
+  out.grid.height = (grid.height + f - 1) / f;
+  out.grid.dx = grid.dx * double(f);
+  out.grid.dy = grid.dy * double(f);
+  out.grid.e0 = grid.e0 + 0.5 * double(f - 1) * grid.dx;
+  out.grid.n0 = grid.n0 + 0.5 * double(f - 1) * grid.dy;
+  out.h = Image<float>(out.grid.width, out.grid.height);
+  for (i64 by = 0; by < out.grid.height; ++by) {
+    const i64 y0 = by * f, rows = std::min(f, grid.height - y0);
+    const Rect window{0, y0, grid.width, rows};
+    Image<float> part(window);
+    source.read(0, window, AnyView::of(part.view()));
+    for (i64 bx = 0; bx < out.grid.width; ++bx) {
+      double sum = 0;
+      i64 n = 0;
+      for (i64 y = y0; y < y0 + rows; ++y)
+        for (i64 x = bx * f; x < std::min(grid.width, bx * f + f); ++x)
+          if (std::isfinite(part(x, y))) sum += part(x, y), ++n;
+      out.h(bx, by) = n ? static_cast<float>(sum / double(n)) : std::numeric_limits<float>::quiet_NaN();
+    }
+  }
+  return out;
+}
+
+Level halve(const Level& in) {
+  Level out;
+  out.grid = in.grid;
+  out.grid.width = (in.grid.width + 1) / 2;
+  out.grid.height = (in.grid.height + 1) / 2;
+  out.grid.dx *= 2, out.grid.dy *= 2;
+  out.grid.e0 += 0.5 * in.grid.dx, out.grid.n0 += 0.5 * in.grid.dy;
+  out.h = Image<float>(out.grid.width, out.grid.height);
+  for (i64 y = 0; y < out.grid.height; ++y)
+    for (i64 x = 0; x < out.grid.width; ++x) {
+      double sum = 0;
+      int n = 0;
+      for (i64 v = 2 * y; v < std::min(2 * y + 2, in.grid.height); ++v)
+        for (i64 u = 2 * x; u < std::min(2 * x + 2, in.grid.width); ++u)
+          if (std::isfinite(in.h(u, v))) sum += in.h(u, v), ++n;
+      out.h(x, y) = n ? static_cast<float>(sum / n) : std::numeric_limits<float>::quiet_NaN();
+    }
+  return out;
+}
+
+double bilinear(const Level& l, double e, double n) {
+  const Eigen::Vector2d c = l.grid.cell_of(e, n);
+  const double fx = std::floor(c.x()), fy = std::floor(c.y());
+  const i64 x = static_cast<i64>(fx), y = static_cast<i64>(fy);
+  if (x < 0 || y < 0 || x + 1 >= l.grid.width || y + 1 >= l.grid.height) return std::numeric_limits<double>::quiet_NaN();
+  const double a = c.x() - fx, b = c.y() - fy;
+  return (1 - b) * ((1 - a) * l.h(x, y) + a * l.h(x + 1, y)) + b * ((1 - a) * l.h(x, y + 1) + a * l.h(x + 1, y + 1));
+}
+
+double median_of(std::vector<double>& v) {
+  const auto k = static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), v.begin() + k, v.end());
+  return v[static_cast<std::size_t>(k)];
+}
+
+// The height differences lidar(E + dx, N + dy) - fused(E, N) over a lattice
+// of the fused level's valid cells.
+struct Sampler {
+  const Level* fused;
+  const Level* lidar;
+  i64 stride = 1;
+  std::vector<double> d;
+  void differences(double dx, double dy) {
+    d.clear();
+    for (i64 y = 0; y < fused->grid.height; y += stride)
+      for (i64 x = 0; x < fused->grid.width; x += stride) {
+        const float f = fused->h(x, y);
+        if (!std::isfinite(f)) continue;
+        const double l = bilinear(*lidar, fused->grid.easting(double(x)) + dx, fused->grid.northing(double(y)) + dy);
+        if (std::isfinite(l)) d.push_back(l - f);
+      }
+  }
+};
+
+struct Evaluation {
+  double cost = std::numeric_limits<double>::infinity(), dz = 0;
+};
+
+Evaluation evaluate(Sampler& s, double dx, double dy, double clip, i64& evaluations) {
+  ++evaluations;
+  s.differences(dx, dy);
+  Evaluation e;
+  if (s.d.size() < 100) return e;
+  std::vector<double> copy = s.d;
+  e.dz = median_of(copy);
+  double sum = 0;
+  for (const double v : s.d) sum += std::min(std::abs(v - e.dz), clip);
+  e.cost = sum / double(s.d.size());
+  return e;
+}
+
+DsmDifference difference_stats(std::vector<double> d) {
+  DsmDifference r;
+  r.cells = static_cast<i64>(d.size());
+  if (d.empty()) return r;
+  double sq = 0;
+  i64 within = 0;
+  std::vector<double> a;
+  a.reserve(d.size());
+  for (const double v : d) sq += v * v, within += std::abs(v) <= 1.0, a.push_back(std::abs(v));
+  r.rmse_m = std::sqrt(sq / double(d.size()));
+  r.within_1m = double(within) / double(d.size());
+  r.median_abs_m = median_of(a);
+  const double m = median_of(d);
+  for (std::size_t k = 0; k < d.size(); ++k) a[k] = std::abs(d[k] - m);
+  r.nmad_m = 1.4826 * median_of(a);
+  return r;
+}
+
+i64 stride_for(const DsmGrid& g, i64 max_samples) {
+  const double cells = double(g.width) * double(g.height);
+  return std::max<i64>(1, static_cast<i64>(std::ceil(std::sqrt(cells / double(max_samples)))));
+}
+
+}  // namespace
+
+AlignSummary align_dsms(const RasterSource& lidar, const DsmGrid& lidar_grid, const RasterSource& fused,
+                        const DsmGrid& fused_grid, const AlignOptions& options) {
+  options.validate();
+  const Stopwatch watch;
+  if (!(lidar_grid.zone == fused_grid.zone))
+    fail_input("align: the LiDAR is on UTM zone ", lidar_grid.zone.name(), " and the fused DSM on ", fused_grid.zone.name());
+  AlignSummary s;
+  // The smallest decimation that lets both copies (and a pyramid of a third
+  // more) fit the budget.
+  const double bytes = 4.0 * (double(lidar_grid.width) * double(lidar_grid.height) + double(fused_grid.width) * double(fused_grid.height)) * 4.0 / 3.0;
+  s.decimation = std::max(1, static_cast<int>(std::ceil(std::sqrt(bytes / double(options.stream.memory_budget)))));
+  std::vector<Level> f_levels, l_levels;
+  f_levels.push_back(load(fused, fused_grid, s.decimation));
+  l_levels.push_back(load(lidar, lidar_grid, s.decimation));
+  while (f_levels.back().grid.dx * 2 <= options.max_shift_m / 4 && f_levels.back().grid.width >= 128 &&
+         f_levels.back().grid.height >= 128 && f_levels.size() < 8) {
+    f_levels.push_back(halve(f_levels.back()));
+    l_levels.push_back(halve(l_levels.back()));
+  }
+  s.levels = static_cast<int>(f_levels.size());
+
+  // Coarsest level: every shift on its cells within the radius.
+  double bx = 0, by = 0;
+  Evaluation best;
+  {
+    const Level& f = f_levels.back();
+    Sampler sampler{&f, &l_levels.back(), stride_for(f.grid, options.max_samples), {}};
+    const double cell = f.grid.dx;
+    const int r = static_cast<int>(std::ceil(options.max_shift_m / cell));
+    for (int j = -r; j <= r; ++j)
+      for (int i = -r; i <= r; ++i) {
+        const Evaluation e = evaluate(sampler, i * cell, j * cell, options.clip_m, s.evaluations);
+        if (e.cost < best.cost) best = e, bx = i * cell, by = j * cell;
+      }
+  }
+  // Finer levels: +-2 of their cells around the best.
+  for (std::size_t k = f_levels.size() - 1; k-- > 0;) {
+    const Level& f = f_levels[k];
+    Sampler sampler{&f, &l_levels[k], stride_for(f.grid, options.max_samples), {}};
+    const double cell = f.grid.dx, cx = bx, cy = by;
+    best = {};
+    for (int j = -2; j <= 2; ++j)
+      for (int i = -2; i <= 2; ++i) {
+        const Evaluation e = evaluate(sampler, cx + i * cell, cy + j * cell, options.clip_m, s.evaluations);
+        if (e.cost < best.cost) best = e, bx = cx + i * cell, by = cy + j * cell;
+      }
+  }
+  // Sub-cell steps on the finest level.
+  const Level& f = f_levels.front();
+  Sampler sampler{&f, &l_levels.front(), stride_for(f.grid, options.max_samples), {}};
+  for (double step = 0.5 * f.grid.dx; step >= f.grid.dx / 32 - 1e-12; step *= 0.5) {
+    const double cx = bx, cy = by;
+    for (int j = -1; j <= 1; ++j)
+      for (int i = -1; i <= 1; ++i) {
+        if (i == 0 && j == 0) continue;
+        const Evaluation e = evaluate(sampler, cx + i * step, cy + j * step, options.clip_m, s.evaluations);
+        if (e.cost < best.cost) best = e, bx = cx + i * step, by = cy + j * step;
+      }
+  }
+  if (!std::isfinite(best.cost))
+    fail_input("align: the LiDAR and the fused DSM share too few valid cells (they must overlap)");
+  s.dx = bx, s.dy = by, s.dz = best.dz, s.cost_m = best.cost;
+
+  sampler.differences(0, 0);
+  s.before = difference_stats(sampler.d);
+  sampler.differences(s.dx, s.dy);
+  for (double& v : sampler.d) v -= s.dz;
+  s.after = difference_stats(sampler.d);
+  if (s.after.cells < 1000)
+    fail_input("align: the LiDAR and the fused DSM share ", s.after.cells, " valid cells (at least 1000 needed)");
+  s.seconds = watch.seconds();
+  return s;
+}
+
+AlignSummary write_aligned_lidar(const fs::path& lidar_path, const fs::path& fused_path, const fs::path& out,
+                                 const AlignOptions& options) {
+  options.validate();
+  const DsmGrid lidar_grid = geometry::read_dsm_grid(lidar_path), fused_grid = geometry::read_dsm_grid(fused_path);
+  const auto lidar = raster::GdalSource::open(lidar_path);
+  const auto fused = raster::GdalSource::open(fused_path);
+  const AlignSummary s = align_dsms(*lidar, lidar_grid, *fused, fused_grid, options);
+  // aligned(E, N) = lidar(E + dx, N + dy) - dz: the LiDAR on a grid moved by
+  // (-dx, -dy), its heights lowered by dz, resampled onto the fused grid.
+  DsmGrid moved = lidar_grid;
+  moved.e0 -= s.dx;
+  moved.n0 -= s.dy;
+  FuseOptions fo;
+  fo.grid = fused_grid;
+  fo.stream = options.stream;
+  const FuseInput input{lidar.get(), moved, -s.dz};
+  const fs::path dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
+  fs::create_directories(dir);
+  ChipInfo info;
+  info.width = fused_grid.width;
+  info.height = fused_grid.height;
+  info.type = PixelType::F32;
+  info.block_width = info.block_height = 256;
+  auto chip = ChipFile::create(dir / (out.filename().string() + ".aligned-" + std::to_string(::getpid()) + ".chip"), info);
+  fuse_dsms({input}, *chip, nullptr, nullptr, fo);
+  raster::GeoTiffOptions tiff;
+  tiff.metadata = fused_grid.metadata();
+  tiff.metadata.emplace_back("alignment", s.to_json()["convention"].get<std::string>());
+  tiff.nodata = std::numeric_limits<double>::quiet_NaN();
+  tiff.threads = std::max(1, options.stream.resolved_threads());
+  raster::export_geotiff(*chip, out, tiff);
+  fs::path json_path = out;
+  json_path.replace_extension(".json");
+  write_file_atomically(json_path, s.to_json().dump(2) + "\n");
+  return s;
+}
+
+}  // namespace tessera::stereo

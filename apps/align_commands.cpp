@@ -19,7 +19,11 @@ void register_align_commands(CLI::App& app) {
     EngineFlags engine;
   };
   auto a = std::make_shared<Args>();
-  cmd->add_option("LIDAR", a->lidar, "LiDAR DSM (a raster on a UTM grid)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("LIDAR", a->lidar, "LiDAR DSM (a raster on a UTM grid) or LAS 1.2-1.4 point cloud")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--exclude-classes", a->options.las.exclude_classes, "LAS classes left out (default: 7,18, noise)")
+      ->delimiter(',');
   cmd->add_option("FUSED", a->fused, "Fused stereo DSM (tessera fuse)")->required()->check(CLI::ExistingFile);
   cmd->add_option("--out", a->out, "Aligned LiDAR on the fused grid (float32 GeoTIFF)")->required();
   cmd->add_option("--max-shift", a->options.max_shift_m, "Horizontal search radius (m)")->capture_default_str();

@@ -24,6 +24,7 @@ void AlignOptions::validate() const {
   if (!(clip_m > 0) || !std::isfinite(clip_m)) fail_input("align option clip_m = ", clip_m, ": must be > 0");
   if (max_samples < 1000) fail_input("align option max_samples = ", max_samples, ": must be >= 1000");
   stream.validate();
+  las.validate();
 }
 
 nlohmann::json DsmDifference::to_json() const {
@@ -265,10 +266,30 @@ AlignSummary align_dsms(const RasterSource& lidar, const DsmGrid& lidar_grid, co
 AlignSummary write_aligned_lidar(const fs::path& lidar_path, const fs::path& fused_path, const fs::path& out,
                                  const AlignOptions& options) {
   options.validate();
-  const DsmGrid lidar_grid = geometry::read_dsm_grid(lidar_path), fused_grid = geometry::read_dsm_grid(fused_path);
-  const auto lidar = raster::GdalSource::open(lidar_path);
+  const DsmGrid fused_grid = geometry::read_dsm_grid(fused_path);
   const auto fused = raster::GdalSource::open(fused_path);
-  const AlignSummary s = align_dsms(*lidar, lidar_grid, *fused, fused_grid, options);
+  const fs::path dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
+  fs::create_directories(dir);
+  ChipInfo info;
+  info.width = fused_grid.width;
+  info.height = fused_grid.height;
+  info.type = PixelType::F32;
+  info.block_width = info.block_height = 256;
+  std::unique_ptr<RasterSource> lidar;
+  std::unique_ptr<ChipFile> rasterized;  // a point cloud's DSM on the fused grid, removed at the end
+  DsmGrid lidar_grid;
+  if (is_point_cloud(lidar_path)) {
+    rasterized = ChipFile::create(dir / (out.filename().string() + ".lidar-" + std::to_string(::getpid()) + ".chip"), info);
+    LasRasterOptions lo = options.las;
+    lo.stream = options.stream;
+    rasterize_las(lidar_path, fused_grid, *rasterized, lo);
+    lidar_grid = fused_grid;
+  } else {
+    lidar_grid = geometry::read_dsm_grid(lidar_path);
+    lidar = raster::GdalSource::open(lidar_path);
+  }
+  const RasterSource& lidar_source = rasterized ? static_cast<const RasterSource&>(*rasterized) : *lidar;
+  const AlignSummary s = align_dsms(lidar_source, lidar_grid, *fused, fused_grid, options);
   // aligned(E, N) = lidar(E + dx, N + dy) - dz: the LiDAR on a grid moved by
   // (-dx, -dy), its heights lowered by dz, resampled onto the fused grid.
   DsmGrid moved = lidar_grid;
@@ -277,14 +298,7 @@ AlignSummary write_aligned_lidar(const fs::path& lidar_path, const fs::path& fus
   FuseOptions fo;
   fo.grid = fused_grid;
   fo.stream = options.stream;
-  const FuseInput input{lidar.get(), moved, -s.dz};
-  const fs::path dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
-  fs::create_directories(dir);
-  ChipInfo info;
-  info.width = fused_grid.width;
-  info.height = fused_grid.height;
-  info.type = PixelType::F32;
-  info.block_width = info.block_height = 256;
+  const FuseInput input{&lidar_source, moved, -s.dz};
   auto chip = ChipFile::create(dir / (out.filename().string() + ".aligned-" + std::to_string(::getpid()) + ".chip"), info);
   fuse_dsms({input}, *chip, nullptr, nullptr, fo);
   raster::GeoTiffOptions tiff;

@@ -34,6 +34,7 @@
 #include "tessera/core/raster_source.hpp"
 #include "tessera/core/stream.hpp"
 #include "tessera/geometry/dsm_grid.hpp"
+#include "tessera/stereo/las.hpp"
 
 namespace tessera::stereo {
 
@@ -42,6 +43,7 @@ struct AlignOptions {
   double clip_m = 1;             // the cost's truncation (> 0)
   i64 max_samples = 1000000;     // fused cells the cost is evaluated on (>= 1000)
   StreamOptions stream;          // memory budget (and threads of the writing pass)
+  LasRasterOptions las;          // when the LiDAR is a point cloud (its stream options are `stream`)
   void validate() const;
 };
 
@@ -67,7 +69,8 @@ struct AlignSummary {
 AlignSummary align_dsms(const RasterSource& lidar, const geometry::DsmGrid& lidar_grid, const RasterSource& fused,
                         const geometry::DsmGrid& fused_grid, const AlignOptions& options);
 
-// align_dsms() with files: LIDAR (any raster on a UTM grid) against FUSED;
+// align_dsms() with files: LIDAR (any raster on a UTM grid, or a LAS point
+// cloud, first rasterized onto FUSED's grid by las.hpp) against FUSED;
 // writes OUT.tif, the aligned LiDAR on the fused DSM's grid (float32, NaN
 // nodata; streamed), and OUT.json (the summary); published atomically.
 AlignSummary write_aligned_lidar(const std::filesystem::path& lidar, const std::filesystem::path& fused,

@@ -11,6 +11,7 @@
 #include "tessera/core/timer.hpp"
 #include "tessera/core/units.hpp"
 #include "tessera/raster/gdal_io.hpp"
+#include "tessera/stereo/hillshade.hpp"
 #include "tessera/stereo/pairwise_dsm.hpp"
 
 namespace tessera::app {
@@ -18,7 +19,7 @@ namespace tessera::app {
 void register_dsm_commands(CLI::App& app) {
   auto* cmd = app.add_subcommand("dsm", "Pairwise DSM of a rectified pair: triangulate the disparities, rasterize on UTM");
   struct Args {
-    std::string rect_dir, disparity, out, counts, like, mask, statistic = "median";
+    std::string rect_dir, disparity, out, counts, like, mask, hillshade, statistic = "median";
     double gsd = 0, max_residual = 0, height_margin = 0;
     std::vector<double> mask_values;
     i64 tile = 500, fill_holes = 0;
@@ -48,6 +49,7 @@ void register_dsm_commands(CLI::App& app) {
   cmd->add_option("--counts", a->counts, "Also write the kept points per cell (uint16 GeoTIFF)");
   cmd->add_option("--fill-holes", a->fill_holes, "Fill holes of fewer cells than this (0: none)")
       ->capture_default_str();
+  cmd->add_option("--hillshade", a->hillshade, "Also write a hillshade PNG quicklook of the DSM");
   cmd->add_option("--tile", a->tile, "DSM tile side in cells")->capture_default_str();
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {
@@ -71,6 +73,10 @@ void register_dsm_commands(CLI::App& app) {
     }
     const stereo::RectifiedPair pair = stereo::read_rectified_pair(a->rect_dir);
     const stereo::PairwiseDsmSummary s = stereo::write_pairwise_dsm(pair, a->disparity, a->out, a->counts, o);
+    if (!a->hillshade.empty()) {
+      const auto dsm = raster::GdalSource::open(a->out);
+      stereo::write_hillshade_png(*dsm, s.grid.dx, s.grid.dy, a->hillshade, o.stream);
+    }
     nlohmann::json j = s.to_json();
     j["peak_rss_mb"] = peak_rss_mib();
     j["memory_budget_mb"] = static_cast<double>(a->engine.memory_bytes()) / double(MiB);

@@ -11,7 +11,9 @@
 #include "tessera/core/error.hpp"
 #include "tessera/core/timer.hpp"
 #include "tessera/core/units.hpp"
+#include "tessera/raster/gdal_io.hpp"
 #include "tessera/stereo/fuse.hpp"
+#include "tessera/stereo/hillshade.hpp"
 
 namespace tessera::app {
 
@@ -38,7 +40,7 @@ void register_fuse_commands(CLI::App& app) {
   auto* cmd = app.add_subcommand("fuse", "Median fusion of DSMs (per cell), with count and NMAD rasters");
   struct Args {
     std::vector<std::string> inputs;
-    std::string list, out, counts, nmad, like;
+    std::string list, out, counts, nmad, like, hillshade;
     int min_count = 1;
     i64 tile = 500;
     EngineFlags engine;
@@ -51,6 +53,7 @@ void register_fuse_commands(CLI::App& app) {
   cmd->add_option("--nmad", a->nmad, "Also write the heights' NMAD per cell (float32, m)");
   cmd->add_option("--like", a->like, "Output grid of this raster (default: the inputs' union on the first's cells)")
       ->check(CLI::ExistingFile);
+  cmd->add_option("--hillshade", a->hillshade, "Also write a hillshade PNG quicklook of the fused DSM");
   cmd->add_option("--min-count", a->min_count, "Cells with fewer valid heights stay NaN")->capture_default_str();
   cmd->add_option("--tile", a->tile, "Tile side in cells (the engine shrinks it for many inputs)")->capture_default_str();
   add_engine_flags(*cmd, a->engine);
@@ -71,6 +74,10 @@ void register_fuse_commands(CLI::App& app) {
     if (!a->like.empty()) o.grid = geometry::read_dsm_grid(a->like);
     allow_open_files(inputs.size(), o.stream.resolved_threads());
     const stereo::FuseSummary s = stereo::write_fused_dsm(inputs, a->out, a->counts, a->nmad, o);
+    if (!a->hillshade.empty()) {
+      const auto fused = raster::GdalSource::open(a->out);
+      stereo::write_hillshade_png(*fused, s.grid.dx, s.grid.dy, a->hillshade, o.stream);
+    }
     nlohmann::json j = s.to_json();
     j["peak_rss_mb"] = peak_rss_mib();
     j["memory_budget_mb"] = static_cast<double>(a->engine.memory_bytes()) / double(MiB);

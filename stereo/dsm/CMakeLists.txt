@@ -2,7 +2,8 @@
 # through the maps and RPCs, rasterized per UTM cell as a gather kernel over
 # the DSM grid; dsm_steps.hpp: its steps; dsm_holes.hpp: small-hole filling;
 # fuse.hpp: median fusion of many DSMs; align.hpp: LiDAR-to-DSM alignment;
-# las.hpp: LAS point clouds rasterized by the highest point per cell).
+# las.hpp: LAS point clouds rasterized by the highest point per cell;
+# hillshade.hpp: relief quicklooks).
 tessera_add_module(stereo_dsm SOURCES
   src/pairwise_dsm.cpp
   src/dsm_steps.cpp
@@ -10,6 +11,7 @@ tessera_add_module(stereo_dsm SOURCES
   src/fuse.cpp
   src/align.cpp
   src/las.cpp
+  src/hillshade.cpp
 )
 target_link_libraries(tessera_stereo_dsm
   PUBLIC tessera::core tessera::geometry tessera::stereo_rectify nlohmann_json::nlohmann_json

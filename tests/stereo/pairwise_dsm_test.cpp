@@ -9,6 +9,9 @@
 
 #include <gtest/gtest.h>
 
+#include "temp_dir.hpp"
+#include "test_data.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -24,6 +27,7 @@
 #include "tessera/stereo/align.hpp"
 #include "tessera/stereo/dsm_steps.hpp"
 #include "tessera/stereo/fuse.hpp"
+#include "tessera/stereo/hillshade.hpp"
 #include "tessera/stereo/matcher.hpp"
 #include "tessera/stereo/pairwise_dsm.hpp"
 #include "tessera/stereo/rectify.hpp"
@@ -441,6 +445,83 @@ TEST(PairwiseDsm, LidarShiftRecoveredByAlignment) {
   std::nth_element(err.begin(), err.begin() + static_cast<std::ptrdiff_t>(err.size() / 2), err.end());
   EXPECT_LT(err[err.size() / 2], 0.06);
   EXPECT_TRUE(fs::exists(dir / "aligned.json"));
+}
+
+TEST(PairwiseDsm, RealPleiadesPairGivesASeamlessDsm) {
+  // The real pair (no truth): rectified over 2100-2500 m, matched, its DSM on
+  // the pair's own grid in tiles of 128 cells and in one tile: the same bits
+  // (no seams by construction), height steps across tile borders like those
+  // within tiles, most of the overlap covered, and a hillshade quicklook.
+  testing::TempDir dir("dsm-pleiades");
+  auto a = raster::GdalSource::open(testing::pleiades(1));
+  auto b = raster::GdalSource::open(testing::pleiades(2));
+  RectifyOptions ro;
+  ro.height_min = 2100;
+  ro.height_max = 2500;
+  ro.stream.threads = 2;
+  const RectifySummary rs = rectify_pair({a.get(), geometry::read_rpc(testing::pleiades(1)), "img_01"},
+                                         {b.get(), geometry::read_rpc(testing::pleiades(2)), "img_02"}, ro, dir / "rect");
+  auto left = raster::GdalSource::open(dir / "rect" / "ref_rect.tif");
+  auto right = raster::GdalSource::open(dir / "rect" / "sec_rect.tif");
+  ChipInfo di;
+  di.width = left->info().width;
+  di.height = left->info().height;
+  di.type = PixelType::F32;
+  auto disparity = ChipFile::create(dir / "disparity.chip", di);
+  MatcherOptions mo;
+  mo.dmin = static_cast<int>(std::floor(rs.plan.disparity_min));
+  mo.dmax = static_cast<int>(std::ceil(rs.plan.disparity_max));
+  mo.ranges = plan_disparity_ranges(rs.plan, PlanRangeOptions{});
+  StreamOptions mso;
+  mso.threads = 2;
+  match_rasters(*left, *right, *disparity, nullptr, mo, mso);
+  raster::export_geotiff(*disparity, dir / "disparity.tif");
+  const RectifiedPair pair = read_rectified_pair(dir / "rect");
+
+  PairwiseDsmOptions o;
+  o.stream.threads = 2;
+  o.stream.tile_width = o.stream.tile_height = 128;
+  const PairwiseDsmSummary s = write_pairwise_dsm(pair, dir / "disparity.tif", dir / "dsm.tif", {}, o);
+  std::printf("%s\n", s.brief().c_str());
+  std::printf("residuals: median %.3f px, NMAD %.4f px, p95 %.3f px (the pair's RPCs disagree by %.2f px in rows)\n",
+              s.residual_median_px, s.residual_nmad_px, s.residual_p95_px, rs.evaluation.mean_dy);
+  o.stream.tile_width = o.stream.tile_height = 4096;
+  write_pairwise_dsm(pair, dir / "disparity.tif", dir / "dsm_one_tile.tif", {}, o);
+  const Image<float> d = raster::read_image<float>(dir / "dsm.tif"), whole = raster::read_image<float>(dir / "dsm_one_tile.tif");
+  ASSERT_EQ(d.width(), whole.width());
+  EXPECT_EQ(std::memcmp(d.data(), whole.data(), sizeof(float) * static_cast<std::size_t>(d.rect().area())), 0);
+  // Heights on the volcano's road: inside the rectification's range.
+  EXPECT_GT(s.height_min, 2100);
+  EXPECT_LT(s.height_max, 2500);
+  EXPECT_GT(s.points, s.disparities * 99 / 100);
+  // Coverage of the overlap: the cells inside the hull of the valid cells'
+  // rows (first to last valid cell of each row).
+  i64 inside = 0, valid = 0;
+  for (i64 y = 0; y < d.height(); ++y) {
+    i64 first = -1, last = -1;
+    for (i64 x = 0; x < d.width(); ++x)
+      if (std::isfinite(d(x, y))) last = x, first = first < 0 ? x : first;
+    if (first < 0) continue;
+    inside += last - first + 1;
+    for (i64 x = first; x <= last; ++x) valid += std::isfinite(d(x, y));
+  }
+  const double coverage = double(valid) / double(inside);
+  std::printf("coverage of the overlap: %.1f %%\n", 100 * coverage);
+  EXPECT_GT(coverage, 0.78);  // measured 80.9 % (SGM's holes; no filling here)
+  // Seams: steps across the 128-cell tile borders against steps within.
+  std::vector<double> across, within;
+  for (i64 y = 0; y + 1 < d.height(); ++y)
+    for (i64 x = 0; x + 1 < d.width(); ++x)
+      if (std::isfinite(d(x, y)) && std::isfinite(d(x + 1, y)))
+        ((x + 1) % 128 == 0 ? across : within).push_back(std::abs(double(d(x + 1, y)) - d(x, y)));
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+    return v[v.size() / 2];
+  };
+  EXPECT_NEAR(median(across) / median(within), 1.0, 0.15);
+  auto shaded = raster::GdalSource::open(dir / "dsm.tif");
+  write_hillshade_png(*shaded, s.grid.dx, s.grid.dy, dir / "hillshade.png", o.stream);
+  EXPECT_GT(fs::file_size(dir / "hillshade.png"), 10000u);
 }
 
 TEST(PairwiseDsm, CellStatistics) {

@@ -19,7 +19,7 @@ namespace tessera::app {
 void register_dsm_commands(CLI::App& app) {
   auto* cmd = app.add_subcommand("dsm", "Pairwise DSM of a rectified pair: triangulate the disparities, rasterize on UTM");
   struct Args {
-    std::string rect_dir, disparity, out, counts, like, mask, hillshade, statistic = "median";
+    std::string rect_dir, disparity, out, counts, like, mask, hillshade, points, statistic = "median";
     double gsd = 0, max_residual = 0, height_margin = 0;
     std::vector<double> mask_values;
     i64 tile = 500, fill_holes = 0;
@@ -50,6 +50,7 @@ void register_dsm_commands(CLI::App& app) {
   cmd->add_option("--fill-holes", a->fill_holes, "Fill holes of fewer cells than this (0: none)")
       ->capture_default_str();
   cmd->add_option("--hillshade", a->hillshade, "Also write a hillshade PNG quicklook of the DSM");
+  cmd->add_option("--points", a->points, "Also write the kept points as a binary PLY (x, y, z, residual)");
   cmd->add_option("--tile", a->tile, "DSM tile side in cells")->capture_default_str();
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {
@@ -64,6 +65,7 @@ void register_dsm_commands(CLI::App& app) {
     o.max_residual_px = a->max_residual;
     o.height_margin_m = a->height_margin;
     o.fill_holes_cells = a->fill_holes;
+    o.points_ply = a->points;
     std::unique_ptr<raster::GdalSource> mask_source;
     if (!a->mask.empty()) {
       mask_source = raster::GdalSource::open(a->mask);

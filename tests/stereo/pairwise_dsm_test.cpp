@@ -524,6 +524,50 @@ TEST(PairwiseDsm, RealPleiadesPairGivesASeamlessDsm) {
   EXPECT_GT(fs::file_size(dir / "hillshade.png"), 10000u);
 }
 
+// The vertices of a binary PLY written by write_pairwise_dsm (read here from
+// the header's own description), sorted.
+std::vector<dsm_steps::ExportedPoint> read_ply(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::string line;
+  std::size_t count = 0;
+  std::getline(in, line);
+  EXPECT_EQ(line, "ply");
+  while (std::getline(in, line) && line != "end_header")
+    if (line.rfind("element vertex ", 0) == 0) count = std::stoull(line.substr(15));
+  std::vector<dsm_steps::ExportedPoint> v(count);
+  in.read(reinterpret_cast<char*>(v.data()), static_cast<std::streamsize>(count * sizeof(dsm_steps::ExportedPoint)));
+  EXPECT_EQ(static_cast<std::size_t>(in.gcount()), count * sizeof(dsm_steps::ExportedPoint));
+  EXPECT_EQ(in.peek(), std::ifstream::traits_type::eof());
+  std::sort(v.begin(), v.end(), [](const auto& a, const auto& b) {
+    return std::tie(a.easting, a.northing, a.h) < std::tie(b.easting, b.northing, b.h);
+  });
+  return v;
+}
+
+TEST(PairwiseDsm, ExportsTheKeptPointsAsPly) {
+  const MatchedAoi& m = matched_aoi();
+  PairwiseDsmOptions o;
+  o.stream.threads = 2;
+  o.points_ply = m.dir / "points500.ply";
+  const PairwiseDsmSummary s = write_pairwise_dsm(m.pair, m.disparity, m.dir / "dsm-ply500.tif", {}, o);
+  o.stream.tile_width = o.stream.tile_height = 96;
+  o.points_ply = m.dir / "points96.ply";
+  write_pairwise_dsm(m.pair, m.disparity, m.dir / "dsm-ply96.tif", {}, o);
+  const auto a = read_ply(m.dir / "points500.ply"), b = read_ply(m.dir / "points96.ply");
+  ASSERT_EQ(a.size(), static_cast<std::size_t>(s.points));
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_EQ(std::memcmp(a.data(), b.data(), a.size() * sizeof(a[0])), 0);  // the same points, whatever the tiles
+  // Every point lies in the DSM's grid at an allowed height.
+  for (const auto& p : a) {
+    const Eigen::Vector2d c = s.grid.cell_of(p.easting, p.northing);
+    ASSERT_TRUE(s.grid.extent().contains(std::lround(c.x()), std::lround(c.y())));
+    ASSERT_GE(p.h, m.pair.height_min);
+    ASSERT_LE(p.h, m.pair.height_max);
+    ASSERT_LE(p.residual_px, s.residual_threshold_px);
+  }
+  for (const auto& e : fs::directory_iterator(m.dir)) EXPECT_EQ(e.path().filename().string().find(".points-"), std::string::npos);
+}
+
 TEST(PairwiseDsm, CellStatistics) {
   std::vector<float> odd{3, 1, 2}, even{4, 1, 3, 2}, none;
   EXPECT_EQ(dsm_steps::cell_value(odd, CellStatistic::Median), 2.0f);

@@ -3,6 +3,9 @@
 #include <Eigen/Dense>
 
 #include <algorithm>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
 #include <cmath>
 #include <limits>
 
@@ -310,6 +313,7 @@ struct CellPoint {
 
 struct GatherState {
   std::vector<CellPoint> points;
+  std::vector<ExportedPoint> exported;  // with a point folder
   std::vector<std::int32_t> offsets;  // per cell + 1
   std::vector<float> sorted;          // heights grouped by cell
 };
@@ -322,7 +326,8 @@ struct GatherPlan : TilePlan {
 
 StreamResult<GatherSummary> gather_dsm(const PairGeometry& geo, const RasterSource& disparity,
                                        const RasterSource& ref_map, const RasterSource& sec_map,
-                                       const PairwiseDsmOptions& options, ChipFile& heights, ChipFile* counts) {
+                                       const PairwiseDsmOptions& options, ChipFile& heights, ChipFile* counts,
+                                       const std::filesystem::path* point_dir) {
   const bool masked = options.mask != nullptr;
   const DsmGrid* mask_grid = masked ? &*options.mask_grid : nullptr;
   std::vector<double> mask_values = options.mask_values;
@@ -367,7 +372,7 @@ StreamResult<GatherSummary> gather_dsm(const PairGeometry& geo, const RasterSour
             return p;
           },
       .make_state = [](const WorkerContext&) { return GatherState{}; },
-      .run = [&geo, masked, mask_grid, mask_values, statistic, with_counts = counts != nullptr](
+      .run = [&geo, masked, mask_grid, mask_values, statistic, with_counts = counts != nullptr, point_dir](
                  const auto& ctx, const TileInputs& in, const TileOutputs& out) {
         GatherSummary sum;
         GatherState& st = ctx.state;
@@ -378,6 +383,7 @@ StreamResult<GatherSummary> gather_dsm(const PairGeometry& geo, const RasterSour
         View<const float> mask;
         if (masked) mask = in.get<float>(3);
         st.points.clear();
+        st.exported.clear();
         RectifiedRegion region;
         region.window = d.rect();
         region.hull = ctx.plan.hull;
@@ -416,9 +422,18 @@ StreamResult<GatherSummary> gather_dsm(const PairGeometry& geo, const RasterSour
               }
               st.points.push_back({static_cast<std::int32_t>((cj - core.y) * core.width + (ci - core.x)),
                                    static_cast<float>(pt.h)});
+              if (point_dir)
+                st.exported.push_back({pt.easting, pt.northing, static_cast<float>(pt.h), static_cast<float>(pt.residual_px)});
             }
           }
         sum.kept = static_cast<i64>(st.points.size());
+        if (point_dir && !st.exported.empty()) {
+          const std::filesystem::path file = *point_dir / (std::to_string(ctx.tile.id) + ".bin");
+          std::FILE* f = std::fopen(file.c_str(), "wb");
+          const std::size_t n = st.exported.size();
+          if (!f || std::fwrite(st.exported.data(), sizeof(ExportedPoint), n, f) != n || std::fclose(f) != 0)
+            fail_input(file.string(), ": cannot write the exported points (", std::strerror(errno), ")");
+        }
         // Group the heights by cell (counting sort), then one statistic per cell.
         const std::size_t cells = static_cast<std::size_t>(core.area());
         st.offsets.assign(cells + 1, 0);

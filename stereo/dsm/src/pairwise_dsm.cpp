@@ -3,6 +3,9 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
 #include <cmath>
 #include <limits>
 #include <numeric>
@@ -113,8 +116,50 @@ nlohmann::json PairwiseDsmSummary::to_json() const {
           {"seconds", seconds}};
 }
 
+namespace {
+
+PairwiseDsmSummary pairwise_dsm_exporting(const RectifiedPair& pair, const RasterSource& disparity, ChipFile& heights,
+                                          ChipFile* counts, const PairwiseDsmOptions& options, const fs::path* point_dir);
+
+// The tiles' point files of `dir`, in tile order, as one binary PLY at
+// `out` (published atomically); the folder is removed.
+void write_points_ply(const fs::path& dir, i64 tiles, i64 points, const fs::path& out) {
+  AtomicFile file(out);
+  {
+    std::FILE* f = std::fopen(file.temporary().c_str(), "wb");
+    if (!f) fail_input(out.string(), ": cannot write (", std::strerror(errno), ")");
+    const std::string header = "ply\nformat binary_little_endian 1.0\ncomment tessera pairwise DSM points: UTM easting, "
+                               "northing (m), height (m above WGS84), ray residual (px)\nelement vertex " +
+                               std::to_string(points) +
+                               "\nproperty double x\nproperty double y\nproperty float z\nproperty float residual\nend_header\n";
+    bool ok = std::fwrite(header.data(), 1, header.size(), f) == header.size();
+    std::vector<char> buffer(1 << 20);
+    for (i64 t = 0; t < tiles && ok; ++t) {
+      const fs::path part = dir / (std::to_string(t) + ".bin");
+      std::FILE* in = std::fopen(part.c_str(), "rb");
+      if (!in) continue;  // a tile without points
+      for (std::size_t n; (n = std::fread(buffer.data(), 1, buffer.size(), in)) > 0;) ok = ok && std::fwrite(buffer.data(), 1, n, f) == n;
+      std::fclose(in);
+    }
+    if (std::fclose(f) != 0) ok = false;
+    if (!ok) fail_input(out.string(), ": writing the points failed (", std::strerror(errno), ")");
+  }
+  file.publish();
+  std::error_code ec;
+  fs::remove_all(dir, ec);
+}
+
+}  // namespace
+
 PairwiseDsmSummary pairwise_dsm(const RectifiedPair& pair, const RasterSource& disparity, ChipFile& heights,
                                 ChipFile* counts, const PairwiseDsmOptions& options) {
+  return pairwise_dsm_exporting(pair, disparity, heights, counts, options, nullptr);
+}
+
+namespace {
+
+PairwiseDsmSummary pairwise_dsm_exporting(const RectifiedPair& pair, const RasterSource& disparity, ChipFile& heights,
+                                          ChipFile* counts, const PairwiseDsmOptions& options, const fs::path* point_dir) {
   options.validate();
   const Stopwatch watch;
   const RasterInfo di = disparity.info();
@@ -161,7 +206,7 @@ PairwiseDsmSummary pairwise_dsm(const RectifiedPair& pair, const RasterSource& d
                                                       : automatic_residual_threshold(residuals);
   s.residual_threshold_px = geo.max_residual_px;
 
-  const auto gathered = gather_dsm(geo, disparity, *ref_map, *sec_map, options, heights, counts);
+  const auto gathered = gather_dsm(geo, disparity, *ref_map, *sec_map, options, heights, counts, point_dir);
   s.dsm_stream = gathered.stream;
   s.points = gathered.summary.kept;
   s.dropped_residual = gathered.summary.dropped_residual;
@@ -177,6 +222,8 @@ PairwiseDsmSummary pairwise_dsm(const RectifiedPair& pair, const RasterSource& d
   s.seconds = watch.seconds();
   return s;
 }
+
+}  // namespace
 
 PairwiseDsmSummary write_pairwise_dsm(const RectifiedPair& pair, const fs::path& disparity_path, const fs::path& out,
                                       const fs::path& count_out, const PairwiseDsmOptions& options) {
@@ -198,7 +245,14 @@ PairwiseDsmSummary write_pairwise_dsm(const RectifiedPair& pair, const fs::path&
   };
   auto heights = chip("heights", PixelType::F32);
   std::unique_ptr<ChipFile> counts = count_out.empty() ? nullptr : chip("counts", PixelType::U16);
-  PairwiseDsmSummary s = pairwise_dsm(pair, *disparity, *heights, counts.get(), o);
+  std::optional<fs::path> point_dir;
+  if (!options.points_ply.empty()) {
+    point_dir = dir / (out.filename().string() + ".points-" + std::to_string(::getpid()));
+    fs::remove_all(*point_dir);
+    fs::create_directories(*point_dir);
+  }
+  PairwiseDsmSummary s = pairwise_dsm_exporting(pair, *disparity, *heights, counts.get(), o, point_dir ? &*point_dir : nullptr);
+  if (point_dir) write_points_ply(*point_dir, s.dsm_stream.tiles, s.points, options.points_ply);
   if (options.fill_holes_cells > 0) {
     auto filled = chip("filled", PixelType::F32);
     StreamOptions so = options.stream;

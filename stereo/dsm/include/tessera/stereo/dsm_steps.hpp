@@ -3,6 +3,7 @@
 // the same way. Conventions and failure modes: pairwise_dsm.hpp.
 #pragma once
 
+#include <filesystem>
 #include <memory>
 #include <span>
 #include <vector>
@@ -107,9 +108,21 @@ struct GatherSummary {
   ValueRange heights;  // of the cells written
   void operator+=(const GatherSummary& o);
 };
+// With point_dir, each tile also writes its kept points to
+// point_dir/<tile id>.bin (the PLY vertex layout of PairwiseDsmOptions::points_ply).
 StreamResult<GatherSummary> gather_dsm(const PairGeometry& geo, const RasterSource& disparity,
                                        const RasterSource& ref_map, const RasterSource& sec_map,
-                                       const PairwiseDsmOptions& options, ChipFile& heights, ChipFile* counts);
+                                       const PairwiseDsmOptions& options, ChipFile& heights, ChipFile* counts,
+                                       const std::filesystem::path* point_dir = nullptr);
+
+// One exported point (the PLY vertex: 24 bytes, no padding).
+#pragma pack(push, 1)
+struct ExportedPoint {
+  double easting, northing;
+  float h, residual_px;
+};
+#pragma pack(pop)
+static_assert(sizeof(ExportedPoint) == 24);
 
 // The statistic of one cell's heights (reorders them); NaN for none.
 float cell_value(std::span<float> heights, CellStatistic statistic);

@@ -84,6 +84,10 @@ struct PairwiseDsmOptions {
   // write_pairwise_dsm() fills holes of fewer cells than this (dsm_holes.hpp;
   // 0: none). Filled cells keep a count of 0.
   i64 fill_holes_cells = 0;
+  // write_pairwise_dsm() also writes the kept points here, for inspection:
+  // binary little-endian PLY, per vertex double x (easting), double y
+  // (northing), float z (height), float residual (px), in DSM tile order.
+  std::filesystem::path points_ply;
   StreamOptions stream;             // DSM tile size, threads, memory budget
   void validate() const;            // InputError naming the option (the stream's too)
 };

@@ -37,9 +37,7 @@ void register_align_commands(CLI::App& app) {
     o.stream = a->engine.stream(/*uses_gdal=*/true);
     const stereo::AlignSummary s = stereo::write_aligned_lidar(a->lidar, a->fused, a->out, o);
     nlohmann::json j = s.to_json();
-    j["peak_rss_mb"] = peak_rss_mib();
-    j["memory_budget_mb"] = static_cast<double>(a->engine.memory_bytes()) / double(MiB);
-    j["command_seconds"] = watch.seconds();
+    add_process_figures(j, a->engine, watch);
     std::cout << j.dump() << "\n";
   });
 }

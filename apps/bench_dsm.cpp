@@ -156,13 +156,19 @@ BenchResult bench_dsm(const BenchArgs& args) {
   r.extra["gather_s"] = s.dsm_stream.seconds;
   r.extra["gather"] = s.dsm_stream.brief();
   if (fs::exists(memory_copy)) {
-    Image<float> memory(grid.width, grid.height), ours(grid.width, grid.height);
-    chip->read(0, grid.extent(), AnyView::of(ours.view()));
+    // Row by row, so that the check adds no whole rasters to the peak.
+    Image<float> memory_row(grid.width, 1);
     std::FILE* f = std::fopen(memory_copy.c_str(), "rb");
-    const std::size_t n = static_cast<std::size_t>(memory.rect().area());
-    const bool read = f && std::fread(memory.data(), sizeof(float), n, f) == n;
+    bool same = f != nullptr;
+    for (i64 y = 0; y < grid.height && same; ++y) {
+      Image<float> row(Rect{0, y, grid.width, 1});
+      chip->read(0, row.rect(), AnyView::of(row.view()));
+      same = std::fread(memory_row.data(), sizeof(float), static_cast<std::size_t>(grid.width), f) ==
+                 static_cast<std::size_t>(grid.width) &&
+             std::memcmp(memory_row.data(), row.data(), sizeof(float) * static_cast<std::size_t>(grid.width)) == 0;
+    }
     if (f) std::fclose(f);
-    r.extra["same"] = read && std::memcmp(memory.data(), ours.data(), n * sizeof(float)) == 0;
+    r.extra["same"] = same;
   }
   return r;
 }

@@ -15,7 +15,10 @@
 #include <cstdint>
 #include <string>
 
+#include <nlohmann/json.hpp>
+
 #include "tessera/core/stream.hpp"
+#include "tessera/core/timer.hpp"
 
 namespace tessera::app {
 
@@ -39,6 +42,10 @@ void add_engine_flags(CLI::App& cmd, EngineFlags& flags);
 // summary reports beside its budget.
 double peak_rss_mib();
 double current_rss_mib();
+
+// Adds to a command's JSON summary what the process measured: peak_rss_mb,
+// memory_budget_mb (--memory) and command_seconds (since `watch` started).
+void add_process_figures(nlohmann::json& summary, const EngineFlags& flags, const Stopwatch& watch);
 
 // In libtessera-gdal.so, at the start of every command: the process-wide
 // settings a command of the tessera tool owns (the library never changes

@@ -80,9 +80,7 @@ void register_dsm_commands(CLI::App& app) {
       stereo::write_hillshade_png(*dsm, s.grid.dx, s.grid.dy, a->hillshade, o.stream);
     }
     nlohmann::json j = s.to_json();
-    j["peak_rss_mb"] = peak_rss_mib();
-    j["memory_budget_mb"] = static_cast<double>(a->engine.memory_bytes()) / double(MiB);
-    j["command_seconds"] = watch.seconds();
+    add_process_figures(j, a->engine, watch);
     j.erase("residual_px");  // the histogram is in DSM.json; the line keeps the figures
     j["residual_px"] = {{"threshold", s.residual_threshold_px}, {"median", s.residual_median_px},
                         {"nmad", s.residual_nmad_px}, {"p95", s.residual_p95_px}};

@@ -38,6 +38,12 @@ double current_rss_mib() {
   return static_cast<double>(resident) * static_cast<double>(sysconf(_SC_PAGESIZE)) / static_cast<double>(MiB);
 }
 
+void add_process_figures(nlohmann::json& summary, const EngineFlags& flags, const Stopwatch& watch) {
+  summary["peak_rss_mb"] = peak_rss_mib();
+  summary["memory_budget_mb"] = static_cast<double>(flags.memory_bytes()) / static_cast<double>(MiB);
+  summary["command_seconds"] = watch.seconds();
+}
+
 void add_engine_flags(CLI::App& cmd, EngineFlags& flags) {
   cmd.add_option("--memory", flags.memory, "Memory budget for tiles in flight (e.g. 256M, 2G)")
       ->capture_default_str();

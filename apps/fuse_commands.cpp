@@ -67,6 +67,11 @@ void register_fuse_commands(CLI::App& app) {
     }
     if (inputs.empty()) fail_input("fuse: no input DSMs (give them as arguments or with --list)");
     apply_gdal_process_settings(a->engine);
+    // Each input's blocks are read about once, so GDAL's block cache holds
+    // little worth keeping and costs memory per input: 4 MiB of the share
+    // the flags reserve for it (50 inputs at --memory 128M: peak RSS 195 ->
+    // 180 MiB, and 10 % faster).
+    raster::set_gdal_cache_bytes(std::min<std::int64_t>(a->engine.gdal_cache_bytes(), 4 * MiB));
     stereo::FuseOptions o;
     o.stream = a->engine.stream(/*uses_gdal=*/true);
     o.stream.tile_width = o.stream.tile_height = a->tile;
@@ -79,9 +84,7 @@ void register_fuse_commands(CLI::App& app) {
       stereo::write_hillshade_png(*fused, s.grid.dx, s.grid.dy, a->hillshade, o.stream);
     }
     nlohmann::json j = s.to_json();
-    j["peak_rss_mb"] = peak_rss_mib();
-    j["memory_budget_mb"] = static_cast<double>(a->engine.memory_bytes()) / double(MiB);
-    j["command_seconds"] = watch.seconds();
+    add_process_figures(j, a->engine, watch);
     std::cout << j.dump() << "\n";
   });
 }

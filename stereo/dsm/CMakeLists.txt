@@ -3,7 +3,8 @@
 # the DSM grid; dsm_steps.hpp: its steps; dsm_holes.hpp: small-hole filling;
 # fuse.hpp: median fusion of many DSMs; align.hpp: LiDAR-to-DSM alignment;
 # las.hpp: LAS point clouds rasterized by the highest point per cell;
-# hillshade.hpp: relief quicklooks).
+# hillshade.hpp: relief quicklooks; dsm_files.hpp: the file-level calls' scratch
+# chips, exports and summaries).
 tessera_add_module(stereo_dsm SOURCES
   src/pairwise_dsm.cpp
   src/dsm_steps.cpp
@@ -12,6 +13,7 @@ tessera_add_module(stereo_dsm SOURCES
   src/align.cpp
   src/las.cpp
   src/hillshade.cpp
+  src/dsm_files.cpp
 )
 target_link_libraries(tessera_stereo_dsm
   PUBLIC tessera::core tessera::geometry tessera::stereo_rectify nlohmann_json::nlohmann_json

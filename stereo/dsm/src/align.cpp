@@ -12,6 +12,7 @@
 #include "tessera/core/error.hpp"
 #include "tessera/core/timer.hpp"
 #include "tessera/raster/gdal_io.hpp"
+#include "tessera/stereo/dsm_files.hpp"
 #include "tessera/stereo/fuse.hpp"
 
 namespace tessera::stereo {
@@ -268,18 +269,11 @@ AlignSummary write_aligned_lidar(const fs::path& lidar_path, const fs::path& fus
   options.validate();
   const DsmGrid fused_grid = geometry::read_dsm_grid(fused_path);
   const auto fused = raster::GdalSource::open(fused_path);
-  const fs::path dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
-  fs::create_directories(dir);
-  ChipInfo info;
-  info.width = fused_grid.width;
-  info.height = fused_grid.height;
-  info.type = PixelType::F32;
-  info.block_width = info.block_height = 256;
   std::unique_ptr<RasterSource> lidar;
   std::unique_ptr<ChipFile> rasterized;  // a point cloud's DSM on the fused grid, removed at the end
   DsmGrid lidar_grid;
   if (is_point_cloud(lidar_path)) {
-    rasterized = ChipFile::create(dir / (out.filename().string() + ".lidar-" + std::to_string(::getpid()) + ".chip"), info);
+    rasterized = dsm_files::scratch_chip(out, "lidar", fused_grid, PixelType::F32);
     LasRasterOptions lo = options.las;
     lo.stream = options.stream;
     rasterize_las(lidar_path, fused_grid, *rasterized, lo);
@@ -299,17 +293,11 @@ AlignSummary write_aligned_lidar(const fs::path& lidar_path, const fs::path& fus
   fo.grid = fused_grid;
   fo.stream = options.stream;
   const FuseInput input{&lidar_source, moved, -s.dz};
-  auto chip = ChipFile::create(dir / (out.filename().string() + ".aligned-" + std::to_string(::getpid()) + ".chip"), info);
+  auto chip = dsm_files::scratch_chip(out, "aligned", fused_grid, PixelType::F32);
   fuse_dsms({input}, *chip, nullptr, nullptr, fo);
-  raster::GeoTiffOptions tiff;
-  tiff.metadata = fused_grid.metadata();
-  tiff.metadata.emplace_back("alignment", s.to_json()["convention"].get<std::string>());
-  tiff.nodata = std::numeric_limits<double>::quiet_NaN();
-  tiff.threads = std::max(1, options.stream.resolved_threads());
-  raster::export_geotiff(*chip, out, tiff);
-  fs::path json_path = out;
-  json_path.replace_extension(".json");
-  write_file_atomically(json_path, s.to_json().dump(2) + "\n");
+  dsm_files::export_on_grid(*chip, fused_grid, out, {{"alignment", s.to_json()["convention"].get<std::string>()}},
+                            std::numeric_limits<double>::quiet_NaN(), options.stream.resolved_threads());
+  dsm_files::write_summary(out, s.to_json());
   return s;
 }
 

@@ -14,6 +14,7 @@
 #include "tessera/core/timer.hpp"
 #include "tessera/geometry/crs.hpp"
 #include "tessera/raster/gdal_io.hpp"
+#include "tessera/stereo/dsm_files.hpp"
 #include "tessera/stereo/dsm_steps.hpp"
 
 namespace tessera::stereo {
@@ -294,38 +295,23 @@ FuseSummary write_fused_dsm(const std::vector<fs::path>& paths, const fs::path& 
   const DsmGrid grid = options.grid ? *options.grid : union_grid(inputs);
   FuseOptions o = options;
   o.grid = grid;
-  const fs::path dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
-  fs::create_directories(dir);
-  auto chip = [&](const char* tag, PixelType type) {
-    ChipInfo info;
-    info.width = grid.width;
-    info.height = grid.height;
-    info.type = type;
-    info.block_width = info.block_height = 256;
-    return ChipFile::create(dir / (out.filename().string() + "." + tag + "-" + std::to_string(::getpid()) + ".chip"), info);
-  };
-  auto heights = chip("heights", PixelType::F32);
-  std::unique_ptr<ChipFile> counts = count_out.empty() ? nullptr : chip("counts", PixelType::U16);
-  std::unique_ptr<ChipFile> nmad = nmad_out.empty() ? nullptr : chip("nmad", PixelType::F32);
+  using dsm_files::scratch_chip;
+  auto heights = scratch_chip(out, "heights", grid, PixelType::F32);
+  std::unique_ptr<ChipFile> counts = count_out.empty() ? nullptr : scratch_chip(out, "counts", grid, PixelType::U16);
+  std::unique_ptr<ChipFile> nmad = nmad_out.empty() ? nullptr : scratch_chip(out, "nmad", grid, PixelType::F32);
   const FuseSummary s = fuse_dsms(inputs, *heights, counts.get(), nmad.get(), o);
-  raster::GeoTiffOptions tiff;
-  tiff.metadata = grid.metadata();
-  tiff.threads = std::max(1, options.stream.resolved_threads());
-  tiff.nodata = std::numeric_limits<double>::quiet_NaN();
-  tiff.metadata.emplace_back("height_convention", "median of the inputs' valid heights (m), NaN = none");
-  raster::export_geotiff(*heights, out, tiff);
-  if (nmad) {
-    tiff.metadata.back() = {"nmad_convention", "1.4826 x median |h - median| of the inputs' heights (m), NaN = none"};
-    raster::export_geotiff(*nmad, nmad_out, tiff);
-  }
-  if (counts) {
-    tiff.nodata.reset();
-    tiff.metadata.back() = {"count_convention", "valid input heights per cell"};
-    raster::export_geotiff(*counts, count_out, tiff);
-  }
-  fs::path json_path = out;
-  json_path.replace_extension(".json");
-  write_file_atomically(json_path, s.to_json().dump(2) + "\n");
+  const int threads = options.stream.resolved_threads();
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  dsm_files::export_on_grid(*heights, grid, out, {{"height_convention", "median of the inputs' valid heights (m), NaN = none"}},
+                            nan, threads);
+  if (nmad)
+    dsm_files::export_on_grid(*nmad, grid, nmad_out,
+                              {{"nmad_convention", "1.4826 x median |h - median| of the inputs' heights (m), NaN = none"}},
+                              nan, threads);
+  if (counts)
+    dsm_files::export_on_grid(*counts, grid, count_out, {{"count_convention", "valid input heights per cell"}}, std::nullopt,
+                              threads);
+  dsm_files::write_summary(out, s.to_json());
   return s;
 }
 

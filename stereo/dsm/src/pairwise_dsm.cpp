@@ -17,6 +17,7 @@
 #include "tessera/core/timer.hpp"
 #include "tessera/geometry/triangulation.hpp"
 #include "tessera/raster/gdal_io.hpp"
+#include "tessera/stereo/dsm_files.hpp"
 #include "tessera/stereo/dsm_holes.hpp"
 #include "tessera/stereo/dsm_steps.hpp"
 
@@ -232,19 +233,10 @@ PairwiseDsmSummary write_pairwise_dsm(const RectifiedPair& pair, const fs::path&
   const DsmGrid grid = options.grid ? *options.grid : default_pair_grid(pair, options.gsd_m);
   PairwiseDsmOptions o = options;
   o.grid = grid;
+  using dsm_files::scratch_chip;
+  auto heights = scratch_chip(out, "heights", grid, PixelType::F32);
+  std::unique_ptr<ChipFile> counts = count_out.empty() ? nullptr : scratch_chip(out, "counts", grid, PixelType::U16);
   const fs::path dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
-  fs::create_directories(dir);
-  auto chip = [&](const char* tag, PixelType type) {
-    ChipInfo info;
-    info.width = grid.width;
-    info.height = grid.height;
-    info.type = type;
-    info.block_width = info.block_height = std::min<i64>(256, std::max(options.stream.tile_width, i64{16}));
-    return ChipFile::create(dir / (out.filename().string() + "." + tag + "-" + std::to_string(::getpid()) + ".chip"),
-                            info);
-  };
-  auto heights = chip("heights", PixelType::F32);
-  std::unique_ptr<ChipFile> counts = count_out.empty() ? nullptr : chip("counts", PixelType::U16);
   std::optional<fs::path> point_dir;
   if (!options.points_ply.empty()) {
     point_dir = dir / (out.filename().string() + ".points-" + std::to_string(::getpid()));
@@ -254,7 +246,7 @@ PairwiseDsmSummary write_pairwise_dsm(const RectifiedPair& pair, const fs::path&
   PairwiseDsmSummary s = pairwise_dsm_exporting(pair, *disparity, *heights, counts.get(), o, point_dir ? &*point_dir : nullptr);
   if (point_dir) write_points_ply(*point_dir, s.dsm_stream.tiles, s.points, options.points_ply);
   if (options.fill_holes_cells > 0) {
-    auto filled = chip("filled", PixelType::F32);
+    auto filled = scratch_chip(out, "filled", grid, PixelType::F32);
     StreamOptions so = options.stream;
     so.extent = grid.extent();
     const HoleFillSummary f = fill_small_holes(*heights, *filled, options.fill_holes_cells, so);
@@ -265,23 +257,16 @@ PairwiseDsmSummary write_pairwise_dsm(const RectifiedPair& pair, const fs::path&
     heights = std::move(filled);
   }
 
-  raster::GeoTiffOptions tiff;
-  tiff.metadata = grid.metadata();
-  tiff.metadata.emplace_back("height_convention", "metres above the WGS84 ellipsoid, NaN = no point");
-  tiff.metadata.emplace_back("cell_statistic", to_string(options.statistic));
-  tiff.metadata.emplace_back("rectified_pair", pair.dir.string());
-  tiff.threads = std::max(1, options.stream.resolved_threads());
-  tiff.nodata = std::numeric_limits<double>::quiet_NaN();
-  raster::export_geotiff(*heights, out, tiff);
-  if (counts) {
-    tiff.nodata.reset();
-    tiff.metadata.resize(2);
-    tiff.metadata.emplace_back("count_convention", "kept points per cell (saturating at 65535)");
-    raster::export_geotiff(*counts, count_out, tiff);
-  }
-  fs::path json_path = out;
-  json_path.replace_extension(".json");
-  write_file_atomically(json_path, s.to_json().dump(2) + "\n");
+  const int threads = options.stream.resolved_threads();
+  dsm_files::export_on_grid(*heights, grid, out,
+                            {{"height_convention", "metres above the WGS84 ellipsoid, NaN = no point"},
+                             {"cell_statistic", to_string(options.statistic)},
+                             {"rectified_pair", pair.dir.string()}},
+                            std::numeric_limits<double>::quiet_NaN(), threads);
+  if (counts)
+    dsm_files::export_on_grid(*counts, grid, count_out, {{"count_convention", "kept points per cell (saturating at 65535)"}},
+                              std::nullopt, threads);
+  dsm_files::write_summary(out, s.to_json());
   return s;
 }
 

@@ -1,0 +1,42 @@
+#include "tessera/stereo/dsm_files.hpp"
+
+#include <unistd.h>
+
+#include <algorithm>
+
+#include "tessera/core/atomic_file.hpp"
+#include "tessera/raster/gdal_io.hpp"
+
+namespace tessera::stereo::dsm_files {
+
+namespace fs = std::filesystem;
+
+std::unique_ptr<ChipFile> scratch_chip(const fs::path& out, const std::string& tag, const geometry::DsmGrid& grid,
+                                       PixelType type) {
+  const fs::path dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
+  fs::create_directories(dir);
+  ChipInfo info;
+  info.width = grid.width;
+  info.height = grid.height;
+  info.type = type;
+  info.block_width = info.block_height = 256;
+  return ChipFile::create(dir / (out.filename().string() + "." + tag + "-" + std::to_string(::getpid()) + ".chip"), info);
+}
+
+void export_on_grid(const ChipFile& chip, const geometry::DsmGrid& grid, const fs::path& path, const Metadata& extra,
+                    std::optional<double> nodata, int threads) {
+  raster::GeoTiffOptions tiff;
+  tiff.metadata = grid.metadata();
+  tiff.metadata.insert(tiff.metadata.end(), extra.begin(), extra.end());
+  tiff.nodata = nodata;
+  tiff.threads = std::max(1, threads);
+  raster::export_geotiff(chip, path, tiff);
+}
+
+void write_summary(const fs::path& out, const nlohmann::json& summary) {
+  fs::path json_path = out;
+  json_path.replace_extension(".json");
+  write_file_atomically(json_path, summary.dump(2) + "\n");
+}
+
+}  // namespace tessera::stereo::dsm_files

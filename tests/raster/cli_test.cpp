@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "../common/temp_dir.hpp"
+#include "las_writer.hpp"
 #include "plugins.hpp"
 #include <nlohmann/json.hpp>
 #include "tessera/core/chip_file.hpp"
@@ -254,6 +255,30 @@ TEST(Cli, DsmNeedsOnlyTheRectifyFolderAndTheDisparityAndFuses) {
   EXPECT_DOUBLE_EQ(fused["mean_count"].get<double>(), 2.0);
   for (const char* f : {"fused.tif", "fused.json", "fused_counts.tif", "fused_nmad.tif"}) EXPECT_TRUE(fs::exists(dir / f)) << f;
 
+  // A point cloud of the DSM's cell centres 5 m up (LAS 1.2, EPSG code),
+  // rasterized onto the DSM's grid and aligned to it: the 5 m come back.
+  {
+    const nlohmann::json g = line["grid"];
+    const std::vector<double> gt = g["geotransform"].get<std::vector<double>>();
+    std::vector<tessera::testing::TestPoint> points;
+    for (long j = 0; j < g["height"].get<long>(); j += 1)
+      for (long i = 0; i < g["width"].get<long>(); i += 1) {
+        const double e = gt[0] + (double(i) + 0.5) * gt[1], n = gt[3] + (double(j) + 0.5) * gt[5];
+        points.push_back({e, n, 5.0 + 0.001 * double(i + j)});
+      }
+    tessera::testing::write_las(dir / "lidar.las", points, false, g["utm_epsg"].get<int>(), "");
+    r = run(dir, "lidar '" + (dir / "lidar.las").string() + "' --like '" + (dir / "dsm.tif").string() + "' --out '" +
+                     (dir / "lidar.tif").string() + "'");
+    ASSERT_EQ(r.code, 0) << r.err;
+    const nlohmann::json rasterized = nlohmann::json::parse(r.out);
+    EXPECT_EQ(rasterized["used"].get<long long>(), static_cast<long long>(points.size()));
+    EXPECT_TRUE(fs::exists(dir / "lidar.json"));
+    fs::copy_file(dir / "lidar.las", dir / "lidar.laz");
+    r = run(dir, "lidar '" + (dir / "lidar.laz").string() + "' --gsd 1 --out '" + (dir / "x.tif").string() + "'");
+    EXPECT_EQ(r.code, 1);
+    EXPECT_TRUE(mentions(r.err, "Debian ships no LAZ decoder")) << r.err;
+    EXPECT_FALSE(fs::exists(dir / "x.tif"));
+  }
   fs::create_directories(dir / "empty");
   r = run(dir, "dsm '" + (dir / "empty").string() + "' '" + (dir / "disp.tif").string() + "' --out '" +
                    (dir / "dsm2.tif").string() + "'");

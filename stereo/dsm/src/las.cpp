@@ -13,6 +13,7 @@
 #include "tessera/core/kernel.hpp"
 #include "tessera/core/timer.hpp"
 #include "tessera/raster/crs.hpp"
+#include "tessera/stereo/dsm_files.hpp"
 
 namespace tessera::stereo {
 
@@ -287,6 +288,20 @@ LasRasterSummary rasterize_las(const fs::path& path, const geometry::DsmGrid& gr
   s.stream = r.stream;
   s.seconds = watch.seconds();
   return s;
+}
+
+LasRasterSummary write_las_dsm(const fs::path& path, const geometry::DsmGrid& grid, const fs::path& out,
+                               const LasRasterOptions& options) {
+  auto chip = dsm_files::scratch_chip(out, "lidar", grid, PixelType::F32);
+  const LasRasterSummary s = rasterize_las(path, grid, *chip, options);
+  dsm_files::export_on_grid(*chip, grid, out, {{"height_convention", "highest point per cell (the file's Z), NaN = none"}},
+                            std::numeric_limits<double>::quiet_NaN(), options.stream.resolved_threads());
+  dsm_files::write_summary(out, s.to_json());
+  return s;
+}
+
+geometry::DsmGrid las_grid(const LasHeader& header, double cell) {
+  return geometry::DsmGrid::covering(header.zone, header.min[0], header.max[0], header.min[1], header.max[1], cell);
 }
 
 }  // namespace tessera::stereo

@@ -72,6 +72,15 @@ struct LasRasterSummary {
 LasRasterSummary rasterize_las(const std::filesystem::path& path, const geometry::DsmGrid& grid, ChipFile& out,
                                const LasRasterOptions& options);
 
+// rasterize_las() with files: OUT.tif (float32 GeoTIFF on the grid, NaN
+// nodata) and OUT.json (the summary), published atomically.
+LasRasterSummary write_las_dsm(const std::filesystem::path& path, const geometry::DsmGrid& grid,
+                               const std::filesystem::path& out, const LasRasterOptions& options);
+
+// The grid of cells `cell` on the point cloud's own zone that covers its
+// header's bounding box (cell edges on multiples of the cell).
+geometry::DsmGrid las_grid(const LasHeader& header, double cell);
+
 // Whether a path names a LAS or LAZ file (by its extension).
 bool is_point_cloud(const std::filesystem::path& path);
 

@@ -52,7 +52,7 @@ Inputs inputs_of(const BenchArgs& args) {
 
 // The whole-frame DSM held in memory: the floor of the rasterization.
 Image<float> memory_dsm(const Inputs& in, const geometry::DsmGrid& grid, const StreamOptions& so, i64& points,
-                        i64& triangulations) {
+                        i64& triangulations, double& rasterize_seconds) {
   const Image<float> disparity = raster::read_image<float>(in.disparity);
   const Image<float> rmx = raster::read_image<float>(in.pair.ref_map(), 0), rmy = raster::read_image<float>(in.pair.ref_map(), 1);
   const Image<float> smx = raster::read_image<float>(in.pair.sec_map(), 0), smy = raster::read_image<float>(in.pair.sec_map(), 1);
@@ -91,6 +91,7 @@ Image<float> memory_dsm(const Inputs& in, const geometry::DsmGrid& grid, const S
     triangulations += row_triangulations[y];
   }
   points = static_cast<i64>(all.size());
+  const Stopwatch rasterize;
   const std::size_t cells = static_cast<std::size_t>(grid.width * grid.height);
   std::vector<std::int64_t> offsets(cells + 1, 0);
   for (const Point& p : all) ++offsets[static_cast<std::size_t>(p.cell) + 1];
@@ -104,6 +105,7 @@ Image<float> memory_dsm(const Inputs& in, const geometry::DsmGrid& grid, const S
   for (std::size_t k = 0; k < cells; ++k)
     out.data()[k] = dsm_steps::cell_value(
         std::span<float>(sorted.data() + offsets[k], static_cast<std::size_t>(offsets[k + 1] - offsets[k])), CellStatistic::Median);
+  rasterize_seconds = rasterize.seconds();
   return out;
 }
 
@@ -125,8 +127,10 @@ BenchResult bench_dsm(const BenchArgs& args) {
   if (args.impl == "memory") {
     const Stopwatch timer;
     i64 points = 0, triangulations = 0;
-    const Image<float> dsm = memory_dsm(in, grid, so, points, triangulations);
+    double rasterize_seconds = 0;
+    const Image<float> dsm = memory_dsm(in, grid, so, points, triangulations, rasterize_seconds);
     r.seconds = timer.seconds();
+    r.extra["rasterize_s"] = rasterize_seconds;  // the points to per-cell medians (one thread)
     r.extra["points"] = points;
     r.extra["triangulations"] = triangulations;
     // Kept for the tessera run to compare against.

@@ -8,7 +8,12 @@
 #       tessera  the streamed gather under --budget (with its residual pass);
 #     REPEATS times, interleaved, medians; "same" says the DSMs are equal bits;
 #  3. `tessera dsm` as a user runs it (--memory 256M): seconds, peak RSS;
-#  4. `tessera fuse` of N copies of a 2000 x 2000 cut of that DSM at
+#  4. the rasterization step against GDAL's gdal_grid on the same points
+#     (tessera dsm --points, residual filter off, converted to CSV): the
+#     floor's points-to-medians time (rasterize_s) against gdal_grid's
+#     "average" within half a cell of each cell centre on the same grid
+#     (gdal_grid has no median; a disc, not the cell);
+#  5. `tessera fuse` of N copies of a 2000 x 2000 cut of that DSM at
 #     --memory 128M for N = 10, 25, 50: seconds (linear in N?) and peak RSS.
 #   benchmarks/bench_dsm.sh [BUILD_DIR] [SIZE]     (default 5000)
 # Environment: REPEATS (default 3), THREADS (default 2), BENCH_PREFIX.
@@ -43,6 +48,28 @@ done
 read -r dsm_s dsm_rss < <(timed dsm "$work/rect" "$work/disparity.tif" --out "$work/dsm.tif" --memory 256M --threads "$threads")
 points=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["points"])' "$work/dsm.json")
 
+timed dsm "$work/rect" "$work/disparity.tif" --out "$work/dsm_all.tif" --max-residual -1 --points "$work/points.ply" \
+  --memory 256M --threads "$threads" > /dev/null
+python3 - "$work/points.ply" "$work/points.csv" "$work/dsm_all.json" "$work/grid.txt" <<'PY'
+import json, struct, sys
+ply, csv, summary, grid = sys.argv[1:]
+data = open(ply, 'rb').read()
+start = data.index(b'end_header\n') + len(b'end_header\n')
+with open(csv, 'w') as f:
+    f.write('x,y,z\n')
+    for x, y, z, r in struct.iter_unpack('<ddff', data[start:]):
+        f.write(f'{x:.3f},{y:.3f},{z:.3f}\n')
+g = json.load(open(summary))['grid']; gt = g['geotransform']
+open(grid, 'w').write(f"{gt[0]} {gt[0] + gt[1] * g['width']} {gt[3] + gt[5] * g['height']} {gt[3]} {g['width']} {g['height']} {gt[1] / 2}")
+PY
+printf '<OGRVRTDataSource><OGRVRTLayer name="points"><SrcDataSource>%s</SrcDataSource><GeometryType>wkbPoint</GeometryType><GeometryField encoding="PointFromColumns" x="x" y="y" z="z"/></OGRVRTLayer></OGRVRTDataSource>' \
+  "$work/points.csv" > "$work/points.vrt"
+read -r xmin xmax ymin ymax gw gh radius < "$work/grid.txt"
+/usr/bin/time -v -o "$work/time.txt" gdal_grid -q -a "average:radius1=$radius:radius2=$radius:min_points=1:nodata=-9999" \
+  -txe "$xmin" "$xmax" -tye "$ymax" "$ymin" -outsize "$gw" "$gh" -ot Float32 -l points "$work/points.vrt" "$work/gdal_grid.tif"
+read -r grid_s grid_rss < <(awk -F': ' '/Elapsed \(wall clock\)/ {n = split($2, t, ":"); s = (n == 3) ? t[1] * 3600 + t[2] * 60 + t[3] : t[1] * 60 + t[2]}
+                                   /Maximum resident set size/ {r = $2 / 1024} END {printf "%.2f %.0f\n", s, r}' "$work/time.txt")
+
 gdal_translate -q -srcwin 0 0 2000 2000 "$work/dsm.tif" "$work/cut.tif"
 fuse_rows=""
 for n in 10 25 50; do
@@ -52,10 +79,10 @@ for n in 10 25 50; do
   fuse_rows+="| $n | $s | $r |"$'\n'
 done
 
-python3 - "$results" "$cpu" "$simd" "$threads" "$size" "$dsm_s" "$dsm_rss" "$points" "$fuse_rows" <<'PY'
+python3 - "$results" "$cpu" "$simd" "$threads" "$size" "$dsm_s" "$dsm_rss" "$points" "$fuse_rows" "$grid_s" "$grid_rss" <<'PY'
 import json, statistics, sys
 from collections import defaultdict
-results, cpu, simd, threads, size, dsm_s, dsm_rss, points, fuse_rows = sys.argv[1:]
+results, cpu, simd, threads, size, dsm_s, dsm_rss, points, fuse_rows, grid_s, grid_rss = sys.argv[1:]
 runs = defaultdict(list)
 for line in open(results):
     r = json.loads(line)
@@ -70,6 +97,9 @@ for label in ("memory", "tessera"):
           f"{runs[label][0]['triangulations']} | {med(label, 'seconds') / floor:.2f}x |")
 print(f"same DSM bits: {all(r.get('same', False) for r in runs['tessera'])}")
 print(f"tessera dsm --memory 256M: {dsm_s} s, peak RSS {dsm_rss} MiB, {points} points")
+raster = med("memory", "rasterize_s")
+print(f"rasterization of {runs['memory'][0]['points']} points: the floor's counting sort + medians {raster:.3f} s (one thread); "
+      f"gdal_grid average {grid_s} s, peak RSS {grid_rss} MiB: {float(grid_s) / raster:.0f}x")
 print("| fuse N x 2000^2 at --memory 128M | seconds | peak RSS MiB |")
 print("|---|---|---|")
 print(fuse_rows, end="")

@@ -60,7 +60,7 @@ with open(csv, 'w') as f:
     for x, y, z, r in struct.iter_unpack('<ddff', data[start:]):
         f.write(f'{x:.3f},{y:.3f},{z:.3f}\n')
 g = json.load(open(summary))['grid']; gt = g['geotransform']
-open(grid, 'w').write(f"{gt[0]} {gt[0] + gt[1] * g['width']} {gt[3] + gt[5] * g['height']} {gt[3]} {g['width']} {g['height']} {gt[1] / 2}")
+open(grid, 'w').write(f"{gt[0]} {gt[0] + gt[1] * g['width']} {gt[3] + gt[5] * g['height']} {gt[3]} {g['width']} {g['height']} {gt[1] / 2}\n")
 PY
 printf '<OGRVRTDataSource><OGRVRTLayer name="points"><SrcDataSource>%s</SrcDataSource><GeometryType>wkbPoint</GeometryType><GeometryField encoding="PointFromColumns" x="x" y="y" z="z"/></OGRVRTLayer></OGRVRTDataSource>' \
   "$work/points.csv" > "$work/points.vrt"

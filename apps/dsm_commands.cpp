@@ -23,6 +23,7 @@ void register_dsm_commands(CLI::App& app) {
     double gsd = 0, max_residual = 0, height_margin = 0;
     std::vector<double> mask_values;
     i64 tile = 500, fill_holes = 0;
+    bool cog = false;
     EngineFlags engine;
   };
   auto a = std::make_shared<Args>();
@@ -52,12 +53,14 @@ void register_dsm_commands(CLI::App& app) {
   cmd->add_option("--hillshade", a->hillshade, "Also write a hillshade PNG quicklook of the DSM");
   cmd->add_option("--points", a->points, "Also write the kept points as a binary PLY (x, y, z, residual)");
   cmd->add_option("--tile", a->tile, "DSM tile side in cells")->capture_default_str();
+  cmd->add_flag("--cog", a->cog, "Write Cloud Optimized GeoTIFFs (with overviews)");
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {
     const Stopwatch watch;
     apply_gdal_process_settings(a->engine);
     stereo::PairwiseDsmOptions o;
     o.stream = a->engine.stream(/*uses_gdal=*/true);
+    o.cog = a->cog;
     o.stream.tile_width = o.stream.tile_height = a->tile;
     o.gsd_m = a->gsd;
     if (!a->like.empty()) o.grid = geometry::read_dsm_grid(a->like);

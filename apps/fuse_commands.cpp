@@ -43,6 +43,7 @@ void register_fuse_commands(CLI::App& app) {
     std::string list, out, counts, nmad, like, hillshade;
     int min_count = 1;
     i64 tile = 500;
+    bool cog = false;
     EngineFlags engine;
   };
   auto a = std::make_shared<Args>();
@@ -56,6 +57,7 @@ void register_fuse_commands(CLI::App& app) {
   cmd->add_option("--hillshade", a->hillshade, "Also write a hillshade PNG quicklook of the fused DSM");
   cmd->add_option("--min-count", a->min_count, "Cells with fewer valid heights stay NaN")->capture_default_str();
   cmd->add_option("--tile", a->tile, "Tile side in cells (the engine shrinks it for many inputs)")->capture_default_str();
+  cmd->add_flag("--cog", a->cog, "Write Cloud Optimized GeoTIFFs (with overviews)");
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {
     const Stopwatch watch;
@@ -74,6 +76,7 @@ void register_fuse_commands(CLI::App& app) {
     raster::set_gdal_cache_bytes(std::min<std::int64_t>(a->engine.gdal_cache_bytes(), 4 * MiB));
     stereo::FuseOptions o;
     o.stream = a->engine.stream(/*uses_gdal=*/true);
+    o.cog = a->cog;
     o.stream.tile_width = o.stream.tile_height = a->tile;
     o.min_count = a->min_count;
     if (!a->like.empty()) o.grid = geometry::read_dsm_grid(a->like);

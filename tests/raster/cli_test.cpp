@@ -234,7 +234,7 @@ TEST(Cli, DsmNeedsOnlyTheRectifyFolderAndTheDisparityAndFuses) {
   // The images are moved away: the folder must not need them.
   fs::rename(dir / "aoi" / "images", dir / "aoi" / "moved");
   r = run(dir, "dsm '" + rect + "' '" + (dir / "disp.tif").string() + "' --out '" + (dir / "dsm.tif").string() +
-                   "' --counts '" + (dir / "counts.tif").string() + "' --fill-holes 16 --memory 64M --threads 2");
+                   "' --counts '" + (dir / "counts.tif").string() + "' --fill-holes 16 --cog --memory 64M --threads 2");
   ASSERT_EQ(r.code, 0) << r.err;
   const nlohmann::json line = nlohmann::json::parse(r.out);
   EXPECT_GT(line["points"].get<long long>(), 10000);
@@ -242,6 +242,9 @@ TEST(Cli, DsmNeedsOnlyTheRectifyFolderAndTheDisparityAndFuses) {
   EXPECT_LE(line["peak_rss_mb"].get<double>(), 64 + 200);
   EXPECT_EQ(line["grid"]["utm_epsg"].get<int>(), config["utm_epsg"].get<int>());
   for (const char* f : {"dsm.tif", "dsm.json", "counts.tif"}) EXPECT_TRUE(fs::exists(dir / f)) << f;
+  // --cog: GDAL's own reader sees the COG layout.
+  const std::string info = "gdalinfo '" + (dir / "dsm.tif").string() + "' | grep -q 'LAYOUT=COG'";
+  EXPECT_EQ(std::system(info.c_str()), 0);
   const nlohmann::json written = nlohmann::json::parse(slurp(dir / "dsm.json"));
   EXPECT_EQ(written["points"], line["points"]);
   // Fusing the DSM with itself keeps its cells, with two heights each.

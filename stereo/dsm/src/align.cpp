@@ -1,7 +1,5 @@
 #include "tessera/stereo/align.hpp"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <cmath>
 #include <limits>

@@ -13,19 +13,25 @@ namespace fs = std::filesystem;
 
 std::unique_ptr<ChipFile> scratch_chip(const fs::path& out, const std::string& tag, const geometry::DsmGrid& grid,
                                        PixelType type) {
+  return scratch_chip(out, tag, grid.width, grid.height, type);
+}
+
+std::unique_ptr<ChipFile> scratch_chip(const fs::path& out, const std::string& tag, i64 width, i64 height,
+                                       PixelType type) {
   const fs::path dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
   fs::create_directories(dir);
   ChipInfo info;
-  info.width = grid.width;
-  info.height = grid.height;
+  info.width = width;
+  info.height = height;
   info.type = type;
   info.block_width = info.block_height = 256;
   return ChipFile::create(dir / (out.filename().string() + "." + tag + "-" + std::to_string(::getpid()) + ".chip"), info);
 }
 
 void export_on_grid(const ChipFile& chip, const geometry::DsmGrid& grid, const fs::path& path, const Metadata& extra,
-                    std::optional<double> nodata, int threads) {
+                    std::optional<double> nodata, int threads, bool cog) {
   raster::GeoTiffOptions tiff;
+  tiff.cog = cog;
   tiff.metadata = grid.metadata();
   tiff.metadata.insert(tiff.metadata.end(), extra.begin(), extra.end());
   tiff.nodata = nodata;

@@ -1,7 +1,5 @@
 #include "tessera/stereo/fuse.hpp"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -303,14 +301,14 @@ FuseSummary write_fused_dsm(const std::vector<fs::path>& paths, const fs::path& 
   const int threads = options.stream.resolved_threads();
   const double nan = std::numeric_limits<double>::quiet_NaN();
   dsm_files::export_on_grid(*heights, grid, out, {{"height_convention", "median of the inputs' valid heights (m), NaN = none"}},
-                            nan, threads);
+                            nan, threads, options.cog);
   if (nmad)
     dsm_files::export_on_grid(*nmad, grid, nmad_out,
                               {{"nmad_convention", "1.4826 x median |h - median| of the inputs' heights (m), NaN = none"}},
-                              nan, threads);
+                              nan, threads, options.cog);
   if (counts)
     dsm_files::export_on_grid(*counts, grid, count_out, {{"count_convention", "valid input heights per cell"}}, std::nullopt,
-                              threads);
+                              threads, options.cog);
   dsm_files::write_summary(out, s.to_json());
   return s;
 }

@@ -1,7 +1,5 @@
 #include "tessera/stereo/hillshade.hpp"
 
-#include <unistd.h>
-
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -10,6 +8,7 @@
 #include "tessera/core/error.hpp"
 #include "tessera/core/kernel.hpp"
 #include "tessera/raster/quicklook.hpp"
+#include "tessera/stereo/dsm_files.hpp"
 
 namespace tessera::stereo {
 
@@ -45,12 +44,7 @@ StreamSummary hillshade(const RasterSource& heights, double dx, double dy, Raste
 void write_hillshade_png(const RasterSource& heights, double dx, double dy, const std::filesystem::path& png,
                          const StreamOptions& stream_options) {
   const RasterInfo info = heights.info();
-  ChipInfo ci;
-  ci.width = info.width;
-  ci.height = info.height;
-  ci.type = PixelType::F32;
-  const std::filesystem::path dir = png.has_parent_path() ? png.parent_path() : std::filesystem::path(".");
-  auto chip = ChipFile::create(dir / (png.filename().string() + ".shade-" + std::to_string(::getpid()) + ".chip"), ci);
+  auto chip = dsm_files::scratch_chip(png, "shade", info.width, info.height, PixelType::F32);
   StreamOptions so = stream_options;
   so.extent = Rect{0, 0, info.width, info.height};
   hillshade(heights, dx, dy, *chip, so);

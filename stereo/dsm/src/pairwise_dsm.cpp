@@ -262,10 +262,10 @@ PairwiseDsmSummary write_pairwise_dsm(const RectifiedPair& pair, const fs::path&
                             {{"height_convention", "metres above the WGS84 ellipsoid, NaN = no point"},
                              {"cell_statistic", to_string(options.statistic)},
                              {"rectified_pair", pair.dir.string()}},
-                            std::numeric_limits<double>::quiet_NaN(), threads);
+                            std::numeric_limits<double>::quiet_NaN(), threads, options.cog);
   if (counts)
     dsm_files::export_on_grid(*counts, grid, count_out, {{"count_convention", "kept points per cell (saturating at 65535)"}},
-                              std::nullopt, threads);
+                              std::nullopt, threads, options.cog);
   dsm_files::write_summary(out, s.to_json());
   return s;
 }

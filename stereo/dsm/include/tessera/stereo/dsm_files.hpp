@@ -19,15 +19,18 @@
 
 namespace tessera::stereo::dsm_files {
 
-// A scratch chip of the grid's size beside `out`.
+// A scratch chip of the grid's size (or width x height) beside `out`.
 std::unique_ptr<ChipFile> scratch_chip(const std::filesystem::path& out, const std::string& tag,
                                        const geometry::DsmGrid& grid, PixelType type);
+std::unique_ptr<ChipFile> scratch_chip(const std::filesystem::path& out, const std::string& tag, i64 width, i64 height,
+                                       PixelType type);
 
 // Exports `chip` as a tiled GeoTIFF at `path` with the grid's georeferencing,
 // the given extra metadata items and nodata (NaN for heights; none for
-// counts), compressed on `threads` threads.
+// counts), compressed on `threads` threads; a Cloud Optimized GeoTIFF
+// (with overviews) when `cog`.
 void export_on_grid(const ChipFile& chip, const geometry::DsmGrid& grid, const std::filesystem::path& path,
-                    const Metadata& extra, std::optional<double> nodata, int threads);
+                    const Metadata& extra, std::optional<double> nodata, int threads, bool cog = false);
 
 // The summary at out with the extension .json.
 void write_summary(const std::filesystem::path& out, const nlohmann::json& summary);

@@ -42,6 +42,7 @@ namespace tessera::stereo {
 struct FuseOptions {
   std::optional<geometry::DsmGrid> grid;  // empty: the inputs' union on the first input's cells
   int min_count = 1;                      // cells with fewer valid heights stay NaN (>= 1)
+  bool cog = false;                       // write_fused_dsm(): Cloud Optimized GeoTIFFs
   StreamOptions stream;
   void validate() const;
 };

@@ -88,6 +88,7 @@ struct PairwiseDsmOptions {
   // binary little-endian PLY, per vertex double x (easting), double y
   // (northing), float z (height), float residual (px), in DSM tile order.
   std::filesystem::path points_ply;
+  bool cog = false;                 // write_pairwise_dsm(): Cloud Optimized GeoTIFFs
   StreamOptions stream;             // DSM tile size, threads, memory budget
   void validate() const;            // InputError naming the option (the stream's too)
 };

@@ -9,6 +9,7 @@
 #include "tessera/geometry/rpc_fit.hpp"
 #include "tessera/geometry/synth/pushbroom_camera.hpp"
 #include "tessera/geometry/synth/random.hpp"
+#include "input_error.hpp"
 
 namespace tessera::geometry {
 namespace {
@@ -80,16 +81,7 @@ TEST(RpcFit, RecoversARationalCameraExactly) {
   EXPECT_LT(fit.summary.check_max_px, 1e-4);
 }
 
-// The message of the InputError that f throws ("" when it throws none).
-template <class F>
-std::string input_error(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.message();
-  }
-  return "";
-}
+using testing::input_error;
 
 TEST(RpcFit, BadInputIsAnInputError) {
   const auto cam = [](double lon, double lat, double h) { return Eigen::Vector2d(lon, lat); };

@@ -10,6 +10,7 @@
 
 #include "tessera/core/error.hpp"
 #include "tessera/geometry/synth/pushbroom_camera.hpp"
+#include "input_error.hpp"
 
 namespace tessera::geometry::synth {
 namespace {
@@ -121,16 +122,7 @@ TEST(SynthPushbroomCamera, JitterBendsTheEpipolarCurves) {
   EXPECT_LT(dev_jitter, 2.0);
 }
 
-// The message of the InputError that f throws ("" when it throws none).
-template <class F>
-std::string input_error(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.message();
-  }
-  return "";
-}
+using testing::input_error;
 
 TEST(SynthPushbroomCamera, BadOptionsAreInputErrors) {
   PushbroomOptions o = camera_options(10, 0, false);

@@ -19,6 +19,7 @@
 #include "tessera/geometry/rpc_fit.hpp"
 #include "tessera/geometry/synth/render.hpp"
 #include "tessera/geometry/synth/render_steps.hpp"
+#include "input_error.hpp"
 
 namespace tessera::geometry::synth {
 namespace {
@@ -175,16 +176,7 @@ TEST(SynthRender, IndependentOfTilesAndThreads) {
   EXPECT_LT(shadow_share, 0.5);
 }
 
-// The message of the InputError that f throws ("" when it throws none).
-template <class F>
-std::string input_error(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.message();
-  }
-  return "";
-}
+using testing::input_error;
 
 TEST(SynthRender, SunPositionAndBadOptions) {
   // Jacksonville, summer solstice, solar noon (~17:27 UTC): elevation 90 - (30.3 - 23.4).

@@ -9,6 +9,7 @@
 
 #include "tessera/core/error.hpp"
 #include "tessera/geometry/synth/scene.hpp"
+#include "input_error.hpp"
 
 namespace tessera::geometry::synth {
 namespace {
@@ -127,16 +128,7 @@ TEST(SynthScene, AlbedoHasTextureAndWeakTextureAreas) {
   EXPECT_LT(static_cast<double>(textured) / windows, 0.80);
 }
 
-// The message of the InputError that f throws ("" when it throws none).
-template <class F>
-std::string input_error(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.message();
-  }
-  return "";
-}
+using testing::input_error;
 
 TEST(SynthScene, BadOptionsAreInputErrors) {
   SceneOptions o;

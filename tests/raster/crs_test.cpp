@@ -11,21 +11,14 @@
 #include <vector>
 
 #include "tessera/core/error.hpp"
+#include "input_error.hpp"
 
 using namespace tessera;
 using namespace tessera::raster;
 
 namespace {
 
-template <class F>
-std::string input_error_of(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "";
-}
+using tessera::testing::input_error;
 
 TEST(CrsTransform, UtmKnownPointsLongitudeFirst) {
   const CrsTransform utm("EPSG:32631", "test");
@@ -63,7 +56,7 @@ TEST(CrsTransform, RoundTripFromWkt) {
     EXPECT_NEAR(y[i], y0[i], 1e-10);
   }
   std::vector<double> short_y(3);
-  EXPECT_NE(input_error_of([&] { t.from_wgs84(x, short_y); }).find("reunion.tif"), std::string::npos);
+  EXPECT_NE(input_error([&] { t.from_wgs84(x, short_y); }).find("reunion.tif"), std::string::npos);
 }
 
 TEST(CrsTransform, PointsProjCannotTransformComeBackNan) {
@@ -111,9 +104,9 @@ TEST(CrsTransform, UtmZoneWkt) {
 }
 
 TEST(CrsTransform, BadDefinitionsNameTheSource) {
-  EXPECT_NE(input_error_of([] { CrsTransform("not a crs", "dem.tif"); }).find("dem.tif"), std::string::npos);
-  EXPECT_NE(input_error_of([] { CrsTransform("", "dem.tif"); }).find("dem.tif"), std::string::npos);
-  EXPECT_NE(input_error_of([] { describe_crs("EPSG:999999", "dsm.tif"); }).find("dsm.tif"), std::string::npos);
+  EXPECT_NE(input_error([] { CrsTransform("not a crs", "dem.tif"); }).find("dem.tif"), std::string::npos);
+  EXPECT_NE(input_error([] { CrsTransform("", "dem.tif"); }).find("dem.tif"), std::string::npos);
+  EXPECT_NE(input_error([] { describe_crs("EPSG:999999", "dsm.tif"); }).find("dsm.tif"), std::string::npos);
 }
 
 }  // namespace

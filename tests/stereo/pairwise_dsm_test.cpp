@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include "input_error.hpp"
 #include "temp_dir.hpp"
 #include "test_data.hpp"
 
@@ -578,16 +579,7 @@ TEST(PairwiseDsm, CellStatistics) {
   EXPECT_THROW(parse_cell_statistic("mean"), InputError);
 }
 
-// The message of the InputError that f throws ("" when it throws none).
-template <class F>
-std::string input_error(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::input_error;
 
 TEST(PairwiseDsm, BadInputIsAnInputErrorNamingIt) {
   const MatchedAoi& m = matched_aoi();

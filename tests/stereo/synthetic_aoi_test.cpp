@@ -19,6 +19,7 @@
 #include "tessera/geometry/rpc.hpp"
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/stereo/synthetic_aoi.hpp"
+#include "input_error.hpp"
 
 namespace tessera::stereo {
 namespace {
@@ -166,16 +167,7 @@ TEST(SyntheticAoi, NoBiasWritesTheTrueRpcsAndTheSameScene) {
   }
 }
 
-// The message of the InputError that f throws ("" when it throws none).
-template <class F>
-std::string input_error(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.message();
-  }
-  return "";
-}
+using testing::input_error;
 
 TEST(SyntheticAoi, BadOptionsAreInputErrors) {
   SyntheticAoiOptions o;

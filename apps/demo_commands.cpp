@@ -4,12 +4,14 @@
 //   synthetic scene (geometry/synth) -> two jittered pushbroom images with
 //   RPCs fitted to their cameras -> tile-to-chip rectification with the
 //   paper's accuracy evaluation -> SGM disparity (per-tile disparity ranges
-//   from the rectification plan, --ranges) -> quicklooks -> summary
+//   from the rectification plan, --ranges) -> the pair's DSM on the scene's
+//   grid, against the scene's true DSM -> quicklooks -> summary
 //
 // Everything streams through the engine under --memory. Output folder:
 //   images/ref.tif, images/sec.tif     rendered 11-bit images with RPC tags
 //   rectified/...                      see stereo/rectify.hpp
 //   disparity.tif                      float32, NaN invalid, D = x_sec - x_ref
+//   dsm.tif, dsm.json                  the pairwise DSM (stereo/dsm/pairwise_dsm.hpp)
 //   quicklooks/*.png (+ .json legends)
 //   summary.json                       figures, timings, peak memory
 #include <sys/resource.h>
@@ -37,6 +39,8 @@
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/raster/quicklook.hpp"
 #include "tessera/stereo/matcher.hpp"
+#include "tessera/stereo/hillshade.hpp"
+#include "tessera/stereo/pairwise_dsm.hpp"
 #include "tessera/stereo/rectify.hpp"
 
 namespace tessera::app {
@@ -193,6 +197,70 @@ stereo::MatchSummary match_rectified(const stereo::RectificationPlan& plan, cons
 // The fraction of the rectified reference's image pixels that have a
 // disparity: the rectified frame is rotated, and its corners hold no pixels
 // of the reference at all.
+// The pairwise DSM of the rectified pair on the scene's grid (small holes
+// filled), and its height errors against the scene's true DSM: the median
+// and 90th percentile of |dh| over the cells it has (a streamed histogram,
+// 1 cm bins to 20 m).
+struct DemoDsm {
+  stereo::PairwiseDsmSummary summary;
+  double median_abs_dh = 0, p90_abs_dh = 0;
+};
+
+DemoDsm dsm_against_truth(const synth::Scene& scene, const synth::SceneRaster& truth, const fs::path& out,
+                          const StreamOptions& so) {
+  stereo::PairwiseDsmOptions o;
+  geometry::DsmGrid grid;
+  grid.zone = scene.projection().zone();
+  grid.e0 = scene.origin_easting();
+  grid.n0 = scene.origin_northing();
+  grid.dx = scene.gsd();
+  grid.dy = -scene.gsd();
+  grid.width = scene.width();
+  grid.height = scene.height();
+  o.grid = grid;
+  o.fill_holes_cells = 64;
+  o.stream = so;
+  o.stream.memory_budget = step_budget(so);
+  DemoDsm d;
+  d.summary = stereo::write_pairwise_dsm(stereo::read_rectified_pair(out / "rectified"), out / "disparity.tif",
+                                         out / "dsm.tif", {}, o);
+  constexpr int kBins = 2000;
+  constexpr double kBin = 0.01;
+  struct Errors {
+    std::vector<i64> bins = std::vector<i64>(kBins + 1, 0);
+    void operator+=(const Errors& e) {
+      for (std::size_t k = 0; k < bins.size(); ++k) bins[k] += e.bins[k];
+    }
+  };
+  Kernel<Errors> compare{
+      .spec = {.name = "demo_dsm_errors", .inputs = {{.name = "dsm"}, {.name = "truth"}}},
+      .run = [](const auto& ctx, const TileInputs& in, const TileOutputs&) {
+        Errors e;
+        const View<const float> dsm = in.get<float>(0), t = in.get<float>(1);
+        for (i64 y = ctx.tile.core.y; y < ctx.tile.core.bottom(); ++y)
+          for (i64 x = ctx.tile.core.x; x < ctx.tile.core.right(); ++x)
+            if (std::isfinite(dsm(x, y)) && std::isfinite(t(x, y)))
+              ++e.bins[static_cast<std::size_t>(std::min(double(kBins), std::floor(std::abs(dsm(x, y) - t(x, y)) / kBin)))];
+        return e;
+      }};
+  const auto heights = raster::GdalSource::open(out / "dsm.tif");
+  StreamOptions cso = so;
+  cso.extent = grid.extent();
+  const Errors e = stream(compare, {heights.get(), &truth}, {}, cso).summary;
+  i64 total = 0, seen = 0;
+  for (const i64 c : e.bins) total += c;
+  for (std::size_t k = 0; k < e.bins.size() && total > 0; ++k) {
+    seen += e.bins[k];
+    if (d.median_abs_dh == 0 && 2 * seen >= total) d.median_abs_dh = (double(k) + 0.5) * kBin;
+    if (10 * seen >= 9 * total) {
+      d.p90_abs_dh = (double(k) + 0.5) * kBin;
+      break;
+    }
+  }
+  stereo::write_hillshade_png(*heights, grid.dx, grid.dy, out / "quicklooks" / "dsm_hillshade.png", so);
+  return d;
+}
+
 double density_in_image(const RasterSource& left, const RasterSource& disparity, const StreamOptions& so) {
   struct Density {
     i64 image = 0, matched = 0;
@@ -259,7 +327,13 @@ void run_demo(const DemoArgs& a) {
   auto disparity = raster::GdalSource::open(out / "disparity.tif");
   const double density = density_in_image(*left, *disparity, so);
 
-  // 5. Quicklooks.
+  // 5. The pair's DSM against the scene's.
+  step.restart();
+  const DemoDsm dsm_result = dsm_against_truth(scene, dsm, out, so);
+  log.done("dsm", step);
+  std::cout << "dsm: " << dsm_result.summary.brief() << "\n";
+
+  // 6. Quicklooks.
   step.restart();
   raster::QuicklookOptions gray;
   raster::write_quicklook(*left, out / "quicklooks" / "ref_rect.png", gray);
@@ -271,7 +345,7 @@ void run_demo(const DemoArgs& a) {
   fs::remove(out / "images" / "ref.chip");
   fs::remove(out / "images" / "sec.chip");
 
-  // 6. Summary.
+  // 7. Summary.
   log.timings()["total"] = total.seconds();
   const double valid = double(ms.valid) / double(ms.width * ms.height);
   nlohmann::json summary = {
@@ -307,6 +381,9 @@ void run_demo(const DemoArgs& a) {
       {"disparity_valid_fraction", valid},
       {"disparity_density_in_image", density},
       {"sgm_mde_per_s", ms.mde_per_s()},
+      {"dsm", {{"cells", dsm_result.summary.cells}, {"completeness", dsm_result.summary.completeness},
+               {"points", dsm_result.summary.points}, {"median_abs_dh_m", dsm_result.median_abs_dh},
+               {"p90_abs_dh_m", dsm_result.p90_abs_dh}, {"residual_median_px", dsm_result.summary.residual_median_px}}},
       {"seconds", log.timings()},
       {"memory_by_step", log.memory()},
       {"peak_rss_mb", peak_rss_mib()}};
@@ -323,8 +400,10 @@ void run_demo(const DemoArgs& a) {
             << (a.ranges == "chip" ? std::string("chip-wide, matches") : "per tile from " + a.ranges + ": " +
                     std::to_string(ms.ranges.narrowest) + ".." + std::to_string(ms.ranges.widest) + " disparities")
             << "), " << 100 * density << "% of the image matched\n"
+            << "  DSM vs true DSM     median |dh| " << dsm_result.median_abs_dh << " m, p90 " << dsm_result.p90_abs_dh
+            << " m, " << 100 * dsm_result.summary.completeness << "% of the scene's cells\n"
             << "  time                " << total.seconds() << " s (render " << log.seconds("render") << ", rectify "
-            << log.seconds("rectify") << ", match " << log.seconds("match") << ")\n"
+            << log.seconds("rectify") << ", match " << log.seconds("match") << ", dsm " << log.seconds("dsm") << ")\n"
             << "  peak memory         " << peak_rss_mib() << " MiB (--memory " << a.engine.memory_bytes() / MiB
             << " MiB)\n"
             << "  outputs             " << fs::absolute(out).string() << "\n";
@@ -333,7 +412,7 @@ void run_demo(const DemoArgs& a) {
 }  // namespace
 
 void register_demo_commands(CLI::App& app) {
-  auto* cmd = app.add_subcommand("demo", "The main job on a synthetic AOI: render, rectify, match, report");
+  auto* cmd = app.add_subcommand("demo", "The main job on a synthetic AOI: render, rectify, match, DSM, report");
   auto a = std::make_shared<DemoArgs>();
   cmd->add_option("--out", a->out, "Output folder")->capture_default_str();
   cmd->add_option("--size", a->size, "Image side in pixels")->capture_default_str();

@@ -61,7 +61,7 @@ inline constexpr std::array<PluginCommand, 11> kGdalCommands{{
     {"fuse", "Median fusion of DSMs (per cell), with count and NMAD rasters"},
     {"align", "Align a LiDAR DSM to a fused DSM (dx, dy, dz) and resample it onto its grid"},
     {"lidar", "Rasterize a LAS point cloud: the highest point per cell of a UTM grid"},
-    {"demo", "The main job on a synthetic AOI: render, rectify, match, report"},
+    {"demo", "The main job on a synthetic AOI: render, rectify, match, DSM, report"},
 }};
 // The bench kernels libtessera-gdal.so registers (sorted), for `bench --help`;
 // `tessera bench K` loads the library for any K the executable lacks.

@@ -25,6 +25,7 @@
 #include "tessera/core/error.hpp"
 #include "tessera/geometry/raycast.hpp"
 #include "tessera/raster/gdal_io.hpp"
+#include "tessera/raster/xy_map.hpp"
 #include "tessera/stereo/align.hpp"
 #include "tessera/stereo/dsm_steps.hpp"
 #include "tessera/stereo/fuse.hpp"
@@ -567,6 +568,59 @@ TEST(PairwiseDsm, ExportsTheKeptPointsAsPly) {
     ASSERT_LE(p.residual_px, s.residual_threshold_px);
   }
   for (const auto& e : fs::directory_iterator(m.dir)) EXPECT_EQ(e.path().filename().string().find(".points-"), std::string::npos);
+}
+
+TEST(PairwiseDsm, ExactCorrespondencesTriangulateOntoTheTrueSurface) {
+  // The chain without the matcher: for rectified reference pixels, the
+  // truth's own correspondence (the ray through the reference map onto the
+  // true DSM, projected into the secondary, through its inverse map) gives
+  // an exact disparity; dsm_steps::triangulate_pixel must put that pixel's
+  // point back on the ray's hit. Also measured: SGM's disparities against
+  // the exact ones (the matcher's bias, reported).
+  const MatchedAoi& m = matched_aoi();
+  const geometry::Dsm truth = geometry::read_dsm(m.aoi / "truth" / "dsm.tif");
+  const Image<float> rmx = raster::read_image<float>(m.pair.ref_map(), 0), rmy = raster::read_image<float>(m.pair.ref_map(), 1);
+  const Image<float> smx = raster::read_image<float>(m.pair.sec_map(), 0), smy = raster::read_image<float>(m.pair.sec_map(), 1);
+  const Image<float> six = raster::read_image<float>(m.pair.sec_invmap(), 0), siy = raster::read_image<float>(m.pair.sec_invmap(), 1);
+  const Image<float> sgm = raster::read_image<float>(m.disparity);
+  std::vector<double> xs, ys;
+  std::vector<std::pair<i64, i64>> pixels;
+  for (i64 y = 8; y < rmx.height() - 8; y += 7)
+    for (i64 x = 8; x < rmx.width() - 8; x += 7)
+      if (std::isfinite(rmx(x, y))) xs.push_back(rmx(x, y)), ys.push_back(rmy(x, y)), pixels.emplace_back(x, y);
+  std::vector<geometry::RayHit> hits(xs.size());
+  geometry::raycast_many(m.pair.reference.rpc, truth, xs, ys, hits);
+  PairwiseDsmOptions o;
+  const dsm_steps::PairGeometry geo =
+      dsm_steps::pair_geometry(m.pair, geometry::read_dsm_grid(m.aoi / "truth" / "dsm.tif"), ValueRange{}, o);
+  std::vector<double> err3d, dy, sgm_minus_exact_e, sgm_minus_exact;
+  for (std::size_t k = 0; k < hits.size(); ++k) {
+    if (!hits[k].ok()) continue;
+    const auto [x, y] = pixels[k];
+    const Eigen::Vector2d q = m.pair.secondary.rpc.project(hits[k].lon, hits[k].lat, hits[k].h);
+    const auto r = raster::sample_map_bilinear(six.cview(), siy.cview(), q.x(), q.y());
+    if (!std::isfinite(r[0])) continue;
+    const double d_exact = r[0] - double(x);
+    dy.push_back(r[1] - double(y));
+    dsm_steps::GroundPoint pt;
+    if (!dsm_steps::triangulate_pixel(geo, x, y, static_cast<float>(d_exact), rmx.cview(), rmy.cview(), smx.cview(),
+                                      smy.cview(), pt))
+      continue;
+    err3d.push_back(std::hypot(pt.easting - hits[k].easting, pt.northing - hits[k].northing, pt.h - hits[k].h));
+    if (std::isfinite(sgm(x, y))) sgm_minus_exact.push_back(double(sgm(x, y)) - d_exact);
+  }
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+    return v[v.size() / 2];
+  };
+  std::vector<double> abs_dy;
+  for (const double v : dy) abs_dy.push_back(std::abs(v));
+  ASSERT_GT(err3d.size(), 5000u);
+  std::printf("exact correspondences: %zu pixels, median 3D error %.4f m; rectified rows |q_y - p_y| median %.4f px; "
+              "SGM - exact disparity: median %.3f px over %zu pixels\n",
+              err3d.size(), median(err3d), median(abs_dy), median(sgm_minus_exact), sgm_minus_exact.size());
+  EXPECT_LT(median(err3d), 0.02);
+  EXPECT_LT(median(abs_dy), 0.05);
 }
 
 TEST(PairwiseDsm, CellStatistics) {

@@ -414,10 +414,13 @@ TEST(PairwiseDsm, LidarShiftRecoveredByAlignment) {
   // The generator's LiDAR is the true DSM shifted by truth.json's
   // lidar_shift_m, with noise and gaps. Against the true DSM the search must
   // find that shift to a centimetre; against the fused stereo DSM to 0.1 m in
-  // y and 0.05 m in z. In x the fused DSM itself sits 0.1 to 0.15 m east of
-  // the truth (every pair shows it; the true DSM does not): a disagreement
-  // between the synthetic images and their RPCs along the image rows that the
-  // ground-truth issue investigates, so x is held to 0.2 m here.
+  // y and 0.05 m in z. In x it lands 0.15 m off: aligned to the true DSM the
+  // stereo DSMs themselves sit 0.1-0.15 m off, in a direction that changes
+  // with the pair (pair 01-02: 0.11 m south; the fused DSM: 0.14 m east),
+  // while exact correspondences through the same chain land within 2 mm
+  // (ExactCorrespondencesTriangulateOntoTheTrueSurface) and SGM's disparities
+  // are unbiased: the matcher's fattened building edges along each pair's
+  // epipolar direction, so x is held to 0.2 m here.
   const fs::path& dir = fused_aoi();
   std::ifstream in(dir / "aoi" / "truth" / "truth.json");
   const nlohmann::json truth = nlohmann::json::parse(in);

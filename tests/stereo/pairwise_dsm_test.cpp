@@ -414,13 +414,14 @@ TEST(PairwiseDsm, LidarShiftRecoveredByAlignment) {
   // The generator's LiDAR is the true DSM shifted by truth.json's
   // lidar_shift_m, with noise and gaps. Against the true DSM the search must
   // find that shift to a centimetre; against the fused stereo DSM to 0.1 m in
-  // y and 0.05 m in z. In x it lands 0.15 m off: aligned to the true DSM the
-  // stereo DSMs themselves sit 0.1-0.15 m off, in a direction that changes
-  // with the pair (pair 01-02: 0.11 m south; the fused DSM: 0.14 m east),
-  // while exact correspondences through the same chain land within 2 mm
+  // y and 0.05 m in z. In x it lands 0.15 m off: every pair's DSM sits
+  // 0.10-0.16 m east of the true DSM, with heights unbiased, while exact
+  // correspondences through the same chain land within 2 mm
   // (ExactCorrespondencesTriangulateOntoTheTrueSurface) and SGM's disparities
-  // are unbiased: the matcher's fattened building edges along each pair's
-  // epipolar direction, so x is held to 0.2 m here.
+  // are unbiased against them; leaving building edges out of the cost does
+  // not move it. Both rectified synthetic images seem displaced against their
+  // maps, i.e. the images against their RPCs (the ground-truth issue's
+  // renderer check), so x is held to 0.2 m here.
   const fs::path& dir = fused_aoi();
   std::ifstream in(dir / "aoi" / "truth" / "truth.json");
   const nlohmann::json truth = nlohmann::json::parse(in);

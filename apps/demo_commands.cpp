@@ -209,14 +209,7 @@ struct DemoDsm {
 DemoDsm dsm_against_truth(const synth::Scene& scene, const synth::SceneRaster& truth, const fs::path& out,
                           const StreamOptions& so) {
   stereo::PairwiseDsmOptions o;
-  geometry::DsmGrid grid;
-  grid.zone = scene.projection().zone();
-  grid.e0 = scene.origin_easting();
-  grid.n0 = scene.origin_northing();
-  grid.dx = scene.gsd();
-  grid.dy = -scene.gsd();
-  grid.width = scene.width();
-  grid.height = scene.height();
+  const geometry::DsmGrid grid = scene.grid();
   o.grid = grid;
   o.fill_holes_cells = 64;
   o.stream = so;

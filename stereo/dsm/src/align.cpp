@@ -155,8 +155,7 @@ Evaluation evaluate(Sampler& s, double dx, double dy, double clip, i64& evaluati
   s.differences(dx, dy);
   Evaluation e;
   if (s.d.size() < 100) return e;
-  std::vector<double> copy = s.d;
-  e.dz = median_of(copy);
+  e.dz = median_of(s.d);  // reorders s.d; the sum below does not care
   double sum = 0;
   for (const double v : s.d) sum += std::min(std::abs(v - e.dz), clip);
   e.cost = sum / double(s.d.size());

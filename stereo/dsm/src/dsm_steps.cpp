@@ -454,16 +454,9 @@ StreamResult<GatherSummary> gather_dsm(const PairGeometry& geo, const RasterSour
             const std::int32_t a = st.offsets[k], b = st.offsets[k + 1];
             const float v = cell_value(std::span<float>(st.sorted.data() + a, static_cast<std::size_t>(b - a)), statistic);
             dst(x, y) = v;
-            if (std::isfinite(v)) {
-              ++sum.heights.count;
-              sum.heights.min = std::min(sum.heights.min, double(v));
-              sum.heights.max = std::max(sum.heights.max, double(v));
-              sum.heights.sum += v;
-            } else {
-              ++sum.heights.invalid;
-            }
             if (with_counts) count_view(x, y) = static_cast<std::uint16_t>(std::min<std::int32_t>(b - a, 65535));
           }
+        sum.heights = value_range(View<const float>(dst));
         return sum;
       }};
   std::vector<const RasterSource*> inputs{&disparity, &ref_map, &sec_map};

@@ -146,26 +146,22 @@ LasHeader read_las_header(const fs::path& path) {
     if (id == 2112) wkt.assign(data.begin(), std::find(data.begin(), data.end(), '\0'));
     if (id == 34735) geokeys = crs_of_geokeys(data);
   };
-  std::uint64_t at = header_size;
-  for (std::uint32_t k = 0; k < vlrs && at + 54 <= size; ++k) {
-    unsigned char v[54];
-    file.read(at, v, sizeof v, "variable length record");
-    char user[17] = {};
-    std::memcpy(user, v + 2, 16);
-    const std::uint16_t length = get<std::uint16_t>(v + 20);
-    take(user, get<std::uint16_t>(v + 18), at + 54, length);
-    at += 54 + length;
-  }
-  at = evlr_start;
-  for (std::uint32_t k = 0; k < evlrs && at > 0 && at + 60 <= size; ++k) {
-    unsigned char v[60];
-    file.read(at, v, sizeof v, "extended variable length record");
-    char user[17] = {};
-    std::memcpy(user, v + 2, 16);
-    const std::uint64_t length = get<std::uint64_t>(v + 20);
-    take(user, get<std::uint16_t>(v + 18), at + 60, length);
-    at += 60 + length;
-  }
+  // The records from `at`: user id at +2 (16 chars), record id at +18, the
+  // data's length at +20 (16 bits; 64 in the extended records of 1.4).
+  auto scan = [&](std::uint64_t at, std::uint32_t count, bool extended) {
+    const std::uint64_t header = extended ? 60 : 54;
+    for (std::uint32_t k = 0; k < count && at > 0 && at + header <= size; ++k) {
+      unsigned char v[60];
+      file.read(at, v, static_cast<std::size_t>(header), extended ? "extended variable length record" : "variable length record");
+      char user[17] = {};
+      std::memcpy(user, v + 2, 16);
+      const std::uint64_t length = extended ? get<std::uint64_t>(v + 20) : get<std::uint16_t>(v + 20);
+      take(user, get<std::uint16_t>(v + 18), at + header, length);
+      at += header + length;
+    }
+  };
+  scan(header_size, vlrs, false);
+  scan(evlr_start, evlrs, true);
   hd.crs = !wkt.empty() ? wkt : geokeys;
   if (hd.crs.empty())
     fail_input(name, ": the point cloud has no CRS (neither an OGC WKT nor a GeoTIFF-keys record of LASF_Projection); "

@@ -119,9 +119,6 @@ nlohmann::json PairwiseDsmSummary::to_json() const {
 
 namespace {
 
-PairwiseDsmSummary pairwise_dsm_exporting(const RectifiedPair& pair, const RasterSource& disparity, ChipFile& heights,
-                                          ChipFile* counts, const PairwiseDsmOptions& options, const fs::path* point_dir);
-
 // The tiles' point files of `dir`, in tile order, as one binary PLY at
 // `out` (published atomically); the folder is removed.
 void write_points_ply(const fs::path& dir, i64 tiles, i64 points, const fs::path& out) {
@@ -149,15 +146,6 @@ void write_points_ply(const fs::path& dir, i64 tiles, i64 points, const fs::path
   std::error_code ec;
   fs::remove_all(dir, ec);
 }
-
-}  // namespace
-
-PairwiseDsmSummary pairwise_dsm(const RectifiedPair& pair, const RasterSource& disparity, ChipFile& heights,
-                                ChipFile* counts, const PairwiseDsmOptions& options) {
-  return pairwise_dsm_exporting(pair, disparity, heights, counts, options, nullptr);
-}
-
-namespace {
 
 PairwiseDsmSummary pairwise_dsm_exporting(const RectifiedPair& pair, const RasterSource& disparity, ChipFile& heights,
                                           ChipFile* counts, const PairwiseDsmOptions& options, const fs::path* point_dir) {
@@ -225,6 +213,11 @@ PairwiseDsmSummary pairwise_dsm_exporting(const RectifiedPair& pair, const Raste
 }
 
 }  // namespace
+
+PairwiseDsmSummary pairwise_dsm(const RectifiedPair& pair, const RasterSource& disparity, ChipFile& heights,
+                                ChipFile* counts, const PairwiseDsmOptions& options) {
+  return pairwise_dsm_exporting(pair, disparity, heights, counts, options, nullptr);
+}
 
 PairwiseDsmSummary write_pairwise_dsm(const RectifiedPair& pair, const fs::path& disparity_path, const fs::path& out,
                                       const fs::path& count_out, const PairwiseDsmOptions& options) {

@@ -38,17 +38,6 @@ constexpr double kGain = 0.923;
 // Writes text to path atomically.
 void write_text(const fs::path& path, const std::string& text) { write_file_atomically(path, text); }
 
-// The georeferencing of the scene's grid (GeoTIFF geotransform and UTM WKT)
-// that the LiDAR and the truth rasters carry.
-Metadata grid_metadata(const gs::Scene& scene) {
-  const double g = scene.gsd();
-  char buf[256];
-  std::snprintf(buf, sizeof buf, "%.17g %.17g 0 %.17g 0 %.17g", scene.origin_easting() - 0.5 * g, g,
-                scene.origin_northing() + 0.5 * g, -g);
-  const geometry::UtmZone& zone = scene.projection().zone();
-  return {{raster::kGeoTransformKey, buf}, {raster::kSrsWktKey, raster::utm_zone_wkt(zone.number, zone.north)}};
-}
-
 // The output folder and its sub-folders, created if missing; .work holds the
 // images' chips while they render (removed at the end).
 struct AoiFolder {
@@ -280,7 +269,7 @@ json pairs_json(const std::vector<WrittenImage>& images) {
 void write_grid_rasters(const gs::Scene& scene, const SyntheticLidar& lidar, const AoiFolder& folder, int threads,
                         std::vector<fs::path>& files) {
   raster::GeoTiffOptions grid_tiff;
-  grid_tiff.metadata = grid_metadata(scene);
+  grid_tiff.metadata = scene.grid().metadata();  // geotransform and UTM WKT
   grid_tiff.threads = threads;
   const gs::SceneRaster dsm(scene, gs::SceneBand::Dsm), labels(scene, gs::SceneBand::Labels);
   for (const auto& [source, path] : {std::pair<const RasterSource*, fs::path>{&lidar, folder.root / "lidar.tif"},

@@ -40,6 +40,7 @@
 #include "tessera/core/image.hpp"
 #include "tessera/core/raster_source.hpp"
 #include "tessera/geometry/crs.hpp"
+#include "tessera/geometry/dsm_grid.hpp"
 #include "tessera/geometry/synth/wgs84.hpp"
 
 namespace tessera::geometry::synth {
@@ -93,6 +94,15 @@ class Scene {
   double origin_easting() const { return origin_e_; }
   double origin_northing() const { return origin_n_; }
   double gsd() const { return options_.gsd_m; }
+  // The grid of cells above as a DSM grid (its truth rasters' georeferencing).
+  DsmGrid grid() const {
+    DsmGrid g;
+    g.zone = projection_.zone();
+    g.e0 = origin_e_, g.n0 = origin_n_;
+    g.dx = gsd(), g.dy = -gsd();
+    g.width = width(), g.height = height();
+    return g;
+  }
 
   Eigen::Vector2d cell_to_grid(double x, double y) const { return {origin_e_ + x * gsd(), origin_n_ - y * gsd()}; }
   Eigen::Vector2d grid_to_cell(double e, double n) const { return {(e - origin_e_) / gsd(), (origin_n_ - n) / gsd()}; }

@@ -17,20 +17,12 @@
 #include "tessera/core/error.hpp"
 #include "temp_dir.hpp"
 #include "test_data.hpp"
+#include "input_error.hpp"
 
 namespace tessera::geometry {
 namespace {
 
-// The error message of an InputError thrown by f ("" if none).
-template <class F>
-std::string input_error_of(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "";
-}
+using tessera::testing::input_error;
 
 struct GdalRpcTransformer {
   void* handle = nullptr;
@@ -170,7 +162,7 @@ TEST(Rpc, ProjectManyEqualsScalarProjection) {
     ASSERT_EQ(y[i], p.y());
   }
   std::vector<double> short_y(n - 1);
-  EXPECT_NE(input_error_of([&] { project_many(r, lon, lat, h, x, short_y); }).find("same size"), std::string::npos);
+  EXPECT_NE(input_error([&] { project_many(r, lon, lat, h, x, short_y); }).find("same size"), std::string::npos);
 }
 
 // Round trips over the whole normalised validity cube of both images.
@@ -252,7 +244,7 @@ TEST(Rpc, LocalizationReportsNonConvergence) {
   EXPECT_TRUE(std::isnan(lon[0]));
   EXPECT_EQ(st[0], LocalizeStatus::NotConverged);
   o.max_iterations = 0;
-  EXPECT_NE(input_error_of([&] { localize(r, 1, 1, 1, o); }).find("max_iterations"), std::string::npos);
+  EXPECT_NE(input_error([&] { localize(r, 1, 1, 1, o); }).find("max_iterations"), std::string::npos);
 }
 
 TEST(Rpc, CropAndBiasShiftTheImageCoordinates) {
@@ -337,7 +329,7 @@ TEST(Rpc, ReadsDigitalGlobeXml) {
     std::ofstream out(dir / "bad.XML");
     out << "<isd><RPB><IMAGE><LINEOFFSET>1</LINEOFFSET></IMAGE></RPB></isd>";
   }
-  const std::string msg = input_error_of([&] { read_rpc_digitalglobe_xml(dir / "bad.XML"); });
+  const std::string msg = input_error([&] { read_rpc_digitalglobe_xml(dir / "bad.XML"); });
   EXPECT_NE(msg.find("bad.XML"), std::string::npos) << msg;
   EXPECT_NE(msg.find("SAMPOFFSET"), std::string::npos) << msg;
 }
@@ -358,7 +350,7 @@ TEST(Rpc, MalformedRpcMetadataGivesClearErrors) {
     return md;
   };
   auto expect_error = [&](const Metadata& md, const std::string& field) {
-    const std::string msg = input_error_of([&] { rpc_from_metadata(md, "some.tif"); });
+    const std::string msg = input_error([&] { rpc_from_metadata(md, "some.tif"); });
     EXPECT_NE(msg.find("some.tif"), std::string::npos) << msg;
     EXPECT_NE(msg.find(field), std::string::npos) << "expected '" << field << "' in: " << msg;
   };
@@ -378,12 +370,12 @@ TEST(Rpc, MalformedRpcMetadataGivesClearErrors) {
   // Units after a number are accepted, as GDAL passes them from _RPC.TXT.
   EXPECT_NO_THROW(rpc_from_metadata(with("LINE_OFF", "19403.5 pixels"), "units"));
   // Files: missing, and without RPC.
-  EXPECT_NE(input_error_of([] { read_rpc("/nonexistent/x.tif"); }).find("/nonexistent/x.tif"), std::string::npos);
+  EXPECT_NE(input_error([] { read_rpc("/nonexistent/x.tif"); }).find("/nonexistent/x.tif"), std::string::npos);
   const testing::TempDir dir("geometry-norpc");
   GDALAllRegister();
   const auto tif = dir / "plain.tif";
   GDALClose(GDALCreate(GDALGetDriverByName("GTiff"), tif.c_str(), 4, 4, 1, GDT_Byte, nullptr));
-  EXPECT_NE(input_error_of([&] { read_rpc(tif); }).find("no RPC"), std::string::npos);
+  EXPECT_NE(input_error([&] { read_rpc(tif); }).find("no RPC"), std::string::npos);
 }
 
 }  // namespace

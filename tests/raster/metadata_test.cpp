@@ -16,6 +16,7 @@
 #include "tessera/raster/gdal_io.hpp"
 #include "temp_dir.hpp"
 #include "test_data.hpp"
+#include "input_error.hpp"
 
 namespace fs = std::filesystem;
 using namespace tessera;
@@ -25,15 +26,7 @@ namespace {
 
 fs::path pleiades(const char* name) { return tessera::testing::test_data(std::string("pleiades-reunion-pair/") + name); }
 
-template <class F>
-std::string input_error_of(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "";
-}
+using tessera::testing::input_error;
 
 std::vector<double> numbers(const std::string& text) {
   std::istringstream in(text);
@@ -77,13 +70,13 @@ TEST(Metadata, ImdSidecarAndAbsentDomains) {
 
 TEST(Metadata, MissingOrUnreadableFilesNameTheFile) {
   const tessera::testing::TempDir dir("metadata-missing");
-  EXPECT_NE(input_error_of([&] { read_metadata_domain(dir / "nope.tif", "RPC"); }).find("nope.tif"),
+  EXPECT_NE(input_error([&] { read_metadata_domain(dir / "nope.tif", "RPC"); }).find("nope.tif"),
             std::string::npos);
   {
     std::ofstream out(dir / "text.tif");
     out << "not a raster";
   }
-  EXPECT_NE(input_error_of([&] { read_metadata_domain(dir / "text.tif", "RPC"); }).find("text.tif"),
+  EXPECT_NE(input_error([&] { read_metadata_domain(dir / "text.tif", "RPC"); }).find("text.tif"),
             std::string::npos);
 }
 
@@ -110,9 +103,9 @@ TEST(Metadata, XmlElementsAreFlattenedInDocumentOrder) {
     std::ofstream out(dir / "broken.XML");
     out << "<isd><RPB><IMAGE></RPB>";
   }
-  EXPECT_NE(input_error_of([&] { read_xml_elements(dir / "broken.XML", "RPB"); }).find("broken.XML"),
+  EXPECT_NE(input_error([&] { read_xml_elements(dir / "broken.XML", "RPB"); }).find("broken.XML"),
             std::string::npos);
-  EXPECT_NE(input_error_of([&] { read_xml_elements(dir / "none.XML", "RPB"); }).find("none.XML"), std::string::npos);
+  EXPECT_NE(input_error([&] { read_xml_elements(dir / "none.XML", "RPB"); }).find("none.XML"), std::string::npos);
 }
 
 TEST(Metadata, RpbWrittenFromTheRpcDomainIsReadBackByGdal) {
@@ -142,7 +135,7 @@ TEST(Metadata, RpbWriterRejectsIncompleteRpcsAndLeavesNoFile) {
     return md;
   };
   auto expect_error = [&](const Metadata& md, const std::string& key) {
-    const std::string msg = input_error_of([&] { write_rpb(md, dir / "bad.RPB"); });
+    const std::string msg = input_error([&] { write_rpb(md, dir / "bad.RPB"); });
     EXPECT_NE(msg.find("bad.RPB"), std::string::npos) << msg;
     EXPECT_NE(msg.find(key), std::string::npos) << msg;
     EXPECT_FALSE(fs::exists(dir / "bad.RPB"));

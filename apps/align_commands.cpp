@@ -14,7 +14,7 @@ namespace tessera::app {
 void register_align_commands(CLI::App& app) {
   auto* cmd = app.add_subcommand("align", "Align a LiDAR DSM to a fused DSM (dx, dy, dz) and resample it onto its grid");
   struct Args {
-    std::string lidar, fused, out;
+    std::string lidar, fused, out, cells = "auto";
     stereo::AlignOptions options;
     EngineFlags engine;
   };
@@ -29,11 +29,20 @@ void register_align_commands(CLI::App& app) {
   cmd->add_option("--max-shift", a->options.max_shift_m, "Horizontal search radius (m)")->capture_default_str();
   cmd->add_option("--clip", a->options.clip_m, "Truncation of the robust cost (m)")->capture_default_str();
   cmd->add_option("--samples", a->options.max_samples, "Cells the cost is evaluated on")->capture_default_str();
+  cmd->add_option("--cells", a->cells,
+                  "Cells that decide dx, dy: auto (the LiDAR's roofs when it has enough of them, else all), all, "
+                  "buildings")
+      ->capture_default_str();
+  cmd->add_option("--min-height", a->options.buildings.min_height_m, "Roof mask: height above the ground model (m)")
+      ->capture_default_str();
+  cmd->add_option("--max-building", a->options.buildings.max_building_m, "Roof mask: widest building footprint (m)")
+      ->capture_default_str();
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {
     const Stopwatch watch;
     apply_gdal_process_settings(a->engine);
     stereo::AlignOptions o = a->options;
+    o.cells = stereo::parse_align_cells(a->cells);
     o.stream = a->engine.stream(/*uses_gdal=*/true);
     const stereo::AlignSummary s = stereo::write_aligned_lidar(a->lidar, a->fused, a->out, o);
     nlohmann::json j = s.to_json();

@@ -16,5 +16,5 @@ tessera_add_test(rectify_tests
   LIBS tessera::stereo tessera::geometry tessera::raster GDAL::GDAL)
 
 tessera_add_test(pairwise_dsm_tests
-  SOURCES pairwise_dsm_test.cpp dsm_holes_test.cpp fuse_test.cpp las_test.cpp hillshade_test.cpp building_mask_test.cpp
+  SOURCES pairwise_dsm_test.cpp dsm_holes_test.cpp fuse_test.cpp las_test.cpp hillshade_test.cpp building_mask_test.cpp align_test.cpp
   LIBS tessera::stereo tessera::geometry tessera::raster nlohmann_json::nlohmann_json)

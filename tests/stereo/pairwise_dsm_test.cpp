@@ -414,14 +414,10 @@ TEST(PairwiseDsm, LidarShiftRecoveredByAlignment) {
   // The generator's LiDAR is the true DSM shifted by truth.json's
   // lidar_shift_m, with noise and gaps. Against the true DSM the search must
   // find that shift to a centimetre; against the fused stereo DSM to 0.1 m in
-  // y and 0.05 m in z. In x it lands 0.15 m off: every pair's DSM sits
-  // 0.10-0.16 m east of the true DSM, with heights unbiased, while exact
-  // correspondences through the same chain land within 2 mm
-  // (ExactCorrespondencesTriangulateOntoTheTrueSurface) and SGM's disparities
-  // are unbiased against them; leaving building edges out of the cost does
-  // not move it. Both rectified synthetic images seem displaced against their
-  // maps, i.e. the images against their RPCs (the ground-truth issue's
-  // renderer check), so x is held to 0.2 m here.
+  // x and y and 0.05 m in z (the targets). The fused DSM errs next to
+  // buildings and trees (shadows, occlusions): over all cells those errors
+  // pull the shift 0.12 m east, which the refinement on the LiDAR's roofs
+  // removes (align.hpp); it must have decided here.
   const fs::path& dir = fused_aoi();
   std::ifstream in(dir / "aoi" / "truth" / "truth.json");
   const nlohmann::json truth = nlohmann::json::parse(in);
@@ -436,7 +432,9 @@ TEST(PairwiseDsm, LidarShiftRecoveredByAlignment) {
   EXPECT_LT(exact.after.median_abs_m, 0.05);  // the LiDAR's noise (0.05 m sigma)
   const AlignSummary fused = write_aligned_lidar(dir / "aoi" / "lidar.tif", dir / "fused.tif", dir / "aligned.tif", o);
   std::printf("against the fused DSM: %s\n", fused.brief().c_str());
-  EXPECT_NEAR(fused.dx, dx, 0.2);
+  EXPECT_EQ(fused.cells, "buildings");
+  EXPECT_GT(fused.building_samples, 10000);
+  EXPECT_NEAR(fused.dx, dx, 0.1);
   EXPECT_NEAR(fused.dy, dy, 0.1);
   EXPECT_NEAR(fused.dz, dz, 0.05);
   EXPECT_LT(fused.after.median_abs_m, fused.before.median_abs_m / 4);

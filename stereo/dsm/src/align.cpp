@@ -1,8 +1,12 @@
 #include "tessera/stereo/align.hpp"
 
+#include <Eigen/Dense>
+
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
+#include <optional>
 #include <sstream>
 #include <vector>
 
@@ -18,10 +22,23 @@ namespace tessera::stereo {
 namespace fs = std::filesystem;
 using geometry::DsmGrid;
 
+AlignCells parse_align_cells(const std::string& name) {
+  if (name == "auto") return AlignCells::Auto;
+  if (name == "all") return AlignCells::All;
+  if (name == "buildings") return AlignCells::Buildings;
+  fail_input("unknown alignment cells '", name, "': expected auto, all or buildings");
+}
+
+const char* to_string(AlignCells c) {
+  return c == AlignCells::Auto ? "auto" : c == AlignCells::All ? "all" : "buildings";
+}
+
 void AlignOptions::validate() const {
   if (!(max_shift_m > 0) || !std::isfinite(max_shift_m)) fail_input("align option max_shift_m = ", max_shift_m, ": must be > 0");
   if (!(clip_m > 0) || !std::isfinite(clip_m)) fail_input("align option clip_m = ", clip_m, ": must be > 0");
   if (max_samples < 1000) fail_input("align option max_samples = ", max_samples, ": must be >= 1000");
+  if (min_building_samples < 100)
+    fail_input("align option min_building_samples = ", min_building_samples, ": must be >= 100");
   stream.validate();
   las.validate();
 }
@@ -35,7 +52,9 @@ std::string AlignSummary::brief() const {
   std::ostringstream s;
   s << "LiDAR shift dx " << dx << " m, dy " << dy << " m, dz " << dz << " m (lidar(E, N) = fused(E - dx, N - dy) + dz); "
     << "median |dh| " << before.median_abs_m << " -> " << after.median_abs_m << " m, within 1 m " << 100 * before.within_1m
-    << " -> " << 100 * after.within_1m << " % over " << after.cells << " cells; " << evaluations << " evaluations, "
+    << " -> " << 100 * after.within_1m << " % over " << after.cells << " cells; dx, dy from " << cells;
+  if (cells == "buildings") s << " (" << building_samples << " roof cells; all cells gave " << all_cells_dx << ", " << all_cells_dy << ")";
+  s << "; " << evaluations << " evaluations, "
     << seconds << " s";
   return s.str();
 }
@@ -47,6 +66,9 @@ nlohmann::json AlignSummary::to_json() const {
           {"decimation", decimation},
           {"levels", levels},
           {"evaluations", evaluations},
+          {"cells", cells},
+          {"building_samples", building_samples},
+          {"all_cells_shift_m", {{"dx", all_cells_dx}, {"dy", all_cells_dy}}},
           {"before", before.to_json()},
           {"after", after.to_json()},
           {"seconds", seconds}};
@@ -113,12 +135,64 @@ Level halve(const Level& in) {
 }
 
 double bilinear(const Level& l, double e, double n) {
-  const Eigen::Vector2d c = l.grid.cell_of(e, n);
+  Eigen::Vector2d c = l.grid.cell_of(e, n);
+  // A position on a cell centre (whole-cell shifts on one lattice) reads that
+  // cell alone: rounding must not bring in a NaN neighbour at weight 1e-12.
+  for (int k = 0; k < 2; ++k)
+    if (std::abs(c[k] - std::round(c[k])) < 1e-6) c[k] = std::round(c[k]);
   const double fx = std::floor(c.x()), fy = std::floor(c.y());
   const i64 x = static_cast<i64>(fx), y = static_cast<i64>(fy);
   if (x < 0 || y < 0 || x + 1 >= l.grid.width || y + 1 >= l.grid.height) return std::numeric_limits<double>::quiet_NaN();
   const double a = c.x() - fx, b = c.y() - fy;
   return (1 - b) * ((1 - a) * l.h(x, y) + a * l.h(x + 1, y)) + b * ((1 - a) * l.h(x, y + 1) + a * l.h(x + 1, y + 1));
+}
+
+// Whether b's cells sit on a's lattice (same cell size, origins a whole
+// number of cells apart), so that shifts by whole cells need no interpolation.
+bool same_lattice(const DsmGrid& a, const DsmGrid& b) {
+  auto whole = [](double v) { return std::abs(v - std::round(v)) < 1e-6; };
+  return std::abs(a.dx - b.dx) < 1e-9 * std::abs(a.dx) && std::abs(a.dy - b.dy) < 1e-9 * std::abs(a.dy) &&
+         whole((b.e0 - a.e0) / a.dx) && whole((b.n0 - a.n0) / a.dy);
+}
+
+// `l` resampled (bilinear) onto the lattice of `like`, over l's extent.
+Level onto_lattice(const Level& l, const DsmGrid& like) {
+  const Eigen::Vector2d first = like.cell_of(l.grid.e0, l.grid.n0);
+  const Eigen::Vector2d last = like.cell_of(l.grid.easting(double(l.grid.width - 1)), l.grid.northing(double(l.grid.height - 1)));
+  const i64 i0 = static_cast<i64>(std::ceil(first.x())), j0 = static_cast<i64>(std::ceil(first.y()));
+  const i64 i1 = static_cast<i64>(std::floor(last.x())), j1 = static_cast<i64>(std::floor(last.y()));
+  Level out;
+  out.grid = like;
+  out.grid.e0 = like.easting(double(i0)), out.grid.n0 = like.northing(double(j0));
+  out.grid.width = std::max<i64>(0, i1 - i0 + 1), out.grid.height = std::max<i64>(0, j1 - j0 + 1);
+  out.h = Image<float>(out.grid.width, out.grid.height);
+  for (i64 y = 0; y < out.grid.height; ++y)
+    for (i64 x = 0; x < out.grid.width; ++x)
+      out.h(x, y) = static_cast<float>(bilinear(l, out.grid.easting(double(x)), out.grid.northing(double(y))));
+  return out;
+}
+
+// The vertex of the quadratic fitted by least squares to costs c[j + r][i + r]
+// at whole-cell offsets (i, j) in [-r, r]^2, when it is a minimum within
+// `limit` cells; nullopt otherwise.
+std::optional<Eigen::Vector2d> quadratic_vertex(const std::vector<std::vector<double>>& c, int r, double limit) {
+  Eigen::MatrixXd a((2 * r + 1) * (2 * r + 1), 6);
+  Eigen::VectorXd b(a.rows());
+  int k = 0;
+  for (int j = -r; j <= r; ++j)
+    for (int i = -r; i <= r; ++i, ++k) {
+      const double v = c[static_cast<std::size_t>(j + r)][static_cast<std::size_t>(i + r)];
+      if (!std::isfinite(v)) return std::nullopt;
+      a.row(k) << 1, i, j, i * i, i * j, j * j;
+      b(k) = v;
+    }
+  const Eigen::VectorXd q = a.colPivHouseholderQr().solve(b);
+  Eigen::Matrix2d h;
+  h << 2 * q(3), q(4), q(4), 2 * q(5);
+  if (!(h(0, 0) > 0 && h.determinant() > 0)) return std::nullopt;
+  const Eigen::Vector2d v = -h.inverse() * Eigen::Vector2d(q(1), q(2));
+  if (!(v.cwiseAbs().maxCoeff() <= limit)) return std::nullopt;
+  return v;
 }
 
 double median_of(std::vector<double>& v) {
@@ -134,12 +208,14 @@ struct Sampler {
   const Level* lidar;
   i64 stride = 1;
   std::vector<double> d;
+  std::vector<std::uint8_t> keep;  // per sampled cell (row-major over the lattice); empty: every cell
   void differences(double dx, double dy) {
     d.clear();
+    std::size_t k = 0;
     for (i64 y = 0; y < fused->grid.height; y += stride)
-      for (i64 x = 0; x < fused->grid.width; x += stride) {
+      for (i64 x = 0; x < fused->grid.width; x += stride, ++k) {
         const float f = fused->h(x, y);
-        if (!std::isfinite(f)) continue;
+        if (!std::isfinite(f) || (!keep.empty() && !keep[k])) continue;
         const double l = bilinear(*lidar, fused->grid.easting(double(x)) + dx, fused->grid.northing(double(y)) + dy);
         if (std::isfinite(l)) d.push_back(l - f);
       }
@@ -178,6 +254,24 @@ DsmDifference difference_stats(std::vector<double> d) {
   for (std::size_t k = 0; k < d.size(); ++k) a[k] = std::abs(d[k] - m);
   r.nmad_m = 1.4826 * median_of(a);
   return r;
+}
+
+// Picks the sampled fused cells whose LiDAR position at (dx, dy) is a roof
+// cell of `mask` (on the LiDAR level's grid, nearest cell); returns how many.
+i64 pick_roof_cells(Sampler& s, const Image<std::uint8_t>& mask, double dx, double dy) {
+  s.keep.clear();
+  i64 picked = 0;
+  const DsmGrid& lg = s.lidar->grid;
+  for (i64 y = 0; y < s.fused->grid.height; y += s.stride)
+    for (i64 x = 0; x < s.fused->grid.width; x += s.stride) {
+      const Eigen::Vector2d c = lg.cell_of(s.fused->grid.easting(double(x)) + dx, s.fused->grid.northing(double(y)) + dy);
+      const i64 i = static_cast<i64>(std::lround(c.x())), j = static_cast<i64>(std::lround(c.y()));
+      const bool roof = i >= 0 && j >= 0 && i < lg.width && j < lg.height && mask(i, j) != 0 &&
+                        std::isfinite(s.fused->h(x, y));
+      s.keep.push_back(roof ? 1 : 0);
+      picked += roof;
+    }
+  return picked;
 }
 
 i64 stride_for(const DsmGrid& g, i64 max_samples) {
@@ -234,20 +328,77 @@ AlignSummary align_dsms(const RasterSource& lidar, const DsmGrid& lidar_grid, co
         if (e.cost < best.cost) best = e, bx = cx + i * cell, by = cy + j * cell;
       }
   }
-  // Sub-cell steps on the finest level.
+  // The finest level, the LiDAR on the fused lattice: whole-cell shifts are
+  // then lookups, all equally sharp (interpolating at sub-cell shifts blurs
+  // the LiDAR by an amount that depends on the shift's fraction, and against
+  // a stereo DSM's soft edges the blur alone makes half-cell shifts look
+  // better: a ripple of the cost that decides among shifts the data cannot
+  // tell apart).
   const Level& f = f_levels.front();
-  Sampler sampler{&f, &l_levels.front(), stride_for(f.grid, options.max_samples), {}};
-  for (double step = 0.5 * f.grid.dx; step >= f.grid.dx / 32 - 1e-12; step *= 0.5) {
-    const double cx = bx, cy = by;
-    for (int j = -1; j <= 1; ++j)
-      for (int i = -1; i <= 1; ++i) {
-        if (i == 0 && j == 0) continue;
-        const Evaluation e = evaluate(sampler, cx + i * step, cy + j * step, options.clip_m, s.evaluations);
-        if (e.cost < best.cost) best = e, bx = cx + i * step, by = cy + j * step;
+  if (!same_lattice(f.grid, l_levels.front().grid)) l_levels.front() = onto_lattice(l_levels.front(), f.grid);
+  const Level& l = l_levels.front();
+  const double cell = f.grid.dx;
+  Sampler sampler{&f, &l, stride_for(f.grid, options.max_samples), {}};
+  // Whole-cell search of +-r cells around the best on `on`.
+  auto whole_cells = [&](Sampler& on, int r) {
+    const double cx = std::round(bx / cell) * cell, cy = std::round(by / cell) * cell;
+    best = {};
+    for (int j = -r; j <= r; ++j)
+      for (int i = -r; i <= r; ++i) {
+        const Evaluation e = evaluate(on, cx + i * cell, cy + j * cell, options.clip_m, s.evaluations);
+        if (e.cost < best.cost) best = e, bx = cx + i * cell, by = cy + j * cell;
       }
-  }
+  };
+  whole_cells(sampler, 1);
   if (!std::isfinite(best.cost))
     fail_input("align: the LiDAR and the fused DSM share too few valid cells (they must overlap)");
+  Sampler* deciding = &sampler;
+
+  // The refinement on the LiDAR's roofs.
+  Sampler roofs{&f, &l, sampler.stride, {}};
+  if (options.cells != AlignCells::All) {
+    Image<std::uint8_t> mask(l.h.rect());
+    classify_buildings(l.h.cview(), std::abs(l.grid.dx), options.buildings, mask.view());
+    const double all_x = bx, all_y = by;
+    i64 picked = pick_roof_cells(roofs, mask, bx, by);
+    if (picked >= options.min_building_samples) {
+      whole_cells(roofs, 2);
+      picked = pick_roof_cells(roofs, mask, bx, by);
+      whole_cells(roofs, 1);
+      s.cells = "buildings";
+      deciding = &roofs;
+    } else if (options.cells == AlignCells::Buildings) {
+      fail_input("align: the LiDAR has ", picked, " sampled roof cells where the DSMs overlap (at least ",
+                 options.min_building_samples, " needed to align on buildings; use all cells instead)");
+    }
+    s.building_samples = picked;
+    if (s.cells == "buildings") {
+      // What all cells would have given (reported beside), from the same whole-cell start.
+      const double keep_x = bx, keep_y = by;
+      bx = all_x, by = all_y;
+      const Evaluation keep = best;
+      std::vector<std::vector<double>> c(3, std::vector<double>(3));
+      for (int j = -1; j <= 1; ++j)
+        for (int i = -1; i <= 1; ++i)
+          c[j + 1][i + 1] = evaluate(sampler, bx + i * cell, by + j * cell, options.clip_m, s.evaluations).cost;
+      const std::optional<Eigen::Vector2d> v = quadratic_vertex(c, 1, 1.0);
+      s.all_cells_dx = bx + (v ? v->x() * cell : 0.0), s.all_cells_dy = by + (v ? v->y() * cell : 0.0);
+      bx = keep_x, by = keep_y, best = keep;
+    }
+  }
+  // Sub-cell: the vertex of the quadratic through the 3 x 3 whole-cell costs
+  // around the best (within 0.1 cell of the truth on sharp and on soft edges,
+  // where a 5 x 5 fit drifts toward the centre on sharp ones).
+  {
+    std::vector<std::vector<double>> c(3, std::vector<double>(3));
+    for (int j = -1; j <= 1; ++j)
+      for (int i = -1; i <= 1; ++i)
+        c[j + 1][i + 1] = evaluate(*deciding, bx + i * cell, by + j * cell, options.clip_m, s.evaluations).cost;
+    if (const std::optional<Eigen::Vector2d> v = quadratic_vertex(c, 1, 1.0)) bx += v->x() * cell, by += v->y() * cell;
+  }
+  if (s.cells == "all") s.all_cells_dx = bx, s.all_cells_dy = by;
+  // dz and the reported cost over all cells, at the shift.
+  best = evaluate(sampler, bx, by, options.clip_m, s.evaluations);
   s.dx = bx, s.dy = by, s.dz = best.dz, s.cost_m = best.cost;
 
   sampler.differences(0, 0);

@@ -16,14 +16,37 @@
 // truncated L1 that buildings, trees and changes between the dates cannot
 // drag. The search: an exhaustive grid over +-max_shift_m at the coarsest
 // level of a pyramid (factor 2 per level, block means), then +-2 cells
-// around the best at each finer level, then sub-cell steps of 1/2, 1/4, ...,
-// 1/32 cell (3 x 3 around the best) on the full-resolution DSMs.
+// around the best at each finer level, then +-1 cell on the full-resolution
+// DSMs, the LiDAR first resampled onto the fused DSM's lattice when it is on
+// another one. Every shift evaluated there is a whole number of cells (a
+// lookup, no interpolation): interpolating at sub-cell shifts blurs the LiDAR
+// by an amount that depends on the shift's fraction, and against a stereo
+// DSM's soft edges that blur alone makes half-cell shifts look best. The
+// sub-cell shift is the vertex of the quadratic fitted to the 3 x 3
+// whole-cell costs around the best (on the synthetic AOI within 0.01 m of
+// the truth against the true DSM, whose edges are sharp).
+//
+// Refinement on buildings (AlignCells): ground and trees next to buildings
+// are where stereo DSMs err (shadows, occlusions, foreground fattening), and
+// those errors pull the horizontal shift (on the synthetic AOI's fused DSM,
+// all cells land 0.12 m east of the LiDAR's true shift, the roofs 0.03 m). So, after the search above, the
+// LiDAR's building mask (building_mask.hpp, on its in-memory copy) picks the
+// fused cells whose LiDAR position at the found shift is a roof, and the
+// whole-cell search is repeated on those alone (+-2 cells, a new pick at the
+// best, +-1 cell), and the sub-cell fit uses them. dz stays the median over
+// all cells (the ground is where heights are best). A limit: the pick is made
+// at a whole-cell shift, and a stereo edge fattened beyond the roof keeps a
+// little weight through it (align_test.cpp: 1 m of fattening pulls all cells
+// 0.30 m and the roofs 0.10 m; without fattening both are within 0.05 m).
+// Auto does this when the overlap holds at least min_building_samples sampled
+// roof cells, and keeps the all-cells shift otherwise (open country).
 //
 // Statistics before (no shift) and after: median |dh|, RMSE, NMAD of dh and
 // the fraction of cells within 1 m, over the sampled cells valid in both.
 //
 // Failure modes: DSMs on different UTM zones (InputError), fewer than 1000
-// cells valid in both (InputError: the DSMs do not overlap), invalid options.
+// cells valid in both (InputError: the DSMs do not overlap), invalid options,
+// AlignCells::Buildings with fewer than min_building_samples roof cells.
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -34,9 +57,16 @@
 #include "tessera/core/raster_source.hpp"
 #include "tessera/core/stream.hpp"
 #include "tessera/geometry/dsm_grid.hpp"
+#include "tessera/stereo/building_mask.hpp"
 #include "tessera/stereo/las.hpp"
 
 namespace tessera::stereo {
+
+// Which fused cells decide the horizontal shift (see the header comment).
+enum class AlignCells { Auto, All, Buildings };
+// "auto", "all", "buildings"; InputError otherwise.
+AlignCells parse_align_cells(const std::string& name);
+const char* to_string(AlignCells c);
 
 struct AlignOptions {
   double max_shift_m = 5;        // horizontal search radius (> 0)
@@ -44,6 +74,9 @@ struct AlignOptions {
   i64 max_samples = 1000000;     // fused cells the cost is evaluated on (>= 1000)
   StreamOptions stream;          // memory budget (and threads of the writing pass)
   LasRasterOptions las;          // when the LiDAR is a point cloud (its stream options are `stream`)
+  AlignCells cells = AlignCells::Auto;
+  BuildingMaskOptions buildings; // the LiDAR's building mask
+  i64 min_building_samples = 2000;  // Auto: sampled roof cells needed to refine on them (>= 100)
   void validate() const;
 };
 
@@ -59,6 +92,9 @@ struct AlignSummary {
   int decimation = 1;             // of the in-memory copies
   int levels = 0;                 // of the pyramid
   i64 evaluations = 0;            // cost evaluations
+  std::string cells = "all";      // which cells decided dx, dy: "all" or "buildings"
+  i64 building_samples = 0;       // sampled fused cells on LiDAR roofs (at the final shift)
+  double all_cells_dx = 0, all_cells_dy = 0;  // the shift from all cells, before the refinement
   DsmDifference before, after;
   double seconds = 0;
   std::string brief() const;

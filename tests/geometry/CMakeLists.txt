@@ -14,6 +14,7 @@ tessera_add_test(geometry_tests
     synth_pushbroom_camera_test.cpp
     synth_scene_test.cpp
     synth_render_test.cpp
+    synth_render_geometry_test.cpp
     rpc_fit_test.cpp
   LIBS tessera::geometry tessera::raster GDAL::GDAL Eigen3::Eigen)
 

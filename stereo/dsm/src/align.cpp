@@ -353,6 +353,18 @@ AlignSummary align_dsms(const RasterSource& lidar, const DsmGrid& lidar_grid, co
   if (!std::isfinite(best.cost))
     fail_input("align: the LiDAR and the fused DSM share too few valid cells (they must overlap)");
   Sampler* deciding = &sampler;
+  // Sub-cell: the vertex of the quadratic through the 3 x 3 whole-cell costs
+  // on `on` around (x, y) (within 0.1 cell of the truth on sharp and on soft
+  // edges, where a 5 x 5 fit drifts toward the centre on sharp ones); (x, y)
+  // itself when the costs are not a bowl.
+  auto sub_cell = [&](Sampler& on, double x, double y) {
+    std::vector<std::vector<double>> c(3, std::vector<double>(3));
+    for (int j = -1; j <= 1; ++j)
+      for (int i = -1; i <= 1; ++i)
+        c[j + 1][i + 1] = evaluate(on, x + i * cell, y + j * cell, options.clip_m, s.evaluations).cost;
+    const std::optional<Eigen::Vector2d> v = quadratic_vertex(c, 1, 1.0);
+    return Eigen::Vector2d(x + (v ? v->x() * cell : 0.0), y + (v ? v->y() * cell : 0.0));
+  };
 
   // The refinement on the LiDAR's roofs.
   Sampler roofs{&f, &l, sampler.stride, {}};
@@ -374,28 +386,12 @@ AlignSummary align_dsms(const RasterSource& lidar, const DsmGrid& lidar_grid, co
     s.building_samples = picked;
     if (s.cells == "buildings") {
       // What all cells would have given (reported beside), from the same whole-cell start.
-      const double keep_x = bx, keep_y = by;
-      bx = all_x, by = all_y;
-      const Evaluation keep = best;
-      std::vector<std::vector<double>> c(3, std::vector<double>(3));
-      for (int j = -1; j <= 1; ++j)
-        for (int i = -1; i <= 1; ++i)
-          c[j + 1][i + 1] = evaluate(sampler, bx + i * cell, by + j * cell, options.clip_m, s.evaluations).cost;
-      const std::optional<Eigen::Vector2d> v = quadratic_vertex(c, 1, 1.0);
-      s.all_cells_dx = bx + (v ? v->x() * cell : 0.0), s.all_cells_dy = by + (v ? v->y() * cell : 0.0);
-      bx = keep_x, by = keep_y, best = keep;
+      const Eigen::Vector2d all = sub_cell(sampler, all_x, all_y);
+      s.all_cells_dx = all.x(), s.all_cells_dy = all.y();
     }
   }
-  // Sub-cell: the vertex of the quadratic through the 3 x 3 whole-cell costs
-  // around the best (within 0.1 cell of the truth on sharp and on soft edges,
-  // where a 5 x 5 fit drifts toward the centre on sharp ones).
-  {
-    std::vector<std::vector<double>> c(3, std::vector<double>(3));
-    for (int j = -1; j <= 1; ++j)
-      for (int i = -1; i <= 1; ++i)
-        c[j + 1][i + 1] = evaluate(*deciding, bx + i * cell, by + j * cell, options.clip_m, s.evaluations).cost;
-    if (const std::optional<Eigen::Vector2d> v = quadratic_vertex(c, 1, 1.0)) bx += v->x() * cell, by += v->y() * cell;
-  }
+  const Eigen::Vector2d shift = sub_cell(*deciding, bx, by);
+  bx = shift.x(), by = shift.y();
   if (s.cells == "all") s.all_cells_dx = bx, s.all_cells_dy = by;
   // dz and the reported cost over all cells, at the shift.
   best = evaluate(sampler, bx, by, options.clip_m, s.evaluations);

@@ -37,6 +37,8 @@ void register_synth_commands(CLI::App& app) {
       ->capture_default_str();
   cmd->add_flag("--no-bias{false}", args->options.inject_bias,
                "Write the true RPCs, without the injected biases (truth.json records it)");
+  cmd->add_flag("--no-points{false}", args->options.write_points,
+               "Skip truth/points_<id>.tif (each image's exact surface points, 24 bytes a pixel)");
   cmd->add_option("--tile", args->tile, "Tile side in pixels")->capture_default_str();
   add_engine_flags(*cmd, args->engine);
   cmd->callback([args] {

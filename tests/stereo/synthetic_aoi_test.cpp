@@ -16,6 +16,8 @@
 #include <sstream>
 
 #include "tessera/core/error.hpp"
+#include "tessera/geometry/crs.hpp"
+#include "tessera/geometry/raycast.hpp"
 #include "tessera/geometry/rpc.hpp"
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/stereo/synthetic_aoi.hpp"
@@ -113,6 +115,51 @@ TEST(SyntheticAoi, WritesTheLayoutWithTruthThatExplainsIt) {
               static_cast<long long>(n), mean, sd, static_cast<long long>(water));
   EXPECT_NEAR(mean, 0.0, 0.01);
   EXPECT_NEAR(sd, 0.05, 0.01);
+
+  // truth/points_<id>.tif: every pixel's surface point lies on the true DSM
+  // and projects back onto that pixel through the true RPC (within its fit).
+  const geometry::Dsm true_dsm = geometry::read_dsm(dir / "truth" / "dsm.tif");
+  const geometry::UtmProjection utm(true_dsm.zone);
+  for (const auto& img : truth["images"]) {
+    const std::string id = img["id"];
+    const fs::path points_path = dir / "truth" / ("points_" + id + ".tif");
+    ASSERT_TRUE(fs::exists(points_path)) << points_path;
+    const Image<double> e = raster::read_image<double>(points_path, 0), nn = raster::read_image<double>(points_path, 1),
+                        h = raster::read_image<double>(points_path, 2);
+    ASSERT_EQ(e.width(), 256);
+    Metadata md;
+    for (const auto& [k, v] : img["true_rpc"].items()) md.emplace_back(k, v.get<std::string>());
+    const geometry::RpcModel true_rpc = geometry::rpc_from_metadata(md, "truth.json");
+    double worst_px = 0, worst_flat_h = 0;
+    i64 missing = 0, flat = 0;
+    for (i64 y = 0; y < 256; y += 3)
+      for (i64 x = 0; x < 256; x += 3) {
+        if (std::isnan(e(x, y))) {
+          ++missing;
+          continue;
+        }
+        const Eigen::Vector2d ll = utm.to_geodetic(e(x, y), nn(x, y));
+        const Eigen::Vector2d p = true_rpc.project(ll.x(), ll.y(), h(x, y));
+        worst_px = std::max(worst_px, std::hypot(p.x() - static_cast<double>(x), p.y() - static_cast<double>(y)));
+        // On the surface: compare where the DSM is flat within 2 cells (walls make the
+        // bilinear height ambiguous).
+        double lo = 1e9, hi = -1e9;
+        for (int v = -2; v <= 2; ++v)
+          for (int u = -2; u <= 2; ++u) {
+            const double z = true_dsm.sample(e(x, y) + u * gsd, nn(x, y) + v * gsd);
+            lo = std::min(lo, z), hi = std::max(hi, z);
+          }
+        if (!(hi - lo < 0.05)) continue;
+        ++flat;
+        worst_flat_h = std::max(worst_flat_h, std::abs(h(x, y) - true_dsm.sample(e(x, y), nn(x, y))));
+      }
+    std::printf("%s points: back-projection within %.1e px, height on flat DSM within %.1e m (%lld flat, %lld none)\n",
+                id.c_str(), worst_px, worst_flat_h, static_cast<long long>(flat), static_cast<long long>(missing));
+    EXPECT_EQ(missing, 0);  // the scene is wider than every image's footprint
+    EXPECT_LT(worst_px, 0.05);
+    EXPECT_GT(flat, 2000);
+    EXPECT_LT(worst_flat_h, 0.005);
+  }
 }
 
 TEST(SyntheticAoi, DeterministicForASeed) {

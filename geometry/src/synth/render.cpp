@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <numbers>
 #include <vector>
 
@@ -187,7 +188,8 @@ double Renderer::footprint_albedo(double cx, double cy, const Eigen::Vector2d& s
   return albedo;
 }
 
-Renderer::Counts Renderer::render_tile(View<const float> dsm_view, View<std::uint16_t> image) const {
+Renderer::Counts Renderer::render_tile(View<const float> dsm_view, View<std::uint16_t> image,
+                                      const SurfacePoints* points) const {
   namespace rs = render_steps;
   const Rect core = image.rect();
   const rs::DsmSurface dsm{dsm_view};
@@ -212,17 +214,34 @@ Renderer::Counts Renderer::render_tile(View<const float> dsm_view, View<std::uin
           rs::sense(rs::sensor_radiance(albedo, cos_i, lit, n.z(), options_.sky_fraction), options_, x, y);
       if (pixel.saturated) ++counts.saturated;
       image(x, y) = pixel.dn;
+      if (points) {
+        // A ray that ends at its bottom point met no surface (the bottom lies below the lowest ground).
+        const bool met = hit.s < 1.0;
+        const Eigen::Vector2d en = scene_.cell_to_grid(hit.cx, hit.cy);
+        const double nan = std::numeric_limits<double>::quiet_NaN();
+        points->easting(x, y) = met ? en.x() : nan;
+        points->northing(x, y) = met ? en.y() : nan;
+        points->height(x, y) = met ? hit.h : nan;
+      }
     }
   }
   return counts;
 }
 
 RenderSummary render_image(const Scene& scene, const RasterSource& dsm, const PushbroomCamera& camera,
-                           const RenderOptions& options, RasterSink& out, const StreamOptions& stream_options) {
+                           const RenderOptions& options, RasterSink& out, const StreamOptions& stream_options,
+                           RasterSink* points) {
   const RasterInfo info = out.info();
   if (info.type != PixelType::U16 || info.width != camera.width() || info.height != camera.height())
     fail_input("render: output '", out.describe(), "' must be UInt16 of ", camera.width(), " x ", camera.height(),
                " pixels, it is ", pixel_type_name(info.type), " of ", info.width, " x ", info.height);
+  if (points) {
+    const RasterInfo p = points->info();
+    if (p.type != PixelType::F64 || p.bands != 3 || p.width != camera.width() || p.height != camera.height())
+      fail_input("render: points output '", points->describe(), "' must be Float64 with 3 bands of ", camera.width(),
+                 " x ", camera.height(), " pixels, it is ", pixel_type_name(p.type), " with ", p.bands, " bands of ",
+                 p.width, " x ", p.height);
+  }
   const RasterInfo dsm_info = dsm.info();
   if (dsm_info.width != scene.width() || dsm_info.height != scene.height())
     fail_input("render: DSM '", dsm.describe(), "' must cover the scene grid (", scene.width(), " x ", scene.height(),
@@ -230,18 +249,24 @@ RenderSummary render_image(const Scene& scene, const RasterSource& dsm, const Pu
   const Renderer renderer(scene, camera, options);
   // Every pixel is rendered from its own ray (the ray lattice is anchored to
   // the image): any tile size gives the same image.
+  std::vector<OutputPort> ports{{.name = "image", .type = PixelType::U16}};
+  if (points) ports.push_back({.name = "points", .type = PixelType::F64, .bands = 3});
   const Kernel<Renderer::Counts> kernel{
       .spec = {.name = "synth_render",
                .inputs = {{.name = "dsm", .window = Window::Planned}},
-               .outputs = {{.name = "image", .type = PixelType::U16}},
+               .outputs = ports,
                // Per tile: the block-max grid and the ray lattice (a few hundred KiB for 500 px tiles).
                .tile_bytes = 2LL << 20,
                .min_tile = 16},
       .plan = [&renderer](const PlanContext& p) { return TilePlan{.windows = {renderer.dsm_window(p.tile.core)}}; },
       .run = [&renderer](const auto&, const TileInputs& in, const TileOutputs& out) {
-        return renderer.render_tile(in.get<float>(0), out.get<std::uint16_t>(0));
+        if (out.ports() < 2) return renderer.render_tile(in.get<float>(0), out.get<std::uint16_t>(0));
+        const Renderer::SurfacePoints p{out.get<double>(1, 0), out.get<double>(1, 1), out.get<double>(1, 2)};
+        return renderer.render_tile(in.get<float>(0), out.get<std::uint16_t>(0), &p);
       }};
-  const auto result = stream(kernel, {&dsm}, {&out}, stream_options);
+  std::vector<RasterSink*> sinks{&out};
+  if (points) sinks.push_back(points);
+  const auto result = stream(kernel, {&dsm}, sinks, stream_options);
   RenderSummary summary;
   summary.stream = result.stream;
   summary.sun = renderer.sun();

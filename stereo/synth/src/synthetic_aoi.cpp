@@ -98,16 +98,17 @@ gs::PushbroomOptions camera_options(gs::Rng& rng, const SyntheticAoiOptions& opt
 }
 
 // An image rendered into a chip under a temporary name (blocks of the
-// stream's tile size, so tiles write whole blocks). The chip is never
-// committed: its file is removed with the RenderedChip.
+// stream's tile size, so tiles write whole blocks), with its surface points
+// in a second chip when asked. The chips are never committed: their files
+// are removed with the RenderedChip.
 struct RenderedChip {
-  std::unique_ptr<ChipFile> chip;
+  std::unique_ptr<ChipFile> chip, points;
   gs::RenderSummary summary;
   double seconds = 0;
 };
 
 RenderedChip render_chip(const gs::Scene& scene, const gs::PushbroomCamera& camera, const gs::RenderOptions& ro,
-                         const fs::path& chip_path, const StreamOptions& stream_options) {
+                         const fs::path& chip_path, bool with_points, const StreamOptions& stream_options) {
   ChipInfo chip_info;
   chip_info.width = camera.width();
   chip_info.height = camera.height();
@@ -116,11 +117,34 @@ RenderedChip render_chip(const gs::Scene& scene, const gs::PushbroomCamera& came
   chip_info.block_height = stream_options.tile_height;
   RenderedChip r;
   r.chip = ChipFile::create(chip_path, chip_info);
+  if (with_points) {
+    ChipInfo points_info = chip_info;
+    points_info.type = PixelType::F64;
+    points_info.bands = 3;
+    points_info.nodata = std::numeric_limits<double>::quiet_NaN();
+    fs::path points_path = chip_path;
+    points_path.replace_extension(".points.chip");
+    r.points = ChipFile::create(points_path, points_info);
+  }
   const gs::SceneRaster dsm(scene, gs::SceneBand::Dsm);
   const Stopwatch render;
-  r.summary = gs::render_image(scene, dsm, camera, ro, *r.chip, stream_options);
+  r.summary = gs::render_image(scene, dsm, camera, ro, *r.chip, stream_options, r.points.get());
   r.seconds = render.seconds();
   return r;
+}
+
+// truth/points_<id>.tif: the surface point of every pixel (easting, northing,
+// height; float64, NaN where none), lossless with the floating-point predictor.
+void export_points(const ChipFile& points, const gs::Scene& scene, const fs::path& path, int threads) {
+  raster::GeoTiffOptions tiff;
+  tiff.threads = threads;
+  tiff.predictor = true;
+  tiff.metadata.emplace_back("points_bands", "easting northing height");
+  tiff.metadata.emplace_back("points_crs", "EPSG:" + std::to_string(scene.projection().zone().epsg()));
+  tiff.metadata.emplace_back("points_convention",
+                             "the surface point the renderer's ray of each pixel centre hit; height in m above "
+                             "WGS84; NaN where the ray met no surface");
+  raster::export_geotiff(points, path, tiff);
 }
 
 // The RPC fitted to the camera over the image's ground box between the
@@ -234,7 +258,8 @@ WrittenImage write_image(const AoiContext& aoi, int k, gs::Rng& rng, SyntheticAo
   gs::RenderOptions ro;
   ro.when = acq.when;
   ro.noise_seed = gs::hash_coords(options.seed, 0x9015e, k);
-  const RenderedChip rendered = render_chip(aoi.scene, camera, ro, aoi.folder.work / (id + ".chip"), options.stream);
+  const RenderedChip rendered =
+      render_chip(aoi.scene, camera, ro, aoi.folder.work / (id + ".chip"), options.write_points, options.stream);
   summary.render_seconds += rendered.seconds;
 
   const geometry::RpcFit fit = fit_camera_rpc(camera, aoi.frame.h_min, aoi.frame.h_max);
@@ -247,6 +272,11 @@ WrittenImage write_image(const AoiContext& aoi, int k, gs::Rng& rng, SyntheticAo
   export_image(*rendered.chip, geometry::apply_bias(fit.rpc, bias.dx, bias.dy), image_path,
                std::max(1, options.stream.threads));
   summary.files.push_back(image_path);
+  if (rendered.points) {
+    const fs::path points_path = aoi.folder.truth / ("points_" + id + ".tif");
+    export_points(*rendered.points, aoi.scene, points_path, std::max(1, options.stream.threads));
+    summary.files.push_back(points_path);
+  }
 
   const gs::PushbroomCamera::ViewAngles view = camera.view_angles(target);
   const fs::path imd_path = aoi.folder.images / (id + ".IMD");

@@ -30,6 +30,12 @@
 //    (a counter-based draw per pixel, so tiles and threads do not change it),
 //    rounded and clamped to [0, 2047].
 //
+// Optionally the renderer also records, per pixel, the surface point its ray
+// hit (the point whose albedo and normal coloured the pixel): easting,
+// northing on the scene's UTM grid and height above the ellipsoid, float64,
+// NaN where the ray met no surface. That is the exact correspondence the
+// ground truth from LiDAR is checked against (truth/points_<id>.tif).
+//
 // Conventions: image (x, y) = (column, row), centre of the top-left pixel at
 // (0, 0); sun azimuth clockwise from north, elevation above the horizon.
 // Results are bit-identical for any tile size and thread count.
@@ -103,10 +109,16 @@ class Renderer {
     i64 shadowed = 0, saturated = 0;
     void operator+=(const Counts& o) { shadowed += o.shadowed, saturated += o.saturated; }
   };
+  // Where each pixel's ray hit the surface: easting, northing (m, the scene's
+  // UTM grid) and height (m above WGS84), over the image tile's rect.
+  struct SurfacePoints {
+    View<double> easting, northing, height;
+  };
   // Renders image.rect() from the DSM cells in dsm (at least dsm_window(image.rect())):
   // per pixel its ray, the march down to the surface, the normal, the shadow
-  // march, the albedo and the sensor (render_steps.hpp).
-  Counts render_tile(View<const float> dsm, View<std::uint16_t> image) const;
+  // march, the albedo and the sensor (render_steps.hpp); and, when `points`
+  // is given (views over the same rect), the surface point of every pixel.
+  Counts render_tile(View<const float> dsm, View<std::uint16_t> image, const SurfacePoints* points = nullptr) const;
 
   const SunPosition& sun() const { return sun_; }
   double leaf_on() const { return leaf_on_; }
@@ -130,8 +142,11 @@ class Renderer {
   double h_top_ = 0, h_bottom_ = 0;
 };
 
-// Renders the camera's whole image into `out` (U16, camera width x height).
+// Renders the camera's whole image into `out` (U16, camera width x height)
+// and, when `points` is given, the surface points into it (F64, 3 bands:
+// easting, northing, height; same size).
 RenderSummary render_image(const Scene& scene, const RasterSource& dsm, const PushbroomCamera& camera,
-                           const RenderOptions& options, RasterSink& out, const StreamOptions& stream_options);
+                           const RenderOptions& options, RasterSink& out, const StreamOptions& stream_options,
+                           RasterSink* points = nullptr);
 
 }  // namespace tessera::geometry::synth

@@ -22,6 +22,11 @@
 //   DIR/truth/dsm.tif      the true DSM (F32, m above WGS84) on the UTM grid;
 //   DIR/truth/labels.tif   the labels (LAS codes: 2 ground, 5 tree,
 //                          6 building, 9 water, 11 road);
+//   DIR/truth/points_<id>.tif  per image, the exact surface point each pixel
+//                          centre's ray hit when it was rendered (float64,
+//                          3 bands: easting, northing on the UTM grid, height
+//                          above WGS84; NaN where none); write_points = false
+//                          skips them (24 bytes a pixel before compression).
 //   DIR/truth/truth.json   injected biases, camera parameters (orbit, attitude,
 //                          jitter), the acquisition schedule and its pairs,
 //                          RPC fit residuals on held-out points, the LiDAR
@@ -66,6 +71,7 @@ struct SyntheticAoiOptions {
   double centre_lat_deg = 30.32;   // |lat| < 70
   double lidar_noise_m = 0.05;     // 0 .. 5
   bool inject_bias = true;         // false: the written RPCs are the true ones (the rest of the AOI is unchanged)
+  bool write_points = true;        // truth/points_<id>.tif (false: not written; the rest is unchanged)
   StreamOptions stream;            // tiles, threads, memory budget
   // Throws InputError naming the option and what is allowed ("synthetic AOI
   // option size = 20: must lie in [64, 50000] pixels"), the stream's too.

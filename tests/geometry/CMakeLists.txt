@@ -7,6 +7,7 @@ tessera_add_test(geometry_tests
     fundamental_test.cpp
     local_frame_test.cpp
     raycast_test.cpp
+    ray_march_test.cpp
     rpc_test.cpp
     triangulation_test.cpp
     viewing_test.cpp

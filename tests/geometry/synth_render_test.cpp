@@ -1,8 +1,8 @@
 // Rendering synthetic images: the same unchanged ground texture is seen
 // alike in two images located through their fitted RPCs (NCC), results do
 // not depend on tiles or threads, and the sun/shadow figures are plausible.
-// The steps of a tile (render_steps.hpp) one by one: the ray lattice, the
-// march down to the surface and the shadow march on hand-made DSMs (and their
+// The steps of a tile (render_steps.hpp) one by one (the ray lattice and the
+// march are ray_march_test.cpp's): the shadow march on hand-made DSMs (and its
 // independence of the DSM window), the normal, the albedo with season and
 // cars, the radiance and the sensor's noise, quantization and clamping.
 #include <gtest/gtest.h>
@@ -217,88 +217,6 @@ Image<float> hand_made_dsm(const Rect& rect, F f) {
   for (i64 y = rect.y; y < rect.bottom(); ++y)
     for (i64 x = rect.x; x < rect.right(); ++x) dsm(x, y) = static_cast<float>(f(x, y));
   return dsm;
-}
-
-TEST(SynthRenderSteps, RayLatticeNodesAreAnchoredToTheImage) {
-  EXPECT_EQ(RayLattice::nodes(13, 20, 100), (std::vector<double>{8, 16, 24, 32}));
-  EXPECT_EQ(RayLattice::nodes(16, 8, 100), (std::vector<double>{16, 24}));
-  EXPECT_EQ(RayLattice::nodes(96, 4, 100), (std::vector<double>{96, 99}));  // the last column is a node
-  EXPECT_EQ(RayLattice::nodes(0, 1, 1), (std::vector<double>{0}));
-
-  // An affine pixel-to-ray map is interpolated exactly, and its steps are its gradient.
-  const auto affine = [](double x, double y) { return Eigen::Vector4d(3 + 0.5 * x - 0.1 * y, 7 + 0.2 * x + 0.6 * y, x, y); };
-  const Rect tile{13, 5, 20, 30};
-  const RayLattice lattice(tile, 100, 100, affine);
-  for (i64 y = tile.y; y < tile.bottom(); ++y)
-    for (i64 x = tile.x; x < tile.right(); ++x) {
-      const PixelRay r = lattice.ray(lattice.locate_x(x), lattice.locate_y(y));
-      EXPECT_LT((r.cells - affine(static_cast<double>(x), static_cast<double>(y))).norm(), 1e-12) << x << ", " << y;
-      EXPECT_LT((r.step_x - Eigen::Vector2d(0.5, 0.2)).norm(), 1e-12);
-      EXPECT_LT((r.step_y - Eigen::Vector2d(-0.1, 0.6)).norm(), 1e-12);
-    }
-
-  // Any tile interpolates a curved map exactly as the whole image does.
-  const auto curved = [](double x, double y) {
-    return Eigen::Vector4d(std::sin(0.01 * x) * 50 + y, std::cos(0.013 * y) * 40 + 0.3 * x, 0.001 * x * y, x - y);
-  };
-  const RayLattice whole(Rect{0, 0, 61, 47}, 61, 47, curved);
-  for (const Rect& t : {Rect{0, 0, 20, 20}, Rect{13, 9, 17, 23}, Rect{40, 30, 21, 17}, Rect{60, 46, 1, 1}}) {
-    const RayLattice part(t, 61, 47, curved);
-    for (i64 y = t.y; y < t.bottom(); ++y)
-      for (i64 x = t.x; x < t.right(); ++x) {
-        const PixelRay a = part.ray(part.locate_x(x), part.locate_y(y));
-        const PixelRay b = whole.ray(whole.locate_x(x), whole.locate_y(y));
-        ASSERT_TRUE(a.cells == b.cells && a.step_x == b.step_x && a.step_y == b.step_y) << x << ", " << y;
-      }
-  }
-}
-
-TEST(SynthRenderSteps, MarchStopsAtTheFirstWallOnTheRay) {
-  // Flat ground at 0 m, a 20 m building over cells x in [30, 40).
-  const auto heights = [](i64 x, i64) { return x >= 30 && x < 40 ? 20.0 : 0.0; };
-  const Image<float> dsm = hand_made_dsm(Rect{0, 0, 64, 64}, heights);
-  const BlockMax blocks(dsm.view());
-  // From (10, 32) at 30 m down to (50, 32) at -1 m: the bilinear wall rises
-  // from 0 at x = 29 to 20 m at x = 30, where 30 - 31 s = 20 (10 + 40 s - 29).
-  const Eigen::Vector4d ray(10, 32, 50, 32);
-  const SurfaceHit hit = march_to_surface(ray, DsmSurface{dsm.view()}, blocks, 30.0, 31.0);
-  const double s = 410.0 / 831.0;
-  EXPECT_NEAR(hit.s, s, 1e-5);
-  EXPECT_NEAR(hit.cx, 10 + 40 * s, 1e-4);
-  EXPECT_EQ(hit.cy, 32.0);
-  EXPECT_NEAR(hit.h, 30 - 31 * s, 1e-4);
-
-  // The same DSM in a window that starts elsewhere (other blocks, other
-  // skips) gives the same bits.
-  const Image<float> shifted = hand_made_dsm(Rect{-5, -3, 77, 70}, heights);
-  const SurfaceHit again = march_to_surface(ray, DsmSurface{shifted.view()}, BlockMax(shifted.view()), 30.0, 31.0);
-  EXPECT_EQ(again.s, hit.s);
-
-  // A ray over a surface below its bottom ends at its bottom point.
-  const Image<float> low = hand_made_dsm(Rect{0, 0, 64, 64}, [](i64, i64) { return -5.0; });
-  const SurfaceHit through = march_to_surface(ray, DsmSurface{low.view()}, BlockMax(low.view()), 30.0, 31.0);
-  EXPECT_EQ(through.s, 1.0);
-  EXPECT_EQ(through.cx, 50.0);
-  EXPECT_EQ(through.h, -1.0);
-}
-
-TEST(SynthRenderSteps, MarchIsIndependentOfTheDsmWindow) {
-  // A rough random DSM (0 to 30 m); many random rays; the hit is the same bits
-  // in a window of another origin.
-  const auto heights = [](i64 x, i64 y) { return 30.0 * hash_uniform(5, x, y) * hash_uniform(6, x / 7, y / 5); };
-  const Image<float> a = hand_made_dsm(Rect{0, 0, 120, 120}, heights);
-  const Image<float> b = hand_made_dsm(Rect{-3, -11, 130, 140}, heights);
-  const BlockMax blocks_a(a.view()), blocks_b(b.view());
-  Rng rng(17);
-  for (int i = 0; i < 300; ++i) {
-    const Eigen::Vector4d ray(rng.uniform(10, 110), rng.uniform(10, 110), rng.uniform(10, 110), rng.uniform(10, 110));
-    const SurfaceHit ha = march_to_surface(ray, DsmSurface{a.view()}, blocks_a, 31.0, 33.0);
-    const SurfaceHit hb = march_to_surface(ray, DsmSurface{b.view()}, blocks_b, 31.0, 33.0);
-    ASSERT_EQ(ha.s, hb.s) << i;
-    if (ha.s < 1) {
-      EXPECT_NEAR(ha.h, DsmSurface{a.view()}(ha.cx, ha.cy), 0.05) << i;  // on the surface
-    }
-  }
 }
 
 TEST(SynthRenderSteps, NormalOfATiltedPlane) {

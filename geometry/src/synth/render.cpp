@@ -192,19 +192,19 @@ Renderer::Counts Renderer::render_tile(View<const float> dsm_view, View<std::uin
                                       const SurfacePoints* points) const {
   namespace rs = render_steps;
   const Rect core = image.rect();
-  const rs::DsmSurface dsm{dsm_view};
-  const rs::BlockMax blocks(dsm_view);
-  const rs::RayLattice lattice(core, camera_.width(), camera_.height(),
+  const DsmSurface dsm{dsm_view};
+  const BlockMax blocks(dsm_view);
+  const RayLattice<> lattice(core, camera_.width(), camera_.height(),
                                [this](double x, double y) { return exact_ray(x, y); });
   const rs::SunStep sun = rs::sun_step(sun_e_, sun_n_, sun_u_, scene_.gsd());
   const std::int64_t date_key = static_cast<std::int64_t>(std::floor(options_.when.days_since_epoch()));
   const double span = h_top_ - h_bottom_;
   Counts counts;
   for (i64 y = core.y; y < core.bottom(); ++y) {
-    const rs::LatticeSpan row = lattice.locate_y(y);
+    const LatticeSpan row = lattice.locate_y(y);
     for (i64 x = core.x; x < core.right(); ++x) {
-      const rs::PixelRay ray = lattice.ray(lattice.locate_x(x), row);
-      const rs::SurfaceHit hit = rs::march_to_surface(ray.cells, dsm, blocks, h_top_, span);
+      const PixelRay<> ray = lattice.ray(lattice.locate_x(x), row);
+      const SurfaceHit hit = march_to_surface(ray.cells, dsm, blocks, h_top_, span);
       const Eigen::Vector3d n = rs::surface_normal(dsm, hit.cx, hit.cy, scene_.gsd());
       const double cos_i = n.x() * sun_e_ + n.y() * sun_n_ + n.z() * sun_u_;
       const bool lit = cos_i > 0 && rs::sunlit(dsm, blocks, hit.cx, hit.cy, hit.h, sun, h_top_);
@@ -216,7 +216,7 @@ Renderer::Counts Renderer::render_tile(View<const float> dsm_view, View<std::uin
       image(x, y) = pixel.dn;
       if (points) {
         // A ray that ends at its bottom point met no surface (the bottom lies below the lowest ground).
-        const bool met = hit.s < 1.0;
+        const bool met = hit.met();
         const Eigen::Vector2d en = scene_.cell_to_grid(hit.cx, hit.cy);
         const double nan = std::numeric_limits<double>::quiet_NaN();
         points->easting(x, y) = met ? en.x() : nan;

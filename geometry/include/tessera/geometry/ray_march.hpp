@@ -1,0 +1,274 @@
+// Viewing rays marched down onto a DSM tile: what the synthetic renderer
+// (synth/render.hpp) and the ground truth from LiDAR (stereo/truth) share.
+//
+//   DsmSurface        the bilinear surface of a DSM view;
+//   BlockMax          per 8 x 8-cell block the highest height a bilinear patch
+//                     inside can reach, so a march skips blocks wholly below it;
+//   RayLattice<N>     a tile's rays: an exact function of the image point,
+//                     evaluated on a lattice of every 8th pixel and
+//                     interpolated bilinearly in between (a camera's
+//                     pixel-to-ray map is smooth: the interpolation error is
+//                     below 1e-5 m). The first four values of a node are the
+//                     ray in DSM cells (top cx, top cy, bottom cx, bottom cy);
+//                     a user may carry more (e.g. the lon/lat of both ends);
+//   march_to_surface  the highest (first from above) crossing of a ray with
+//                     the surface, at fixed steps refined by bisection.
+//
+// A ray is the straight segment between its points at the top and bottom
+// heights (h_top, h_top - span), parameter s in [0, 1] from the top. Rays of
+// real cameras are curves in (E, N, h); over a DSM's height span their chord
+// is within micrometres to millimetres of the curve (the caller checks it:
+// stereo/truth reports the largest chord error it met).
+//
+// Conventions: DSM cell coordinates (x = column, y = row, running south; the
+// centre of cell (0, 0) at (0, 0)), in the view's global coordinates; heights
+// in metres above WGS84. The per-pixel steps are inline and allocate nothing.
+// Every step is a pure function of its arguments and the lattice is anchored
+// to the image (nodes on multiples of kSpacing), which is what makes results
+// independent of the tiling and of the thread count.
+//
+// No data: a NaN cell makes its bilinear patches NaN. A block holding a NaN
+// is never skipped, so a march meets every gap on its way; it reports the gap
+// (SurfaceHit::gap) and passes through it (the renderer's DSM has none; the
+// ground truth rejects such rays).
+#pragma once
+
+#include <Eigen/Core>
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <vector>
+
+#include "tessera/core/image.hpp"
+
+namespace tessera::geometry {
+
+// Bilinear DSM lookup at cell coordinates, clamped to the view (the engine
+// has filled what lies outside the raster per its edge policy). A view one
+// cell wide or high degenerates to linear (or constant) interpolation.
+struct DsmSurface {
+  View<const float> v;
+  double operator()(double cx, double cy) const {
+    const double x = std::clamp(cx, static_cast<double>(v.x0()), static_cast<double>(v.rect().right() - 1));
+    const double y = std::clamp(cy, static_cast<double>(v.y0()), static_cast<double>(v.rect().bottom() - 1));
+    i64 x0 = static_cast<i64>(std::floor(x)), y0 = static_cast<i64>(std::floor(y));
+    x0 = std::min(x0, v.rect().right() - 2 < v.x0() ? v.x0() : v.rect().right() - 2);
+    y0 = std::min(y0, v.rect().bottom() - 2 < v.y0() ? v.y0() : v.rect().bottom() - 2);
+    const i64 x1 = std::min(x0 + 1, v.rect().right() - 1), y1 = std::min(y0 + 1, v.rect().bottom() - 1);
+    const double fx = x - static_cast<double>(x0), fy = y - static_cast<double>(y0);
+    const double top = v(x0, y0) + fx * (v(x1, y0) - v(x0, y0));
+    const double bottom = v(x0, y1) + fx * (v(x1, y1) - v(x0, y1));
+    return top + fy * (bottom - top);
+  }
+};
+
+// The maximum DSM height per kBlock x kBlock block of a view, each block grown
+// by one cell (bilinear interpolation reaches into the neighbours); +infinity
+// for a block holding a cell without data. A ray or a sun march above a
+// block's maximum cannot meet the surface inside it and skips the block.
+// Blocks are anchored to the view's origin; the marches land their skips on
+// their own fixed steps, so their result does not depend on where the view
+// (the tile's DSM window) starts.
+class BlockMax {
+ public:
+  static constexpr i64 kBlock = 8;  // cells per side of a block
+
+  explicit BlockMax(View<const float> v) : x0_(v.x0()), y0_(v.y0()) {
+    cols_ = (v.width() + kBlock - 1) / kBlock;
+    rows_ = (v.height() + kBlock - 1) / kBlock;
+    max_.assign(static_cast<std::size_t>(cols_ * rows_), -std::numeric_limits<float>::infinity());
+    for (i64 by = 0; by < rows_; ++by)
+      for (i64 bx = 0; bx < cols_; ++bx) {
+        float m = -std::numeric_limits<float>::infinity();
+        const i64 ya = std::max(v.y0(), y0_ + by * kBlock - 1), yb = std::min(v.rect().bottom(), y0_ + (by + 1) * kBlock + 1);
+        const i64 xa = std::max(v.x0(), x0_ + bx * kBlock - 1), xb = std::min(v.rect().right(), x0_ + (bx + 1) * kBlock + 1);
+        for (i64 y = ya; y < yb; ++y)
+          for (i64 x = xa; x < xb; ++x) m = std::isnan(v(x, y)) ? std::numeric_limits<float>::infinity() : std::max(m, v(x, y));
+        max_[static_cast<std::size_t>(by * cols_ + bx)] = m;
+      }
+  }
+  // The block holding a cell position, or false outside the view.
+  bool block(double cx, double cy, i64& bx, i64& by) const {
+    bx = static_cast<i64>(std::floor((cx - static_cast<double>(x0_)) / kBlock));
+    by = static_cast<i64>(std::floor((cy - static_cast<double>(y0_)) / kBlock));
+    return bx >= 0 && by >= 0 && bx < cols_ && by < rows_;
+  }
+  float at(i64 bx, i64 by) const { return max_[static_cast<std::size_t>(by * cols_ + bx)]; }
+  // Distance, in units of the direction (dx, dy), from (cx, cy) to the exit of block (bx, by).
+  double exit(double cx, double cy, i64 bx, i64 by, double dx, double dy) const {
+    double t = std::numeric_limits<double>::infinity();
+    const double left = static_cast<double>(x0_ + bx * kBlock), top = static_cast<double>(y0_ + by * kBlock);
+    if (dx > 0) t = std::min(t, (left + kBlock - cx) / dx);
+    if (dx < 0) t = std::min(t, (left - cx) / dx);
+    if (dy > 0) t = std::min(t, (top + kBlock - cy) / dy);
+    if (dy < 0) t = std::min(t, (top - cy) / dy);
+    return std::max(t, 0.0);
+  }
+
+ private:
+  i64 x0_ = 0, y0_ = 0, cols_ = 0, rows_ = 0;
+  std::vector<float> max_;
+};
+
+// A pixel's ray from a RayLattice<N>: its N values (the first four the ray in
+// DSM cells: top cx, top cy, bottom cx, bottom cy), and the ground
+// displacement of the top point for a one-pixel step in x and in y (the
+// detector's footprint, in cells per pixel).
+template <int N = 4>
+struct PixelRay {
+  Eigen::Matrix<double, N, 1> cells;
+  Eigen::Vector2d step_x, step_y;
+};
+
+// Where a position lies on one axis of a RayLattice: between nodes k0 and k1,
+// at weight t of k1.
+struct LatticeSpan {
+  std::size_t k0 = 0, k1 = 0;
+  double t = 0;
+};
+
+// The rays of one tile: exact on a lattice of every kSpacing-th pixel,
+// bilinear in between (see the header comment). Nodes lie on multiples of
+// kSpacing (and, for the image-anchored lattice, on the image's last column
+// and row), so every tile interpolates between the same exact rays.
+template <int N = 4>
+class RayLattice {
+ public:
+  static_assert(N >= 4, "a node holds at least the ray in DSM cells");
+  using Node = Eigen::Matrix<double, N, 1>;
+  static constexpr i64 kSpacing = 8;  // pixels between exact rays
+  // The exact ray of image point (x, y).
+  using ExactRay = std::function<Node(double x, double y)>;
+
+  // The nodes of one axis covering pixels [start, start + size) of an image
+  // axis `extent` pixels long: the multiples of kSpacing from the one at or
+  // before `start`, and a last node at or after start + size - 1 (a multiple
+  // of kSpacing, or extent - 1 at the image's end). size >= 1.
+  static std::vector<double> nodes(i64 start, i64 size, i64 extent) {
+    std::vector<double> v;
+    i64 p = start / kSpacing * kSpacing;
+    for (; p < start + size - 1; p += kSpacing) v.push_back(static_cast<double>(p));
+    v.push_back(static_cast<double>(std::min(p, extent - 1)));
+    return v;
+  }
+  // The nodes of one axis covering the positions [lo, hi] (any real values):
+  // the multiples of kSpacing from the one at or below lo to the one at or
+  // above hi, at least two.
+  static std::vector<double> nodes_covering(double lo, double hi) {
+    const auto first = static_cast<i64>(std::floor(lo / kSpacing));
+    const auto last = std::max(first + 1, static_cast<i64>(std::ceil(hi / kSpacing)));
+    std::vector<double> v;
+    for (i64 k = first; k <= last; ++k) v.push_back(static_cast<double>(k * kSpacing));
+    return v;
+  }
+
+  // The lattice of the pixels of `core` in an image of image_width x image_height.
+  RayLattice(const Rect& core, i64 image_width, i64 image_height, const ExactRay& exact_ray)
+      : RayLattice(nodes(core.x, core.width, image_width), nodes(core.y, core.height, image_height), exact_ray) {}
+  // The lattice on the given nodes (ascending, kSpacing apart but for the last).
+  RayLattice(std::vector<double> nx, std::vector<double> ny, const ExactRay& exact_ray)
+      : nx_(std::move(nx)), ny_(std::move(ny)) {
+    rays_.resize(nx_.size() * ny_.size());
+    for (std::size_t j = 0; j < ny_.size(); ++j)
+      for (std::size_t i = 0; i < nx_.size(); ++i) rays_[j * nx_.size() + i] = exact_ray(nx_[i], ny_[j]);
+  }
+
+  LatticeSpan locate_x(double x) const { return locate(nx_, x); }
+  LatticeSpan locate_y(double y) const { return locate(ny_, y); }
+  const std::vector<double>& nodes_x() const { return nx_; }
+  const std::vector<double>& nodes_y() const { return ny_; }
+  const Node& node(std::size_t i, std::size_t j) const { return rays_[j * nx_.size() + i]; }
+
+  // The interpolated ray at (sx, sy) (from locate_x, locate_y).
+  PixelRay<N> ray(const LatticeSpan& sx, const LatticeSpan& sy) const {
+    const std::size_t w = nx_.size();
+    const std::size_t i0 = sx.k0, i1 = sx.k1, j0 = sy.k0, j1 = sy.k1;
+    const double tx = sx.t, ty = sy.t;
+    PixelRay<N> r;
+    r.cells = (1 - ty) * ((1 - tx) * rays_[j0 * w + i0] + tx * rays_[j0 * w + i1]) +
+              ty * ((1 - tx) * rays_[j1 * w + i0] + tx * rays_[j1 * w + i1]);
+    r.step_x = nx_.size() > 1 ? Eigen::Vector2d((rays_[j0 * w + i1] - rays_[j0 * w + i0]).template head<2>() / (nx_[i1] - nx_[i0]))
+                              : Eigen::Vector2d::Zero();
+    r.step_y = ny_.size() > 1 ? Eigen::Vector2d((rays_[j1 * w + i0] - rays_[j0 * w + i0]).template head<2>() / (ny_[j1] - ny_[j0]))
+                              : Eigen::Vector2d::Zero();
+    return r;
+  }
+
+ private:
+  static LatticeSpan locate(const std::vector<double>& nodes, double p) {
+    if (nodes.size() < 2) return {};
+    LatticeSpan s;
+    const double k = std::floor((p - nodes[0]) / kSpacing);
+    s.k0 = k <= 0 ? 0 : std::min(static_cast<std::size_t>(k), nodes.size() - 2);
+    s.k1 = s.k0 + 1;
+    s.t = (p - nodes[s.k0]) / (nodes[s.k1] - nodes[s.k0]);
+    return s;
+  }
+
+  std::vector<double> nx_, ny_;
+  std::vector<Node> rays_;  // row-major over (ny_, nx_)
+};
+
+// Where a ray meets the surface: its parameter s along the ray (0 at the top
+// height, 1 at the bottom one), the cell position and the height; `gap` when
+// the march met a cell without data on its way (before the crossing, or in
+// its last step).
+struct SurfaceHit {
+  double s = 1;
+  double cx = 0, cy = 0, h = 0;
+  bool gap = false;
+  bool met() const { return s < 1.0; }
+};
+
+// The first crossing of the ray `cells` (top point at height h_top, bottom
+// point at h_top - span) with the bilinear DSM surface. The ray is tested at
+// the fixed steps s_k = k * ds, ds = half a cell of horizontal travel (or the
+// whole ray if it travels less than half a cell); steps inside blocks wholly
+// below the ray are skipped to the last step before the block's exit, so the
+// steps tested (and the result) are the same whatever the DSM window. The
+// first step below the surface is refined by 14 bisections (to 1/16384 of a
+// step). A ray that never meets the surface ends at its bottom point (s = 1).
+inline SurfaceHit march_to_surface(const Eigen::Vector4d& cells, const DsmSurface& dsm, const BlockMax& blocks,
+                                   double h_top, double span) {
+  const Eigen::Vector4d& r = cells;
+  const double dx = r[2] - r[0], dy = r[3] - r[1];
+  const double length = std::hypot(dx, dy);
+  const double ds = std::min(1.0, 0.5 / std::max(length, 1e-12));
+  const i64 steps = static_cast<i64>(std::ceil(1.0 / ds));
+  auto step_s = [&](i64 k) { return std::min(1.0, static_cast<double>(k) * ds); };
+  double hit_s = 1;
+  bool gap = false;
+  for (i64 k = 0; k < steps;) {
+    const double s = step_s(k);
+    const double cx = r[0] + s * dx, cy = r[1] + s * dy;
+    i64 bx, by;
+    if (length > 0 && blocks.block(cx, cy, bx, by)) {
+      const double s_exit = std::min(1.0, s + blocks.exit(cx, cy, bx, by, dx, dy));
+      const i64 k_exit = static_cast<i64>(std::floor(s_exit / ds));
+      if (k_exit > k && blocks.at(bx, by) < h_top - s_exit * span) {
+        k = k_exit;
+        continue;
+      }
+    }
+    const double s_next = step_s(k + 1);
+    const double f_next = (h_top - s_next * span) - dsm(r[0] + s_next * dx, r[1] + s_next * dy);
+    if (std::isnan(f_next)) gap = true;
+    if (f_next <= 0) {
+      double lo = s, hi = s_next;  // f(lo) > 0 >= f(hi)
+      for (int it = 0; it < 14; ++it) {
+        const double mid = 0.5 * (lo + hi);
+        const double f_mid = (h_top - mid * span) - dsm(r[0] + mid * dx, r[1] + mid * dy);
+        if (std::isnan(f_mid)) gap = true;
+        if (f_mid > 0) lo = mid; else hi = mid;
+      }
+      hit_s = hi;
+      break;
+    }
+    ++k;
+  }
+  return SurfaceHit{hit_s, r[0] + hit_s * dx, r[1] + hit_s * dy, h_top - hit_s * span, gap};
+}
+
+}  // namespace tessera::geometry

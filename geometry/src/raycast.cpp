@@ -65,47 +65,63 @@ void GapFillOptions::validate() const {
   if (max_gap_cells < 1) fail_input("GapFillOptions.max_gap_cells = ", max_gap_cells, ": must be >= 1");
 }
 
-i64 fill_gaps(Dsm& dsm, const GapFillOptions& options) {
+i64 fill_gaps(View<const float> window, View<float> out, const GapFillOptions& options) {
   options.validate();
-  const i64 w = dsm.heights.width(), h = dsm.heights.height();
-  // Sum and count of the row and column interpolations per cell.
-  std::vector<double> sum(static_cast<std::size_t>(w * h), 0.0);
-  std::vector<int> count(static_cast<std::size_t>(w * h), 0);
-  auto bridge = [&](i64 n, auto&& value, auto&& index) {
-    i64 k = 0;
-    while (k < n) {
-      if (std::isfinite(value(k))) {
+  const Rect w = window.rect(), o = out.rect();
+  TESSERA_ASSERT(o.x >= w.x && o.y >= w.y && o.right() <= w.right() && o.bottom() <= w.bottom(),
+                 "fill_gaps: the output rect must lie inside the window");
+  // Sum and count of the row and column interpolations per output cell.
+  std::vector<double> sum(static_cast<std::size_t>(o.width * o.height), 0.0);
+  std::vector<int> count(sum.size(), 0);
+  auto add = [&](i64 x, i64 y, double v) {
+    if (x < o.x || x >= o.right() || y < o.y || y >= o.bottom()) return;
+    const auto k = static_cast<std::size_t>((y - o.y) * o.width + (x - o.x));
+    sum[k] += v;
+    ++count[k];
+  };
+  // Bridges the missing runs of one line of the window, cells first .. last
+  // (inclusive) of it; at(m) is the m-th cell's value, put(m, v) records v.
+  auto bridge = [&](i64 first, i64 last, auto&& at, auto&& put) {
+    i64 k = first;
+    while (k <= last) {
+      if (std::isfinite(at(k))) {
         ++k;
         continue;
       }
       i64 end = k;
-      while (end < n && !std::isfinite(value(end))) ++end;
+      while (end <= last && !std::isfinite(at(end))) ++end;
       // Missing run [k, end): bridge it when both sides are valid and it is short.
-      if (k > 0 && end < n && end - k <= options.max_gap_cells) {
-        const double a = value(k - 1), b = value(end);
-        for (i64 m = k; m < end; ++m) {
-          const double t = static_cast<double>(m - (k - 1)) / static_cast<double>(end - (k - 1));
-          sum[static_cast<std::size_t>(index(m))] += a + t * (b - a);
-          ++count[static_cast<std::size_t>(index(m))];
-        }
+      if (k > first && end <= last && end - k <= options.max_gap_cells) {
+        const double a = at(k - 1), b = at(end);
+        for (i64 m = k; m < end; ++m)
+          put(m, a + static_cast<double>(m - (k - 1)) / static_cast<double>(end - (k - 1)) * (b - a));
       }
       k = end;
     }
   };
-  for (i64 j = 0; j < h; ++j)
-    bridge(w, [&](i64 i) { return double(dsm.heights(i, j)); }, [&](i64 i) { return j * w + i; });
-  for (i64 i = 0; i < w; ++i)
-    bridge(h, [&](i64 j) { return double(dsm.heights(i, j)); }, [&](i64 j) { return j * w + i; });
+  for (i64 y = o.y; y < o.bottom(); ++y)
+    bridge(w.x, w.right() - 1, [&](i64 x) { return double(window(x, y)); }, [&](i64 x, double v) { add(x, y, v); });
+  for (i64 x = o.x; x < o.right(); ++x)
+    bridge(w.y, w.bottom() - 1, [&](i64 y) { return double(window(x, y)); }, [&](i64 y, double v) { add(x, y, v); });
   i64 filled = 0;
-  for (i64 j = 0; j < h; ++j)
-    for (i64 i = 0; i < w; ++i) {
-      const std::size_t k = static_cast<std::size_t>(j * w + i);
-      if (count[k] > 0) {
-        dsm.heights(i, j) = static_cast<float>(sum[k] / count[k]);
+  for (i64 y = o.y; y < o.bottom(); ++y)
+    for (i64 x = o.x; x < o.right(); ++x) {
+      const auto k = static_cast<std::size_t>((y - o.y) * o.width + (x - o.x));
+      if (std::isfinite(window(x, y))) {
+        out(x, y) = window(x, y);
+      } else if (count[k] > 0) {
+        out(x, y) = static_cast<float>(sum[k] / count[k]);
         ++filled;
+      } else {
+        out(x, y) = std::numeric_limits<float>::quiet_NaN();
       }
     }
   return filled;
+}
+
+i64 fill_gaps(Dsm& dsm, const GapFillOptions& options) {
+  const Image<float> original = dsm.heights.clone();
+  return fill_gaps(original.view(), dsm.heights.view(), options);
 }
 
 void RaycastOptions::validate() const {

@@ -142,6 +142,50 @@ TEST(Raycast, GapIsReportedThenBridged) {
   }
 }
 
+TEST(Raycast, WindowedGapFillEqualsTheWholeRasters) {
+  // Random heights with random missing runs along rows and columns, some
+  // longer than the longest bridged gap, some at the raster's edge.
+  const i64 w = 97, h = 83;
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> height(0.0f, 30.0f);
+  Image<float> dsm(w, h);
+  for (i64 y = 0; y < h; ++y)
+    for (i64 x = 0; x < w; ++x) dsm(x, y) = height(rng);
+  std::uniform_int_distribution<i64> px(0, w - 1), py(0, h - 1), len(1, 14);
+  for (int k = 0; k < 120; ++k) {
+    const i64 x = px(rng), y = py(rng), n = len(rng);
+    const bool along_row = k % 2 == 0;
+    for (i64 m = 0; m < n; ++m) {
+      const i64 cx = along_row ? x + m : x, cy = along_row ? y : y + m;
+      if (cx < w && cy < h) dsm(cx, cy) = std::numeric_limits<float>::quiet_NaN();
+    }
+  }
+  GapFillOptions o;
+  o.max_gap_cells = 6;
+  Image<float> whole(w, h);
+  const i64 filled_whole = fill_gaps(dsm.view(), whole.view(), o);
+  EXPECT_GT(filled_whole, 100);
+  // Tiles of out, each from its rect grown by max_gap_cells + 1 (NaN beyond the raster).
+  const i64 halo = o.max_gap_cells + 1;
+  i64 filled_tiles = 0;
+  for (i64 ty = 0; ty < h; ty += 20)
+    for (i64 tx = 0; tx < w; tx += 25) {
+      const Rect core{tx, ty, std::min<i64>(25, w - tx), std::min<i64>(20, h - ty)};
+      Image<float> window(Rect{core.x - halo, core.y - halo, core.width + 2 * halo, core.height + 2 * halo},
+                          std::numeric_limits<float>::quiet_NaN());
+      for (i64 y = std::max<i64>(0, window.rect().y); y < std::min(h, window.rect().bottom()); ++y)
+        for (i64 x = std::max<i64>(0, window.rect().x); x < std::min(w, window.rect().right()); ++x) window(x, y) = dsm(x, y);
+      Image<float> out(core);
+      filled_tiles += fill_gaps(window.view(), out.view(), o);
+      for (i64 y = core.y; y < core.bottom(); ++y)
+        for (i64 x = core.x; x < core.right(); ++x) {
+          const float a = out(x, y), b = whole(x, y);
+          ASSERT_TRUE((std::isnan(a) && std::isnan(b)) || a == b) << x << ", " << y << ": " << a << " vs " << b;
+        }
+    }
+  EXPECT_EQ(filled_tiles, filled_whole);
+}
+
 TEST(Raycast, MissOutsideTheDsm) {
   const Scene s;
   for (const RaycastMethod method : {RaycastMethod::Exact, RaycastMethod::Cached}) {

@@ -91,6 +91,12 @@ struct GapFillOptions {
 };
 // Fills missing cells in place; returns how many were filled.
 i64 fill_gaps(Dsm& dsm, const GapFillOptions& options = {});
+// The same on a window of a DSM: out's cells (its rect inside the window's)
+// are the window's, with the gaps bridged as fill_gaps() bridges them in the
+// window alone (runs that reach the window's edge are not bridged). A window
+// of out's rect grown by max_gap_cells + 1 (NaN beyond the raster) gives out
+// exactly what the whole raster would: that is how a streamed fill is tiled.
+i64 fill_gaps(View<const float> window, View<float> out, const GapFillOptions& options = {});
 
 enum class RaycastMethod { Exact, Cached };
 const char* to_string(RaycastMethod m);

@@ -60,6 +60,7 @@ tessera_add_plugin(gdal
   dsm_commands.cpp
   fuse_commands.cpp
   align_commands.cpp
+  truth_commands.cpp
   lidar_commands.cpp
   bench_dsm.cpp
 )

@@ -86,6 +86,9 @@ void register_fuse_commands(CLI::App& app);
 // tessera align: LiDAR-to-DSM alignment (align_commands.cpp)
 void register_align_commands(CLI::App& app);
 
+// tessera truth: ground-truth disparities from LiDAR (truth_commands.cpp)
+void register_truth_commands(CLI::App& app);
+
 // tessera lidar: a LAS point cloud rasterized (lidar_commands.cpp)
 void register_lidar_commands(CLI::App& app);
 

@@ -7,9 +7,11 @@
 #   synth/     tessera::stereo_synth    the synthetic AOI writer (its RPC records
 #                                       are rectified_pair.hpp's JSON)
 #   dsm/       tessera::stereo_dsm      pairwise DSMs from disparities (triangulation,
-#                                       gather rasterization on a UTM grid)
+#                                       gather rasterization on a UTM grid), fusion,
+#                                       LiDAR alignment, building masks
+#   truth/     tessera::stereo_truth    ground-truth disparities from the aligned LiDAR
 #
-# and the folders of the stages to come (truth/, eval/, dataset/,
+# and the folders of the stages to come (eval/, dataset/,
 # prepare/, pipeline/), each with a README saying what lands there.
 # tessera::stereo links every stage, for programs that want them all. Stages
 # depend on core, raster and geometry; never on GDAL (rasters, metadata and
@@ -18,11 +20,12 @@ add_subdirectory(rectify)
 add_subdirectory(match)
 add_subdirectory(synth)
 add_subdirectory(dsm)
+add_subdirectory(truth)
 
 add_library(tessera_stereo INTERFACE)
 add_library(tessera::stereo ALIAS tessera_stereo)
 set_target_properties(tessera_stereo PROPERTIES EXPORT_NAME stereo)
 target_link_libraries(tessera_stereo INTERFACE tessera::stereo_rectify tessera::stereo_match tessera::stereo_synth
-                                                tessera::stereo_dsm)
+                                                tessera::stereo_dsm tessera::stereo_truth)
 install(TARGETS tessera_stereo EXPORT TesseraTargets-stereo)
 install(EXPORT TesseraTargets-stereo NAMESPACE tessera:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/Tessera)

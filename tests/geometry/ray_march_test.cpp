@@ -1,7 +1,8 @@
 // geometry/ray_march.hpp on hand-made DSMs: the ray lattice (anchored to the
 // image, exact for affine maps, the same bits in any tile; over fractional
 // positions too), the march to the first crossing (a wall, a surface below the
-// ray, the same bits for any DSM window) and its report of gaps.
+// ray, the same bits for any DSM window) and its report of gaps (no data below
+// the surface around, not above it).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -132,22 +133,41 @@ TEST(RayMarch, LatticeOverFractionalPositionsIsTheSameForAnyBox) {
   }
 }
 
-TEST(RayMarch, GapsOnTheWayAreReportedAndNeverSkipped) {
+TEST(RayMarch, NoDataBelowTheSurfaceAroundIsAGapAndAboveItIsNot) {
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  // Flat ground at 0 m; a hole of no data over x in [20, 24) that the ray
-  // crosses at 15 m, far above the ground: the block holding it is not
-  // skipped, the march reports the gap and goes on to the ground.
-  const Image<float> dsm = hand_made_dsm(Rect{0, 0, 64, 64}, [&](i64 x, i64) { return x >= 20 && x < 24 ? nan : 0.0; });
-  const Eigen::Vector4d ray(10, 32, 50, 32);
-  const SurfaceHit hit = march_to_surface(ray, DsmSurface{dsm.view()}, BlockMax(dsm.view()), 30.0, 31.0);
-  EXPECT_TRUE(hit.gap);
-  EXPECT_TRUE(hit.met());
-  EXPECT_NEAR(hit.h, 0.0, 1e-3);
-  // Without the hole: no gap, the same hit.
-  const Image<float> full = hand_made_dsm(Rect{0, 0, 64, 64}, [](i64, i64) { return 0.0; });
-  const SurfaceHit clean = march_to_surface(ray, DsmSurface{full.view()}, BlockMax(full.view()), 30.0, 31.0);
-  EXPECT_FALSE(clean.gap);
-  EXPECT_EQ(clean.s, hit.s);
+  const Eigen::Vector4d ray(10, 32, 50, 32);  // 30 m at x = 10 down to -1 m at x = 50
+  // A 20 m building over x in [18, 28) on flat ground at 0 m, with no data
+  // over x in [20, 24): the ray passes over the roof's first cells, and
+  // reaches roof height (s = 10 / 31, x = 22.9) inside the hole: a gap; it
+  // goes on through the hole to the roof beyond it.
+  auto building = [&](bool hole) {
+    return hand_made_dsm(Rect{0, 0, 64, 64}, [=](i64 x, i64) {
+      if (hole && x >= 20 && x < 24) return nan;
+      return x >= 18 && x < 28 ? 20.0 : 0.0;
+    });
+  };
+  const Image<float> holed = building(true), whole = building(false);
+  const SurfaceHit through = march_to_surface(ray, DsmSurface{holed.view()}, BlockMax(holed.view()), 30.0, 31.0);
+  EXPECT_TRUE(through.gap);
+  EXPECT_TRUE(through.met());
+  EXPECT_NEAR(through.h, 20.0, 1.5);
+  const SurfaceHit roof = march_to_surface(ray, DsmSurface{whole.view()}, BlockMax(whole.view()), 30.0, 31.0);
+  EXPECT_FALSE(roof.gap);
+  EXPECT_NEAR(roof.s, 10.0 / 31.0, 1e-4);
+
+  // No data high above every valid cell around is no gap: a hole in flat
+  // ground crossed at 15 m, and a ray coming in over the DSM's edge (cells
+  // beyond it are NaN, as the engine fills them) at 30 m.
+  const Image<float> ground = hand_made_dsm(Rect{-20, 0, 84, 64}, [&](i64 x, i64) {
+    return x < 0 || (x >= 20 && x < 24) ? nan : 0.0;
+  });
+  const Eigen::Vector4d from_beyond(-15, 32, 50, 32);
+  for (const Eigen::Vector4d& r : {ray, from_beyond}) {
+    const SurfaceHit hit = march_to_surface(r, DsmSurface{ground.view()}, BlockMax(ground.view()), 30.0, 31.0);
+    EXPECT_FALSE(hit.gap);
+    EXPECT_TRUE(hit.met());
+    EXPECT_NEAR(hit.h, 0.0, 1e-3);
+  }
 }
 
 }  // namespace

@@ -18,3 +18,7 @@ tessera_add_test(rectify_tests
 tessera_add_test(pairwise_dsm_tests
   SOURCES pairwise_dsm_test.cpp dsm_holes_test.cpp fuse_test.cpp las_test.cpp hillshade_test.cpp building_mask_test.cpp align_test.cpp
   LIBS tessera::stereo tessera::geometry tessera::raster nlohmann_json::nlohmann_json)
+
+tessera_add_test(ground_truth_tests
+  SOURCES ground_truth_test.cpp
+  LIBS tessera::stereo tessera::geometry tessera::raster nlohmann_json::nlohmann_json)

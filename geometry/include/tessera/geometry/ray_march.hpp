@@ -27,10 +27,12 @@
 // to the image (nodes on multiples of kSpacing), which is what makes results
 // independent of the tiling and of the thread count.
 //
-// No data: a NaN cell makes its bilinear patches NaN. A block holding a NaN
-// is never skipped, so a march meets every gap on its way; it reports the gap
-// (SurfaceHit::gap) and passes through it (the renderer's DSM has none; the
-// ground truth rejects such rays).
+// No data: a NaN cell makes its bilinear patches NaN. A march that samples no
+// data below the highest valid cell within kGapReach cells reports a gap
+// (SurfaceHit::gap: a surface may hide there) and passes through it; no data
+// above every valid cell around (a ray coming in high over the DSM's edge)
+// is not a gap. The renderer's DSM has none; the ground truth rejects rays
+// with a gap.
 #pragma once
 
 #include <Eigen/Core>
@@ -62,12 +64,32 @@ struct DsmSurface {
     const double bottom = v(x0, y1) + fx * (v(x1, y1) - v(x0, y1));
     return top + fy * (bottom - top);
   }
+  // The corner heights of cell (i, j)'s bilinear patch, the one between
+  // centres (i, j) and (i + 1, j + 1), indices clamped to the view as
+  // operator() clamps: z00 = (i, j), z10 = (i + 1, j), z01 = (i, j + 1), z11.
+  void corners(i64 i, i64 j, double& z00, double& z10, double& z01, double& z11) const {
+    const i64 xa = std::clamp(i, v.x0(), v.rect().right() - 1), xb = std::clamp(i + 1, v.x0(), v.rect().right() - 1);
+    const i64 ya = std::clamp(j, v.y0(), v.rect().bottom() - 1), yb = std::clamp(j + 1, v.y0(), v.rect().bottom() - 1);
+    z00 = v(xa, ya), z10 = v(xb, ya), z01 = v(xa, yb), z11 = v(xb, yb);
+  }
+  // The highest valid cell within `radius` cells of (cx, cy) (-infinity if
+  // none): the ceiling under which no data may hide a surface.
+  double valid_max_around(double cx, double cy, i64 radius) const {
+    const i64 xc = static_cast<i64>(std::lround(cx)), yc = static_cast<i64>(std::lround(cy));
+    double m = -std::numeric_limits<double>::infinity();
+    for (i64 y = std::max(v.y0(), yc - radius); y <= std::min(v.rect().bottom() - 1, yc + radius); ++y)
+      for (i64 x = std::max(v.x0(), xc - radius); x <= std::min(v.rect().right() - 1, xc + radius); ++x)
+        if (!std::isnan(v(x, y))) m = std::max(m, static_cast<double>(v(x, y)));
+    return m;
+  }
 };
 
 // The maximum DSM height per kBlock x kBlock block of a view, each block grown
-// by one cell (bilinear interpolation reaches into the neighbours); +infinity
-// for a block holding a cell without data. A ray or a sun march above a
-// block's maximum cannot meet the surface inside it and skips the block.
+// by one cell (bilinear interpolation reaches into the neighbours). A ray or
+// a sun march above a block's maximum cannot meet the surface inside it and
+// skips the block. A block holding cells without data takes the maximum of
+// the valid cells of its 3 x 3 blocks instead, which bounds the gap ceilings
+// (kGapReach cells) inside it: a skipped block never hides a gap either.
 // Blocks are anchored to the view's origin; the marches land their skips on
 // their own fixed steps, so their result does not depend on where the view
 // (the tile's DSM window) starts.
@@ -76,17 +98,33 @@ class BlockMax {
   static constexpr i64 kBlock = 8;  // cells per side of a block
 
   explicit BlockMax(View<const float> v) : x0_(v.x0()), y0_(v.y0()) {
+    constexpr float lowest = -std::numeric_limits<float>::infinity();
     cols_ = (v.width() + kBlock - 1) / kBlock;
     rows_ = (v.height() + kBlock - 1) / kBlock;
-    max_.assign(static_cast<std::size_t>(cols_ * rows_), -std::numeric_limits<float>::infinity());
+    max_.assign(static_cast<std::size_t>(cols_ * rows_), lowest);
+    std::vector<char> no_data(max_.size(), 0);
     for (i64 by = 0; by < rows_; ++by)
       for (i64 bx = 0; bx < cols_; ++bx) {
-        float m = -std::numeric_limits<float>::infinity();
+        float m = lowest;
+        bool nan = false;
         const i64 ya = std::max(v.y0(), y0_ + by * kBlock - 1), yb = std::min(v.rect().bottom(), y0_ + (by + 1) * kBlock + 1);
         const i64 xa = std::max(v.x0(), x0_ + bx * kBlock - 1), xb = std::min(v.rect().right(), x0_ + (bx + 1) * kBlock + 1);
         for (i64 y = ya; y < yb; ++y)
-          for (i64 x = xa; x < xb; ++x) m = std::isnan(v(x, y)) ? std::numeric_limits<float>::infinity() : std::max(m, v(x, y));
-        max_[static_cast<std::size_t>(by * cols_ + bx)] = m;
+          for (i64 x = xa; x < xb; ++x) {
+            if (std::isnan(v(x, y))) nan = true;
+            else m = std::max(m, v(x, y));
+          }
+        max_[index(bx, by)] = m;
+        no_data[index(bx, by)] = nan;
+      }
+    const std::vector<float> valid = max_;
+    for (i64 by = 0; by < rows_; ++by)
+      for (i64 bx = 0; bx < cols_; ++bx) {
+        if (!no_data[index(bx, by)]) continue;
+        float m = lowest;
+        for (i64 j = std::max<i64>(0, by - 1); j <= std::min(rows_ - 1, by + 1); ++j)
+          for (i64 i = std::max<i64>(0, bx - 1); i <= std::min(cols_ - 1, bx + 1); ++i) m = std::max(m, valid[index(i, j)]);
+        max_[index(bx, by)] = m;
       }
   }
   // The block holding a cell position, or false outside the view.
@@ -95,7 +133,7 @@ class BlockMax {
     by = static_cast<i64>(std::floor((cy - static_cast<double>(y0_)) / kBlock));
     return bx >= 0 && by >= 0 && bx < cols_ && by < rows_;
   }
-  float at(i64 bx, i64 by) const { return max_[static_cast<std::size_t>(by * cols_ + bx)]; }
+  float at(i64 bx, i64 by) const { return max_[index(bx, by)]; }
   // Distance, in units of the direction (dx, dy), from (cx, cy) to the exit of block (bx, by).
   double exit(double cx, double cy, i64 bx, i64 by, double dx, double dy) const {
     double t = std::numeric_limits<double>::infinity();
@@ -108,6 +146,7 @@ class BlockMax {
   }
 
  private:
+  std::size_t index(i64 bx, i64 by) const { return static_cast<std::size_t>(by * cols_ + bx); }
   i64 x0_ = 0, y0_ = 0, cols_ = 0, rows_ = 0;
   std::vector<float> max_;
 };
@@ -211,10 +250,14 @@ class RayLattice {
   std::vector<Node> rays_;  // row-major over (ny_, nx_)
 };
 
+// How far around a sample without data a march looks for the valid cells
+// whose height a hidden surface there could have (cells).
+constexpr i64 kGapReach = 2;
+
 // Where a ray meets the surface: its parameter s along the ray (0 at the top
 // height, 1 at the bottom one), the cell position and the height; `gap` when
-// the march met a cell without data on its way (before the crossing, or in
-// its last step).
+// the march met no data below the valid heights around it on its way (see
+// the header comment).
 struct SurfaceHit {
   double s = 1;
   double cx = 0, cy = 0, h = 0;
@@ -223,52 +266,87 @@ struct SurfaceHit {
 };
 
 // The first crossing of the ray `cells` (top point at height h_top, bottom
-// point at h_top - span) with the bilinear DSM surface. The ray is tested at
-// the fixed steps s_k = k * ds, ds = half a cell of horizontal travel (or the
-// whole ray if it travels less than half a cell); steps inside blocks wholly
-// below the ray are skipped to the last step before the block's exit, so the
-// steps tested (and the result) are the same whatever the DSM window. The
-// first step below the surface is refined by 14 bisections (to 1/16384 of a
-// step). A ray that never meets the surface ends at its bottom point (s = 1).
+// point at h_top - span) with the bilinear DSM surface, exact: the ray is
+// walked cell patch by cell patch (a patch is the bilinear square between
+// four cell centres), and along the piece of the ray over one patch the
+// surface is a quadratic in the ray parameter, so the piece's first root is
+// solved in closed form; no crossing is passed over, however thin (a roof
+// corner the ray clips). Blocks wholly below the ray are skipped (they hold
+// no root). The result depends on the cells along the ray only, not on the
+// DSM window or its blocks. A ray that never meets the surface ends at its
+// bottom point (s = 1).
 inline SurfaceHit march_to_surface(const Eigen::Vector4d& cells, const DsmSurface& dsm, const BlockMax& blocks,
                                    double h_top, double span) {
   const Eigen::Vector4d& r = cells;
   const double dx = r[2] - r[0], dy = r[3] - r[1];
-  const double length = std::hypot(dx, dy);
-  const double ds = std::min(1.0, 0.5 / std::max(length, 1e-12));
-  const i64 steps = static_cast<i64>(std::ceil(1.0 / ds));
-  auto step_s = [&](i64 k) { return std::min(1.0, static_cast<double>(k) * ds); };
-  double hit_s = 1;
+  constexpr double inf = std::numeric_limits<double>::infinity();
+  // The parameter at which the ray next crosses an integer line of one axis
+  // after s (position p + s d): +infinity when it does not move on that axis.
+  auto next_line = [](double p, double d, double s) {
+    if (d == 0) return inf;
+    const double at = p + s * d;
+    const double step = d > 0 ? 1.0 : -1.0;
+    const double line = d > 0 ? std::floor(at) + 1 : std::ceil(at) - 1;
+    // Rounding may put `at` a hair short of the line just crossed: then the next one.
+    const double t = (line - p) / d;
+    return t > s ? t : (line + step - p) / d;
+  };
   bool gap = false;
-  for (i64 k = 0; k < steps;) {
-    const double s = step_s(k);
-    const double cx = r[0] + s * dx, cy = r[1] + s * dy;
+  double s = 0;
+  while (s < 1) {
+    const double s_end = std::min({1.0, next_line(r[0], dx, s), next_line(r[1], dy, s)});
+    const double s_mid = 0.5 * (s + s_end);
+    const double mx = r[0] + s_mid * dx, my = r[1] + s_mid * dy;
     i64 bx, by;
-    if (length > 0 && blocks.block(cx, cy, bx, by)) {
-      const double s_exit = std::min(1.0, s + blocks.exit(cx, cy, bx, by, dx, dy));
-      const i64 k_exit = static_cast<i64>(std::floor(s_exit / ds));
-      if (k_exit > k && blocks.at(bx, by) < h_top - s_exit * span) {
-        k = k_exit;
+    if (blocks.block(mx, my, bx, by)) {
+      const double s_exit = std::min(1.0, s_mid + blocks.exit(mx, my, bx, by, dx, dy));
+      if (s_exit > s_end && blocks.at(bx, by) < h_top - s_exit * span) {
+        s = s_exit;
         continue;
       }
     }
-    const double s_next = step_s(k + 1);
-    const double f_next = (h_top - s_next * span) - dsm(r[0] + s_next * dx, r[1] + s_next * dy);
-    if (std::isnan(f_next)) gap = true;
-    if (f_next <= 0) {
-      double lo = s, hi = s_next;  // f(lo) > 0 >= f(hi)
-      for (int it = 0; it < 14; ++it) {
-        const double mid = 0.5 * (lo + hi);
-        const double f_mid = (h_top - mid * span) - dsm(r[0] + mid * dx, r[1] + mid * dy);
-        if (std::isnan(f_mid)) gap = true;
-        if (f_mid > 0) lo = mid; else hi = mid;
-      }
-      hit_s = hi;
-      break;
+    // The patch under the piece [s, s_end] and the surface along it:
+    // z(t) = A + B t + C t^2 for s + t, t in [0, s_end - s].
+    const i64 i = static_cast<i64>(std::floor(mx)), j = static_cast<i64>(std::floor(my));
+    double z00, z10, z01, z11;
+    dsm.corners(i, j, z00, z10, z01, z11);
+    const double t1 = s_end - s;
+    if (std::isnan(z00) || std::isnan(z10) || std::isnan(z01) || std::isnan(z11)) {
+      const double h_end = h_top - s_end * span;
+      if (h_end <= dsm.valid_max_around(r[0] + s_end * dx, r[1] + s_end * dy, kGapReach)) gap = true;
+      s = s_end;
+      continue;
     }
-    ++k;
+    const double u0 = r[0] + s * dx - static_cast<double>(i), v0 = r[1] + s * dy - static_cast<double>(j);
+    const double e1 = z10 - z00, e2 = z01 - z00, e3 = z00 - z10 - z01 + z11;
+    const double A = z00 + e1 * u0 + e2 * v0 + e3 * u0 * v0;
+    const double B = e1 * dx + e2 * dy + e3 * (u0 * dy + v0 * dx);
+    const double C = e3 * dx * dy;
+    // Clearance g(t) = (h(s) - A) - (span + B) t - C t^2; the first t in
+    // [0, t1] with g(t) <= 0.
+    const double g0 = (h_top - s * span) - A, g1 = -(span + B), g2 = -C;
+    double root = inf;
+    if (g0 <= 0) {
+      root = 0;
+    } else if (std::abs(g2) < 1e-12 * (std::abs(g1) + 1e-300)) {
+      if (g1 < 0) root = -g0 / g1;
+    } else {
+      const double disc = g1 * g1 - 4 * g2 * g0;
+      if (disc >= 0) {
+        // The two roots, without cancellation; the smaller non-negative one.
+        const double q = -0.5 * (g1 + std::copysign(std::sqrt(disc), g1));
+        const double ra = q / g2, rb = q != 0 ? g0 / q : inf;
+        for (const double t : {ra, rb})
+          if (t >= 0 && t < root) root = t;
+      }
+    }
+    if (root <= t1) {
+      const double hit_s = s + root;
+      return SurfaceHit{hit_s, r[0] + hit_s * dx, r[1] + hit_s * dy, h_top - hit_s * span, gap};
+    }
+    s = s_end;
   }
-  return SurfaceHit{hit_s, r[0] + hit_s * dx, r[1] + hit_s * dy, h_top - hit_s * span, gap};
+  return SurfaceHit{1.0, r[2], r[3], h_top - span, gap};
 }
 
 }  // namespace tessera::geometry

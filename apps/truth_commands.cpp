@@ -1,0 +1,46 @@
+// tessera truth RECT_DIR LIDAR.tif --out DIR: the ground-truth disparities of
+// a rectified pair (a `tessera rectify` folder) from an aligned LiDAR DSM
+// (thin front end over tessera::stereo::write_ground_truth, ground_truth.hpp):
+// disp_ref.tif, disp_sec.tif, dy_ref.tif, dy_sec.tif, lrrl_ref.tif,
+// lrrl_sec.tif and truth.json in DIR; prints the summary as one JSON line.
+#include <iostream>
+
+#include "commands.hpp"
+#include "tessera/core/timer.hpp"
+#include "tessera/stereo/ground_truth.hpp"
+#include "tessera/stereo/rectified_pair.hpp"
+
+namespace tessera::app {
+
+void register_truth_commands(CLI::App& app) {
+  auto* cmd = app.add_subcommand("truth", "Ground-truth disparities of a rectified pair from an aligned LiDAR DSM");
+  struct Args {
+    std::string rect_dir, lidar, out;
+    stereo::GroundTruthOptions options;
+    EngineFlags engine;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("RECT_DIR", a->rect_dir, "A `tessera rectify` output folder")->required()->check(CLI::ExistingDirectory);
+  cmd->add_option("LIDAR", a->lidar, "The aligned LiDAR DSM (tessera align), a raster on a UTM grid")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--out", a->out, "Output folder (created if missing)")->required();
+  cmd->add_option("--lrrl", a->options.lrrl_threshold_px, "LRRL check: largest |D_b - D_m| kept (px)")
+      ->capture_default_str();
+  cmd->add_option("--max-gap", a->options.gaps.max_gap_cells, "LiDAR gaps bridged up to this many cells")
+      ->capture_default_str();
+  add_engine_flags(*cmd, a->engine);
+  cmd->callback([a] {
+    const Stopwatch watch;
+    apply_gdal_process_settings(a->engine);
+    stereo::GroundTruthOptions o = a->options;
+    o.stream = a->engine.stream(/*uses_gdal=*/true);
+    const stereo::GroundTruthSummary s = stereo::write_ground_truth(stereo::read_rectified_pair(a->rect_dir), a->lidar, a->out, o);
+    std::cerr << s.brief() << "\n";
+    nlohmann::json j = s.to_json();
+    add_process_figures(j, a->engine, watch);
+    std::cout << j.dump() << "\n";
+  });
+}
+
+}  // namespace tessera::app

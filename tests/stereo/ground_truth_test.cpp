@@ -1,0 +1,368 @@
+// write_ground_truth() on a synthetic AOI (two images, true RPCs), checked
+// against the exact correspondence the renderer recorded (truth/points_<id>.tif)
+// and against exact per-pixel ray casting (geometry::raycast, Exact method):
+// from the true DSM, from the noisy, shifted LiDAR once aligned; the same
+// bits for every tile size; bad inputs named.
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <vector>
+
+#include "input_error.hpp"
+#include "tessera/core/error.hpp"
+#include "tessera/core/timer.hpp"
+#include "tessera/geometry/crs.hpp"
+#include "tessera/geometry/raycast.hpp"
+#include "tessera/raster/gdal_io.hpp"
+#include "tessera/raster/xy_map.hpp"
+#include "tessera/stereo/align.hpp"
+#include "tessera/stereo/ground_truth.hpp"
+#include "tessera/stereo/rectify.hpp"
+#include "tessera/stereo/synthetic_aoi.hpp"
+
+namespace tessera::stereo {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr int kLabelBuilding = 6;
+
+std::string binary_stamp() {
+  const fs::path self = fs::read_symlink("/proc/self/exe");
+  return std::to_string(fs::file_size(self)) + " " +
+         std::to_string(fs::last_write_time(self).time_since_epoch().count());
+}
+
+// Runs make() once per build of this binary into dir (ctest runs each test in
+// a process of its own; a lock serializes tests run in parallel).
+void cached(const fs::path& dir, const std::function<void()>& make) {
+  fs::create_directories(dir.parent_path());
+  const int lock = ::open((dir.string() + ".lock").c_str(), O_CREAT | O_RDWR, 0644);
+  if (lock < 0 || ::flock(lock, LOCK_EX) != 0) throw std::runtime_error("cannot lock " + dir.string() + ".lock");
+  const std::string stamp = binary_stamp();
+  std::string found;
+  if (std::ifstream marker(dir / "complete"); marker) std::getline(marker, found);
+  if (found != stamp) {
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    make();
+    std::ofstream(dir / "complete") << stamp << "\n";
+  }
+  ::flock(lock, LOCK_UN);
+  ::close(lock);
+}
+
+// The AOI of this binary: two images with their true RPCs, rectified; the
+// LiDAR aligned to the true DSM (the alignment's own path: tessera align).
+struct TruthAoi {
+  fs::path dir, aoi, rect, aligned;
+  nlohmann::json truth;
+};
+
+const TruthAoi& truth_aoi() {
+  static const TruthAoi* made = [] {
+    auto* t = new TruthAoi;
+    t->dir = fs::path(TESSERA_BINARY_DIR) / "test_output" / "ground_truth";
+    t->aoi = t->dir / "aoi";
+    t->rect = t->dir / "rect";
+    t->aligned = t->dir / "aligned_lidar.tif";
+    cached(t->dir, [t] {
+      SyntheticAoiOptions so;
+      so.out_dir = t->aoi;
+      so.size = 600;
+      so.images = 2;
+      so.seed = 5;
+      so.inject_bias = false;
+      so.stream.threads = 2;
+      write_synthetic_aoi(so);
+      std::ifstream in(t->aoi / "aoi.json");
+      const nlohmann::json aoi = nlohmann::json::parse(in);
+      const fs::path pa = t->aoi / "images" / "synth_01.tif", pb = t->aoi / "images" / "synth_02.tif";
+      auto a = raster::GdalSource::open(pa);
+      auto b = raster::GdalSource::open(pb);
+      RectifyOptions ro;
+      ro.height_min = aoi["height_range_m"][0];
+      ro.height_max = aoi["height_range_m"][1];
+      ro.stream.threads = 2;
+      rectify_pair({a.get(), geometry::read_rpc(pa), "synth_01"}, {b.get(), geometry::read_rpc(pb), "synth_02"}, ro,
+                   t->rect);
+      AlignOptions ao;
+      ao.stream.threads = 2;
+      write_aligned_lidar(t->aoi / "lidar.tif", t->aoi / "truth" / "dsm.tif", t->aligned, ao);
+    });
+    std::ifstream in(t->aoi / "truth" / "truth.json");
+    t->truth = nlohmann::json::parse(in);
+    return t;
+  }();
+  return *made;
+}
+
+geometry::RpcModel true_rpc(const nlohmann::json& truth, int image) {
+  Metadata md;
+  for (const auto& [k, v] : truth["images"][image]["true_rpc"].items()) md.emplace_back(k, v.get<std::string>());
+  return geometry::rpc_from_metadata(md, "truth.json");
+}
+
+// A 3-band points raster (E, N, h) in memory.
+struct Points {
+  Image<double> e, n, h;
+  explicit Points(const fs::path& path)
+      : e(raster::read_image<double>(path, 0)), n(raster::read_image<double>(path, 1)), h(raster::read_image<double>(path, 2)) {}
+  // Bilinear at (x, y) where the four pixels lie on one smooth surface (their
+  // heights within 0.1 m of each other); false elsewhere (edges, walls).
+  bool at(double x, double y, Eigen::Vector3d& p) const {
+    const double fx = std::floor(x), fy = std::floor(y);
+    const auto ix = static_cast<i64>(fx), iy = static_cast<i64>(fy);
+    if (ix < 0 || iy < 0 || ix + 1 >= e.width() || iy + 1 >= e.height()) return false;
+    double lo = 1e30, hi = -1e30;
+    p.setZero();
+    for (int j = 0; j < 2; ++j)
+      for (int i = 0; i < 2; ++i) {
+        const double w = (i ? x - fx : 1 - (x - fx)) * (j ? y - fy : 1 - (y - fy));
+        const double z = h(ix + i, iy + j);
+        if (std::isnan(z)) return false;
+        lo = std::min(lo, z), hi = std::max(hi, z);
+        p += w * Eigen::Vector3d(e(ix + i, iy + j), n(ix + i, iy + j), z);
+      }
+    return hi - lo < 0.1;
+  }
+};
+
+// |D_b - D_exact| over the rectified reference's pixels where the exact
+// correspondence exists and is seen by both images (the secondary's own
+// surface point there is the same point, within 0.1 m), split by the truth
+// labels (roofs: building cells).
+struct ExactComparison {
+  std::vector<double> all, roofs;
+  i64 exact = 0;          // pixels with an exact, non-occluded correspondence
+  i64 with_truth = 0;     // ... of which D_b has a value
+  double median() const { return quantile(all, 0.5); }
+  double within(double px) const {
+    return static_cast<double>(std::count_if(all.begin(), all.end(), [&](double d) { return d <= px; })) /
+           static_cast<double>(exact);
+  }
+  static double quantile(std::vector<double> v, double q) {
+    if (v.empty()) return NAN;
+    const auto k = static_cast<std::size_t>(q * static_cast<double>(v.size() - 1));
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+    return v[k];
+  }
+  static double mean(const std::vector<double>& v) {
+    double s = 0;
+    for (const double d : v) s += d;
+    return v.empty() ? NAN : s / static_cast<double>(v.size());
+  }
+};
+
+ExactComparison compare_with_exact(const TruthAoi& t, const fs::path& disp_ref_path) {
+  const RectifiedPair pair = read_rectified_pair(t.rect);
+  const Points ref_points(t.aoi / "truth" / "points_synth_01.tif"), sec_points(t.aoi / "truth" / "points_synth_02.tif");
+  const geometry::RpcModel sec_rpc = true_rpc(t.truth, 1);
+  const Image<float> mx = raster::read_image<float>(pair.ref_map(), 0), my = raster::read_image<float>(pair.ref_map(), 1);
+  const Image<float> ix = raster::read_image<float>(pair.sec_invmap(), 0), iy = raster::read_image<float>(pair.sec_invmap(), 1);
+  const Image<float> d = raster::read_image<float>(disp_ref_path);
+  const geometry::DsmGrid label_grid = geometry::read_dsm_grid(t.aoi / "truth" / "labels.tif");
+  const Image<float> labels = raster::read_image<float>(t.aoi / "truth" / "labels.tif");
+  const geometry::UtmProjection utm(label_grid.zone);
+  ExactComparison c;
+  for (i64 y = 0; y < d.height(); ++y)
+    for (i64 x = 0; x < d.width(); ++x) {
+      Eigen::Vector3d p;
+      if (!ref_points.at(mx(x, y), my(x, y), p)) continue;
+      const Eigen::Vector2d ll = utm.to_geodetic(p.x(), p.y());
+      const Eigen::Vector2d q_image = sec_rpc.project(ll.x(), ll.y(), p.z());
+      Eigen::Vector3d seen;
+      if (!sec_points.at(q_image.x(), q_image.y(), seen) || (seen - p).norm() > 0.1) continue;  // occluded or off
+      const auto q = raster::sample_map_bilinear(ix.cview(), iy.cview(), q_image.x(), q_image.y());
+      if (!std::isfinite(q[0])) continue;
+      ++c.exact;
+      const double exact = q[0] - static_cast<double>(x);
+      if (!std::isfinite(d(x, y))) continue;
+      ++c.with_truth;
+      const double err = std::abs(d(x, y) - exact);
+      c.all.push_back(err);
+      const Eigen::Vector2d cell = label_grid.cell_of(p.x(), p.y());
+      const i64 ci = std::lround(cell.x()), cj = std::lround(cell.y());
+      if (labels.rect().contains(ci, cj) && labels(ci, cj) == kLabelBuilding) c.roofs.push_back(err);
+    }
+  // Holes count as errors in the share within 1 px: D_b missing where the exact truth exists.
+  return c;
+}
+
+GroundTruthOptions options(i64 tile) {
+  GroundTruthOptions o;
+  o.stream.threads = 2;
+  o.stream.tile_width = o.stream.tile_height = tile;
+  return o;
+}
+
+void print(const char* what, const GroundTruthSummary& s, const ExactComparison& c) {
+  std::printf("%s: %s\n", what, s.brief().c_str());
+  std::printf("  vs exact: %lld exact non-occluded pixels, %lld with D_b; median |err| %.4f px, p95 %.4f, "
+              "roofs mean %.4f (%zu px), within 1 px %.2f%% (holes as errors), chord error %.1e m\n",
+              static_cast<long long>(c.exact), static_cast<long long>(c.with_truth), c.median(),
+              ExactComparison::quantile(c.all, 0.95), ExactComparison::mean(c.roofs), c.roofs.size(),
+              100.0 * c.within(1.0), std::max(s.ref.max_chord_error_m, s.sec.max_chord_error_m));
+}
+
+TEST(GroundTruth, FromTheTrueDsmItIsTheExactCorrespondence) {
+  const TruthAoi& t = truth_aoi();
+  const fs::path out = t.dir / "from_true_dsm";
+  const GroundTruthSummary s = write_ground_truth(read_rectified_pair(t.rect), t.aoi / "truth" / "dsm.tif", out, options(500));
+  const ExactComparison c = compare_with_exact(t, out / "disp_ref.tif");
+  print("true DSM", s, c);
+  // Where the exact correspondence is seen by both images the truth is it
+  // (to the RPC fit and the bisection); holes only at surface edges.
+  EXPECT_LT(c.median(), 0.001);
+  EXPECT_LT(ExactComparison::quantile(c.all, 0.95), 0.01);
+  EXPECT_GT(c.within(1.0), 0.995);
+  EXPECT_LT(std::max(s.ref.max_chord_error_m, s.sec.max_chord_error_m), 0.001);
+  // The LRRL check removes what one view sees and the other does not: this
+  // pair's parallax (about 2.4 px per metre of height) hides a lot behind 30 m buildings.
+  EXPECT_GT(s.lrrl_ref.removed_fraction(), 0.05);
+  EXPECT_LT(s.lrrl_ref.removed_fraction(), 0.3);
+}
+
+// The targets: from the noisy (5 cm), shifted LiDAR with water gaps,
+// once aligned (to the true DSM here; tessera align's own path), against the
+// exact correspondence.
+TEST(GroundTruth, FromTheAlignedLidarItMeetsTheTargets) {
+  const TruthAoi& t = truth_aoi();
+  const fs::path out = t.dir / "from_lidar";
+  const GroundTruthSummary s = write_ground_truth(read_rectified_pair(t.rect), t.aligned, out, options(500));
+  const ExactComparison c = compare_with_exact(t, out / "disp_ref.tif");
+  print("aligned LiDAR", s, c);
+  EXPECT_LT(c.median(), 0.1);
+  EXPECT_LT(ExactComparison::mean(c.roofs), 0.2);
+  EXPECT_GT(c.roofs.size(), 10000u);
+  EXPECT_GT(c.within(1.0), 0.95);
+  EXPECT_GT(s.lidar_cells_filled, 0);  // the water gaps
+
+  // The same truth in tiles of 128: the same bits in every raster.
+  const fs::path small = t.dir / "from_lidar_128";
+  write_ground_truth(read_rectified_pair(t.rect), t.aligned, small, options(128));
+  for (const char* f : {"disp_ref.tif", "disp_sec.tif", "dy_ref.tif", "dy_sec.tif", "lrrl_ref.tif", "lrrl_sec.tif"}) {
+    const Image<float> a = raster::read_image<float>(out / f), b = raster::read_image<float>(small / f);
+    ASSERT_EQ(a.width(), b.width());
+    i64 differ = 0;
+    for (i64 y = 0; y < a.height(); ++y)
+      for (i64 x = 0; x < a.width(); ++x)
+        if (!(a(x, y) == b(x, y) || (std::isnan(a(x, y)) && std::isnan(b(x, y))))) ++differ;
+    EXPECT_EQ(differ, 0) << f;
+  }
+
+  // The summary on disk says what the call returned.
+  std::ifstream in(out / "truth.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["reference"]["lrrl"]["kept"].get<i64>(), s.lrrl_ref.kept);
+  EXPECT_EQ(j["lrrl_codes"]["kept"].get<int>(), 2);
+}
+
+// The fast method (one direction, before the LRRL check) against exact
+// per-pixel ray casting (geometry::raycast, Exact: the RPC localized every few
+// metres of height on every ray) on the same gap-filled LiDAR: every 5th
+// pixel of every 5th row.
+TEST(GroundTruth, AgreesWithExactRayCasting) {
+  const TruthAoi& t = truth_aoi();
+  const RectifiedPair pair = read_rectified_pair(t.rect);
+  geometry::Dsm lidar = geometry::read_dsm(t.aligned);
+  geometry::fill_gaps(lidar, GroundTruthOptions{}.gaps);
+  const auto [h_min, h_max] = lidar.height_range();
+  const geometry::DsmGrid grid = geometry::read_dsm_grid(t.aligned);
+  const geometry::UtmProjection utm(lidar.zone);
+  const auto ref_map = raster::GdalSource::open(pair.ref_map()), sec_inv = raster::GdalSource::open(pair.sec_invmap());
+  std::vector<Image<float>> filled_band;
+  filled_band.push_back(lidar.heights.clone());
+  ImageRaster<float> filled(std::move(filled_band));
+  ImageRaster<float> raw(pair.width, pair.height, 1), dy(pair.width, pair.height, 1);
+  const Stopwatch fast_time;
+  const TruthDirectionSummary s = truth_disparity(*ref_map, pair.reference.rpc, pair.reference.width, pair.reference.height,
+                                                  filled, grid, pair.secondary.rpc, *sec_inv, true, h_min - 1, h_max + 1,
+                                                  raw, dy, options(500).stream);
+  const double fast_seconds = fast_time.seconds();
+  const Image<float>& d = raw.band(0);
+  const Image<float> mx = raster::read_image<float>(pair.ref_map(), 0), my = raster::read_image<float>(pair.ref_map(), 1);
+  const Image<float> ix = raster::read_image<float>(pair.sec_invmap(), 0), iy = raster::read_image<float>(pair.sec_invmap(), 1);
+  std::vector<double> px, py;
+  std::vector<i64> rx, ry;
+  for (i64 y = 0; y < d.height(); y += 5)
+    for (i64 x = 0; x < d.width(); x += 5)
+      if (std::isfinite(mx(x, y)) && mx(x, y) >= 0 && my(x, y) >= 0 && mx(x, y) <= 599 && my(x, y) <= 599) {
+        px.push_back(mx(x, y)), py.push_back(my(x, y)), rx.push_back(x), ry.push_back(y);
+      }
+  std::vector<geometry::RayHit> hits(px.size());
+  geometry::RaycastOptions ro;
+  ro.method = geometry::RaycastMethod::Exact;
+  const Stopwatch exact_time;
+  geometry::raycast_many(pair.reference.rpc, lidar, px, py, hits, ro);
+  const double exact_seconds = exact_time.seconds();
+  double worst = 0;
+  i64 both = 0, only_fast = 0, only_exact = 0;
+  for (std::size_t k = 0; k < hits.size(); ++k) {
+    const double fast = d(rx[k], ry[k]);
+    double exact = NAN;
+    if (hits[k].ok()) {
+      const Eigen::Vector2d q_image = pair.secondary.rpc.project(hits[k].lon, hits[k].lat, hits[k].h);
+      const auto q = raster::sample_map_bilinear(ix.cview(), iy.cview(), q_image.x(), q_image.y());
+      exact = q[0] - static_cast<double>(rx[k]);
+    }
+    if (std::getenv("DBG") && (std::isfinite(fast) != std::isfinite(exact) || std::abs(fast - exact) > 0.01))
+      std::printf("DBG p (%lld, %lld) map (%.2f, %.2f) fast %.3f exact %.3f status %s h %.3f\n", (long long)rx[k], (long long)ry[k], px[k], py[k], fast, exact, to_string(hits[k].status), hits[k].h);
+    if (std::isfinite(fast) && std::isfinite(exact)) {
+      ++both;
+      worst = std::max(worst, std::abs(fast - exact));
+    } else if (std::isfinite(fast)) {
+      ++only_fast;
+    } else if (std::isfinite(exact)) {
+      ++only_exact;
+    }
+  }
+  std::printf("fast: %lld rays in %.2f s (%.0f rays/s, 2 threads); exact ray casting: %zu rays in %.2f s (%.0f rays/s); "
+              "%lld both, worst |dD| %.2e px; %lld only fast, %lld only exact\n",
+              static_cast<long long>(s.pixels), fast_seconds, static_cast<double>(s.pixels) / fast_seconds, hits.size(),
+              exact_seconds, static_cast<double>(hits.size()) / exact_seconds, static_cast<long long>(both), worst,
+              static_cast<long long>(only_fast), static_cast<long long>(only_exact));
+  EXPECT_GT(both, 10000);
+  EXPECT_LT(worst, 0.01);
+  // They differ only where a ray grazes an edge within the methods' tolerances (a few per thousand).
+  EXPECT_LT(static_cast<double>(only_fast + only_exact), 0.005 * static_cast<double>(both));
+}
+
+TEST(GroundTruth, BadInputsAreNamed) {
+  const TruthAoi& t = truth_aoi();
+  const RectifiedPair pair = read_rectified_pair(t.rect);
+  // An image is not a DSM on a UTM grid.
+  const fs::path image = t.aoi / "images" / "synth_01.tif";
+  const std::string e = testing::input_error([&] { write_ground_truth(pair, image, t.dir / "bad", options(500)); });
+  EXPECT_NE(e.find(image.string()), std::string::npos) << e;
+  // A LiDAR without any valid cell.
+  const fs::path empty = t.dir / "empty_lidar.tif";
+  {
+    const geometry::DsmGrid grid = geometry::read_dsm_grid(t.aligned);
+    Image<float> nan_heights(grid.width, grid.height, std::numeric_limits<float>::quiet_NaN());
+    raster::GeoTiffOptions tiff;
+    tiff.metadata = grid.metadata();
+    raster::export_geotiff(nan_heights.cview(), empty, tiff);
+  }
+  EXPECT_NE(testing::input_error([&] { write_ground_truth(pair, empty, t.dir / "bad", options(500)); })
+                .find("has no valid cell"),
+            std::string::npos);
+  GroundTruthOptions o = options(500);
+  o.lrrl_threshold_px = 0;
+  EXPECT_EQ(testing::input_error([&] { o.validate(); }),
+            "ground truth option lrrl_threshold_px = 0: must lie in (0, 100] px");
+}
+
+}  // namespace
+}  // namespace tessera::stereo

@@ -27,6 +27,9 @@ void register_truth_commands(CLI::App& app) {
   cmd->add_option("--out", a->out, "Output folder (created if missing)")->required();
   cmd->add_option("--lrrl", a->options.lrrl_threshold_px, "LRRL check: largest |D_b - D_m| kept (px)")
       ->capture_default_str();
+  cmd->add_option("--check-exact", a->options.exact_check_rays,
+                  "Also cast this many reference rays with exact ray casting and report the agreement and both speeds")
+      ->capture_default_str();
   cmd->add_option("--max-gap", a->options.gaps.max_gap_cells, "LiDAR gaps bridged up to this many cells")
       ->capture_default_str();
   add_engine_flags(*cmd, a->engine);

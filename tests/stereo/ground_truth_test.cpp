@@ -262,6 +262,21 @@ TEST(GroundTruth, FromTheAlignedLidarItMeetsTheTargets) {
     EXPECT_EQ(differ, 0) << f;
   }
 
+  // The built-in exact check (tessera truth --check-exact) on the same LiDAR.
+  GroundTruthOptions checked = options(500);
+  checked.exact_check_rays = 5000;
+  const GroundTruthSummary e = write_ground_truth(read_rectified_pair(t.rect), t.aligned, t.dir / "checked", checked);
+  std::printf("exact check: %lld rays, %lld both, max |dD| %.2e px, mean %.2e, %lld only fast, %lld only exact; "
+              "exact %.0f rays/s against fast %.0f\n",
+              static_cast<long long>(e.exact_check.rays), static_cast<long long>(e.exact_check.both),
+              e.exact_check.max_abs_difference_px, e.exact_check.mean_abs_difference_px,
+              static_cast<long long>(e.exact_check.only_fast), static_cast<long long>(e.exact_check.only_exact),
+              e.exact_check.exact_rays_per_second, e.rays_per_second());
+  EXPECT_GT(e.exact_check.rays, 3000);  // the block's pixels that map onto the image
+  EXPECT_GT(e.exact_check.both, 3000);
+  EXPECT_LT(e.exact_check.max_abs_difference_px, 0.01);
+  EXPECT_LE(e.exact_check.only_fast + e.exact_check.only_exact, 5);
+
   // The summary on disk says what the call returned.
   std::ifstream in(out / "truth.json");
   const nlohmann::json j = nlohmann::json::parse(in);

@@ -293,6 +293,105 @@ void export_frame(const ChipFile& chip, const fs::path& path, const std::string&
   raster::export_geotiff(chip, path, tiff);
 }
 
+// The exact check (GroundTruthOptions::exact_check_rays): reference pixels on
+// a lattice over the central block of the frame, their rays cast with
+// geometry::raycast_many (Exact) onto the filled LiDAR's window they need,
+// projected like the fast method's; compared with the fast raw D_b.
+ExactCheckSummary check_against_exact(const RectifiedPair& pair, const RasterSource& ref_map,
+                                      const RasterSource& sec_invmap, const ChipFile& filled,
+                                      const geometry::DsmGrid& grid, const ChipFile& raw_ref, i64 rays) {
+  ExactCheckSummary c;
+  const i64 side = std::min<i64>({1024, pair.width, pair.height});
+  const Rect block{(pair.width - side) / 2, (pair.height - side) / 2, side, side};
+  const i64 step = std::max<i64>(1, static_cast<i64>(std::floor(static_cast<double>(side) / std::sqrt(static_cast<double>(rays)))));
+  Image<float> mx(block), my(block), fast(block);
+  ref_map.read(0, block, AnyView::of(mx.view()));
+  ref_map.read(1, block, AnyView::of(my.view()));
+  raw_ref.read(0, block, AnyView::of(fast.view()));
+  std::vector<double> px, py;
+  std::vector<i64> rx, ry;
+  const double w = static_cast<double>(pair.reference.width), h = static_cast<double>(pair.reference.height);
+  for (i64 y = block.y; y < block.bottom(); y += step)
+    for (i64 x = block.x; x < block.right(); x += step)
+      if (mx(x, y) >= -0.5 && my(x, y) >= -0.5 && mx(x, y) <= w - 0.5 && my(x, y) <= h - 0.5 &&
+          static_cast<i64>(px.size()) < rays) {
+        px.push_back(mx(x, y)), py.push_back(my(x, y)), rx.push_back(x), ry.push_back(y);
+      }
+  if (px.empty()) return c;
+  // The LiDAR window of these rays: their cells at the LiDAR's extreme heights.
+  const geometry::UtmProjection utm(grid.zone);
+  double c0 = std::numeric_limits<double>::infinity(), r0 = c0, c1 = -c0, r1 = -c0;
+  // The rays' reach between the pair's rectification heights widened by 50 m
+  // (the LiDAR's cells lie inside them).
+  for (const double hh : {pair.height_min - 50.0, pair.height_max + 50.0})
+    for (std::size_t k = 0; k < px.size(); ++k) {
+      const geometry::Localization g = geometry::localize(pair.reference.rpc, px[k], py[k], hh);
+      if (!g.ok()) continue;
+      const Eigen::Vector2d en = utm.to_grid(g.lon, g.lat);
+      const Eigen::Vector2d cell = grid.cell_of(en.x(), en.y());
+      c0 = std::min(c0, cell.x()), c1 = std::max(c1, cell.x()), r0 = std::min(r0, cell.y()), r1 = std::max(r1, cell.y());
+    }
+  const Rect window = Rect{static_cast<i64>(std::floor(c0)) - 16, static_cast<i64>(std::floor(r0)) - 16,
+                           static_cast<i64>(std::ceil(c1 - c0)) + 33, static_cast<i64>(std::ceil(r1 - r0)) + 33}
+                          .intersect(grid.extent());
+  if (window.empty()) return c;
+  geometry::Dsm dsm;
+  dsm.zone = grid.zone, dsm.dx = grid.dx, dsm.dy = grid.dy;
+  dsm.e0 = grid.easting(static_cast<double>(window.x)), dsm.n0 = grid.northing(static_cast<double>(window.y));
+  dsm.heights = Image<float>(window.width, window.height);
+  Image<float> part(window);
+  filled.read(0, window, AnyView::of(part.view()));
+  for (i64 y = 0; y < window.height; ++y)
+    for (i64 x = 0; x < window.width; ++x) dsm.heights(x, y) = part(window.x + x, window.y + y);
+  std::vector<geometry::RayHit> hits(px.size());
+  geometry::RaycastOptions ro;
+  ro.method = geometry::RaycastMethod::Exact;
+  const Stopwatch exact_time;
+  geometry::raycast_many(pair.reference.rpc, dsm, px, py, hits, ro);
+  c.exact_rays_per_second = static_cast<double>(hits.size()) / std::max(1e-9, exact_time.seconds());
+  // The secondary's inverse map over where the hits project.
+  std::vector<Eigen::Vector2d> q_image(hits.size(), Eigen::Vector2d(kNan, kNan));
+  double q0 = std::numeric_limits<double>::infinity(), s0 = q0, q1 = -q0, s1 = -q0;
+  for (std::size_t k = 0; k < hits.size(); ++k)
+    if (hits[k].ok()) {
+      q_image[k] = pair.secondary.rpc.project(hits[k].lon, hits[k].lat, hits[k].h);
+      q0 = std::min(q0, q_image[k].x()), q1 = std::max(q1, q_image[k].x());
+      s0 = std::min(s0, q_image[k].y()), s1 = std::max(s1, q_image[k].y());
+    }
+  Rect inv_window;
+  if (q0 <= q1)
+    inv_window = Rect{static_cast<i64>(std::floor(q0)) - 1, static_cast<i64>(std::floor(s0)) - 1,
+                      static_cast<i64>(std::ceil(q1 - q0)) + 3, static_cast<i64>(std::ceil(s1 - s0)) + 3}
+                     .intersect(Rect{0, 0, pair.secondary.width, pair.secondary.height});
+  Image<float> ix(inv_window), iy(inv_window);
+  if (!inv_window.empty()) {
+    sec_invmap.read(0, inv_window, AnyView::of(ix.view()));
+    sec_invmap.read(1, inv_window, AnyView::of(iy.view()));
+  }
+  double sum = 0;
+  for (std::size_t k = 0; k < hits.size(); ++k) {
+    ++c.rays;
+    const double f = fast(rx[k], ry[k]);
+    double e = kNan;
+    if (hits[k].ok() && !inv_window.empty()) {
+      const auto q = raster::sample_map_bilinear(ix.cview(), iy.cview(), q_image[k].x(), q_image[k].y());
+      e = q[0] - static_cast<double>(rx[k]);
+    }
+    if (std::isfinite(f) && std::isfinite(e)) {
+      ++c.both;
+      const double d = std::abs(f - e);
+      sum += d;
+      c.max_abs_difference_px = std::max(c.max_abs_difference_px, d);
+    } else if (std::isfinite(f)) {
+      ++c.only_fast;
+    } else if (std::isfinite(e)) {
+      ++c.only_exact;
+    }
+  }
+  if (c.both) c.mean_abs_difference_px = sum / static_cast<double>(c.both);
+  return c;
+}
+
 }  // namespace
 
 void TruthDirectionSummary::operator+=(const TruthDirectionSummary& o) {
@@ -313,6 +412,8 @@ void GroundTruthOptions::validate() const {
     fail_input("ground truth option lrrl_threshold_px = ", lrrl_threshold_px, ": must lie in (0, 100] px");
   if (!(height_margin_m >= 0 && height_margin_m <= 1000))
     fail_input("ground truth option height_margin_m = ", height_margin_m, ": must lie in [0, 1000] m");
+  if (exact_check_rays < 0 || exact_check_rays > 10'000'000)
+    fail_input("ground truth option exact_check_rays = ", exact_check_rays, ": must lie in [0, 10000000]");
   stream.validate();
 }
 
@@ -382,6 +483,13 @@ nlohmann::json GroundTruthSummary::to_json() const {
           {"seconds", seconds},
           {"rays_seconds", rays_seconds},
           {"rays_per_second", rays_per_second()},
+          {"exact_check", {{"rays", exact_check.rays},
+                           {"both", exact_check.both},
+                           {"only_fast", exact_check.only_fast},
+                           {"only_exact", exact_check.only_exact},
+                           {"max_abs_difference_px", exact_check.max_abs_difference_px},
+                           {"mean_abs_difference_px", exact_check.mean_abs_difference_px},
+                           {"exact_rays_per_second", exact_check.exact_rays_per_second}}},
           {"lrrl_codes", {{"no_truth", int(kLrrlNoTruth)}, {"removed", int(kLrrlRemoved)}, {"kept", int(kLrrlKept)}}},
           {"convention",
            "D = x_sec - x_ref in the rectified frame in both disp_ref.tif (at reference pixels) and disp_sec.tif (at "
@@ -432,6 +540,8 @@ GroundTruthSummary write_ground_truth(const RectifiedPair& pair, const fs::path&
   s.sec = truth_disparity(*sec_map, pair.secondary.rpc, pair.secondary.width, pair.secondary.height, *filled, grid, pair.reference.rpc, *ref_inv, false, s.h_bottom,
                           s.h_top, *raw_sec, *dy_sec, options.stream);
   s.rays_seconds = rays.seconds();
+  if (options.exact_check_rays > 0)
+    s.exact_check = check_against_exact(pair, *ref_map, *sec_inv, *filled, grid, *raw_ref, options.exact_check_rays);
 
   const auto kept_ref = frame_chip(out_dir, "disp_ref", pair, PixelType::F32), code_ref = frame_chip(out_dir, "lrrl_ref", pair, PixelType::U8);
   const auto kept_sec = frame_chip(out_dir, "disp_sec", pair, PixelType::F32), code_sec = frame_chip(out_dir, "lrrl_sec", pair, PixelType::U8);

@@ -69,6 +69,12 @@ struct GroundTruthOptions {
   geometry::GapFillOptions gaps;   // LiDAR gaps bridged before the rays meet it
   double lrrl_threshold_px = 1.0;  // |D_b - D_m| above this: removed
   double height_margin_m = 1.0;    // the rays start this far above the LiDAR's highest cell, end as far below its lowest
+  // Cast this many reference rays again with exact per-pixel ray casting
+  // (geometry::raycast_many, RaycastMethod::Exact) and report the agreement
+  // and both speeds (0: no check). The rays are every k-th pixel of the
+  // central block of the rectified frame (at most 1024 x 1024 pixels), so
+  // the check's LiDAR window stays small.
+  i64 exact_check_rays = 0;
   StreamOptions stream;
   void validate() const;           // throws InputError naming the option (the stream's too)
 };
@@ -121,8 +127,19 @@ std::pair<LrrlSummary, LrrlSummary> lrrl_check(const RasterSource& raw_ref, cons
                                                RasterSink& code_ref, RasterSink& kept_sec, RasterSink& code_sec,
                                                const StreamOptions& stream_options);
 
+// The fast reference rays against exact ray casting on the same pixels
+// (before the LRRL check).
+struct ExactCheckSummary {
+  i64 rays = 0;                  // cast both ways
+  i64 both = 0;                  // with a disparity from both methods
+  i64 only_fast = 0, only_exact = 0;  // a disparity from one method only (a ray grazing an edge or a gap)
+  double max_abs_difference_px = 0, mean_abs_difference_px = 0;  // |D_fast - D_exact| over `both`
+  double exact_rays_per_second = 0;
+};
+
 struct GroundTruthSummary {
   TruthDirectionSummary ref, sec;
+  ExactCheckSummary exact_check;
   LrrlSummary lrrl_ref, lrrl_sec;
   i64 lidar_cells_filled = 0;  // LiDAR gaps bridged
   double h_bottom = 0, h_top = 0;

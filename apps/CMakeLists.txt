@@ -61,6 +61,7 @@ tessera_add_plugin(gdal
   fuse_commands.cpp
   align_commands.cpp
   truth_commands.cpp
+  masks_commands.cpp
   lidar_commands.cpp
   bench_dsm.cpp
 )

@@ -89,6 +89,9 @@ void register_align_commands(CLI::App& app);
 // tessera truth: ground-truth disparities from LiDAR (truth_commands.cpp)
 void register_truth_commands(CLI::App& app);
 
+// tessera masks: building masks in every view of a pair (masks_commands.cpp)
+void register_masks_commands(CLI::App& app);
+
 // tessera lidar: a LAS point cloud rasterized (lidar_commands.cpp)
 void register_lidar_commands(CLI::App& app);
 

@@ -9,9 +9,11 @@
 #   dsm/       tessera::stereo_dsm      pairwise DSMs from disparities (triangulation,
 #                                       gather rasterization on a UTM grid), fusion,
 #                                       LiDAR alignment, building masks
-#   truth/     tessera::stereo_truth    ground-truth disparities from the aligned LiDAR
+#   truth/     tessera::stereo_truth    ground-truth disparities from the aligned LiDAR,
+#                                       building masks in every view
+#   eval/      tessera::stereo_eval     disparity scores against ground truth
 #
-# and the folders of the stages to come (eval/, dataset/,
+# and the folders of the stages to come (dataset/,
 # prepare/, pipeline/), each with a README saying what lands there.
 # tessera::stereo links every stage, for programs that want them all. Stages
 # depend on core, raster and geometry; never on GDAL (rasters, metadata and
@@ -21,11 +23,12 @@ add_subdirectory(match)
 add_subdirectory(synth)
 add_subdirectory(dsm)
 add_subdirectory(truth)
+add_subdirectory(eval)
 
 add_library(tessera_stereo INTERFACE)
 add_library(tessera::stereo ALIAS tessera_stereo)
 set_target_properties(tessera_stereo PROPERTIES EXPORT_NAME stereo)
 target_link_libraries(tessera_stereo INTERFACE tessera::stereo_rectify tessera::stereo_match tessera::stereo_synth
-                                                tessera::stereo_dsm tessera::stereo_truth)
+                                                tessera::stereo_dsm tessera::stereo_truth tessera::stereo_eval)
 install(TARGETS tessera_stereo EXPORT TesseraTargets-stereo)
 install(EXPORT TesseraTargets-stereo NAMESPACE tessera:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/Tessera)

@@ -157,8 +157,11 @@ TEST(Fuse, OtherGridsAreResampledAndPlanesStayPlanes) {
   EXPECT_EQ(c.resampled_inputs, 1);
   EXPECT_GT(c.completeness, 0.99);
   const Image<float> crossed = raster::read_image<float>(dir / "cross.tif");
-  for (i64 k = 0; k < crossed.rect().area(); ++k)
-    if (std::isfinite(crossed.data()[k])) ASSERT_NEAR(crossed.data()[k], 42.5f, 1e-4);
+  for (i64 k = 0; k < crossed.rect().area(); ++k) {
+    if (std::isfinite(crossed.data()[k])) {
+      ASSERT_NEAR(crossed.data()[k], 42.5f, 1e-4);
+    }
+  }
 }
 
 TEST(Fuse, BadInputIsAnInputError) {

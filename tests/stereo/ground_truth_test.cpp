@@ -27,9 +27,12 @@
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/raster/xy_map.hpp"
 #include "tessera/stereo/align.hpp"
+#include "tessera/stereo/disparity_scores.hpp"
 #include "tessera/stereo/ground_truth.hpp"
+#include "tessera/stereo/matcher.hpp"
 #include "tessera/stereo/rectify.hpp"
 #include "tessera/stereo/synthetic_aoi.hpp"
+#include "tessera/stereo/truth_masks.hpp"
 
 namespace tessera::stereo {
 namespace {
@@ -352,6 +355,132 @@ TEST(GroundTruth, AgreesWithExactRayCasting) {
   EXPECT_LT(worst, 0.01);
   // They differ only where a ray grazes an edge within the methods' tolerances (a few per thousand).
   EXPECT_LT(static_cast<double>(only_fast + only_exact), 0.005 * static_cast<double>(both));
+}
+
+// Intersection over union of "building" in a view: the mask against the
+// truth labels at the exact surface point each pixel saw (the renderer's
+// points at the pixel's unrectified position, nearest pixel).
+struct Iou {
+  i64 both = 0, either = 0;
+  double value() const { return either ? static_cast<double>(both) / static_cast<double>(either) : 0.0; }
+};
+
+Iou view_iou(const TruthAoi& t, const fs::path& mask_path, const fs::path& points_path, const Image<float>* mx,
+             const Image<float>* my) {
+  const Image<float> mask = raster::read_image<float>(mask_path);
+  const Points points(points_path);
+  const geometry::DsmGrid grid = geometry::read_dsm_grid(t.aoi / "truth" / "labels.tif");
+  const Image<float> labels = raster::read_image<float>(t.aoi / "truth" / "labels.tif");
+  Iou iou;
+  for (i64 y = 0; y < mask.height(); ++y)
+    for (i64 x = 0; x < mask.width(); ++x) {
+      const double u = mx ? (*mx)(x, y) : static_cast<double>(x), v = my ? (*my)(x, y) : static_cast<double>(y);
+      const i64 pu = std::lround(u), pv = std::lround(v);
+      if (!(u >= 0 && v >= 0) || !points.e.rect().contains(pu, pv) || std::isnan(points.e(pu, pv))) continue;
+      const Eigen::Vector2d cell = grid.cell_of(points.e(pu, pv), points.n(pu, pv));
+      const i64 ci = std::lround(cell.x()), cj = std::lround(cell.y());
+      if (!labels.rect().contains(ci, cj)) continue;
+      const bool truth = labels(ci, cj) == kLabelBuilding, said = mask(x, y) == 255;
+      iou.both += truth && said;
+      iou.either += truth || said;
+    }
+  return iou;
+}
+
+TEST(GroundTruth, BuildingMasksInEveryViewMatchTheLabels) {
+  const TruthAoi& t = truth_aoi();
+  const RectifiedPair pair = read_rectified_pair(t.rect);
+  const Image<float> mx = raster::read_image<float>(pair.ref_map(), 0), my = raster::read_image<float>(pair.ref_map(), 1);
+  MaskOptions o;
+  o.stream = options(500).stream;
+  const fs::path out = t.dir / "masks";
+  const MaskSummary s = write_masks(pair, t.aligned, out, o);
+  std::printf("%s\n", s.brief().c_str());
+  const Iou rect = view_iou(t, out / "mask_ref.tif", t.aoi / "truth" / "points_synth_01.tif", &mx, &my);
+  const Iou image = view_iou(t, out / "mask_ref_image.tif", t.aoi / "truth" / "points_synth_01.tif", nullptr, nullptr);
+  const Iou sec_image = view_iou(t, out / "mask_sec_image.tif", t.aoi / "truth" / "points_synth_02.tif", nullptr, nullptr);
+  std::printf("building IoU against the labels: rectified reference %.3f, reference image %.3f, secondary image %.3f\n",
+              rect.value(), image.value(), sec_image.value());
+  // The target in the rectified reference; the unrectified views
+  // alike within a point. (The labels themselves, given as the user mask,
+  // reach 0.93: what remains is the half-pixel jitter of both discretizations
+  // along the footprints' edges.)
+  EXPECT_GE(rect.value(), 0.9);
+  EXPECT_GE(image.value(), 0.89);
+  EXPECT_GE(sec_image.value(), 0.88);
+  EXPECT_GT(s.ref_buildings, 20000);
+
+  // A user mask replaces the classification: the labels' buildings on the LiDAR's grid.
+  const geometry::DsmGrid grid = geometry::read_dsm_grid(t.aligned);
+  const Image<float> labels = raster::read_image<float>(t.aoi / "truth" / "labels.tif");
+  Image<std::uint8_t> user(grid.width, grid.height);
+  for (i64 y = 0; y < grid.height; ++y)
+    for (i64 x = 0; x < grid.width; ++x) user(x, y) = labels(x, y) == kLabelBuilding ? 1 : 0;
+  raster::GeoTiffOptions tiff;
+  tiff.metadata = grid.metadata();
+  raster::export_geotiff(user.cview(), t.dir / "user_mask.tif", tiff);
+  o.user_mask = t.dir / "user_mask.tif";
+  const MaskSummary u = write_masks(pair, t.aligned, t.dir / "masks_user", o);
+  const Iou user_rect = view_iou(t, t.dir / "masks_user" / "mask_ref.tif", t.aoi / "truth" / "points_synth_01.tif", &mx, &my);
+  std::printf("with the labels as the user mask: rectified reference IoU %.3f\n", user_rect.value());
+  EXPECT_TRUE(u.user_mask);
+  EXPECT_GT(user_rect.value(), rect.value());
+  EXPECT_GE(user_rect.value(), 0.92);
+
+  // A user mask on another grid is refused, naming it.
+  o.user_mask = t.aoi / "truth" / "points_synth_01.tif";
+  EXPECT_THROW(write_masks(pair, t.aligned, t.dir / "masks_bad", o), InputError);
+}
+
+// The benchmark's purpose, on one pair: our SGM and OpenCV's StereoSGBM
+// scored against the ground truth (holes as errors), overall and on the
+// buildings the masks mark.
+TEST(GroundTruth, MatchersScoredAgainstTheTruth) {
+  const TruthAoi& t = truth_aoi();
+  const fs::path gt = t.dir / "scored_truth";
+  write_ground_truth(read_rectified_pair(t.rect), t.aligned, gt, options(500));
+  MaskOptions mo;
+  mo.stream = options(500).stream;
+  write_masks(read_rectified_pair(t.rect), t.aligned, gt, mo);
+  auto left = raster::GdalSource::open(t.rect / "ref_rect.tif");
+  auto right = raster::GdalSource::open(t.rect / "sec_rect.tif");
+  auto truth = raster::GdalSource::open(gt / "disp_ref.tif");
+  auto mask = raster::GdalSource::open(gt / "mask_ref.tif");
+  PlanRangeOptions pro;
+  pro.source = RangeSource::Rpc;  // the SIFT ranges miss this pair's tall roofs
+  const DisparityRangeGrid ranges = read_plan_disparity_ranges(t.rect / "tiles.json", pro);
+  DisparityEvaluation scores[2];
+  for (const MatcherAlgo algo : {MatcherAlgo::Sgm, MatcherAlgo::OpenCvSgbm}) {
+    ImageRaster<float> disparity(left->info().width, left->info().height, 1);
+    MatcherOptions m;
+    m.algo = algo;
+    m.dmin = -80, m.dmax = 80;
+    m.ranges = ranges;
+    StreamOptions so;
+    so.threads = 2;
+    match_rasters(*left, *right, disparity, nullptr, m, so);
+    DisparityEvalOptions eo;
+    eo.stream.threads = 2;
+    const DisparityEvaluation e = evaluate_disparity(disparity, *truth, mask.get(), eo);
+    scores[algo == MatcherAlgo::Sgm ? 0 : 1] = e;
+    std::printf("%-12s all: bad-1 %.3f bad-2 %.3f density %.3f MAE %.3f px over %lld px; buildings: bad-1 %.3f "
+                "bad-2 %.3f density %.3f MAE %.3f over %lld px\n",
+                matcher_algo_name(algo).c_str(), e.all.bad(1), e.all.bad(2), e.all.density(), e.all.mae(),
+                static_cast<long long>(e.all.evaluated), e.buildings.bad(1), e.buildings.bad(2),
+                e.buildings.density(), e.buildings.mae(), static_cast<long long>(e.buildings.evaluated));
+  }
+  const DisparityEvaluation& sgm = scores[0];
+  EXPECT_GT(sgm.all.evaluated, 200000);
+  EXPECT_GT(sgm.buildings.evaluated, 20000);
+  // This pair's parallax is wide (2.4 px per metre of height, disparities
+  // over 140 px): today our SGM keeps 60% of the truth's pixels (holes count
+  // as errors), within half a pixel on average where it answers; OpenCV's
+  // StereoSGBM keeps fewer and errs more. The bounds hold today's figures
+  // with a margin; a matcher that loses its way fails them.
+  EXPECT_LT(sgm.all.bad(2), 0.5);
+  EXPECT_GT(sgm.all.density(), 0.5);
+  EXPECT_LT(sgm.all.mae(), 0.8);
+  EXPECT_LT(sgm.all.bad(2), scores[1].all.bad(2));
 }
 
 TEST(GroundTruth, BadInputsAreNamed) {

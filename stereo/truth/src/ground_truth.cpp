@@ -16,6 +16,7 @@
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/raster/xy_map.hpp"
 #include "tessera/stereo/dsm_files.hpp"
+#include "truth_files.hpp"
 
 namespace tessera::stereo {
 namespace {
@@ -82,7 +83,7 @@ struct TruthPlan : TilePlan {
 
 TruthPlan plan_tile(const Direction& d, View<const float> mx, View<const float> my, const RasterInfo& to_info) {
   TruthPlan plan;
-  plan.windows = {Rect{}, Rect{}, Rect{}};
+  plan.windows = {Rect{}, Rect{}, Rect{}, Rect{}};
   double x0 = std::numeric_limits<double>::infinity(), y0 = x0, x1 = -x0, y1 = -x0;
   const Rect r = mx.rect();
   for (i64 y = r.y; y < r.bottom(); ++y)
@@ -119,8 +120,9 @@ TruthPlan plan_tile(const Direction& d, View<const float> mx, View<const float> 
   };
   plan.windows[1] = grown(c0, c1, r0, r1, 4);
   plan.windows[2] = grown(q0, q1, s0, s1, 4).intersect(Rect{0, 0, to_info.width, to_info.height});
+  plan.windows[3] = plan.windows[1];  // the building mask, on the LiDAR's grid
   plan.any = !plan.windows[2].empty();
-  if (!plan.any) plan.windows = {Rect{}, Rect{}, Rect{}};
+  if (!plan.any) plan.windows = {Rect{}, Rect{}, Rect{}, Rect{}};
   return plan;
 }
 
@@ -130,7 +132,11 @@ TruthDirectionSummary run_tile(const Direction& d, const TruthPlan& plan, const 
   const View<float> disparity = out.get<float>(0), dy = out.get<float>(1);
   disparity.fill(std::numeric_limits<float>::quiet_NaN());
   dy.fill(std::numeric_limits<float>::quiet_NaN());
+  const bool with_mask = out.ports() > 2;
+  const View<std::uint8_t> mask = with_mask ? out.get<std::uint8_t>(2) : View<std::uint8_t>();
+  if (with_mask) mask.fill(0);
   if (!plan.any) return s;
+  const View<const std::uint8_t> buildings = with_mask ? in.get<std::uint8_t>(3) : View<const std::uint8_t>();
   const geometry::DsmSurface dsm{in.get<float>(1)};
   const geometry::BlockMax blocks(in.get<float>(1));
   const View<const float> ix = in.get<float>(2, 0), iy = in.get<float>(2, 1);
@@ -166,6 +172,13 @@ TruthDirectionSummary run_tile(const Direction& d, const TruthPlan& plan, const 
         ++s.misses;
         continue;
       }
+      if (with_mask) {
+        const i64 ci = std::lround(hit.cx), cj = std::lround(hit.cy);  // the cell nearest the hit
+        if (buildings.rect().contains(ci, cj) && buildings(ci, cj) != 0) {
+          mask(x, y) = 255;
+          ++s.building_pixels;
+        }
+      }
       const double lon = n[4] + hit.s * (n[6] - n[4]), lat = n[5] + hit.s * (n[7] - n[5]);
       const Eigen::Vector2d q_image = d.to_rpc.project(lon, lat, hit.h);
       const auto q = raster::sample_map_bilinear(ix, iy, q_image.x(), q_image.y());
@@ -183,40 +196,6 @@ TruthDirectionSummary run_tile(const Direction& d, const TruthPlan& plan, const 
     }
   if (s.truths) s.disparity_min = dmin, s.disparity_max = dmax;
   return s;
-}
-
-// The LiDAR with its gaps bridged, streamed: a tile reads its core grown by
-// the longest gap + 1 (NaN beyond the raster), which fill_gaps needs to give
-// every cell of the core what the whole raster would.
-struct FillSummary {
-  i64 filled = 0, valid = 0;
-  double h_min = std::numeric_limits<double>::infinity(), h_max = -std::numeric_limits<double>::infinity();
-  void operator+=(const FillSummary& o) {
-    filled += o.filled, valid += o.valid;
-    h_min = std::min(h_min, o.h_min), h_max = std::max(h_max, o.h_max);
-  }
-};
-
-FillSummary bridge_lidar_gaps(const RasterSource& lidar, RasterSink& out, const geometry::GapFillOptions& gaps,
-                              const StreamOptions& stream_options) {
-  const Kernel<FillSummary> kernel{
-      .spec = {.name = "truth_lidar_gaps",
-               .halo = gaps.max_gap_cells + 1,
-               .inputs = {{.name = "lidar", .edge = EdgePolicy::Nodata}},
-               .outputs = {{.name = "filled"}}},
-      .run = [gaps](const auto&, const TileInputs& in, const TileOutputs& o) {
-        const View<float> v = o.get<float>(0);
-        FillSummary s;
-        s.filled = geometry::fill_gaps(in.get<float>(0), v, gaps);
-        for (i64 y = v.y0(); y < v.rect().bottom(); ++y)
-          for (i64 x = v.x0(); x < v.rect().right(); ++x)
-            if (std::isfinite(v(x, y))) {
-              ++s.valid;
-              s.h_min = std::min(s.h_min, double(v(x, y))), s.h_max = std::max(s.h_max, double(v(x, y)));
-            }
-        return s;
-      }};
-  return stream(kernel, {&lidar}, {&out}, stream_options).summary;
 }
 
 // Both directions' LRRL counts, as one kernel summary.
@@ -268,29 +247,6 @@ nlohmann::json direction_json(const TruthDirectionSummary& s, const LrrlSummary&
           {"max_abs_dy_px", s.max_abs_dy},
           {"lrrl", {{"checked", l.checked}, {"kept", l.kept}, {"removed", l.removed},
                     {"removed_fraction", l.removed_fraction()}}}};
-}
-
-// The chip file of a raster of the rectified frame, scratch in out_dir.
-std::unique_ptr<ChipFile> frame_chip(const fs::path& out_dir, const std::string& tag, const RectifiedPair& pair,
-                                     PixelType type) {
-  return dsm_files::scratch_chip(out_dir / "truth", tag, pair.width, pair.height, type);
-}
-
-void check_map(const RasterSource& map, i64 width, i64 height, const fs::path& path, const char* what) {
-  const RasterInfo i = map.info();
-  if (i.bands < 2 || i.width != width || i.height != height)
-    fail_input("ground truth: ", what, " '", path.string(), "' must have 2 bands of ", width, " x ", height,
-               " pixels, it has ", i.bands, " of ", i.width, " x ", i.height);
-}
-
-void export_frame(const ChipFile& chip, const fs::path& path, const std::string& convention, bool float_nodata,
-                  int threads) {
-  raster::GeoTiffOptions tiff;
-  tiff.threads = std::max(1, threads);
-  tiff.predictor = float_nodata;
-  if (float_nodata) tiff.nodata = kNan;
-  tiff.metadata.emplace_back("convention", convention);
-  raster::export_geotiff(chip, path, tiff);
 }
 
 // The exact check (GroundTruthOptions::exact_check_rays): reference pixels on
@@ -392,13 +348,43 @@ ExactCheckSummary check_against_exact(const RectifiedPair& pair, const RasterSou
   return c;
 }
 
+
 }  // namespace
+
+void LidarGapSummary::operator+=(const LidarGapSummary& o) {
+  filled += o.filled, valid += o.valid;
+  h_min = std::min(h_min, o.h_min), h_max = std::max(h_max, o.h_max);
+}
+
+LidarGapSummary bridge_lidar_gaps(const RasterSource& lidar, RasterSink& out, const geometry::GapFillOptions& gaps,
+                              const StreamOptions& stream_options) {
+  const Kernel<LidarGapSummary> kernel{
+      .spec = {.name = "truth_lidar_gaps",
+               .halo = gaps.max_gap_cells + 1,
+               .inputs = {{.name = "lidar", .edge = EdgePolicy::Nodata}},
+               .outputs = {{.name = "filled"}}},
+      .run = [gaps](const auto&, const TileInputs& in, const TileOutputs& o) {
+        const View<float> v = o.get<float>(0);
+        LidarGapSummary s;
+        s.filled = geometry::fill_gaps(in.get<float>(0), v, gaps);
+        for (i64 y = v.y0(); y < v.rect().bottom(); ++y)
+          for (i64 x = v.x0(); x < v.rect().right(); ++x)
+            if (std::isfinite(v(x, y))) {
+              ++s.valid;
+              s.h_min = std::min(s.h_min, double(v(x, y))), s.h_max = std::max(s.h_max, double(v(x, y)));
+            }
+        return s;
+      }};
+  return stream(kernel, {&lidar}, {&out}, stream_options).summary;
+}
+
 
 void TruthDirectionSummary::operator+=(const TruthDirectionSummary& o) {
   if (o.truths) {
     disparity_min = truths ? std::min(disparity_min, o.disparity_min) : o.disparity_min;
     disparity_max = truths ? std::max(disparity_max, o.disparity_max) : o.disparity_max;
   }
+  building_pixels += o.building_pixels;
   pixels += o.pixels, truths += o.truths, gaps += o.gaps, misses += o.misses, outside += o.outside;
   localization_failed += o.localization_failed;
   max_chord_error_m = std::max(max_chord_error_m, o.max_chord_error_m);
@@ -421,23 +407,36 @@ TruthDirectionSummary truth_disparity(const RasterSource& from_map, const geomet
                                       i64 from_width, i64 from_height, const RasterSource& lidar, const geometry::DsmGrid& grid,
                                       const geometry::RpcModel& to_rpc, const RasterSource& to_invmap,
                                       bool from_reference, double h_bottom, double h_top, RasterSink& disparity,
-                                      RasterSink& dy, const StreamOptions& stream_options) {
+                                      RasterSink& dy, const StreamOptions& stream_options,
+                                      const RasterSource* building_mask, RasterSink* mask) {
+  if ((building_mask == nullptr) != (mask == nullptr))
+    fail_input("ground truth: a building mask input needs a mask output and the other way round");
   if (!(h_bottom < h_top)) fail_input("ground truth: the rays' heights must satisfy bottom < top, got ", h_bottom, " and ", h_top);
   const Direction d{from_rpc, to_rpc, grid, geometry::UtmProjection(grid.zone), h_bottom, h_top,
                     from_reference ? 1.0 : -1.0, from_width, from_height};
   const RasterInfo to_info = to_invmap.info();
+  std::vector<InputPort> inputs{{.name = "map", .bands = 2, .halo = 0, .in_plan = true},
+                                 {.name = "lidar", .edge = EdgePolicy::Nodata, .window = Window::Planned},
+                                 {.name = "invmap", .bands = 2, .edge = EdgePolicy::Nodata, .window = Window::Planned}};
+  std::vector<OutputPort> outputs{{.name = "disparity"}, {.name = "dy"}};
+  std::vector<const RasterSource*> sources{&from_map, &lidar, &to_invmap};
+  std::vector<RasterSink*> sinks{&disparity, &dy};
+  if (mask) {
+    inputs.push_back({.name = "buildings", .type = PixelType::U8, .edge = EdgePolicy::Constant, .window = Window::Planned});
+    outputs.push_back({.name = "mask", .type = PixelType::U8});
+    sources.push_back(building_mask);
+    sinks.push_back(mask);
+  }
   const Kernel<TruthDirectionSummary, NoState, TruthPlan> kernel{
       .spec = {.name = from_reference ? "truth_ref" : "truth_sec",
-               .inputs = {{.name = "map", .bands = 2, .halo = 0, .in_plan = true},
-                          {.name = "lidar", .edge = EdgePolicy::Nodata, .window = Window::Planned},
-                          {.name = "invmap", .bands = 2, .edge = EdgePolicy::Nodata, .window = Window::Planned}},
-               .outputs = {{.name = "disparity"}, {.name = "dy"}},
+               .inputs = inputs,
+               .outputs = outputs,
                // The lattice (8 doubles a node, a node per 64 pixels) and the LiDAR's block maxima.
                .tile_bytes = 1LL << 20,
                .min_tile = 32},
       .plan = [&d, to_info](const PlanContext& p) { return plan_tile(d, p.in.get<float>(0, 0), p.in.get<float>(0, 1), to_info); },
       .run = [&d](const auto& ctx, const TileInputs& in, const TileOutputs& out) { return run_tile(d, ctx.plan, in, out); }};
-  return stream(kernel, {&from_map, &lidar, &to_invmap}, {&disparity, &dy}, stream_options).summary;
+  return stream(kernel, sources, sinks, stream_options).summary;
 }
 
 std::pair<LrrlSummary, LrrlSummary> lrrl_check(const RasterSource& raw_ref, const RasterSource& raw_sec,
@@ -518,23 +517,23 @@ GroundTruthSummary write_ground_truth(const RectifiedPair& pair, const fs::path&
   const auto lidar_source = raster::GdalSource::open(lidar);
   const auto ref_map = raster::GdalSource::open(pair.ref_map()), sec_map = raster::GdalSource::open(pair.sec_map());
   const auto ref_inv = raster::GdalSource::open(pair.ref_invmap()), sec_inv = raster::GdalSource::open(pair.sec_invmap());
-  check_map(*ref_map, pair.width, pair.height, pair.ref_map(), "the reference map");
-  check_map(*sec_map, pair.width, pair.height, pair.sec_map(), "the secondary map");
-  check_map(*ref_inv, pair.reference.width, pair.reference.height, pair.ref_invmap(), "the reference inverse map");
-  check_map(*sec_inv, pair.secondary.width, pair.secondary.height, pair.sec_invmap(), "the secondary inverse map");
+  truth_files::check_map(*ref_map, pair.width, pair.height, pair.ref_map(), "the reference map");
+  truth_files::check_map(*sec_map, pair.width, pair.height, pair.sec_map(), "the secondary map");
+  truth_files::check_map(*ref_inv, pair.reference.width, pair.reference.height, pair.ref_invmap(), "the reference inverse map");
+  truth_files::check_map(*sec_inv, pair.secondary.width, pair.secondary.height, pair.sec_invmap(), "the secondary inverse map");
   fs::create_directories(out_dir);
 
   GroundTruthSummary s;
   const auto filled = dsm_files::scratch_chip(out_dir / "truth", "lidar", grid, PixelType::F32);
-  const FillSummary fill = bridge_lidar_gaps(*lidar_source, *filled, options.gaps, options.stream);
+  const LidarGapSummary fill = bridge_lidar_gaps(*lidar_source, *filled, options.gaps, options.stream);
   if (fill.valid == 0) fail_input("ground truth: the LiDAR '", lidar.string(), "' has no valid cell");
   s.lidar_cells_filled = fill.filled;
   s.h_top = fill.h_max + options.height_margin_m;
   s.h_bottom = fill.h_min - options.height_margin_m;
 
   const Stopwatch rays;
-  const auto raw_ref = frame_chip(out_dir, "raw_ref", pair, PixelType::F32), dy_ref = frame_chip(out_dir, "dy_ref", pair, PixelType::F32);
-  const auto raw_sec = frame_chip(out_dir, "raw_sec", pair, PixelType::F32), dy_sec = frame_chip(out_dir, "dy_sec", pair, PixelType::F32);
+  const auto raw_ref = truth_files::frame_chip(out_dir, "raw_ref", pair, PixelType::F32), dy_ref = truth_files::frame_chip(out_dir, "dy_ref", pair, PixelType::F32);
+  const auto raw_sec = truth_files::frame_chip(out_dir, "raw_sec", pair, PixelType::F32), dy_sec = truth_files::frame_chip(out_dir, "dy_sec", pair, PixelType::F32);
   s.ref = truth_disparity(*ref_map, pair.reference.rpc, pair.reference.width, pair.reference.height, *filled, grid, pair.secondary.rpc, *sec_inv, true, s.h_bottom,
                           s.h_top, *raw_ref, *dy_ref, options.stream);
   s.sec = truth_disparity(*sec_map, pair.secondary.rpc, pair.secondary.width, pair.secondary.height, *filled, grid, pair.reference.rpc, *ref_inv, false, s.h_bottom,
@@ -543,8 +542,8 @@ GroundTruthSummary write_ground_truth(const RectifiedPair& pair, const fs::path&
   if (options.exact_check_rays > 0)
     s.exact_check = check_against_exact(pair, *ref_map, *sec_inv, *filled, grid, *raw_ref, options.exact_check_rays);
 
-  const auto kept_ref = frame_chip(out_dir, "disp_ref", pair, PixelType::F32), code_ref = frame_chip(out_dir, "lrrl_ref", pair, PixelType::U8);
-  const auto kept_sec = frame_chip(out_dir, "disp_sec", pair, PixelType::F32), code_sec = frame_chip(out_dir, "lrrl_sec", pair, PixelType::U8);
+  const auto kept_ref = truth_files::frame_chip(out_dir, "disp_ref", pair, PixelType::F32), code_ref = truth_files::frame_chip(out_dir, "lrrl_ref", pair, PixelType::U8);
+  const auto kept_sec = truth_files::frame_chip(out_dir, "disp_sec", pair, PixelType::F32), code_sec = truth_files::frame_chip(out_dir, "lrrl_sec", pair, PixelType::U8);
   const double reach = std::max({std::abs(s.ref.disparity_min), std::abs(s.ref.disparity_max),
                                  std::abs(s.sec.disparity_min), std::abs(s.sec.disparity_max)});
   std::tie(s.lrrl_ref, s.lrrl_sec) = lrrl_check(*raw_ref, *raw_sec, options.lrrl_threshold_px, reach, *kept_ref,
@@ -552,13 +551,13 @@ GroundTruthSummary write_ground_truth(const RectifiedPair& pair, const fs::path&
 
   const int threads = options.stream.resolved_threads();
   const std::string d_convention = "D = x_sec - x_ref (rectified frame, pixel centres at integers), after the LRRL check; NaN: none";
-  export_frame(*kept_ref, out_dir / "disp_ref.tif", d_convention + "; at reference pixels", true, threads);
-  export_frame(*kept_sec, out_dir / "disp_sec.tif", d_convention + "; at secondary pixels", true, threads);
-  export_frame(*dy_ref, out_dir / "dy_ref.tif", "y_sec - y_ref at reference pixels (px); NaN: none", true, threads);
-  export_frame(*dy_sec, out_dir / "dy_sec.tif", "y_sec - y_ref at secondary pixels (px); NaN: none", true, threads);
+  truth_files::export_frame(*kept_ref, out_dir / "disp_ref.tif", d_convention + "; at reference pixels", true, threads);
+  truth_files::export_frame(*kept_sec, out_dir / "disp_sec.tif", d_convention + "; at secondary pixels", true, threads);
+  truth_files::export_frame(*dy_ref, out_dir / "dy_ref.tif", "y_sec - y_ref at reference pixels (px); NaN: none", true, threads);
+  truth_files::export_frame(*dy_sec, out_dir / "dy_sec.tif", "y_sec - y_ref at secondary pixels (px); NaN: none", true, threads);
   const std::string codes = "LRRL: 0 no truth, 1 removed, 2 kept";
-  export_frame(*code_ref, out_dir / "lrrl_ref.tif", codes, false, threads);
-  export_frame(*code_sec, out_dir / "lrrl_sec.tif", codes, false, threads);
+  truth_files::export_frame(*code_ref, out_dir / "lrrl_ref.tif", codes, false, threads);
+  truth_files::export_frame(*code_sec, out_dir / "lrrl_sec.tif", codes, false, threads);
   s.seconds = timer.seconds();
   write_file_atomically(out_dir / "truth.json", s.to_json().dump(2) + "\n");
   return s;

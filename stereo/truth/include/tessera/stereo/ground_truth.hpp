@@ -54,6 +54,7 @@
 #include <nlohmann/json.hpp>
 
 #include <filesystem>
+#include <limits>
 #include <string>
 
 #include "tessera/core/raster_source.hpp"
@@ -79,6 +80,18 @@ struct GroundTruthOptions {
   void validate() const;           // throws InputError naming the option (the stream's too)
 };
 
+// The LiDAR with its gaps bridged (geometry::fill_gaps), streamed: a tile
+// reads its core grown by the longest gap + 1 (NaN beyond the raster), so
+// every cell is what the whole raster would give; with the valid heights'
+// range.
+struct LidarGapSummary {
+  i64 filled = 0, valid = 0;
+  double h_min = std::numeric_limits<double>::infinity(), h_max = -std::numeric_limits<double>::infinity();
+  void operator+=(const LidarGapSummary& o);
+};
+LidarGapSummary bridge_lidar_gaps(const RasterSource& lidar, RasterSink& out, const geometry::GapFillOptions& gaps,
+                                  const StreamOptions& stream_options);
+
 // LRRL codes of lrrl_ref.tif / lrrl_sec.tif (UInt8).
 enum LrrlCode : std::uint8_t {
   kLrrlNoTruth = 0,   // no disparity: no map value, the ray met no LiDAR surface or a gap, or the point left the other image
@@ -97,6 +110,7 @@ struct TruthDirectionSummary {
   double max_chord_error_m = 0;
   double disparity_min = 0, disparity_max = 0;  // over the truths
   double sum_abs_dy = 0, max_abs_dy = 0;
+  i64 building_pixels = 0;     // with a building mask: pixels whose surface point is a building cell
   void operator+=(const TruthDirectionSummary& o);
 };
 
@@ -117,7 +131,8 @@ TruthDirectionSummary truth_disparity(const RasterSource& from_map, const geomet
                                       i64 from_width, i64 from_height, const RasterSource& lidar, const geometry::DsmGrid& grid,
                                       const geometry::RpcModel& to_rpc, const RasterSource& to_invmap,
                                       bool from_reference, double h_bottom, double h_top, RasterSink& disparity,
-                                      RasterSink& dy, const StreamOptions& stream_options);
+                                      RasterSink& dy, const StreamOptions& stream_options,
+                                      const RasterSource* building_mask = nullptr, RasterSink* mask = nullptr);
 
 // The LRRL check of raw D_b and D_m (F32 over the rectified frame): the kept
 // disparities (NaN elsewhere) and the codes, both directions. max_abs_disparity

@@ -1,0 +1,9 @@
+# tessera::stereo_eval: the accuracy figures (disparity_scores.hpp: a
+# disparity map against ground truth, bad-1/bad-2 with holes as errors,
+# density, MAE, overall and inside the building mask; the paper's
+# time-difference bins).
+tessera_add_module(stereo_eval SOURCES
+  src/disparity_scores.cpp
+)
+target_link_libraries(tessera_stereo_eval
+  PUBLIC tessera::core nlohmann_json::nlohmann_json)

@@ -1,0 +1,51 @@
+// What the truth stage's file-level calls (write_ground_truth, write_masks)
+// share: scratch chips of the rectified frame in the output folder, the
+// checks of the pair's maps, the GeoTIFF export of a frame raster.
+#pragma once
+
+#include <algorithm>
+#include <filesystem>
+#include <limits>
+#include <memory>
+#include <string>
+
+#include "tessera/core/chip_file.hpp"
+#include "tessera/core/error.hpp"
+#include "tessera/raster/gdal_io.hpp"
+#include "tessera/stereo/dsm_files.hpp"
+#include "tessera/stereo/rectified_pair.hpp"
+
+namespace tessera::stereo::truth_files {
+
+namespace fs = std::filesystem;
+
+// A scratch chip of width x height in out_dir (removed when it closes).
+inline std::unique_ptr<ChipFile> scratch(const fs::path& out_dir, const std::string& tag, i64 width, i64 height,
+                                          PixelType type) {
+  return dsm_files::scratch_chip(out_dir / "truth", tag, width, height, type);
+}
+
+// The chip file of a raster of the rectified frame, scratch in out_dir.
+inline std::unique_ptr<ChipFile> frame_chip(const fs::path& out_dir, const std::string& tag, const RectifiedPair& pair,
+                                     PixelType type) {
+  return dsm_files::scratch_chip(out_dir / "truth", tag, pair.width, pair.height, type);
+}
+
+inline void check_map(const RasterSource& map, i64 width, i64 height, const fs::path& path, const char* what) {
+  const RasterInfo i = map.info();
+  if (i.bands < 2 || i.width != width || i.height != height)
+    fail_input("ground truth: ", what, " '", path.string(), "' must have 2 bands of ", width, " x ", height,
+               " pixels, it has ", i.bands, " of ", i.width, " x ", i.height);
+}
+
+inline void export_frame(const ChipFile& chip, const fs::path& path, const std::string& convention, bool float_nodata,
+                  int threads) {
+  raster::GeoTiffOptions tiff;
+  tiff.threads = std::max(1, threads);
+  tiff.predictor = float_nodata;
+  if (float_nodata) tiff.nodata = std::numeric_limits<double>::quiet_NaN();
+  tiff.metadata.emplace_back("convention", convention);
+  raster::export_geotiff(chip, path, tiff);
+}
+
+}  // namespace tessera::stereo::truth_files

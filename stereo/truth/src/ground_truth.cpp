@@ -481,6 +481,9 @@ nlohmann::json GroundTruthSummary::to_json() const {
           {"ray_heights_m", {h_bottom, h_top}},
           {"seconds", seconds},
           {"rays_seconds", rays_seconds},
+          {"gaps_seconds", gaps_seconds},
+          {"lrrl_seconds", lrrl_seconds},
+          {"export_seconds", export_seconds},
           {"rays_per_second", rays_per_second()},
           {"exact_check", {{"rays", exact_check.rays},
                            {"both", exact_check.both},
@@ -524,12 +527,14 @@ GroundTruthSummary write_ground_truth(const RectifiedPair& pair, const fs::path&
   fs::create_directories(out_dir);
 
   GroundTruthSummary s;
+  const Stopwatch gaps_time;
   const auto filled = dsm_files::scratch_chip(out_dir / "truth", "lidar", grid, PixelType::F32);
   const LidarGapSummary fill = bridge_lidar_gaps(*lidar_source, *filled, options.gaps, options.stream);
   if (fill.valid == 0) fail_input("ground truth: the LiDAR '", lidar.string(), "' has no valid cell");
   s.lidar_cells_filled = fill.filled;
   s.h_top = fill.h_max + options.height_margin_m;
   s.h_bottom = fill.h_min - options.height_margin_m;
+  s.gaps_seconds = gaps_time.seconds();
 
   const Stopwatch rays;
   const auto raw_ref = truth_files::frame_chip(out_dir, "raw_ref", pair, PixelType::F32), dy_ref = truth_files::frame_chip(out_dir, "dy_ref", pair, PixelType::F32);
@@ -542,6 +547,7 @@ GroundTruthSummary write_ground_truth(const RectifiedPair& pair, const fs::path&
   if (options.exact_check_rays > 0)
     s.exact_check = check_against_exact(pair, *ref_map, *sec_inv, *filled, grid, *raw_ref, options.exact_check_rays);
 
+  const Stopwatch lrrl_time;
   const auto kept_ref = truth_files::frame_chip(out_dir, "disp_ref", pair, PixelType::F32), code_ref = truth_files::frame_chip(out_dir, "lrrl_ref", pair, PixelType::U8);
   const auto kept_sec = truth_files::frame_chip(out_dir, "disp_sec", pair, PixelType::F32), code_sec = truth_files::frame_chip(out_dir, "lrrl_sec", pair, PixelType::U8);
   const double reach = std::max({std::abs(s.ref.disparity_min), std::abs(s.ref.disparity_max),
@@ -549,6 +555,8 @@ GroundTruthSummary write_ground_truth(const RectifiedPair& pair, const fs::path&
   std::tie(s.lrrl_ref, s.lrrl_sec) = lrrl_check(*raw_ref, *raw_sec, options.lrrl_threshold_px, reach, *kept_ref,
                                                 *code_ref, *kept_sec, *code_sec, options.stream);
 
+  s.lrrl_seconds = lrrl_time.seconds();
+  const Stopwatch export_time;
   const int threads = options.stream.resolved_threads();
   const std::string d_convention = "D = x_sec - x_ref (rectified frame, pixel centres at integers), after the LRRL check; NaN: none";
   truth_files::export_frame(*kept_ref, out_dir / "disp_ref.tif", d_convention + "; at reference pixels", true, threads);
@@ -558,6 +566,7 @@ GroundTruthSummary write_ground_truth(const RectifiedPair& pair, const fs::path&
   const std::string codes = "LRRL: 0 no truth, 1 removed, 2 kept";
   truth_files::export_frame(*code_ref, out_dir / "lrrl_ref.tif", codes, false, threads);
   truth_files::export_frame(*code_sec, out_dir / "lrrl_sec.tif", codes, false, threads);
+  s.export_seconds = export_time.seconds();
   s.seconds = timer.seconds();
   write_file_atomically(out_dir / "truth.json", s.to_json().dump(2) + "\n");
   return s;

@@ -42,6 +42,9 @@ inline void export_frame(const ChipFile& chip, const fs::path& path, const std::
                   int threads) {
   raster::GeoTiffOptions tiff;
   tiff.threads = std::max(1, threads);
+  // zstd's fastest level: a pair's six frame rasters took 21 s at GDAL's
+  // default level (9) against 24 s for all its rays; level 1 costs ~10% in size.
+  tiff.compression_level = 1;
   tiff.predictor = float_nodata;
   if (float_nodata) tiff.nodata = std::numeric_limits<double>::quiet_NaN();
   tiff.metadata.emplace_back("convention", convention);

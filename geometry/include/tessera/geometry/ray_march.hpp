@@ -126,6 +126,30 @@ class BlockMax {
           for (i64 i = std::max<i64>(0, bx - 1); i <= std::min(cols_ - 1, bx + 1); ++i) m = std::max(m, valid[index(i, j)]);
         max_[index(bx, by)] = m;
       }
+    // Super-blocks of kSuper x kSuper blocks, and the view's highest.
+    scols_ = (cols_ + kSuper - 1) / kSuper;
+    srows_ = (rows_ + kSuper - 1) / kSuper;
+    super_max_.assign(static_cast<std::size_t>(scols_ * srows_), lowest);
+    for (i64 by = 0; by < rows_; ++by)
+      for (i64 bx = 0; bx < cols_; ++bx) {
+        float& m = super_max_[static_cast<std::size_t>((by / kSuper) * scols_ + bx / kSuper)];
+        m = std::max(m, max_[index(bx, by)]);
+        highest_ = std::max(highest_, static_cast<double>(max_[index(bx, by)]));
+      }
+  }
+  static constexpr i64 kSuper = 4;  // blocks per side of a super-block
+  // The highest surface in the view (a bound: -infinity when it has no data at all).
+  double highest() const { return highest_; }
+  // The super-block holding a cell position, its maximum and the distance to its exit (as block/at/exit).
+  bool super_block(double cx, double cy, i64& sx, i64& sy) const {
+    sx = static_cast<i64>(std::floor((cx - static_cast<double>(x0_)) / (kBlock * kSuper)));
+    sy = static_cast<i64>(std::floor((cy - static_cast<double>(y0_)) / (kBlock * kSuper)));
+    return sx >= 0 && sy >= 0 && sx < scols_ && sy < srows_;
+  }
+  float super_at(i64 sx, i64 sy) const { return super_max_[static_cast<std::size_t>(sy * scols_ + sx)]; }
+  double super_exit(double cx, double cy, i64 sx, i64 sy, double dx, double dy) const {
+    return exit_of(cx, cy, static_cast<double>(x0_ + sx * kBlock * kSuper), static_cast<double>(y0_ + sy * kBlock * kSuper),
+                   static_cast<double>(kBlock * kSuper), dx, dy);
   }
   // The block holding a cell position, or false outside the view.
   bool block(double cx, double cy, i64& bx, i64& by) const {
@@ -136,19 +160,23 @@ class BlockMax {
   float at(i64 bx, i64 by) const { return max_[index(bx, by)]; }
   // Distance, in units of the direction (dx, dy), from (cx, cy) to the exit of block (bx, by).
   double exit(double cx, double cy, i64 bx, i64 by, double dx, double dy) const {
-    double t = std::numeric_limits<double>::infinity();
-    const double left = static_cast<double>(x0_ + bx * kBlock), top = static_cast<double>(y0_ + by * kBlock);
-    if (dx > 0) t = std::min(t, (left + kBlock - cx) / dx);
-    if (dx < 0) t = std::min(t, (left - cx) / dx);
-    if (dy > 0) t = std::min(t, (top + kBlock - cy) / dy);
-    if (dy < 0) t = std::min(t, (top - cy) / dy);
-    return std::max(t, 0.0);
+    return exit_of(cx, cy, static_cast<double>(x0_ + bx * kBlock), static_cast<double>(y0_ + by * kBlock),
+                   static_cast<double>(kBlock), dx, dy);
   }
 
  private:
   std::size_t index(i64 bx, i64 by) const { return static_cast<std::size_t>(by * cols_ + bx); }
-  i64 x0_ = 0, y0_ = 0, cols_ = 0, rows_ = 0;
-  std::vector<float> max_;
+  static double exit_of(double cx, double cy, double left, double top, double side, double dx, double dy) {
+    double t = std::numeric_limits<double>::infinity();
+    if (dx > 0) t = std::min(t, (left + side - cx) / dx);
+    if (dx < 0) t = std::min(t, (left - cx) / dx);
+    if (dy > 0) t = std::min(t, (top + side - cy) / dy);
+    if (dy < 0) t = std::min(t, (top - cy) / dy);
+    return std::max(t, 0.0);
+  }
+  i64 x0_ = 0, y0_ = 0, cols_ = 0, rows_ = 0, scols_ = 0, srows_ = 0;
+  std::vector<float> max_, super_max_;
+  double highest_ = -std::numeric_limits<double>::infinity();
 };
 
 // A pixel's ray from a RayLattice<N>: its N values (the first four the ray in
@@ -271,8 +299,9 @@ struct SurfaceHit {
 // four cell centres), and along the piece of the ray over one patch the
 // surface is a quadratic in the ray parameter, so the piece's first root is
 // solved in closed form; no crossing is passed over, however thin (a roof
-// corner the ray clips). Blocks wholly below the ray are skipped (they hold
-// no root). The result depends on the cells along the ray only, not on the
+// corner the ray clips). The walk starts where the ray comes down to the
+// view's highest surface, and super-blocks and blocks wholly below the ray
+// are skipped (they hold no root). The result depends on the cells along the ray only, not on the
 // DSM window or its blocks. A ray that never meets the surface ends at its
 // bottom point (s = 1).
 inline SurfaceHit march_to_surface(const Eigen::Vector4d& cells, const DsmSurface& dsm, const BlockMax& blocks,
@@ -292,12 +321,20 @@ inline SurfaceHit march_to_surface(const Eigen::Vector4d& cells, const DsmSurfac
     return t > s ? t : (line + step - p) / d;
   };
   bool gap = false;
-  double s = 0;
+  // Above the view's highest surface the ray meets nothing (and no gap): start there.
+  double s = std::clamp((h_top - blocks.highest()) / span, 0.0, 1.0);
   while (s < 1) {
     const double s_end = std::min({1.0, next_line(r[0], dx, s), next_line(r[1], dy, s)});
     const double s_mid = 0.5 * (s + s_end);
     const double mx = r[0] + s_mid * dx, my = r[1] + s_mid * dy;
     i64 bx, by;
+    if (blocks.super_block(mx, my, bx, by)) {
+      const double s_exit = std::min(1.0, s_mid + blocks.super_exit(mx, my, bx, by, dx, dy));
+      if (s_exit > s_end && blocks.super_at(bx, by) < h_top - s_exit * span) {
+        s = s_exit;
+        continue;
+      }
+    }
     if (blocks.block(mx, my, bx, by)) {
       const double s_exit = std::min(1.0, s_mid + blocks.exit(mx, my, bx, by, dx, dy));
       if (s_exit > s_end && blocks.at(bx, by) < h_top - s_exit * span) {

@@ -158,7 +158,8 @@ struct GroundTruthSummary {
   LrrlSummary lrrl_ref, lrrl_sec;
   i64 lidar_cells_filled = 0;  // LiDAR gaps bridged
   double h_bottom = 0, h_top = 0;
-  double seconds = 0, rays_seconds = 0;
+  double seconds = 0, rays_seconds = 0;  // all; both ray passes (the exact check apart)
+  double gaps_seconds = 0, lrrl_seconds = 0, export_seconds = 0;
   double rays_per_second() const;
   nlohmann::json to_json() const;  // truth.json
   std::string brief() const;

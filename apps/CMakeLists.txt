@@ -62,6 +62,7 @@ tessera_add_plugin(gdal
   align_commands.cpp
   truth_commands.cpp
   masks_commands.cpp
+  export_commands.cpp
   lidar_commands.cpp
   bench_dsm.cpp
 )

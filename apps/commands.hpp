@@ -92,6 +92,9 @@ void register_truth_commands(CLI::App& app);
 // tessera masks: building masks in every view of a pair (masks_commands.cpp)
 void register_masks_commands(CLI::App& app);
 
+// tessera export: the benchmark dataset (export_commands.cpp)
+void register_export_commands(CLI::App& app);
+
 // tessera lidar: a LAS point cloud rasterized (lidar_commands.cpp)
 void register_lidar_commands(CLI::App& app);
 

@@ -50,7 +50,7 @@ struct PluginCommand {
 };
 
 // The top-level commands libtessera-gdal.so registers, as --help lists them.
-inline constexpr std::array<PluginCommand, 13> kGdalCommands{{
+inline constexpr std::array<PluginCommand, 14> kGdalCommands{{
     {"convert", "Convert a raster (GDAL formats, chips) to a chip or a GeoTIFF"},
     {"quicklook", "Write an 8-bit PNG preview of a raster band (+ a JSON legend)"},
     {"match", "Dense stereo matching of a rectified pair (float32 disparity, NaN invalid)"},
@@ -62,6 +62,7 @@ inline constexpr std::array<PluginCommand, 13> kGdalCommands{{
     {"align", "Align a LiDAR DSM to a fused DSM (dx, dy, dz) and resample it onto its grid"},
     {"truth", "Ground-truth disparities of a rectified pair from an aligned LiDAR DSM"},
     {"masks", "Building masks of an aligned LiDAR DSM in every view of a rectified pair"},
+    {"export", "Write the benchmark dataset from rectified pairs and their ground truth"},
     {"lidar", "Rasterize a LAS point cloud: the highest point per cell of a UTM grid"},
     {"demo", "The main job on a synthetic AOI: render, rectify, match, DSM, report"},
 }};

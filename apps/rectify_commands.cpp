@@ -1,6 +1,7 @@
 // tessera rectify REF SEC --out DIR: tile-to-chip stereo rectification of a
 // pair of images with RPCs (stereo/rectify.hpp), with the paper's accuracy
 // evaluation. Prints the summary line; the files are listed in rectify.hpp.
+#include <filesystem>
 #include <iostream>
 
 #include "commands.hpp"
@@ -64,8 +65,9 @@ void register_rectify_commands(CLI::App& app) {
     o.stream = a->engine.stream(/*uses_gdal=*/true);
     auto ref_pixels = raster::GdalSource::open(a->ref);
     auto sec_pixels = raster::GdalSource::open(a->sec);
-    stereo::StereoImage ref{ref_pixels.get(), geometry::read_rpc(a->ref), a->ref};
-    stereo::StereoImage sec{sec_pixels.get(), geometry::read_rpc(a->sec), a->sec};
+    // pair.json records the images by absolute path: later stages find their .IMD beside them.
+    stereo::StereoImage ref{ref_pixels.get(), geometry::read_rpc(a->ref), std::filesystem::absolute(a->ref).string()};
+    stereo::StereoImage sec{sec_pixels.get(), geometry::read_rpc(a->sec), std::filesystem::absolute(a->sec).string()};
     const stereo::RectifySummary s = stereo::rectify_pair(ref, sec, o, a->out);
     std::cout << s.brief() << "\n";
   });

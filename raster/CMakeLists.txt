@@ -32,6 +32,7 @@ tessera_add_module(raster NO_HEADERS SOURCES
   src/metadata.cpp
   src/crs.cpp
   src/quicklook.cpp
+  src/png.cpp
 )
 target_link_libraries(tessera_raster
   PUBLIC tessera::core tessera::raster_kernels

@@ -20,5 +20,5 @@ tessera_add_test(pairwise_dsm_tests
   LIBS tessera::stereo tessera::geometry tessera::raster nlohmann_json::nlohmann_json)
 
 tessera_add_test(ground_truth_tests
-  SOURCES ground_truth_test.cpp disparity_scores_test.cpp
-  LIBS tessera::stereo tessera::geometry tessera::raster nlohmann_json::nlohmann_json)
+  SOURCES ground_truth_test.cpp disparity_scores_test.cpp imd_test.cpp
+  LIBS tessera::stereo tessera::geometry tessera::raster nlohmann_json::nlohmann_json opencv_core opencv_imgcodecs)

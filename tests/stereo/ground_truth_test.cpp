@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
 
 #include <nlohmann/json.hpp>
 
@@ -17,6 +18,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <sstream>
 #include <vector>
 
 #include "input_error.hpp"
@@ -27,6 +29,7 @@
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/raster/xy_map.hpp"
 #include "tessera/stereo/align.hpp"
+#include "tessera/stereo/dataset.hpp"
 #include "tessera/stereo/disparity_scores.hpp"
 #include "tessera/stereo/ground_truth.hpp"
 #include "tessera/stereo/matcher.hpp"
@@ -98,7 +101,7 @@ const TruthAoi& truth_aoi() {
       ro.height_min = aoi["height_range_m"][0];
       ro.height_max = aoi["height_range_m"][1];
       ro.stream.threads = 2;
-      rectify_pair({a.get(), geometry::read_rpc(pa), "synth_01"}, {b.get(), geometry::read_rpc(pb), "synth_02"}, ro,
+      rectify_pair({a.get(), geometry::read_rpc(pa), pa.string()}, {b.get(), geometry::read_rpc(pb), pb.string()}, ro,
                    t->rect);
       AlignOptions ao;
       ao.stream.threads = 2;
@@ -481,6 +484,121 @@ TEST(GroundTruth, MatchersScoredAgainstTheTruth) {
   EXPECT_GT(sgm.all.density(), 0.5);
   EXPECT_LT(sgm.all.mae(), 0.8);
   EXPECT_LT(sgm.all.bad(2), scores[1].all.bad(2));
+}
+
+// A PFM read by hand: "Pf", width height, scale (negative: little endian),
+// rows bottom to top.
+Image<float> read_pfm(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::string magic;
+  i64 w = 0, h = 0;
+  double scale = 0;
+  in >> magic >> w >> h >> scale;
+  in.get();  // the single whitespace after the scale
+  EXPECT_EQ(magic, "Pf");
+  EXPECT_LT(scale, 0);
+  Image<float> img(w, h);
+  for (i64 y = h - 1; y >= 0; --y) in.read(reinterpret_cast<char*>(&img(0, y)), static_cast<std::streamsize>(4 * w));
+  EXPECT_TRUE(in.good());
+  return img;
+}
+
+// tessera export's layout, read back as a user would: PFMs and PNGs parsed
+// by other code than the writer's, the conventions checked against the
+// files they describe.
+TEST(GroundTruth, DatasetExportHoldsWhatItsReadmeSays) {
+  const TruthAoi& t = truth_aoi();
+  const RectifiedPair pair = read_rectified_pair(t.rect);
+  const fs::path gt = t.dir / "dataset_truth";
+  write_ground_truth(pair, t.aligned, gt, options(500));
+  MaskOptions mo;
+  mo.stream = options(500).stream;
+  write_masks(pair, t.aligned, gt, mo);
+  const fs::path out = t.dir / "dataset";
+  DatasetOptions o;
+  o.kitti_png = true;
+  const DatasetSummary s = export_dataset({{t.rect, gt}}, out, o);
+  ASSERT_EQ(s.pair_ids.size(), 1u);
+  const std::string id = s.pair_ids[0];
+  EXPECT_EQ(id, "synth_01_synth_02");
+  const fs::path dir = out / id;
+
+  // The disparities: GeoTIFF, PFM and KITTI PNG hold the same values.
+  const Image<float> tif = raster::read_image<float>(dir / "disp_ref.tif");
+  const Image<float> pfm = read_pfm(dir / "disp_ref.pfm");
+  std::ifstream meta_in(dir / "meta.json");
+  const nlohmann::json meta = nlohmann::json::parse(meta_in);
+  const double offset = meta["kitti_offset_px"];
+  const cv::Mat kitti = cv::imread((dir / "disp_ref_kitti.png").string(), cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(kitti.type(), CV_16UC1);
+  ASSERT_EQ(pfm.width(), tif.width());
+  i64 valid = 0;
+  for (i64 y = 0; y < tif.height(); ++y)
+    for (i64 x = 0; x < tif.width(); ++x) {
+      const float a = tif(x, y), b = pfm(x, y);
+      ASSERT_TRUE((std::isnan(a) && std::isnan(b)) || a == b) << x << ", " << y;
+      const std::uint16_t k = kitti.at<std::uint16_t>(static_cast<int>(y), static_cast<int>(x));
+      ASSERT_EQ(k == 0, std::isnan(a)) << x << ", " << y;
+      if (k) {
+        ASSERT_NEAR(k / 256.0 + offset, a, 0.5 / 256 + 1e-6);
+        ++valid;
+      }
+    }
+  EXPECT_GT(valid, 200000);
+
+  // The convention on the files: reference pixel (x, y) matches secondary
+  // pixel (x + D_b, y), whose own D_m agrees (the LRRL check kept both).
+  const Image<float> dm = raster::read_image<float>(dir / "disp_sec.tif");
+  i64 agree = 0, checked = 0;
+  for (i64 y = 0; y < tif.height(); y += 3)
+    for (i64 x = 0; x < tif.width(); x += 3) {
+      if (!std::isfinite(tif(x, y))) continue;
+      const i64 sx = std::lround(static_cast<double>(x) + tif(x, y));
+      if (sx < 0 || sx >= dm.width()) continue;
+      ++checked;
+      agree += std::isfinite(dm(sx, y)) && std::abs(dm(sx, y) - tif(x, y)) <= 1.0;
+    }
+  EXPECT_GT(checked, 10000);
+  // Each direction was checked against the other's raw values, so a kept
+  // D_m whose own counterpart failed is gone: a few in ten thousand.
+  EXPECT_GT(static_cast<double>(agree), 0.998 * static_cast<double>(checked));
+
+  // Masks: PNG, 0 or 255, the same as the truth folder's.
+  const cv::Mat mask = cv::imread((dir / "mask_ref.png").string(), cv::IMREAD_UNCHANGED);
+  const Image<float> mask_tif = raster::read_image<float>(gt / "mask_ref.tif");
+  ASSERT_EQ(mask.type(), CV_8UC1);
+  for (i64 y = 0; y < mask_tif.height(); ++y)
+    for (i64 x = 0; x < mask_tif.width(); ++x)
+      ASSERT_EQ(mask.at<std::uint8_t>(static_cast<int>(y), static_cast<int>(x)), mask_tif(x, y));
+
+  // Chips at the images' bit depth; maps copied.
+  const auto chip = raster::GdalSource::open(dir / "ref.tif");
+  EXPECT_EQ(chip->info().type, PixelType::U16);
+  EXPECT_TRUE(fs::exists(dir / "sec_invmap.tif"));
+
+  // meta.json against the AOI's truth: the dates' difference, the sun.
+  const double days = meta["time_difference_days"];
+  const double truth_days = std::abs(t.truth["images"][1]["day"].get<double>() - t.truth["images"][0]["day"].get<double>());
+  EXPECT_NEAR(days, truth_days, 0.01);  // the IMD's first line time against the schedule's centre time
+  EXPECT_NEAR(meta["reference"]["sun_elevation_deg"].get<double>(), t.truth["images"][0]["sun_elevation_deg"].get<double>(), 1e-6);
+  EXPECT_EQ(meta["reference"]["angles_from"], "imd");
+  EXPECT_GT(meta["intersection_angle_deg"].get<double>(), 5.0);
+  EXPECT_EQ(meta["files"]["mask_ref"], "mask_ref.png");
+
+  // The tables: one row per pair, the same numbers.
+  std::ifstream csv(out / "pairs.csv");
+  std::string header, row, extra;
+  std::getline(csv, header);
+  std::getline(csv, row);
+  EXPECT_FALSE(std::getline(csv, extra));
+  EXPECT_EQ(header.rfind("id,reference,secondary,", 0), 0u);
+  EXPECT_EQ(row.rfind(id + ",synth_01,synth_02,", 0), 0u);
+  std::ifstream pairs_in(out / "pairs.json");
+  EXPECT_EQ(nlohmann::json::parse(pairs_in).size(), 1u);
+  std::ifstream readme(out / "README.md");
+  std::stringstream text;
+  text << readme.rdbuf();
+  EXPECT_NE(text.str().find("D = x_sec - x_ref"), std::string::npos);
 }
 
 TEST(GroundTruth, BadInputsAreNamed) {

@@ -63,6 +63,7 @@ tessera_add_plugin(gdal
   truth_commands.cpp
   masks_commands.cpp
   export_commands.cpp
+  eval_commands.cpp
   lidar_commands.cpp
   bench_dsm.cpp
 )

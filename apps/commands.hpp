@@ -95,6 +95,9 @@ void register_masks_commands(CLI::App& app);
 // tessera export: the benchmark dataset (export_commands.cpp)
 void register_export_commands(CLI::App& app);
 
+// tessera eval: matchers scored on a dataset (eval_commands.cpp)
+void register_eval_commands(CLI::App& app);
+
 // tessera lidar: a LAS point cloud rasterized (lidar_commands.cpp)
 void register_lidar_commands(CLI::App& app);
 

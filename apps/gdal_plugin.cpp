@@ -52,6 +52,7 @@ void tessera_gdal_register_commands(CLI::App& app) {
   register_truth_commands(app);
   register_masks_commands(app);
   register_export_commands(app);
+  register_eval_commands(app);
   register_lidar_commands(app);
   register_demo_commands(app);
 }

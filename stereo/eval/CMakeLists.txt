@@ -1,9 +1,12 @@
 # tessera::stereo_eval: the accuracy figures (disparity_scores.hpp: a
 # disparity map against ground truth, bad-1/bad-2 with holes as errors,
 # density, MAE, overall and inside the building mask; the paper's
-# time-difference bins).
+# time-difference bins; dataset_eval.hpp: matchers and submissions scored on a
+# tessera export dataset, by pair and by time-difference bin).
 tessera_add_module(stereo_eval SOURCES
   src/disparity_scores.cpp
+  src/dataset_eval.cpp
 )
 target_link_libraries(tessera_stereo_eval
-  PUBLIC tessera::core nlohmann_json::nlohmann_json)
+  PUBLIC tessera::core nlohmann_json::nlohmann_json
+  PRIVATE tessera::raster tessera::stereo_match)

@@ -30,6 +30,7 @@
 #include "tessera/raster/xy_map.hpp"
 #include "tessera/stereo/align.hpp"
 #include "tessera/stereo/dataset.hpp"
+#include "tessera/stereo/dataset_eval.hpp"
 #include "tessera/stereo/disparity_scores.hpp"
 #include "tessera/stereo/ground_truth.hpp"
 #include "tessera/stereo/matcher.hpp"
@@ -599,6 +600,43 @@ TEST(GroundTruth, DatasetExportHoldsWhatItsReadmeSays) {
   std::stringstream text;
   text << readme.rdbuf();
   EXPECT_NE(text.str().find("D = x_sec - x_ref"), std::string::npos);
+
+  // tessera eval on it: our SGM, and a submission that is the truth itself
+  // stored in Middlebury's sign (x_ref - x_sec) as PFM.
+  const fs::path submission = t.dir / "submission_truth";
+  fs::create_directories(submission);
+  {
+    std::ofstream f(submission / (id + ".pfm"), std::ios::binary);
+    f << "Pf\n" << tif.width() << " " << tif.height() << "\n-1.0\n";
+    for (i64 y = tif.height() - 1; y >= 0; --y)
+      for (i64 x = 0; x < tif.width(); ++x) {
+        const float v = -tif(x, y);
+        f.write(reinterpret_cast<const char*>(&v), 4);
+      }
+  }
+  DatasetEvalOptions eo;
+  eo.matchers = {"sgm"};
+  eo.submissions = {{"truth", submission, -1.0}};
+  eo.stream.threads = 2;
+  const DatasetEvalSummary e = evaluate_dataset(out, t.dir / "eval", eo);
+  const nlohmann::json& rows = e.report["per_pair"];
+  ASSERT_EQ(rows.size(), 2u);
+  EXPECT_EQ(rows[0]["matcher"], "sgm");
+  EXPECT_EQ(rows[1]["matcher"], "truth");
+  EXPECT_EQ(rows[1]["all"]["bad1"].get<double>(), 0.0);
+  EXPECT_EQ(rows[1]["all"]["density"].get<double>(), 1.0);
+  const std::string bin = rows[0]["bin"];
+  EXPECT_EQ(bin, "<25");  // synth_01 and synth_02 are a close pair
+  const double sgm_bad1 = rows[0]["all"]["bad1"];
+  EXPECT_GT(sgm_bad1, 0.0);
+  EXPECT_LT(sgm_bad1, 0.6);
+  EXPECT_EQ(e.report["by_time_difference"]["sgm"][bin]["pairs"].get<int>(), 1);
+  EXPECT_NEAR(e.report["by_time_difference"]["sgm"][bin]["all"]["bad1"].get<double>(), sgm_bad1, 1e-12);
+  std::ifstream svg(t.dir / "eval" / "figure10.svg");
+  std::stringstream svg_text;
+  svg_text << svg.rdbuf();
+  EXPECT_NE(svg_text.str().find("<rect"), std::string::npos);
+  EXPECT_TRUE(fs::exists(t.dir / "eval" / "eval.csv"));
 }
 
 TEST(GroundTruth, BadInputsAreNamed) {

@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# The benchmark's commands as a user chains them on a small synthetic AOI:
+# synth -> rectify -> align -> truth (--check-exact) -> masks -> export
+# (--kitti) -> eval (our SGM and a submission), each exiting 0 with its files;
+# and the error paths: a missing LiDAR, an odd folder list for export, an
+# unknown matcher: non-zero exits with a message naming what is wrong.
+#   benchmark_cli_test.sh TESSERA_BINARY
+set -euo pipefail
+bin="$1"
+work="$(mktemp -d "${TMPDIR:-/tmp}/tessera-benchmark-cli.XXXXXX")"
+trap 'rm -rf "$work"' EXIT
+fail() { echo "FAIL: $*" >&2; exit 1; }
+cd "$work"
+
+"$bin" synth --out aoi --size 256 --images 2 --seed 7 --no-bias --threads 2 > /dev/null
+read -r hmin hmax < <(python3 -c 'import json,sys; h=json.load(open(sys.argv[1]))["height_range_m"]; print(h[0], h[1])' aoi/aoi.json)
+# Relative image paths, as a user types them: pair.json records them absolute.
+"$bin" rectify aoi/images/synth_01.tif aoi/images/synth_02.tif --out rect --height-range "$hmin" "$hmax" --threads 2 > /dev/null
+"$bin" align aoi/lidar.tif aoi/truth/dsm.tif --out aligned.tif --threads 2 > /dev/null
+"$bin" truth rect aligned.tif --out gt --check-exact 500 --threads 2 > truth.json 2> truth.err
+for f in disp_ref.tif disp_sec.tif dy_ref.tif dy_sec.tif lrrl_ref.tif lrrl_sec.tif truth.json; do
+  [ -f "gt/$f" ] || fail "tessera truth wrote no gt/$f"
+done
+python3 - truth.json <<'PY' || fail "tessera truth's summary"
+import json, sys
+j = json.load(open(sys.argv[1]))
+e = j["exact_check"]
+assert e["rays"] > 100 and e["max_abs_difference_px"] < 0.01, e
+assert j["reference"]["truths"] > 10000, j["reference"]
+PY
+"$bin" masks aligned.tif rect --out gt --threads 2 > /dev/null 2>&1
+for f in mask_ref.tif mask_sec.tif mask_ref_image.tif mask_sec_image.tif building_mask.tif masks.json; do
+  [ -f "gt/$f" ] || fail "tessera masks wrote no gt/$f"
+done
+"$bin" export rect gt --out dataset --kitti > /dev/null
+for f in README.md pairs.json pairs.csv synth_01_synth_02/meta.json synth_01_synth_02/disp_ref.pfm \
+         synth_01_synth_02/mask_ref.png synth_01_synth_02/disp_ref_kitti.png synth_01_synth_02/ref.tif; do
+  [ -f "dataset/$f" ] || fail "tessera export wrote no dataset/$f"
+done
+python3 -c 'import json,sys; m=json.load(open(sys.argv[1])); assert m["reference"]["angles_from"] == "imd", m["reference"]' \
+  dataset/synth_01_synth_02/meta.json || fail "meta.json did not find the IMDs of relative image paths"
+mkdir sub && cp dataset/synth_01_synth_02/disp_ref.pfm sub/synth_01_synth_02.pfm
+"$bin" eval dataset --out scores --matchers sgm --submission sub --threads 2 > eval.json
+python3 - scores/eval.json <<'PY' || fail "tessera eval's report"
+import json, sys
+j = json.load(open(sys.argv[1]))
+rows = {r["matcher"]: r for r in j["per_pair"]}
+assert rows["sub"]["all"]["bad1"] == 0 and rows["sub"]["all"]["density"] == 1, rows["sub"]
+assert 0 < rows["sgm"]["all"]["bad1"] < 1, rows["sgm"]
+PY
+[ -f scores/figure10.svg ] || fail "tessera eval wrote no figure10.svg"
+
+# Error paths.
+if "$bin" truth rect missing.tif --out x 2> err.txt; then fail "truth with a missing LiDAR exited 0"; fi
+grep -q "missing.tif" err.txt || fail "truth's error does not name the file: $(cat err.txt)"
+if "$bin" export rect --out x 2> err.txt; then fail "export with one folder exited 0"; fi
+grep -q "folders come in pairs" err.txt || fail "export's error: $(cat err.txt)"
+if "$bin" eval dataset --out x --matchers nonsense 2> err.txt; then fail "eval with an unknown matcher exited 0"; fi
+grep -qi "nonsense" err.txt || fail "eval's error does not name the matcher: $(cat err.txt)"
+echo "benchmark commands: ok"

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The benchmark's commands as a user chains them on a small synthetic AOI:
-# synth -> rectify -> align -> truth (--check-exact) -> masks -> export
-# (--kitti) -> eval (our SGM and a submission), each exiting 0 with its files;
+# The benchmark's commands as a user chains them on a small synthetic AOI of
+# 4 images: synth -> rectify (a close pair and a pair months apart) -> align
+# -> truth (--check-exact) -> masks -> export (--kitti) -> eval (our SGM and a
+# submission, both time bins), each exiting 0 with its files;
 # and the error paths: a missing LiDAR, an odd folder list for export, an
 # unknown matcher: non-zero exits with a message naming what is wrong.
 #   benchmark_cli_test.sh TESSERA_BINARY
@@ -12,10 +13,11 @@ trap 'rm -rf "$work"' EXIT
 fail() { echo "FAIL: $*" >&2; exit 1; }
 cd "$work"
 
-"$bin" synth --out aoi --size 256 --images 2 --seed 7 --no-bias --threads 2 > /dev/null
+"$bin" synth --out aoi --size 256 --images 4 --seed 7 --no-bias --threads 2 > /dev/null
 read -r hmin hmax < <(python3 -c 'import json,sys; h=json.load(open(sys.argv[1]))["height_range_m"]; print(h[0], h[1])' aoi/aoi.json)
 # Relative image paths, as a user types them: pair.json records them absolute.
 "$bin" rectify aoi/images/synth_01.tif aoi/images/synth_02.tif --out rect --height-range "$hmin" "$hmax" --threads 2 > /dev/null
+"$bin" rectify aoi/images/synth_01.tif aoi/images/synth_03.tif --out rect13 --height-range "$hmin" "$hmax" --threads 2 > /dev/null
 "$bin" align aoi/lidar.tif aoi/truth/dsm.tif --out aligned.tif --threads 2 > /dev/null
 "$bin" truth rect aligned.tif --out gt --check-exact 500 --threads 2 > truth.json 2> truth.err
 for f in disp_ref.tif disp_sec.tif dy_ref.tif dy_sec.tif lrrl_ref.tif lrrl_sec.tif truth.json; do
@@ -32,7 +34,9 @@ PY
 for f in mask_ref.tif mask_sec.tif mask_ref_image.tif mask_sec_image.tif building_mask.tif masks.json; do
   [ -f "gt/$f" ] || fail "tessera masks wrote no gt/$f"
 done
-"$bin" export rect gt --out dataset --kitti > /dev/null
+"$bin" truth rect13 aligned.tif --out gt13 --threads 2 > /dev/null 2>&1
+"$bin" masks aligned.tif rect13 --out gt13 --threads 2 > /dev/null 2>&1
+"$bin" export rect gt rect13 gt13 --out dataset --kitti > /dev/null
 for f in README.md pairs.json pairs.csv synth_01_synth_02/meta.json synth_01_synth_02/disp_ref.pfm \
          synth_01_synth_02/mask_ref.png synth_01_synth_02/disp_ref_kitti.png synth_01_synth_02/ref.tif; do
   [ -f "dataset/$f" ] || fail "tessera export wrote no dataset/$f"
@@ -44,10 +48,17 @@ mkdir sub && cp dataset/synth_01_synth_02/disp_ref.pfm sub/synth_01_synth_02.pfm
 python3 - scores/eval.json <<'PY' || fail "tessera eval's report"
 import json, sys
 j = json.load(open(sys.argv[1]))
-rows = {r["matcher"]: r for r in j["per_pair"]}
-assert rows["sub"]["all"]["bad1"] == 0 and rows["sub"]["all"]["density"] == 1, rows["sub"]
-assert 0 < rows["sgm"]["all"]["bad1"] < 1, rows["sgm"]
+rows = {(r["pair"], r["matcher"]): r for r in j["per_pair"]}
+sub = rows[("synth_01_synth_02", "sub")]["all"]
+assert sub["bad1"] == 0 and sub["density"] == 1, sub
+assert rows[("synth_01_synth_03", "sub")]["all"]["density"] == 0  # missing from the submission: all holes
+for pair in ("synth_01_synth_02", "synth_01_synth_03"):
+    assert 0 < rows[(pair, "sgm")]["all"]["bad1"] < 1, rows[(pair, "sgm")]
+assert j["pairs"] == 2 and j["submission_pairs_missing"] == 1, j["submission_pairs_missing"]
+bins = j["by_time_difference"]["sgm"]
+assert "<25" in bins and "100-250" in bins, bins.keys()
 PY
+[ "$(wc -l < dataset/pairs.csv)" -eq 3 ] || fail "pairs.csv: $(cat dataset/pairs.csv)"
 [ -f scores/figure10.svg ] || fail "tessera eval wrote no figure10.svg"
 
 # Error paths.

@@ -41,13 +41,12 @@ double height(double e, double n, bool with_buildings, double fatten_west_m) {
 }
 
 ImageRaster<float> raster(bool with_buildings, double fatten_west_m, double dx, double dy, double dz, double noise,
-                          unsigned seed) {
-  const geometry::DsmGrid g = grid();
-  Image<float> img(kSize, kSize);
+                          unsigned seed, const geometry::DsmGrid& g = grid()) {
+  Image<float> img(g.width, g.height);
   std::mt19937 rng(seed);
   std::normal_distribution<double> nd(0.0, 1.0);
-  for (i64 j = 0; j < kSize; ++j)
-    for (i64 i = 0; i < kSize; ++i)
+  for (i64 j = 0; j < g.height; ++j)
+    for (i64 i = 0; i < g.width; ++i)
       img(i, j) = static_cast<float>(height(g.easting(double(i)) - dx, g.northing(double(j)) - dy, with_buildings, fatten_west_m) +
                                      dz + noise * nd(rng));
   std::vector<Image<float>> bands;
@@ -76,6 +75,30 @@ TEST(Align, RoofsDecideTheShiftWhereStereoFattensBuildings) {
   EXPECT_NEAR(roofs.dy, dy, 0.06);
   EXPECT_NEAR(roofs.dz, dz, 0.03);
   EXPECT_NEAR(roofs.all_cells_dx, all.dx, 0.05);  // reported beside
+}
+
+// A LiDAR on its own grid (0.5 m cells) against a fused DSM on a finer one
+// (0.3 m, another origin): the LiDAR is resampled onto the fused lattice once
+// and the search runs there. Over all cells the shift comes back as on one
+// grid (measured within 0.011 m); the roof refinement, whose roof cells are
+// picked on the resampled (blurred-edged) LiDAR, is pulled by about 0.1 m
+// (measured 0.092 and 0.102 m): a known weakness of the roof pick, bounded
+// here so that it cannot grow unseen.
+TEST(Align, LidarOnACoarserGridOfAnotherOrigin) {
+  geometry::DsmGrid fine = grid();
+  fine.dx = 0.3, fine.dy = -0.3, fine.e0 = 500020.15, fine.n0 = 3300179.85, fine.width = fine.height = 500;  // 150 m inside
+  const double dx = -0.7, dy = 0.45, dz = -0.6;
+  const ImageRaster<float> lidar = raster(true, 0.0, dx, dy, dz, 0.03, 5);  // 0.5 m cells
+  const ImageRaster<float> fused = raster(true, 0.0, 0, 0, 0, 0.05, 6, fine);
+  AlignOptions o;
+  const AlignSummary s = align_dsms(lidar, grid(), fused, fine, o);
+  std::printf("0.5 m LiDAR against a 0.3 m fused DSM: %s\n", s.brief().c_str());
+  EXPECT_NEAR(s.all_cells_dx, dx, 0.03);
+  EXPECT_NEAR(s.all_cells_dy, dy, 0.03);
+  EXPECT_EQ(s.cells, "buildings");
+  EXPECT_NEAR(s.dx, dx, 0.15);
+  EXPECT_NEAR(s.dy, dy, 0.15);
+  EXPECT_NEAR(s.dz, dz, 0.03);
 }
 
 TEST(Align, OpenCountryKeepsAllCellsAndBuildingsOnlyIsAnError) {

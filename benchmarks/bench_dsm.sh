@@ -22,8 +22,7 @@ source "$(dirname "$0")/common.sh"
 bench_init "$@"
 size="${sizes[0]:-5000}"
 threads="${THREADS:-2}"
-cpu="$(lscpu | awk -F: '/Model name/ {gsub(/^ +/, "", $2); print $2; exit}')"
-simd="$(grep -q avx512f /proc/cpuinfo && echo AVX-512 || (grep -q avx2 /proc/cpuinfo && echo AVX2 || echo baseline))"
+bench_machine
 
 # Runs a tessera command under /usr/bin/time -v; prints "seconds peak_rss_mb".
 timed() {

@@ -14,8 +14,7 @@ source "$(dirname "$0")/common.sh"
 bench_init "$@"
 size="${sizes[0]:-5000}"
 threads="${THREADS:-2}"
-cpu="$(lscpu | awk -F: '/Model name/ {gsub(/^ +/, "", $2); print $2; exit}')"
-simd="$(grep -q avx512f /proc/cpuinfo && echo AVX-512 || (grep -q avx2 /proc/cpuinfo && echo AVX2 || echo baseline))"
+bench_machine
 
 echo "making a $size^2 pair (synth, rectify, align) ..." >&2
 "$bin" synth --out "$work/aoi" --size "$size" --images 2 --no-bias --no-points --threads "$threads" > /dev/null

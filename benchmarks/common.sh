@@ -30,3 +30,10 @@ bench_run() {
   python3 -c 'import json,sys; r=json.loads(sys.argv[1]); r["label"]=sys.argv[2]; r["time_rss_mb"]=int(sys.argv[3])/1024; print(json.dumps(r))' \
     "$line" "$label" "$rss_kb" >> "$results"
 }
+
+# Sets cpu (the model name) and simd (the widest SIMD path this machine
+# runs: AVX-512, AVX2 or baseline), printed beside every timing.
+bench_machine() {
+  cpu="$(lscpu | awk -F: '/Model name/ {gsub(/^ +/, "", $2); print $2; exit}')"
+  simd="$(grep -q avx512f /proc/cpuinfo && echo AVX-512 || (grep -q avx2 /proc/cpuinfo && echo AVX2 || echo baseline))"
+}

@@ -9,4 +9,4 @@ tessera_add_module(stereo_eval SOURCES
 )
 target_link_libraries(tessera_stereo_eval
   PUBLIC tessera::core nlohmann_json::nlohmann_json
-  PRIVATE tessera::raster tessera::stereo_match)
+  PRIVATE tessera::raster tessera::stereo_match tessera::stereo_rectify)

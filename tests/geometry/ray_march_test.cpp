@@ -11,6 +11,7 @@
 
 #include "tessera/geometry/ray_march.hpp"
 #include "tessera/geometry/synth/random.hpp"
+#include "hand_made_dsm.hpp"
 
 namespace tessera::geometry {
 namespace {
@@ -18,14 +19,7 @@ namespace {
 using synth::hash_uniform;
 using synth::Rng;
 
-// A DSM of `rect` (global cells) with the heights of f(x, y).
-template <class F>
-Image<float> hand_made_dsm(const Rect& rect, F f) {
-  Image<float> dsm(rect);
-  for (i64 y = rect.y; y < rect.bottom(); ++y)
-    for (i64 x = rect.x; x < rect.right(); ++x) dsm(x, y) = static_cast<float>(f(x, y));
-  return dsm;
-}
+using testing::hand_made_dsm;
 
 TEST(RayMarch, RayLatticeNodesAreAnchoredToTheImage) {
   EXPECT_EQ(RayLattice<>::nodes(13, 20, 100), (std::vector<double>{8, 16, 24, 32}));

@@ -19,6 +19,7 @@
 #include "tessera/geometry/rpc_fit.hpp"
 #include "tessera/geometry/synth/render.hpp"
 #include "tessera/geometry/synth/render_steps.hpp"
+#include "hand_made_dsm.hpp"
 #include "input_error.hpp"
 
 namespace tessera::geometry::synth {
@@ -210,14 +211,7 @@ TEST(SynthRender, SunPositionAndBadOptions) {
 
 using namespace render_steps;
 
-// A DSM of `rect` (global cells) with the heights of f(x, y).
-template <class F>
-Image<float> hand_made_dsm(const Rect& rect, F f) {
-  Image<float> dsm(rect);
-  for (i64 y = rect.y; y < rect.bottom(); ++y)
-    for (i64 x = rect.x; x < rect.right(); ++x) dsm(x, y) = static_cast<float>(f(x, y));
-  return dsm;
-}
+using testing::hand_made_dsm;
 
 TEST(SynthRenderSteps, NormalOfATiltedPlane) {
   // h = 0.2 x - 0.1 y metres on 0.5 m cells (y runs south): dz/dE = 0.4, dz/dN = 0.2.

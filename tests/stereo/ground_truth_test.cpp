@@ -21,6 +21,7 @@
 #include <sstream>
 #include <vector>
 
+#include "cached_dir.hpp"
 #include "input_error.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/core/timer.hpp"
@@ -45,30 +46,7 @@ namespace fs = std::filesystem;
 
 constexpr int kLabelBuilding = 6;
 
-std::string binary_stamp() {
-  const fs::path self = fs::read_symlink("/proc/self/exe");
-  return std::to_string(fs::file_size(self)) + " " +
-         std::to_string(fs::last_write_time(self).time_since_epoch().count());
-}
 
-// Runs make() once per build of this binary into dir (ctest runs each test in
-// a process of its own; a lock serializes tests run in parallel).
-void cached(const fs::path& dir, const std::function<void()>& make) {
-  fs::create_directories(dir.parent_path());
-  const int lock = ::open((dir.string() + ".lock").c_str(), O_CREAT | O_RDWR, 0644);
-  if (lock < 0 || ::flock(lock, LOCK_EX) != 0) throw std::runtime_error("cannot lock " + dir.string() + ".lock");
-  const std::string stamp = binary_stamp();
-  std::string found;
-  if (std::ifstream marker(dir / "complete"); marker) std::getline(marker, found);
-  if (found != stamp) {
-    fs::remove_all(dir);
-    fs::create_directories(dir);
-    make();
-    std::ofstream(dir / "complete") << stamp << "\n";
-  }
-  ::flock(lock, LOCK_UN);
-  ::close(lock);
-}
 
 // The AOI of this binary: two images with their true RPCs, rectified; the
 // LiDAR aligned to the true DSM (the alignment's own path: tessera align).
@@ -84,7 +62,7 @@ const TruthAoi& truth_aoi() {
     t->aoi = t->dir / "aoi";
     t->rect = t->dir / "rect";
     t->aligned = t->dir / "aligned_lidar.tif";
-    cached(t->dir, [t] {
+    testing::cached_dir(t->dir, [t] {
       SyntheticAoiOptions so;
       so.out_dir = t->aoi;
       so.size = 600;

@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include "cached_dir.hpp"
 #include "input_error.hpp"
 #include "temp_dir.hpp"
 #include "test_data.hpp"
@@ -52,11 +53,6 @@ struct MatchedAoi {
   RectifiedPair pair;
 };
 
-std::string binary_stamp() {
-  const fs::path self = fs::read_symlink("/proc/self/exe");
-  return std::to_string(fs::file_size(self)) + " " +
-         std::to_string(fs::last_write_time(self).time_since_epoch().count());
-}
 
 // Rectifies images a and b of the AOI in aoi_dir into rect and matches them
 // (SGM over the RPC bounds of each tile: the SIFT matches' ranges miss tall
@@ -106,23 +102,6 @@ SyntheticAoiOptions aoi_options(const fs::path& dir, int images) {
   return so;
 }
 
-// Runs make(dir) once per build of this binary (see MatchedAoi).
-void cached(const fs::path& dir, const std::function<void()>& make) {
-  fs::create_directories(dir.parent_path());
-  const int lock = ::open((dir.string() + ".lock").c_str(), O_CREAT | O_RDWR, 0644);
-  if (lock < 0 || ::flock(lock, LOCK_EX) != 0) throw std::runtime_error("cannot lock " + dir.string() + ".lock");
-  const std::string stamp = binary_stamp();
-  std::string found;
-  if (std::ifstream marker(dir / "complete"); marker) std::getline(marker, found);
-  if (found != stamp) {
-    fs::remove_all(dir);
-    fs::create_directories(dir);
-    make();
-    std::ofstream(dir / "complete") << stamp << "\n";
-  }
-  ::flock(lock, LOCK_UN);
-  ::close(lock);
-}
 
 const MatchedAoi& matched_aoi() {
   static const MatchedAoi* made = [] {
@@ -131,7 +110,7 @@ const MatchedAoi& matched_aoi() {
     m->aoi = m->dir / "aoi";
     m->rect = m->dir / "rect";
     m->disparity = m->dir / "disparity.tif";
-    cached(m->dir, [m] {
+    testing::cached_dir(m->dir, [m] {
       write_synthetic_aoi(aoi_options(m->aoi, 2));
       rectify_and_match(m->aoi, "synth_01", "synth_02", m->rect, m->disparity);
     });
@@ -335,7 +314,7 @@ const std::vector<std::pair<std::string, std::string>> kFusionPairs{
 const fs::path& fused_aoi() {
   static const fs::path dir = [] {
     const fs::path d = fs::path(TESSERA_BINARY_DIR) / "test_output" / "pairwise_dsm_fusion";
-    cached(d, [&d] {
+    testing::cached_dir(d, [&d] {
       write_synthetic_aoi(aoi_options(d / "aoi", 4));
       auto labels_source = raster::GdalSource::open(d / "aoi" / "truth" / "labels.tif");
       PairwiseDsmOptions o;

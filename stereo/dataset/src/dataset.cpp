@@ -23,16 +23,6 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-json read_json(const fs::path& path) {
-  std::ifstream in(path);
-  if (!in) fail_input("dataset export: cannot read '", path.string(), "'");
-  try {
-    return json::parse(in);
-  } catch (const json::exception& e) {
-    fail_input("dataset export: '", path.string(), "' is not valid JSON: ", e.what());
-  }
-  return {};
-}
 
 void require_file(const fs::path& path, const char* made_by) {
   if (!fs::is_regular_file(path))
@@ -222,8 +212,8 @@ DatasetSummary export_dataset(const std::vector<DatasetPair>& pairs, const fs::p
     if (ref["acquisition_time"].is_string() && sec["acquisition_time"].is_string())
       days = std::abs(iso8601_days(sec["acquisition_time"], sec["imd"]) - iso8601_days(ref["acquisition_time"], ref["imd"]));
 
-    const json truth = read_json(p.truth_dir / "truth.json");
-    const json rect_eval = read_json(p.rect_dir / "rect_eval.json");
+    const json truth = read_json_file(p.truth_dir / "truth.json", " (tessera truth writes it)");
+    const json rect_eval = read_json_file(p.rect_dir / "rect_eval.json", " (tessera rectify writes it)");
     const auto& rerr = rect_eval["rectification_error_px"];
     json files = {{"ref", "ref.tif"}, {"sec", "sec.tif"}, {"disp_ref", "disp_ref.tif"}, {"disp_sec", "disp_sec.tif"},
                   {"disp_ref_pfm", "disp_ref.pfm"}, {"disp_sec_pfm", "disp_sec.pfm"}};
@@ -253,7 +243,7 @@ DatasetSummary export_dataset(const std::vector<DatasetPair>& pairs, const fs::p
         write_mask_png(p.truth_dir / (name + ".tif"), dir / (name + ".png"));
         files[name] = name + ".png";
       }
-      const json mj = read_json(p.truth_dir / "masks.json");
+      const json mj = read_json_file(p.truth_dir / "masks.json", " (tessera masks writes it)");
       masks = {{"source", mj["source"]},
                {"ref_building_fraction", mj["ref_rect"]["building_fraction"]},
                {"sec_building_fraction", mj["sec_rect"]["building_fraction"]}};

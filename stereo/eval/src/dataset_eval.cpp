@@ -12,6 +12,7 @@
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/stereo/disparity_scores.hpp"
 #include "tessera/stereo/matcher.hpp"
+#include "tessera/stereo/rectified_pair.hpp"
 
 namespace tessera::stereo {
 namespace {
@@ -19,16 +20,6 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-json read_json(const fs::path& path) {
-  std::ifstream in(path);
-  if (!in) fail_input("evaluation: cannot read '", path.string(), "' (a tessera export dataset has it)");
-  try {
-    return json::parse(in);
-  } catch (const json::exception& e) {
-    fail_input("evaluation: '", path.string(), "' is not valid JSON: ", e.what());
-  }
-  return {};
-}
 
 // A PFM file (one band "Pf"; "PF" colour files use their first band), rows
 // bottom to top, either endianness.
@@ -129,7 +120,7 @@ DatasetEvalSummary evaluate_dataset(const fs::path& dataset_dir, const fs::path&
   const Stopwatch timer;
   if (out_dir.empty()) fail_input("evaluation: the output folder is empty: name one");
   for (const std::string& m : options.matchers) parse_matcher_algo(m);  // InputError naming the choices
-  const json pairs = read_json(dataset_dir / "pairs.json");
+  const json pairs = read_json_file(dataset_dir / "pairs.json", " (a tessera export dataset has it)");
   std::vector<std::string> names = options.matchers;
   for (const Submission& s : options.submissions) names.push_back(s.name);
   std::map<std::string, std::map<std::string, Pooled>> pooled;

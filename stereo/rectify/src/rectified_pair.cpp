@@ -34,16 +34,6 @@ json image_json(const PairImage& image) {
           {"rpc", rpc_to_json(image.rpc)}};
 }
 
-json read_json(const fs::path& path, const char* hint) {
-  std::ifstream in(path);
-  if (!in) fail_input(path.string(), ": missing or unreadable", hint);
-  try {
-    return json::parse(in);
-  } catch (const json::exception& e) {
-    fail_input(path.string(), ": not valid JSON (", e.what(), ")");
-  }
-}
-
 // j[key] of an object, or an InputError naming the file and the key.
 const json& member(const json& j, const char* key, const fs::path& path) {
   if (!j.is_object() || !j.contains(key)) fail_input(path.string(), ": missing \"", key, "\"");
@@ -80,6 +70,17 @@ Eigen::Matrix3d matrix_from_json(const json& j, const fs::path& path) {
 
 }  // namespace
 
+json read_json_file(const fs::path& path, const std::string& hint) {
+  std::ifstream in(path);
+  if (!in) fail_input(path.string(), ": missing or unreadable", hint);
+  try {
+    return json::parse(in);
+  } catch (const json::exception& e) {
+    fail_input(path.string(), ": not valid JSON (", e.what(), ")");
+  }
+  return {};
+}
+
 json pair_manifest(const PairImage& reference, const PairImage& secondary, double height_min, double height_max,
                    i64 width, i64 height) {
   return {{"format", "tessera-rectified-pair"},
@@ -101,7 +102,7 @@ RectifiedPair read_rectified_pair(const fs::path& dir) {
                      "rerun tessera rectify)";
   if (!fs::is_directory(dir)) fail_input(dir.string(), ": not a folder (expected a `tessera rectify` output folder)");
   const fs::path pair_path = dir / "pair.json", tiles_path = dir / "tiles.json";
-  const json pj = read_json(pair_path, hint);
+  const json pj = read_json_file(pair_path, hint);
   if (!pj.is_object() || pj.value("format", "") != "tessera-rectified-pair")
     fail_input(pair_path.string(), ": not a tessera rectified-pair manifest (\"format\" must be tessera-rectified-pair)");
   RectifiedPair pair;
@@ -119,7 +120,7 @@ RectifiedPair read_rectified_pair(const fs::path& dir) {
   if (!(pair.height_min < pair.height_max) || pair.width < 1 || pair.height < 1)
     fail_input(pair_path.string(), ": height_range_m must be increasing and rectified_size positive");
 
-  const json tj = read_json(tiles_path, hint);
+  const json tj = read_json_file(tiles_path, hint);
   for (const json& t : member(tj, "tiles", tiles_path)) {
     PairTile tile;
     const json& core = member(t, "core", tiles_path);

@@ -518,12 +518,11 @@ GroundTruthSummary write_ground_truth(const RectifiedPair& pair, const fs::path&
   if (out_dir.empty()) fail_input("ground truth: the output folder is empty: name one");
   const geometry::DsmGrid grid = geometry::read_dsm_grid(lidar);
   const auto lidar_source = raster::GdalSource::open(lidar);
-  const auto ref_map = raster::GdalSource::open(pair.ref_map()), sec_map = raster::GdalSource::open(pair.sec_map());
-  const auto ref_inv = raster::GdalSource::open(pair.ref_invmap()), sec_inv = raster::GdalSource::open(pair.sec_invmap());
-  truth_files::check_map(*ref_map, pair.width, pair.height, pair.ref_map(), "the reference map");
-  truth_files::check_map(*sec_map, pair.width, pair.height, pair.sec_map(), "the secondary map");
-  truth_files::check_map(*ref_inv, pair.reference.width, pair.reference.height, pair.ref_invmap(), "the reference inverse map");
-  truth_files::check_map(*sec_inv, pair.secondary.width, pair.secondary.height, pair.sec_invmap(), "the secondary inverse map");
+  const truth_files::PairMaps maps = truth_files::open_maps(pair);
+  const auto& ref_map = maps.ref_map;
+  const auto& sec_map = maps.sec_map;
+  const auto& ref_inv = maps.ref_inv;
+  const auto& sec_inv = maps.sec_inv;
   fs::create_directories(out_dir);
 
   GroundTruthSummary s;
@@ -537,19 +536,20 @@ GroundTruthSummary write_ground_truth(const RectifiedPair& pair, const fs::path&
   s.gaps_seconds = gaps_time.seconds();
 
   const Stopwatch rays;
-  const auto raw_ref = truth_files::frame_chip(out_dir, "raw_ref", pair, PixelType::F32), dy_ref = truth_files::frame_chip(out_dir, "dy_ref", pair, PixelType::F32);
-  const auto raw_sec = truth_files::frame_chip(out_dir, "raw_sec", pair, PixelType::F32), dy_sec = truth_files::frame_chip(out_dir, "dy_sec", pair, PixelType::F32);
-  s.ref = truth_disparity(*ref_map, pair.reference.rpc, pair.reference.width, pair.reference.height, *filled, grid, pair.secondary.rpc, *sec_inv, true, s.h_bottom,
-                          s.h_top, *raw_ref, *dy_ref, options.stream);
-  s.sec = truth_disparity(*sec_map, pair.secondary.rpc, pair.secondary.width, pair.secondary.height, *filled, grid, pair.reference.rpc, *ref_inv, false, s.h_bottom,
-                          s.h_top, *raw_sec, *dy_sec, options.stream);
+  auto frame = [&](const char* tag, PixelType type) { return truth_files::frame_chip(out_dir, tag, pair, type); };
+  const auto raw_ref = frame("raw_ref", PixelType::F32), dy_ref = frame("dy_ref", PixelType::F32);
+  const auto raw_sec = frame("raw_sec", PixelType::F32), dy_sec = frame("dy_sec", PixelType::F32);
+  s.ref = truth_disparity(*ref_map, pair.reference.rpc, pair.reference.width, pair.reference.height, *filled, grid,
+                          pair.secondary.rpc, *sec_inv, true, s.h_bottom, s.h_top, *raw_ref, *dy_ref, options.stream);
+  s.sec = truth_disparity(*sec_map, pair.secondary.rpc, pair.secondary.width, pair.secondary.height, *filled, grid,
+                          pair.reference.rpc, *ref_inv, false, s.h_bottom, s.h_top, *raw_sec, *dy_sec, options.stream);
   s.rays_seconds = rays.seconds();
   if (options.exact_check_rays > 0)
     s.exact_check = check_against_exact(pair, *ref_map, *sec_inv, *filled, grid, *raw_ref, options.exact_check_rays);
 
   const Stopwatch lrrl_time;
-  const auto kept_ref = truth_files::frame_chip(out_dir, "disp_ref", pair, PixelType::F32), code_ref = truth_files::frame_chip(out_dir, "lrrl_ref", pair, PixelType::U8);
-  const auto kept_sec = truth_files::frame_chip(out_dir, "disp_sec", pair, PixelType::F32), code_sec = truth_files::frame_chip(out_dir, "lrrl_sec", pair, PixelType::U8);
+  const auto kept_ref = frame("disp_ref", PixelType::F32), code_ref = frame("lrrl_ref", PixelType::U8);
+  const auto kept_sec = frame("disp_sec", PixelType::F32), code_sec = frame("lrrl_sec", PixelType::U8);
   const double reach = std::max({std::abs(s.ref.disparity_min), std::abs(s.ref.disparity_max),
                                  std::abs(s.sec.disparity_min), std::abs(s.sec.disparity_max)});
   std::tie(s.lrrl_ref, s.lrrl_sec) = lrrl_check(*raw_ref, *raw_sec, options.lrrl_threshold_px, reach, *kept_ref,

@@ -51,4 +51,18 @@ inline void export_frame(const ChipFile& chip, const fs::path& path, const std::
   raster::export_geotiff(chip, path, tiff);
 }
 
+// The pair's four maps, opened and checked against the frame and image sizes.
+struct PairMaps {
+  std::unique_ptr<raster::GdalSource> ref_map, sec_map, ref_inv, sec_inv;
+};
+inline PairMaps open_maps(const RectifiedPair& pair) {
+  PairMaps m{raster::GdalSource::open(pair.ref_map()), raster::GdalSource::open(pair.sec_map()),
+             raster::GdalSource::open(pair.ref_invmap()), raster::GdalSource::open(pair.sec_invmap())};
+  check_map(*m.ref_map, pair.width, pair.height, pair.ref_map(), "the reference map");
+  check_map(*m.sec_map, pair.width, pair.height, pair.sec_map(), "the secondary map");
+  check_map(*m.ref_inv, pair.reference.width, pair.reference.height, pair.ref_invmap(), "the reference inverse map");
+  check_map(*m.sec_inv, pair.secondary.width, pair.secondary.height, pair.sec_invmap(), "the secondary inverse map");
+  return m;
+}
+
 }  // namespace tessera::stereo::truth_files

@@ -80,12 +80,11 @@ MaskSummary write_masks(const RectifiedPair& pair, const fs::path& lidar, const 
   const geometry::DsmGrid grid = geometry::read_dsm_grid(lidar);
   options.buildings.validate(grid.dx);
   const auto lidar_source = raster::GdalSource::open(lidar);
-  const auto ref_map = raster::GdalSource::open(pair.ref_map()), sec_map = raster::GdalSource::open(pair.sec_map());
-  const auto ref_inv = raster::GdalSource::open(pair.ref_invmap()), sec_inv = raster::GdalSource::open(pair.sec_invmap());
-  truth_files::check_map(*ref_map, pair.width, pair.height, pair.ref_map(), "the reference map");
-  truth_files::check_map(*sec_map, pair.width, pair.height, pair.sec_map(), "the secondary map");
-  truth_files::check_map(*ref_inv, pair.reference.width, pair.reference.height, pair.ref_invmap(), "the reference inverse map");
-  truth_files::check_map(*sec_inv, pair.secondary.width, pair.secondary.height, pair.sec_invmap(), "the secondary inverse map");
+  const truth_files::PairMaps maps = truth_files::open_maps(pair);
+  const auto& ref_map = maps.ref_map;
+  const auto& sec_map = maps.sec_map;
+  const auto& ref_inv = maps.ref_inv;
+  const auto& sec_inv = maps.sec_inv;
   fs::create_directories(out_dir);
 
   MaskSummary s;

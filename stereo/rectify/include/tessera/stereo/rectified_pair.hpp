@@ -80,6 +80,12 @@ nlohmann::json pair_manifest(const PairImage& reference, const PairImage& second
 // Reads DIR/pair.json and DIR/tiles.json (see the header comment).
 RectifiedPair read_rectified_pair(const std::filesystem::path& dir);
 
+// A JSON file of the pipeline's folders (pair.json, truth.json, pairs.json,
+// ...): InputError "<path>: missing or unreadable<hint>" or "<path>: not
+// valid JSON (...)". `hint` is appended to the first (e.g. which command
+// writes the file).
+nlohmann::json read_json_file(const std::filesystem::path& path, const std::string& hint = "");
+
 // An RPC as a JSON object of its RPC-domain items and back; `source` names
 // where the object came from in errors.
 nlohmann::json rpc_to_json(const geometry::RpcModel& rpc);

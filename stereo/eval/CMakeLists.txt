@@ -2,10 +2,12 @@
 # disparity map against ground truth, bad-1/bad-2 with holes as errors,
 # density, MAE, overall and inside the building mask; the paper's
 # time-difference bins; dataset_eval.hpp: matchers and submissions scored on a
-# tessera export dataset, by pair and by time-difference bin).
+# tessera export dataset, by pair and by time-difference bin; tie_points.hpp:
+# the ground truth against annotated tie points).
 tessera_add_module(stereo_eval SOURCES
   src/disparity_scores.cpp
   src/dataset_eval.cpp
+  src/tie_points.cpp
 )
 target_link_libraries(tessera_stereo_eval
   PUBLIC tessera::core nlohmann_json::nlohmann_json

@@ -30,6 +30,14 @@ e = j["exact_check"]
 assert e["rays"] > 100 and e["max_abs_difference_px"] < 0.01, e
 assert j["reference"]["truths"] > 10000, j["reference"]
 PY
+# Tie points through the CLI: three ground points projected into both images.
+read -r lon lat < <(python3 -c 'import json,sys; c=json.load(open(sys.argv[1]))["aoi_lonlat"]; print(sum(p[0] for p in c)/4, sum(p[1] for p in c)/4)' aoi/aoi.json)
+ground=$(printf '%s %s %s\n' "$lon" "$lat" "$hmin" "$lon" "$lat" "$hmax" "$lon" "$lat" 0)
+paste -d' ' <(printf '%s\n' "$ground" | "$bin" rpc project aoi/images/synth_01.tif) \
+            <(printf '%s\n' "$ground" | "$bin" rpc project aoi/images/synth_02.tif) > points.txt
+"$bin" truth rect aligned.tif --out gt_points --points points.txt --threads 2 > /dev/null 2>&1
+python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["points"] == 3, j' gt_points/tie_points.json ||
+  fail "tessera truth --points wrote no tie_points.json with 3 points"
 "$bin" masks aligned.tif rect --out gt --threads 2 > /dev/null 2>&1
 for f in mask_ref.tif mask_sec.tif mask_ref_image.tif mask_sec_image.tif building_mask.tif masks.json; do
   [ -f "gt/$f" ] || fail "tessera masks wrote no gt/$f"

@@ -37,6 +37,7 @@
 #include "tessera/stereo/matcher.hpp"
 #include "tessera/stereo/rectify.hpp"
 #include "tessera/stereo/synthetic_aoi.hpp"
+#include "tessera/stereo/tie_points.hpp"
 #include "tessera/stereo/truth_masks.hpp"
 
 namespace tessera::stereo {
@@ -615,6 +616,56 @@ TEST(GroundTruth, DatasetExportHoldsWhatItsReadmeSays) {
   svg_text << svg.rdbuf();
   EXPECT_NE(svg_text.str().find("<rect"), std::string::npos);
   EXPECT_TRUE(fs::exists(t.dir / "eval" / "eval.csv"));
+}
+
+// Tie points from the renderer's exact correspondences (what a perfect
+// annotator would click: unrectified reference pixels seen by both images
+// and their exact positions in the secondary), written as a CSV and read back:
+// the truth from the aligned LiDAR agrees with them as with the exact truth.
+TEST(GroundTruth, AgreesWithTiePoints) {
+  const TruthAoi& t = truth_aoi();
+  const RectifiedPair pair = read_rectified_pair(t.rect);
+  const fs::path gt = t.dir / "tie_truth";
+  write_ground_truth(pair, t.aligned, gt, options(500));
+  const Points ref_points(t.aoi / "truth" / "points_synth_01.tif"), sec_points(t.aoi / "truth" / "points_synth_02.tif");
+  const geometry::RpcModel sec_rpc = true_rpc(t.truth, 1);
+  const geometry::UtmProjection utm(geometry::read_dsm_grid(t.aligned).zone);
+  const fs::path csv = t.dir / "tie_points.csv";
+  {
+    std::ofstream f(csv);
+    f << "x_ref,y_ref,x_sec,y_sec\n# exact correspondences\n";
+    f.precision(10);
+    for (i64 y = 20; y < 580; y += 23)
+      for (i64 x = 20; x < 580; x += 23) {
+        Eigen::Vector3d p, seen;
+        if (!ref_points.at(static_cast<double>(x), static_cast<double>(y), p)) continue;
+        const Eigen::Vector2d ll = utm.to_geodetic(p.x(), p.y());
+        const Eigen::Vector2d q = sec_rpc.project(ll.x(), ll.y(), p.z());
+        if (!sec_points.at(q.x(), q.y(), seen) || (seen - p).norm() > 0.1) continue;  // occluded in the secondary
+        f << x << "," << y << "," << q.x() << "," << q.y() << "\n";
+      }
+  }
+  const std::vector<TiePoint> points = read_tie_points(csv);
+  const TiePointCheck c = check_tie_points(pair, gt / "disp_ref.tif", points);
+  std::printf("tie points: %lld read, %zu compared (%lld without truth, %lld outside): mean %.3f px, median %.3f, "
+              "p90 %.3f, max %.3f; mean |dy| %.3f px\n",
+              static_cast<long long>(c.points), c.errors.size(), static_cast<long long>(c.without_truth),
+              static_cast<long long>(c.outside), c.mean, c.median, c.p90, c.max, c.mean_abs_dy);
+  EXPECT_GT(points.size(), 300u);
+  EXPECT_GT(c.errors.size(), 0.9 * static_cast<double>(points.size()));
+  EXPECT_LT(c.median, 0.1);
+  EXPECT_LT(c.mean, 0.2);
+  EXPECT_LT(c.mean_abs_dy, 0.05);
+  i64 counted = 0;
+  for (const i64 h : c.histogram) counted += h;
+  EXPECT_EQ(counted, static_cast<i64>(c.errors.size()));
+
+  // Malformed files are named with the line.
+  std::ofstream(t.dir / "bad_points.csv") << "x_ref,y_ref,x_sec,y_sec\n1,2,3,4\n1,2,3\n";
+  EXPECT_NE(testing::input_error([&] { read_tie_points(t.dir / "bad_points.csv"); }).find("line 3"), std::string::npos);
+  std::ofstream(t.dir / "empty_points.csv") << "# nothing\n";
+  EXPECT_NE(testing::input_error([&] { read_tie_points(t.dir / "empty_points.csv"); }).find("holds no point"),
+            std::string::npos);
 }
 
 TEST(GroundTruth, BadInputsAreNamed) {

@@ -604,6 +604,7 @@ TEST(GroundTruth, DatasetExportHoldsWhatItsReadmeSays) {
   EXPECT_EQ(rows[1]["matcher"], "truth");
   EXPECT_EQ(rows[1]["all"]["bad1"].get<double>(), 0.0);
   EXPECT_EQ(rows[1]["all"]["density"].get<double>(), 1.0);
+  EXPECT_LT(rows[0]["rectification_error_px"]["mean"].get<double>(), 0.1);  // the rectification's, beside
   const std::string bin = rows[0]["bin"];
   EXPECT_EQ(bin, "<25");  // synth_01 and synth_02 are a close pair
   const double sgm_bad1 = rows[0]["all"]["bad1"];

@@ -143,7 +143,8 @@ DatasetEvalSummary evaluate_dataset(const fs::path& dataset_dir, const fs::path&
       const DisparityEvaluation e = evaluate_disparity(disparity, *truth, mask.get(), eo);
       Pooled& p = pooled[name][bin];
       p.all += e.all, p.buildings += e.buildings, p.sum_pair_bad1 += e.all.bad(1), ++p.pairs;
-      json row = {{"pair", id}, {"matcher", name}, {"time_difference_days", days}, {"bin", bin}};
+      json row = {{"pair", id}, {"matcher", name}, {"time_difference_days", days}, {"bin", bin},
+                  {"rectification_error_px", meta["rectification_error_px"]}};
       row.update(scores_row(e));
       rows.push_back(row);
       csv << id << "," << name << "," << (days.is_number() ? std::to_string(days.get<double>()) : "") << "," << bin << ","

@@ -13,6 +13,8 @@
 // Middlebury's and KITTI's (x_ref - x_sec). A pair missing from a
 // submission is scored as all holes (and counted).
 //
+// Each pair's row carries its rectification error (meta.json's, from
+// rect_eval.json) beside the scores.
 // Aggregates pool the pixel counts of a bin's pairs (bad-1 over all their
 // truth pixels), and give the mean of the pairs' bad-1 beside.
 // Files in out_dir: eval.json (everything), eval.csv (one row per pair and

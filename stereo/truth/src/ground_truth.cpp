@@ -255,7 +255,8 @@ nlohmann::json direction_json(const TruthDirectionSummary& s, const LrrlSummary&
 // projected like the fast method's; compared with the fast raw D_b.
 ExactCheckSummary check_against_exact(const RectifiedPair& pair, const RasterSource& ref_map,
                                       const RasterSource& sec_invmap, const ChipFile& filled,
-                                      const geometry::DsmGrid& grid, const ChipFile& raw_ref, i64 rays) {
+                                      const geometry::DsmGrid& grid, const ChipFile& raw_ref, double h_bottom,
+                                      double h_top, i64 rays) {
   ExactCheckSummary c;
   const i64 side = std::min<i64>({1024, pair.width, pair.height});
   const Rect block{(pair.width - side) / 2, (pair.height - side) / 2, side, side};
@@ -277,9 +278,8 @@ ExactCheckSummary check_against_exact(const RectifiedPair& pair, const RasterSou
   // The LiDAR window of these rays: their cells at the LiDAR's extreme heights.
   const geometry::UtmProjection utm(grid.zone);
   double c0 = std::numeric_limits<double>::infinity(), r0 = c0, c1 = -c0, r1 = -c0;
-  // The rays' reach between the pair's rectification heights widened by 50 m
-  // (the LiDAR's cells lie inside them).
-  for (const double hh : {pair.height_min - 50.0, pair.height_max + 50.0})
+  // The rays' reach between the heights the fast rays span (the LiDAR's range).
+  for (const double hh : {h_bottom, h_top})
     for (std::size_t k = 0; k < px.size(); ++k) {
       const geometry::Localization g = geometry::localize(pair.reference.rpc, px[k], py[k], hh);
       if (!g.ok()) continue;
@@ -516,8 +516,6 @@ GroundTruthSummary write_ground_truth(const RectifiedPair& pair, const fs::path&
   const Stopwatch timer;
   options.validate();
   if (out_dir.empty()) fail_input("ground truth: the output folder is empty: name one");
-  const geometry::DsmGrid grid = geometry::read_dsm_grid(lidar);
-  const auto lidar_source = raster::GdalSource::open(lidar);
   const truth_files::PairMaps maps = truth_files::open_maps(pair);
   const auto& ref_map = maps.ref_map;
   const auto& sec_map = maps.sec_map;
@@ -527,12 +525,13 @@ GroundTruthSummary write_ground_truth(const RectifiedPair& pair, const fs::path&
 
   GroundTruthSummary s;
   const Stopwatch gaps_time;
-  const auto filled = dsm_files::scratch_chip(out_dir / "truth", "lidar", grid, PixelType::F32);
-  const LidarGapSummary fill = bridge_lidar_gaps(*lidar_source, *filled, options.gaps, options.stream);
-  if (fill.valid == 0) fail_input("ground truth: the LiDAR '", lidar.string(), "' has no valid cell");
-  s.lidar_cells_filled = fill.filled;
-  s.h_top = fill.h_max + options.height_margin_m;
-  s.h_bottom = fill.h_min - options.height_margin_m;
+  const truth_files::BridgedLidar bridged =
+      truth_files::bridge_lidar(lidar, out_dir, "truth", options.gaps, options.height_margin_m, options.stream, "ground truth");
+  const geometry::DsmGrid& grid = bridged.grid;
+  const auto& filled = bridged.filled;
+  s.lidar_cells_filled = bridged.gaps.filled;
+  s.h_top = bridged.h_top;
+  s.h_bottom = bridged.h_bottom;
   s.gaps_seconds = gaps_time.seconds();
 
   const Stopwatch rays;
@@ -545,7 +544,8 @@ GroundTruthSummary write_ground_truth(const RectifiedPair& pair, const fs::path&
                           pair.reference.rpc, *ref_inv, false, s.h_bottom, s.h_top, *raw_sec, *dy_sec, options.stream);
   s.rays_seconds = rays.seconds();
   if (options.exact_check_rays > 0)
-    s.exact_check = check_against_exact(pair, *ref_map, *sec_inv, *filled, grid, *raw_ref, options.exact_check_rays);
+    s.exact_check = check_against_exact(pair, *ref_map, *sec_inv, *filled, grid, *raw_ref, s.h_bottom, s.h_top,
+                                        options.exact_check_rays);
 
   const Stopwatch lrrl_time;
   const auto kept_ref = frame("disp_ref", PixelType::F32), code_ref = frame("lrrl_ref", PixelType::U8);

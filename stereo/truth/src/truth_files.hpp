@@ -13,6 +13,7 @@
 #include "tessera/core/error.hpp"
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/stereo/dsm_files.hpp"
+#include "tessera/stereo/ground_truth.hpp"
 #include "tessera/stereo/rectified_pair.hpp"
 
 namespace tessera::stereo::truth_files {
@@ -63,6 +64,30 @@ inline PairMaps open_maps(const RectifiedPair& pair) {
   check_map(*m.ref_inv, pair.reference.width, pair.reference.height, pair.ref_invmap(), "the reference inverse map");
   check_map(*m.sec_inv, pair.secondary.width, pair.secondary.height, pair.sec_invmap(), "the secondary inverse map");
   return m;
+}
+
+// The LiDAR as the rays meet it: its grid, its gaps bridged into a scratch
+// chip in out_dir (named after `stem`), and the heights every ray spans (the
+// valid range widened by margin_m). `what` names the stage in the error for a
+// LiDAR without data.
+struct BridgedLidar {
+  geometry::DsmGrid grid;
+  std::unique_ptr<ChipFile> filled;
+  LidarGapSummary gaps;
+  double h_bottom = 0, h_top = 0;
+};
+inline BridgedLidar bridge_lidar(const fs::path& lidar, const fs::path& out_dir, const char* stem,
+                                 const geometry::GapFillOptions& gaps, double margin_m, const StreamOptions& stream,
+                                 const char* what) {
+  BridgedLidar b;
+  b.grid = geometry::read_dsm_grid(lidar);
+  const auto source = raster::GdalSource::open(lidar);
+  b.filled = dsm_files::scratch_chip(out_dir / stem, "lidar", b.grid, PixelType::F32);
+  b.gaps = bridge_lidar_gaps(*source, *b.filled, gaps, stream);
+  if (b.gaps.valid == 0) fail_input(what, ": the LiDAR '", lidar.string(), "' has no valid cell");
+  b.h_top = b.gaps.h_max + margin_m;
+  b.h_bottom = b.gaps.h_min - margin_m;
+  return b;
 }
 
 }  // namespace tessera::stereo::truth_files

@@ -77,9 +77,7 @@ MaskSummary write_masks(const RectifiedPair& pair, const fs::path& lidar, const 
   const Stopwatch timer;
   options.validate();
   if (out_dir.empty()) fail_input("building masks: the output folder is empty: name one");
-  const geometry::DsmGrid grid = geometry::read_dsm_grid(lidar);
-  options.buildings.validate(grid.dx);
-  const auto lidar_source = raster::GdalSource::open(lidar);
+  options.buildings.validate(geometry::read_dsm_grid(lidar).dx);
   const truth_files::PairMaps maps = truth_files::open_maps(pair);
   const auto& ref_map = maps.ref_map;
   const auto& sec_map = maps.sec_map;
@@ -88,10 +86,11 @@ MaskSummary write_masks(const RectifiedPair& pair, const fs::path& lidar, const 
   fs::create_directories(out_dir);
 
   MaskSummary s;
-  const auto filled = dsm_files::scratch_chip(out_dir / "masks", "lidar", grid, PixelType::F32);
-  const LidarGapSummary fill = bridge_lidar_gaps(*lidar_source, *filled, options.gaps, options.stream);
-  if (fill.valid == 0) fail_input("building masks: the LiDAR '", lidar.string(), "' has no valid cell");
-  const double h_top = fill.h_max + options.height_margin_m, h_bottom = fill.h_min - options.height_margin_m;
+  const truth_files::BridgedLidar bridged =
+      truth_files::bridge_lidar(lidar, out_dir, "masks", options.gaps, options.height_margin_m, options.stream, "building masks");
+  const geometry::DsmGrid& grid = bridged.grid;
+  const auto& filled = bridged.filled;
+  const double h_top = bridged.h_top, h_bottom = bridged.h_bottom;
 
   // The buildings on the LiDAR's grid: the user's, or classified from the bridged LiDAR.
   const auto classified = dsm_files::scratch_chip(out_dir / "masks", "buildings", grid, PixelType::U8);

@@ -244,9 +244,6 @@ class RayLattice {
 
   LatticeSpan locate_x(double x) const { return locate(nx_, x); }
   LatticeSpan locate_y(double y) const { return locate(ny_, y); }
-  const std::vector<double>& nodes_x() const { return nx_; }
-  const std::vector<double>& nodes_y() const { return ny_; }
-  const Node& node(std::size_t i, std::size_t j) const { return rays_[j * nx_.size() + i]; }
 
   // The interpolated ray at (sx, sy) (from locate_x, locate_y).
   PixelRay<N> ray(const LatticeSpan& sx, const LatticeSpan& sy) const {

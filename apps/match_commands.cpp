@@ -19,17 +19,14 @@
 // invalid, streamed tile by tile into a temporary chip next to OUT, then
 // exported as a tiled GeoTIFF; every output is published atomically (the
 // temporary chip is removed whatever happens).
-#include <unistd.h>
 
 #include <filesystem>
 #include <iostream>
 #include <memory>
 
 #include "commands.hpp"
-#include "tessera/core/chip_file.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/raster/gdal_io.hpp"
-#include "tessera/raster/quicklook.hpp"
 #include "tessera/stereo/matcher.hpp"
 
 namespace tessera::app {
@@ -113,30 +110,12 @@ stereo::MatcherOptions matcher_options(const MatchFlags& f) {
   return o;
 }
 
-// A temporary chip next to `out`, removed when this object dies (never
-// committed: the GeoTIFF is the product).
-std::unique_ptr<ChipFile> scratch_chip(const fs::path& out, const char* tag, i64 width, i64 height, i64 tile) {
-  ChipInfo info;
-  info.width = width;
-  info.height = height;
-  info.type = PixelType::F32;
-  info.block_width = info.block_height = tile;
-  const fs::path dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
-  return ChipFile::create(dir / (out.filename().string() + "." + tag + "-" + std::to_string(::getpid()) + ".chip"),
-                          info);
-}
-
 void run_match(const MatchFlags& f) {
   const stereo::MatcherOptions options = matcher_options(f);
   options.validate();
   if (f.tile < 16) fail_input("--tile ", f.tile, " must be >= 16");
   const auto left = raster::open_raster(f.left);
   const auto right = raster::open_raster(f.right);
-  const RasterInfo li = left->info(), ri = right->info();
-  auto disp = scratch_chip(f.out, "disparity", li.width, li.height, f.tile);
-  std::unique_ptr<ChipFile> rdisp;
-  if (!f.right_out.empty()) rdisp = scratch_chip(f.right_out, "disparity", ri.width, ri.height, f.tile);
-
   apply_gdal_process_settings(f.engine);
   StreamOptions so = f.engine.stream(/*uses_gdal=*/true);
   so.tile_width = so.tile_height = f.tile;
@@ -148,27 +127,9 @@ void run_match(const MatchFlags& f) {
       last_percent = percent;
     }
   };
-  const stereo::MatchSummary s = stereo::match_rasters(*left, *right, *disp, rdisp.get(), options, so);
+  const stereo::MatchSummary s =
+      stereo::write_disparity(*left, *right, {f.out, f.right_out, f.quicklook}, options, so);
   std::cerr << "\n";
-  const stereo::DisparityRange used = s.ranges.envelope;
-
-  raster::GeoTiffOptions tiff;
-  tiff.nodata = std::numeric_limits<double>::quiet_NaN();
-  tiff.metadata = {{"disparity_convention", "D = x_right - x_left (left = reference), NaN = invalid"},
-                   {"disparity_range", std::to_string(used.min) + " " + std::to_string(used.max)},
-                   {"matcher", stereo::matcher_algo_name(options.algo)}};
-  raster::export_geotiff(*disp, f.out, tiff);
-  if (rdisp) {
-    tiff.metadata[0].second = "D = x_left - x_right (right = reference), NaN = invalid";
-    raster::export_geotiff(*rdisp, f.right_out, tiff);
-  }
-  if (!f.quicklook.empty()) {
-    raster::QuicklookOptions q;
-    q.colormap = raster::Colormap::Turbo;
-    q.low_value = used.min;
-    q.high_value = used.max;
-    raster::write_quicklook(*disp, f.quicklook, q);
-  }
   std::cout << s.brief() << "\n";
 }
 

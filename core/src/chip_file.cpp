@@ -144,6 +144,15 @@ ChipFile::~ChipFile() {
   pending_.reset();  // an uncommitted chip never survives under any name
 }
 
+std::unique_ptr<ChipFile> ChipFile::create_scratch(const fs::path& beside, const std::string& tag,
+                                                   const ChipInfo& info) {
+  const fs::path dir = beside.has_parent_path() ? beside.parent_path() : fs::path(".");
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) fail_input(dir.string(), ": cannot create the folder (", ec.message(), ")");
+  return create(dir / (beside.filename().string() + "." + tag + "-" + std::to_string(::getpid()) + ".chip"), info);
+}
+
 std::unique_ptr<ChipFile> ChipFile::create(const fs::path& path, const ChipInfo& requested) {
   validate_info(requested, path);
   // Blocks never larger than the chip: small chips stay small on disk.

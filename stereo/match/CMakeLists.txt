@@ -15,4 +15,4 @@ tessera_add_module(stereo_match SOURCES
 )
 target_link_libraries(tessera_stereo_match
   PUBLIC tessera::core tessera::geometry
-  PRIVATE tessera::stereo_rectify nlohmann_json::nlohmann_json opencv_core opencv_imgproc opencv_calib3d)
+  PRIVATE tessera::raster tessera::stereo_rectify nlohmann_json::nlohmann_json opencv_core opencv_imgproc opencv_calib3d)

@@ -1,7 +1,5 @@
 #include "tessera/stereo/dsm_files.hpp"
 
-#include <unistd.h>
-
 #include <algorithm>
 
 #include "tessera/core/atomic_file.hpp"
@@ -18,14 +16,12 @@ std::unique_ptr<ChipFile> scratch_chip(const fs::path& out, const std::string& t
 
 std::unique_ptr<ChipFile> scratch_chip(const fs::path& out, const std::string& tag, i64 width, i64 height,
                                        PixelType type) {
-  const fs::path dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
-  fs::create_directories(dir);
   ChipInfo info;
   info.width = width;
   info.height = height;
   info.type = type;
   info.block_width = info.block_height = 256;
-  return ChipFile::create(dir / (out.filename().string() + "." + tag + "-" + std::to_string(::getpid()) + ".chip"), info);
+  return ChipFile::create_scratch(out, tag, info);
 }
 
 void export_on_grid(const ChipFile& chip, const geometry::DsmGrid& grid, const fs::path& path, const Metadata& extra,

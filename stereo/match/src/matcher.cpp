@@ -14,6 +14,9 @@
 #include "tessera/core/reduce.hpp"
 #include "tessera/core/timer.hpp"
 #include "tessera/core/units.hpp"
+#include "tessera/core/chip_file.hpp"
+#include "tessera/raster/gdal_io.hpp"
+#include "tessera/raster/quicklook.hpp"
 #include "tessera/stereo/rectify.hpp"
 
 namespace tessera::stereo {
@@ -341,6 +344,43 @@ MatchSummary match_rasters(const RasterSource& left, const RasterSource& right, 
   summary.disparities = summary.ranges.widest;
   summary.seconds = watch.seconds();
   return summary;
+}
+
+MatchSummary write_disparity(const RasterSource& left, const RasterSource& right, const DisparityOutputs& outputs,
+                             const MatcherOptions& options, const StreamOptions& stream_options) {
+  if (outputs.disparity.empty()) fail_input("match: no output disparity file given");
+  const auto scratch = [&](const std::filesystem::path& beside, const RasterInfo& size) {
+    ChipInfo info;
+    info.width = size.width;
+    info.height = size.height;
+    info.type = PixelType::F32;
+    info.block_width = info.block_height = std::max<i64>(16, stream_options.tile_width);
+    return ChipFile::create_scratch(beside, "disparity", info);
+  };
+  auto disparity = scratch(outputs.disparity, left.info());
+  std::unique_ptr<ChipFile> right_disparity;
+  if (!outputs.right_disparity.empty()) right_disparity = scratch(outputs.right_disparity, right.info());
+  const MatchSummary s = match_rasters(left, right, *disparity, right_disparity.get(), options, stream_options);
+  const DisparityRange used = s.ranges.envelope;
+
+  raster::GeoTiffOptions tiff;
+  tiff.nodata = std::numeric_limits<double>::quiet_NaN();
+  tiff.metadata = {{"disparity_convention", "D = x_right - x_left (left = reference), NaN = invalid"},
+                   {"disparity_range", std::to_string(used.min) + " " + std::to_string(used.max)},
+                   {"matcher", matcher_algo_name(options.algo)}};
+  raster::export_geotiff(*disparity, outputs.disparity, tiff);
+  if (right_disparity) {
+    tiff.metadata[0].second = "D = x_left - x_right (right = reference), NaN = invalid";
+    raster::export_geotiff(*right_disparity, outputs.right_disparity, tiff);
+  }
+  if (!outputs.quicklook.empty()) {
+    raster::QuicklookOptions q;
+    q.colormap = raster::Colormap::Turbo;
+    q.low_value = used.min;
+    q.high_value = used.max;
+    raster::write_quicklook(*disparity, outputs.quicklook, q);
+  }
+  return s;
 }
 
 std::string range_source_name(RangeSource s) { return s == RangeSource::Matches ? "matches" : "rpc"; }

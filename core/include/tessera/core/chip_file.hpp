@@ -82,6 +82,12 @@ class ChipFile final : public RasterSource, public RasterSink {
   // Creates a new chip (pixels zero) under a temporary name; call commit().
   // Throws InputError on invalid info (sizes, bands, block sizes) or I/O failure.
   static std::unique_ptr<ChipFile> create(const std::filesystem::path& path, const ChipInfo& info);
+  // A scratch chip for an intermediate of the output `beside`: created as
+  // "<beside>.<tag>-<pid>.chip" in beside's folder (made if missing) and
+  // never meant to be committed, so it vanishes when it closes, whatever
+  // happens. Throws as create().
+  static std::unique_ptr<ChipFile> create_scratch(const std::filesystem::path& beside, const std::string& tag,
+                                                  const ChipInfo& info);
 
   ~ChipFile() override;
   ChipFile(const ChipFile&) = delete;

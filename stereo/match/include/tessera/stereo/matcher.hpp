@@ -223,6 +223,24 @@ std::pair<double, double> intensity_range(const RasterSource& source, const Stre
 MatchSummary match_rasters(const RasterSource& left, const RasterSource& right, RasterSink& disparity,
                            RasterSink* right_disparity, MatcherOptions options, const StreamOptions& stream_options);
 
+// The files of a match (write_disparity): the disparity as a float32
+// GeoTIFF (NaN nodata; metadata items disparity_convention, disparity_range
+// "MIN MAX" of the tiles' envelope, matcher); optionally the right-view
+// disparity (D_R = x_left - x_right, SGM only) and a colour (turbo) PNG
+// quicklook of the disparity over that envelope. Empty paths: not written.
+struct DisparityOutputs {
+  std::filesystem::path disparity;
+  std::filesystem::path right_disparity;
+  std::filesystem::path quicklook;
+};
+
+// match_rasters() into scratch chips beside the outputs (blocks of the
+// stream's tile width), then each output published atomically; the scratch
+// chips are removed whatever happens. Throws as match_rasters(), and
+// InputError naming a file that cannot be written.
+MatchSummary write_disparity(const RasterSource& left, const RasterSource& right, const DisparityOutputs& outputs,
+                             const MatcherOptions& options, const StreamOptions& stream_options);
+
 // Where per-tile disparity ranges come from in a rectification plan: the
 // SIFT matches (clamped by the RPC bound; narrow, but can miss what SIFT
 // did not see, e.g. tall roofs) or the RPC bound over the tile's heights

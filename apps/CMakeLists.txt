@@ -61,6 +61,7 @@ tessera_add_plugin(gdal
   fuse_commands.cpp
   align_commands.cpp
   truth_commands.cpp
+  pairs_commands.cpp
   masks_commands.cpp
   export_commands.cpp
   eval_commands.cpp

@@ -101,6 +101,9 @@ void register_eval_commands(CLI::App& app);
 // tessera lidar: a LAS point cloud rasterized (lidar_commands.cpp)
 void register_lidar_commands(CLI::App& app);
 
+// tessera pairs: pair selection (pairs_commands.cpp)
+void register_pairs_commands(CLI::App& app);
+
 // tessera synth: a synthetic AOI with exact truth (synth_commands.cpp)
 void register_synth_commands(CLI::App& app);
 

@@ -1,7 +1,10 @@
 # tessera::stereo_prepare: the front of the pipeline (imd.hpp: the .IMD
-# metadata of DigitalGlobe / Maxar images; chips, reflectance, bundle
-# adjustment and pair selection are to come, see README.md).
+# metadata of DigitalGlobe / Maxar images; pair_selection.hpp: images'
+# acquisitions and the pairs worth rectifying; chips, reflectance and bundle
+# adjustment are to come, see README.md).
 tessera_add_module(stereo_prepare SOURCES
   src/imd.cpp
+  src/pair_selection.cpp
 )
-target_link_libraries(tessera_stereo_prepare PUBLIC tessera::core)
+target_link_libraries(tessera_stereo_prepare
+  PUBLIC tessera::core tessera::geometry nlohmann_json::nlohmann_json)

@@ -15,6 +15,7 @@
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/raster/png.hpp"
 #include "tessera/stereo/imd.hpp"
+#include "tessera/stereo/pair_selection.hpp"
 #include "tessera/stereo/rectified_pair.hpp"
 
 namespace tessera::stereo {
@@ -104,39 +105,17 @@ void write_mask_png(const fs::path& mask_tif, const fs::path& path) {
   raster::write_png(m.cview(), path);
 }
 
-// One image's acquisition: from its .IMD when there is one, else the
-// satellite angles from the RPC at the scene centre.
+// One image's acquisition (pair_selection.hpp) with its size. The .IMD
+// beside the image: pair.json's path as recorded, or (a relative one from
+// where rectify ran) beside the rectified folder.
 json image_meta(const PairImage& image, const std::string& id, double lon, double lat, double h,
                const fs::path& rect_dir) {
-  const geometry::ViewDirection view = geometry::satellite_direction(image.rpc, lon, lat, h);
-  json j = {{"id", id},
-            {"image", image.image.string()},
-            {"width", image.width},
-            {"height", image.height},
-            {"acquisition_time", nullptr},
-            {"satellite_azimuth_deg", view.azimuth_deg},
-            {"satellite_elevation_deg", view.elevation_deg},
-            {"off_nadir_deg", view.off_nadir_deg},
-            {"sun_azimuth_deg", nullptr},
-            {"sun_elevation_deg", nullptr},
-            {"angles_from", "rpc"}};
-  // The .IMD beside the image: pair.json's path as recorded, or (a relative
-  // one from where rectify ran) beside the rectified folder.
   fs::path imd = image.image;
   imd.replace_extension(".IMD");
   if (imd.is_relative() && !fs::exists(imd)) imd = rect_dir.parent_path() / imd;
-  if (fs::exists(imd)) {
-    const ImdMetadata m = read_imd(imd);
-    if (const auto t = m.acquisition_time()) j["acquisition_time"] = *t;
-    if (const auto v = m.image_number("meanSunAz")) j["sun_azimuth_deg"] = *v;
-    if (const auto v = m.image_number("meanSunEl")) j["sun_elevation_deg"] = *v;
-    if (const auto v = m.image_number("meanSatAz")) j["satellite_azimuth_deg"] = *v;
-    if (const auto v = m.image_number("meanSatEl")) j["satellite_elevation_deg"] = *v;
-    if (const auto v = m.image_number("meanOffNadirViewAngle")) j["off_nadir_deg"] = *v;
-    if (const auto v = m.image_text("satId")) j["satellite"] = *v;
-    j["angles_from"] = "imd";
-    j["imd"] = imd.string();
-  }
+  json j = describe_acquisition(id, image.image, image.rpc, {lon, lat, h}, fs::exists(imd) ? imd : fs::path{}).to_json();
+  j["width"] = image.width;
+  j["height"] = image.height;
   return j;
 }
 

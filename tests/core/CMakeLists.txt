@@ -2,6 +2,7 @@ tessera_add_test(core_tests
   SOURCES
     basics_test.cpp
     atomic_file_test.cpp
+    file_digest_test.cpp
     timer_test.cpp
     tile_grid_test.cpp
     chip_file_test.cpp

@@ -62,12 +62,14 @@ tessera_add_plugin(gdal
   align_commands.cpp
   truth_commands.cpp
   pairs_commands.cpp
+  run_commands.cpp
   masks_commands.cpp
   export_commands.cpp
   eval_commands.cpp
   lidar_commands.cpp
   bench_dsm.cpp
 )
+target_compile_definitions(tessera_plugin_gdal PRIVATE TESSERA_VERSION="${PROJECT_VERSION}")
 target_link_libraries(tessera_plugin_gdal PRIVATE tessera::core tessera::raster tessera::stereo tessera::geometry
                                                   GDAL::GDAL opencv_core CLI11::CLI11 nlohmann_json::nlohmann_json)
 

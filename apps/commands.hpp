@@ -37,12 +37,6 @@ struct EngineFlags {
 };
 void add_engine_flags(CLI::App& cmd, EngineFlags& flags);
 
-// The process's peak resident set (getrusage ru_maxrss) and its resident set
-// now (/proc/self/statm; 0 where there is none), in MiB: what a command's
-// summary reports beside its budget.
-double peak_rss_mib();
-double current_rss_mib();
-
 // Adds to a command's JSON summary what the process measured: peak_rss_mb,
 // memory_budget_mb (--memory) and command_seconds (since `watch` started).
 void add_process_figures(nlohmann::json& summary, const EngineFlags& flags, const Stopwatch& watch);
@@ -100,6 +94,9 @@ void register_eval_commands(CLI::App& app);
 
 // tessera lidar: a LAS point cloud rasterized (lidar_commands.cpp)
 void register_lidar_commands(CLI::App& app);
+
+// tessera run: the whole pipeline on one AOI (run_commands.cpp)
+void register_run_commands(CLI::App& app);
 
 // tessera pairs: pair selection (pairs_commands.cpp)
 void register_pairs_commands(CLI::App& app);

@@ -25,19 +25,6 @@ StreamOptions EngineFlags::stream(bool uses_gdal) const {
   return so;
 }
 
-double peak_rss_mib() {
-  rusage usage{};
-  getrusage(RUSAGE_SELF, &usage);
-  return static_cast<double>(usage.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
-}
-
-double current_rss_mib() {
-  std::ifstream statm("/proc/self/statm");
-  long pages = 0, resident = 0;
-  if (!(statm >> pages >> resident)) return 0.0;
-  return static_cast<double>(resident) * static_cast<double>(sysconf(_SC_PAGESIZE)) / static_cast<double>(MiB);
-}
-
 void add_process_figures(nlohmann::json& summary, const EngineFlags& flags, const Stopwatch& watch) {
   summary["peak_rss_mb"] = peak_rss_mib();
   summary["memory_budget_mb"] = static_cast<double>(flags.memory_bytes()) / static_cast<double>(MiB);

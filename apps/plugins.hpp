@@ -50,7 +50,7 @@ struct PluginCommand {
 };
 
 // The top-level commands libtessera-gdal.so registers, as --help lists them.
-inline constexpr std::array<PluginCommand, 16> kGdalCommands{{
+inline constexpr std::array<PluginCommand, 17> kGdalCommands{{
     {"convert", "Convert a raster (GDAL formats, chips) to a chip or a GeoTIFF"},
     {"quicklook", "Write an 8-bit PNG preview of a raster band (+ a JSON legend)"},
     {"match", "Dense stereo matching of a rectified pair (float32 disparity, NaN invalid)"},
@@ -66,6 +66,7 @@ inline constexpr std::array<PluginCommand, 16> kGdalCommands{{
     {"export", "Write the benchmark dataset from rectified pairs and their ground truth"},
     {"eval", "Score matchers and submissions on a benchmark dataset (bad-1, bad-2, density, MAE)"},
     {"lidar", "Rasterize a LAS point cloud: the highest point per cell of a UTM grid"},
+    {"run", "The whole pipeline on one AOI configuration (resumable)"},
     {"demo", "The main job on a synthetic AOI: render, rectify, match, DSM, report"},
 }};
 // The bench kernels libtessera-gdal.so registers (sorted), for `bench --help`;

@@ -16,6 +16,7 @@ tessera_add_module(core SOURCES
   src/tile_store.cpp
   src/atomic_file.cpp
   src/file_digest.cpp
+  src/timer.cpp
 )
 target_link_libraries(tessera_core PUBLIC TBB::tbb Boost::boost PRIVATE PkgConfig::ZSTD)
 # TESSERA_SIMD=PORTABLE: no run-time SIMD dispatch anywhere (the clone

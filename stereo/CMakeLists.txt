@@ -12,11 +12,11 @@
 #   truth/     tessera::stereo_truth    ground-truth disparities from the aligned LiDAR,
 #                                       building masks in every view
 #   eval/      tessera::stereo_eval     disparity scores against ground truth
-#   prepare/   tessera::stereo_prepare  image metadata (.IMD); chips, reflectance,
-#                                       bundle adjustment to come
+#   prepare/   tessera::stereo_prepare  image metadata (.IMD), pair selection; chips,
+#                                       reflectance, bundle adjustment to come
 #   dataset/   tessera::stereo_dataset  the benchmark dataset's files and tables
-#
-# and pipeline/, the stage to come, with a README saying what lands there.
+#   pipeline/  tessera::stereo_pipeline `tessera run`: every stage from one AOI
+#                                       configuration, resumable
 # tessera::stereo links every stage, for programs that want them all. Stages
 # depend on core, raster and geometry; never on GDAL (rasters, metadata and
 # CRSs go through tessera::raster).
@@ -28,12 +28,13 @@ add_subdirectory(truth)
 add_subdirectory(eval)
 add_subdirectory(prepare)
 add_subdirectory(dataset)
+add_subdirectory(pipeline)
 
 add_library(tessera_stereo INTERFACE)
 add_library(tessera::stereo ALIAS tessera_stereo)
 set_target_properties(tessera_stereo PROPERTIES EXPORT_NAME stereo)
 target_link_libraries(tessera_stereo INTERFACE tessera::stereo_rectify tessera::stereo_match tessera::stereo_synth
                                                 tessera::stereo_dsm tessera::stereo_truth tessera::stereo_eval
-                                                tessera::stereo_prepare tessera::stereo_dataset)
+                                                tessera::stereo_prepare tessera::stereo_dataset tessera::stereo_pipeline)
 install(TARGETS tessera_stereo EXPORT TesseraTargets-stereo)
 install(EXPORT TesseraTargets-stereo NAMESPACE tessera:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/Tessera)

@@ -193,7 +193,7 @@ QuicklookSummary write_quicklook(const RasterSource& src, const fs::path& png_pa
 
   if (options.write_legend) {
     nlohmann::json legend = {
-        {"source", src.describe()},
+        {"source", options.source_name.empty() ? src.describe() : options.source_name},
         {"band", options.band},
         {"colormap", colormap_name(options.colormap)},
         {"low", summary.low},

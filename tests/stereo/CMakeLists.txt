@@ -26,4 +26,5 @@ tessera_add_test(ground_truth_tests
 # The benchmark's commands chained as a user runs them (needs the tessera command).
 if(TARGET tessera)
   add_test(NAME stereo_benchmark_cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/benchmark_cli_test.sh $<TARGET_FILE:tessera>)
+  add_test(NAME stereo_run_cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/run_cli_test.sh $<TARGET_FILE:tessera>)
 endif()

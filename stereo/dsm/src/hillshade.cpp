@@ -51,6 +51,7 @@ void write_hillshade_png(const RasterSource& heights, double dx, double dy, cons
   raster::QuicklookOptions q;
   q.low_value = 0;
   q.high_value = 1;
+  q.source_name = "hillshade of " + heights.describe();
   raster::write_quicklook(*chip, png, q);
 }
 

@@ -378,6 +378,7 @@ MatchSummary write_disparity(const RasterSource& left, const RasterSource& right
     q.colormap = raster::Colormap::Turbo;
     q.low_value = used.min;
     q.high_value = used.max;
+    q.source_name = outputs.disparity.string();
     raster::write_quicklook(*disparity, outputs.quicklook, q);
   }
   return s;

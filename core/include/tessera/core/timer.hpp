@@ -1,4 +1,4 @@
-// Stopwatch: the wall-clock time of a step, for the timings that summaries
+// Stopwatch, and the process's memory: the wall-clock time of a step, for the timings that summaries
 // report (DESIGN.md section 3: "returns a summary (counts, residuals,
 // timings)").
 //
@@ -28,5 +28,11 @@ class Stopwatch {
  private:
   Clock::time_point start_;
 };
+
+// The process's peak resident set (getrusage ru_maxrss) and its resident
+// set now (/proc/self/statm; 0 where there is none), in MiB: what a job's
+// summary reports beside its budget. Read-only: no side effects.
+double peak_rss_mib();
+double current_rss_mib();
 
 }  // namespace tessera

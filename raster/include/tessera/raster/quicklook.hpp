@@ -53,6 +53,7 @@ struct QuicklookOptions {
   std::array<std::uint8_t, 3> nan_color{255, 0, 255};  // RGB, colour maps only
   i64 max_size = 2048;            // longer side of the overview; 16 .. 65536
   bool write_legend = true;       // the "<out>.json" sidecar
+  std::string source_name;        // the legend's "source" (empty: the raster's describe())
   // Throws InputError naming the option, its value and what is allowed
   // ("quicklook option max_size = 8: must be in 16 .. 65536").
   void validate() const;

@@ -1,0 +1,625 @@
+#include "tessera/stereo/pipeline.hpp"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <ctime>
+#include <fstream>
+#include <iomanip>
+#include <map>
+#include <sstream>
+
+#include "stage_manifest.hpp"
+#include "tessera/core/atomic_file.hpp"
+#include "tessera/core/error.hpp"
+#include "tessera/core/timer.hpp"
+#include "tessera/raster/gdal_io.hpp"
+#include "tessera/raster/remap.hpp"
+#include "tessera/stereo/dataset.hpp"
+#include "tessera/stereo/dataset_eval.hpp"
+#include "tessera/stereo/hillshade.hpp"
+#include "tessera/stereo/rectified_pair.hpp"
+#include "tessera/stereo/truth_masks.hpp"
+
+namespace tessera::stereo {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using pipeline_detail::DigestCache;
+using pipeline_detail::FileRecord;
+using pipeline_detail::StageManifest;
+
+const std::vector<std::string>& pipeline_stages() {
+  static const std::vector<std::string> all = {"pairs", "rectify", "match",  "dsm",  "fuse",
+                                               "align", "truth",   "export", "eval", "report"};
+  return all;
+}
+
+namespace {
+
+// A selected pair as the later stages need it.
+struct PairJob {
+  std::string id;
+  const AoiImage* reference = nullptr;
+  const AoiImage* secondary = nullptr;
+  fs::path dir;  // pairs/<id>
+};
+
+std::string utc_now() {
+  const std::time_t t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  std::ostringstream s;
+  s << std::put_time(&tm, "%Y-%m-%dT%H:%M:%SZ");
+  return s.str();
+}
+
+// What one stage of one item needs from the runner.
+struct StageCall {
+  std::string stage, item;
+  int index = 0, count = 1;
+  json options;
+  std::vector<fs::path> inputs;
+  std::vector<fs::path> owned;  // files and folders the stage writes (removed before it runs)
+  // Runs the stage; returns its figures. Its outputs: every file of `owned`.
+  std::function<json()> body;
+};
+
+class Runner {
+ public:
+  Runner(const PipelineConfig& config, const PipelineOptions& options)
+      : config_(config), options_(options), out_(fs::absolute(options.out_dir)), digests_(out_) {
+    const auto& stages = pipeline_stages();
+    const auto position = [&](const std::string& name, int fallback) {
+      if (name.empty()) return fallback;
+      const auto it = std::find(stages.begin(), stages.end(), name);
+      if (it == stages.end()) {
+        std::ostringstream known;
+        for (const auto& s : stages) known << (known.tellp() ? ", " : "") << s;
+        fail_input("run: no stage '", name, "' (stages: ", known.str(), ")");
+      }
+      return int(it - stages.begin());
+    };
+    from_ = position(options.from, int(stages.size()));  // unset: nothing is forced
+    to_ = position(options.to, int(stages.size()) - 1);
+    if (!options.from.empty() && from_ > to_) fail_input("run: --from ", options.from, " comes after --to ", options.to);
+  }
+
+  PipelineSummary run() {
+    const Stopwatch watch;
+    check_inputs_exist();
+    fs::create_directories(out_ / "manifests");
+    pipeline_detail::remove_stale_temporaries(out_);
+    write_file_atomically(out_ / "config.json", config_.to_json().dump(2) + "\n");
+    log_.open(out_ / "log.jsonl", std::ios::app);
+    log({{"event", "run"}, {"config", config_.source.string()}, {"out", out_.string()}});
+
+    if (enabled("pairs")) stage_pairs();
+    const std::vector<PairJob> pairs = read_pairs();
+    if (enabled("rectify"))
+      for (std::size_t i = 0; i < pairs.size(); ++i) stage_rectify(pairs[i], int(i), int(pairs.size()));
+    if (enabled("match"))
+      for (std::size_t i = 0; i < pairs.size(); ++i) stage_match(pairs[i], int(i), int(pairs.size()));
+    if (enabled("dsm"))
+      for (std::size_t i = 0; i < pairs.size(); ++i) stage_dsm(pairs[i], int(i), int(pairs.size()));
+    if (enabled("fuse")) stage_fuse(pairs);
+    if (enabled("align")) stage_align();
+    if (enabled("truth"))
+      for (std::size_t i = 0; i < pairs.size(); ++i) stage_truth(pairs[i], int(i), int(pairs.size()));
+    if (enabled("export")) stage_export(pairs);
+    if (enabled("eval")) stage_eval();
+    if (enabled("report")) stage_report(pairs);
+
+    summary_.seconds = watch.seconds();
+    log({{"event", "end"}, {"ran", summary_.ran}, {"skipped", summary_.skipped}, {"seconds", summary_.seconds}});
+    return summary_;
+  }
+
+ private:
+  // Before anything is written: every file the configuration names.
+  void check_inputs_exist() const {
+    const auto check = [&](const fs::path& f, const std::string& key) {
+      if (!f.empty() && !fs::is_regular_file(f))
+        fail_input(config_.source.string(), ": ", key, ": ", f.string(), " does not exist (or is not a file)");
+    };
+    check(config_.lidar, "lidar");
+    check(config_.dem, "dem");
+    for (std::size_t i = 0; i < config_.images.size(); ++i) {
+      check(config_.images[i].image, "images[" + std::to_string(i) + "].image");
+      check(config_.images[i].imd, "images[" + std::to_string(i) + "].imd");
+    }
+  }
+
+  int index_of(const std::string& stage) const {
+    const auto& s = pipeline_stages();
+    return int(std::find(s.begin(), s.end(), stage) - s.begin());
+  }
+  bool enabled(const std::string& stage) const { return index_of(stage) <= to_; }
+
+  void log(json j) {
+    j["time"] = utc_now();
+    log_ << j.dump() << "\n" << std::flush;
+  }
+  void emit(const PipelineEvent& e) {
+    if (options_.on_event) options_.on_event(e);
+  }
+
+  fs::path manifest_path(const std::string& stage, const std::string& item) const {
+    return out_ / "manifests" / (item.empty() ? stage + ".json" : stage + "@" + item + ".json");
+  }
+
+  StreamOptions stream(const std::string& stage, const std::string& item, int index, int count) {
+    StreamOptions so = options_.stream;
+    so.progress = [this, stage, item, index, count](i64 done, i64 total) {
+      PipelineEvent e;
+      e.kind = PipelineEvent::Kind::Progress;
+      e.stage = stage, e.item = item, e.index = index, e.count = count;
+      e.tiles_done = done, e.tiles_total = total;
+      emit(e);
+    };
+    return so;
+  }
+
+  std::vector<FileRecord> records(const std::vector<fs::path>& files) {
+    std::vector<FileRecord> r;
+    for (const fs::path& f : files) r.push_back(digests_.record(f));
+    return r;
+  }
+
+  // The manifest of an up-to-date stage, or none.
+  std::optional<StageManifest> up_to_date(const StageCall& call) {
+    const fs::path path = manifest_path(call.stage, call.item);
+    if (!fs::exists(path)) return std::nullopt;
+    std::optional<StageManifest> m;
+    try {
+      std::ifstream in(path);
+      m = StageManifest::from_json(json::parse(in));
+    } catch (const json::exception&) {
+      return std::nullopt;
+    }
+    if (!m || m->tool_version != options_.tool_version || m->options != call.options) return std::nullopt;
+    std::vector<FileRecord> now;
+    for (const fs::path& f : call.inputs) {
+      if (!fs::exists(f)) return std::nullopt;
+      now.push_back(digests_.record(f));
+    }
+    if (now != m->inputs) return std::nullopt;
+    for (const FileRecord& r : m->outputs) {
+      const fs::path f = digests_.resolve(r.path);
+      if (!fs::exists(f) || !(digests_.record(f) == r)) return std::nullopt;
+    }
+    return m;
+  }
+
+  // Runs a stage unless it is up to date; returns its manifest.
+  StageManifest run_stage(StageCall call) {
+    PipelineEvent e;
+    e.stage = call.stage, e.item = call.item, e.index = call.index, e.count = call.count;
+    const bool forced = index_of(call.stage) >= from_;
+    if (auto m = up_to_date(call)) {
+      if (!forced) {
+        ++summary_.skipped;
+        e.kind = PipelineEvent::Kind::Skip;
+        e.seconds = m->seconds;
+        emit(e);
+        log({{"event", "skip"}, {"stage", call.stage}, {"item", call.item}});
+        return *m;
+      }
+    } else if (!options_.from.empty() && !forced) {
+      fail_input("run: stage ", label(call), " is not up to date, and --from ", options_.from,
+                 " comes after it: run from it (--from ", call.stage, ") or from an earlier stage");
+    }
+    const fs::path manifest = manifest_path(call.stage, call.item);
+    std::error_code ec;
+    fs::remove(manifest, ec);
+    for (const fs::path& p : call.owned) fs::remove_all(p, ec);
+    e.kind = PipelineEvent::Kind::Start;
+    emit(e);
+    log({{"event", "start"}, {"stage", call.stage}, {"item", call.item}});
+    for (const fs::path& f : call.inputs)
+      if (!fs::exists(f)) fail_input(label(call), ": input ", f.string(), " does not exist");
+
+    const Stopwatch watch;
+    StageManifest m;
+    m.stage = call.item.empty() ? call.stage : call.stage + "@" + call.item;
+    m.tool_version = options_.tool_version;
+    m.options = call.options;
+    m.inputs = records(call.inputs);
+    try {
+      m.summary = call.body();
+    } catch (const InputError& err) {
+      fail_input(label(call), ": ", err.message());
+    }
+    m.seconds = watch.seconds();
+    m.peak_rss_mib = peak_rss_mib();
+    std::vector<fs::path> outputs;
+    for (const fs::path& p : call.owned) {
+      if (fs::is_directory(p))
+        for (const fs::path& f : pipeline_detail::files_under(p)) outputs.push_back(f);
+      else if (fs::exists(p))
+        outputs.push_back(p);
+    }
+    m.outputs = records(outputs);
+    write_file_atomically(manifest, m.to_json().dump(2) + "\n");
+    ++summary_.ran;
+    e.kind = PipelineEvent::Kind::Done;
+    e.seconds = m.seconds;
+    emit(e);
+    log({{"event", "done"}, {"stage", call.stage}, {"item", call.item}, {"seconds", m.seconds},
+         {"peak_rss_mib", m.peak_rss_mib}});
+    return m;
+  }
+
+  static std::string label(const StageCall& c) { return c.item.empty() ? c.stage : c.stage + " " + c.item; }
+
+  json heights_options() const {
+    json j;
+    if (config_.height_range_m) j["height_range_m"] = {(*config_.height_range_m)[0], (*config_.height_range_m)[1]};
+    if (!config_.dem.empty()) j["dem"] = config_.dem.string();
+    return j;
+  }
+  std::pair<double, double> height_range() {
+    if (config_.height_range_m) return {(*config_.height_range_m)[0], (*config_.height_range_m)[1]};
+    if (!dem_range_) dem_range_ = dem_height_range(config_.dem, options_.stream);
+    return *dem_range_;
+  }
+  std::vector<fs::path> dem_inputs() const {
+    return config_.dem.empty() ? std::vector<fs::path>{} : std::vector<fs::path>{config_.dem};
+  }
+
+  // ---- the stages --------------------------------------------------------
+
+  void stage_pairs() {
+    StageCall c;
+    c.stage = "pairs";
+    c.options = {{"pairs", config_.stage_options("pairs")}, {"heights", heights_options()},
+                 {"aoi_lonlat", config_.aoi_lonlat}};
+    c.options["images"] = json::array();
+    for (const AoiImage& image : config_.images) {
+      c.options["images"].push_back({{"id", image.id}, {"image", image.image.string()}, {"imd", image.imd.string()}});
+      c.inputs.push_back(image.image);
+      if (!image.imd.empty()) c.inputs.push_back(image.imd);
+    }
+    for (const fs::path& d : dem_inputs()) c.inputs.push_back(d);
+    c.owned = {out_ / "pairs.json"};
+    c.body = [this] {
+      const auto [h_min, h_max] = height_range();
+      std::optional<GroundPoint> centre;
+      if (!config_.aoi_lonlat.empty()) {
+        GroundPoint g{0, 0, 0.5 * (h_min + h_max)};
+        for (const auto& p : config_.aoi_lonlat) g.lon += p[0], g.lat += p[1];
+        g.lon /= double(config_.aoi_lonlat.size());
+        g.lat /= double(config_.aoi_lonlat.size());
+        centre = g;
+      }
+      const PairSelection s = select_image_pairs(config_.images, centre, h_min, h_max, config_.pairs.selection);
+      json j = s.to_json(config_.pairs.selection);
+      if (config_.pairs.max_pairs > 0 && int(j["pairs"].size()) > config_.pairs.max_pairs) {
+        json kept = json::array();
+        for (int i = 0; i < config_.pairs.max_pairs; ++i) kept.push_back(j["pairs"][std::size_t(i)]);
+        for (std::size_t i = std::size_t(config_.pairs.max_pairs); i < j["pairs"].size(); ++i) {
+          json r = j["pairs"][i];
+          r["rejected"] = "beyond max_pairs = " + std::to_string(config_.pairs.max_pairs);
+          j["rejected_pairs"].push_back(r);
+        }
+        j["pairs"] = kept;
+      }
+      if (j["pairs"].empty()) fail_input("no pair passes the selection (pairs.json lists why each was rejected)");
+      write_file_atomically(out_ / "pairs.json", j.dump(2) + "\n");
+      return json{{"selected", j["pairs"].size()}, {"rejected", j["rejected_pairs"].size()},
+                  {"dropped_images", j["dropped_images"].size()}};
+    };
+    run_stage(std::move(c));
+  }
+
+  std::vector<PairJob> read_pairs() {
+    const fs::path path = out_ / "pairs.json";
+    if (!fs::exists(path)) fail_input(path.string(), " does not exist: run the pairs stage (without --from)");
+    const json j = read_json_file(path, " (the pairs stage writes it)");
+    std::map<std::string, const AoiImage*> by_id;
+    for (const AoiImage& image : config_.images) by_id[image.id] = &image;
+    std::vector<PairJob> pairs;
+    for (const json& p : j.at("pairs")) {
+      PairJob job;
+      job.id = p.at("id").get<std::string>();
+      const auto ref = by_id.find(p.at("reference").get<std::string>());
+      const auto sec = by_id.find(p.at("secondary").get<std::string>());
+      if (ref == by_id.end() || sec == by_id.end())
+        fail_input(path.string(), ": pair ", job.id, " names an image the configuration does not have");
+      job.reference = ref->second;
+      job.secondary = sec->second;
+      job.dir = out_ / "pairs" / job.id;
+      pairs.push_back(job);
+    }
+    return pairs;
+  }
+
+  static std::vector<fs::path> rect_files(const PairJob& p) {
+    std::vector<fs::path> files;
+    for (const char* f : {"pair.json", "tiles.json", "ref_rect.tif", "sec_rect.tif", "ref_map.tif", "sec_map.tif",
+                          "ref_invmap.tif", "sec_invmap.tif"})
+      files.push_back(p.dir / "rect" / f);
+    return files;
+  }
+
+  void stage_rectify(const PairJob& p, int index, int count) {
+    StageCall c;
+    c.stage = "rectify", c.item = p.id, c.index = index, c.count = count;
+    c.options = {{"rectify", config_.stage_options("rectify")}, {"heights", heights_options()},
+                 {"reference", p.reference->image.string()}, {"secondary", p.secondary->image.string()}};
+    c.inputs = {p.reference->image, p.secondary->image};
+    for (const fs::path& d : dem_inputs()) c.inputs.push_back(d);
+    c.owned = {p.dir / "rect"};
+    c.body = [this, p, index, count] {
+      RectifyOptions o;
+      o.tile = config_.rectify.tile;
+      o.overlap = config_.rectify.overlap;
+      o.min_matches = config_.rectify.min_matches;
+      o.interpolation = raster::parse_interpolation(config_.rectify.interpolation);
+      std::tie(o.height_min, o.height_max) = height_range();
+      if (!config_.dem.empty()) {
+        o.dem = config_.dem;
+        o.dem_margin_m = config_.rectify.dem_margin_m;
+        o.height_min -= o.dem_margin_m;
+        o.height_max += o.dem_margin_m;
+      }
+      o.stream = stream("rectify", p.id, index, count);
+      auto ref_pixels = raster::GdalSource::open(p.reference->image);
+      auto sec_pixels = raster::GdalSource::open(p.secondary->image);
+      const StereoImage ref{ref_pixels.get(), geometry::read_rpc(p.reference->image), p.reference->image.string()};
+      const StereoImage sec{sec_pixels.get(), geometry::read_rpc(p.secondary->image), p.secondary->image.string()};
+      const RectifySummary s = rectify_pair(ref, sec, o, p.dir / "rect");
+      const RectificationEvaluation& ev = s.evaluation;
+      return json{{"width", s.plan.width},
+                  {"height", s.plan.height},
+                  {"disparity_range", {s.plan.disparity_min, s.plan.disparity_max}},
+                  {"rectification_error_px",
+                   {{"points", ev.points}, {"mean", ev.mean_dy}, {"median", ev.median_dy}, {"max", ev.max_dy}}}};
+    };
+    run_stage(std::move(c));
+  }
+
+  void stage_match(const PairJob& p, int index, int count) {
+    StageCall c;
+    c.stage = "match", c.item = p.id, c.index = index, c.count = count;
+    c.options = {{"match", config_.stage_options("match")}};
+    c.inputs = {p.dir / "rect" / "ref_rect.tif", p.dir / "rect" / "sec_rect.tif", p.dir / "rect" / "tiles.json"};
+    c.owned = {p.dir / "disparity.tif", p.dir / "disparity.png", p.dir / "disparity.png.json"};
+    c.body = [this, p, index, count] {
+      MatcherOptions o;
+      o.algo = parse_matcher_algo(config_.match.algo);
+      o.range_margin = config_.match.range_margin;
+      PlanRangeOptions pro;
+      pro.source = parse_range_source(config_.match.range_source);
+      o.ranges = read_plan_disparity_ranges(p.dir / "rect" / "tiles.json", pro);
+      const DisparityRange all = o.ranges.overall();
+      o.dmin = all.min;
+      o.dmax = all.max;
+      o.sgm.paths = config_.match.paths;
+      o.sgm.cost = parse_sgm_cost(config_.match.cost);
+      o.sgm.lr_max_diff = config_.match.lr_check;
+      o.opencv.lr_max_diff = config_.match.lr_check < 0 ? -1 : int(std::lround(config_.match.lr_check));
+      StreamOptions so = stream("match", p.id, index, count);
+      so.tile_width = so.tile_height = config_.match.tile;
+      const auto left = raster::open_raster(p.dir / "rect" / "ref_rect.tif");
+      const auto right = raster::open_raster(p.dir / "rect" / "sec_rect.tif");
+      const MatchSummary s = write_disparity(*left, *right, {p.dir / "disparity.tif", {}, p.dir / "disparity.png"}, o, so);
+      return json{{"valid", s.valid},
+                  {"density", s.width * s.height > 0 ? double(s.valid) / double(s.width * s.height) : 0.0},
+                  {"disparities_widest_tile", s.disparities},
+                  {"mde_per_s", s.mde_per_s()}};
+    };
+    run_stage(std::move(c));
+  }
+
+  void stage_dsm(const PairJob& p, int index, int count) {
+    StageCall c;
+    c.stage = "dsm", c.item = p.id, c.index = index, c.count = count;
+    c.options = {{"dsm", config_.stage_options("dsm")}};
+    c.inputs = rect_files(p);
+    c.inputs.push_back(p.dir / "disparity.tif");
+    c.owned = {p.dir / "dsm.tif", p.dir / "dsm.json"};
+    c.body = [this, p, index, count] {
+      PairwiseDsmOptions o;
+      o.stream = stream("dsm", p.id, index, count);
+      o.gsd_m = config_.dsm.gsd_m;
+      o.statistic = parse_cell_statistic(config_.dsm.statistic);
+      o.max_residual_px = config_.dsm.max_residual_px;
+      o.height_margin_m = config_.dsm.height_margin_m;
+      const RectifiedPair pair = read_rectified_pair(p.dir / "rect");
+      const PairwiseDsmSummary s = write_pairwise_dsm(pair, p.dir / "disparity.tif", p.dir / "dsm.tif", {}, o);
+      const json j = s.to_json();
+      json out = json::object();
+      for (const char* key : {"points", "cells", "grid"})
+        if (j.contains(key)) out[key] = j[key];
+      return out;
+    };
+    run_stage(std::move(c));
+  }
+
+  void stage_fuse(const std::vector<PairJob>& pairs) {
+    StageCall c;
+    c.stage = "fuse";
+    c.options = {{"fuse", config_.stage_options("fuse")}};
+    for (const PairJob& p : pairs) c.inputs.push_back(p.dir / "dsm.tif");
+    c.owned = {out_ / "fused"};
+    c.body = [this, inputs = c.inputs] {
+      FuseOptions o;
+      o.stream = stream("fuse", "", 0, 1);
+      o.min_count = config_.fuse.min_count;
+      const fs::path dir = out_ / "fused";
+      const FuseSummary s = write_fused_dsm(inputs, dir / "dsm.tif", dir / "counts.tif", dir / "nmad.tif", o);
+      const auto fused = raster::GdalSource::open(dir / "dsm.tif");
+      write_hillshade_png(*fused, s.grid.dx, s.grid.dy, dir / "hillshade.png", o.stream);
+      return json{{"inputs", inputs.size()}, {"grid", {{"width", s.grid.width}, {"height", s.grid.height}}}};
+    };
+    run_stage(std::move(c));
+  }
+
+  void stage_align() {
+    StageCall c;
+    c.stage = "align";
+    c.options = {{"align", config_.stage_options("align")}};
+    c.inputs = {config_.lidar, out_ / "fused" / "dsm.tif"};
+    c.owned = {out_ / "aligned"};
+    c.body = [this] {
+      AlignOptions o;
+      o.max_shift_m = config_.align.max_shift_m;
+      o.clip_m = config_.align.clip_m;
+      o.cells = parse_align_cells(config_.align.cells);
+      o.buildings.min_height_m = config_.align.min_height_m;
+      o.buildings.max_building_m = config_.align.max_building_m;
+      o.stream = stream("align", "", 0, 1);
+      const AlignSummary s = write_aligned_lidar(config_.lidar, out_ / "fused" / "dsm.tif", out_ / "aligned" / "lidar.tif", o);
+      return s.to_json();
+    };
+    run_stage(std::move(c));
+  }
+
+  void stage_truth(const PairJob& p, int index, int count) {
+    StageCall c;
+    c.stage = "truth", c.item = p.id, c.index = index, c.count = count;
+    c.options = {{"ground_truth", config_.stage_options("ground_truth")}, {"masks", config_.stage_options("masks")}};
+    c.inputs = rect_files(p);
+    c.inputs.push_back(out_ / "aligned" / "lidar.tif");
+    c.owned = {p.dir / "truth"};
+    c.body = [this, p, index, count] {
+      const RectifiedPair pair = read_rectified_pair(p.dir / "rect");
+      const fs::path lidar = out_ / "aligned" / "lidar.tif";
+      GroundTruthOptions o;
+      o.lrrl_threshold_px = config_.ground_truth.lrrl_threshold_px;
+      o.gaps.max_gap_cells = config_.ground_truth.max_gap_cells;
+      o.stream = stream("truth", p.id, index, count);
+      const GroundTruthSummary t = write_ground_truth(pair, lidar, p.dir / "truth", o);
+      MaskOptions mo;
+      mo.buildings.min_height_m = config_.masks.min_height_m;
+      mo.buildings.max_building_m = config_.masks.max_building_m;
+      mo.gaps = o.gaps;
+      mo.stream = o.stream;
+      const MaskSummary m = write_masks(pair, lidar, p.dir / "truth", mo);
+      const json tj = t.to_json();
+      return json{{"reference", tj.contains("reference") ? tj["reference"] : json(nullptr)},
+                  {"ref_building_fraction",
+                   m.ref_pixels > 0 ? double(m.ref_buildings) / double(m.ref_pixels) : 0.0}};
+    };
+    run_stage(std::move(c));
+  }
+
+  void stage_export(const std::vector<PairJob>& pairs) {
+    StageCall c;
+    c.stage = "export";
+    c.options = {{"export", config_.stage_options("export")}};
+    std::vector<DatasetPair> dataset;
+    for (const PairJob& p : pairs) {
+      for (const fs::path& f : rect_files(p)) c.inputs.push_back(f);
+      for (const fs::path& f : pipeline_detail::files_under(p.dir / "truth")) c.inputs.push_back(f);
+      dataset.push_back({p.dir / "rect", p.dir / "truth"});
+    }
+    c.owned = {out_ / "dataset"};
+    c.body = [this, dataset] {
+      DatasetOptions o;
+      o.kitti_png = config_.export_.kitti;
+      const DatasetSummary s = export_dataset(dataset, out_ / "dataset", o);
+      return json{{"pairs", s.pair_ids}};
+    };
+    run_stage(std::move(c));
+  }
+
+  void stage_eval() {
+    StageCall c;
+    c.stage = "eval";
+    c.options = {{"eval", config_.stage_options("eval")}};
+    c.inputs = pipeline_detail::files_under(out_ / "dataset");
+    c.owned = {out_ / "eval"};
+    c.body = [this] {
+      DatasetEvalOptions o;
+      o.matchers = config_.eval.matchers;
+      o.stream = stream("eval", "", 0, 1);
+      const DatasetEvalSummary s = evaluate_dataset(out_ / "dataset", out_ / "eval", o);
+      json j = json::object();
+      if (s.report.contains("by_time_difference")) j["by_time_difference"] = s.report["by_time_difference"];
+      return j;
+    };
+    run_stage(std::move(c));
+  }
+
+  // summary.json from the manifests (every stage's figures, time, memory).
+  void stage_report(const std::vector<PairJob>& pairs) {
+    StageCall c;
+    c.stage = "report";
+    c.options = json::object();
+    std::vector<fs::path> manifests;
+    for (const std::string& stage : pipeline_stages()) {
+      if (stage == "report") continue;
+      const bool per_pair = stage == "rectify" || stage == "match" || stage == "dsm" || stage == "truth";
+      if (per_pair)
+        for (const PairJob& p : pairs) manifests.push_back(manifest_path(stage, p.id));
+      else
+        manifests.push_back(manifest_path(stage, ""));
+    }
+    c.inputs = manifests;
+    for (const fs::path& f : {out_ / "pairs.json", out_ / "eval" / "eval.json"}) c.inputs.push_back(f);
+    c.owned = {out_ / "summary.json"};
+    c.body = [this, manifests] {
+      json stages = json::object();
+      json per_pair = json::object();
+      double total = 0, peak = 0;
+      for (const fs::path& path : manifests) {
+        std::ifstream in(path);
+        const auto m = StageManifest::from_json(json::parse(in));
+        if (!m) fail_input(path.string(), ": not a stage manifest");
+        const auto at = m->stage.find('@');
+        const std::string stage = m->stage.substr(0, at);
+        json& s = stages[stage];
+        if (s.is_null()) s = {{"seconds", 0.0}, {"peak_rss_mib", 0.0}, {"items", 0}};
+        s["seconds"] = s["seconds"].get<double>() + m->seconds;
+        s["peak_rss_mib"] = std::max(s["peak_rss_mib"].get<double>(), m->peak_rss_mib);
+        s["items"] = s["items"].get<int>() + 1;
+        total += m->seconds;
+        peak = std::max(peak, m->peak_rss_mib);
+        if (at != std::string::npos)
+          per_pair[m->stage.substr(at + 1)][stage] = m->summary;
+        else
+          s["summary"] = m->summary;
+      }
+      const json pairs = read_json_file(out_ / "pairs.json", "");
+      const json eval = read_json_file(out_ / "eval" / "eval.json", "");
+      json report = {{"name", config_.name},
+                     {"config", config_.source.string()},
+                     {"pairs", pairs["pairs"]},
+                     {"rejected_pairs", pairs["rejected_pairs"].size()},
+                     {"images", pairs["images"]},
+                     {"stages", stages},
+                     {"per_pair", per_pair},
+                     {"evaluation", eval},
+                     {"stage_seconds_total", total},
+                     {"peak_rss_mib", peak},
+                     {"memory_budget_mib", double(options_.stream.memory_budget) / double(1 << 20)}};
+      write_file_atomically(out_ / "summary.json", report.dump(2) + "\n");
+      summary_.report = report;
+      return json{{"stages", stages.size()}};
+    };
+    const StageManifest m = run_stage(std::move(c));
+    if (summary_.report.is_null()) summary_.report = read_json_file(out_ / "summary.json", "");
+    (void)m;
+  }
+
+  const PipelineConfig& config_;
+  const PipelineOptions& options_;
+  fs::path out_;
+  DigestCache digests_;
+  int from_ = 0, to_ = 0;  // the first stage forced to run (past the last: none), the last stage run
+  std::optional<std::pair<double, double>> dem_range_;
+  std::ofstream log_;
+  PipelineSummary summary_;
+};
+
+}  // namespace
+
+PipelineSummary run_pipeline(const PipelineConfig& config, const PipelineOptions& options) {
+  if (options.out_dir.empty()) fail_input("run: the output folder must not be empty");
+  return Runner(config, options).run();
+}
+
+}  // namespace tessera::stereo

@@ -1,0 +1,142 @@
+#!/usr/bin/env bash
+# tessera run on a small synthetic AOI (4 images, 6 pairs):
+#  * the aoi.json tessera synth writes runs as is, end to end, with every
+#    stage's files, and a rerun skips every stage;
+#  * killed with SIGKILL mid-stage at three points (a rectification, a
+#    ground truth, the export) and rerun each time, the run ends with the
+#    files of an uninterrupted run, byte for byte (JSON figures that are
+#    timings or memory aside; both runs ran in the same folder, since some
+#    files record their absolute paths);
+#  * --from reruns the stages from there; --to stops; --print-config writes
+#    every option; an unknown key, a bad value and a missing LiDAR are errors
+#    naming the key or the file.
+#   run_cli_test.sh TESSERA_BINARY
+set -euo pipefail
+bin="$1"
+work="$(mktemp -d "${TMPDIR:-/tmp}/tessera-run-cli.XXXXXX")"
+trap 'kill -9 $(jobs -p) 2>/dev/null || true; rm -rf "$work"' EXIT
+fail() { echo "FAIL: $*" >&2; exit 1; }
+cd "$work"
+
+"$bin" synth --out aoi --size 256 --images 4 --seed 7 --threads 2 > /dev/null
+
+# The reference: one uninterrupted run, moved aside.
+"$bin" run aoi/aoi.json --out run --threads 2 --quiet > first.json
+python3 - first.json <<'PY' || fail "the first run's summary line"
+import json, sys
+j = json.load(open(sys.argv[1]))
+assert j["ran"] == 30 and j["skipped"] == 0 and j["pairs"] == 6, j
+PY
+for f in pairs.json config.json log.jsonl summary.json fused/dsm.tif fused/hillshade.png aligned/lidar.tif \
+         pairs/synth_01_synth_02/rect/pair.json pairs/synth_01_synth_02/disparity.tif pairs/synth_01_synth_02/dsm.tif \
+         pairs/synth_01_synth_02/truth/disp_ref.tif pairs/synth_01_synth_02/truth/mask_ref.tif \
+         dataset/pairs.csv dataset/synth_01_synth_02/meta.json eval/eval.json eval/figure10.svg; do
+  [ -f "run/$f" ] || fail "tessera run wrote no $f"
+done
+python3 - run/summary.json <<'PY' || fail "summary.json"
+import json, sys
+j = json.load(open(sys.argv[1]))
+assert len(j["pairs"]) == 6, len(j["pairs"])
+for stage in ("pairs", "rectify", "match", "dsm", "fuse", "align", "truth", "export", "eval"):
+    s = j["stages"][stage]
+    assert s["seconds"] > 0 and s["peak_rss_mib"] > 0, (stage, s)
+assert j["stages"]["rectify"]["items"] == 6
+align = j["stages"]["align"]["summary"]
+assert align["after"]["median_abs_m"] < align["before"]["median_abs_m"], align
+for pair, figures in j["per_pair"].items():
+    assert figures["rectify"]["rectification_error_px"]["points"] > 1000, (pair, figures["rectify"])
+    assert figures["truth"]["reference"]["truths"] > 10000, (pair, figures["truth"])
+    assert 0.15 < figures["match"]["density"] <= 1, (pair, figures["match"])  # of the whole rectified frame
+rows = [r for r in j["evaluation"]["per_pair"] if r["matcher"] == "sgm"]
+assert len(rows) == 6 and all(0 < r["all"]["bad1"] < 1 for r in rows), rows
+PY
+"$bin" run aoi/aoi.json --out run --threads 2 --quiet > again.json
+python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 0 and j["skipped"] == 30, j' again.json ||
+  fail "a rerun of a complete run redid stages: $(cat again.json)"
+mv run reference
+
+# Killed mid-stage three times, resumed each time.
+kill_during() {  # STAGE ITEM_PATTERN: start a run, SIGKILL it once that item has started
+  "$bin" run aoi/aoi.json --out run --threads 2 --quiet > /dev/null 2>&1 &
+  local pid=$! waited=0
+  until grep -q "\"event\":\"start\",\"item\":\"$2\",\"stage\":\"$1\"" run/log.jsonl 2>/dev/null; do
+    sleep 0.05
+    waited=$((waited + 1))
+    kill -0 "$pid" 2>/dev/null || fail "the run ended before $1 $2 started"
+    [ "$waited" -lt 2400 ] || fail "$1 $2 did not start within 2 minutes"
+  done
+  sleep 0.15
+  kill -9 "$pid" 2>/dev/null || true
+  wait "$pid" 2>/dev/null || true
+}
+kill_during rectify synth_02_synth_03
+kill_during truth synth_01_synth_02
+kill_during export ""
+"$bin" run aoi/aoi.json --out run --threads 2 --quiet > resumed.json
+python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert 0 < j["ran"] < 30 and j["skipped"] > 0, j' resumed.json ||
+  fail "the resumed run: $(cat resumed.json)"
+ls run/manifests | grep -q partial && fail "a temporary file survived in run/manifests"
+python3 - reference run <<'PY' || fail "the resumed run's files differ from an uninterrupted run's"
+import json, os, re, sys
+a, b = sys.argv[1], sys.argv[2]
+def files(root):
+    out = set()
+    for d, _, names in os.walk(root):
+        for n in names:
+            rel = os.path.relpath(os.path.join(d, n), root)
+            if rel.startswith("manifests/") or rel == "log.jsonl":
+                continue
+            out.add(rel)
+    return out
+timing = re.compile(r"seconds|per_s$|per_second|rss|^time$|^stream$|_pass$")  # timings, memory, stream lines
+def strip(v):
+    if isinstance(v, dict):
+        return {k: strip(x) for k, x in v.items() if not timing.search(k)}
+    if isinstance(v, list):
+        return [strip(x) for x in v]
+    return v
+fa, fb = files(a), files(b)
+assert fa == fb, ("only in one:", sorted(fa ^ fb))
+assert any(re.search(r"\.partial-\d+$", f) for f in fa) is False
+bad = []
+for rel in sorted(fa):
+    pa, pb = os.path.join(a, rel), os.path.join(b, rel)
+    if rel.endswith(".json"):
+        if strip(json.load(open(pa))) != strip(json.load(open(pb))):
+            bad.append(rel)
+    elif open(pa, "rb").read() != open(pb, "rb").read():
+        bad.append(rel)
+assert not bad, bad
+print(len(fa), "files identical")
+PY
+
+# --from and --to.
+"$bin" run aoi/aoi.json --out run --threads 2 --quiet --from truth --to export > from.json
+python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 7 and j["skipped"] == 21, j' from.json ||
+  fail "--from truth --to export: $(cat from.json)"
+
+# The resolved configuration, and errors.
+"$bin" run aoi/aoi.json --print-config > resolved.json
+python3 - resolved.json <<'PY' || fail "--print-config"
+import json, os, sys
+j = json.load(open(sys.argv[1]))
+assert os.path.isabs(j["lidar"]) and j["match"]["paths"] == 8 and j["rectify"]["tile"] == 500, j
+assert len(j["images"]) == 4 and j["pairs"]["intersection_max_deg"] == 45
+PY
+python3 - aoi/aoi.json aoi/bad_key.json aoi/bad_value.json aoi/no_lidar.json <<'PY'
+import json, sys
+j = json.load(open(sys.argv[1]))
+k = dict(j, rectify={"tiel": 300})
+json.dump(k, open(sys.argv[2], "w"))
+v = dict(j, match={"paths": 6})
+json.dump(v, open(sys.argv[3], "w"))
+m = dict(j, lidar="missing_lidar.tif")
+json.dump(m, open(sys.argv[4], "w"))
+PY
+if "$bin" run aoi/bad_key.json --out x 2> err.txt; then fail "an unknown key was accepted"; fi
+grep -q "unknown key 'rectify.tiel'" err.txt || fail "unknown key message: $(cat err.txt)"
+if "$bin" run aoi/bad_value.json --out x 2> err.txt; then fail "match.paths = 6 was accepted"; fi
+grep -q "match.paths" err.txt || fail "bad value message: $(cat err.txt)"
+if "$bin" run aoi/no_lidar.json --out x2 --quiet --to align 2> err.txt; then fail "a missing LiDAR was accepted"; fi
+grep -q "missing_lidar.tif" err.txt || fail "missing LiDAR message: $(cat err.txt)"
+echo "tessera run: ok"

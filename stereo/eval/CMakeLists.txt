@@ -3,12 +3,14 @@
 # density, MAE, overall and inside the building mask; the paper's
 # time-difference bins; dataset_eval.hpp: matchers and submissions scored on a
 # tessera export dataset, by pair and by time-difference bin; tie_points.hpp:
-# the ground truth against annotated tie points).
+# the ground truth against annotated tie points; exact_truth.hpp: against a
+# synthetic AOI's exact correspondences).
 tessera_add_module(stereo_eval SOURCES
   src/disparity_scores.cpp
   src/dataset_eval.cpp
   src/tie_points.cpp
+  src/exact_truth.cpp
 )
 target_link_libraries(tessera_stereo_eval
-  PUBLIC tessera::core nlohmann_json::nlohmann_json
+  PUBLIC tessera::core tessera::geometry tessera::stereo_rectify nlohmann_json::nlohmann_json
   PRIVATE tessera::raster tessera::stereo_match tessera::stereo_rectify)

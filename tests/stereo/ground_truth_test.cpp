@@ -33,6 +33,7 @@
 #include "tessera/stereo/dataset.hpp"
 #include "tessera/stereo/dataset_eval.hpp"
 #include "tessera/stereo/disparity_scores.hpp"
+#include "tessera/stereo/exact_truth.hpp"
 #include "tessera/stereo/ground_truth.hpp"
 #include "tessera/stereo/matcher.hpp"
 #include "tessera/stereo/rectify.hpp"
@@ -125,65 +126,14 @@ struct Points {
   }
 };
 
-// |D_b - D_exact| over the rectified reference's pixels where the exact
-// correspondence exists and is seen by both images (the secondary's own
-// surface point there is the same point, within 0.1 m), split by the truth
-// labels (roofs: building cells).
-struct ExactComparison {
-  std::vector<double> all, roofs;
-  i64 exact = 0;          // pixels with an exact, non-occluded correspondence
-  i64 with_truth = 0;     // ... of which D_b has a value
-  double median() const { return quantile(all, 0.5); }
-  double within(double px) const {
-    return static_cast<double>(std::count_if(all.begin(), all.end(), [&](double d) { return d <= px; })) /
-           static_cast<double>(exact);
-  }
-  static double quantile(std::vector<double> v, double q) {
-    if (v.empty()) return NAN;
-    const auto k = static_cast<std::size_t>(q * static_cast<double>(v.size() - 1));
-    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-    return v[k];
-  }
-  static double mean(const std::vector<double>& v) {
-    double s = 0;
-    for (const double d : v) s += d;
-    return v.empty() ? NAN : s / static_cast<double>(v.size());
-  }
-};
-
-ExactComparison compare_with_exact(const TruthAoi& t, const fs::path& disp_ref_path) {
-  const RectifiedPair pair = read_rectified_pair(t.rect);
-  const Points ref_points(t.aoi / "truth" / "points_synth_01.tif"), sec_points(t.aoi / "truth" / "points_synth_02.tif");
-  const geometry::RpcModel sec_rpc = true_rpc(t.truth, 1);
-  const Image<float> mx = raster::read_image<float>(pair.ref_map(), 0), my = raster::read_image<float>(pair.ref_map(), 1);
-  const Image<float> ix = raster::read_image<float>(pair.sec_invmap(), 0), iy = raster::read_image<float>(pair.sec_invmap(), 1);
-  const Image<float> d = raster::read_image<float>(disp_ref_path);
-  const geometry::DsmGrid label_grid = geometry::read_dsm_grid(t.aoi / "truth" / "labels.tif");
-  const Image<float> labels = raster::read_image<float>(t.aoi / "truth" / "labels.tif");
-  const geometry::UtmProjection utm(label_grid.zone);
-  ExactComparison c;
-  for (i64 y = 0; y < d.height(); ++y)
-    for (i64 x = 0; x < d.width(); ++x) {
-      Eigen::Vector3d p;
-      if (!ref_points.at(mx(x, y), my(x, y), p)) continue;
-      const Eigen::Vector2d ll = utm.to_geodetic(p.x(), p.y());
-      const Eigen::Vector2d q_image = sec_rpc.project(ll.x(), ll.y(), p.z());
-      Eigen::Vector3d seen;
-      if (!sec_points.at(q_image.x(), q_image.y(), seen) || (seen - p).norm() > 0.1) continue;  // occluded or off
-      const auto q = raster::sample_map_bilinear(ix.cview(), iy.cview(), q_image.x(), q_image.y());
-      if (!std::isfinite(q[0])) continue;
-      ++c.exact;
-      const double exact = q[0] - static_cast<double>(x);
-      if (!std::isfinite(d(x, y))) continue;
-      ++c.with_truth;
-      const double err = std::abs(d(x, y) - exact);
-      c.all.push_back(err);
-      const Eigen::Vector2d cell = label_grid.cell_of(p.x(), p.y());
-      const i64 ci = std::lround(cell.x()), cj = std::lround(cell.y());
-      if (labels.rect().contains(ci, cj) && labels(ci, cj) == kLabelBuilding) c.roofs.push_back(err);
-    }
-  // Holes count as errors in the share within 1 px: D_b missing where the exact truth exists.
-  return c;
+// |D_b - D_exact| against the renderer's exact correspondences
+// (exact_truth.hpp), with the roofs from the truth labels.
+ExactTruthComparison compare_with_exact(const TruthAoi& t, const fs::path& disp_ref_path) {
+  ExactTruthOptions o;
+  o.labels = t.aoi / "truth" / "labels.tif";
+  return compare_with_exact_truth(read_rectified_pair(t.rect), disp_ref_path, t.aoi / "truth" / "points_synth_01.tif",
+                                  t.aoi / "truth" / "points_synth_02.tif", true_rpc(t.truth, 1),
+                                  t.truth["utm_epsg"].get<int>(), o);
 }
 
 GroundTruthOptions options(i64 tile) {
@@ -193,26 +143,26 @@ GroundTruthOptions options(i64 tile) {
   return o;
 }
 
-void print(const char* what, const GroundTruthSummary& s, const ExactComparison& c) {
+void print(const char* what, const GroundTruthSummary& s, const ExactTruthComparison& c) {
   std::printf("%s: %s\n", what, s.brief().c_str());
   std::printf("  vs exact: %lld exact non-occluded pixels, %lld with D_b; median |err| %.4f px, p95 %.4f, "
               "roofs mean %.4f (%zu px), within 1 px %.2f%% (holes as errors), chord error %.1e m\n",
-              static_cast<long long>(c.exact), static_cast<long long>(c.with_truth), c.median(),
-              ExactComparison::quantile(c.all, 0.95), ExactComparison::mean(c.roofs), c.roofs.size(),
-              100.0 * c.within(1.0), std::max(s.ref.max_chord_error_m, s.sec.max_chord_error_m));
+              static_cast<long long>(c.exact), static_cast<long long>(c.with_truth), c.median_abs_px, c.p95_abs_px,
+              c.roofs_mean_abs_px, static_cast<std::size_t>(c.roofs), 100.0 * c.share_within_one(),
+              std::max(s.ref.max_chord_error_m, s.sec.max_chord_error_m));
 }
 
 TEST(GroundTruth, FromTheTrueDsmItIsTheExactCorrespondence) {
   const TruthAoi& t = truth_aoi();
   const fs::path out = t.dir / "from_true_dsm";
   const GroundTruthSummary s = write_ground_truth(read_rectified_pair(t.rect), t.aoi / "truth" / "dsm.tif", out, options(500));
-  const ExactComparison c = compare_with_exact(t, out / "disp_ref.tif");
+  const ExactTruthComparison c = compare_with_exact(t, out / "disp_ref.tif");
   print("true DSM", s, c);
   // Where the exact correspondence is seen by both images the truth is it
   // (to the RPC fit and the bisection); holes only at surface edges.
-  EXPECT_LT(c.median(), 0.001);
-  EXPECT_LT(ExactComparison::quantile(c.all, 0.95), 0.01);
-  EXPECT_GT(c.within(1.0), 0.995);
+  EXPECT_LT(c.median_abs_px, 0.001);
+  EXPECT_LT(c.p95_abs_px, 0.01);
+  EXPECT_GT(c.share_within_one(), 0.995);
   EXPECT_LT(std::max(s.ref.max_chord_error_m, s.sec.max_chord_error_m), 0.001);
   // The LRRL check removes what one view sees and the other does not: this
   // pair's parallax (about 2.4 px per metre of height) hides a lot behind 30 m buildings.
@@ -227,12 +177,12 @@ TEST(GroundTruth, FromTheAlignedLidarItMeetsTheTargets) {
   const TruthAoi& t = truth_aoi();
   const fs::path out = t.dir / "from_lidar";
   const GroundTruthSummary s = write_ground_truth(read_rectified_pair(t.rect), t.aligned, out, options(500));
-  const ExactComparison c = compare_with_exact(t, out / "disp_ref.tif");
+  const ExactTruthComparison c = compare_with_exact(t, out / "disp_ref.tif");
   print("aligned LiDAR", s, c);
-  EXPECT_LT(c.median(), 0.1);
-  EXPECT_LT(ExactComparison::mean(c.roofs), 0.2);
-  EXPECT_GT(c.roofs.size(), 10000u);
-  EXPECT_GT(c.within(1.0), 0.95);
+  EXPECT_LT(c.median_abs_px, 0.1);
+  EXPECT_LT(c.roofs_mean_abs_px, 0.2);
+  EXPECT_GT(c.roofs, 10000);
+  EXPECT_GT(c.share_within_one(), 0.95);
   EXPECT_GT(s.lidar_cells_filled, 0);  // the water gaps
 
   // The same truth in tiles of 128: the same bits in every raster.

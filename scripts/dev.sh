@@ -16,10 +16,12 @@ cd "$here"
 packages=(cmake g++ make pkg-config libgdal-dev gdal-bin libeigen3-dev libopencv-dev libceres-dev
           libtbb-dev libboost-dev libzstd-dev libgtest-dev libbenchmark-dev libcli11-dev
           nlohmann-json3-dev libvips-tools python3-gdal time)
+# Only the tests need these: the report of `tessera run` is rendered in headless Chromium.
+test_packages=(chromium)
 
-install_missing() {
+install_missing() {  # [EXTRA_PACKAGES...]
   local missing=()
-  for p in "${packages[@]}"; do
+  for p in "${packages[@]}" "$@"; do
     if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
       missing+=("$p")
     fi
@@ -52,7 +54,7 @@ case "$cmd" in
     exec build/bin/tessera demo "$@"
     ;;
   test)
-    install_missing
+    install_missing "${test_packages[@]}"
     build
     ctest --preset release -j "$jobs" "$@"
     ;;

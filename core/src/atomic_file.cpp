@@ -78,4 +78,12 @@ void write_file_atomically(const fs::path& path, std::string_view bytes) {
   out.publish();
 }
 
+void copy_file_atomically(const fs::path& from, const fs::path& to) {
+  AtomicFile out(to);
+  std::error_code ec;
+  fs::copy_file(from, out.temporary(), fs::copy_options::overwrite_existing, ec);
+  if (ec) fail_input(to.string(), ": cannot copy '", from.string(), "' there: ", ec.message());
+  out.publish();
+}
+
 }  // namespace tessera

@@ -4,6 +4,7 @@
 tessera_add_module(stereo_pipeline SOURCES
   src/pipeline_config.cpp
   src/stage_manifest.cpp
+  src/report_html.cpp
   src/pipeline.cpp
 )
 target_link_libraries(tessera_stereo_pipeline

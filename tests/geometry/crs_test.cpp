@@ -164,7 +164,7 @@ TEST(Crs, RoundTripsOutToSixDegreesFromTheCentralMeridian) {
 TEST(Crs, LocalModelAgreesWithTheSeriesNearItsPoint) {
   // At the equator, mid latitudes and far north, on and 3 degrees off the
   // central meridian.
-  double worst_300 = 0, worst_1000 = 0;
+  double worst_300 = 0, worst_1000 = 0, inverse_300 = 0, inverse_1000 = 0;
   for (const double lat : {0.5, 30.32, 45.0, 71.0})
     for (const double dlon : {0.0, 3.0}) {
       const UtmZone zone = utm_zone_for(-81.0 + dlon, lat);
@@ -178,11 +178,19 @@ TEST(Crs, LocalModelAgreesWithTheSeriesNearItsPoint) {
           const double l = lon + r * std::cos(a) * deg_lon, p = lat + r * std::sin(a) * deg_lat;
           const double err = (model.to_grid(l, p) - utm.to_grid(l, p)).norm();
           (r < 500 ? worst_300 : worst_1000) = std::max(r < 500 ? worst_300 : worst_1000, err);
+          // The model's inverse, in metres on the ground, against the series' inverse.
+          const Eigen::Vector2d en = utm.to_grid(l, p);
+          const Eigen::Vector2d back = model.to_geodetic(en.x(), en.y()) - utm.to_geodetic(en.x(), en.y());
+          const double inverse_err = std::hypot(back.x() / deg_lon, back.y() / deg_lat);
+          (r < 500 ? inverse_300 : inverse_1000) = std::max(r < 500 ? inverse_300 : inverse_1000, inverse_err);
         }
     }
-  std::printf("local UTM model: worst %.3g m at 300 m, %.3g m at 1000 m\n", worst_300, worst_1000);
+  std::printf("local UTM model: worst %.3g m at 300 m, %.3g m at 1000 m; inverse %.3g m, %.3g m\n", worst_300,
+              worst_1000, inverse_300, inverse_1000);
   EXPECT_LT(worst_300, 2e-6);
   EXPECT_LT(worst_1000, 1e-4);
+  EXPECT_LT(inverse_300, 3e-6);
+  EXPECT_LT(inverse_1000, 1.5e-4);
 }
 
 TEST(Crs, AgreesWithProj) {

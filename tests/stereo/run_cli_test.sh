@@ -2,6 +2,8 @@
 # tessera run on a small synthetic AOI (4 images, 6 pairs):
 #  * the aoi.json tessera synth writes runs as is, end to end, with every
 #    stage's files, and a rerun skips every stage;
+#  * its HTML report, rendered by headless Chromium, loads every image and
+#    has rows in every table;
 #  * killed with SIGKILL mid-stage at three points (a rectification, a
 #    ground truth, the export) and rerun each time, the run ends with the
 #    files of an uninterrupted run, byte for byte (JSON figures that are
@@ -27,7 +29,7 @@ import json, sys
 j = json.load(open(sys.argv[1]))
 assert j["ran"] == 30 and j["skipped"] == 0 and j["pairs"] == 6, j
 PY
-for f in pairs.json config.json log.jsonl summary.json fused/dsm.tif fused/hillshade.png aligned/lidar.tif \
+for f in pairs.json config.json log.jsonl summary.json report/index.html fused/dsm.tif fused/hillshade.png aligned/lidar.tif \
          pairs/synth_01_synth_02/rect/pair.json pairs/synth_01_synth_02/disparity.tif pairs/synth_01_synth_02/dsm.tif \
          pairs/synth_01_synth_02/truth/disp_ref.tif pairs/synth_01_synth_02/truth/mask_ref.tif \
          dataset/pairs.csv dataset/synth_01_synth_02/meta.json eval/eval.json eval/figure10.svg; do
@@ -53,6 +55,32 @@ PY
 "$bin" run aoi/aoi.json --out run --threads 2 --quiet > again.json
 python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 0 and j["skipped"] == 30, j' again.json ||
   fail "a rerun of a complete run redid stages: $(cat again.json)"
+# The report as a person sees it: headless Chromium renders it; every image
+# loads (the page's own check sets data-images-loaded / -failed on body) and
+# every table has rows.
+chromium_bin="$(command -v chromium || command -v chromium-browser || true)"
+[ -n "$chromium_bin" ] || fail "no chromium to render the report (scripts/dev.sh test installs it)"
+"$chromium_bin" --headless --no-sandbox --disable-gpu --virtual-time-budget=10000 \
+  --dump-dom "file://$work/run/report/index.html" > dom.html 2> chromium.err || fail "chromium: $(tail -3 chromium.err)"
+python3 - dom.html <<'PY' || fail "the rendered report"
+import re, sys
+from html.parser import HTMLParser
+class Page(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.body, self.tables, self.images, self.depth = {}, [], 0, 0
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "body": self.body = a
+        if tag == "img": self.images += 1
+        if tag == "table": self.tables.append(0)
+        if tag == "tr" and self.tables: self.tables[-1] += 1
+p = Page()
+p.feed(open(sys.argv[1]).read())
+loaded, failed = int(p.body.get("data-images-loaded", -1)), int(p.body.get("data-images-failed", -1))
+assert p.images >= 6 * 4 + 1 and loaded == p.images and failed == 0, (p.images, loaded, failed)
+assert len(p.tables) >= 6 and all(rows >= 2 for rows in p.tables), p.tables  # a header and at least one row
+PY
 mv run reference
 
 # Killed mid-stage three times, resumed each time.
@@ -84,7 +112,8 @@ def files(root):
     for d, _, names in os.walk(root):
         for n in names:
             rel = os.path.relpath(os.path.join(d, n), root)
-            if rel.startswith("manifests/") or rel == "log.jsonl":
+            # Timings by nature: the log, the manifests, the report page's time and memory table.
+            if rel.startswith("manifests/") or rel in ("log.jsonl", "report/index.html"):
                 continue
             out.add(rel)
     return out

@@ -57,12 +57,6 @@ class AsUInt16 final : public RasterSource {
   const RasterSource& src_;
 };
 
-void copy_atomically(const fs::path& from, const fs::path& to) {
-  AtomicFile out(to);
-  fs::copy_file(from, out.temporary(), fs::copy_options::overwrite_existing);
-  out.publish();
-}
-
 // PFM ("Pf", one band, scale -1: little endian), rows bottom to top, read in strips.
 void write_pfm(const RasterSource& src, const fs::path& path) {
   const RasterInfo info = src.info();
@@ -205,14 +199,14 @@ DatasetSummary export_dataset(const std::vector<DatasetPair>& pairs, const fs::p
       raster::export_geotiff(AsUInt16(*a), dir / "ref.tif", tiff);
       raster::export_geotiff(AsUInt16(*b), dir / "sec.tif", tiff);
     }
-    copy_atomically(p.truth_dir / "disp_ref.tif", dir / "disp_ref.tif");
-    copy_atomically(p.truth_dir / "disp_sec.tif", dir / "disp_sec.tif");
+    copy_file_atomically(p.truth_dir / "disp_ref.tif", dir / "disp_ref.tif");
+    copy_file_atomically(p.truth_dir / "disp_sec.tif", dir / "disp_sec.tif");
     for (const char* which : {"ref", "sec"}) {
       const auto d = raster::GdalSource::open(p.truth_dir / (std::string("disp_") + which + ".tif"));
       write_pfm(*d, dir / (std::string("disp_") + which + ".pfm"));
     }
     for (const char* m : {"ref_map.tif", "sec_map.tif", "ref_invmap.tif", "sec_invmap.tif"}) {
-      copy_atomically(p.rect_dir / m, dir / m);
+      copy_file_atomically(p.rect_dir / m, dir / m);
       files[fs::path(m).stem().string()] = m;
     }
     json masks = nullptr;

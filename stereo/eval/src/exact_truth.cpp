@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <optional>
 
 #include "tessera/core/error.hpp"
 #include "tessera/core/image.hpp"
@@ -158,11 +159,16 @@ ExactTruthComparison compare_with_exact_truth(const RectifiedPair& pair, const f
       };
       std::vector<Hit> hits;
       double qx0 = 1e300, qy0 = 1e300, qx1 = -1e300, qy1 = -1e300;
+      std::optional<geometry::LocalUtmModel> local;  // of the tile's first point: the tile spans far less than 300 m
       for (i64 y = tile.y; y < tile.y + tile.height; ++y)
         for (i64 x = tile.x; x < tile.x + tile.width; ++x) {
           Eigen::Vector3d p;
           if (!point_at(rp, map[0].cview()(x, y), map[1].cview()(x, y), options.surface_tolerance_m, p)) continue;
-          const Eigen::Vector2d ll = utm.to_geodetic(p.x(), p.y());
+          if (!local) {
+            const Eigen::Vector2d ll0 = utm.to_geodetic(p.x(), p.y());
+            local = utm.local_model(ll0.x(), ll0.y());
+          }
+          const Eigen::Vector2d ll = local->to_geodetic(p.x(), p.y());
           const Eigen::Vector2d q = sec_true_rpc.project(ll.x(), ll.y(), p.z());
           if (!q.allFinite()) continue;
           hits.push_back({x, y, p, q});

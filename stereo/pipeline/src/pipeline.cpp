@@ -3,6 +3,8 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
+#include <optional>
 #include <chrono>
 #include <ctime>
 #include <fstream>
@@ -10,6 +12,7 @@
 #include <map>
 #include <sstream>
 
+#include "report_html.hpp"
 #include "stage_manifest.hpp"
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/core/error.hpp"
@@ -18,6 +21,7 @@
 #include "tessera/raster/remap.hpp"
 #include "tessera/stereo/dataset.hpp"
 #include "tessera/stereo/dataset_eval.hpp"
+#include "tessera/stereo/exact_truth.hpp"
 #include "tessera/stereo/hillshade.hpp"
 #include "tessera/stereo/rectified_pair.hpp"
 #include "tessera/stereo/truth_masks.hpp"
@@ -483,6 +487,8 @@ class Runner {
     c.options = {{"ground_truth", config_.stage_options("ground_truth")}, {"masks", config_.stage_options("masks")}};
     c.inputs = rect_files(p);
     c.inputs.push_back(out_ / "aligned" / "lidar.tif");
+    const auto exact = exact_truth_files(p);
+    if (exact) c.inputs.insert(c.inputs.end(), exact->begin(), exact->end());
     c.owned = {p.dir / "truth"};
     c.body = [this, p, index, count] {
       const RectifiedPair pair = read_rectified_pair(p.dir / "rect");
@@ -499,11 +505,36 @@ class Runner {
       mo.stream = o.stream;
       const MaskSummary m = write_masks(pair, lidar, p.dir / "truth", mo);
       const json tj = t.to_json();
-      return json{{"reference", tj.contains("reference") ? tj["reference"] : json(nullptr)},
-                  {"ref_building_fraction",
-                   m.ref_pixels > 0 ? double(m.ref_buildings) / double(m.ref_pixels) : 0.0}};
+      json figures = {{"reference", tj.contains("reference") ? tj["reference"] : json(nullptr)},
+                      {"ref_building_fraction", m.ref_pixels > 0 ? double(m.ref_buildings) / double(m.ref_pixels) : 0.0},
+                      {"exact_truth", nullptr}};
+      if (const auto files = exact_truth_files(p)) {
+        // A synthetic AOI: the truth against the renderer's exact correspondences.
+        const SyntheticTruth truth = read_synthetic_truth((*files)[0]);
+        ExactTruthOptions eo;
+        eo.labels = (*files)[3];
+        const ExactTruthComparison e = compare_with_exact_truth(
+            pair, p.dir / "truth" / "disp_ref.tif", (*files)[1], (*files)[2], truth.true_rpc(p.secondary->id),
+            truth.utm_epsg, eo);
+        write_file_atomically(p.dir / "truth" / "exact_truth.json", e.to_json().dump(2) + "\n");
+        figures["exact_truth"] = e.to_json();
+        figures["exact_truth"].erase("definition");
+      }
+      return figures;
     };
     run_stage(std::move(c));
+  }
+
+  // A synthetic AOI's exact truth for a pair: truth.json, both images'
+  // points rasters and the labels, all beside the configuration's truth.json.
+  std::optional<std::array<fs::path, 4>> exact_truth_files(const PairJob& p) const {
+    if (config_.truth.empty()) return std::nullopt;
+    const fs::path dir = config_.truth.parent_path();
+    std::array<fs::path, 4> f = {config_.truth, dir / ("points_" + p.reference->id + ".tif"),
+                                 dir / ("points_" + p.secondary->id + ".tif"), dir / "labels.tif"};
+    for (const fs::path& x : f)
+      if (!fs::exists(x)) return std::nullopt;
+    return f;
   }
 
   void stage_export(const std::vector<PairJob>& pairs) {
@@ -560,8 +591,8 @@ class Runner {
     }
     c.inputs = manifests;
     for (const fs::path& f : {out_ / "pairs.json", out_ / "eval" / "eval.json"}) c.inputs.push_back(f);
-    c.owned = {out_ / "summary.json"};
-    c.body = [this, manifests] {
+    c.owned = {out_ / "summary.json", out_ / "report"};
+    c.body = [this, manifests, pairs] {
       json stages = json::object();
       json per_pair = json::object();
       double total = 0, peak = 0;
@@ -583,13 +614,13 @@ class Runner {
         else
           s["summary"] = m->summary;
       }
-      const json pairs = read_json_file(out_ / "pairs.json", "");
+      const json selection = read_json_file(out_ / "pairs.json", "");
       const json eval = read_json_file(out_ / "eval" / "eval.json", "");
       json report = {{"name", config_.name},
                      {"config", config_.source.string()},
-                     {"pairs", pairs["pairs"]},
-                     {"rejected_pairs", pairs["rejected_pairs"].size()},
-                     {"images", pairs["images"]},
+                     {"pairs", selection["pairs"]},
+                     {"rejected_pairs", selection["rejected_pairs"].size()},
+                     {"images", selection["images"]},
                      {"stages", stages},
                      {"per_pair", per_pair},
                      {"evaluation", eval},
@@ -597,6 +628,9 @@ class Runner {
                      {"peak_rss_mib", peak},
                      {"memory_budget_mib", double(options_.stream.memory_budget) / double(1 << 20)}};
       write_file_atomically(out_ / "summary.json", report.dump(2) + "\n");
+      std::vector<std::string> ids;
+      for (const PairJob& p : pairs) ids.push_back(p.id);
+      pipeline_detail::write_html_report(out_, ids, report);
       summary_.report = report;
       return json{{"stages", stages.size()}};
     };

@@ -12,7 +12,8 @@
 //    without publish() (an error, an exception, an abandoned output)
 //    removes its temporary file; it never touches <path>.
 //  * write_file_atomically() publishes a byte string (manifests, JSON
-//    summaries, PNGs) through an AtomicFile.
+//    summaries, PNGs) through an AtomicFile; copy_file_atomically() a copy
+//    of a file.
 //
 // Conventions: the temporary file sits in the final file's folder (rename
 // does not cross file systems); the pid in its name keeps concurrent
@@ -58,5 +59,9 @@ class AtomicFile {
 // Writes bytes to path through an AtomicFile: path then holds exactly bytes
 // (replacing an old file) or, after an InputError, is left as it was.
 void write_file_atomically(const std::filesystem::path& path, std::string_view bytes);
+
+// Copies the file `from` to `to` through an AtomicFile (InputError naming
+// either file on failure; `to` is then left as it was).
+void copy_file_atomically(const std::filesystem::path& from, const std::filesystem::path& to);
 
 }  // namespace tessera

@@ -36,6 +36,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/LU>
 
 #include <span>
 #include <string>
@@ -72,6 +73,17 @@ struct LocalUtmModel {
   Eigen::Vector2d to_grid(double lon, double lat) const {
     const Eigen::Vector2d d(lon - lon0, lat - lat0);
     return grid0 + jacobian * d + 0.5 * Eigen::Vector2d(d.dot(hessian_e * d), d.dot(hessian_n * d));
+  }
+  // The model's inverse, (E, N) -> (lon, lat): the linear step, then
+  // fixed-point corrections with the constant Jacobian (the quadratic part
+  // is about 1e-5 of the linear one within a kilometre, so four steps leave
+  // far less than the model's own error).
+  Eigen::Vector2d to_geodetic(double easting, double northing) const {
+    const Eigen::Matrix2d inverse = jacobian.inverse();
+    const Eigen::Vector2d target(easting, northing);
+    Eigen::Vector2d ll = Eigen::Vector2d(lon0, lat0) + inverse * (target - grid0);
+    for (int i = 0; i < 4; ++i) ll += inverse * (target - to_grid(ll.x(), ll.y()));
+    return ll;
   }
 };
 

@@ -67,7 +67,7 @@ inline constexpr std::array<PluginCommand, 17> kGdalCommands{{
     {"eval", "Score matchers and submissions on a benchmark dataset (bad-1, bad-2, density, MAE)"},
     {"lidar", "Rasterize a LAS point cloud: the highest point per cell of a UTM grid"},
     {"run", "The whole pipeline on one AOI configuration (resumable)"},
-    {"demo", "The main job on a synthetic AOI: render, rectify, match, DSM, report"},
+    {"demo", "The main job on a synthetic AOI: render, run the pipeline, report"},
 }};
 // The bench kernels libtessera-gdal.so registers (sorted), for `bench --help`;
 // `tessera bench K` loads the library for any K the executable lacks.

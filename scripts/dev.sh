@@ -36,9 +36,9 @@ install_missing() {  # [EXTRA_PACKAGES...]
 
 jobs="$(nproc 2>/dev/null || echo 2)"
 
-build() {
+build() {  # [TARGET]: everything by default
   cmake --preset release >/dev/null
-  cmake --build --preset release -j "$jobs"
+  cmake --build --preset release -j "$jobs" ${1:+--target "$1"}
 }
 
 cmd="${1:-demo}"
@@ -50,7 +50,7 @@ case "$cmd" in
     ;;
   demo)
     install_missing
-    build
+    build tessera  # the command and its plugins only: the test command builds the tests
     exec build/bin/tessera demo "$@"
     ;;
   test)

@@ -37,6 +37,11 @@ struct EngineFlags {
 };
 void add_engine_flags(CLI::App& cmd, EngineFlags& flags);
 
+// The version a manifest records: TESSERA_VERSION and the digest of the
+// library that holds this code (libtessera-gdal.so), so that a rebuild with
+// other code makes `tessera run` redo its stages.
+std::string tool_version();
+
 // Adds to a command's JSON summary what the process measured: peak_rss_mb,
 // memory_budget_mb (--memory) and command_seconds (since `watch` started).
 void add_process_figures(nlohmann::json& summary, const EngineFlags& flags, const Stopwatch& watch);

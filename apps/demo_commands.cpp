@@ -86,7 +86,7 @@ void run_demo(const DemoArgs& a) {
   stereo::PipelineOptions po;
   po.out_dir = out / "run";
   po.stream = so;
-  po.tool_version = TESSERA_VERSION;
+  po.tool_version = tool_version();
   po.on_event = [quiet = a.quiet](const stereo::PipelineEvent& e) {
     if (quiet || (e.kind != stereo::PipelineEvent::Kind::Done && e.kind != stereo::PipelineEvent::Kind::Skip)) return;
     std::cerr << "  " << e.stage << (e.item.empty() ? "" : " " + e.item)

@@ -1,16 +1,15 @@
-// --memory / --threads, shared by every streaming command, and the process's
-// resident set for the commands' summaries. Built into both
-// the executable and libtessera-gdal.so (plugins.hpp): stateless, so each
-// side has its own copy.
+// --memory / --threads, shared by every streaming command, the process
+// figures of the commands' summaries, and the tool version manifests
+// record. Built into both the executable and libtessera-gdal.so
+// (plugins.hpp): stateless, so each side has its own copy.
 #include "commands.hpp"
 
-#include <sys/resource.h>
-#include <unistd.h>
-
-#include <fstream>
-#include "tessera/core/units.hpp"
+#include <dlfcn.h>
 
 #include <algorithm>
+
+#include "tessera/core/file_digest.hpp"
+#include "tessera/core/units.hpp"
 
 namespace tessera::app {
 
@@ -23,6 +22,14 @@ StreamOptions EngineFlags::stream(bool uses_gdal) const {
   so.threads = threads;
   so.memory_budget = memory_bytes() - (uses_gdal ? gdal_cache_bytes() : 0);
   return so;
+}
+
+std::string tool_version() {
+  Dl_info info{};
+  std::string version = TESSERA_VERSION;
+  if (dladdr(reinterpret_cast<void*>(&tool_version), &info) != 0 && info.dli_fname != nullptr)
+    version += "+" + file_digest(info.dli_fname);
+  return version;
 }
 
 void add_process_figures(nlohmann::json& summary, const EngineFlags& flags, const Stopwatch& watch) {

@@ -2,7 +2,8 @@
 // (thin front end over tessera::stereo::run_pipeline, pipeline.hpp), resumable:
 // a rerun skips what is up to date. Progress on stderr: on a terminal one
 // line per stage item with a bar and an ETA, redrawn in place; otherwise
-// plain timestamped lines when an item starts, is skipped or is done;
+// plain timestamped lines when an item starts, is skipped or is done; the
+// ETA of a per-pair stage from the mean time of the pairs it has done;
 // nothing with --quiet. At the end the summary's main figures on stdout.
 //   tessera run CONFIG.json --print-config   the resolved configuration
 #include <unistd.h>
@@ -41,15 +42,17 @@ class ProgressView {
                              (e.count > 1 ? " (" + std::to_string(e.index + 1) + "/" + std::to_string(e.count) + ")" : "");
     std::ostringstream line;
     line << std::fixed << std::setprecision(1);
+    if (e.stage != stage_) stage_ = e.stage, stage_seconds_ = 0, stage_items_ = 0;
     switch (e.kind) {
       case Kind::Start:
         watch_.restart();
-        if (!terminal_) std::cerr << "[" << clock_now() << "] " << name << ": start\n";
+        if (!terminal_) std::cerr << "[" << clock_now() << "] " << name << ": start" << stage_eta(e) << "\n";
         return;
       case Kind::Skip:
         line << "[" << clock_now() << "] " << name << ": up to date";
         break;
       case Kind::Done:
+        stage_seconds_ += e.seconds, ++stage_items_;
         line << "[" << clock_now() << "] " << name << ": done in " << e.seconds << " s";
         break;
       case Kind::Progress: {
@@ -60,6 +63,7 @@ class ProgressView {
         line << name << " [" << std::string(std::size_t(filled), '#') << std::string(std::size_t(width - filled), '.')
              << "] " << e.tiles_done << "/" << e.tiles_total << " tiles";
         if (f > 0.05 && f < 1) line << ", step ETA " << std::setprecision(0) << elapsed * (1 - f) / f << " s";
+        line << stage_eta(e);
         std::cerr << "\r\033[K" << line.str() << std::flush;
         return;
       }
@@ -68,8 +72,19 @@ class ProgressView {
   }
 
  private:
+  // The stage's remaining items at the mean time of those it has run.
+  std::string stage_eta(const stereo::PipelineEvent& e) const {
+    if (e.count <= 1 || stage_items_ == 0) return "";
+    std::ostringstream s;
+    s << std::fixed << std::setprecision(0) << " (stage ETA " << stage_seconds_ / stage_items_ * (e.count - e.index)
+      << " s)";
+    return s.str();
+  }
   bool quiet_, terminal_;
   Stopwatch watch_;
+  std::string stage_;
+  double stage_seconds_ = 0;
+  int stage_items_ = 0;
 };
 
 }  // namespace
@@ -105,7 +120,7 @@ void register_run_commands(CLI::App& app) {
     o.from = a->from;
     o.to = a->to;
     o.stream = a->engine.stream(/*uses_gdal=*/true);
-    o.tool_version = TESSERA_VERSION;
+    o.tool_version = tool_version();
     ProgressView view(a->quiet);
     o.on_event = [&view](const stereo::PipelineEvent& e) { view(e); };
     const stereo::PipelineSummary s = stereo::run_pipeline(config, o);

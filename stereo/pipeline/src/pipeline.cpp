@@ -621,6 +621,8 @@ class Runner {
                      {"pairs", selection["pairs"]},
                      {"rejected_pairs", selection["rejected_pairs"].size()},
                      {"images", selection["images"]},
+                     {"centre", selection["centre"]},
+                     {"aoi_lonlat", config_.aoi_lonlat},
                      {"stages", stages},
                      {"per_pair", per_pair},
                      {"evaluation", eval},

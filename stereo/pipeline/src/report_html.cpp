@@ -8,6 +8,7 @@
 
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/core/error.hpp"
+#include "tessera/geometry/rpc.hpp"
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/raster/quicklook.hpp"
 #include "tessera/stereo/pipeline.hpp"
@@ -83,6 +84,63 @@ std::string histogram_svg(const json& rect_error) {
       << "\" font-size=\"9\" text-anchor=\"middle\" font-family=\"sans-serif\">" << label.str() << "</text>";
   }
   s << "</svg>";
+  return s.str();
+}
+
+// The images' footprints (corners localized with their RPCs at the middle
+// of the height range) and the AOI polygon, in metres east and north of the
+// AOI centre, as an SVG map.
+std::string footprints_svg(const json& summary) {
+  const json& centre = summary["centre"];
+  const double lon0 = centre["lon"].get<double>(), lat0 = centre["lat"].get<double>(), h = centre["h"].get<double>();
+  const double m_per_deg_lat = 111132.0, m_per_deg_lon = 111320.0 * std::cos(lat0 * M_PI / 180);
+  const auto local = [&](double lon, double lat) {
+    return Eigen::Vector2d((lon - lon0) * m_per_deg_lon, (lat - lat0) * m_per_deg_lat);
+  };
+  std::vector<std::pair<std::string, std::vector<Eigen::Vector2d>>> shapes;
+  for (const json& im : summary["images"]) {
+    const fs::path image = im["image"].get<std::string>();
+    const geometry::RpcModel rpc = geometry::read_rpc(image);
+    const RasterInfo info = raster::GdalSource::open(image)->info();
+    std::vector<Eigen::Vector2d> corners;
+    for (const auto& [x, y] : {std::pair{0.0, 0.0}, {double(info.width - 1), 0.0},
+                               {double(info.width - 1), double(info.height - 1)}, {0.0, double(info.height - 1)}}) {
+      const geometry::Localization l = geometry::localize(rpc, x, y, h);
+      if (l.ok()) corners.push_back(local(l.lon, l.lat));
+    }
+    if (corners.size() == 4) shapes.emplace_back(im["id"].get<std::string>(), corners);
+  }
+  std::vector<Eigen::Vector2d> aoi;
+  for (const json& p : summary["aoi_lonlat"]) aoi.push_back(local(p[0].get<double>(), p[1].get<double>()));
+  double extent = 1;
+  for (const auto& [id, c] : shapes)
+    for (const auto& p : c) extent = std::max(extent, p.cwiseAbs().maxCoeff());
+  for (const auto& p : aoi) extent = std::max(extent, p.cwiseAbs().maxCoeff());
+  const double side = 360, scale = (side / 2 - 20) / extent;
+  const auto point = [&](const Eigen::Vector2d& p) {
+    std::ostringstream s;
+    s << side / 2 + p.x() * scale << "," << side / 2 - p.y() * scale;
+    return s.str();
+  };
+  static const char* kColours[] = {"#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f"};
+  std::ostringstream s;
+  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << side + 120 << "\" height=\"" << side
+    << "\" role=\"img\"><title>image footprints and the AOI</title>";
+  for (std::size_t i = 0; i < shapes.size(); ++i) {
+    std::string pts;
+    for (const auto& p : shapes[i].second) pts += point(p) + " ";
+    const char* colour = kColours[i % 8];
+    s << "<polygon points=\"" << pts << "\" fill=\"none\" stroke=\"" << colour << "\" stroke-width=\"1.5\"/>"
+      << "<text x=\"" << side + 8 << "\" y=\"" << 20 + 16 * int(i) << "\" font-size=\"12\" font-family=\"sans-serif\" fill=\""
+      << colour << "\">" << escape(shapes[i].first) << "</text>";
+  }
+  if (!aoi.empty()) {
+    std::string pts;
+    for (const auto& p : aoi) pts += point(p) + " ";
+    s << "<polygon points=\"" << pts << "\" fill=\"#0002\" stroke=\"#000\" stroke-dasharray=\"4 2\"/>";
+  }
+  s << "<text x=\"4\" y=\"" << side - 6 << "\" font-size=\"10\" font-family=\"sans-serif\">"
+    << std::lround(2 * extent) << " m across; north up; dashed: the AOI</text></svg>";
   return s.str();
 }
 
@@ -175,6 +233,9 @@ std::vector<fs::path> write_html_report(const fs::path& run_dir, const std::vect
                 "sun elevation", "angles from"},
                rows);
   }
+
+  page.raw("<figure>" + footprints_svg(summary) +
+           "<figcaption>image footprints (RPC corners at the middle of the height range)</figcaption></figure>");
 
   page.heading("Pairs");
   {

@@ -28,22 +28,13 @@ PushbroomCamera jittered_camera(double off_nadir, double azimuth, std::uint64_t 
   return PushbroomCamera(o);
 }
 
-RpcFit fit_camera(const PushbroomCamera& cam, double h_min, double h_max) {
-  const GroundBox box = ground_box_of_image(
-      [&](double x, double y, double h) {
-        const synth::Geodetic g = cam.localize(x, y, h);
-        return Eigen::Vector2d(g.lon_deg, g.lat_deg);
-      },
-      cam.width(), cam.height(), h_min, h_max);
-  return fit_rpc([&](double lon, double lat, double h) { return cam.project(lon, lat, h); }, box);
-}
 
 TEST(RpcFit, JitteredPushbroomOverAFiveThousandPixelChip) {
   double worst_rms = 0, worst_max = 0;
   for (const auto& [off_nadir, azimuth, seed] : {std::tuple{5.0, 100.0, 1u}, std::tuple{22.0, 12.0, 2u},
                                                  std::tuple{35.0, 250.0, 3u}}) {
     const PushbroomCamera cam = jittered_camera(off_nadir, azimuth, seed);
-    const RpcFit fit = fit_camera(cam, -50.0, 350.0);
+    const RpcFit fit = synth::fit_camera_rpc(cam, -50.0, 350.0);
     std::printf("off-nadir %.0f: %s\n", off_nadir, fit.summary.brief().c_str());
     worst_rms = std::max(worst_rms, fit.summary.check_rms_px);
     worst_max = std::max(worst_max, fit.summary.check_max_px);

@@ -76,16 +76,7 @@ TEST(SynthRender, UnchangedGroundMatchesAcrossImagesThroughTheFittedRpcs) {
   std::printf("A: %s\nB: %s\n", sa.brief().c_str(), sb.brief().c_str());
 
   const double h_min = scene.summary().ground_min_m, h_max = scene.summary().surface_max_m;
-  auto fit = [&](const PushbroomCamera& cam) {
-    const GroundBox box = ground_box_of_image(
-        [&](double x, double y, double h) {
-          const Geodetic g = cam.localize(x, y, h);
-          return Eigen::Vector2d(g.lon_deg, g.lat_deg);
-        },
-        cam.width(), cam.height(), h_min, h_max);
-    return fit_rpc([&](double lon, double lat, double h) { return cam.project(lon, lat, h); }, box).rpc;
-  };
-  const RpcModel rpc_a = fit(cam_a), rpc_b = fit(cam_b);
+  const RpcModel rpc_a = fit_camera_rpc(cam_a, h_min, h_max).rpc, rpc_b = fit_camera_rpc(cam_b, h_min, h_max).rpc;
 
   // Flat, textured, unchanging patches (roofs, roads, bare ground; no cars, no
   // vegetation) of 9 x 9 ground points 0.3 m apart on a 3.6 m lattice.

@@ -14,7 +14,6 @@
 
 #include "input_error.hpp"
 #include "temp_dir.hpp"
-#include "tessera/geometry/rpc_fit.hpp"
 #include "tessera/geometry/synth/pushbroom_camera.hpp"
 #include "tessera/geometry/synth/wgs84.hpp"
 #include "tessera/stereo/pair_selection.hpp"
@@ -44,13 +43,7 @@ View make_view(double off_nadir, double azimuth) {
   o.satellite_azimuth_deg = azimuth;
   o.width = o.height = 800;
   v.camera = std::make_unique<synth::PushbroomCamera>(o);
-  const auto& cam = *v.camera;
-  const geometry::GroundToImage g2i = [&cam](double lon, double lat, double h) { return cam.project(lon, lat, h); };
-  const geometry::ImageToGround i2g = [&cam](double x, double y, double h) {
-    const synth::Geodetic g = cam.localize(x, y, h);
-    return Vector2d(g.lon_deg, g.lat_deg);
-  };
-  v.rpc = geometry::fit_rpc(g2i, geometry::ground_box_of_image(i2g, 800, 800, kGround - 50, kGround + 50)).rpc;
+  v.rpc = synth::fit_camera_rpc(*v.camera, kGround - 50, kGround + 50).rpc;
   return v;
 }
 

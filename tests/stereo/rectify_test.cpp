@@ -75,13 +75,7 @@ SyntheticView make_view(double off_nadir, double azimuth, i64 size, std::uint64_
   o.jitter = synth::default_jitter(jitter_seed);
   v.camera = std::make_unique<synth::PushbroomCamera>(o);
   const auto& cam = *v.camera;
-  const geometry::GroundToImage g2i = [&cam](double lon, double lat, double h) { return cam.project(lon, lat, h); };
-  const geometry::ImageToGround i2g = [&cam](double x, double y, double h) {
-    const synth::Geodetic g = cam.localize(x, y, h);
-    return Vector2d(g.lon_deg, g.lat_deg);
-  };
-  const auto box = geometry::ground_box_of_image(i2g, size, size, kGround - 60, kGround + 60);
-  const auto fit = geometry::fit_rpc(g2i, box);
+  const auto fit = synth::fit_camera_rpc(cam, kGround - 60, kGround + 60);
   v.rpc = fit.rpc;
   v.fit_check_rms = fit.summary.check_rms_px;
   // Render the flat ground: each pixel's ray meets it at kGround. The ground

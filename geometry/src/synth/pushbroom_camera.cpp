@@ -249,4 +249,14 @@ PushbroomCamera::ViewAngles PushbroomCamera::view_angles(const Geodetic& g) cons
   return a;
 }
 
+RpcFit fit_camera_rpc(const PushbroomCamera& camera, double h_min, double h_max) {
+  const GroundBox box = ground_box_of_image(
+      [&](double x, double y, double h) {
+        const Geodetic g = camera.localize(x, y, h);
+        return Eigen::Vector2d(g.lon_deg, g.lat_deg);
+      },
+      camera.width(), camera.height(), h_min, h_max);
+  return fit_rpc([&](double lon, double lat, double h) { return camera.project(lon, lat, h); }, box);
+}
+
 }  // namespace tessera::geometry::synth

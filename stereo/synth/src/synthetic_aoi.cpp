@@ -147,18 +147,6 @@ void export_points(const ChipFile& points, const gs::Scene& scene, const fs::pat
   raster::export_geotiff(points, path, tiff);
 }
 
-// The RPC fitted to the camera over the image's ground box between the
-// AOI's heights (its residuals on held-out points go into the truth).
-geometry::RpcFit fit_camera_rpc(const gs::PushbroomCamera& camera, double h_min, double h_max) {
-  const geometry::GroundBox box = geometry::ground_box_of_image(
-      [&](double x, double y, double h) {
-        const gs::Geodetic g = camera.localize(x, y, h);
-        return Eigen::Vector2d(g.lon_deg, g.lat_deg);
-      },
-      camera.width(), camera.height(), h_min, h_max);
-  return geometry::fit_rpc([&](double lon, double lat, double h) { return camera.project(lon, lat, h); }, box);
-}
-
 // The bias injected into an image's written RPC, in pixels: each of dx, dy
 // uniform in [-4, 4] (what bias correction must find). Draws two values.
 struct InjectedBias {
@@ -262,7 +250,7 @@ WrittenImage write_image(const AoiContext& aoi, int k, gs::Rng& rng, SyntheticAo
       render_chip(aoi.scene, camera, ro, aoi.folder.work / (id + ".chip"), options.write_points, options.stream);
   summary.render_seconds += rendered.seconds;
 
-  const geometry::RpcFit fit = fit_camera_rpc(camera, aoi.frame.h_min, aoi.frame.h_max);
+  const geometry::RpcFit fit = gs::fit_camera_rpc(camera, aoi.frame.h_min, aoi.frame.h_max);
   summary.worst_fit_rms_px = std::max(summary.worst_fit_rms_px, fit.summary.check_rms_px);
   summary.worst_fit_max_px = std::max(summary.worst_fit_max_px, fit.summary.check_max_px);
   // Drawn even when not injected, so that the rest of the AOI is the same.

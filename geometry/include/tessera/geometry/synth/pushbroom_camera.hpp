@@ -50,6 +50,7 @@
 #include <vector>
 
 #include "tessera/core/rect.hpp"
+#include "tessera/geometry/rpc_fit.hpp"
 #include "tessera/geometry/synth/wgs84.hpp"
 
 namespace tessera::geometry::synth {
@@ -141,5 +142,9 @@ class PushbroomCamera {
   Eigen::Matrix3d camera_in_orbit_;  // camera axes in the orbital frame at t = 0
   double focal_px_ = 0, centre_x_ = 0, centre_y_ = 0, line_period_ = 0;
 };
+
+// The RPC fitted to the camera (geometry/rpc_fit.hpp) over the ground box its
+// image covers between heights h_min and h_max, with the fit's residuals.
+RpcFit fit_camera_rpc(const PushbroomCamera& camera, double h_min, double h_max);
 
 }  // namespace tessera::geometry::synth

@@ -25,7 +25,7 @@ void register_align_commands(CLI::App& app) {
   cmd->add_option("--exclude-classes", a->options.las.exclude_classes, "LAS classes left out (default: 7,18, noise)")
       ->delimiter(',');
   cmd->add_option("FUSED", a->fused, "Fused stereo DSM (tessera fuse)")->required()->check(CLI::ExistingFile);
-  cmd->add_option("--out", a->out, "Aligned LiDAR on the fused grid (float32 GeoTIFF)")->required();
+  cmd->add_option("--out", a->out, "Aligned LiDAR on the fused grid (float32 GeoTIFF)")->required()->check(non_empty_path());
   cmd->add_option("--max-shift", a->options.max_shift_m, "Horizontal search radius (m)")->capture_default_str();
   cmd->add_option("--clip", a->options.clip_m, "Truncation of the robust cost (m)")->capture_default_str();
   cmd->add_option("--samples", a->options.max_samples, "Cells the cost is evaluated on")->capture_default_str();
@@ -39,6 +39,7 @@ void register_align_commands(CLI::App& app) {
       ->capture_default_str();
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {
+    check_outputs({a->lidar, a->fused}, {a->out, std::filesystem::path(a->out).replace_extension(".json").string()});
     const Stopwatch watch;
     apply_gdal_process_settings(a->engine);
     stereo::AlignOptions o = a->options;

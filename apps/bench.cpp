@@ -46,9 +46,9 @@ void register_bench_command(CLI::App& app) {
   cmd->add_option("kernel", args->kernel, "Kernel to benchmark: " + kernels)->required();
   cmd->add_option("--impl", args->impl, "Implementation (default: the case's first)");
   cmd->add_option("--size", args->size, "Image side in pixels")->check(CLI::PositiveNumber)->capture_default_str();
-  cmd->add_option("--tile", args->tile, "Tile side in pixels")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--tile", args->tile, "Tile side in pixels")->check(tile_side())->capture_default_str();
   cmd->add_option("--threads", args->threads, "Worker threads (0 = all cores)")
-      ->check(CLI::NonNegativeNumber)->capture_default_str();
+      ->check(thread_count())->capture_default_str();
   cmd->add_option("--budget", *budget, "Memory budget (e.g. 128M)")->capture_default_str();
   cmd->add_flag("--files", args->files, "Stream from and to files rather than memory");
   cmd->add_option("--disparities", args->disparities, "Disparity range (matchers)")

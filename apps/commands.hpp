@@ -14,6 +14,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -36,6 +37,25 @@ struct EngineFlags {
   StreamOptions stream(bool uses_gdal) const;
 };
 void add_engine_flags(CLI::App& cmd, EngineFlags& flags);
+
+// The bounds every command puts on its options: --threads 0 (all cores) up
+// to max_threads() (4 x this machine's hardware threads, at least 16: more
+// only costs memory, and TBB fails beyond 65536); --tile from 16 to 65536
+// pixels (smaller tiles are all halo and take hours); --out never empty
+// (it would write into the current folder).
+int max_threads();
+inline constexpr std::int64_t kMinTileSide = 16, kMaxTileSide = 65536;
+CLI::Validator thread_count();
+CLI::Validator tile_side();
+CLI::Validator non_empty_path();
+
+// Refuses, before anything is written, outputs that would destroy data:
+// an output that is one of the inputs (the same file after following
+// links, not just the same name), two outputs that are the same file, and
+// an output that exists but is not a regular file (a device, a FIFO, a
+// folder) or is a symbolic link (publishing renames over the link itself).
+// Empty paths are ignored. Throws InputError naming both files.
+void check_outputs(const std::vector<std::string>& inputs, const std::vector<std::string>& outputs);
 
 // The version a manifest records: TESSERA_VERSION and the digest of the
 // library that holds this code (libtessera-gdal.so), so that a rebuild with

@@ -30,7 +30,7 @@ void register_dsm_commands(CLI::App& app) {
   cmd->add_option("RECT_DIR", a->rect_dir, "A `tessera rectify` output folder")->required();
   cmd->add_option("DISPARITY", a->disparity, "Disparity of its rectified pair (D = x_sec - x_ref, NaN invalid)")
       ->required();
-  cmd->add_option("--out", a->out, "Output DSM GeoTIFF (float32, NaN nodata)")->required();
+  cmd->add_option("--out", a->out, "Output DSM GeoTIFF (float32, NaN nodata)")->required()->check(non_empty_path());
   auto* gsd = cmd->add_option("--gsd", a->gsd, "Cell size in metres (default: the reference image's ground sample)");
   cmd->add_option("--like", a->like, "Use the grid (UTM zone, origin, cells, size) of this raster")
       ->check(CLI::ExistingFile)
@@ -52,10 +52,13 @@ void register_dsm_commands(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--hillshade", a->hillshade, "Also write a hillshade PNG quicklook of the DSM");
   cmd->add_option("--points", a->points, "Also write the kept points as a binary PLY (x, y, z, residual)");
-  cmd->add_option("--tile", a->tile, "DSM tile side in cells")->capture_default_str();
+  cmd->add_option("--tile", a->tile, "DSM tile side in cells")->check(tile_side())->capture_default_str();
   cmd->add_flag("--cog", a->cog, "Write Cloud Optimized GeoTIFFs (with overviews)");
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {
+    check_outputs({a->disparity, a->like, a->mask},
+                  {a->out, std::filesystem::path(a->out).replace_extension(".json").string(), a->counts, a->hillshade,
+                   a->points});
     const Stopwatch watch;
     apply_gdal_process_settings(a->engine);
     stereo::PairwiseDsmOptions o;

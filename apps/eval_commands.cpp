@@ -25,7 +25,7 @@ void register_eval_commands(CLI::App& app) {
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("DATASET", a->dataset, "A `tessera export` dataset folder")->required()->check(CLI::ExistingDirectory);
-  cmd->add_option("--out", a->out, "Output folder (created if missing)")->required();
+  cmd->add_option("--out", a->out, "Output folder (created if missing)")->required()->check(non_empty_path());
   cmd->add_option("--matchers", a->matchers, "Matchers run here, comma-separated (sgm, opencv-sgbm; empty: none)")
       ->capture_default_str();
   cmd->add_option("--submission", a->submissions,

@@ -24,7 +24,7 @@ void register_export_commands(CLI::App& app) {
                   "Per pair: its `tessera rectify` folder, then its truth folder (tessera truth, and tessera masks)")
       ->required()
       ->check(CLI::ExistingDirectory);
-  cmd->add_option("--out", a->out, "The dataset folder (created if missing)")->required();
+  cmd->add_option("--out", a->out, "The dataset folder (created if missing)")->required()->check(non_empty_path());
   cmd->add_flag("--kitti", a->kitti, "Also write KITTI-style 16-bit PNG disparities (1/256 px, with an offset)");
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {

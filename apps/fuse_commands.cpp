@@ -49,14 +49,14 @@ void register_fuse_commands(CLI::App& app) {
   auto a = std::make_shared<Args>();
   cmd->add_option("DSM", a->inputs, "Input DSMs (GeoTIFFs on UTM grids)");
   cmd->add_option("--list", a->list, "A text file naming more input DSMs, one per line")->check(CLI::ExistingFile);
-  cmd->add_option("--out", a->out, "Output fused DSM GeoTIFF (float32, NaN nodata)")->required();
+  cmd->add_option("--out", a->out, "Output fused DSM GeoTIFF (float32, NaN nodata)")->required()->check(non_empty_path());
   cmd->add_option("--counts", a->counts, "Also write the valid heights per cell (uint16)");
   cmd->add_option("--nmad", a->nmad, "Also write the heights' NMAD per cell (float32, m)");
   cmd->add_option("--like", a->like, "Output grid of this raster (default: the inputs' union on the first's cells)")
       ->check(CLI::ExistingFile);
   cmd->add_option("--hillshade", a->hillshade, "Also write a hillshade PNG quicklook of the fused DSM");
   cmd->add_option("--min-count", a->min_count, "Cells with fewer valid heights stay NaN")->capture_default_str();
-  cmd->add_option("--tile", a->tile, "Tile side in cells (the engine shrinks it for many inputs)")->capture_default_str();
+  cmd->add_option("--tile", a->tile, "Tile side in cells (the engine shrinks it for many inputs)")->check(tile_side())->capture_default_str();
   cmd->add_flag("--cog", a->cog, "Write Cloud Optimized GeoTIFFs (with overviews)");
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {
@@ -68,6 +68,12 @@ void register_fuse_commands(CLI::App& app) {
         if (!line.empty()) inputs.emplace_back(line);
     }
     if (inputs.empty()) fail_input("fuse: no input DSMs (give them as arguments or with --list)");
+    {
+      std::vector<std::string> in_names(inputs.begin(), inputs.end());
+      in_names.push_back(a->like);
+      check_outputs(in_names, {a->out, std::filesystem::path(a->out).replace_extension(".json").string(), a->counts,
+                               a->nmad, a->hillshade});
+    }
     apply_gdal_process_settings(a->engine);
     // Each input's blocks are read about once, so GDAL's block cache holds
     // little worth keeping and costs memory per input: 4 MiB of the share

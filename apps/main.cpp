@@ -66,6 +66,13 @@ int main(int argc, char** argv) {
       }
     }
     app.parse(argc, argv);
+    // A command's output on stdout that could not be written (a full disk,
+    // /dev/full, a closed pipe) is a failure, not a success.
+    std::cout.flush();
+    if (!std::cout) {
+      std::cerr << "tessera: error: could not write the output to stdout (disk full or pipe closed?)\n";
+      return 1;
+    }
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   } catch (const tessera::InternalError& e) {

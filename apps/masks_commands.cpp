@@ -25,7 +25,7 @@ void register_masks_commands(CLI::App& app) {
       ->required()
       ->check(CLI::ExistingFile);
   cmd->add_option("RECT_DIR", a->rect_dir, "A `tessera rectify` output folder")->required()->check(CLI::ExistingDirectory);
-  cmd->add_option("--out", a->out, "Output folder (created if missing)")->required();
+  cmd->add_option("--out", a->out, "Output folder (created if missing)")->required()->check(non_empty_path());
   cmd->add_option("--mask", a->user_mask,
                   "A building mask on the LiDAR's grid (nonzero = building) used instead of the classification")
       ->check(CLI::ExistingFile);
@@ -38,6 +38,13 @@ void register_masks_commands(CLI::App& app) {
       ->capture_default_str();
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {
+    {
+      std::vector<std::string> outputs;
+      for (const char* name : {"building_mask.tif", "mask_ref.tif", "mask_sec.tif", "mask_ref_image.tif",
+                               "mask_sec_image.tif", "masks.json"})
+        outputs.push_back((std::filesystem::path(a->out) / name).string());
+      check_outputs({a->lidar, a->user_mask}, outputs);
+    }
     const Stopwatch watch;
     apply_gdal_process_settings(a->engine);
     stereo::MaskOptions o = a->options;

@@ -111,9 +111,10 @@ stereo::MatcherOptions matcher_options(const MatchFlags& f) {
 }
 
 void run_match(const MatchFlags& f) {
+  check_outputs({f.left, f.right, f.ranges},
+                {f.out, f.right_out, f.quicklook, f.quicklook.empty() ? std::string() : f.quicklook + ".json"});
   const stereo::MatcherOptions options = matcher_options(f);
   options.validate();
-  if (f.tile < 16) fail_input("--tile ", f.tile, " must be >= 16");
   const auto left = raster::open_raster(f.left);
   const auto right = raster::open_raster(f.right);
   apply_gdal_process_settings(f.engine);
@@ -164,7 +165,7 @@ void register_match_commands(CLI::App& app) {
   cmd->add_option("--uniqueness", f->uniqueness, "Uniqueness ratio in [0, 1) (default: the matcher's)");
   cmd->add_option("--speckle", f->speckle, "Largest speckle removed, pixels (0: off; default: the matcher's)");
   cmd->add_option("--simd", f->simd, "SGM SIMD path: auto, portable, avx2, avx512")->capture_default_str();
-  cmd->add_option("--tile", f->tile, "Tile side in pixels")->capture_default_str();
+  cmd->add_option("--tile", f->tile, "Tile side in pixels")->check(tile_side())->capture_default_str();
   cmd->add_option("--margin", f->margin, "Tile halo for path truncation, pixels")->capture_default_str();
   cmd->add_option("--right", f->right_out, "Also write the right-view disparity here (sgm)");
   cmd->add_option("--quicklook", f->quicklook, "Also write a colour PNG quicklook of the disparity");

@@ -24,7 +24,7 @@ void register_pairs_commands(CLI::App& app) {
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("IMAGES", a->inputs, "Images with RPCs, or folders of them (.tif, .ntf)")->required();
-  cmd->add_option("--out", a->out, "Output pairs.json")->required();
+  cmd->add_option("--out", a->out, "Output pairs.json")->required()->check(non_empty_path());
   auto* range = cmd->add_option("--height-range", a->height_range, "MIN MAX heights of the scene (m, ellipsoid)")
                     ->expected(2);
   auto* dem = cmd->add_option("--dem", a->dem, "DEM giving the height range instead")->check(CLI::ExistingFile);
@@ -55,6 +55,11 @@ void register_pairs_commands(CLI::App& app) {
       h_min = a->height_range[0], h_max = a->height_range[1];
     } else {
       fail_input("pairs: give the scene's heights with --height-range MIN MAX or --dem DEM.tif");
+    }
+    {
+      std::vector<std::string> in_names{a->dem};
+      for (const auto& image : images) in_names.push_back(image.image.string());
+      check_outputs(in_names, {a->out});
     }
     if (a->intersection.size() == 2)
       a->options.intersection_min_deg = a->intersection[0], a->options.intersection_max_deg = a->intersection[1];

@@ -65,10 +65,11 @@ void register_raster_commands(CLI::App& app) {
   cmd->add_option("OUT", *out_path, "Output (float32): .tif/.tiff = GeoTIFF, else chip file")->required();
   cmd->add_option("--interp", *interp, "bilinear or bicubic")->capture_default_str();
   cmd->add_option("--cubic-a", opt->cubic_a, "Keys' bicubic parameter, in [-1, 0)")->capture_default_str();
-  cmd->add_option("--tile", *tile, "Output tile side in pixels")->capture_default_str();
+  cmd->add_option("--tile", *tile, "Output tile side in pixels")->check(tile_side())->capture_default_str();
   add_tiff_flags(*cmd, *tiff);
   add_engine_flags(*cmd, *engine);
   cmd->callback([=] {
+    check_outputs({*src_path, *map_path}, {*out_path});
     opt->interpolation = raster::parse_interpolation(*interp);
     const bool to_tiff = is_geotiff_name(*out_path);
     const bool uses_gdal = to_tiff || !starts_with_chip_magic(*src_path) || !starts_with_chip_magic(*map_path);

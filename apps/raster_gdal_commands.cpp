@@ -51,6 +51,7 @@ void register_raster_gdal_commands(CLI::App& app) {
     add_tiff_flags(*cmd, *tiff);
     add_engine_flags(*cmd, *engine);
     cmd->callback([in, out, engine, tiff] {
+      check_outputs({*in}, {*out});
       apply_gdal_process_settings(*engine);
       const auto src = raster::open_raster(*in);
       if (is_geotiff_name(*out)) {
@@ -89,6 +90,7 @@ void register_raster_gdal_commands(CLI::App& app) {
     cmd->add_flag("--no-legend", *no_legend, "Do not write the OUT.json legend");
     add_engine_flags(*cmd, *engine);
     cmd->callback([=] {
+      check_outputs({*in}, {*out, *no_legend ? std::string() : *out + ".json"});
       apply_gdal_process_settings(*engine);
       opt->colormap = raster::parse_colormap(*colormap);
       if (!percentiles->empty()) opt->low_percentile = (*percentiles)[0], opt->high_percentile = (*percentiles)[1];

@@ -27,8 +27,8 @@ void register_rectify_commands(CLI::App& app) {
   auto a = std::make_shared<Args>();
   cmd->add_option("REF", a->ref, "Reference image with an RPC (GeoTIFF tags, .RPB, _RPC.TXT)")->required();
   cmd->add_option("SEC", a->sec, "Secondary image with an RPC")->required();
-  cmd->add_option("--out", a->out, "Output folder")->required();
-  cmd->add_option("--tile", a->tile, "Tile side on the reference (pixels)")->capture_default_str();
+  cmd->add_option("--out", a->out, "Output folder")->required()->check(non_empty_path());
+  cmd->add_option("--tile", a->tile, "Tile side on the reference (pixels)")->check(tile_side())->capture_default_str();
   cmd->add_option("--overlap", a->overlap, "Overlap added on every side of a tile (pixels)")->capture_default_str();
   auto* range = cmd->add_option("--height-range", a->height_range,
                                 "MIN MAX heights of the scene (m above the WGS84 ellipsoid)")
@@ -44,6 +44,13 @@ void register_rectify_commands(CLI::App& app) {
       ->capture_default_str();
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a]() {
+    {
+      std::vector<std::string> outputs;
+      for (const char* name : {"ref_rect.tif", "sec_rect.tif", "ref_map.tif", "sec_map.tif", "ref_invmap.tif",
+                               "sec_invmap.tif", "tiles.json", "rect_eval.json", "pair.json"})
+        outputs.push_back((std::filesystem::path(a->out) / name).string());
+      check_outputs({a->ref, a->sec, a->dem}, outputs);
+    }
     stereo::RectifyOptions o;
     o.tile = a->tile;
     o.overlap = a->overlap;

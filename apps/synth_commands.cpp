@@ -25,7 +25,7 @@ struct SynthArgs {
 void register_synth_commands(CLI::App& app) {
   auto args = std::make_shared<SynthArgs>();
   auto* cmd = app.add_subcommand("synth", "Write a synthetic AOI (images, RPCs, IMD, KML, LiDAR, truth, config)");
-  cmd->add_option("--out", args->out, "Output folder (created if missing)")->required();
+  cmd->add_option("--out", args->out, "Output folder (created if missing)")->required()->check(non_empty_path());
   cmd->add_option("--size", args->options.size, "AOI and image side in pixels")->capture_default_str();
   cmd->add_option("--images", args->options.images, "Number of images")->capture_default_str();
   cmd->add_option("--seed", args->options.seed, "Seed: the same seed gives the same AOI")->capture_default_str();
@@ -39,7 +39,7 @@ void register_synth_commands(CLI::App& app) {
                "Write the true RPCs, without the injected biases (truth.json records it)");
   cmd->add_flag("--no-points{false}", args->options.write_points,
                "Skip truth/points_<id>.tif (each image's exact surface points, 24 bytes a pixel)");
-  cmd->add_option("--tile", args->tile, "Tile side in pixels")->capture_default_str();
+  cmd->add_option("--tile", args->tile, "Tile side in pixels")->check(tile_side())->capture_default_str();
   add_engine_flags(*cmd, args->engine);
   cmd->callback([args] {
     stereo::SyntheticAoiOptions o = args->options;

@@ -28,7 +28,7 @@ void register_truth_commands(CLI::App& app) {
   cmd->add_option("LIDAR", a->lidar, "The aligned LiDAR DSM (tessera align), a raster on a UTM grid")
       ->required()
       ->check(CLI::ExistingFile);
-  cmd->add_option("--out", a->out, "Output folder (created if missing)")->required();
+  cmd->add_option("--out", a->out, "Output folder (created if missing)")->required()->check(non_empty_path());
   cmd->add_option("--lrrl", a->options.lrrl_threshold_px, "LRRL check: largest |D_b - D_m| kept (px)")
       ->capture_default_str();
   cmd->add_option("--check-exact", a->options.exact_check_rays,
@@ -41,6 +41,13 @@ void register_truth_commands(CLI::App& app) {
       ->capture_default_str();
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {
+    {
+      std::vector<std::string> outputs;
+      for (const char* name : {"disp_ref.tif", "disp_sec.tif", "dy_ref.tif", "dy_sec.tif", "lrrl_ref.tif",
+                               "lrrl_sec.tif", "truth.json", "tie_points.json"})
+        outputs.push_back((std::filesystem::path(a->out) / name).string());
+      check_outputs({a->lidar, a->points}, outputs);
+    }
     const Stopwatch watch;
     apply_gdal_process_settings(a->engine);
     stereo::GroundTruthOptions o = a->options;

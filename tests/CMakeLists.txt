@@ -37,3 +37,8 @@ add_test(NAME install_consumer
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install_consumer/run.sh ${CMAKE_BINARY_DIR}
                  ${CMAKE_CURRENT_SOURCE_DIR}/install_consumer)
 set_tests_properties(install_consumer PROPERTIES TIMEOUT 600)
+
+# What no command may do to its inputs and outputs (needs the tessera command).
+if(TARGET tessera)
+  add_test(NAME cli_safety COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_safety_test.sh $<TARGET_FILE:tessera>)
+endif()

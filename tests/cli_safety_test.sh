@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# No command destroys its input or a non-file, or reports success when its
+# output was lost (issue 19's cases): an output that is an input (same file,
+# also through a link), two outputs that are one file, an output that is a
+# symbolic link, a FIFO or a device, stdout on a full device, an empty
+# --out, --threads beyond the bound, --tile below it. Each must exit
+# non-zero with a message naming the file or option, and leave the input
+# byte for byte as it was.
+#   cli_safety_test.sh TESSERA_BINARY
+set -euo pipefail
+bin="$1"
+work="$(mktemp -d "${TMPDIR:-/tmp}/tessera-cli-safety.XXXXXX")"
+trap 'rm -rf "$work"' EXIT
+fail() { echo "FAIL: $*" >&2; exit 1; }
+cd "$work"
+
+"$bin" synth --out aoi --size 96 --images 2 --seed 3 --no-points --threads 2 > /dev/null
+a=aoi/images/synth_01.tif b=aoi/images/synth_02.tif
+cp "$a" a_copy.tif
+refused() {  # EXPECTED_MESSAGE COMMAND...: must fail, naming it
+  local want="$1"
+  shift
+  if "$bin" "$@" > out.txt 2> err.txt; then fail "accepted: $*"; fi
+  grep -q -- "$want" err.txt || fail "'$*': message lacks '$want': $(cat err.txt)"
+  cmp -s "$a" a_copy.tif || fail "'$*' changed its input $a"
+}
+refused "is the input" quicklook "$a" "$a"
+ln -s "$PWD/$a" alias.tif
+refused "is a symbolic link" quicklook "$a" alias.tif
+refused "is the input" match "$a" "$b" "$a" --dmin -8 --dmax 8
+refused "same output file" match "$a" "$b" d.tif --dmin -8 --dmax 8 --quicklook d.tif
+"$bin" rectify "$a" "$b" --out rect --height-range -40 40 --threads 2 > /dev/null
+refused "is the input" remap "$a" rect/ref_map.tif rect/ref_map.tif
+mkdir -p inside && cp "$a" inside/ref_rect.tif && cp inside/ref_rect.tif a_copy.tif && a=inside/ref_rect.tif
+refused "is the input" rectify "$a" "$b" --out inside --height-range -40 40
+a=aoi/images/synth_01.tif && cp "$a" a_copy.tif
+mkfifo pipe.png
+refused "not a regular file" quicklook "$a" pipe.png
+[ -p pipe.png ] || fail "the FIFO was replaced"
+refused "must not be empty" rectify "$a" "$b" --out "" --height-range -40 40
+refused "must be 0 (all cores)" remap "$a" rect/ref_map.tif o.tif --threads 65537
+refused "tile side 1" synth --out t --size 96 --images 2 --tile 1
+if printf '%s\n' "-81.66 30.32 10" | "$bin" rpc project "$a" > /dev/full 2> err.txt; then
+  fail "rpc project > /dev/full exited 0"
+fi
+grep -q "stdout" err.txt || fail "rpc project > /dev/full: $(cat err.txt)"
+echo "cli safety: ok"

@@ -23,6 +23,10 @@ tessera_add_test(ground_truth_tests
   SOURCES ground_truth_test.cpp disparity_scores_test.cpp imd_test.cpp pair_selection_test.cpp
   LIBS tessera::stereo tessera::geometry tessera::raster nlohmann_json::nlohmann_json opencv_core opencv_imgcodecs)
 
+tessera_add_test(pipeline_tests
+  SOURCES pipeline_config_test.cpp
+  LIBS tessera::stereo nlohmann_json::nlohmann_json)
+
 # The benchmark's commands chained as a user runs them (needs the tessera command).
 if(TARGET tessera)
   add_test(NAME stereo_benchmark_cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/benchmark_cli_test.sh $<TARGET_FILE:tessera>)

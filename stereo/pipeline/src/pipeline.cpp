@@ -636,9 +636,9 @@ class Runner {
       summary_.report = report;
       return json{{"stages", stages.size()}};
     };
-    const StageManifest m = run_stage(std::move(c));
+    run_stage(std::move(c));
+    // Skipped: the report of the run that wrote it.
     if (summary_.report.is_null()) summary_.report = read_json_file(out_ / "summary.json", "");
-    (void)m;
   }
 
   const PipelineConfig& config_;

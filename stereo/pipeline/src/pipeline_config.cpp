@@ -91,6 +91,7 @@ class ObjectReader {
     try {
       f();
     } catch (const InputError& e) {
+      if (key.empty()) fail_input(source_, ": ", where(""), ": ", e.message());
       fail(key, "= " + describe(key) + ": " + e.message());
     }
   }

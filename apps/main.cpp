@@ -65,11 +65,21 @@ int main(int argc, char** argv) {
         });
       }
     }
+    // `tessera nosuch --help` must not print the main help and succeed.
+    if (const std::string_view name = requested_command(argc, argv); !name.empty()) {
+      bool known = false;
+      for (const CLI::App* sub : app.get_subcommands([](const CLI::App*) { return true; }))
+        known = known || sub->get_name() == name;
+      if (!known) {
+        std::cerr << "tessera: error: no command '" << name << "' (tessera --help lists them)\n";
+        return 1;
+      }
+    }
     app.parse(argc, argv);
     // A command's output on stdout that could not be written (a full disk,
     // /dev/full, a closed pipe) is a failure, not a success.
     std::cout.flush();
-    if (!std::cout) {
+    if (!std::cout || std::fflush(stdout) != 0 || std::ferror(stdout)) {
       std::cerr << "tessera: error: could not write the output to stdout (disk full or pipe closed?)\n";
       return 1;
     }

@@ -77,7 +77,14 @@ void register_project(CLI::App& rpc) {
       ->required();
   cmd->callback([image] {
     const RpcModel r = load_rpc(*image);
+    long line = 0;
     for_each_line(3, "lon lat h", [&](const std::vector<double>& v) {
+      ++line;
+      if (!std::isfinite(v[0]) || !std::isfinite(v[1]) || !std::isfinite(v[2]))
+        fail_input("point ", line, " (", v[0], ", ", v[1], ", ", v[2], "): lon, lat and h must be finite numbers");
+      if (std::abs(v[1]) > 90 || std::abs(v[0]) > 360)
+        fail_input("point ", line, " (", v[0], ", ", v[1], ", ", v[2], "): latitude must lie in [-90, 90] and "
+                   "longitude in [-360, 360] degrees");
       const Eigen::Vector2d p = r.project(v[0], v[1], v[2]);
       std::printf("%.9f %.9f\n", p.x(), p.y());
     });

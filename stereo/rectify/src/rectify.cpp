@@ -570,9 +570,22 @@ void frame_and_footprints(const std::vector<TileGeometry>& geo, RectificationPla
 
 }  // namespace
 
+// The heights must lie where the RPCs were fitted: within twice the height
+// scale of the height offset (normalized heights in [-2, 2]; RPC00B
+// polynomials are fitted on [-1, 1] and diverge quickly beyond).
+void check_heights_in_rpc_domain(const StereoImage& image, double h_min, double h_max) {
+  const geometry::RpcModel& r = image.rpc;
+  const double lo = r.height_off - 2 * std::abs(r.height_scale), hi = r.height_off + 2 * std::abs(r.height_scale);
+  if (h_min < lo || h_max > hi)
+    fail_input("rectify: heights [", h_min, ", ", h_max, "] m leave the RPC's domain of ", image.name, " ([", lo, ", ",
+               hi, "] m: its height offset ", r.height_off, " +- 2 x its scale ", r.height_scale, ")");
+}
+
 RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& sec, const RectifyOptions& options) {
   const Stopwatch watch;
   options.validate();
+  check_heights_in_rpc_domain(ref, options.height_min, options.height_max);
+  check_heights_in_rpc_domain(sec, options.height_min, options.height_max);
   TESSERA_ASSERT(ref.pixels && sec.pixels, "rectify: missing images");
   const CommonFrame f = chip_frame(ref, sec, options);
   // Each tile's height range: the DEM's heights under it when a DEM is
@@ -792,6 +805,10 @@ RectificationEvaluation evaluate_rectification(const StereoImage& ref, const Ste
         if (!pr.allFinite() || !qr.allFinite()) continue;
         signed_dy.push_back(pr.y() - qr.y());
       }
+  if (signed_dy.empty())
+    fail_input("rectify: no world point of the evaluation grid (the chips over the height range [",
+               options.height_min, ", ", options.height_max,
+               "] m) projects into both rectified chips: the images do not overlap at these heights");
   const RowStats rpc = row_stats(signed_dy);
   ev.points = rpc.count;
   ev.mean_dy = rpc.mean_abs;

@@ -9,12 +9,8 @@
 # non-zero with a message naming the file or option, and leave the input
 # byte for byte as it was.
 #   cli_safety_test.sh TESSERA_BINARY
-set -euo pipefail
-bin="$1"
-work="$(mktemp -d "${TMPDIR:-/tmp}/tessera-cli-safety.XXXXXX")"
-trap 'rm -rf "$work"' EXIT
-fail() { echo "FAIL: $*" >&2; exit 1; }
-cd "$work"
+source "$(dirname "${BASH_SOURCE[0]}")/common/cli_test.sh"
+cli_test_init cli-safety "$1"
 
 "$bin" synth --out aoi --size 96 --images 2 --seed 3 --no-points --threads 2 > /dev/null
 a=aoi/images/synth_01.tif b=aoi/images/synth_02.tif

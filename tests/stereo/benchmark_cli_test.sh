@@ -6,12 +6,8 @@
 # and the error paths: a missing LiDAR, an odd folder list for export, an
 # unknown matcher: non-zero exits with a message naming what is wrong.
 #   benchmark_cli_test.sh TESSERA_BINARY
-set -euo pipefail
-bin="$1"
-work="$(mktemp -d "${TMPDIR:-/tmp}/tessera-benchmark-cli.XXXXXX")"
-trap 'rm -rf "$work"' EXIT
-fail() { echo "FAIL: $*" >&2; exit 1; }
-cd "$work"
+source "$(dirname "${BASH_SOURCE[0]}")/../common/cli_test.sh"
+cli_test_init benchmark-cli "$1"
 
 "$bin" synth --out aoi --size 256 --images 4 --seed 7 --no-bias --threads 2 > /dev/null
 read -r hmin hmax < <(python3 -c 'import json,sys; h=json.load(open(sys.argv[1]))["height_range_m"]; print(h[0], h[1])' aoi/aoi.json)

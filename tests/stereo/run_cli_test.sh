@@ -13,12 +13,8 @@
 #    every option; an unknown key, a bad value and a missing LiDAR are errors
 #    naming the key or the file.
 #   run_cli_test.sh TESSERA_BINARY
-set -euo pipefail
-bin="$1"
-work="$(mktemp -d "${TMPDIR:-/tmp}/tessera-run-cli.XXXXXX")"
-trap 'kill -9 $(jobs -p) 2>/dev/null || true; rm -rf "$work"' EXIT
-fail() { echo "FAIL: $*" >&2; exit 1; }
-cd "$work"
+source "$(dirname "${BASH_SOURCE[0]}")/../common/cli_test.sh"
+cli_test_init run-cli "$1"
 
 "$bin" synth --out aoi --size 256 --images 4 --seed 7 --threads 2 > /dev/null
 

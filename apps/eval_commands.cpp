@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "commands.hpp"
+#include "tessera/core/atomic_file.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/core/timer.hpp"
 #include "tessera/stereo/dataset_eval.hpp"
@@ -37,6 +38,7 @@ void register_eval_commands(CLI::App& app) {
       ->capture_default_str();
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {
+    remove_stale_temporaries(a->out);  // what a killed run of this command left
     const Stopwatch watch;
     apply_gdal_process_settings(a->engine);
     if (a->sign != 1 && a->sign != -1) fail_input("tessera eval: --submission-sign must be 1 or -1, got ", a->sign);

@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "commands.hpp"
+#include "tessera/core/atomic_file.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/core/timer.hpp"
 #include "tessera/stereo/dataset.hpp"
@@ -28,6 +29,7 @@ void register_export_commands(CLI::App& app) {
   cmd->add_flag("--kitti", a->kitti, "Also write KITTI-style 16-bit PNG disparities (1/256 px, with an offset)");
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {
+    remove_stale_temporaries(a->out);  // what a killed run of this command left
     const Stopwatch watch;
     apply_gdal_process_settings(a->engine);
     if (a->folders.size() % 2 != 0)

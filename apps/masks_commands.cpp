@@ -7,6 +7,7 @@
 #include <iostream>
 
 #include "commands.hpp"
+#include "tessera/core/atomic_file.hpp"
 #include "tessera/core/timer.hpp"
 #include "tessera/stereo/rectified_pair.hpp"
 #include "tessera/stereo/truth_masks.hpp"
@@ -45,6 +46,7 @@ void register_masks_commands(CLI::App& app) {
         outputs.push_back((std::filesystem::path(a->out) / name).string());
       check_outputs({a->lidar, a->user_mask}, outputs);
     }
+    remove_stale_temporaries(a->out);  // what a killed run of this command left
     const Stopwatch watch;
     apply_gdal_process_settings(a->engine);
     stereo::MaskOptions o = a->options;

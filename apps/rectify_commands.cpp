@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "commands.hpp"
+#include "tessera/core/atomic_file.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/geometry/rpc.hpp"
 #include "tessera/raster/gdal_io.hpp"
@@ -51,6 +52,7 @@ void register_rectify_commands(CLI::App& app) {
         outputs.push_back((std::filesystem::path(a->out) / name).string());
       check_outputs({a->ref, a->sec, a->dem}, outputs);
     }
+    remove_stale_temporaries(a->out);  // what a killed run of this command left
     stereo::RectifyOptions o;
     o.tile = a->tile;
     o.overlap = a->overlap;

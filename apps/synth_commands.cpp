@@ -9,6 +9,7 @@
 #include <string>
 
 #include "commands.hpp"
+#include "tessera/core/atomic_file.hpp"
 #include "tessera/stereo/synthetic_aoi.hpp"
 
 namespace tessera::app {
@@ -42,6 +43,7 @@ void register_synth_commands(CLI::App& app) {
   cmd->add_option("--tile", args->tile, "Tile side in pixels")->check(tile_side())->capture_default_str();
   add_engine_flags(*cmd, args->engine);
   cmd->callback([args] {
+    remove_stale_temporaries(args->out);  // what a killed run of this command left
     stereo::SyntheticAoiOptions o = args->options;
     o.out_dir = args->out;
     apply_gdal_process_settings(args->engine);

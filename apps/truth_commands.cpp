@@ -48,6 +48,7 @@ void register_truth_commands(CLI::App& app) {
         outputs.push_back((std::filesystem::path(a->out) / name).string());
       check_outputs({a->lidar, a->points}, outputs);
     }
+    remove_stale_temporaries(a->out);  // what a killed run of this command left
     const Stopwatch watch;
     apply_gdal_process_settings(a->engine);
     stereo::GroundTruthOptions o = a->options;

@@ -1,10 +1,13 @@
 #include "tessera/core/atomic_file.hpp"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <cstring>
+#include <regex>
+#include <vector>
 #include <string>
 
 #include "tessera/core/error.hpp"
@@ -84,6 +87,29 @@ void copy_file_atomically(const fs::path& from, const fs::path& to) {
   fs::copy_file(from, out.temporary(), fs::copy_options::overwrite_existing, ec);
   if (ec) fail_input(to.string(), ": cannot copy '", from.string(), "' there: ", ec.message());
   out.publish();
+}
+
+long temporary_file_pid(const std::string& filename) {
+  static const std::regex partial(R"(.*\.partial-(\d{1,9})$)");
+  static const std::regex scratch(R"(.*-(\d{1,9})\.chip(\.partial-\d{1,9})?$)");
+  std::smatch m;
+  if (std::regex_match(filename, m, partial) || std::regex_match(filename, m, scratch)) return std::stol(m[1].str());
+  return 0;
+}
+
+int remove_stale_temporaries(const fs::path& dir) {
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) return 0;
+  std::vector<fs::path> stale;
+  for (auto it = fs::recursive_directory_iterator(dir, ec); !ec && it != fs::recursive_directory_iterator();
+       it.increment(ec)) {
+    if (!it->is_regular_file(ec)) continue;
+    const long pid = temporary_file_pid(it->path().filename().string());
+    if (pid > 0 && ::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH) stale.push_back(it->path());
+  }
+  int removed = 0;
+  for (const fs::path& p : stale) removed += fs::remove(p, ec) ? 1 : 0;
+  return removed;
 }
 
 }  // namespace tessera

@@ -4,6 +4,7 @@
 
 #include <fcntl.h>
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -170,6 +171,32 @@ TEST(WriteFileAtomically, FailuresNameTheFileAndLeaveNothing) {
     EXPECT_NE(std::string(e.what()).find("c.json"), std::string::npos) << e.what();
   }
   EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"c.json"}) << "a temporary file was left behind";
+}
+
+TEST(StaleTemporaries, OnlyDeadWritersFilesGo) {
+  EXPECT_EQ(temporary_file_pid("dsm.tif.partial-4242"), 4242);
+  EXPECT_EQ(temporary_file_pid("disparity.tif.disparity-77.chip"), 77);
+  EXPECT_EQ(temporary_file_pid("disparity.tif.disparity-77.chip.partial-77"), 77);
+  EXPECT_EQ(temporary_file_pid("dsm.tif"), 0);
+  EXPECT_EQ(temporary_file_pid("partial-12"), 0);
+  EXPECT_EQ(temporary_file_pid("a.chip"), 0);
+
+  // A pid that no longer runs: a child that has exited and been reaped.
+  const pid_t child = ::fork();
+  if (child == 0) ::_exit(0);
+  ASSERT_GT(child, 0);
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  testing::TempDir dir("stale");
+  fs::create_directories(dir / "sub");
+  const std::string dead = std::to_string(child), alive = std::to_string(::getpid());
+  for (const std::string& name : std::vector<std::string>{"a.tif.partial-" + dead, "sub/b.tif.heights-" + dead + ".chip", "c.tif.partial-" + alive,
+                                  "d.tif", "sub/e.json"})
+    std::ofstream(dir.path() / name) << "x";
+  EXPECT_EQ(remove_stale_temporaries(dir.path()), 2);
+  EXPECT_EQ(entries(dir.path()), (std::vector<std::string>{"c.tif.partial-" + alive, "d.tif", "sub"}));
+  EXPECT_EQ(entries(dir.path() / "sub"), std::vector<std::string>{"e.json"});
+  EXPECT_EQ(remove_stale_temporaries(dir / "missing"), 0);
 }
 
 }  // namespace tessera

@@ -94,7 +94,7 @@ class Runner {
     const Stopwatch watch;
     check_inputs_exist();
     fs::create_directories(out_ / "manifests");
-    pipeline_detail::remove_stale_temporaries(out_);
+    remove_stale_temporaries(out_);
     write_file_atomically(out_ / "config.json", config_.to_json().dump(2) + "\n");
     log_.open(out_ / "log.jsonl", std::ios::app);
     log({{"event", "run"}, {"config", config_.source.string()}, {"out", out_.string()}});

@@ -1,12 +1,11 @@
 #include "stage_manifest.hpp"
 
-#include <signal.h>
 #include <sys/stat.h>
 
 #include <algorithm>
 #include <cerrno>
-#include <regex>
 
+#include "tessera/core/atomic_file.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/core/file_digest.hpp"
 
@@ -15,18 +14,6 @@ namespace tessera::stereo::pipeline_detail {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-namespace {
-
-// The writer's pid of a temporary name, or 0 when it is not one.
-long temporary_pid(const std::string& name) {
-  static const std::regex partial(R"(.*\.partial-(\d+)$)");
-  static const std::regex scratch(R"(.*-(\d+)\.chip(\.partial-\d+)?$)");
-  std::smatch m;
-  if (std::regex_match(name, m, partial) || std::regex_match(name, m, scratch)) return std::stol(m[1].str());
-  return 0;
-}
-
-}  // namespace
 
 FileRecord DigestCache::record(const fs::path& file) {
   struct stat st {};
@@ -79,31 +66,15 @@ std::optional<StageManifest> StageManifest::from_json(const json& j) {
   }
 }
 
-bool is_temporary_name(const std::string& filename) { return temporary_pid(filename) != 0; }
 
 std::vector<fs::path> files_under(const fs::path& dir) {
   std::vector<fs::path> files;
   if (!fs::is_directory(dir)) return files;
   for (const fs::directory_entry& e : fs::recursive_directory_iterator(dir))
-    if (e.is_regular_file() && !is_temporary_name(e.path().filename().string())) files.push_back(e.path());
+    if (e.is_regular_file() && temporary_file_pid(e.path().filename().string()) == 0) files.push_back(e.path());
   std::sort(files.begin(), files.end());
   return files;
 }
 
-int remove_stale_temporaries(const fs::path& dir) {
-  int removed = 0;
-  if (!fs::is_directory(dir)) return 0;
-  std::vector<fs::path> stale;
-  for (const fs::directory_entry& e : fs::recursive_directory_iterator(dir)) {
-    if (!e.is_regular_file()) continue;
-    const long pid = temporary_pid(e.path().filename().string());
-    if (pid > 0 && ::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH) stale.push_back(e.path());
-  }
-  for (const fs::path& p : stale) {
-    std::error_code ec;
-    if (fs::remove(p, ec)) ++removed;
-  }
-  return removed;
-}
 
 }  // namespace tessera::stereo::pipeline_detail

@@ -63,12 +63,7 @@ struct StageManifest {
 };
 
 // Every regular file under `dir` (recursively, sorted), except temporary
-// and scratch files ("*.partial-<pid>", "*-<pid>.chip").
+// and scratch files (temporary_file_pid, atomic_file.hpp).
 std::vector<std::filesystem::path> files_under(const std::filesystem::path& dir);
-bool is_temporary_name(const std::string& filename);
-
-// Removes temporary and scratch files under `dir` left by processes that
-// are no longer running; returns how many.
-int remove_stale_temporaries(const std::filesystem::path& dir);
 
 }  // namespace tessera::stereo::pipeline_detail

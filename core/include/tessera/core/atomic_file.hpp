@@ -29,6 +29,7 @@
 #pragma once
 
 #include <filesystem>
+#include <string>
 #include <string_view>
 
 namespace tessera {
@@ -59,6 +60,17 @@ class AtomicFile {
 // Writes bytes to path through an AtomicFile: path then holds exactly bytes
 // (replacing an old file) or, after an InputError, is left as it was.
 void write_file_atomically(const std::filesystem::path& path, std::string_view bytes);
+
+// The writer's pid in the name of a temporary file ("<name>.partial-<pid>",
+// AtomicFile's) or of a scratch chip ("<name>-<pid>.chip", possibly itself
+// ".partial-<pid>": ChipFile::create_scratch's); 0 for any other name.
+long temporary_file_pid(const std::string& filename);
+
+// Removes, under `dir` (recursively), the temporary and scratch files of
+// processes that are no longer running: what a killed run leaves. Files of
+// running processes (this one included) are kept; errors are ignored.
+// Returns how many were removed.
+int remove_stale_temporaries(const std::filesystem::path& dir);
 
 // Copies the file `from` to `to` through an AtomicFile (InputError naming
 // either file on failure; `to` is then left as it was).

@@ -47,9 +47,7 @@ void register_rectify_commands(CLI::App& app) {
   cmd->callback([a]() {
     {
       std::vector<std::string> outputs;
-      for (const char* name : {"ref_rect.tif", "sec_rect.tif", "ref_map.tif", "sec_map.tif", "ref_invmap.tif",
-                               "sec_invmap.tif", "tiles.json", "rect_eval.json", "pair.json"})
-        outputs.push_back((std::filesystem::path(a->out) / name).string());
+      for (const auto& f : stereo::rectify_outputs(a->out)) outputs.push_back(f.string());
       check_outputs({a->ref, a->sec, a->dem}, outputs);
     }
     remove_stale_temporaries(a->out);  // what a killed run of this command left

@@ -339,13 +339,8 @@ class Runner {
     return pairs;
   }
 
-  static std::vector<fs::path> rect_files(const PairJob& p) {
-    std::vector<fs::path> files;
-    for (const char* f : {"pair.json", "tiles.json", "ref_rect.tif", "sec_rect.tif", "ref_map.tif", "sec_map.tif",
-                          "ref_invmap.tif", "sec_invmap.tif"})
-      files.push_back(p.dir / "rect" / f);
-    return files;
-  }
+  // What rectify wrote for the pair: what the later per-pair stages read.
+  static std::vector<fs::path> rect_files(const PairJob& p) { return rectify_outputs(p.dir / "rect"); }
 
   void stage_rectify(const PairJob& p, int index, int count) {
     StageCall c;

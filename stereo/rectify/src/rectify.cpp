@@ -992,6 +992,14 @@ nlohmann::json RectifySummary::to_json() const {
             {"total", seconds}}}};
 }
 
+std::vector<fs::path> rectify_outputs(const fs::path& out_dir) {
+  std::vector<fs::path> files;
+  for (const char* name : {"ref_rect.tif", "sec_rect.tif", "ref_map.tif", "sec_map.tif", "ref_invmap.tif",
+                           "sec_invmap.tif", "tiles.json", "rect_eval.json", "pair.json"})
+    files.push_back(out_dir / name);
+  return files;
+}
+
 RectifySummary rectify_pair(const StereoImage& ref, const StereoImage& sec, const RectifyOptions& options,
                             const fs::path& out_dir) {
   const auto start = Clock::now();

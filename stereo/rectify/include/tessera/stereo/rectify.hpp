@@ -176,6 +176,8 @@ struct RectifySummary {
 // chip files live in out_dir/work and are removed at the end.
 RectifySummary rectify_pair(const StereoImage& reference, const StereoImage& secondary,
                             const RectifyOptions& options, const std::filesystem::path& out_dir);
+// The files rectify_pair() publishes in out_dir, in the order listed above.
+std::vector<std::filesystem::path> rectify_outputs(const std::filesystem::path& out_dir);
 
 // Step 3 on maps already made (inverse maps on the unrectified grids,
 // forward maps on the rectified frame, rectified chips for the SIFT check).

@@ -76,39 +76,57 @@ nlohmann::json AlignSummary::to_json() const {
 
 namespace {
 
+// A DSM held for the search: `h` on `grid`, which is `lattice` (the DSM's
+// cells, decimated) sampled at every stride-th cell in both directions. The
+// LiDAR is held whole (stride 1: it is interpolated anywhere); the fused DSM
+// only at the cells the cost is evaluated on.
 struct Level {
   Image<float> h;
   DsmGrid grid;
+  DsmGrid lattice;
 };
 
+// `grid` decimated by block means of f x f cells.
+DsmGrid decimated(const DsmGrid& grid, i64 f) {
+  DsmGrid out = grid;
+  out.width = (grid.width + f - 1) / f;
+  out.height = (grid.height + f - 1) / f;
+  out.dx = grid.dx * double(f);
+  out.dy = grid.dy * double(f);
+  out.e0 = grid.e0 + 0.5 * double(f - 1) * grid.dx;
+  out.n0 = grid.n0 + 0.5 * double(f - 1) * grid.dy;
+  return out;
+}
+
 // Band 0 of `source`, decimated by block means of valid cells (factor f),
-// read a band of f rows at a time.
-Level load(const RasterSource& source, const DsmGrid& grid, i64 f) {
+// kept at every stride-th decimated cell; read a band of f rows at a time,
+// only the bands that are kept.
+Level load(const RasterSource& source, const DsmGrid& grid, i64 f, i64 stride) {
   const RasterInfo info = source.info();
   if (info.type != PixelType::F32)
     fail_input(source.describe(), ": align reads float32 heights; this raster is ", pixel_type_name(info.type),
                " (convert it, e.g. tessera convert ... or gdal_translate -ot Float32)");
   Level out;
-  out.grid = grid;
-  out.grid.width = (grid.width + f - 1) / f;
-  out.grid.height = (grid.height + f - 1) / f;
-  out.grid.dx = grid.dx * double(f);
-  out.grid.dy = grid.dy * double(f);
-  out.grid.e0 = grid.e0 + 0.5 * double(f - 1) * grid.dx;
-  out.grid.n0 = grid.n0 + 0.5 * double(f - 1) * grid.dy;
+  out.lattice = decimated(grid, f);
+  out.grid = out.lattice;
+  out.grid.width = (out.lattice.width + stride - 1) / stride;
+  out.grid.height = (out.lattice.height + stride - 1) / stride;
+  out.grid.dx = out.lattice.dx * double(stride);
+  out.grid.dy = out.lattice.dy * double(stride);
   out.h = Image<float>(out.grid.width, out.grid.height);
-  for (i64 by = 0; by < out.grid.height; ++by) {
-    const i64 y0 = by * f, rows = std::min(f, grid.height - y0);
+  for (i64 sy = 0; sy < out.grid.height; ++sy) {
+    const i64 y0 = sy * stride * f, rows = std::min(f, grid.height - y0);
     const Rect window{0, y0, grid.width, rows};
     Image<float> part(window);
     source.read(0, window, AnyView::of(part.view()));
-    for (i64 bx = 0; bx < out.grid.width; ++bx) {
+    for (i64 sx = 0; sx < out.grid.width; ++sx) {
+      const i64 x0 = sx * stride * f;
       double sum = 0;
       i64 n = 0;
       for (i64 y = y0; y < y0 + rows; ++y)
-        for (i64 x = bx * f; x < std::min(grid.width, bx * f + f); ++x)
+        for (i64 x = x0; x < std::min(grid.width, x0 + f); ++x)
           if (std::isfinite(part(x, y))) sum += part(x, y), ++n;
-      out.h(bx, by) = n ? static_cast<float>(sum / double(n)) : std::numeric_limits<float>::quiet_NaN();
+      out.h(sx, sy) = n ? static_cast<float>(sum / double(n)) : std::numeric_limits<float>::quiet_NaN();
     }
   }
   return out;
@@ -121,6 +139,7 @@ Level halve(const Level& in) {
   out.grid.height = (in.grid.height + 1) / 2;
   out.grid.dx *= 2, out.grid.dy *= 2;
   out.grid.e0 += 0.5 * in.grid.dx, out.grid.n0 += 0.5 * in.grid.dy;
+  out.lattice = out.grid;
   out.h = Image<float>(out.grid.width, out.grid.height);
   for (i64 y = 0; y < out.grid.height; ++y)
     for (i64 x = 0; x < out.grid.width; ++x) {
@@ -165,6 +184,7 @@ Level onto_lattice(const Level& l, const DsmGrid& like) {
   out.grid = like;
   out.grid.e0 = like.easting(double(i0)), out.grid.n0 = like.northing(double(j0));
   out.grid.width = std::max<i64>(0, i1 - i0 + 1), out.grid.height = std::max<i64>(0, j1 - j0 + 1);
+  out.lattice = out.grid;
   out.h = Image<float>(out.grid.width, out.grid.height);
   for (i64 y = 0; y < out.grid.height; ++y)
     for (i64 x = 0; x < out.grid.width; ++x)
@@ -201,19 +221,18 @@ double median_of(std::vector<double>& v) {
   return v[static_cast<std::size_t>(k)];
 }
 
-// The height differences lidar(E + dx, N + dy) - fused(E, N) over a lattice
-// of the fused level's valid cells.
+// The height differences lidar(E + dx, N + dy) - fused(E, N) over the fused
+// level's valid (sampled) cells.
 struct Sampler {
   const Level* fused;
   const Level* lidar;
-  i64 stride = 1;
   std::vector<double> d;
-  std::vector<std::uint8_t> keep;  // per sampled cell (row-major over the lattice); empty: every cell
+  std::vector<std::uint8_t> keep;  // per fused cell (row-major); empty: every cell
   void differences(double dx, double dy) {
     d.clear();
     std::size_t k = 0;
-    for (i64 y = 0; y < fused->grid.height; y += stride)
-      for (i64 x = 0; x < fused->grid.width; x += stride, ++k) {
+    for (i64 y = 0; y < fused->grid.height; ++y)
+      for (i64 x = 0; x < fused->grid.width; ++x, ++k) {
         const float f = fused->h(x, y);
         if (!std::isfinite(f) || (!keep.empty() && !keep[k])) continue;
         const double l = bilinear(*lidar, fused->grid.easting(double(x)) + dx, fused->grid.northing(double(y)) + dy);
@@ -262,8 +281,8 @@ i64 pick_roof_cells(Sampler& s, const Image<std::uint8_t>& mask, double dx, doub
   s.keep.clear();
   i64 picked = 0;
   const DsmGrid& lg = s.lidar->grid;
-  for (i64 y = 0; y < s.fused->grid.height; y += s.stride)
-    for (i64 x = 0; x < s.fused->grid.width; x += s.stride) {
+  for (i64 y = 0; y < s.fused->grid.height; ++y)
+    for (i64 x = 0; x < s.fused->grid.width; ++x) {
       const Eigen::Vector2d c = lg.cell_of(s.fused->grid.easting(double(x)) + dx, s.fused->grid.northing(double(y)) + dy);
       const i64 i = static_cast<i64>(std::lround(c.x())), j = static_cast<i64>(std::lround(c.y()));
       const bool roof = i >= 0 && j >= 0 && i < lg.width && j < lg.height && mask(i, j) != 0 &&
@@ -272,6 +291,35 @@ i64 pick_roof_cells(Sampler& s, const Image<std::uint8_t>& mask, double dx, doub
       picked += roof;
     }
   return picked;
+}
+
+// The LiDAR's building mask is classified in square tiles whose scratch
+// (building_mask.cpp: six float rasters over the tile grown by its halo)
+// takes at most a quarter of the budget, or a tile of 64 cells.
+struct MaskTiles {
+  i64 side = 64;
+  double bytes = 0;  // one tile's scratch
+};
+MaskTiles mask_tiles(double cell_m, const BuildingMaskOptions& o, i64 budget) {
+  const i64 halo = building_mask_halo(cell_m, o);
+  MaskTiles t;
+  t.side = std::max<i64>(64, static_cast<i64>(std::sqrt(0.25 * double(budget) / 24.0)) - 2 * halo);
+  const double grown_side = double(t.side + 2 * halo);
+  t.bytes = 24.0 * grown_side * grown_side;
+  return t;
+}
+
+// The building mask of `lidar`, classified tile by tile: the same mask as one
+// pass over the whole level (building_mask.hpp) with one tile's scratch.
+Image<std::uint8_t> lidar_building_mask(const Level& lidar, const BuildingMaskOptions& o, i64 tile_side) {
+  Image<std::uint8_t> mask(lidar.h.rect());
+  const double cell_m = std::abs(lidar.grid.dx);
+  for (i64 y = 0; y < lidar.grid.height; y += tile_side)
+    for (i64 x = 0; x < lidar.grid.width; x += tile_side) {
+      const Rect tile = Rect{x, y, tile_side, tile_side}.intersect(mask.rect());
+      classify_buildings(lidar.h.cview(), cell_m, o, mask.view().sub(tile));
+    }
+  return mask;
 }
 
 i64 stride_for(const DsmGrid& g, i64 max_samples) {
@@ -288,17 +336,36 @@ AlignSummary align_dsms(const RasterSource& lidar, const DsmGrid& lidar_grid, co
   if (!(lidar_grid.zone == fused_grid.zone))
     fail_input("align: the LiDAR is on UTM zone ", lidar_grid.zone.name(), " and the fused DSM on ", fused_grid.zone.name());
   AlignSummary s;
-  // The smallest decimation that lets both copies (and a pyramid of a third
-  // more) fit the budget.
-  const double bytes = 4.0 * (double(lidar_grid.width) * double(lidar_grid.height) + double(fused_grid.width) * double(fused_grid.height)) * 4.0 / 3.0;
-  s.decimation = std::max(1, static_cast<int>(std::ceil(std::sqrt(bytes / double(options.stream.memory_budget)))));
+  // The smallest decimation that lets what the search holds fit the budget:
+  // the LiDAR and its pyramid (a third more), its building mask (a byte per
+  // cell), its copy on the fused lattice when it is on another one, the
+  // fused cells sampled at every level, and one tile's mask classification.
+  const double lidar_cells = double(lidar_grid.width) * double(lidar_grid.height);
+  const double fused_cells = double(fused_grid.width) * double(fused_grid.height);
+  const bool resampled = !same_lattice(fused_grid, lidar_grid);
+  const double cell_bytes = 4.0 * lidar_cells * 4.0 / 3.0 + (options.cells != AlignCells::All ? lidar_cells : 0.0) +
+                            (resampled ? 4.0 * std::min(lidar_cells, fused_cells) : 0.0);
+  const i64 budget = options.stream.memory_budget;
+  const MaskTiles tiles = mask_tiles(std::abs(lidar_grid.dx), options.buildings, budget);
+  const double fixed_bytes = 4.0 * double(options.max_samples) * 4.0 / 3.0 + (options.cells != AlignCells::All ? tiles.bytes : 0.0);
+  const double room = double(budget) - fixed_bytes;
+  if (!(room > 0.25 * double(budget)))
+    fail_input("align: a memory budget of ", budget >> 20, " MiB is too small for the building mask's tiles and ",
+               options.max_samples, " samples (", static_cast<i64>(fixed_bytes) >> 20,
+               " MiB; raise --memory, lower max_samples or buildings.max_building_m)");
+  s.decimation = std::max(1, static_cast<int>(std::ceil(std::sqrt(cell_bytes / room))));
+  // The levels: the DSMs decimated by s.decimation, then halved while a level's
+  // cell is at most an eighth of the search radius and it has 128 cells a side.
+  std::vector<i64> factors{s.decimation};
+  for (DsmGrid g = decimated(fused_grid, s.decimation);
+       g.dx * 2 <= options.max_shift_m / 4 && g.width >= 128 && g.height >= 128 && factors.size() < 8;
+       g = decimated(fused_grid, factors.back()))
+    factors.push_back(2 * factors.back());
   std::vector<Level> f_levels, l_levels;
-  f_levels.push_back(load(fused, fused_grid, s.decimation));
-  l_levels.push_back(load(lidar, lidar_grid, s.decimation));
-  while (f_levels.back().grid.dx * 2 <= options.max_shift_m / 4 && f_levels.back().grid.width >= 128 &&
-         f_levels.back().grid.height >= 128 && f_levels.size() < 8) {
-    f_levels.push_back(halve(f_levels.back()));
-    l_levels.push_back(halve(l_levels.back()));
+  l_levels.push_back(load(lidar, lidar_grid, s.decimation, 1));
+  for (const i64 factor : factors) {
+    f_levels.push_back(load(fused, fused_grid, factor, stride_for(decimated(fused_grid, factor), options.max_samples)));
+    if (l_levels.size() < f_levels.size()) l_levels.push_back(halve(l_levels.back()));
   }
   s.levels = static_cast<int>(f_levels.size());
 
@@ -307,8 +374,8 @@ AlignSummary align_dsms(const RasterSource& lidar, const DsmGrid& lidar_grid, co
   Evaluation best;
   {
     const Level& f = f_levels.back();
-    Sampler sampler{&f, &l_levels.back(), stride_for(f.grid, options.max_samples), {}};
-    const double cell = f.grid.dx;
+    Sampler sampler{&f, &l_levels.back(), {}, {}};
+    const double cell = f.lattice.dx;
     const int r = static_cast<int>(std::ceil(options.max_shift_m / cell));
     for (int j = -r; j <= r; ++j)
       for (int i = -r; i <= r; ++i) {
@@ -319,8 +386,8 @@ AlignSummary align_dsms(const RasterSource& lidar, const DsmGrid& lidar_grid, co
   // Finer levels: +-2 of their cells around the best.
   for (std::size_t k = f_levels.size() - 1; k-- > 0;) {
     const Level& f = f_levels[k];
-    Sampler sampler{&f, &l_levels[k], stride_for(f.grid, options.max_samples), {}};
-    const double cell = f.grid.dx, cx = bx, cy = by;
+    Sampler sampler{&f, &l_levels[k], {}, {}};
+    const double cell = f.lattice.dx, cx = bx, cy = by;
     best = {};
     for (int j = -2; j <= 2; ++j)
       for (int i = -2; i <= 2; ++i) {
@@ -335,10 +402,10 @@ AlignSummary align_dsms(const RasterSource& lidar, const DsmGrid& lidar_grid, co
   // better: a ripple of the cost that decides among shifts the data cannot
   // tell apart).
   const Level& f = f_levels.front();
-  if (!same_lattice(f.grid, l_levels.front().grid)) l_levels.front() = onto_lattice(l_levels.front(), f.grid);
+  if (!same_lattice(f.lattice, l_levels.front().grid)) l_levels.front() = onto_lattice(l_levels.front(), f.lattice);
   const Level& l = l_levels.front();
-  const double cell = f.grid.dx;
-  Sampler sampler{&f, &l, stride_for(f.grid, options.max_samples), {}};
+  const double cell = f.lattice.dx;
+  Sampler sampler{&f, &l, {}, {}};
   // Whole-cell search of +-r cells around the best on `on`.
   auto whole_cells = [&](Sampler& on, int r) {
     const double cx = std::round(bx / cell) * cell, cy = std::round(by / cell) * cell;
@@ -367,10 +434,9 @@ AlignSummary align_dsms(const RasterSource& lidar, const DsmGrid& lidar_grid, co
   };
 
   // The refinement on the LiDAR's roofs.
-  Sampler roofs{&f, &l, sampler.stride, {}};
+  Sampler roofs{&f, &l, {}, {}};
   if (options.cells != AlignCells::All) {
-    Image<std::uint8_t> mask(l.h.rect());
-    classify_buildings(l.h.cview(), std::abs(l.grid.dx), options.buildings, mask.view());
+    const Image<std::uint8_t> mask = lidar_building_mask(l, options.buildings, tiles.side);
     const double all_x = bx, all_y = by;
     i64 picked = pick_roof_cells(roofs, mask, bx, by);
     if (picked >= options.min_building_samples) {

@@ -7,9 +7,10 @@
 // so the aligned LiDAR is aligned(E, N) = lidar(E + dx, N + dy) - dz.
 //
 // Method. Both DSMs are held in memory on their own grids (each decimated by
-// block means of its valid cells, by the smallest factor that lets the two
-// fit in the memory budget; factor 1 for the sizes of the paper's AOIs at a
-// few hundred MiB). For a candidate (dx, dy) the height differences
+// block means of its valid cells, by the smallest factor that lets the two,
+// their pyramids, the LiDAR's building mask and its tiles' scratch fit in the
+// memory budget; factor 1 for the sizes of the paper's AOIs at a few hundred
+// MiB). For a candidate (dx, dy) the height differences
 // d = lidar(E + dx, N + dy) - fused(E, N) (bilinear in the LiDAR) over a
 // lattice of at most max_samples fused cells valid in both give
 // dz = median(d) and the cost mean(min(|d - dz|, clip_m)): a robust,

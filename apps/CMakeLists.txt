@@ -62,6 +62,7 @@ tessera_add_plugin(gdal
   align_commands.cpp
   truth_commands.cpp
   pairs_commands.cpp
+  adjust_commands.cpp
   run_commands.cpp
   masks_commands.cpp
   export_commands.cpp

@@ -123,8 +123,8 @@ std::int64_t sift_match_bytes(const Rect& window1, const Rect& window2, const Si
 namespace {
 
 // The reference: OpenCV's brute-force matcher both ways (two full passes).
-std::vector<Match> opencv_ratio_matches(const KeypointSet& k1, const KeypointSet& k2, const SiftMatchOptions& options) {
-  std::vector<Match> candidates;
+std::vector<KeypointMatch> opencv_ratio_matches(const KeypointSet& k1, const KeypointSet& k2, const SiftMatchOptions& options) {
+  std::vector<KeypointMatch> candidates;
   const cv::Mat d1(static_cast<int>(k1.keypoints.size()), 128, CV_32F, const_cast<float*>(k1.descriptors.data()));
   const cv::Mat d2(static_cast<int>(k2.keypoints.size()), 128, CV_32F, const_cast<float*>(k2.descriptors.data()));
   cv::BFMatcher matcher(cv::NORM_L2);
@@ -136,8 +136,7 @@ std::vector<Match> opencv_ratio_matches(const KeypointSet& k1, const KeypointSet
     if (options.cross_check && (backward[static_cast<std::size_t>(f[0].trainIdx)].empty() ||
                                 backward[static_cast<std::size_t>(f[0].trainIdx)][0].trainIdx != f[0].queryIdx))
       continue;
-    candidates.push_back({k1.keypoints[static_cast<std::size_t>(f[0].queryIdx)].p,
-                          k2.keypoints[static_cast<std::size_t>(f[0].trainIdx)].p});
+    candidates.push_back({f[0].queryIdx, f[0].trainIdx});
   }
   return candidates;
 }
@@ -179,7 +178,7 @@ struct Nearest {
 // prior_threshold_px of its epipolar lines (epipolar_distance(), the filter
 // the prior applies anyway) are compared, so nearest and second nearest are
 // taken inside the band.
-std::vector<Match> ratio_matches(const KeypointSet& k1, const KeypointSet& k2, const SiftMatchOptions& o) {
+std::vector<KeypointMatch> ratio_matches(const KeypointSet& k1, const KeypointSet& k2, const SiftMatchOptions& o) {
   const int n1 = static_cast<int>(k1.keypoints.size()), n2 = static_cast<int>(k2.keypoints.size());
   std::vector<Nearest> forward(static_cast<std::size_t>(n1)), backward(static_cast<std::size_t>(n2));
   // With a prior: the epipolar distance of (p1, p2) is 0.5 |x2^T F x1| (1/|l2| + 1/|l1|),
@@ -220,19 +219,26 @@ std::vector<Match> ratio_matches(const KeypointSet& k1, const KeypointSet& k2, c
       backward[static_cast<std::size_t>(j)].offer(d, i);
     }
   }
-  std::vector<Match> out;
+  std::vector<KeypointMatch> out;
   const float ratio = static_cast<float>(o.ratio);
   for (int i = 0; i < n1; ++i) {
     const Nearest& f = forward[static_cast<std::size_t>(i)];
     // Lowe's test on distances (not squared), as OpenCV's matchers report them.
     if (f.i1 < 0 || !std::isfinite(f.d2) || !(std::sqrt(f.d1) < ratio * std::sqrt(f.d2))) continue;
     if (o.cross_check && backward[static_cast<std::size_t>(f.i1)].i1 != i) continue;
-    out.push_back({k1.keypoints[static_cast<std::size_t>(i)].p, k2.keypoints[static_cast<std::size_t>(f.i1)].p});
+    out.push_back({i, f.i1});
   }
   return out;
 }
 
 }  // namespace
+
+std::vector<KeypointMatch> match_keypoints(const KeypointSet& k1, const KeypointSet& k2, const SiftMatchOptions& options) {
+  options.validate();
+  if (k1.keypoints.size() < 2 || k2.keypoints.size() < 2) return {};
+  return options.matcher == SiftMatcher::OpenCvBruteForce ? opencv_ratio_matches(k1, k2, options)
+                                                          : ratio_matches(k1, k2, options);
+}
 
 SiftMatchSummary match_sift(View<const float> window1, View<const float> window2, const SiftMatchOptions& options) {
   options.validate();
@@ -245,13 +251,8 @@ SiftMatchSummary match_sift(View<const float> window1, View<const float> window2
   s.keypoints1 = static_cast<i64>(k1.keypoints.size());
   s.keypoints2 = static_cast<i64>(k2.keypoints.size());
   std::vector<Match> candidates;
-  if (k1.keypoints.size() >= 2 && k2.keypoints.size() >= 2) {
-    if (options.matcher == SiftMatcher::OpenCvBruteForce) {
-      candidates = opencv_ratio_matches(k1, k2, options);
-    } else {
-      candidates = ratio_matches(k1, k2, options);
-    }
-  }
+  for (const KeypointMatch& m : match_keypoints(k1, k2, options))
+    candidates.push_back({k1.keypoints[static_cast<std::size_t>(m.i1)].p, k2.keypoints[static_cast<std::size_t>(m.i2)].p});
   s.match_seconds = step.seconds();
   s.ratio_matches = static_cast<i64>(candidates.size());
   if (options.prior_F) {

@@ -1,10 +1,13 @@
 # tessera::stereo_prepare: the front of the pipeline (imd.hpp: the .IMD
 # metadata of DigitalGlobe / Maxar images; pair_selection.hpp: images'
-# acquisitions and the pairs worth rectifying; chips, reflectance and bundle
-# adjustment are to come, see README.md).
+# acquisitions and the pairs worth rectifying; bundle_adjust.hpp: tie points,
+# tracks and the RPC biases (Ceres); chips and reflectance are to come, see
+# README.md).
 tessera_add_module(stereo_prepare SOURCES
   src/imd.cpp
   src/pair_selection.cpp
+  src/bundle_adjust.cpp
 )
 target_link_libraries(tessera_stereo_prepare
-  PUBLIC tessera::core tessera::geometry nlohmann_json::nlohmann_json)
+  PUBLIC tessera::core tessera::geometry nlohmann_json::nlohmann_json
+  PRIVATE tessera::raster Ceres::ceres)

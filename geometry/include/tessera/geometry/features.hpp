@@ -114,6 +114,16 @@ struct SiftMatchSummary {
   double match_seconds = 0;          // and descriptor matching (ratio test, cross check)
 };
 
+// Step 3 of match_sift on keypoints already detected (each image's once, for
+// all the pairs it is in): the matches that pass the ratio test (and the
+// cross check; inside the prior's band with SiftMatcher::EpipolarBand), as
+// indices into k1 and k2, in k1's order. No prior filter and no RANSAC: the
+// caller fits its own model. Fewer than two keypoints on a side: no match.
+struct KeypointMatch {
+  int i1 = -1, i2 = -1;
+};
+std::vector<KeypointMatch> match_keypoints(const KeypointSet& k1, const KeypointSet& k2, const SiftMatchOptions& options);
+
 SiftMatchSummary match_sift(View<const float> window1, View<const float> window2,
                             const SiftMatchOptions& options = {});
 // The same for match_sift on two windows: one detection at a time, then

@@ -1,0 +1,144 @@
+// Bundle adjustment of RPC biases (DESIGN.md section 5, step 3): one
+// constant image-space bias (dx, dy) per image, found from tie points
+// between every pair of images whose views overlap, so that the corrected
+// RPCs, RPC(X) + (dx, dy), agree with each other to a fraction of a pixel.
+//
+// Method:
+//  1. Keypoints: each image is cut into square windows of `window` pixels,
+//     read one at a time, and SIFT keypoints with descriptors are detected
+//     in each (geometry/features.hpp), once per image for every pair it is in.
+//  2. Tie points: for every pair (a, b) and every window of a, the RPCs
+//     predict where the window lands in b over the height range; the
+//     keypoints of b there are matched to the window's by the ratio test
+//     inside the epipolar band of the RPCs' affine approximation at the
+//     window's centre (prior_threshold_px wide: it must cover the biases),
+//     and RANSAC on an affine fundamental matrix keeps the consistent ones.
+//  3. Tracks: the tie points join keypoints into tracks (union-find); a track
+//     that holds two keypoints of one image is dropped; every track has
+//     keypoints in 2 or more images.
+//  4. Solve (Ceres, Levenberg-Marquardt, dense Schur on the biases): each
+//     observation's residual is RPC_i(X_t) + b_i - p, X_t the track's world
+//     point (started at the triangulation of its first two keypoints), under
+//     a Huber loss of scale loss_px. First with every bias held at 0 (the
+//     "before" residuals), then with the biases free; observations whose
+//     residual then exceeds outlier_px are dropped and the problem solved
+//     again ("after").
+//
+// The gauge. Tie points see only the images' relative geometry: moving every
+// world point by a vector t and every bias by J_i t (J_i the projection's
+// Jacobian) leaves every residual unchanged to first order, three directions
+// the data cannot fix. AdjustGauge::Reference holds the reference image's bias
+// at 0 (two of them) and the biases off the third, the move of the points
+// along the reference's rays (a common height offset, which moves every other
+// image's bias along its epipolar line): sum_i (J_i d)^T b_i = 0, d the
+// reference's ray at the AOI's centre. AdjustGauge::ZeroMean holds the
+// biases off all three: sum_i J_i^T b_i = 0, the smallest biases the tie
+// points allow (for images of similar geometry close to a zero mean).
+// Either way the corrected RPCs are consistent with each other; row errors
+// of rectified pairs do not depend on the gauge, and absolute positions come
+// from the LiDAR alignment later (align.hpp). With the true RPCs as input
+// the biases found are 0 to the tie points' noise.
+// Conventions: image points (x, y) = (column, row), pixel-centre convention
+// (rpc.hpp); biases in pixels, corrected RPC = geometry::apply_bias(rpc, dx, dy).
+// Failure modes (InputError naming the image or option): fewer than two
+// images, invalid options, an image whose RPC cannot be localized over the
+// height range, no tie points at all, an image no track reaches (it cannot be
+// adjusted: its views overlap no other's, or its texture matched nothing).
+// Thread safety: bundle_adjust() uses options.threads of TBB's threads; the
+// result does not depend on the thread count.
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "tessera/core/rect.hpp"
+#include "tessera/geometry/features.hpp"
+#include "tessera/geometry/rpc.hpp"
+
+namespace tessera::stereo {
+
+struct AdjustImage {
+  std::string id;
+  std::filesystem::path image;  // band 0 is read
+  geometry::RpcModel rpc;
+};
+
+enum class AdjustGauge { Reference, ZeroMean };
+// "reference", "zero-mean"; InputError otherwise.
+AdjustGauge parse_adjust_gauge(const std::string& name);
+const char* to_string(AdjustGauge g);
+
+struct BundleAdjustOptions {
+  double height_min = 0, height_max = 0;  // the AOI's heights above the ellipsoid (required, min < max)
+  i64 window = 500;                       // side of the keypoint windows (>= 64 px)
+  geometry::SiftOptions sift{.max_keypoints = 2000};
+  double ratio = 0.8;                     // Lowe's ratio test (0, 1]
+  double prior_threshold_px = 30;         // epipolar band around the RPCs' prediction (> 0)
+  double ransac_threshold_px = 1.0;       // affine F inliers (> 0)
+  int min_window_matches = 12;            // a window's RANSAC needs this many ratio matches (>= 8)
+  double loss_px = 0.5;                   // Cauchy loss scale (> 0)
+  double outlier_px = 2.0;                // residual beyond which an observation is dropped (> 0) ...
+  double outlier_sigmas = 3;              // ... or beyond this many sigmas of the residuals, if smaller (>= 1)
+  AdjustGauge gauge = AdjustGauge::Reference;
+  int reference = 0;                      // the reference image's index (Reference gauge)
+  int max_iterations = 50;                // Levenberg-Marquardt iterations per solve (>= 1)
+  int threads = 0;                        // 0: TBB's default
+  i64 memory_budget = 512LL << 20;        // keypoint detection runs as many windows at once as fit
+  void validate(std::size_t images) const;
+  nlohmann::json to_json() const;
+};
+
+// Residual lengths |RPC_i(X) + b_i - p| of a set of observations, pixels.
+struct ResidualStats {
+  i64 observations = 0;
+  double rms_px = 0, median_px = 0, p90_px = 0, max_px = 0;
+  double mean_dx_px = 0, mean_dy_px = 0;  // signed means of the residual's components
+  static ResidualStats of(const std::vector<Eigen::Vector2d>& residuals);
+  nlohmann::json to_json() const;
+};
+
+struct ImageAdjustment {
+  std::string id;
+  double dx = 0, dy = 0;  // the bias: corrected RPC(X) = RPC(X) + (dx, dy)
+  i64 keypoints = 0, tracks = 0;
+  ResidualStats before, after;
+};
+
+struct PairTies {
+  int a = 0, b = 0;  // image indices, a < b
+  i64 tie_points = 0;
+  // Over the tracks seen in both: the residuals of both images' observations.
+  ResidualStats before, after;
+};
+
+struct BundleAdjustResult {
+  std::vector<ImageAdjustment> images;
+  std::vector<PairTies> pairs;  // the pairs with tie points
+  i64 tracks = 0, observations = 0, outliers = 0, conflicting_tracks = 0;
+  std::map<int, i64> tracks_by_views;  // views -> tracks
+  ResidualStats before, after;
+  int iterations = 0;
+  double detect_seconds = 0, match_seconds = 0, solve_seconds = 0, seconds = 0;
+  std::string gauge;
+  geometry::RpcModel corrected(std::size_t image, const geometry::RpcModel& rpc) const;
+  std::string brief() const;
+  nlohmann::json to_json() const;
+};
+
+BundleAdjustResult bundle_adjust(const std::vector<AdjustImage>& images, const BundleAdjustOptions& options);
+
+// The adjustment's files in `dir` (created if missing), each published
+// atomically: adjust.json (the options, the result and every corrected RPC as
+// RPC-domain keys, rpc.hpp's rpc_to_metadata) and <id>.RPB per image (the
+// corrected RPC as the sidecar GDAL reads beside an image named <id>.*).
+void write_adjustment(const std::filesystem::path& dir, const std::vector<AdjustImage>& images,
+                      const BundleAdjustOptions& options, const BundleAdjustResult& result);
+// The corrected RPCs of an adjust.json, by image id. InputError naming the
+// file when it is unreadable or a model is malformed.
+std::map<std::string, geometry::RpcModel> read_adjusted_rpcs(const std::filesystem::path& adjust_json);
+
+}  // namespace tessera::stereo

@@ -2,8 +2,8 @@
 // RPC biases (thin front end over tessera::stereo::bundle_adjust,
 // bundle_adjust.hpp): each argument an image with an RPC or a folder of
 // them; writes DIR/adjust.json (biases, residuals per image and pair before
-// and after, the corrected RPCs) and DIR/<id>.RPB per image, and prints the
-// summary as JSON.
+// and after), DIR/rpcs.json (the corrected RPCs) and DIR/<id>.RPB per
+// image, and prints the summary as JSON.
 #include <filesystem>
 #include <iostream>
 
@@ -27,7 +27,7 @@ void register_adjust_commands(CLI::App& app) {
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("IMAGES", a->inputs, "Images with RPCs, or folders of them (.tif, .ntf)")->required();
-  cmd->add_option("--out", a->out, "Output folder (adjust.json, <id>.RPB)")->required()->check(non_empty_path());
+  cmd->add_option("--out", a->out, "Output folder (adjust.json, rpcs.json, <id>.RPB)")->required()->check(non_empty_path());
   auto* range = cmd->add_option("--height-range", a->height_range, "MIN MAX heights of the scene (m, ellipsoid)")
                     ->expected(2);
   auto* dem = cmd->add_option("--dem", a->dem, "DEM giving the height range instead")->check(CLI::ExistingFile);
@@ -63,7 +63,8 @@ void register_adjust_commands(CLI::App& app) {
       fail_input("adjust: give the scene's heights with --height-range MIN MAX or --dem DEM.tif");
     }
     std::vector<stereo::AdjustImage> images;
-    std::vector<std::string> in_names{a->dem}, out_names{(std::filesystem::path(a->out) / "adjust.json").string()};
+    std::vector<std::string> in_names{a->dem}, out_names{(std::filesystem::path(a->out) / "adjust.json").string(),
+                                                         (std::filesystem::path(a->out) / "rpcs.json").string()};
     for (const auto& f : found) {
       const std::string id = f.id.empty() ? f.image.stem().string() : f.id;
       for (const auto& other : images)

@@ -171,7 +171,7 @@ TEST(BundleAdjust, FilesReadBackAsTheCorrectedRpcs) {
   const BundleAdjustResult r = bundle_adjust(aoi.images, o);
   testing::TempDir dir("bundle-adjust-files");
   write_adjustment(dir.path(), aoi.images, o, r);
-  const auto rpcs = read_adjusted_rpcs(dir.path() / "adjust.json");
+  const auto rpcs = read_adjusted_rpcs(dir.path() / "rpcs.json");
   ASSERT_EQ(rpcs.size(), aoi.images.size());
   for (std::size_t i = 0; i < aoi.images.size(); ++i) {
     const geometry::RpcModel& c = rpcs.at(aoi.images[i].id);

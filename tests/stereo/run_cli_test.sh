@@ -4,8 +4,8 @@
 #    stage's files, and a rerun skips every stage;
 #  * its HTML report, rendered by headless Chromium, loads every image and
 #    has rows in every table;
-#  * killed with SIGKILL mid-stage at three points (a rectification, a
-#    ground truth, the export) and rerun each time, the run ends with the
+#  * killed with SIGKILL mid-stage at four points (the bundle adjustment, a
+#    rectification, a ground truth, the export) and rerun each time, the run ends with the
 #    files of an uninterrupted run, byte for byte (JSON figures that are
 #    timings or memory aside; both runs ran in the same folder, since some
 #    files record their absolute paths);
@@ -23,9 +23,9 @@ cli_test_init run-cli "$1"
 python3 - first.json <<'PY' || fail "the first run's summary line"
 import json, sys
 j = json.load(open(sys.argv[1]))
-assert j["ran"] == 30 and j["skipped"] == 0 and j["pairs"] == 6, j
+assert j["ran"] == 31 and j["skipped"] == 0 and j["pairs"] == 6, j
 PY
-for f in pairs.json config.json log.jsonl summary.json report/index.html fused/dsm.tif fused/hillshade.png aligned/lidar.tif \
+for f in adjust/rpcs.json adjust/adjust.json adjust/synth_01.RPB pairs.json config.json log.jsonl summary.json report/index.html fused/dsm.tif fused/hillshade.png aligned/lidar.tif \
          pairs/synth_01_synth_02/rect/pair.json pairs/synth_01_synth_02/disparity.tif pairs/synth_01_synth_02/dsm.tif \
          pairs/synth_01_synth_02/truth/disp_ref.tif pairs/synth_01_synth_02/truth/mask_ref.tif \
          dataset/pairs.csv dataset/synth_01_synth_02/meta.json eval/eval.json eval/figure10.svg; do
@@ -35,10 +35,12 @@ python3 - run/summary.json <<'PY' || fail "summary.json"
 import json, sys
 j = json.load(open(sys.argv[1]))
 assert len(j["pairs"]) == 6, len(j["pairs"])
-for stage in ("pairs", "rectify", "match", "dsm", "fuse", "align", "truth", "export", "eval"):
+for stage in ("adjust", "pairs", "rectify", "match", "dsm", "fuse", "align", "truth", "export", "eval"):
     s = j["stages"][stage]
     assert s["seconds"] > 0 and s["peak_rss_mib"] > 0, (stage, s)
 assert j["stages"]["rectify"]["items"] == 6
+adjust = j["stages"]["adjust"]["summary"]  # the AOI's injected biases found: sub-pixel residuals after
+assert adjust["residual_median_px"]["before"] > 0.2 and adjust["residual_median_px"]["after"] < 0.15, adjust
 align = j["stages"]["align"]["summary"]
 assert align["after"]["median_abs_m"] < align["before"]["median_abs_m"], align
 for pair, figures in j["per_pair"].items():
@@ -49,7 +51,7 @@ rows = [r for r in j["evaluation"]["per_pair"] if r["matcher"] == "sgm"]
 assert len(rows) == 6 and all(0 < r["all"]["bad1"] < 1 for r in rows), rows
 PY
 "$bin" run aoi/aoi.json --out run --threads 2 --quiet > again.json
-python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 0 and j["skipped"] == 30, j' again.json ||
+python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 0 and j["skipped"] == 31, j' again.json ||
   fail "a rerun of a complete run redid stages: $(cat again.json)"
 # The report as a person sees it: headless Chromium renders it; every image
 # loads (the page's own check sets data-images-loaded / -failed on body) and
@@ -93,11 +95,12 @@ kill_during() {  # STAGE ITEM_PATTERN: start a run, SIGKILL it once that item ha
   kill -9 "$pid" 2>/dev/null || true
   wait "$pid" 2>/dev/null || true
 }
+kill_during adjust ""
 kill_during rectify synth_02_synth_03
 kill_during truth synth_01_synth_02
 kill_during export ""
 "$bin" run aoi/aoi.json --out run --threads 2 --quiet > resumed.json
-python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert 0 < j["ran"] < 30 and j["skipped"] > 0, j' resumed.json ||
+python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert 0 < j["ran"] < 31 and j["skipped"] > 0, j' resumed.json ||
   fail "the resumed run: $(cat resumed.json)"
 ls run/manifests | grep -q partial && fail "a temporary file survived in run/manifests"
 python3 - reference run <<'PY' || fail "the resumed run's files differ from an uninterrupted run's"
@@ -137,7 +140,7 @@ PY
 
 # --from and --to.
 "$bin" run aoi/aoi.json --out run --threads 2 --quiet --from truth --to export > from.json
-python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 7 and j["skipped"] == 21, j' from.json ||
+python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 7 and j["skipped"] == 22, j' from.json ||
   fail "--from truth --to export: $(cat from.json)"
 
 # The resolved configuration, and errors.

@@ -35,8 +35,8 @@ using pipeline_detail::FileRecord;
 using pipeline_detail::StageManifest;
 
 const std::vector<std::string>& pipeline_stages() {
-  static const std::vector<std::string> all = {"pairs", "rectify", "match",  "dsm",  "fuse",
-                                               "align", "truth",   "export", "eval", "report"};
+  static const std::vector<std::string> all = {"adjust", "pairs", "rectify", "match", "dsm",   "fuse",
+                                               "align",  "truth", "export",  "eval",  "report"};
   return all;
 }
 
@@ -99,6 +99,7 @@ class Runner {
     log_.open(out_ / "log.jsonl", std::ios::app);
     log({{"event", "run"}, {"config", config_.source.string()}, {"out", out_.string()}});
 
+    if (enabled("adjust") && config_.adjust.enabled) stage_adjust();
     if (enabled("pairs")) stage_pairs();
     const std::vector<PairJob> pairs = read_pairs();
     if (enabled("rectify"))
@@ -274,6 +275,65 @@ class Runner {
 
   // ---- the stages --------------------------------------------------------
 
+  fs::path adjust_json() const { return out_ / "adjust" / "rpcs.json"; }
+  // The files the corrected RPCs come from (none when the adjustment is off).
+  std::vector<fs::path> rpc_inputs() const {
+    return config_.adjust.enabled ? std::vector<fs::path>{adjust_json()} : std::vector<fs::path>{};
+  }
+  // An image's RPC as the stages after the adjustment use it.
+  geometry::RpcModel rpc_of(const AoiImage& image) {
+    if (!config_.adjust.enabled) return geometry::read_rpc(image.image);
+    if (!adjusted_) {
+      if (!fs::exists(adjust_json()))
+        fail_input(adjust_json().string(), " does not exist: run the adjust stage (without --from)");
+      adjusted_ = read_adjusted_rpcs(adjust_json());
+    }
+    const auto it = adjusted_->find(image.id);
+    if (it == adjusted_->end()) fail_input(adjust_json().string(), ": no corrected RPC for image '", image.id, "'");
+    return it->second;
+  }
+
+  void stage_adjust() {
+    StageCall c;
+    c.stage = "adjust";
+    c.options = {{"adjust", config_.stage_options("adjust")}, {"heights", heights_options()}};
+    c.options["images"] = json::array();
+    for (const AoiImage& image : config_.images) {
+      c.options["images"].push_back({{"id", image.id}, {"image", image.image.string()}});
+      c.inputs.push_back(image.image);
+    }
+    for (const fs::path& d : dem_inputs()) c.inputs.push_back(d);
+    c.owned = {out_ / "adjust"};
+    c.body = [this] {
+      BundleAdjustOptions o;
+      std::tie(o.height_min, o.height_max) = height_range();
+      o.window = config_.adjust.window;
+      o.sift.max_keypoints = config_.adjust.max_keypoints;
+      o.gauge = parse_adjust_gauge(config_.adjust.gauge);
+      o.outlier_px = config_.adjust.outlier_px;
+      o.prior_threshold_px = config_.adjust.prior_threshold_px;
+      o.threads = options_.stream.resolved_threads();
+      o.memory_budget = options_.stream.memory_budget;
+      std::vector<AdjustImage> images;
+      for (const AoiImage& image : config_.images) {
+        if (image.id == config_.adjust.reference) o.reference = int(images.size());
+        images.push_back({image.id, image.image, geometry::read_rpc(image.image)});
+      }
+      const BundleAdjustResult r = bundle_adjust(images, o);
+      write_adjustment(out_ / "adjust", images, o, r);
+      adjusted_.reset();
+      json biases = json::object();
+      for (const ImageAdjustment& i : r.images) biases[i.id] = {{"dx", i.dx}, {"dy", i.dy}};
+      return json{{"tracks", r.tracks},
+                  {"observations", r.observations},
+                  {"residual_rms_px", {{"before", r.before.rms_px}, {"after", r.after.rms_px}}},
+                  {"residual_median_px", {{"before", r.before.median_px}, {"after", r.after.median_px}}},
+                  {"biases_px", biases},
+                  {"gauge", r.gauge}};
+    };
+    run_stage(std::move(c));
+  }
+
   void stage_pairs() {
     StageCall c;
     c.stage = "pairs";
@@ -286,6 +346,7 @@ class Runner {
       if (!image.imd.empty()) c.inputs.push_back(image.imd);
     }
     for (const fs::path& d : dem_inputs()) c.inputs.push_back(d);
+    for (const fs::path& f : rpc_inputs()) c.inputs.push_back(f);
     c.owned = {out_ / "pairs.json"};
     c.body = [this] {
       const auto [h_min, h_max] = height_range();
@@ -297,7 +358,9 @@ class Runner {
         g.lat /= double(config_.aoi_lonlat.size());
         centre = g;
       }
-      const PairSelection s = select_image_pairs(config_.images, centre, h_min, h_max, config_.pairs.selection);
+      std::vector<geometry::RpcModel> rpcs;
+      for (const AoiImage& image : config_.images) rpcs.push_back(rpc_of(image));
+      const PairSelection s = select_image_pairs(config_.images, centre, h_min, h_max, config_.pairs.selection, rpcs);
       json j = s.to_json(config_.pairs.selection);
       if (config_.pairs.max_pairs > 0 && int(j["pairs"].size()) > config_.pairs.max_pairs) {
         json kept = json::array();
@@ -349,6 +412,7 @@ class Runner {
                  {"reference", p.reference->image.string()}, {"secondary", p.secondary->image.string()}};
     c.inputs = {p.reference->image, p.secondary->image};
     for (const fs::path& d : dem_inputs()) c.inputs.push_back(d);
+    for (const fs::path& f : rpc_inputs()) c.inputs.push_back(f);
     c.owned = {p.dir / "rect"};
     c.body = [this, p, index, count] {
       RectifyOptions o;
@@ -366,8 +430,8 @@ class Runner {
       o.stream = stream("rectify", p.id, index, count);
       auto ref_pixels = raster::GdalSource::open(p.reference->image);
       auto sec_pixels = raster::GdalSource::open(p.secondary->image);
-      const StereoImage ref{ref_pixels.get(), geometry::read_rpc(p.reference->image), p.reference->image.string()};
-      const StereoImage sec{sec_pixels.get(), geometry::read_rpc(p.secondary->image), p.secondary->image.string()};
+      const StereoImage ref{ref_pixels.get(), rpc_of(*p.reference), p.reference->image.string()};
+      const StereoImage sec{sec_pixels.get(), rpc_of(*p.secondary), p.secondary->image.string()};
       const RectifySummary s = rectify_pair(ref, sec, o, p.dir / "rect");
       const RectificationEvaluation& ev = s.evaluation;
       return json{{"width", s.plan.width},
@@ -577,7 +641,7 @@ class Runner {
     c.options = json::object();
     std::vector<fs::path> manifests;
     for (const std::string& stage : pipeline_stages()) {
-      if (stage == "report") continue;
+      if (stage == "report" || (stage == "adjust" && !config_.adjust.enabled)) continue;
       const bool per_pair = stage == "rectify" || stage == "match" || stage == "dsm" || stage == "truth";
       if (per_pair)
         for (const PairJob& p : pairs) manifests.push_back(manifest_path(stage, p.id));
@@ -642,6 +706,7 @@ class Runner {
   DigestCache digests_;
   int from_ = 0, to_ = 0;  // the first stage forced to run (past the last: none), the last stage run
   std::optional<std::pair<double, double>> dem_range_;
+  std::optional<std::map<std::string, geometry::RpcModel>> adjusted_;  // rpcs.json, once read
   std::ofstream log_;
   PipelineSummary summary_;
 };

@@ -182,6 +182,27 @@ PipelineConfig parse_pipeline_config(const json& j, const fs::path& base_dir, co
   top.integer("utm_epsg", c.utm_epsg);
 
   {
+    ObjectReader r = top.child("adjust");
+    r.boolean("enabled", c.adjust.enabled);
+    r.integer("window", c.adjust.window);
+    r.integer("max_keypoints", c.adjust.max_keypoints);
+    r.text("gauge", c.adjust.gauge);
+    r.text("reference", c.adjust.reference);
+    r.number("outlier_px", c.adjust.outlier_px);
+    r.number("prior_threshold_px", c.adjust.prior_threshold_px);
+    r.check("gauge", [&] { parse_adjust_gauge(c.adjust.gauge); });
+    require(c.adjust.window >= 64, r, "window", "must be >= 64 px");
+    require(c.adjust.max_keypoints >= 1, r, "max_keypoints", "must be >= 1");
+    require(c.adjust.outlier_px > 0, r, "outlier_px", "must be > 0");
+    require(c.adjust.prior_threshold_px > 0, r, "prior_threshold_px", "must be > 0");
+    if (!c.adjust.reference.empty()) {
+      bool known = false;
+      for (const AoiImage& image : c.images) known = known || image.id == c.adjust.reference;
+      require(known, r, "reference", "names no image of the configuration ('" + c.adjust.reference + "')");
+    }
+    r.finish();
+  }
+  {
     ObjectReader r = top.child("pairs");
     PairSelectionOptions& s = c.pairs.selection;
     r.number("off_nadir_max_deg", s.off_nadir_max_deg);
@@ -323,6 +344,13 @@ json PipelineConfig::to_json() const {
   j["gsd_m"] = gsd_m;
   j["utm_epsg"] = utm_epsg;
   const PairSelectionOptions& s = pairs.selection;
+  j["adjust"] = {{"enabled", adjust.enabled},
+                 {"window", adjust.window},
+                 {"max_keypoints", adjust.max_keypoints},
+                 {"gauge", adjust.gauge},
+                 {"reference", adjust.reference},
+                 {"outlier_px", adjust.outlier_px},
+                 {"prior_threshold_px", adjust.prior_threshold_px}};
   j["pairs"] = {{"off_nadir_max_deg", s.off_nadir_max_deg},
                 {"intersection_min_deg", s.intersection_min_deg},
                 {"intersection_max_deg", s.intersection_max_deg},

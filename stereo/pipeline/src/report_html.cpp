@@ -237,6 +237,17 @@ std::vector<fs::path> write_html_report(const fs::path& run_dir, const std::vect
   page.raw("<figure>" + footprints_svg(summary) +
            "<figcaption>image footprints (RPC corners at the middle of the height range)</figcaption></figure>");
 
+  if (const json& adjust = at(summary, {"stages", "adjust", "summary"}); adjust.is_object()) {
+    page.heading("RPC bias adjustment");
+    std::vector<std::vector<std::string>> rows;
+    for (const auto& [id, b] : adjust["biases_px"].items()) rows.push_back({escape(id), cell(b["dx"], 3), cell(b["dy"], 3)});
+    page.table({"image", "bias dx (px)", "bias dy (px)"}, rows);
+    page.raw("<p>" + cell(adjust["tracks"], 0) + " tie-point tracks, " + cell(adjust["observations"], 0) +
+             " observations; residual median " + cell(at(adjust, {"residual_median_px", "before"}), 3) + " px before, " +
+             cell(at(adjust, {"residual_median_px", "after"}), 3) + " px after (gauge: " + cell(adjust["gauge"]) +
+             "; adjust/adjust.json has them per image and pair).</p>");
+  }
+
   page.heading("Pairs");
   {
     std::vector<std::vector<std::string>> rows;

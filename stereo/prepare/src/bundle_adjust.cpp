@@ -635,30 +635,30 @@ void write_adjustment(const fs::path& dir, const std::vector<AdjustImage>& image
   }
   nlohmann::json j = result.to_json();
   j["options"] = options.to_json();
-  j["corrected_rpcs"] = rpcs;
+  write_file_atomically(dir / "rpcs.json", nlohmann::json{{"corrected_rpcs", rpcs}}.dump(2) + "\n");
   write_file_atomically(dir / "adjust.json", j.dump(2) + "\n");
 }
 
-std::map<std::string, RpcModel> read_adjusted_rpcs(const fs::path& adjust_json) {
+std::map<std::string, RpcModel> read_adjusted_rpcs(const fs::path& rpcs_json) {
   nlohmann::json j;
   try {
-    std::ifstream in(adjust_json);
-    if (!in) fail_input(adjust_json.string(), ": cannot be read");
+    std::ifstream in(rpcs_json);
+    if (!in) fail_input(rpcs_json.string(), ": cannot be read");
     j = nlohmann::json::parse(in);
   } catch (const nlohmann::json::exception& e) {
-    fail_input(adjust_json.string(), ": not valid JSON (", e.what(), ")");
+    fail_input(rpcs_json.string(), ": not valid JSON (", e.what(), ")");
   }
   if (!j.contains("corrected_rpcs") || !j["corrected_rpcs"].is_object())
-    fail_input(adjust_json.string(), ": no \"corrected_rpcs\" object (not a tessera adjust.json)");
+    fail_input(rpcs_json.string(), ": no \"corrected_rpcs\" object (not the rpcs.json of tessera adjust)");
   std::map<std::string, RpcModel> out;
   for (const auto& [id, keys] : j["corrected_rpcs"].items()) {
     Metadata md;
-    if (!keys.is_object()) fail_input(adjust_json.string(), ": corrected_rpcs.", id, " is not an object");
+    if (!keys.is_object()) fail_input(rpcs_json.string(), ": corrected_rpcs.", id, " is not an object");
     for (const auto& [k, v] : keys.items()) {
-      if (!v.is_string()) fail_input(adjust_json.string(), ": corrected_rpcs.", id, ".", k, " is not a string");
+      if (!v.is_string()) fail_input(rpcs_json.string(), ": corrected_rpcs.", id, ".", k, " is not a string");
       md.emplace_back(k, v.get<std::string>());
     }
-    out[id] = geometry::rpc_from_metadata(md, adjust_json.string() + " (corrected_rpcs." + id + ")");
+    out[id] = geometry::rpc_from_metadata(md, rpcs_json.string() + " (corrected_rpcs." + id + ")");
   }
   return out;
 }

@@ -229,10 +229,13 @@ GroundPoint default_centre(const geometry::RpcModel& first, double height_min, d
 }
 
 PairSelection select_image_pairs(const std::vector<AoiImage>& images, std::optional<GroundPoint> centre,
-                                 double height_min, double height_max, const PairSelectionOptions& options) {
+                                 double height_min, double height_max, const PairSelectionOptions& options,
+                                 std::vector<geometry::RpcModel> rpcs) {
   if (images.size() < 2) fail_input("pair selection: ", images.size(), " image(s); a pair needs two");
-  std::vector<geometry::RpcModel> rpcs;
-  for (const AoiImage& image : images) rpcs.push_back(geometry::read_rpc(image.image));
+  if (rpcs.empty())
+    for (const AoiImage& image : images) rpcs.push_back(geometry::read_rpc(image.image));
+  if (rpcs.size() != images.size())
+    fail_input("pair selection: ", rpcs.size(), " RPCs for ", images.size(), " images");
   if (!centre) centre = default_centre(rpcs.front(), height_min, height_max);
   std::vector<Acquisition> acquisitions;
   std::set<std::string> ids;

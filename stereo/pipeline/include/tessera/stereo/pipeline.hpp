@@ -2,6 +2,9 @@
 // (pipeline_config.hpp), in bounded memory, resumable.
 //
 // Stages, in order (per pair: once for every selected pair):
+//   adjust   the bundle adjustment of the RPC biases
+//            (bundle_adjust.hpp; unless adjust.enabled is
+//            false): every later stage uses its RPCs         -> adjust/rpcs.json, adjust.json, <id>.RPB
 //   pairs    pair selection (pair_selection.hpp)             -> pairs.json
 //   rectify  per pair, tile-to-chip rectification            -> pairs/<id>/rect/
 //   match    per pair, SGM with the plan's per-tile ranges   -> pairs/<id>/disparity.tif (+ .png quicklook)
@@ -14,8 +17,8 @@
 //   export   the benchmark dataset                           -> dataset/
 //   eval     the matchers scored on it                       -> eval/
 //   report   every stage's figures, time and memory          -> summary.json
-// (chips, reflectance and bundle adjustment come before `pairs` when they
-// land: stereo/prepare/README.md.)
+// (chips and reflectance come before `adjust` when they land:
+// stereo/prepare/README.md.)
 //
 // Resume: every stage writes its outputs atomically and then its manifest
 // (manifests/<stage>[@<pair>].json; stage_manifest.hpp in src/ says what it

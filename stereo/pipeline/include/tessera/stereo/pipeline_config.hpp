@@ -10,6 +10,8 @@
 //     "height_range_m": [MIN, MAX]  or  "dem": "dem.tif"   the scene's heights
 //     "aoi_lonlat": [[lon, lat], ...],           optional: the AOI polygon (its mean is the centre)
 //     "aoi_kml", "gsd_m", "utm_epsg", "truth":   recorded only (what synth writes beside them)
+//     "adjust":       {"enabled", "window", "max_keypoints", "gauge", "reference", "outlier_px",
+//                      "prior_threshold_px"},
 //     "pairs":        {"off_nadir_max_deg", "intersection_min_deg", "intersection_max_deg",
 //                      "max_time_difference_days", "max_pairs_per_image", "max_pairs"},
 //     "rectify":      {"tile", "overlap", "interpolation", "min_matches", "dem_margin_m"},
@@ -45,6 +47,7 @@
 #include <vector>
 
 #include "tessera/stereo/align.hpp"
+#include "tessera/stereo/bundle_adjust.hpp"
 #include "tessera/stereo/fuse.hpp"
 #include "tessera/stereo/ground_truth.hpp"
 #include "tessera/stereo/matcher.hpp"
@@ -67,6 +70,17 @@ struct PipelineConfig {
   double gsd_m = 0;
   int utm_epsg = 0;
 
+  // The bundle adjustment of the RPC biases (bundle_adjust.hpp); when
+  // enabled, every later stage uses the corrected RPCs.
+  struct Adjust {
+    bool enabled = true;
+    i64 window = BundleAdjustOptions{}.window;
+    int max_keypoints = BundleAdjustOptions{}.sift.max_keypoints;
+    std::string gauge = "reference";
+    std::string reference;  // image id; empty: the first image
+    double outlier_px = BundleAdjustOptions{}.outlier_px;
+    double prior_threshold_px = BundleAdjustOptions{}.prior_threshold_px;
+  } adjust;
   struct Pairs {
     PairSelectionOptions selection;
     int max_pairs = 0;  // 0: every selected pair; else the first (closest in time)

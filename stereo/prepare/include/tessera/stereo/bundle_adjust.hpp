@@ -132,13 +132,14 @@ struct BundleAdjustResult {
 BundleAdjustResult bundle_adjust(const std::vector<AdjustImage>& images, const BundleAdjustOptions& options);
 
 // The adjustment's files in `dir` (created if missing), each published
-// atomically: adjust.json (the options, the result and every corrected RPC as
-// RPC-domain keys, rpc.hpp's rpc_to_metadata) and <id>.RPB per image (the
-// corrected RPC as the sidecar GDAL reads beside an image named <id>.*).
+// atomically: rpcs.json (every corrected RPC as RPC-domain keys, rpc.hpp's
+// rpc_to_metadata: the same inputs give the same file), <id>.RPB per image
+// (the corrected RPC as the sidecar GDAL reads beside an image named <id>.*)
+// and adjust.json (the options and the result, with its timings).
 void write_adjustment(const std::filesystem::path& dir, const std::vector<AdjustImage>& images,
                       const BundleAdjustOptions& options, const BundleAdjustResult& result);
-// The corrected RPCs of an adjust.json, by image id. InputError naming the
+// The corrected RPCs of an rpcs.json, by image id. InputError naming the
 // file when it is unreadable or a model is malformed.
-std::map<std::string, geometry::RpcModel> read_adjusted_rpcs(const std::filesystem::path& adjust_json);
+std::map<std::string, geometry::RpcModel> read_adjusted_rpcs(const std::filesystem::path& rpcs_json);
 
 }  // namespace tessera::stereo

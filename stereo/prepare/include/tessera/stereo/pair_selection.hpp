@@ -121,10 +121,13 @@ std::vector<AoiImage> images_in_folder(const std::filesystem::path& folder);
 // line and sample offsets) localized at the middle of the height range.
 GroundPoint default_centre(const geometry::RpcModel& first, double height_min, double height_max);
 
-// Reads every image's RPC, describes its acquisition at `centre` (default:
-// default_centre()) and selects the pairs. Throws InputError naming an
-// image without a readable RPC, or two images with the same id.
+// Reads every image's RPC (or takes rpcs[i] for images[i] when `rpcs` is
+// not empty: the bundle adjustment's corrected ones), describes its
+// acquisition at `centre` (default: default_centre()) and selects the pairs.
+// Throws InputError naming an image without a readable RPC, or two images
+// with the same id.
 PairSelection select_image_pairs(const std::vector<AoiImage>& images, std::optional<GroundPoint> centre,
-                                 double height_min, double height_max, const PairSelectionOptions& options);
+                                 double height_min, double height_max, const PairSelectionOptions& options,
+                                 std::vector<geometry::RpcModel> rpcs = {});
 
 }  // namespace tessera::stereo

@@ -74,7 +74,7 @@ void register_adjust_commands(CLI::App& app) {
       out_names.push_back((std::filesystem::path(a->out) / (id + ".RPB")).string());
     }
     check_outputs(in_names, out_names);
-    a->options.gauge = stereo::parse_adjust_gauge(a->gauge);
+    a->options.gauge = geometry::parse_bias_gauge(a->gauge);
     if (!a->reference.empty()) {
       const auto it = std::find_if(images.begin(), images.end(), [&](const auto& i) { return i.id == a->reference; });
       if (it == images.end()) fail_input("adjust: --reference '", a->reference, "' is not one of the images' ids");

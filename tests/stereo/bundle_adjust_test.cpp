@@ -121,7 +121,7 @@ TEST(BundleAdjust, RecoversTheSyntheticBiasesUpToTheGauge) {
     std::cout << r.brief() << "\n";
     Eigen::Vector3d t;
     const double error = gauge_free_error(aoi, r, t);
-    std::cout << "  gauge " << to_string(gauge) << ": largest |bias error| " << error << " px after a world shift of ("
+    std::cout << "  gauge " << geometry::to_string(gauge) << ": largest |bias error| " << error << " px after a world shift of ("
               << t.transpose() << ") m\n";
     EXPECT_LT(error, 0.05);
     ASSERT_EQ(r.images.size(), aoi.images.size());

@@ -309,7 +309,7 @@ class Runner {
       std::tie(o.height_min, o.height_max) = height_range();
       o.window = config_.adjust.window;
       o.sift.max_keypoints = config_.adjust.max_keypoints;
-      o.gauge = parse_adjust_gauge(config_.adjust.gauge);
+      o.gauge = geometry::parse_bias_gauge(config_.adjust.gauge);
       o.outlier_px = config_.adjust.outlier_px;
       o.prior_threshold_px = config_.adjust.prior_threshold_px;
       o.threads = options_.stream.resolved_threads();

@@ -190,7 +190,7 @@ PipelineConfig parse_pipeline_config(const json& j, const fs::path& base_dir, co
     r.text("reference", c.adjust.reference);
     r.number("outlier_px", c.adjust.outlier_px);
     r.number("prior_threshold_px", c.adjust.prior_threshold_px);
-    r.check("gauge", [&] { parse_adjust_gauge(c.adjust.gauge); });
+    r.check("gauge", [&] { geometry::parse_bias_gauge(c.adjust.gauge); });
     require(c.adjust.window >= 64, r, "window", "must be >= 64 px");
     require(c.adjust.max_keypoints >= 1, r, "max_keypoints", "must be >= 1");
     require(c.adjust.outlier_px > 0, r, "outlier_px", "must be > 0");

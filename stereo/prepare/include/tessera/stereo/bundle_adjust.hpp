@@ -16,28 +16,9 @@
 //  3. Tracks: the tie points join keypoints into tracks (union-find); a track
 //     that holds two keypoints of one image is dropped; every track has
 //     keypoints in 2 or more images.
-//  4. Solve (Ceres, Levenberg-Marquardt, dense Schur on the biases): each
-//     observation's residual is RPC_i(X_t) + b_i - p, X_t the track's world
-//     point (started at the triangulation of its first two keypoints), under
-//     a Huber loss of scale loss_px. First with every bias held at 0 (the
-//     "before" residuals), then with the biases free; observations whose
-//     residual then exceeds outlier_px are dropped and the problem solved
-//     again ("after").
+//  4. The biases: geometry::adjust_rpc_biases (geometry/bias_adjustment.hpp,
+//     Ceres), which also says what the gauge is and how outliers go.
 //
-// The gauge. Tie points see only the images' relative geometry: moving every
-// world point by a vector t and every bias by J_i t (J_i the projection's
-// Jacobian) leaves every residual unchanged to first order, three directions
-// the data cannot fix. AdjustGauge::Reference holds the reference image's bias
-// at 0 (two of them) and the biases off the third, the move of the points
-// along the reference's rays (a common height offset, which moves every other
-// image's bias along its epipolar line): sum_i (J_i d)^T b_i = 0, d the
-// reference's ray at the AOI's centre. AdjustGauge::ZeroMean holds the
-// biases off all three: sum_i J_i^T b_i = 0, the smallest biases the tie
-// points allow (for images of similar geometry close to a zero mean).
-// Either way the corrected RPCs are consistent with each other; row errors
-// of rectified pairs do not depend on the gauge, and absolute positions come
-// from the LiDAR alignment later (align.hpp). With the true RPCs as input
-// the biases found are 0 to the tie points' noise.
 // Conventions: image points (x, y) = (column, row), pixel-centre convention
 // (rpc.hpp); biases in pixels, corrected RPC = geometry::apply_bias(rpc, dx, dy).
 // Failure modes (InputError naming the image or option): fewer than two
@@ -56,6 +37,7 @@
 #include <vector>
 
 #include "tessera/core/rect.hpp"
+#include "tessera/geometry/bias_adjustment.hpp"
 #include "tessera/geometry/features.hpp"
 #include "tessera/geometry/rpc.hpp"
 
@@ -67,10 +49,8 @@ struct AdjustImage {
   geometry::RpcModel rpc;
 };
 
-enum class AdjustGauge { Reference, ZeroMean };
-// "reference", "zero-mean"; InputError otherwise.
-AdjustGauge parse_adjust_gauge(const std::string& name);
-const char* to_string(AdjustGauge g);
+using AdjustGauge = geometry::BiasGauge;
+using geometry::ResidualStats;
 
 struct BundleAdjustOptions {
   double height_min = 0, height_max = 0;  // the AOI's heights above the ellipsoid (required, min < max)
@@ -80,25 +60,17 @@ struct BundleAdjustOptions {
   double prior_threshold_px = 30;         // epipolar band around the RPCs' prediction (> 0)
   double ransac_threshold_px = 1.0;       // affine F inliers (> 0)
   int min_window_matches = 12;            // a window's RANSAC needs this many ratio matches (>= 8)
-  double loss_px = 0.5;                   // Cauchy loss scale (> 0)
-  double outlier_px = 2.0;                // residual beyond which an observation is dropped (> 0) ...
-  double outlier_sigmas = 3;              // ... or beyond this many sigmas of the residuals, if smaller (>= 1)
+  double loss_px = geometry::BiasAdjustmentOptions{}.loss_px;            // the solver's (bias_adjustment.hpp)
+  double outlier_px = geometry::BiasAdjustmentOptions{}.outlier_px;
+  double outlier_sigmas = geometry::BiasAdjustmentOptions{}.outlier_sigmas;
   AdjustGauge gauge = AdjustGauge::Reference;
   int reference = 0;                      // the reference image's index (Reference gauge)
-  int max_iterations = 50;                // Levenberg-Marquardt iterations per solve (>= 1)
+  int max_iterations = geometry::BiasAdjustmentOptions{}.max_iterations;
   int threads = 0;                        // 0: TBB's default
   i64 memory_budget = 512LL << 20;        // keypoint detection runs as many windows at once as fit
   void validate(std::size_t images) const;
   nlohmann::json to_json() const;
-};
-
-// Residual lengths |RPC_i(X) + b_i - p| of a set of observations, pixels.
-struct ResidualStats {
-  i64 observations = 0;
-  double rms_px = 0, median_px = 0, p90_px = 0, max_px = 0;
-  double mean_dx_px = 0, mean_dy_px = 0;  // signed means of the residual's components
-  static ResidualStats of(const std::vector<Eigen::Vector2d>& residuals);
-  nlohmann::json to_json() const;
+  geometry::BiasAdjustmentOptions solver_options() const;
 };
 
 struct ImageAdjustment {

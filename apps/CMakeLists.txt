@@ -63,6 +63,7 @@ tessera_add_plugin(gdal
   truth_commands.cpp
   pairs_commands.cpp
   adjust_commands.cpp
+  aoi_arguments.cpp
   run_commands.cpp
   masks_commands.cpp
   export_commands.cpp

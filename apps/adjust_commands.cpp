@@ -7,12 +7,11 @@
 #include <filesystem>
 #include <iostream>
 
+#include "aoi_arguments.hpp"
 #include "commands.hpp"
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/geometry/rpc.hpp"
 #include "tessera/stereo/bundle_adjust.hpp"
-#include "tessera/stereo/pair_selection.hpp"
-#include "tessera/stereo/rectify.hpp"
 
 namespace tessera::app {
 
@@ -46,22 +45,8 @@ void register_adjust_commands(CLI::App& app) {
   cmd->callback([a] {
     const Stopwatch watch;
     apply_gdal_process_settings(a->engine);
-    std::vector<stereo::AoiImage> found;
-    for (const std::string& input : a->inputs) {
-      if (std::filesystem::is_directory(input)) {
-        for (auto& image : stereo::images_in_folder(input)) found.push_back(std::move(image));
-      } else {
-        if (!std::filesystem::exists(input)) fail_input(input, ": no such image");
-        found.push_back({{}, input, {}});
-      }
-    }
-    if (!a->dem.empty()) {
-      std::tie(a->options.height_min, a->options.height_max) = stereo::dem_height_range(a->dem);
-    } else if (a->height_range.size() == 2) {
-      a->options.height_min = a->height_range[0], a->options.height_max = a->height_range[1];
-    } else {
-      fail_input("adjust: give the scene's heights with --height-range MIN MAX or --dem DEM.tif");
-    }
+    const std::vector<stereo::AoiImage> found = aoi_images(a->inputs);
+    std::tie(a->options.height_min, a->options.height_max) = scene_heights("adjust", a->height_range, a->dem);
     std::vector<stereo::AdjustImage> images;
     std::vector<std::string> in_names{a->dem}, out_names{(std::filesystem::path(a->out) / "adjust.json").string(),
                                                          (std::filesystem::path(a->out) / "rpcs.json").string()};

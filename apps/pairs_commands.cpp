@@ -7,10 +7,10 @@
 #include <iomanip>
 #include <iostream>
 
+#include "aoi_arguments.hpp"
 #include "commands.hpp"
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/stereo/pair_selection.hpp"
-#include "tessera/stereo/rectify.hpp"
 
 namespace tessera::app {
 
@@ -39,23 +39,8 @@ void register_pairs_commands(CLI::App& app) {
   cmd->add_option("--per-image", a->options.max_pairs_per_image, "Pairs an image may join, closest in time first (0: any)")
       ->capture_default_str();
   cmd->callback([a] {
-    std::vector<stereo::AoiImage> images;
-    for (const std::string& input : a->inputs) {
-      if (std::filesystem::is_directory(input)) {
-        for (auto& image : stereo::images_in_folder(input)) images.push_back(std::move(image));
-      } else {
-        if (!std::filesystem::exists(input)) fail_input(input, ": no such image");
-        images.push_back({{}, input, {}});
-      }
-    }
-    double h_min = 0, h_max = 0;
-    if (!a->dem.empty()) {
-      std::tie(h_min, h_max) = stereo::dem_height_range(a->dem);
-    } else if (a->height_range.size() == 2) {
-      h_min = a->height_range[0], h_max = a->height_range[1];
-    } else {
-      fail_input("pairs: give the scene's heights with --height-range MIN MAX or --dem DEM.tif");
-    }
+    const std::vector<stereo::AoiImage> images = aoi_images(a->inputs);
+    const auto [h_min, h_max] = scene_heights("pairs", a->height_range, a->dem);
     {
       std::vector<std::string> in_names{a->dem};
       for (const auto& image : images) in_names.push_back(image.image.string());

@@ -9,6 +9,7 @@
 #    files of an uninterrupted run, byte for byte (JSON figures that are
 #    timings or memory aside; both runs ran in the same folder, since some
 #    files record their absolute paths);
+#  * tessera adjust alone writes the run's corrected RPCs;
 #  * --from reruns the stages from there; --to stops; --print-config writes
 #    every option; an unknown key, a bad value and a missing LiDAR are errors
 #    naming the key or the file.
@@ -167,4 +168,18 @@ if "$bin" run aoi/bad_value.json --out x 2> err.txt; then fail "match.paths = 6 
 grep -q "match.paths" err.txt || fail "bad value message: $(cat err.txt)"
 if "$bin" run aoi/no_lidar.json --out x2 --quiet --to align 2> err.txt; then fail "a missing LiDAR was accepted"; fi
 grep -q "missing_lidar.tif" err.txt || fail "missing LiDAR message: $(cat err.txt)"
+
+# tessera adjust on its own: the same corrected RPCs as the run's adjust
+# stage (same defaults), and the errors a user meets first.
+read -r hmin hmax < <(python3 -c 'import json,sys; h=json.load(open(sys.argv[1]))["height_range_m"]; print(h[0], h[1])' aoi/aoi.json)
+"$bin" adjust aoi/images --out adjusted --height-range "$hmin" "$hmax" --threads 2 > adjust.json 2> adjust.err ||
+  fail "tessera adjust: $(cat adjust.err)"
+cmp adjusted/rpcs.json reference/adjust/rpcs.json || fail "tessera adjust and the run's adjust stage differ"
+[ -f adjusted/synth_04.RPB ] || fail "tessera adjust wrote no synth_04.RPB"
+if "$bin" adjust aoi/images --out adjusted2 2> err.txt; then fail "adjust without heights was accepted"; fi
+grep -q "give the scene's heights" err.txt || fail "adjust without heights: $(cat err.txt)"
+if "$bin" adjust aoi/images/synth_01.tif --out adjusted2 --height-range "$hmin" "$hmax" 2> err.txt; then
+  fail "adjust of one image was accepted"
+fi
+grep -q "at least 2 images" err.txt || fail "adjust of one image: $(cat err.txt)"
 echo "tessera run: ok"

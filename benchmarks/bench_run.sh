@@ -7,7 +7,8 @@
 # SGM bad-1, the LiDAR shift recovered against the one injected).
 #   benchmarks/bench_run.sh [BUILD_DIR] [SIZE]     (default 5000)
 # Environment: IMAGES (default 6: 15 pairs), MEMORY (default 512M),
-# THREADS (default 2), BIAS (1: inject RPC biases), BENCH_PREFIX.
+# THREADS (default 2), BIAS (1: inject RPC biases), BENCH_PREFIX, AOI (a
+# folder tessera synth wrote with these settings: used instead of a new one).
 set -euo pipefail
 source "$(dirname "$0")/common.sh"
 bench_init "$@"
@@ -19,8 +20,12 @@ bias_flag="--no-bias"
 [ "${BIAS:-0}" = 1 ] && bias_flag=""
 bench_machine
 
-echo "making a $size^2 AOI of $images images ..." >&2
-"$bin" synth --out "$work/aoi" --size "$size" --images "$images" $bias_flag --threads "$threads" > /dev/null
+if [ -n "${AOI:-}" ]; then
+  ln -s "$(realpath "$AOI")" "$work/aoi"
+else
+  echo "making a $size^2 AOI of $images images ..." >&2
+  "$bin" synth --out "$work/aoi" --size "$size" --images "$images" $bias_flag --threads "$threads" > /dev/null
+fi
 echo "running the pipeline (--memory $memory, $threads threads) ..." >&2
 /usr/bin/time -v -o "$work/time.txt" "${prefix[@]}" "$bin" run "$work/aoi/aoi.json" --out "$work/run" \
   --memory "$memory" --threads "$threads" > "$work/out.json" 2> "$work/err.txt" || { tail -20 "$work/err.txt" >&2; exit 1; }

@@ -106,6 +106,7 @@ nlohmann::json BundleAdjustResult::to_json() const {
           {"observations", observations},
           {"outliers", outliers},
           {"conflicting_tracks", conflicting_tracks},
+          {"keypoints_per_window", keypoints_per_window},
           {"before", before.to_json()},
           {"after", after.to_json()},
           {"gauge", gauge},
@@ -139,17 +140,22 @@ KeypointSet subset(const KeypointSet& k, std::size_t begin, std::size_t end) {
   return out;
 }
 
-ImageKeypoints detect_keypoints(const AdjustImage& image, const BundleAdjustOptions& o, tbb::task_arena& arena) {
+// Every image's keypoints are held until the tracks are made: a keypoint's
+// descriptor (128 floats) and position.
+constexpr std::int64_t kKeypointBytes = 128 * sizeof(float) + sizeof(geometry::Keypoint);
+
+ImageKeypoints detect_keypoints(const AdjustImage& image, const geometry::SiftOptions& sift, i64 window,
+                                tbb::task_arena& arena) {
   const auto source = raster::GdalSource::open(image.image);
   ImageKeypoints k;
-  k.windows = windows_of(source->info().extent(), o.window);
+  k.windows = windows_of(source->info().extent(), window);
   std::vector<KeypointSet> per(k.windows.size());
   arena.execute([&] {
     tbb::parallel_for(std::size_t{0}, k.windows.size(), [&](std::size_t w) {
       Image<float> pixels(k.windows[w]);
       source->read_as(0, k.windows[w], AnyView::of(pixels.view()));
       try {
-        per[w] = geometry::detect_sift(pixels.cview(), o.sift);
+        per[w] = geometry::detect_sift(pixels.cview(), sift);
       } catch (const InputError&) {
         // A window without valid pixels has no keypoints.
       }
@@ -266,13 +272,22 @@ BundleAdjustResult bundle_adjust(const std::vector<AdjustImage>& images, const B
   result.gauge = o.gauge == AdjustGauge::Reference ? "reference image " + images[static_cast<std::size_t>(o.reference)].id
                                                     : std::string("zero-mean biases");
   // 1. Keypoints, one image at a time, as many windows at once as the budget holds.
-  const std::int64_t window_bytes = geometry::sift_detect_bytes(o.window, o.window, o.sift);
+  // Half the budget holds the keypoints of every image (fewer per window on
+  // large AOIs), the other half the windows being detected.
+  std::int64_t windows = 0;
+  for (const AdjustImage& image : images)
+    windows += static_cast<std::int64_t>(windows_of(raster::GdalSource::open(image.image)->info().extent(), o.window).size());
+  geometry::SiftOptions sift = o.sift;
+  sift.max_keypoints = static_cast<int>(std::clamp<std::int64_t>(o.memory_budget / 2 / (windows * kKeypointBytes), 1, o.sift.max_keypoints));
+  result.keypoints_per_window = sift.max_keypoints;
+  const std::int64_t window_bytes = geometry::sift_detect_bytes(o.window, o.window, sift);
   const int threads = o.threads > 0 ? o.threads : tbb::this_task_arena::max_concurrency();
-  const int concurrency = static_cast<int>(std::clamp<std::int64_t>(o.memory_budget / std::max<std::int64_t>(1, window_bytes), 1, threads));
+  const int concurrency =
+      static_cast<int>(std::clamp<std::int64_t>(o.memory_budget / 2 / std::max<std::int64_t>(1, window_bytes), 1, threads));
   tbb::task_arena arena(concurrency);
   Stopwatch step;
   std::vector<ImageKeypoints> kps;
-  for (const AdjustImage& image : images) kps.push_back(detect_keypoints(image, o, arena));
+  for (const AdjustImage& image : images) kps.push_back(detect_keypoints(image, sift, o.window, arena));
   result.detect_seconds = step.seconds();
 
   // 2. Tie points of every pair, window by window of its first image.

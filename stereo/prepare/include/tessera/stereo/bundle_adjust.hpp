@@ -7,6 +7,9 @@
 //  1. Keypoints: each image is cut into square windows of `window` pixels,
 //     read one at a time, and SIFT keypoints with descriptors are detected
 //     in each (geometry/features.hpp), once per image for every pair it is in.
+//     Every image's keypoints are held until the tracks are made: at most
+//     half the memory budget, so a large AOI keeps fewer (the strongest) per
+//     window (result.keypoints_per_window).
 //  2. Tie points: for every pair (a, b) and every window of a, the RPCs
 //     predict where the window lands in b over the height range; the
 //     keypoints of b there are matched to the window's by the ratio test
@@ -67,7 +70,7 @@ struct BundleAdjustOptions {
   int reference = 0;                      // the reference image's index (Reference gauge)
   int max_iterations = geometry::BiasAdjustmentOptions{}.max_iterations;
   int threads = 0;                        // 0: TBB's default
-  i64 memory_budget = 512LL << 20;        // keypoint detection runs as many windows at once as fit
+  i64 memory_budget = 512LL << 20;        // half: every image's keypoints; half: the windows detected at once
   void validate(std::size_t images) const;
   nlohmann::json to_json() const;
   geometry::BiasAdjustmentOptions solver_options() const;
@@ -91,6 +94,7 @@ struct BundleAdjustResult {
   std::vector<ImageAdjustment> images;
   std::vector<PairTies> pairs;  // the pairs with tie points
   i64 tracks = 0, observations = 0, outliers = 0, conflicting_tracks = 0;
+  int keypoints_per_window = 0;  // sift.max_keypoints, or fewer when every image's would not fit half the budget
   std::map<int, i64> tracks_by_views;  // views -> tracks
   ResidualStats before, after;
   int iterations = 0;

@@ -64,6 +64,7 @@ tessera_add_plugin(gdal
   pairs_commands.cpp
   adjust_commands.cpp
   aoi_arguments.cpp
+  toa_commands.cpp
   run_commands.cpp
   masks_commands.cpp
   export_commands.cpp

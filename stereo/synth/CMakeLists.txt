@@ -6,4 +6,4 @@ tessera_add_module(stereo_synth SOURCES
 )
 target_link_libraries(tessera_stereo_synth
   PUBLIC tessera::core tessera::geometry
-  PRIVATE tessera::raster tessera::stereo_rectify nlohmann_json::nlohmann_json)
+  PRIVATE tessera::raster tessera::stereo_rectify tessera::stereo_prepare nlohmann_json::nlohmann_json)

@@ -9,7 +9,8 @@
 #    files of an uninterrupted run, byte for byte (JSON figures that are
 #    timings or memory aside; both runs ran in the same folder, since some
 #    files record their absolute paths);
-#  * tessera adjust alone writes the run's corrected RPCs;
+#  * tessera adjust alone writes the run's corrected RPCs; tessera toa
+#    writes a reflectance image with the image's RPC;
 #  * --from reruns the stages from there; --to stops; --print-config writes
 #    every option; an unknown key, a bad value and a missing LiDAR are errors
 #    naming the key or the file.
@@ -182,4 +183,17 @@ if "$bin" adjust aoi/images/synth_01.tif --out adjusted2 --height-range "$hmin" 
   fail "adjust of one image was accepted"
 fi
 grep -q "at least 2 images" err.txt || fail "adjust of one image: $(cat err.txt)"
+
+# tessera toa: the synthetic image's reflectance (its .IMD is calibrated so
+# that a flat sunlit surface reads about its albedo), float32, with the RPC.
+"$bin" toa aoi/images/synth_01.tif --out toa.tif --threads 2 > toa.json 2> toa.err || fail "tessera toa: $(cat toa.err)"
+python3 - toa.json <<'PY' || fail "tessera toa's figures: $(cat toa.json)"
+import json, sys
+b = json.load(open(sys.argv[1]))["bands"]
+assert len(b) == 1 and b[0]["band"] == "P", b
+r = b[0]["reflectance"]
+assert r["valid"] == 256 * 256 and 0.05 < r["mean"] < 0.5 and r["min"] > -0.05, r
+PY
+"$bin" rpc angles toa.tif > /dev/null 2>&1 || fail "toa.tif lost the image's RPC"
+if "$bin" toa aoi/images/synth_01.tif --out aoi/images/synth_01.tif 2> err.txt; then fail "toa overwrote its input"; fi
 echo "tessera run: ok"

@@ -79,6 +79,7 @@ ImdMetadata parse_imd(std::string_view text, const std::string& source) {
   std::istringstream in{std::string(text)};
   std::string line;
   int number = 0;
+  std::vector<std::string> band_order;  // the BAND_* groups as the file gives them: the image's band order
   auto where = [&] { return "IMD '" + source + "' line " + std::to_string(number) + ": "; };
   while (std::getline(in, line)) {
     ++number;
@@ -91,6 +92,7 @@ ImdMetadata parse_imd(std::string_view text, const std::string& source) {
     std::string value = trim(std::string_view(t).substr(eq + 1));
     if (key == "BEGIN_GROUP") {
       groups.push_back(value);
+      if (groups.size() == 1 && value.rfind("BAND_", 0) == 0) band_order.push_back(value.substr(5));
       continue;
     }
     if (key == "END_GROUP") {
@@ -132,8 +134,12 @@ ImdMetadata parse_imd(std::string_view text, const std::string& source) {
       (field == "absCalFactor" ? b.abs_cal_factor : b.effective_bandwidth) = x;
     }
   }
-  for (const auto& [name, b] : bands)
-    if (b.abs_cal_factor > 0 && b.effective_bandwidth > 0) m.bands.push_back(b);
+  for (const std::string& name : band_order)
+    if (const auto it = bands.find(name); it != bands.end() && it->second.abs_cal_factor > 0 &&
+                                          it->second.effective_bandwidth > 0) {
+      m.bands.push_back(it->second);
+      bands.erase(it);  // a group given twice counts once, where it first appeared
+    }
   return m;
 }
 

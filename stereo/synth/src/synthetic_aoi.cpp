@@ -2,6 +2,7 @@
 #include "tessera/stereo/rectified_pair.hpp"
 
 #include "tessera/core/atomic_file.hpp"
+#include "tessera/stereo/toa.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -32,8 +33,6 @@ using namespace synthetic_aoi_steps;
 
 // WorldView-3 panchromatic band (DigitalGlobe radiometric use notes).
 constexpr double kEffectiveBandwidth = 0.2896;  // um
-constexpr double kEsun = 1574.41;               // W m-2 um-1
-constexpr double kGain = 0.923;
 
 // Writes text to path atomically.
 void write_text(const fs::path& path, const std::string& text) { write_file_atomically(path, text); }
@@ -373,7 +372,8 @@ AoiFrame aoi_frame(const gs::Scene& scene, double aoi_m) {
 std::string imd_text(const std::string& id, const gs::DateTime& when, const gs::SunPosition& sun,
                      const gs::PushbroomCamera::ViewAngles& view, const gs::PushbroomCamera& camera,
                      const std::vector<Eigen::Vector2d>& corners_lonlat) {
-  const double abs_cal = kEffectiveBandwidth * kEsun / (std::numbers::pi * 2200.0 * kGain);
+  const BandCalibration& pan = band_calibration("WV03", "P");
+  const double abs_cal = kEffectiveBandwidth * pan.esun / (std::numbers::pi * 2200.0 * pan.gain);
   std::ostringstream o;
   o.precision(10);
   o << "version = \"28.3\";\n"

@@ -33,7 +33,8 @@ struct ImdBand {
 struct ImdMetadata {
   std::string source;                        // the file, for messages
   std::map<std::string, std::string> values;  // "GROUP.key" -> value text (quotes removed)
-  std::vector<ImdBand> bands;                // every BAND_* group with both calibration keys
+  std::vector<ImdBand> bands;                // every BAND_* group with both calibration keys, in the file's
+                                             // order (the image's band order)
 
   // The value of `key` (e.g. "IMAGE_1.meanSunEl"), if present.
   std::optional<std::string> text(const std::string& key) const;

@@ -13,8 +13,10 @@
 //                          and satellite azimuth/elevation, off-nadir angle,
 //                          absCalFactor and effectiveBandwidth (WorldView-3
 //                          panchromatic values, absCalFactor set so that the
-//                          ToA reflectance of a flat sunlit surface equals its
-//                          albedo under this renderer's radiometry).
+//                          ToA reflectance (toa.hpp) of a flat sunlit surface
+//                          is its albedo under this renderer's radiometry,
+//                          but for the calibration's offset, the Earth-Sun
+//                          distance and the sky term).
 //   DIR/aoi.kml            the AOI square (lon/lat polygon).
 //   DIR/lidar.tif          a LiDAR DSM on the scene's UTM grid (gsd), Gaussian
 //                          noise (lidar_noise_m), NaN gaps over water, and a

@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# The bundle adjustment of RPC biases as a user runs it: `tessera synth`
+# makes an AOI of IMAGES images (biases injected), then `tessera adjust`
+# runs on it under /usr/bin/time -v: wall time and its parts (keypoints,
+# tie points, the Ceres solve), tracks and observations, peak RSS, and the
+# residuals before and after. (How close the biases come to the injected ones
+# up to the gauge is bundle_adjust_test.cpp's check; the line printed here
+# includes the gauge, a common world shift, so it is an upper bound.)
+#   benchmarks/bench_adjust.sh [BUILD_DIR] [SIZE]     (default 600)
+# Environment: IMAGES (default 40, the most tessera synth makes), THREADS
+# (default 2), MEMORY (default 512M), BENCH_PREFIX.
+set -euo pipefail
+source "$(dirname "$0")/common.sh"
+bench_init "$@"
+size="${sizes[0]:-600}"
+images="${IMAGES:-40}"
+threads="${THREADS:-2}"
+memory="${MEMORY:-512M}"
+bench_machine
+
+echo "making a $size^2 AOI of $images images ..." >&2
+"$bin" synth --out "$work/aoi" --size "$size" --images "$images" --no-points --threads "$threads" > /dev/null
+read -r hmin hmax < <(python3 -c 'import json,sys; h=json.load(open(sys.argv[1]))["height_range_m"]; print(h[0], h[1])' "$work/aoi/aoi.json")
+echo "adjusting ..." >&2
+/usr/bin/time -v -o "$work/time.txt" "${prefix[@]}" "$bin" adjust "$work/aoi/images" --out "$work/adjusted" \
+  --height-range "$hmin" "$hmax" --threads "$threads" --memory "$memory" > "$work/adjust.json" 2> "$work/err.txt" ||
+  { tail -5 "$work/err.txt" >&2; exit 1; }
+python3 - "$work/adjust.json" "$work/time.txt" "$work/aoi/truth/truth.json" "$size" "$images" "$threads" "$memory" \
+  "$cpu" "$simd" <<'PY'
+import json, re, sys
+a = json.load(open(sys.argv[1])); t = open(sys.argv[2]).read(); truth = json.load(open(sys.argv[3]))
+size, images, threads, memory, cpu, simd = sys.argv[4:]
+wall = re.search(r'Elapsed \(wall clock\) time \(h:mm:ss or m:ss\): (\S+)', t).group(1).split(':')
+secs = sum(float(v) * 60 ** i for i, v in enumerate(reversed(wall)))
+rss = int(re.search(r'Maximum resident set size \(kbytes\): (\d+)', t).group(1)) / 1024
+s = a["seconds"]
+print(f"# tessera adjust, {images} images of {size}^2, {threads} threads, --memory {memory}; {cpu}, {simd} path")
+print(f"wall {secs:.1f} s, peak RSS {rss:.0f} MiB: keypoints {s['detect']:.1f} s, tie points {s['match']:.1f} s, "
+      f"solve {s['solve']:.2f} s")
+print(f"{a['tracks']} tracks ({a['tracks_by_views']}), {a['observations']} observations, {a['outliers']} outliers, "
+      f"{len(a['pairs'])} pairs with tie points, {a['keypoints_per_window']} keypoints per window at most")
+print(f"residual median {a['before']['median_px']:.3f} -> {a['after']['median_px']:.3f} px, "
+      f"RMS {a['before']['rms_px']:.3f} -> {a['after']['rms_px']:.3f} px")
+# The biases against the injected ones: relative to the reference image, the
+# part a world shift along its rays cannot explain is what bundle_adjust_test
+# checks; here the plain differences of the relative biases are shown.
+inj = {i["id"]: i["injected_bias_px"] for i in truth["images"]}
+found = {i["id"]: i["bias_px"] for i in a["images"]}
+ref = a["images"][0]["id"]
+errs = []
+for k, b in found.items():
+    dx = (b["dx"] - found[ref]["dx"]) + (inj[k]["dx"] - inj[ref]["dx"])
+    dy = (b["dy"] - found[ref]["dy"]) + (inj[k]["dy"] - inj[ref]["dy"])
+    errs.append(max(abs(dx), abs(dy)))
+print(f"relative bias + injected relative bias, largest component over images (gauge included): {max(errs):.3f} px")
+PY

@@ -129,6 +129,8 @@ void register_pairs_commands(CLI::App& app);
 void register_adjust_commands(CLI::App& app);
 // tessera toa: top-of-atmosphere reflectance (toa_commands.cpp)
 void register_toa_commands(CLI::App& app);
+// tessera chips: AOI chips from full scenes (chips_commands.cpp)
+void register_chips_commands(CLI::App& app);
 
 // tessera synth: a synthetic AOI with exact truth (synth_commands.cpp)
 void register_synth_commands(CLI::App& app);

@@ -25,14 +25,12 @@ echo "adjusting ..." >&2
 /usr/bin/time -v -o "$work/time.txt" "${prefix[@]}" "$bin" adjust "$work/aoi/images" --out "$work/adjusted" \
   --height-range "$hmin" "$hmax" --threads "$threads" --memory "$memory" > "$work/adjust.json" 2> "$work/err.txt" ||
   { tail -5 "$work/err.txt" >&2; exit 1; }
-python3 - "$work/adjust.json" "$work/time.txt" "$work/aoi/truth/truth.json" "$size" "$images" "$threads" "$memory" \
+python3 - "$work/adjust.json" $(time_figures "$work/time.txt") "$work/aoi/truth/truth.json" "$size" "$images" "$threads" "$memory" \
   "$cpu" "$simd" <<'PY'
 import json, re, sys
-a = json.load(open(sys.argv[1])); t = open(sys.argv[2]).read(); truth = json.load(open(sys.argv[3]))
-size, images, threads, memory, cpu, simd = sys.argv[4:]
-wall = re.search(r'Elapsed \(wall clock\) time \(h:mm:ss or m:ss\): (\S+)', t).group(1).split(':')
-secs = sum(float(v) * 60 ** i for i, v in enumerate(reversed(wall)))
-rss = int(re.search(r'Maximum resident set size \(kbytes\): (\d+)', t).group(1)) / 1024
+a = json.load(open(sys.argv[1])); truth = json.load(open(sys.argv[4]))
+secs, rss = float(sys.argv[2]), float(sys.argv[3])
+size, images, threads, memory, cpu, simd = sys.argv[5:]
 s = a["seconds"]
 print(f"# tessera adjust, {images} images of {size}^2, {threads} threads, --memory {memory}; {cpu}, {simd} path")
 print(f"wall {secs:.1f} s, peak RSS {rss:.0f} MiB: keypoints {s['detect']:.1f} s, tie points {s['match']:.1f} s, "

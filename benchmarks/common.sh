@@ -37,3 +37,15 @@ bench_machine() {
   cpu="$(lscpu | awk -F: '/Model name/ {gsub(/^ +/, "", $2); print $2; exit}')"
   simd="$(grep -q avx512f /proc/cpuinfo && echo AVX-512 || (grep -q avx2 /proc/cpuinfo && echo AVX2 || echo baseline))"
 }
+
+# Prints "WALL_SECONDS PEAK_RSS_MIB" from a /usr/bin/time -v report.
+time_figures() {
+  python3 - "$1" <<'PY'
+import re, sys
+t = open(sys.argv[1]).read()
+wall = re.search(r'Elapsed \(wall clock\) time \(h:mm:ss or m:ss\): (\S+)', t).group(1).split(':')
+secs = sum(float(v) * 60 ** i for i, v in enumerate(reversed(wall)))
+rss = int(re.search(r'Maximum resident set size \(kbytes\): (\d+)', t).group(1)) / 1024
+print(f"{secs:.3f} {rss:.1f}")
+PY
+}

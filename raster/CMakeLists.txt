@@ -33,6 +33,7 @@ tessera_add_module(raster NO_HEADERS SOURCES
   src/crs.cpp
   src/quicklook.cpp
   src/png.cpp
+  src/aoi_polygon.cpp
 )
 target_link_libraries(tessera_raster
   PUBLIC tessera::core tessera::raster_kernels

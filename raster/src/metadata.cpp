@@ -90,50 +90,69 @@ std::vector<std::string> tokens_of(const std::string& text) {
 
 }  // namespace
 
-void write_rpb(const Metadata& rpc, const fs::path& rpb_path) {
-  const std::string file = rpb_path.string();
+namespace {
+
+// The RPC keys a sidecar holds, checked before the first byte is written:
+// the scalars (ERR_* optional, "-1" when absent) and the four 20-term lists.
+struct SidecarRpc {
+  std::vector<std::pair<std::string, std::string>> scalars;               // key, value
+  std::vector<std::pair<std::string, std::vector<std::string>>> polynomials;  // key, 20 values
+};
+
+SidecarRpc sidecar_rpc(const Metadata& rpc, const std::string& file, const char* format) {
   auto scalar = [&](const char* key, bool required) -> std::string {
     const std::string* v = find_key(rpc, key);
     if (!v) {
-      if (required) fail_input(file, ": cannot write the .RPB: RPC key ", key, " is missing");
+      if (required) fail_input(file, ": cannot write the ", format, ": RPC key ", key, " is missing");
       return "-1";
     }
     const std::vector<std::string> t = tokens_of(*v);
     if (t.size() != 1)
-      fail_input(file, ": cannot write the .RPB: RPC key ", key, " = '", *v, "' must be exactly one number");
+      fail_input(file, ": cannot write the ", format, ": RPC key ", key, " = '", *v, "' must be exactly one number");
     return t[0];
   };
-  auto coefficients = [&](const char* key) {
+  SidecarRpc out;
+  for (const char* key : {"ERR_BIAS", "ERR_RAND", "LINE_OFF", "SAMP_OFF", "LAT_OFF", "LONG_OFF", "HEIGHT_OFF",
+                          "LINE_SCALE", "SAMP_SCALE", "LAT_SCALE", "LONG_SCALE", "HEIGHT_SCALE"})
+    out.scalars.emplace_back(key, scalar(key, std::string(key).rfind("ERR_", 0) != 0));
+  for (const char* key : {"LINE_NUM_COEFF", "LINE_DEN_COEFF", "SAMP_NUM_COEFF", "SAMP_DEN_COEFF"}) {
     const std::string* v = find_key(rpc, key);
-    if (!v) fail_input(file, ": cannot write the .RPB: RPC key ", key, " is missing");
+    if (!v) fail_input(file, ": cannot write the ", format, ": RPC key ", key, " is missing");
     std::vector<std::string> t = tokens_of(*v);
     if (t.size() != 20)
-      fail_input(file, ": cannot write the .RPB: RPC key ", key, " has ", t.size(), " values, 20 are required");
-    return t;
-  };
-  // Every value is checked before the first byte is written.
-  const std::pair<const char*, const char*> scalars[] = {
-      {"errBias", "ERR_BIAS"},        {"errRand", "ERR_RAND"},       {"lineOffset", "LINE_OFF"},
-      {"sampOffset", "SAMP_OFF"},     {"latOffset", "LAT_OFF"},      {"longOffset", "LONG_OFF"},
-      {"heightOffset", "HEIGHT_OFF"}, {"lineScale", "LINE_SCALE"},   {"sampScale", "SAMP_SCALE"},
-      {"latScale", "LAT_SCALE"},      {"longScale", "LONG_SCALE"},   {"heightScale", "HEIGHT_SCALE"}};
-  const std::pair<const char*, const char*> polys[] = {{"lineNumCoef", "LINE_NUM_COEFF"},
-                                                       {"lineDenCoef", "LINE_DEN_COEFF"},
-                                                       {"sampNumCoef", "SAMP_NUM_COEFF"},
-                                                       {"sampDenCoef", "SAMP_DEN_COEFF"}};
+      fail_input(file, ": cannot write the ", format, ": RPC key ", key, " has ", t.size(), " values, 20 are required");
+    out.polynomials.emplace_back(key, std::move(t));
+  }
+  return out;
+}
+
+}  // namespace
+
+void write_rpb(const Metadata& rpc, const fs::path& rpb_path) {
+  const SidecarRpc r = sidecar_rpc(rpc, rpb_path.string(), ".RPB");
+  // The .RPB's names for the RPC domain's keys, in the same order.
+  const char* scalar_names[] = {"errBias",      "errRand",   "lineOffset", "sampOffset", "latOffset",  "longOffset",
+                                "heightOffset", "lineScale", "sampScale",  "latScale",   "longScale",  "heightScale"};
+  const char* poly_names[] = {"lineNumCoef", "lineDenCoef", "sampNumCoef", "sampDenCoef"};
   std::ostringstream out;
   out << "satId = \"UNKNOWN\";\nbandId = \"P\";\nSpecId = \"RPC00B\";\nBEGIN_GROUP = IMAGE\n";
-  for (const auto& [name, key] : scalars) {
-    const bool optional = std::string(key).rfind("ERR_", 0) == 0;
-    out << "\t" << name << " = " << scalar(key, !optional) << ";\n";
-  }
-  for (const auto& [name, key] : polys) {
-    const std::vector<std::string> c = coefficients(key);
-    out << "\t" << name << " = (\n";
+  for (std::size_t k = 0; k < r.scalars.size(); ++k) out << "\t" << scalar_names[k] << " = " << r.scalars[k].second << ";\n";
+  for (std::size_t k = 0; k < r.polynomials.size(); ++k) {
+    out << "\t" << poly_names[k] << " = (\n";
+    const auto& c = r.polynomials[k].second;
     for (int i = 0; i < 20; ++i) out << "\t\t\t" << c[static_cast<std::size_t>(i)] << (i < 19 ? ",\n" : ");\n");
   }
   out << "END_GROUP = IMAGE\nEND;\n";
   write_file_atomically(rpb_path, out.str());
+}
+
+void write_rpc_txt(const Metadata& rpc, const fs::path& txt_path) {
+  const SidecarRpc r = sidecar_rpc(rpc, txt_path.string(), "_RPC.TXT");
+  std::ostringstream out;
+  for (const auto& [key, value] : r.scalars) out << key << ": " << value << "\n";
+  for (const auto& [key, values] : r.polynomials)
+    for (int i = 0; i < 20; ++i) out << key << "_" << (i + 1) << ": " << values[static_cast<std::size_t>(i)] << "\n";
+  write_file_atomically(txt_path, out.str());
 }
 
 }  // namespace tessera::raster

@@ -20,8 +20,12 @@ tessera_add_test(pairwise_dsm_tests
   LIBS tessera::stereo tessera::geometry tessera::raster nlohmann_json::nlohmann_json)
 
 tessera_add_test(ground_truth_tests
-  SOURCES ground_truth_test.cpp disparity_scores_test.cpp imd_test.cpp pair_selection_test.cpp bundle_adjust_test.cpp toa_test.cpp
+  SOURCES ground_truth_test.cpp disparity_scores_test.cpp
   LIBS tessera::stereo tessera::geometry tessera::raster nlohmann_json::nlohmann_json opencv_core opencv_imgcodecs)
+
+tessera_add_test(prepare_tests
+  SOURCES imd_test.cpp pair_selection_test.cpp bundle_adjust_test.cpp toa_test.cpp chips_test.cpp
+  LIBS tessera::stereo tessera::geometry tessera::raster nlohmann_json::nlohmann_json GDAL::GDAL)
 
 tessera_add_test(pipeline_tests
   SOURCES pipeline_config_test.cpp

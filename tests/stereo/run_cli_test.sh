@@ -9,7 +9,8 @@
 #    files of an uninterrupted run, byte for byte (JSON figures that are
 #    timings or memory aside; both runs ran in the same folder, since some
 #    files record their absolute paths);
-#  * tessera adjust alone writes the run's corrected RPCs; tessera toa
+#  * tessera adjust alone writes the run's corrected RPCs; tessera chips cuts
+#    the AOI's polygon out of its images; tessera toa
 #    writes a reflectance image with the image's RPC;
 #  * --from reruns the stages from there; --to stops; --print-config writes
 #    every option; an unknown key, a bad value and a missing LiDAR are errors
@@ -183,6 +184,26 @@ if "$bin" adjust aoi/images/synth_01.tif --out adjusted2 --height-range "$hmin" 
   fail "adjust of one image was accepted"
 fi
 grep -q "at least 2 images" err.txt || fail "adjust of one image: $(cat err.txt)"
+
+# tessera chips: the synthetic AOI's own polygon cut from its images; far
+# away, every image is skipped; a file that is not a polygon is an error.
+"$bin" chips aoi/images --aoi aoi/aoi.kml --out chips --height-range "$hmin" "$hmax" --threads 2 > chips.txt 2> chips.err ||
+  fail "tessera chips: $(cat chips.err)"
+grep -q "4 chips of 4 images" chips.txt || fail "tessera chips: $(cat chips.txt)"
+for f in synth_01.tif synth_01_RPC.TXT synth_01.IMD chips.json; do [ -f "chips/$f" ] || fail "tessera chips wrote no $f"; done
+"$bin" rpc angles chips/synth_03.tif > /dev/null 2>&1 || fail "a chip has no usable RPC"
+python3 - aoi/aoi.kml far.kml <<'PY'
+import re, sys
+text = open(sys.argv[1]).read()
+far = re.sub(r"(-?\d+\.\d+),(-?\d+\.\d+)", lambda m: f"{float(m.group(1)) + 1.0},{m.group(2)}", text)
+open(sys.argv[2], "w").write(far)
+PY
+"$bin" chips aoi/images --aoi far.kml --out chips_far --height-range "$hmin" "$hmax" > far.txt 2>&1 || fail "chips far away: $(cat far.txt)"
+grep -q "0 chips of 4 images" far.txt && grep -q "skipped, does not cover the AOI" far.txt || fail "chips far away: $(cat far.txt)"
+if "$bin" chips aoi/images --aoi aoi/aoi.json --out chips_bad --height-range "$hmin" "$hmax" 2> err.txt; then
+  fail "chips took a JSON configuration for a polygon"
+fi
+grep -q "aoi.json" err.txt || fail "chips with a bad AOI: $(cat err.txt)"
 
 # tessera toa: the synthetic image's reflectance (its .IMD is calibrated so
 # that a flat sunlit surface reads about its albedo), float32, with the RPC.

@@ -405,11 +405,11 @@ TEST(SyntheticAoiSteps, ImdRecordsTheCameraTheSunAndACalibrationToAlbedo) {
   EXPECT_EQ(items.at("IMAGE_1.firstLineTime"), first.iso8601());
   // DigitalGlobe's radiometry: L = gain x absCalFactor x DN / effectiveBandwidth,
   // reflectance = pi L d^2 / (Esun cos(zenith)); with WorldView-3's pan gain
-  // and Esun, the renderer's 2200 DN of a unit albedo facing the sun (d = 1 AU)
-  // is reflectance 1.
+  // (0.950, the 2016v0 calibration) and Esun (1574.41), the renderer's 2200 DN
+  // of a unit albedo facing the sun (d = 1 AU, offset aside) is reflectance 1.
   const double abs_cal = std::stod(items.at("BAND_P.absCalFactor"));
   const double bandwidth = std::stod(items.at("BAND_P.effectiveBandwidth"));
-  EXPECT_NEAR(std::numbers::pi * 0.923 * abs_cal * 2200.0 / bandwidth / 1574.41, 1.0, 1e-8);
+  EXPECT_NEAR(std::numbers::pi * 0.950 * abs_cal * 2200.0 / bandwidth / 1574.41, 1.0, 1e-8);
 }
 
 TEST(SyntheticAoiSteps, LidarIsTheShiftedSurfaceWithNoiseAndWaterGaps) {

@@ -160,9 +160,13 @@ DatasetEvalSummary evaluate_dataset(const fs::path& dataset_dir, const fs::path&
         mo.algo = parse_matcher_algo(m);
         mo.dmin = static_cast<int>(std::floor(dmin)) - options.range_margin_px;
         mo.dmax = static_cast<int>(std::ceil(dmax)) + options.range_margin_px;
-        ImageRaster<float> disparity(left->info().width, left->info().height, 1);
-        match_rasters(*left, *right, disparity, nullptr, mo, options.stream);
-        score(m, disparity, 1.0);
+        // On disk, not in memory: the matcher takes the whole budget, and a
+        // 5000^2 AOI's disparity is another 100+ MiB.
+        ChipInfo info;
+        info.width = left->info().width, info.height = left->info().height, info.type = PixelType::F32;
+        const auto disparity = ChipFile::create_scratch(out_dir / "eval.json", "disparity-" + m, info);
+        match_rasters(*left, *right, *disparity, nullptr, mo, options.stream);
+        score(m, *disparity, 1.0);
       }
     }
     for (const Submission& s : options.submissions) {

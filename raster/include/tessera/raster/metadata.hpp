@@ -9,8 +9,8 @@
 //    "IMAGE_1.satId"), "" (the default domain).
 //  * read_xml_elements(): the leaf elements of one element of an XML file,
 //    flattened to dotted paths (a DigitalGlobe .XML's <RPB>, say).
-//  * write_rpb(): the "RPC" domain's keys written as a .RPB sidecar, the
-//    DigitalGlobe text format GDAL reads next to an image.
+//  * write_rpb(), write_rpc_txt(): the "RPC" domain's keys written as a .RPB
+//    or _RPC.TXT sidecar, the text formats GDAL reads next to an image.
 //
 // Conventions: values are handed on verbatim, as strings: no number is
 // parsed here, and no pixel convention is applied (the RPC domain's
@@ -59,5 +59,9 @@ std::optional<Metadata> read_xml_elements(const std::filesystem::path& xml, cons
 // leaves no file under rpb_path. GDAL picks the file up as the RPC of the
 // image of the same base name (chip.tif + chip.RPB).
 void write_rpb(const Metadata& rpc, const std::filesystem::path& rpb_path);
+// The same keys as an _RPC.TXT sidecar ("KEY: value" lines, the 20-term
+// lists as KEY_1 .. KEY_20), the other text form GDAL reads beside an image
+// (chip.tif + chip_RPC.TXT). Same checks and publishing as write_rpb.
+void write_rpc_txt(const Metadata& rpc, const std::filesystem::path& txt_path);
 
 }  // namespace tessera::raster

@@ -29,14 +29,12 @@ fi
 echo "running the pipeline (--memory $memory, $threads threads) ..." >&2
 /usr/bin/time -v -o "$work/time.txt" "${prefix[@]}" "$bin" run "$work/aoi/aoi.json" --out "$work/run" \
   --memory "$memory" --threads "$threads" > "$work/out.json" 2> "$work/err.txt" || { tail -20 "$work/err.txt" >&2; exit 1; }
-python3 - "$work/run/summary.json" "$work/time.txt" "$work/aoi/truth/truth.json" "$size" "$images" "$memory" "$threads" \
+python3 - "$work/run/summary.json" $(time_figures "$work/time.txt") "$work/aoi/truth/truth.json" "$size" "$images" "$memory" "$threads" \
   "$cpu" "$simd" <<'PY'
 import json, re, statistics, sys
-s = json.load(open(sys.argv[1])); t = open(sys.argv[2]).read(); truth = json.load(open(sys.argv[3]))
-size, images, memory, threads, cpu, simd = sys.argv[4:]
-wall = re.search(r'Elapsed \(wall clock\) time \(h:mm:ss or m:ss\): (\S+)', t).group(1).split(':')
-secs = sum(float(v) * 60 ** i for i, v in enumerate(reversed(wall)))
-rss = int(re.search(r'Maximum resident set size \(kbytes\): (\d+)', t).group(1)) / 1024
+s = json.load(open(sys.argv[1])); truth = json.load(open(sys.argv[4]))
+secs, rss = float(sys.argv[2]), float(sys.argv[3])
+size, images, memory, threads, cpu, simd = sys.argv[5:]
 pairs = len(s["pairs"])
 print(f"# tessera run, {size}^2 AOI, {images} images, {pairs} pairs, --memory {memory}, {threads} threads; {cpu}, {simd} path")
 print(f"wall {secs:.1f} s ({secs / pairs:.1f} s per pair), peak RSS {rss:.0f} MiB")

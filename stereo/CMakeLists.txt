@@ -12,8 +12,8 @@
 #   truth/     tessera::stereo_truth    ground-truth disparities from the aligned LiDAR,
 #                                       building masks in every view
 #   eval/      tessera::stereo_eval     disparity scores against ground truth
-#   prepare/   tessera::stereo_prepare  image metadata (.IMD), pair selection; chips,
-#                                       reflectance, bundle adjustment to come
+#   prepare/   tessera::stereo_prepare  AOI chips, image metadata (.IMD), ToA reflectance,
+#                                       tie points and the RPC bias adjustment, pair selection
 #   dataset/   tessera::stereo_dataset  the benchmark dataset's files and tables
 #   pipeline/  tessera::stereo_pipeline `tessera run`: every stage from one AOI
 #                                       configuration, resumable

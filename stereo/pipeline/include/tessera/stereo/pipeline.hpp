@@ -17,8 +17,8 @@
 //   export   the benchmark dataset                           -> dataset/
 //   eval     the matchers scored on it                       -> eval/
 //   report   every stage's figures, time and memory          -> summary.json
-// (chips and reflectance come before `adjust` when they land:
-// stereo/prepare/README.md.)
+// (AOI chips and reflectance are commands of their own, `tessera chips` and
+// `tessera toa`: a run starts from chips.)
 //
 // Resume: every stage writes its outputs atomically and then its manifest
 // (manifests/<stage>[@<pair>].json; stage_manifest.hpp in src/ says what it

@@ -27,10 +27,7 @@ void register_adjust_commands(CLI::App& app) {
   auto a = std::make_shared<Args>();
   cmd->add_option("IMAGES", a->inputs, "Images with RPCs, or folders of them (.tif, .ntf)")->required();
   cmd->add_option("--out", a->out, "Output folder (adjust.json, rpcs.json, <id>.RPB)")->required()->check(non_empty_path());
-  auto* range = cmd->add_option("--height-range", a->height_range, "MIN MAX heights of the scene (m, ellipsoid)")
-                    ->expected(2);
-  auto* dem = cmd->add_option("--dem", a->dem, "DEM giving the height range instead")->check(CLI::ExistingFile);
-  range->excludes(dem);
+  add_height_options(*cmd, a->height_range, a->dem);
   cmd->add_option("--gauge", a->gauge, "reference (one image's bias held at 0) or zero-mean")->capture_default_str();
   cmd->add_option("--reference", a->reference, "Id of the reference image (default: the first)");
   cmd->add_option("--window", a->options.window, "Side of the keypoint windows (px)")->capture_default_str();

@@ -20,6 +20,12 @@ std::vector<stereo::AoiImage> aoi_images(const std::vector<std::string>& argumen
   return images;
 }
 
+void add_height_options(CLI::App& cmd, std::vector<double>& range, std::string& dem) {
+  auto* r = cmd.add_option("--height-range", range, "MIN MAX heights of the scene (m, ellipsoid)")->expected(2);
+  auto* d = cmd.add_option("--dem", dem, "DEM giving the height range instead")->check(CLI::ExistingFile);
+  r->excludes(d);
+}
+
 std::pair<double, double> scene_heights(const std::string& command, const std::vector<double>& range,
                                         const std::string& dem) {
   if (!dem.empty()) return stereo::dem_height_range(dem);

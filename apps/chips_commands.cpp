@@ -26,10 +26,7 @@ void register_chips_commands(CLI::App& app) {
   cmd->add_option("IMAGES", a->inputs, "Scenes with RPCs, or folders of them (.tif, .ntf)")->required();
   cmd->add_option("--aoi", a->aoi, "The AOI polygon (KML, GeoJSON, any OGR vector format)")->required();
   cmd->add_option("--out", a->out, "Output folder")->required()->check(non_empty_path());
-  auto* range = cmd->add_option("--height-range", a->height_range, "MIN MAX heights of the scene (m, ellipsoid)")
-                    ->expected(2);
-  auto* dem = cmd->add_option("--dem", a->dem, "DEM giving the height range instead")->check(CLI::ExistingFile);
-  range->excludes(dem);
+  add_height_options(*cmd, a->height_range, a->dem);
   cmd->add_option("--margin", a->options.margin_px, "Pixels around the projected AOI")->capture_default_str();
   cmd->add_option("--partial", a->partial, "An image covering the AOI in part: clip or skip")->capture_default_str();
   add_engine_flags(*cmd, a->engine);

@@ -25,10 +25,7 @@ void register_pairs_commands(CLI::App& app) {
   auto a = std::make_shared<Args>();
   cmd->add_option("IMAGES", a->inputs, "Images with RPCs, or folders of them (.tif, .ntf)")->required();
   cmd->add_option("--out", a->out, "Output pairs.json")->required()->check(non_empty_path());
-  auto* range = cmd->add_option("--height-range", a->height_range, "MIN MAX heights of the scene (m, ellipsoid)")
-                    ->expected(2);
-  auto* dem = cmd->add_option("--dem", a->dem, "DEM giving the height range instead")->check(CLI::ExistingFile);
-  range->excludes(dem);
+  add_height_options(*cmd, a->height_range, a->dem);
   cmd->add_option("--centre", a->centre, "LON LAT of the AOI centre (default: the first image's RPC centre)")
       ->expected(2);
   cmd->add_option("--off-nadir-max", a->options.off_nadir_max_deg, "Images further from nadir are dropped (deg)")

@@ -133,7 +133,7 @@ void run_demo(const DemoArgs& a) {
 
   std::cout << std::fixed << std::setprecision(3);
   std::cout << "tessera demo: a synthetic AOI of " << a.images << " images, " << a.size << " x " << a.size
-            << " px, RPC biases " << (a.bias ? "injected" : "none (bundle adjustment is not built yet)") << "\n";
+            << " px, RPC biases " << (a.bias ? "injected (the run's adjust stage corrects them)" : "none (--bias injects them)") << "\n";
   std::cout << "  pair                 days  angle  rect.err  truth-vs-exact  within 1px  SGM bad-1  density\n";
   for (const json& p : pairs) {
     std::cout << "  " << std::left << std::setw(20) << p["pair"].get<std::string>() << std::right << std::setprecision(0)

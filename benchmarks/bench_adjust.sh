@@ -4,8 +4,7 @@
 # runs on it under /usr/bin/time -v: wall time and its parts (keypoints,
 # tie points, the Ceres solve), tracks and observations, peak RSS, and the
 # residuals before and after. (How close the biases come to the injected ones
-# up to the gauge is bundle_adjust_test.cpp's check; the line printed here
-# includes the gauge, a common world shift, so it is an upper bound.)
+# up to the gauge, a common world shift, is bundle_adjust_test.cpp's check.)
 #   benchmarks/bench_adjust.sh [BUILD_DIR] [SIZE]     (default 600)
 # Environment: IMAGES (default 40, the most tessera synth makes), THREADS
 # (default 2), MEMORY (default 512M), BENCH_PREFIX.
@@ -25,12 +24,12 @@ echo "adjusting ..." >&2
 /usr/bin/time -v -o "$work/time.txt" "${prefix[@]}" "$bin" adjust "$work/aoi/images" --out "$work/adjusted" \
   --height-range "$hmin" "$hmax" --threads "$threads" --memory "$memory" > "$work/adjust.json" 2> "$work/err.txt" ||
   { tail -5 "$work/err.txt" >&2; exit 1; }
-python3 - "$work/adjust.json" $(time_figures "$work/time.txt") "$work/aoi/truth/truth.json" "$size" "$images" "$threads" "$memory" \
+python3 - "$work/adjust.json" $(time_figures "$work/time.txt") "$size" "$images" "$threads" "$memory" \
   "$cpu" "$simd" <<'PY'
-import json, re, sys
-a = json.load(open(sys.argv[1])); truth = json.load(open(sys.argv[4]))
+import json, sys
+a = json.load(open(sys.argv[1]))
 secs, rss = float(sys.argv[2]), float(sys.argv[3])
-size, images, threads, memory, cpu, simd = sys.argv[5:]
+size, images, threads, memory, cpu, simd = sys.argv[4:]
 s = a["seconds"]
 print(f"# tessera adjust, {images} images of {size}^2, {threads} threads, --memory {memory}; {cpu}, {simd} path")
 print(f"wall {secs:.1f} s, peak RSS {rss:.0f} MiB: keypoints {s['detect']:.1f} s, tie points {s['match']:.1f} s, "
@@ -39,16 +38,4 @@ print(f"{a['tracks']} tracks ({a['tracks_by_views']}), {a['observations']} obser
       f"{len(a['pairs'])} pairs with tie points, {a['keypoints_per_window']} keypoints per window at most")
 print(f"residual median {a['before']['median_px']:.3f} -> {a['after']['median_px']:.3f} px, "
       f"RMS {a['before']['rms_px']:.3f} -> {a['after']['rms_px']:.3f} px")
-# The biases against the injected ones: relative to the reference image, the
-# part a world shift along its rays cannot explain is what bundle_adjust_test
-# checks; here the plain differences of the relative biases are shown.
-inj = {i["id"]: i["injected_bias_px"] for i in truth["images"]}
-found = {i["id"]: i["bias_px"] for i in a["images"]}
-ref = a["images"][0]["id"]
-errs = []
-for k, b in found.items():
-    dx = (b["dx"] - found[ref]["dx"]) + (inj[k]["dx"] - inj[ref]["dx"])
-    dy = (b["dy"] - found[ref]["dy"]) + (inj[k]["dy"] - inj[ref]["dy"])
-    errs.append(max(abs(dx), abs(dy)))
-print(f"relative bias + injected relative bias, largest component over images (gauge included): {max(errs):.3f} px")
 PY

@@ -12,4 +12,4 @@ tessera_add_module(stereo_prepare SOURCES
 )
 target_link_libraries(tessera_stereo_prepare
   PUBLIC tessera::core tessera::geometry nlohmann_json::nlohmann_json
-  PRIVATE tessera::raster)
+  PRIVATE tessera::raster tessera::stereo_rectify)

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "tessera/core/atomic_file.hpp"
+#include "tessera/core/chip_file.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/core/timer.hpp"
 #include "tessera/raster/gdal_io.hpp"

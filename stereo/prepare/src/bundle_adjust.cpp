@@ -6,7 +6,6 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <fstream>
 #include <map>
 #include <numeric>
 #include <sstream>
@@ -18,6 +17,7 @@
 #include "tessera/geometry/affine.hpp"
 #include "tessera/geometry/local_frame.hpp"
 #include "tessera/raster/gdal_io.hpp"
+#include "tessera/stereo/rectified_pair.hpp"
 
 namespace tessera::stereo {
 
@@ -261,7 +261,6 @@ struct UnionFind {
   }
 };
 
-
 }  // namespace
 
 BundleAdjustResult bundle_adjust(const std::vector<AdjustImage>& images, const BundleAdjustOptions& o) {
@@ -374,9 +373,7 @@ void write_adjustment(const fs::path& dir, const std::vector<AdjustImage>& image
   nlohmann::json rpcs = nlohmann::json::object();
   for (std::size_t i = 0; i < images.size(); ++i) {
     const RpcModel corrected = result.corrected(i, images[i].rpc);
-    nlohmann::json keys = nlohmann::json::object();
-    for (const auto& [k, v] : geometry::rpc_to_metadata(corrected)) keys[k] = v;
-    rpcs[images[i].id] = keys;
+    rpcs[images[i].id] = rpc_to_json(corrected);
     geometry::write_rpb(corrected, dir / (images[i].id + ".RPB"));
   }
   nlohmann::json j = result.to_json();
@@ -386,26 +383,12 @@ void write_adjustment(const fs::path& dir, const std::vector<AdjustImage>& image
 }
 
 std::map<std::string, RpcModel> read_adjusted_rpcs(const fs::path& rpcs_json) {
-  nlohmann::json j;
-  try {
-    std::ifstream in(rpcs_json);
-    if (!in) fail_input(rpcs_json.string(), ": cannot be read");
-    j = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::exception& e) {
-    fail_input(rpcs_json.string(), ": not valid JSON (", e.what(), ")");
-  }
+  const nlohmann::json j = read_json_file(rpcs_json, " (tessera adjust writes it)");
   if (!j.contains("corrected_rpcs") || !j["corrected_rpcs"].is_object())
     fail_input(rpcs_json.string(), ": no \"corrected_rpcs\" object (not the rpcs.json of tessera adjust)");
   std::map<std::string, RpcModel> out;
-  for (const auto& [id, keys] : j["corrected_rpcs"].items()) {
-    Metadata md;
-    if (!keys.is_object()) fail_input(rpcs_json.string(), ": corrected_rpcs.", id, " is not an object");
-    for (const auto& [k, v] : keys.items()) {
-      if (!v.is_string()) fail_input(rpcs_json.string(), ": corrected_rpcs.", id, ".", k, " is not a string");
-      md.emplace_back(k, v.get<std::string>());
-    }
-    out[id] = geometry::rpc_from_metadata(md, rpcs_json.string() + " (corrected_rpcs." + id + ")");
-  }
+  for (const auto& [id, keys] : j["corrected_rpcs"].items())
+    out[id] = rpc_from_json(keys, rpcs_json.string() + " (corrected_rpcs." + id + ")");
   return out;
 }
 

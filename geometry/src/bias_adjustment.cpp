@@ -63,6 +63,9 @@ ResidualStats ResidualStats::of(const std::vector<Eigen::Vector2d>& residuals) {
 
 namespace {
 
+constexpr int kClipRounds = 8;         // least-squares solves with outlier clipping, at most
+constexpr double kClipSettled = 1e-3;  // a round that drops at most this fraction of observations ends them
+
 // World points as metres east, north and up of a centre: well-scaled
 // unknowns for the solver. The map to (lon, lat, h) is the local frame's
 // linearization at the centre (exact enough over an AOI, and its own
@@ -163,8 +166,9 @@ BiasAdjustment adjust_rpc_biases(const std::vector<RpcModel>& rpcs, std::vector<
 
   ceres::Problem::Options po;
   po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  po.enable_fast_removal = true;
   ceres::Problem problem(po);
-  ceres::CauchyLoss loss(o.loss_px);
+  ceres::LossFunctionWrapper loss(nullptr, ceres::TAKE_OWNERSHIP);  // least squares until the final solve
   struct Block {
     ceres::ResidualBlockId id;
     std::size_t track;
@@ -198,6 +202,10 @@ BiasAdjustment adjust_rpc_biases(const std::vector<RpcModel>& rpcs, std::vector<
   so.logging_type = ceres::SILENT;
   so.function_tolerance = 1e-10;
   so.parameter_tolerance = 1e-10;
+  // The problem is nearly linear (RPCs are smooth over an AOI): a wide first
+  // trust region takes Gauss-Newton steps from the first iteration (Ceres's
+  // default, 1e4, damps the first ten); a failed step still shrinks it.
+  so.initial_trust_region_radius = 1e8;
   auto solve = [&] {
     ceres::Solver::Summary summary;
     ceres::Solve(so, &problem, &summary);
@@ -233,7 +241,8 @@ BiasAdjustment adjust_rpc_biases(const std::vector<RpcModel>& rpcs, std::vector<
     return ResidualStats::of(all);
   };
 
-  // Before: the points alone, every bias at 0.
+  // Before: the points alone by least squares, every bias at 0 (given the
+  // biases the points are independent and nearly linear: a few iterations).
   solve();
   result.before = stats(result.image_before, result.pair_before);
 
@@ -260,32 +269,54 @@ BiasAdjustment adjust_rpc_biases(const std::vector<RpcModel>& rpcs, std::vector<
     problem.SetParameterBlockVariable(bias[i].data());
   }
   problem.AddResidualBlock(new GaugeConstraint(g, 1e4), nullptr, all);
-  solve();
-  // Outliers out, then the final solve: beyond outlier_px, or beyond
-  // outlier_sigmas standard deviations of the residuals (from their median
-  // length: 1.1774 sigma for a 2-D Gaussian), whichever is smaller.
-  std::vector<double> lengths;
-  for (std::size_t k = 0; k < blocks.size(); ++k) lengths.push_back(residual_of(blocks[k]).norm());
-  std::vector<double> sorted = lengths;
-  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
-  const double sigma = sorted[sorted.size() / 2] / 1.1774;
-  const double limit = std::min(o.outlier_px, o.outlier_sigmas * sigma);
-  for (std::size_t k = 0; k < blocks.size(); ++k)
-    if (lengths[k] > limit) {
-      problem.RemoveResidualBlock(blocks[k].id);
-      active[k] = false;
-      ++result.outliers;
+  // Drops the active observations whose residual exceeds limit, with the
+  // tracks they leave with one view (which say nothing about the biases);
+  // returns how many observations it dropped.
+  std::vector<bool> point_removed(points.size(), false);
+  auto drop_beyond = [&](double limit) {
+    std::size_t dropped = 0;
+    for (std::size_t k = 0; k < blocks.size(); ++k)
+      if (active[k] && residual_of(blocks[k]).norm() > limit) {
+        problem.RemoveResidualBlock(blocks[k].id);
+        active[k] = false;
+        ++dropped;
+      }
+    for (std::size_t k = 0; k < blocks.size();) {
+      std::size_t e = k, alive = 0;
+      while (e < blocks.size() && blocks[e].track == blocks[k].track) alive += active[e], ++e;
+      if (alive == 1)
+        for (std::size_t i = k; i < e; ++i)
+          if (active[i]) problem.RemoveResidualBlock(blocks[i].id), active[i] = false, ++dropped;
+      if (alive <= 1 && !point_removed[blocks[k].track]) {
+        problem.RemoveParameterBlock(points[blocks[k].track].data());
+        point_removed[blocks[k].track] = true;
+      }
+      k = e;
     }
-  // A track left with fewer than two observations says nothing about the biases.
-  for (std::size_t k = 0; k < blocks.size();) {
-    std::size_t e = k, alive = 0;
-    while (e < blocks.size() && blocks[e].track == blocks[k].track) alive += active[e], ++e;
-    if (alive == 1)
-      for (std::size_t i = k; i < e; ++i)
-        if (active[i]) problem.RemoveResidualBlock(blocks[i].id), active[i] = false, ++result.outliers;
-    if (alive <= 1) problem.RemoveParameterBlock(points[blocks[k].track].data());
-    k = e;
+    result.outliers += static_cast<i64>(dropped);
+    return dropped;
+  };
+  // The gross outliers first: least squares with the biases free, dropping
+  // what lies beyond outlier_px, until a round drops (almost) nothing. Least
+  // squares converges in a few iterations where a robust loss started among
+  // many outliers crawls (the observations in its flat tail barely move).
+  for (int round = 0; round < kClipRounds; ++round) {
+    const std::size_t active_before = static_cast<std::size_t>(std::count(active.begin(), active.end(), true));
+    solve();
+    if (static_cast<double>(drop_beyond(o.outlier_px)) <= kClipSettled * static_cast<double>(active_before)) break;
   }
+  // Then the observations beyond outlier_sigmas standard deviations of the
+  // residuals left (from their median length: 1.1774 sigma for a 2-D
+  // Gaussian), and the robust loss on the rest, converged tightly ("after").
+  std::vector<double> lengths;
+  for (std::size_t k = 0; k < blocks.size(); ++k)
+    if (active[k]) lengths.push_back(residual_of(blocks[k]).norm());
+  if (lengths.empty())
+    fail_input("bundle adjustment: every tie point observation lies beyond outlier_px = ", o.outlier_px,
+               " px of the least-squares fit (the RPCs may be far off: raise outlier_px)");
+  std::nth_element(lengths.begin(), lengths.begin() + static_cast<std::ptrdiff_t>(lengths.size() / 2), lengths.end());
+  drop_beyond(std::min(o.outlier_px, o.outlier_sigmas * lengths[lengths.size() / 2] / 1.1774));
+  loss.Reset(new ceres::CauchyLoss(o.loss_px), ceres::TAKE_OWNERSHIP);
   solve();
   result.after = stats(result.image_after, result.pair_after);
 

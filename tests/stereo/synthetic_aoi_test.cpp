@@ -222,7 +222,7 @@ TEST(SyntheticAoi, BadOptionsAreInputErrors) {
             "synthetic AOI option out_dir is empty: must name the output folder");
   o.out_dir = fresh_dir("synth_aoi_bad");
   o.images = 1;
-  EXPECT_EQ(input_error([&] { o.validate(); }), "synthetic AOI option images = 1: must lie in [2, 40]");
+  EXPECT_EQ(input_error([&] { o.validate(); }), "synthetic AOI option images = 1: must lie in [2, 60]");
   EXPECT_THROW(write_synthetic_aoi(o), InputError);
   EXPECT_FALSE(fs::exists(o.out_dir));  // validated before anything is written
   o.images = 2;

@@ -481,7 +481,7 @@ void SyntheticAoiOptions::validate() const {
   const char* what = "synthetic AOI option ";
   if (out_dir.empty()) fail_input(what, "out_dir is empty: must name the output folder");
   if (size < 64 || size > 50000) fail_input(what, "size = ", size, ": must lie in [64, 50000] pixels");
-  if (images < 2 || images > 40) fail_input(what, "images = ", images, ": must lie in [2, 40]");
+  if (images < 2 || images > 60) fail_input(what, "images = ", images, ": must lie in [2, 60]");
   if (!(gsd_m >= 0.1 && gsd_m <= 5)) fail_input(what, "gsd_m = ", gsd_m, ": must lie in [0.1, 5] m");
   if (static_cast<double>(size) * gsd_m < 16)
     fail_input("synthetic AOI options size x gsd_m = ", size, " x ", gsd_m, " = ", static_cast<double>(size) * gsd_m,

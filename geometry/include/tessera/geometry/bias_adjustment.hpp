@@ -8,12 +8,16 @@
 // observation's residual is RPC_i(X_t) + b_i - p, X_t in metres east, north
 // and up of the first image's centre at the middle height, started at the
 // triangulation of the track's first two views (a track whose start lies
-// more than half the height range outside it is dropped), under a Cauchy
-// loss of scale loss_px. First with every bias held at 0 (the "before"
-// residuals), then with the biases free; observations whose residual then
-// exceeds outlier_px, or outlier_sigmas standard deviations of all residuals
-// (from their median length) if smaller, are dropped with the tracks left
-// with one view, and the problem is solved again ("after").
+// more than half the height range outside it is dropped). First the points
+// alone by least squares with every bias at 0 (the "before" residuals). Then
+// the biases free, by least squares, dropping the observations beyond
+// outlier_px and solving again until a round drops almost nothing (the gross
+// outliers: least squares converges in a few iterations where a robust loss
+// started among many outliers crawls); then the observations beyond
+// outlier_sigmas standard deviations of the residuals left (from their median
+// length) are dropped too, every drop taking along the tracks it leaves with
+// one view, and the rest is solved under a Cauchy loss of scale loss_px
+// ("after").
 //
 // The gauge. Tie points see only the images' relative geometry: moving every
 // world point by a vector t and every bias by J_i t (J_i the projection's
@@ -35,7 +39,7 @@
 // Results do not depend on the machine's thread count (one solver thread).
 // Failure modes (InputError, naming the image by names[i]): fewer than two
 // images, invalid options, an image no track reaches or whose every
-// observation was an outlier, a solver failure.
+// observation was an outlier, every observation an outlier, a solver failure.
 #pragma once
 
 #include <Eigen/Core>

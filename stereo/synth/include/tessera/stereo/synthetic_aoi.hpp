@@ -66,7 +66,7 @@ namespace tessera::stereo {
 struct SyntheticAoiOptions {
   std::filesystem::path out_dir;   // created if missing
   i64 size = 5000;                 // AOI side in pixels (= image side), 64 .. 50000
-  int images = 6;                  // 2 .. 40
+  int images = 6;                  // 2 .. 60
   std::uint64_t seed = 1;
   double gsd_m = 0.3;              // ground sample at nadir and DSM cell size, 0.1 .. 5 m (size x gsd_m >= 16 m)
   double centre_lon_deg = -81.66;  // AOI centre

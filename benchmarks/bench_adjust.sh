@@ -5,14 +5,14 @@
 # tie points, the Ceres solve), tracks and observations, peak RSS, and the
 # residuals before and after. (How close the biases come to the injected ones
 # up to the gauge, a common world shift, is bundle_adjust_test.cpp's check.)
-#   benchmarks/bench_adjust.sh [BUILD_DIR] [SIZE]     (default 600)
-# Environment: IMAGES (default 40, the most tessera synth makes), THREADS
-# (default 2), MEMORY (default 512M), BENCH_PREFIX.
+#   benchmarks/bench_adjust.sh [BUILD_DIR] [SIZE]     (default 800)
+# Environment: IMAGES (default 50: with SIZE 800 about 17000 tracks),
+# THREADS (default 2), MEMORY (default 512M), BENCH_PREFIX.
 set -euo pipefail
 source "$(dirname "$0")/common.sh"
 bench_init "$@"
-size="${sizes[0]:-600}"
-images="${IMAGES:-40}"
+size="${sizes[0]:-800}"
+images="${IMAGES:-50}"
 threads="${THREADS:-2}"
 memory="${MEMORY:-512M}"
 bench_machine

@@ -95,7 +95,12 @@ KeypointSet detect_sift(View<const float> window, const SiftOptions& options) {
     const cv::KeyPoint& k = kps[i];
     out.keypoints.push_back({Eigen::Vector2d(k.pt.x + static_cast<double>(window.x0()), k.pt.y + static_cast<double>(window.y0())),
                              k.size, k.angle, k.response, k.octave});
-    std::copy_n(desc.ptr<float>(static_cast<int>(i)), 128, out.descriptors.begin() + static_cast<std::ptrdiff_t>(i * 128));
+    const float* d = desc.ptr<float>(static_cast<int>(i));
+    for (int c = 0; c < 128; ++c) {
+      TESSERA_ASSERT(d[c] >= 0 && d[c] <= 255 && d[c] == std::nearbyint(d[c]), "SIFT descriptor value ", d[c],
+                     " is not an integer in [0, 255]");
+      out.descriptors[i * 128 + static_cast<std::size_t>(c)] = static_cast<std::uint8_t>(d[c]);
+    }
   }
   return out;
 }
@@ -106,7 +111,8 @@ std::int64_t sift_detect_bytes(i64 width, i64 height, const SiftOptions& options
   const double doubling = (1.0 + 4.0 + 4.0) * sizeof(float);  // float copy, upscaled, blurred base
   const double ours = 2.0;                                     // 8-bit image and mask
   const double raw_keypoints = double(sizeof(cv::KeyPoint)) * 2.0 / 16.0;  // vector growth x2
-  const double kept = double(options.max_keypoints) * (128 * sizeof(float) + sizeof(Keypoint) + sizeof(cv::KeyPoint));
+  // OpenCV's float descriptors while they are copied, ours (bytes), the keypoints.
+  const double kept = double(options.max_keypoints) * (128 * sizeof(float) + 128 + sizeof(Keypoint) + sizeof(cv::KeyPoint));
   return static_cast<std::int64_t>(pixels * (pyramid + doubling + ours + raw_keypoints) + kept);
 }
 
@@ -115,7 +121,7 @@ std::int64_t sift_match_bytes(const Rect& window1, const Rect& window2, const Si
   const std::int64_t two = sift_detect_bytes(window2.width, window2.height, options.sift);
   // The first set is kept while the second is detected; matching keeps a
   // nearest-pair record per keypoint each way and the candidate matches.
-  const std::int64_t kept = std::int64_t{options.sift.max_keypoints} * (128 * 4 + 64);
+  const std::int64_t kept = std::int64_t{options.sift.max_keypoints} * (128 + 64);
   const std::int64_t matching = std::int64_t{options.sift.max_keypoints} * (2 * 32 + sizeof(Match));
   return std::max({one, two + kept, 2 * kept + matching});
 }
@@ -125,8 +131,9 @@ namespace {
 // The reference: OpenCV's brute-force matcher both ways (two full passes).
 std::vector<KeypointMatch> opencv_ratio_matches(const KeypointSet& k1, const KeypointSet& k2, const SiftMatchOptions& options) {
   std::vector<KeypointMatch> candidates;
-  const cv::Mat d1(static_cast<int>(k1.keypoints.size()), 128, CV_32F, const_cast<float*>(k1.descriptors.data()));
-  const cv::Mat d2(static_cast<int>(k2.keypoints.size()), 128, CV_32F, const_cast<float*>(k2.descriptors.data()));
+  cv::Mat d1, d2;
+  cv::Mat(static_cast<int>(k1.keypoints.size()), 128, CV_8U, const_cast<std::uint8_t*>(k1.descriptors.data())).convertTo(d1, CV_32F);
+  cv::Mat(static_cast<int>(k2.keypoints.size()), 128, CV_8U, const_cast<std::uint8_t*>(k2.descriptors.data())).convertTo(d2, CV_32F);
   cv::BFMatcher matcher(cv::NORM_L2);
   std::vector<std::vector<cv::DMatch>> forward, backward;
   matcher.knnMatch(d1, d2, forward, 2);
@@ -145,17 +152,15 @@ std::vector<KeypointMatch> opencv_ratio_matches(const KeypointSet& k1, const Key
 
 namespace {
 
-// Squared L2 distance of two 128-float descriptors: eight running sums in a
-// fixed order (the compiler vectorizes across them), so the value does not
-// depend on the call site.
-inline float descriptor_distance2(const float* a, const float* b) {
-  float acc[8] = {0, 0, 0, 0, 0, 0, 0, 0};
-  for (int k = 0; k < 128; k += 8)
-    for (int j = 0; j < 8; ++j) {
-      const float d = a[k + j] - b[k + j];
-      acc[j] += d * d;
-    }
-  return ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+// Squared L2 distance of two descriptors, exact in integers (at most
+// 128 x 255^2 < 2^24: exact as a float too, the value a float sum gives).
+inline float descriptor_distance2(const std::uint8_t* a, const std::uint8_t* b) {
+  std::int32_t acc = 0;
+  for (int k = 0; k < 128; ++k) {
+    const std::int32_t d = std::int32_t{a[k]} - std::int32_t{b[k]};
+    acc += d * d;
+  }
+  return static_cast<float>(acc);
 }
 
 // Best and second best (squared) distances of one keypoint; index -1 = none.
@@ -198,18 +203,44 @@ std::vector<KeypointMatch> ratio_matches(const KeypointSet& k1, const KeypointSe
       inv2[j] = 1.0 / std::hypot(l[0], l[1]);
     }
   }
+  // An affine F (upper-left block zero, as affine_fundamental_matrix makes
+  // it) has parallel epipolar lines: l2 = (F02, F12, .) for every keypoint,
+  // so the band of keypoint i is a range of s_j = F02 x2 + F12 y2 and the
+  // keypoints of image 2 sorted by s are searched, not scanned. The range
+  // is widened a little and every keypoint in it passes the same test as in
+  // a scan, by index ascending: the same band, the same matches.
+  const bool affine = banded && o.prior_F->topLeftCorner<2, 2>().isZero(0.0);
+  std::vector<std::pair<double, int>> by_s;
+  double min_inv2 = std::numeric_limits<double>::infinity();
+  if (affine) {
+    const Eigen::Matrix3d& F = *o.prior_F;
+    for (int j = 0; j < n2; ++j) {
+      const Eigen::Vector2d& p = k2.keypoints[static_cast<std::size_t>(j)].p;
+      by_s.emplace_back(F(0, 2) * p.x() + F(1, 2) * p.y(), j);
+      min_inv2 = std::min(min_inv2, inv2[j]);
+    }
+    std::sort(by_s.begin(), by_s.end());
+  }
   std::vector<int> band;
   band.reserve(static_cast<std::size_t>(n2));
+  auto in_band = [&](int i, int j) {
+    const Eigen::Vector2d& p = k2.keypoints[static_cast<std::size_t>(j)].p;
+    const double r = la[i] * p.x() + lb[i] * p.y() + lc[i];
+    return 0.5 * std::abs(r) * (inv1[i] + inv2[j]) <= o.prior_threshold_px;
+  };
   for (int i = 0; i < n1; ++i) {
-    const float* d1 = k1.descriptors.data() + static_cast<std::size_t>(i) * 128;
+    const std::uint8_t* d1 = k1.descriptors.data() + static_cast<std::size_t>(i) * 128;
     Nearest& f = forward[static_cast<std::size_t>(i)];
     band.clear();
-    if (banded) {
-      for (int j = 0; j < n2; ++j) {
-        const Eigen::Vector2d& p = k2.keypoints[static_cast<std::size_t>(j)].p;
-        const double r = la[i] * p.x() + lb[i] * p.y() + lc[i];
-        if (0.5 * std::abs(r) * (inv1[i] + inv2[j]) <= o.prior_threshold_px) band.push_back(j);
-      }
+    if (affine) {
+      const double half = 2.0 * o.prior_threshold_px / (inv1[i] + min_inv2) * (1 + 1e-9) + 1e-9;
+      auto j = std::lower_bound(by_s.begin(), by_s.end(), std::pair{-lc[i] - half, -1});
+      for (; j != by_s.end() && j->first <= -lc[i] + half; ++j)
+        if (in_band(i, j->second)) band.push_back(j->second);
+      std::sort(band.begin(), band.end());
+    } else if (banded) {
+      for (int j = 0; j < n2; ++j)
+        if (in_band(i, j)) band.push_back(j);
     }
     const int m = banded ? static_cast<int>(band.size()) : n2;
     for (int k = 0; k < m; ++k) {

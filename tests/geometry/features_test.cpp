@@ -135,6 +135,23 @@ TEST(Features, BandSearchAgreesWithBruteForceOnTheRealPair) {
   const SiftMatchSummary again = match_sift(a.cview(), b.cview(), o);
   ASSERT_EQ(band.matches.size(), again.matches.size());  // deterministic
   for (std::size_t k = 0; k < band.matches.size(); ++k) EXPECT_EQ(band.matches[k].p2, again.matches[k].p2);
+  // The affine prior's search over keypoints sorted along its parallel
+  // epipolar lines returns exactly what a scan of every keypoint against the
+  // band returns: an upper-left block of 1e-300 moves no line (it is below
+  // an ulp of the other terms) but takes the scanning path.
+  SiftMatchOptions scan = o;
+  Eigen::Matrix3d tilted = *o.prior_F;
+  tilted.topLeftCorner<2, 2>().setConstant(1e-300);
+  scan.prior_F = tilted;
+  const SiftMatchSummary scanned = match_sift(a.cview(), b.cview(), scan);
+  EXPECT_GT(band.matches.size(), 100u);
+  ASSERT_EQ(band.matches.size(), scanned.matches.size());
+  for (std::size_t k = 0; k < band.matches.size(); ++k) {
+    EXPECT_EQ(band.matches[k].p1, scanned.matches[k].p1);
+    EXPECT_EQ(band.matches[k].p2, scanned.matches[k].p2);
+  }
+  std::printf("band search %.3f s, band scan %.3f s (the same %zu matches)\n", band.match_seconds,
+              scanned.match_seconds, scanned.matches.size());
   // Matches of the brute force that the band search also returns.
   std::size_t shared = 0;
   for (const Match& m : brute.matches)

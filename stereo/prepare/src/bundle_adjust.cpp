@@ -141,8 +141,8 @@ KeypointSet subset(const KeypointSet& k, std::size_t begin, std::size_t end) {
 }
 
 // Every image's keypoints are held until the tracks are made: a keypoint's
-// descriptor (128 floats) and position.
-constexpr std::int64_t kKeypointBytes = 128 * sizeof(float) + sizeof(geometry::Keypoint);
+// descriptor (128 bytes) and position.
+constexpr std::int64_t kKeypointBytes = 128 + sizeof(geometry::Keypoint);
 
 ImageKeypoints detect_keypoints(const AdjustImage& image, const geometry::SiftOptions& sift, i64 window,
                                 tbb::task_arena& arena) {
@@ -213,7 +213,7 @@ std::vector<Tie> window_ties(int a, int b, std::size_t w, const std::vector<Adju
   KeypointSet kb;
   for (const int k : picked) {
     kb.keypoints.push_back(B.set.keypoints[static_cast<std::size_t>(k)]);
-    const float* d = B.set.descriptors.data() + 128 * static_cast<std::size_t>(k);
+    const std::uint8_t* d = B.set.descriptors.data() + 128 * static_cast<std::size_t>(k);
     kb.descriptors.insert(kb.descriptors.end(), d, d + 128);
   }
   const KeypointSet ka = subset(A.set, a0, a1);

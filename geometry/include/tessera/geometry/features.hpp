@@ -67,7 +67,9 @@ struct Keypoint {
 
 struct KeypointSet {
   std::vector<Keypoint> keypoints;
-  std::vector<float> descriptors;  // 128 floats per keypoint, row-major
+  // 128 bytes per keypoint, row-major: OpenCV's SIFT descriptor, whose
+  // values are integers in [0, 255] (it rounds them), held exactly.
+  std::vector<std::uint8_t> descriptors;
 };
 
 // Detects SIFT keypoints (and descriptors) in one window.

@@ -5,20 +5,25 @@
 # tie points, the Ceres solve), tracks and observations, peak RSS, and the
 # residuals before and after. (How close the biases come to the injected ones
 # up to the gauge, a common world shift, is bundle_adjust_test.cpp's check.)
-#   benchmarks/bench_adjust.sh [BUILD_DIR] [SIZE]     (default 800)
-# Environment: IMAGES (default 50: with SIZE 800 about 17000 tracks),
-# THREADS (default 2), MEMORY (default 512M), BENCH_PREFIX.
+#   benchmarks/bench_adjust.sh [BUILD_DIR] [SIZE]     (default 900)
+# Environment: IMAGES (default 50: with SIZE 900 about 20000 tracks),
+# THREADS (default 2), MEMORY (default 512M), BENCH_PREFIX, AOI (a folder
+# `tessera synth --no-points` wrote with these settings: used instead of a new one).
 set -euo pipefail
 source "$(dirname "$0")/common.sh"
 bench_init "$@"
-size="${sizes[0]:-800}"
+size="${sizes[0]:-900}"
 images="${IMAGES:-50}"
 threads="${THREADS:-2}"
 memory="${MEMORY:-512M}"
 bench_machine
 
-echo "making a $size^2 AOI of $images images ..." >&2
-"$bin" synth --out "$work/aoi" --size "$size" --images "$images" --no-points --threads "$threads" > /dev/null
+if [ -n "${AOI:-}" ]; then
+  ln -s "$(realpath "$AOI")" "$work/aoi"
+else
+  echo "making a $size^2 AOI of $images images ..." >&2
+  "$bin" synth --out "$work/aoi" --size "$size" --images "$images" --no-points --threads "$threads" > /dev/null
+fi
 read -r hmin hmax < <(python3 -c 'import json,sys; h=json.load(open(sys.argv[1]))["height_range_m"]; print(h[0], h[1])' "$work/aoi/aoi.json")
 echo "adjusting ..." >&2
 /usr/bin/time -v -o "$work/time.txt" "${prefix[@]}" "$bin" adjust "$work/aoi/images" --out "$work/adjusted" \

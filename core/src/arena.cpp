@@ -2,6 +2,7 @@
 
 #include <sys/mman.h>
 
+#include <cstdint>
 #include <cstdlib>
 #include <cstring>
 #include <new>
@@ -17,20 +18,38 @@ i64 page_buffer_size(i64 bytes) {
   return bytes >= kHugePage ? align_up(bytes, kHugePage) : align_up(std::max<i64>(bytes, 1));
 }
 
-void PageBuffer::Free::operator()(std::byte* p) const { std::free(p); }
+void PageBuffer::Free::operator()(std::byte* p) const {
+  if (mapped > 0)
+    ::munmap(p, static_cast<std::size_t>(mapped));
+  else
+    std::free(p);
+}
 
 PageBuffer::PageBuffer(i64 bytes, bool populate) : size_(page_buffer_size(bytes)) {
   const bool huge = size_ >= kHugePage;
-  const auto alignment = static_cast<std::size_t>(huge ? kHugePage : kCacheLine);
-  auto* p = static_cast<std::byte*>(std::aligned_alloc(alignment, static_cast<std::size_t>(size_)));
-  if (!p) throw std::bad_alloc();
+  if (!huge) {
+    auto* p = static_cast<std::byte*>(std::aligned_alloc(static_cast<std::size_t>(kCacheLine), static_cast<std::size_t>(size_)));
+    if (!p) throw std::bad_alloc();
+    data_ = std::unique_ptr<std::byte[], Free>(p, Free{0});
+    return;
+  }
+  // 2 MiB-aligned: map one huge page more, then unmap the ends.
+  const auto size = static_cast<std::size_t>(size_), span = size + static_cast<std::size_t>(kHugePage);
+  void* m = ::mmap(nullptr, span, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (m == MAP_FAILED) throw std::bad_alloc();
+  const auto start = reinterpret_cast<std::uintptr_t>(m);
+  const std::uintptr_t aligned = (start + static_cast<std::uintptr_t>(kHugePage) - 1) & ~static_cast<std::uintptr_t>(kHugePage - 1);
+  const std::size_t head = aligned - start, tail = span - head - size;
+  if (head > 0) ::munmap(m, head);
+  if (tail > 0) ::munmap(reinterpret_cast<void*>(aligned + size), tail);
+  auto* p = reinterpret_cast<std::byte*>(aligned);
 #ifdef MADV_HUGEPAGE
-  if (huge) ::madvise(p, static_cast<std::size_t>(size_), MADV_HUGEPAGE);
+  ::madvise(p, size, MADV_HUGEPAGE);
 #endif
 #ifdef MADV_POPULATE_WRITE
-  if (huge && populate) ::madvise(p, static_cast<std::size_t>(size_), MADV_POPULATE_WRITE);
+  if (populate) ::madvise(p, size, MADV_POPULATE_WRITE);
 #endif
-  data_.reset(p);
+  data_ = std::unique_ptr<std::byte[], Free>(p, Free{size_});
 }
 
 Arena::Arena(std::byte* base, i64 size, i64 guards) : guards_(guards) {

@@ -1,5 +1,6 @@
 #include "tessera/stereo/pipeline.hpp"
 
+#include <malloc.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -236,6 +237,10 @@ class Runner {
     } catch (const InputError& err) {
       fail_input(label(call), ": ", err.message());
     }
+    // What the stage freed goes back to the system before the next one runs:
+    // glibc keeps freed heap memory (OpenCV's, GDAL's, ours) resident, and
+    // later stages would run on top of it.
+    malloc_trim(0);
     m.seconds = watch.seconds();
     m.peak_rss_mib = peak_rss_mib();
     std::vector<fs::path> outputs;

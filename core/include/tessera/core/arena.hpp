@@ -2,8 +2,12 @@
 //
 //  * PageBuffer: an owned block of bytes for tile arenas and per-worker
 //    state. Blocks from 2 MiB up are rounded up to whole 2 MiB pages,
-//    2 MiB-aligned and offered to transparent huge pages; smaller ones are
-//    64-byte aligned. Why: on the paravirtualized VMs we measure on, a
+//    2 MiB-aligned, mapped straight from the kernel and offered to
+//    transparent huge pages; smaller ones are 64-byte aligned (malloc).
+//    Mapped, not malloc'ed, so that a freed block leaves the process at once:
+//    malloc keeps freed heap memory resident, and it raises its own mmap
+//    threshold each time a large block is freed, so a pipeline's later stages
+//    ran on top of the tile buffers its earlier stages had left in the heap. Why: on the paravirtualized VMs we measure on, a
 //    first-touch fault of a 4 KiB page costs 10-40 us, so a 100 MB SGM
 //    workspace in 4 KiB pages costs a third of a second to touch. With
 //    `populate`, the pages are faulted in at allocation (MADV_POPULATE_WRITE,
@@ -55,6 +59,7 @@ class PageBuffer {
 
  private:
   struct Free {
+    i64 mapped;  // bytes mapped straight from the kernel (munmap), or 0 (std::free)
     void operator()(std::byte* p) const;
   };
   std::unique_ptr<std::byte[], Free> data_;

@@ -5,16 +5,17 @@
 //    2 MiB-aligned, mapped straight from the kernel and offered to
 //    transparent huge pages; smaller ones are 64-byte aligned (malloc).
 //    Mapped, not malloc'ed, so that a freed block leaves the process at once:
-//    malloc keeps freed heap memory resident, and it raises its own mmap
-//    threshold each time a large block is freed, so a pipeline's later stages
-//    ran on top of the tile buffers its earlier stages had left in the heap. Why: on the paravirtualized VMs we measure on, a
-//    first-touch fault of a 4 KiB page costs 10-40 us, so a 100 MB SGM
-//    workspace in 4 KiB pages costs a third of a second to touch. With
-//    `populate`, the pages are faulted in at allocation (MADV_POPULATE_WRITE,
-//    Linux >= 5.14; best effort): right for buffers that are filled whole
-//    every time (tile arenas), wrong for worst-case sized ones that may be
-//    touched in part (SGM's workspace). page_buffer_size() is what the block
-//    really takes, the figure to count against a memory budget.
+//    malloc keeps freed heap memory resident and raises its own mmap
+//    threshold each time a large block is freed, so the tile buffers of one
+//    run would stay resident under the next. Huge pages because on the
+//    paravirtualized VMs we measure on, a first-touch fault of a 4 KiB page
+//    costs 10-40 us, so a 100 MB SGM workspace in 4 KiB pages costs a third
+//    of a second to touch. With `populate`, the pages are faulted in at
+//    allocation (MADV_POPULATE_WRITE, Linux >= 5.14; best effort): right for
+//    buffers that are filled whole every time (tile arenas), wrong for
+//    worst-case sized ones that may be touched in part (SGM's workspace).
+//    page_buffer_size() is what the block really takes, the figure to count
+//    against a memory budget.
 //  * Arena: a bump allocator over a block, handing out 64-byte aligned
 //    pieces. An Arena over no block only counts, so sizing and carving share
 //    one code path: run the same sequence of take() on a counting arena to

@@ -6,7 +6,7 @@
 # residuals before and after. (How close the biases come to the injected ones
 # up to the gauge, a common world shift, is bundle_adjust_test.cpp's check.)
 #   benchmarks/bench_adjust.sh [BUILD_DIR] [SIZE]     (default 900)
-# Environment: IMAGES (default 50: with SIZE 900 about 20000 tracks),
+# Environment: IMAGES (default 50: 17700 tracks at SIZE 900, 37700 at 1200),
 # THREADS (default 2), MEMORY (default 512M), BENCH_PREFIX, AOI (a folder
 # `tessera synth --no-points` wrote with these settings: used instead of a new one).
 set -euo pipefail

@@ -7,7 +7,8 @@
 # up to the gauge, a common world shift, is bundle_adjust_test.cpp's check.)
 #   benchmarks/bench_adjust.sh [BUILD_DIR] [SIZE]     (default 900)
 # Environment: IMAGES (default 50: 17700 tracks at SIZE 900, 37700 at 1200),
-# THREADS (default 2), MEMORY (default 512M), BENCH_PREFIX, AOI (a folder
+# KEYPOINTS (per window, default the tool's), THREADS (default 2), MEMORY
+# (default 512M), BENCH_PREFIX, AOI (a folder
 # `tessera synth --no-points` wrote with these settings: used instead of a new one).
 set -euo pipefail
 source "$(dirname "$0")/common.sh"
@@ -16,6 +17,8 @@ size="${sizes[0]:-900}"
 images="${IMAGES:-50}"
 threads="${THREADS:-2}"
 memory="${MEMORY:-512M}"
+keypoint_option=()
+[ -n "${KEYPOINTS:-}" ] && keypoint_option=(--keypoints "$KEYPOINTS")
 bench_machine
 
 if [ -n "${AOI:-}" ]; then
@@ -27,7 +30,7 @@ fi
 read -r hmin hmax < <(python3 -c 'import json,sys; h=json.load(open(sys.argv[1]))["height_range_m"]; print(h[0], h[1])' "$work/aoi/aoi.json")
 echo "adjusting ..." >&2
 /usr/bin/time -v -o "$work/time.txt" "${prefix[@]}" "$bin" adjust "$work/aoi/images" --out "$work/adjusted" \
-  --height-range "$hmin" "$hmax" --threads "$threads" --memory "$memory" > "$work/adjust.json" 2> "$work/err.txt" ||
+  --height-range "$hmin" "$hmax" --threads "$threads" --memory "$memory" "${keypoint_option[@]}" > "$work/adjust.json" 2> "$work/err.txt" ||
   { tail -5 "$work/err.txt" >&2; exit 1; }
 python3 - "$work/adjust.json" $(time_figures "$work/time.txt") "$size" "$images" "$threads" "$memory" \
   "$cpu" "$simd" <<'PY'

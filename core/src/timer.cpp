@@ -1,5 +1,6 @@
 #include "tessera/core/timer.hpp"
 
+#include <malloc.h>
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -12,6 +13,8 @@ double peak_rss_mib() {
   getrusage(RUSAGE_SELF, &usage);
   return static_cast<double>(usage.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
 }
+
+void release_freed_memory() { malloc_trim(0); }
 
 double current_rss_mib() {
   std::ifstream statm("/proc/self/statm");

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <numeric>
 
 #include "tessera/core/error.hpp"
 #include "tessera/core/timer.hpp"
@@ -30,6 +31,7 @@ void BiasAdjustmentOptions::validate(std::size_t images) const {
   if (!(outlier_sigmas >= 1 && std::isfinite(outlier_sigmas)))
     fail_input(what, "outlier_sigmas = ", outlier_sigmas, ": must be >= 1");
   if (max_iterations < 1) fail_input(what, "max_iterations = ", max_iterations, ": must be >= 1");
+  if (memory_budget < 0) fail_input(what, "memory_budget = ", memory_budget, ": must be >= 0 (0: no limit)");
   if (images < 2) fail_input("bundle adjustment needs at least 2 images (got ", images, ")");
   if (gauge == BiasGauge::Reference && (reference < 0 || static_cast<std::size_t>(reference) >= images))
     fail_input(what, "reference = ", reference, ": must name one of the ", images, " images (0-based)");
@@ -134,6 +136,36 @@ class GaugeConstraint final : public ceres::CostFunction {
   double w_;
 };
 
+// The tracks a problem of at most max_observations keeps (options.memory_budget's
+// comment): every image's first kMinTracksPerImage tracks by views, then the
+// rest by views, most first. Stable: equal tracks keep their order.
+std::vector<BiasTrack> tracks_within(std::vector<BiasTrack> tracks, i64 max_observations, std::size_t images) {
+  std::vector<std::size_t> order(tracks.size());
+  std::iota(order.begin(), order.end(), std::size_t{0});
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return tracks[a].views.size() > tracks[b].views.size(); });
+  std::vector<bool> keep(tracks.size(), false);
+  std::vector<i64> per_image(images, 0);
+  i64 used = 0;
+  auto take = [&](std::size_t t) {
+    keep[t] = true;
+    used += static_cast<i64>(tracks[t].views.size());
+    for (const TrackObservation& v : tracks[t].views) ++per_image[static_cast<std::size_t>(v.image)];
+  };
+  for (const std::size_t t : order) {
+    const bool needed = std::any_of(tracks[t].views.begin(), tracks[t].views.end(), [&](const TrackObservation& v) {
+      return per_image[static_cast<std::size_t>(v.image)] < kMinTracksPerImage;
+    });
+    if (needed) take(t);
+  }
+  for (const std::size_t t : order)
+    if (!keep[t] && used + static_cast<i64>(tracks[t].views.size()) <= max_observations) take(t);
+  std::vector<BiasTrack> out;
+  for (std::size_t t = 0; t < tracks.size(); ++t)
+    if (keep[t]) out.push_back(std::move(tracks[t]));
+  return out;
+}
+
 }  // namespace
 
 BiasAdjustment adjust_rpc_biases(const std::vector<RpcModel>& rpcs, std::vector<BiasTrack> tracks,
@@ -147,6 +179,15 @@ BiasAdjustment adjust_rpc_biases(const std::vector<RpcModel>& rpcs, std::vector<
   const geometry::Localization centre = geometry::localize(r0, r0.samp_off, r0.line_off, hm);
   if (!centre.ok()) fail_input(names.front(), ": its RPC cannot be localized at its centre at ", hm, " m");
   const PointFrame frame(centre.lon, centre.lat, hm);
+  if (o.memory_budget > 0) {
+    i64 observations = 0;
+    for (const BiasTrack& t : tracks) observations += static_cast<i64>(t.views.size());
+    if (observations * kSolverBytesPerObservation > o.memory_budget) {
+      const std::size_t given = tracks.size();
+      tracks = tracks_within(std::move(tracks), o.memory_budget / kSolverBytesPerObservation, n);
+      result.tracks_over_budget = static_cast<i64>(given - tracks.size());
+    }
+  }
   std::vector<std::array<double, 2>> bias(n, {0.0, 0.0});
   std::vector<std::array<double, 3>> points;
   std::vector<BiasTrack> kept;

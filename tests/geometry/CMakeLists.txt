@@ -1,6 +1,7 @@
 tessera_add_test(geometry_tests
   SOURCES
     affine_test.cpp
+    bias_adjustment_test.cpp
     disparity_range_test.cpp
     crs_test.cpp
     features_test.cpp

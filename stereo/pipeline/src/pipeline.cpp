@@ -1,6 +1,5 @@
 #include "tessera/stereo/pipeline.hpp"
 
-#include <malloc.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -237,10 +236,9 @@ class Runner {
     } catch (const InputError& err) {
       fail_input(label(call), ": ", err.message());
     }
-    // What the stage freed goes back to the system before the next one runs:
-    // glibc keeps freed heap memory (OpenCV's, GDAL's, ours) resident, and
-    // later stages would run on top of it.
-    malloc_trim(0);
+    // What the stage freed (OpenCV's, GDAL's, ours) goes back to the system
+    // before the next one runs.
+    release_freed_memory();
     m.seconds = watch.seconds();
     m.peak_rss_mib = peak_rss_mib();
     std::vector<fs::path> outputs;

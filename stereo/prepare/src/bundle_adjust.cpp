@@ -76,7 +76,9 @@ RpcModel BundleAdjustResult::corrected(std::size_t image, const RpcModel& rpc) c
 std::string BundleAdjustResult::brief() const {
   std::ostringstream s;
   s << images.size() << " images, " << pairs.size() << " pairs with tie points, " << tracks << " tracks, " << observations
-    << " observations (" << outliers << " outliers dropped); residual RMS " << before.rms_px << " -> " << after.rms_px
+    << " observations (" << outliers << " outliers dropped";
+  if (tracks_over_budget > 0) s << ", " << tracks_over_budget << " tracks left out to fit the memory budget";
+  s << "); residual RMS " << before.rms_px << " -> " << after.rms_px
     << " px, median " << before.median_px << " -> " << after.median_px << " px; biases (gauge " << gauge << "):";
   for (const ImageAdjustment& i : images) s << " " << i.id << " (" << i.dx << ", " << i.dy << ")";
   s << "; " << seconds << " s";
@@ -106,6 +108,7 @@ nlohmann::json BundleAdjustResult::to_json() const {
           {"observations", observations},
           {"outliers", outliers},
           {"conflicting_tracks", conflicting_tracks},
+          {"tracks_over_budget", tracks_over_budget},
           {"keypoints_per_window", keypoints_per_window},
           {"before", before.to_json()},
           {"after", after.to_json()},
@@ -143,6 +146,9 @@ KeypointSet subset(const KeypointSet& k, std::size_t begin, std::size_t end) {
 // Every image's keypoints are held until the tracks are made: a keypoint's
 // descriptor (128 bytes) and position.
 constexpr std::int64_t kKeypointBytes = 128 + sizeof(geometry::Keypoint);
+// Windows matched per batch before their tie points join the tracks: enough
+// to keep every thread busy, few enough that the batch's tie points are small.
+constexpr std::size_t kJobsPerBatch = 1024;
 
 ImageKeypoints detect_keypoints(const AdjustImage& image, const geometry::SiftOptions& sift, i64 window,
                                 tbb::task_arena& arena) {
@@ -289,7 +295,10 @@ BundleAdjustResult bundle_adjust(const std::vector<AdjustImage>& images, const B
   for (const AdjustImage& image : images) kps.push_back(detect_keypoints(image, sift, o.window, arena));
   result.detect_seconds = step.seconds();
 
-  // 2. Tie points of every pair, window by window of its first image.
+  // 2. Tie points of every pair, window by window of its first image, joined
+  // into tracks (3.) batch by batch as they are found: a pair's tie points
+  // are not held (an AOI of 50 images has millions). The components do not
+  // depend on the order of the joins (a component's root is its smallest id).
   step.restart();
   struct Job {
     int a, b;
@@ -299,35 +308,40 @@ BundleAdjustResult bundle_adjust(const std::vector<AdjustImage>& images, const B
   for (int a = 0; a < static_cast<int>(n); ++a)
     for (int b = a + 1; b < static_cast<int>(n); ++b)
       for (std::size_t w = 0; w < kps[static_cast<std::size_t>(a)].windows.size(); ++w) jobs.push_back({a, b, w});
-  std::vector<std::vector<Tie>> found(jobs.size());
-  tbb::task_arena match_arena(threads);
-  match_arena.execute([&] {
-    tbb::parallel_for(std::size_t{0}, jobs.size(), [&](std::size_t j) {
-      found[j] = window_ties(jobs[j].a, jobs[j].b, jobs[j].window, images, kps, o);
-    });
-  });
-  result.match_seconds = step.seconds();
-
-  // 3. Tracks.
   std::vector<int> offset(n + 1, 0);
   for (std::size_t i = 0; i < n; ++i) offset[i + 1] = offset[i] + static_cast<int>(kps[i].set.keypoints.size());
   UnionFind uf(static_cast<std::size_t>(offset[n]));
+  std::vector<bool> tied(static_cast<std::size_t>(offset[n]), false);
   std::map<std::pair<int, int>, i64> ties_per_pair;
-  for (const auto& list : found)
-    for (const Tie& t : list) {
-      uf.join(offset[static_cast<std::size_t>(t.a)] + t.ka, offset[static_cast<std::size_t>(t.b)] + t.kb);
-      ++ties_per_pair[{t.a, t.b}];
+  tbb::task_arena match_arena(threads);
+  std::vector<std::vector<Tie>> found(std::min<std::size_t>(jobs.size(), kJobsPerBatch));
+  for (std::size_t first = 0; first < jobs.size(); first += kJobsPerBatch) {
+    const std::size_t count = std::min(kJobsPerBatch, jobs.size() - first);
+    match_arena.execute([&] {
+      tbb::parallel_for(std::size_t{0}, count, [&](std::size_t j) {
+        const Job& job = jobs[first + j];
+        found[j] = window_ties(job.a, job.b, job.window, images, kps, o);
+      });
+    });
+    for (std::size_t j = 0; j < count; ++j) {
+      for (const Tie& t : found[j]) {
+        const int ga = offset[static_cast<std::size_t>(t.a)] + t.ka, gb = offset[static_cast<std::size_t>(t.b)] + t.kb;
+        uf.join(ga, gb);
+        tied[static_cast<std::size_t>(ga)] = tied[static_cast<std::size_t>(gb)] = true;
+        ++ties_per_pair[{t.a, t.b}];
+      }
+      found[j] = {};
     }
+  }
+  result.match_seconds = step.seconds();
+
+  // 3. Tracks.
   if (ties_per_pair.empty()) fail_input("bundle adjustment: no tie points between any two of the ", n, " images");
   std::map<int, std::vector<int>> members;  // root -> global keypoint ids, ascending
-  for (const auto& list : found)
-    for (const Tie& t : list)
-      for (const int g : {offset[static_cast<std::size_t>(t.a)] + t.ka, offset[static_cast<std::size_t>(t.b)] + t.kb})
-        members[uf.find(g)].push_back(g);
+  for (int g = 0; g < offset[n]; ++g)
+    if (tied[static_cast<std::size_t>(g)]) members[uf.find(g)].push_back(g);
   std::vector<geometry::BiasTrack> tracks;
-  for (auto& [root, ids] : members) {
-    std::sort(ids.begin(), ids.end());
-    ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+  for (const auto& [root, ids] : members) {
     geometry::BiasTrack t;
     bool conflict = false;
     for (const int g : ids) {
@@ -341,17 +355,25 @@ BundleAdjustResult bundle_adjust(const std::vector<AdjustImage>& images, const B
     }
     tracks.push_back(std::move(t));
   }
-  kps.clear();  // the descriptors are no longer needed
+  // The keypoints are no longer needed: the solver gets the whole budget.
+  kps.clear();
+  members.clear();
+  uf = UnionFind(0);
+  tied = {};
+  release_freed_memory();
 
   // 4. The biases.
   step.restart();
   std::vector<RpcModel> rpcs;
   std::vector<std::string> names;
   for (const AdjustImage& image : images) rpcs.push_back(image.rpc), names.push_back(image.image.string() + " (image '" + image.id + "')");
-  const geometry::BiasAdjustment a = geometry::adjust_rpc_biases(rpcs, std::move(tracks), o.solver_options(), names);
+  geometry::BiasAdjustmentOptions solver = o.solver_options();
+  solver.memory_budget = o.memory_budget;
+  const geometry::BiasAdjustment a = geometry::adjust_rpc_biases(rpcs, std::move(tracks), solver, names);
   result.solve_seconds = step.seconds();
   result.before = a.before, result.after = a.after;
   result.tracks = a.tracks, result.observations = a.observations, result.outliers = a.outliers;
+  result.tracks_over_budget = a.tracks_over_budget;
   result.tracks_by_views = a.tracks_by_views;
   result.iterations = a.iterations;
   for (std::size_t i = 0; i < n; ++i)

@@ -35,4 +35,10 @@ class Stopwatch {
 double peak_rss_mib();
 double current_rss_mib();
 
+// Hands the heap memory freed so far back to the system (glibc malloc_trim):
+// glibc keeps freed memory resident, and a step that follows a large one
+// would otherwise run on top of it. Costs a walk of the heap: call it
+// between steps, not per tile.
+void release_freed_memory();
+
 }  // namespace tessera

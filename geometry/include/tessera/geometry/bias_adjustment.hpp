@@ -77,6 +77,11 @@ struct BiasAdjustmentOptions {
   BiasGauge gauge = BiasGauge::Reference;
   int reference = 0;                      // the reference image's index (Reference gauge)
   int max_iterations = 50;                // Levenberg-Marquardt iterations per solve (>= 1)
+  // Bytes the solver's problem may take (0: no limit). A problem beyond it
+  // keeps the tracks with the most views (the fewest views go first: they
+  // constrain the fewest images per byte and hold most of the outliers), and
+  // every image keeps kMinTracksPerImage of its tracks where it has them.
+  i64 memory_budget = 0;
   void validate(std::size_t images) const;
 };
 
@@ -98,10 +103,20 @@ struct BiasAdjustment {
   ResidualStats before, after;
   std::vector<i64> image_tracks;                     // per image, tracks kept that it is in
   i64 tracks = 0, observations = 0, outliers = 0;
+  i64 tracks_over_budget = 0;                        // tracks left out to keep within options.memory_budget
   std::map<int, i64> tracks_by_views;                // views -> tracks
   int iterations = 0;
   double seconds = 0;
 };
+
+// What adjust_rpc_biases holds per observation at its peak (the tracks, the
+// residual blocks, Jacobians, the problem's and the Schur eliminator's
+// bookkeeping; the world point's share included), rounded up from the 934
+// bytes measured with Ceres 2.1 on 368000 observations in tracks of 2 to 48
+// views (50 images: the process's resident set 97 MiB before, 425 MiB at the
+// solver's peak).
+inline constexpr i64 kSolverBytesPerObservation = 1024;
+inline constexpr i64 kMinTracksPerImage = 200;
 
 // names[i] names image i in messages (its file).
 BiasAdjustment adjust_rpc_biases(const std::vector<RpcModel>& rpcs, std::vector<BiasTrack> tracks,

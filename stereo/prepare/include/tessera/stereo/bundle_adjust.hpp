@@ -16,11 +16,15 @@
 //     inside the epipolar band of the RPCs' affine approximation at the
 //     window's centre (prior_threshold_px wide: it must cover the biases),
 //     and RANSAC on an affine fundamental matrix keeps the consistent ones.
-//  3. Tracks: the tie points join keypoints into tracks (union-find); a track
-//     that holds two keypoints of one image is dropped; every track has
-//     keypoints in 2 or more images.
+//  3. Tracks: the tie points join keypoints into tracks (union-find) batch by
+//     batch as they are found (they are not held); a track that holds two
+//     keypoints of one image is dropped; every track has keypoints in 2 or
+//     more images.
 //  4. The biases: geometry::adjust_rpc_biases (geometry/bias_adjustment.hpp,
-//     Ceres), which also says what the gauge is and how outliers go.
+//     Ceres), which also says what the gauge is and how outliers go. The
+//     keypoints are freed first, and the solver's problem is held within the
+//     whole memory budget (a larger one keeps the tracks with the most views:
+//     result.tracks_over_budget says how many were left out).
 //
 // Conventions: image points (x, y) = (column, row), pixel-centre convention
 // (rpc.hpp); biases in pixels, corrected RPC = geometry::apply_bias(rpc, dx, dy).
@@ -70,7 +74,7 @@ struct BundleAdjustOptions {
   int reference = 0;                      // the reference image's index (Reference gauge)
   int max_iterations = geometry::BiasAdjustmentOptions{}.max_iterations;
   int threads = 0;                        // 0: TBB's default
-  i64 memory_budget = 512LL << 20;        // half: every image's keypoints; half: the windows detected at once
+  i64 memory_budget = 512LL << 20;        // half: every image's keypoints; half: the windows detected at once; then the solver's problem
   void validate(std::size_t images) const;
   nlohmann::json to_json() const;
   geometry::BiasAdjustmentOptions solver_options() const;
@@ -94,6 +98,7 @@ struct BundleAdjustResult {
   std::vector<ImageAdjustment> images;
   std::vector<PairTies> pairs;  // the pairs with tie points
   i64 tracks = 0, observations = 0, outliers = 0, conflicting_tracks = 0;
+  i64 tracks_over_budget = 0;    // tracks the solver left out to keep within the memory budget (most views kept)
   int keypoints_per_window = 0;  // sift.max_keypoints, or fewer when every image's would not fit half the budget
   std::map<int, i64> tracks_by_views;  // views -> tracks
   ResidualStats before, after;

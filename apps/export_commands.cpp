@@ -17,7 +17,7 @@ void register_export_commands(CLI::App& app) {
   struct Args {
     std::vector<std::string> folders;
     std::string out;
-    bool kitti = false;
+    bool kitti = false, float_pixels = false;
     EngineFlags engine;
   };
   auto a = std::make_shared<Args>();
@@ -27,6 +27,7 @@ void register_export_commands(CLI::App& app) {
       ->check(CLI::ExistingDirectory);
   cmd->add_option("--out", a->out, "The dataset folder (created if missing)")->required()->check(non_empty_path());
   cmd->add_flag("--kitti", a->kitti, "Also write KITTI-style 16-bit PNG disparities (1/256 px, with an offset)");
+  cmd->add_flag("--float", a->float_pixels, "Rectified chips as float32 (reflectance images) instead of UInt16 (DN)");
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {
     remove_stale_temporaries(a->out);  // what a killed run of this command left
@@ -38,6 +39,7 @@ void register_export_commands(CLI::App& app) {
     for (std::size_t k = 0; k < a->folders.size(); k += 2) pairs.push_back({a->folders[k], a->folders[k + 1]});
     stereo::DatasetOptions o;
     o.kitti_png = a->kitti;
+    o.float_pixels = a->float_pixels;
     o.threads = a->engine.stream(/*uses_gdal=*/true).resolved_threads();
     const stereo::DatasetSummary s = stereo::export_dataset(pairs, a->out, o);
     nlohmann::json j = {{"pairs", s.pair_ids}, {"dataset", a->out}, {"seconds", s.seconds}};

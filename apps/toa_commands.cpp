@@ -36,26 +36,8 @@ void register_toa_commands(CLI::App& app) {
         fail_input(a->image, ": no .IMD beside it (", imd.string(), "); name one with --imd");
     }
     check_outputs({a->image, imd.string()}, {a->out});
-    const std::vector<stereo::ReflectanceCoefficients> bands = stereo::reflectance_coefficients(stereo::read_imd(imd));
-    const auto source = raster::GdalSource::open(a->image);
-    const RasterInfo in = source->info();
-    const StreamOptions so = a->engine.stream(true);
-    ChipInfo info;
-    info.width = in.width, info.height = in.height, info.bands = in.bands, info.type = PixelType::F32;
-    auto chip = ChipFile::create_scratch(a->out, "toa", info);
-    const stereo::ToaResult r = stereo::write_toa_reflectance(*source, *chip, bands, so);
-    raster::GeoTiffOptions go;
-    go.metadata = raster::metadata_of(*source);  // the image's georeferencing and RPC
-    go.predictor = true;
-    go.threads = so.resolved_threads();
-    raster::export_geotiff(static_cast<const RasterSource&>(*chip), a->out, go);
-    nlohmann::json j = {{"image", a->image}, {"imd", imd.string()}, {"out", a->out}, {"bands", nlohmann::json::array()}};
-    const nlohmann::json figures = r.summary.to_json();
-    for (std::size_t b = 0; b < bands.size(); ++b) {
-      nlohmann::json band = bands[b].to_json();
-      band["reflectance"] = figures[b];
-      j["bands"].push_back(band);
-    }
+    const stereo::ToaImageResult r = stereo::write_toa_image(a->image, imd, a->out, a->engine.stream(true));
+    nlohmann::json j = {{"image", a->image}, {"imd", imd.string()}, {"out", a->out}, {"bands", r.to_json()}};
     add_process_figures(j, a->engine, watch);
     std::cout << j.dump() << "\n";
   });

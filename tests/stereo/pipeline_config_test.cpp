@@ -1,6 +1,7 @@
 // parse_pipeline_config(): defaults from the stages' own options, paths
 // resolved against the configuration's folder, the resolved configuration
-// parsing back to itself, images from a folder, and the errors (unknown
+// parsing back to itself, images from a folder, full scenes with the AOI
+// polygon (the chips and toa stages), and the errors (unknown
 // keys with their path, wrong types, bad values, exclusive and missing
 // keys) naming the file and the key.
 #include <gmock/gmock.h>
@@ -72,6 +73,39 @@ TEST(PipelineConfig, ImagesFromAFolder) {
   EXPECT_EQ(c.images[0].id, "a");
   EXPECT_EQ(c.images[1].id, "m");
   EXPECT_EQ(c.images[2].id, "z");
+}
+
+TEST(PipelineConfig, FullScenesWithTheAoiPolygon) {
+  json j = minimal();
+  j["scenes"] = j["images"];
+  j.erase("images");
+  j["aoi_kml"] = "aoi.kml";
+  j["chips"] = {{"margin_px", 8}, {"partial", "skip"}};
+  j["toa"] = {{"enabled", true}};
+  const PipelineConfig c = parse_pipeline_config(j, "/data/aoi", "run.json");
+  EXPECT_TRUE(c.images.empty());
+  ASSERT_EQ(c.scenes.size(), 2u);
+  EXPECT_EQ(c.scenes[1].id, "b");
+  EXPECT_EQ(c.aoi_kml, "/data/aoi/aoi.kml");
+  EXPECT_EQ(c.chips.margin_px, 8);
+  EXPECT_TRUE(c.toa.enabled);
+  const PipelineConfig again = parse_pipeline_config(c.to_json(), "/elsewhere", "resolved.json");
+  EXPECT_EQ(again.to_json(), c.to_json());
+  EXPECT_EQ(again.scenes.size(), 2u);
+  EXPECT_EQ(again.chips.partial, "skip");
+
+  json both = j;
+  both["images"] = j["scenes"];
+  EXPECT_THAT(error_of(both), HasSubstr("scenes and images exclude each other"));
+  json no_polygon = j;
+  no_polygon.erase("aoi_kml");
+  EXPECT_THAT(error_of(no_polygon), HasSubstr("scenes need the AOI polygon the chips are cut to: aoi_lonlat or aoi_kml"));
+  json bad_partial = j;
+  bad_partial["chips"] = {{"partial", "crop"}};
+  EXPECT_THAT(error_of(bad_partial), HasSubstr("chips.partial = \"crop\""));
+  json one = j;
+  one["scenes"] = {{{"image", "a.tif"}}};
+  EXPECT_THAT(error_of(one), HasSubstr("run.json: scenes must name at least two images"));
 }
 
 TEST(PipelineConfig, ErrorsNameTheFileAndTheKey) {

@@ -12,6 +12,8 @@
 #  * tessera adjust alone writes the run's corrected RPCs; tessera chips cuts
 #    the AOI's polygon out of its images; tessera toa
 #    writes a reflectance image with the image's RPC;
+#  * from full scenes, the chips and toa stages cut them to the AOI and make
+#    reflectance images the rest of the run goes on from;
 #  * --from reruns the stages from there; --to stops; --print-config writes
 #    every option; an unknown key, a bad value and a missing LiDAR are errors
 #    naming the key or the file.
@@ -145,6 +147,43 @@ PY
 "$bin" run aoi/aoi.json --out run --threads 2 --quiet --from truth --to export > from.json
 python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 7 and j["skipped"] == 22, j' from.json ||
   fail "--from truth --to export: $(cat from.json)"
+
+# Full scenes: the chips stage cuts them to a smaller polygon (the AOI's
+# central half), the toa stage turns the chips into reflectance, and the run
+# goes on from those to the end; a rerun skips every stage.
+python3 - aoi/aoi.json aoi/scenes.json <<'PY'
+import json, sys
+j = json.load(open(sys.argv[1]))
+j["scenes"] = j.pop("images")
+p = j["aoi_lonlat"]
+cx, cy = sum(q[0] for q in p) / len(p), sum(q[1] for q in p) / len(p)
+j["aoi_lonlat"] = [[cx + 0.5 * (q[0] - cx), cy + 0.5 * (q[1] - cy)] for q in p]
+j["toa"] = {"enabled": True}
+json.dump(j, open(sys.argv[2], "w"))
+PY
+"$bin" run aoi/scenes.json --out run_scenes --threads 2 --quiet > scenes.json 2> scenes.err || fail "a run from scenes: $(tail -3 scenes.err)"
+python3 - scenes.json run_scenes <<'PY' || fail "the run from scenes"
+import json, os, sys
+j, run = json.load(open(sys.argv[1])), sys.argv[2]
+assert j["ran"] == 31 + 1 + 4 and j["pairs"] == 6, j  # the chips stage, and toa once per image
+chips = json.load(open(os.path.join(run, "chips", "chips.json")))["chips"]
+assert len(chips) == 4 and all(c["window"]["width"] < 256 and c["window"]["height"] < 256 for c in chips), chips
+s = json.load(open(os.path.join(run, "summary.json")))
+assert s["stages"]["chips"]["summary"]["chips"] == 4 and s["stages"]["toa"]["items"] == 4, s["stages"]
+for image, t in s["stages"]["toa"]["per_image"].items():
+    r = t["bands"][0]["reflectance"]
+    assert r["valid"] > 0 and 0.05 < r["mean"] < 0.5, (image, r)
+adjusted = json.load(open(os.path.join(run, "adjust", "adjust.json")))
+assert adjusted["after"]["median_px"] < 0.15, adjusted["after"]  # the chips' RPCs, adjusted
+meta = json.load(open(os.path.join(run, "dataset", "synth_01_synth_02", "meta.json")))
+assert meta["pixels"].startswith("float32 reflectance"), meta["pixels"]
+rows = [r for r in s["evaluation"]["per_pair"] if r["matcher"] == "sgm"]
+assert len(rows) == 6 and all(0 < r["all"]["bad1"] < 0.6 for r in rows), rows  # SGM on reflectance as on DN
+PY
+"$bin" rpc angles run_scenes/toa/synth_02.tif > /dev/null 2>&1 || fail "the toa stage's image has no usable RPC"
+"$bin" run aoi/scenes.json --out run_scenes --threads 2 --quiet > scenes_again.json
+python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 0 and j["skipped"] == 36, j' scenes_again.json ||
+  fail "a rerun of the run from scenes redid stages: $(cat scenes_again.json)"
 
 # The resolved configuration, and errors.
 "$bin" run aoi/aoi.json --print-config > resolved.json

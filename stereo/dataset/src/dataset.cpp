@@ -129,7 +129,7 @@ Per pair, in the folder named by its id (`<reference>_<secondary>`):
 
 | file | content |
 |---|---|
-| `ref.tif`, `sec.tif` | the stereo-rectified chips, UInt16 (the images' bit depth), 0 where nothing maps |
+| `ref.tif`, `sec.tif` | the stereo-rectified chips: UInt16 (the images' DN), 0 where nothing maps; or float32 (reflectance: meta.json's pixels), NaN there |
 | `disp_ref.tif` | ground-truth disparity D_b at every reference pixel, float32, NaN where there is none |
 | `disp_sec.tif` | ground-truth disparity D_m at every secondary pixel, float32, NaN where there is none |
 | `disp_ref.pfm`, `disp_sec.pfm` | the same as PFM (scale -1: little endian; rows stored bottom to top, as PFM does; NaN invalid) |
@@ -196,8 +196,13 @@ DatasetSummary export_dataset(const std::vector<DatasetPair>& pairs, const fs::p
       const auto a = raster::GdalSource::open(pair.ref_rect()), b = raster::GdalSource::open(pair.sec_rect());
       raster::GeoTiffOptions tiff;
       tiff.threads = std::max(1, options.threads);
-      raster::export_geotiff(AsUInt16(*a), dir / "ref.tif", tiff);
-      raster::export_geotiff(AsUInt16(*b), dir / "sec.tif", tiff);
+      if (options.float_pixels) {
+        raster::export_geotiff(*a, dir / "ref.tif", tiff);
+        raster::export_geotiff(*b, dir / "sec.tif", tiff);
+      } else {
+        raster::export_geotiff(AsUInt16(*a), dir / "ref.tif", tiff);
+        raster::export_geotiff(AsUInt16(*b), dir / "sec.tif", tiff);
+      }
     }
     copy_file_atomically(p.truth_dir / "disp_ref.tif", dir / "disp_ref.tif");
     copy_file_atomically(p.truth_dir / "disp_sec.tif", dir / "disp_sec.tif");
@@ -255,6 +260,7 @@ DatasetSummary export_dataset(const std::vector<DatasetPair>& pairs, const fs::p
         {"building_masks", masks},
         {"kitti_offset_px", kitti},
         {"files", files},
+        {"pixels", options.float_pixels ? "float32 reflectance, NaN where nothing maps" : "UInt16 DN, 0 where nothing maps"},
         {"convention", "D = x_sec - x_ref in both disparity maps; pixel centres at integers; NaN invalid"}};
     write_file_atomically(dir / "meta.json", meta.dump(2) + "\n");
     summary.pairs.push_back(meta);

@@ -17,12 +17,14 @@
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/core/timer.hpp"
+#include "tessera/raster/aoi_polygon.hpp"
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/raster/remap.hpp"
 #include "tessera/stereo/dataset.hpp"
 #include "tessera/stereo/dataset_eval.hpp"
 #include "tessera/stereo/exact_truth.hpp"
 #include "tessera/stereo/hillshade.hpp"
+#include "tessera/stereo/toa.hpp"
 #include "tessera/stereo/rectified_pair.hpp"
 #include "tessera/stereo/truth_masks.hpp"
 
@@ -35,8 +37,8 @@ using pipeline_detail::FileRecord;
 using pipeline_detail::StageManifest;
 
 const std::vector<std::string>& pipeline_stages() {
-  static const std::vector<std::string> all = {"adjust", "pairs", "rectify", "match", "dsm",   "fuse",
-                                               "align",  "truth", "export",  "eval",  "report"};
+  static const std::vector<std::string> all = {"chips", "toa",   "adjust", "pairs", "rectify", "match", "dsm",
+                                               "fuse",  "align", "truth",  "export", "eval",  "report"};
   return all;
 }
 
@@ -99,6 +101,15 @@ class Runner {
     log_.open(out_ / "log.jsonl", std::ios::app);
     log({{"event", "run"}, {"config", config_.source.string()}, {"out", out_.string()}});
 
+    images_ = config_.images;
+    if (!config_.scenes.empty()) {
+      if (enabled("chips")) stage_chips();
+      images_ = read_chips();
+    }
+    if (config_.toa.enabled && enabled("toa"))
+      for (std::size_t i = 0; i < images_.size(); ++i) stage_toa(images_[i], int(i), int(images_.size()));
+    if (config_.toa.enabled)
+      for (AoiImage& image : images_) image.image = toa_path(image);
     if (enabled("adjust") && config_.adjust.enabled) stage_adjust();
     if (enabled("pairs")) stage_pairs();
     const std::vector<PairJob> pairs = read_pairs();
@@ -134,6 +145,11 @@ class Runner {
       check(config_.images[i].image, "images[" + std::to_string(i) + "].image");
       check(config_.images[i].imd, "images[" + std::to_string(i) + "].imd");
     }
+    for (std::size_t i = 0; i < config_.scenes.size(); ++i) {
+      check(config_.scenes[i].image, "scenes[" + std::to_string(i) + "].image");
+      check(config_.scenes[i].imd, "scenes[" + std::to_string(i) + "].imd");
+    }
+    if (config_.aoi_lonlat.empty()) check(config_.aoi_kml, "aoi_kml");
   }
 
   int index_of(const std::string& stage) const {
@@ -278,6 +294,78 @@ class Runner {
 
   // ---- the stages --------------------------------------------------------
 
+  // The chips stage: every scene cut to the AOI polygon (chips.hpp).
+  fs::path chips_dir() const { return out_ / "chips"; }
+  void stage_chips() {
+    StageCall c;
+    c.stage = "chips";
+    c.options = {{"chips", config_.stage_options("chips")}, {"heights", heights_options()},
+                 {"aoi_lonlat", config_.aoi_lonlat}, {"aoi_kml", config_.aoi_kml.string()}};
+    c.options["scenes"] = json::array();
+    for (const AoiImage& scene : config_.scenes) {
+      c.options["scenes"].push_back({{"id", scene.id}, {"image", scene.image.string()}, {"imd", scene.imd.string()}});
+      c.inputs.push_back(scene.image);
+      if (!scene.imd.empty()) c.inputs.push_back(scene.imd);
+    }
+    if (config_.aoi_lonlat.empty()) c.inputs.push_back(config_.aoi_kml);
+    for (const fs::path& d : dem_inputs()) c.inputs.push_back(d);
+    c.owned = {chips_dir()};
+    c.body = [this] {
+      ChipOptions o;
+      std::tie(o.height_min, o.height_max) = height_range();
+      o.margin_px = config_.chips.margin_px;
+      o.partial = parse_partial_cover(config_.chips.partial);
+      o.stream = stream("chips", "", 0, 1);
+      const auto polygon = config_.aoi_lonlat.empty() ? raster::read_aoi_polygon(config_.aoi_kml) : config_.aoi_lonlat;
+      const std::vector<ChipResult> chips = cut_chips(config_.scenes, polygon, chips_dir(), o);
+      json skipped = json::object();
+      for (const ChipResult& r : chips)
+        if (!r.skipped.empty()) skipped[r.id] = r.skipped;
+      const std::size_t cut = chips.size() - skipped.size();
+      if (cut < 2)
+        fail_input("only ", cut, " of the ", chips.size(), " scenes cover the AOI (", (chips_dir() / "chips.json").string(),
+                   " says why each was skipped): a stereo pair needs two");
+      return json{{"chips", cut}, {"skipped", skipped}};
+    };
+    run_stage(std::move(c));
+  }
+  // The chips the chips stage cut: the images of every later stage.
+  std::vector<AoiImage> read_chips() const {
+    const fs::path path = chips_dir() / "chips.json";
+    if (!fs::exists(path)) fail_input(path.string(), " does not exist: run the chips stage (without --from)");
+    const json j = read_json_file(path, " (the chips stage writes it)");
+    std::vector<AoiImage> images;
+    for (const json& r : j.at("chips")) {
+      if (r.contains("skipped")) continue;
+      AoiImage image;
+      image.id = r.at("id").get<std::string>();
+      image.image = r.at("chip").get<std::string>();
+      const fs::path imd = chips_dir() / (image.id + ".IMD");
+      if (fs::exists(imd)) image.imd = imd;
+      images.push_back(image);
+    }
+    return images;
+  }
+
+  // The toa stage: an image's top-of-atmosphere reflectance (toa.hpp).
+  fs::path toa_path(const AoiImage& image) const { return out_ / "toa" / (image.id + ".tif"); }
+  void stage_toa(const AoiImage& image, int index, int count) {
+    StageCall c;
+    c.stage = "toa", c.item = image.id, c.index = index, c.count = count;
+    c.options = {{"image", image.image.string()}, {"imd", image.imd.string()}};
+    if (image.imd.empty())
+      fail_input("toa ", image.id, ": ", image.image.string(),
+                 " has no .IMD (its calibration): give one, or set toa.enabled to false");
+    c.inputs = {image.image, image.imd};
+    c.owned = {toa_path(image)};
+    c.body = [this, image, index, count] {
+      fs::create_directories(toa_path(image).parent_path());
+      const ToaImageResult r = write_toa_image(image.image, image.imd, toa_path(image), stream("toa", image.id, index, count));
+      return json{{"bands", r.to_json()}};
+    };
+    run_stage(std::move(c));
+  }
+
   fs::path adjust_json() const { return out_ / "adjust" / "rpcs.json"; }
   // The files the corrected RPCs come from (none when the adjustment is off).
   std::vector<fs::path> rpc_inputs() const {
@@ -301,7 +389,7 @@ class Runner {
     c.stage = "adjust";
     c.options = {{"adjust", config_.stage_options("adjust")}, {"heights", heights_options()}};
     c.options["images"] = json::array();
-    for (const AoiImage& image : config_.images) {
+    for (const AoiImage& image : images_) {
       c.options["images"].push_back({{"id", image.id}, {"image", image.image.string()}});
       c.inputs.push_back(image.image);
     }
@@ -318,7 +406,7 @@ class Runner {
       o.threads = options_.stream.resolved_threads();
       o.memory_budget = options_.stream.memory_budget;
       std::vector<AdjustImage> images;
-      for (const AoiImage& image : config_.images) {
+      for (const AoiImage& image : images_) {
         if (image.id == config_.adjust.reference) o.reference = int(images.size());
         images.push_back({image.id, image.image, geometry::read_rpc(image.image)});
       }
@@ -343,7 +431,7 @@ class Runner {
     c.options = {{"pairs", config_.stage_options("pairs")}, {"heights", heights_options()},
                  {"aoi_lonlat", config_.aoi_lonlat}};
     c.options["images"] = json::array();
-    for (const AoiImage& image : config_.images) {
+    for (const AoiImage& image : images_) {
       c.options["images"].push_back({{"id", image.id}, {"image", image.image.string()}, {"imd", image.imd.string()}});
       c.inputs.push_back(image.image);
       if (!image.imd.empty()) c.inputs.push_back(image.imd);
@@ -362,8 +450,8 @@ class Runner {
         centre = g;
       }
       std::vector<geometry::RpcModel> rpcs;
-      for (const AoiImage& image : config_.images) rpcs.push_back(rpc_of(image));
-      const PairSelection s = select_image_pairs(config_.images, centre, h_min, h_max, config_.pairs.selection, rpcs);
+      for (const AoiImage& image : images_) rpcs.push_back(rpc_of(image));
+      const PairSelection s = select_image_pairs(images_, centre, h_min, h_max, config_.pairs.selection, rpcs);
       json j = s.to_json(config_.pairs.selection);
       if (config_.pairs.max_pairs > 0 && int(j["pairs"].size()) > config_.pairs.max_pairs) {
         json kept = json::array();
@@ -388,7 +476,7 @@ class Runner {
     if (!fs::exists(path)) fail_input(path.string(), " does not exist: run the pairs stage (without --from)");
     const json j = read_json_file(path, " (the pairs stage writes it)");
     std::map<std::string, const AoiImage*> by_id;
-    for (const AoiImage& image : config_.images) by_id[image.id] = &image;
+    for (const AoiImage& image : images_) by_id[image.id] = &image;
     std::vector<PairJob> pairs;
     for (const json& p : j.at("pairs")) {
       PairJob job;
@@ -602,7 +690,7 @@ class Runner {
   void stage_export(const std::vector<PairJob>& pairs) {
     StageCall c;
     c.stage = "export";
-    c.options = {{"export", config_.stage_options("export")}};
+    c.options = {{"export", config_.stage_options("export")}, {"float_pixels", config_.toa.enabled}};
     std::vector<DatasetPair> dataset;
     for (const PairJob& p : pairs) {
       for (const fs::path& f : rect_files(p)) c.inputs.push_back(f);
@@ -613,6 +701,7 @@ class Runner {
     c.body = [this, dataset] {
       DatasetOptions o;
       o.kitti_png = config_.export_.kitti;
+      o.float_pixels = config_.toa.enabled;
       const DatasetSummary s = export_dataset(dataset, out_ / "dataset", o);
       return json{{"pairs", s.pair_ids}};
     };
@@ -644,9 +733,13 @@ class Runner {
     c.options = json::object();
     std::vector<fs::path> manifests;
     for (const std::string& stage : pipeline_stages()) {
-      if (stage == "report" || (stage == "adjust" && !config_.adjust.enabled)) continue;
+      if (stage == "report" || (stage == "adjust" && !config_.adjust.enabled) ||
+          (stage == "chips" && config_.scenes.empty()) || (stage == "toa" && !config_.toa.enabled))
+        continue;
       const bool per_pair = stage == "rectify" || stage == "match" || stage == "dsm" || stage == "truth";
-      if (per_pair)
+      if (stage == "toa")
+        for (const AoiImage& image : images_) manifests.push_back(manifest_path(stage, image.id));
+      else if (per_pair)
         for (const PairJob& p : pairs) manifests.push_back(manifest_path(stage, p.id));
       else
         manifests.push_back(manifest_path(stage, ""));
@@ -671,10 +764,12 @@ class Runner {
         s["items"] = s["items"].get<int>() + 1;
         total += m->seconds;
         peak = std::max(peak, m->peak_rss_mib);
-        if (at != std::string::npos)
-          per_pair[m->stage.substr(at + 1)][stage] = m->summary;
-        else
+        if (at == std::string::npos)
           s["summary"] = m->summary;
+        else if (stage == "toa")
+          s["per_image"][m->stage.substr(at + 1)] = m->summary;
+        else
+          per_pair[m->stage.substr(at + 1)][stage] = m->summary;
       }
       const json selection = read_json_file(out_ / "pairs.json", "");
       const json eval = read_json_file(out_ / "eval" / "eval.json", "");
@@ -709,6 +804,7 @@ class Runner {
   DigestCache digests_;
   int from_ = 0, to_ = 0;  // the first stage forced to run (past the last: none), the last stage run
   std::optional<std::pair<double, double>> dem_range_;
+  std::vector<AoiImage> images_;  // the images of the stages from adjust on: the configuration's, the chips, or their reflectance
   std::optional<std::map<std::string, geometry::RpcModel>> adjusted_;  // rpcs.json, once read
   std::ofstream log_;
   PipelineSummary summary_;

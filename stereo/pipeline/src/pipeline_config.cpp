@@ -8,6 +8,7 @@
 #include "tessera/core/error.hpp"
 #include "tessera/raster/remap.hpp"
 #include "tessera/stereo/align.hpp"
+#include "tessera/stereo/chips.hpp"
 #include "tessera/stereo/matcher.hpp"
 #include "tessera/stereo/pairwise_dsm.hpp"
 
@@ -140,32 +141,43 @@ PipelineConfig parse_pipeline_config(const json& j, const fs::path& base_dir, co
   if (c.height_range_m && !c.dem.empty()) top.fail("dem", "and height_range_m exclude each other: give one");
   if (!c.height_range_m && c.dem.empty())
     top.fail("height_range_m", "is required (or dem): the heights the scene spans, metres above the ellipsoid");
-  top.path("images_dir", c.images_dir);
-  if (top.has("images")) {
-    if (!c.images_dir.empty()) top.fail("images", "and images_dir exclude each other: give one");
-    const json& list = top.at("images");
-    if (!list.is_array()) top.fail("images", "must be a list of {\"id\", \"image\", \"imd\"} objects");
-    for (std::size_t i = 0; i < list.size(); ++i) {
-      ObjectReader r(list[i], "images[" + std::to_string(i) + "]", source, base);
-      AoiImage image;
-      r.text("id", image.id);
-      r.path("image", image.image);
-      r.path("imd", image.imd);
-      if (image.image.empty()) r.fail("image", "is required: the image file with its RPC");
-      if (image.id.empty()) image.id = image.image.stem().string();
-      r.finish();
-      c.images.push_back(image);
+  // A list of {"id", "image", "imd"} objects under `key`, or every image of the folder under `dir_key`.
+  const auto image_list = [&](const std::string& key, const std::string& dir_key, fs::path& dir) {
+    std::vector<AoiImage> images;
+    top.path(dir_key, dir);
+    if (top.has(key)) {
+      if (!dir.empty()) top.fail(key, "and " + dir_key + " exclude each other: give one");
+      const json& list = top.at(key);
+      if (!list.is_array()) top.fail(key, "must be a list of {\"id\", \"image\", \"imd\"} objects");
+      for (std::size_t i = 0; i < list.size(); ++i) {
+        ObjectReader r(list[i], key + "[" + std::to_string(i) + "]", source, base);
+        AoiImage image;
+        r.text("id", image.id);
+        r.path("image", image.image);
+        r.path("imd", image.imd);
+        if (image.image.empty()) r.fail("image", "is required: the image file with its RPC");
+        if (image.id.empty()) image.id = image.image.stem().string();
+        r.finish();
+        images.push_back(image);
+      }
+    } else if (!dir.empty()) {
+      images = images_in_folder(dir);
     }
-  } else if (!c.images_dir.empty()) {
-    c.images = images_in_folder(c.images_dir);
-  } else {
-    top.fail("images", "is required (or images_dir): the AOI's images with their RPCs");
-  }
-  if (c.images.size() < 2) top.fail("images", "must name at least two images, got " + std::to_string(c.images.size()));
+    return images;
+  };
+  c.images = image_list("images", "images_dir", c.images_dir);
+  c.scenes = image_list("scenes", "scenes_dir", c.scenes_dir);
+  if (!c.images.empty() && !c.scenes.empty())
+    top.fail("scenes", "and images exclude each other: full scenes (cut to the AOI by the chips stage) or chips");
+  if (c.images.empty() && c.scenes.empty())
+    top.fail("images", "is required (or images_dir, or scenes / scenes_dir): the AOI's images with their RPCs");
+  const std::string images_key = c.scenes.empty() ? "images" : "scenes";
+  const std::vector<AoiImage>& given = c.scenes.empty() ? c.images : c.scenes;
+  if (given.size() < 2) top.fail(images_key, "must name at least two images, got " + std::to_string(given.size()));
   {
     std::set<std::string> ids;
-    for (const AoiImage& image : c.images)
-      if (!ids.insert(image.id).second) top.fail("images", "holds the id '" + image.id + "' twice");
+    for (const AoiImage& image : given)
+      if (!ids.insert(image.id).second) top.fail(images_key, "holds the id '" + image.id + "' twice");
   }
   if (top.has("aoi_lonlat")) {
     const json& poly = top.at("aoi_lonlat");
@@ -177,10 +189,25 @@ PipelineConfig parse_pipeline_config(const json& j, const fs::path& base_dir, co
     }
   }
   top.path("aoi_kml", c.aoi_kml);
+  if (!c.scenes.empty() && c.aoi_lonlat.empty() && c.aoi_kml.empty())
+    top.fail("scenes", "need the AOI polygon the chips are cut to: aoi_lonlat or aoi_kml");
   top.path("truth", c.truth);
   top.number("gsd_m", c.gsd_m);
   top.integer("utm_epsg", c.utm_epsg);
 
+  {
+    ObjectReader r = top.child("chips");
+    r.integer("margin_px", c.chips.margin_px);
+    r.text("partial", c.chips.partial);
+    require(c.chips.margin_px >= 0, r, "margin_px", "must be >= 0");
+    r.check("partial", [&] { parse_partial_cover(c.chips.partial); });
+    r.finish();
+  }
+  {
+    ObjectReader r = top.child("toa");
+    r.boolean("enabled", c.toa.enabled);
+    r.finish();
+  }
   {
     ObjectReader r = top.child("adjust");
     r.boolean("enabled", c.adjust.enabled);
@@ -197,7 +224,7 @@ PipelineConfig parse_pipeline_config(const json& j, const fs::path& base_dir, co
     require(c.adjust.prior_threshold_px > 0, r, "prior_threshold_px", "must be > 0");
     if (!c.adjust.reference.empty()) {
       bool known = false;
-      for (const AoiImage& image : c.images) known = known || image.id == c.adjust.reference;
+      for (const AoiImage& image : given) known = known || image.id == c.adjust.reference;
       require(known, r, "reference", "names no image of the configuration ('" + c.adjust.reference + "')");
     }
     r.finish();
@@ -332,9 +359,14 @@ json PipelineConfig::to_json() const {
   const auto opt_path = [](const fs::path& p) { return p.empty() ? json(nullptr) : json(p.string()); };
   json j;
   j["name"] = name;
-  j["images"] = json::array();
-  for (const AoiImage& image : images)
-    j["images"].push_back({{"id", image.id}, {"image", image.image.string()}, {"imd", opt_path(image.imd)}});
+  const auto list = [&](const std::vector<AoiImage>& images) {
+    json l = json::array();
+    for (const AoiImage& image : images)
+      l.push_back({{"id", image.id}, {"image", image.image.string()}, {"imd", opt_path(image.imd)}});
+    return l;
+  };
+  if (!scenes.empty()) j["scenes"] = list(scenes);
+  else j["images"] = list(images);
   j["lidar"] = lidar.string();
   if (height_range_m) j["height_range_m"] = {(*height_range_m)[0], (*height_range_m)[1]};
   if (!dem.empty()) j["dem"] = dem.string();
@@ -344,6 +376,8 @@ json PipelineConfig::to_json() const {
   j["gsd_m"] = gsd_m;
   j["utm_epsg"] = utm_epsg;
   const PairSelectionOptions& s = pairs.selection;
+  j["chips"] = {{"margin_px", chips.margin_px}, {"partial", chips.partial}};
+  j["toa"] = {{"enabled", toa.enabled}};
   j["adjust"] = {{"enabled", adjust.enabled},
                  {"window", adjust.window},
                  {"max_keypoints", adjust.max_keypoints},

@@ -6,8 +6,10 @@
 #include <limits>
 #include <numbers>
 
+#include "tessera/core/chip_file.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/core/kernel.hpp"
+#include "tessera/raster/gdal_io.hpp"
 
 namespace tessera::stereo {
 
@@ -142,6 +144,35 @@ ToaResult write_toa_reflectance(const RasterSource& dn, RasterSink& out, const s
       }};
   auto r = stream(kernel, {&dn}, {&out}, stream_options);
   return {std::move(r.summary), std::move(r.stream)};
+}
+
+nlohmann::json ToaImageResult::to_json() const {
+  nlohmann::json out = nlohmann::json::array();
+  const nlohmann::json figures = toa.summary.to_json();
+  for (std::size_t b = 0; b < bands.size(); ++b) {
+    nlohmann::json band = bands[b].to_json();
+    band["reflectance"] = figures[b];
+    out.push_back(band);
+  }
+  return out;
+}
+
+ToaImageResult write_toa_image(const std::filesystem::path& image, const std::filesystem::path& imd,
+                               const std::filesystem::path& out, const StreamOptions& stream_options) {
+  ToaImageResult r;
+  r.bands = reflectance_coefficients(read_imd(imd));
+  const auto source = raster::GdalSource::open(image);
+  const RasterInfo in = source->info();
+  ChipInfo info;
+  info.width = in.width, info.height = in.height, info.bands = in.bands, info.type = PixelType::F32;
+  auto chip = ChipFile::create_scratch(out, "toa", info);
+  r.toa = write_toa_reflectance(*source, *chip, r.bands, stream_options);
+  raster::GeoTiffOptions go;
+  go.metadata = raster::metadata_of(*source);  // the image's georeferencing and RPC
+  go.predictor = true;
+  go.threads = stream_options.resolved_threads();
+  raster::export_geotiff(static_cast<const RasterSource&>(*chip), out, go);
+  return r;
 }
 
 }  // namespace tessera::stereo

@@ -45,6 +45,9 @@ struct DatasetPair {
 
 struct DatasetOptions {
   bool kitti_png = false;
+  // The rectified chips as float32 (reflectance images: `tessera toa`, the
+  // run's toa stage), NaN where nothing maps; else UInt16 (DN), 0 there.
+  bool float_pixels = false;
   int threads = 1;  // GeoTIFF compression threads
 };
 

@@ -2,6 +2,11 @@
 // (pipeline_config.hpp), in bounded memory, resumable.
 //
 // Stages, in order (per pair: once for every selected pair):
+//   chips    with full scenes in the configuration: each cut to
+//            the AOI polygon (chips.hpp); the chips are the
+//            images of every later stage                    -> chips/<id>.tif, _RPC.TXT, .IMD, chips.json
+//   toa      per image, when toa.enabled: top-of-atmosphere
+//            reflectance (toa.hpp); the later stages use it -> toa/<id>.tif
 //   adjust   the bundle adjustment of the RPC biases
 //            (bundle_adjust.hpp; unless adjust.enabled is
 //            false): every later stage uses its RPCs         -> adjust/rpcs.json, adjust.json, <id>.RPB
@@ -17,8 +22,8 @@
 //   export   the benchmark dataset                           -> dataset/
 //   eval     the matchers scored on it                       -> eval/
 //   report   every stage's figures, time and memory          -> summary.json
-// (AOI chips and reflectance are commands of their own, `tessera chips` and
-// `tessera toa`: a run starts from chips.)
+// (The same chips and reflectance are commands of their own too, `tessera
+// chips` and `tessera toa`.)
 //
 // Resume: every stage writes its outputs atomically and then its manifest
 // (manifests/<stage>[@<pair>].json; stage_manifest.hpp in src/ says what it

@@ -5,11 +5,18 @@
 //   {
 //     "name": "Jacksonville tile 3",             optional, for the report
 //     "images": [{"id": "a", "image": "a.tif", "imd": "a.IMD"}, ...],
-//         or "images_dir": "scenes/"              (every .tif/.ntf, ids = stems)
+//         or "images_dir": "chips/"               (every .tif/.ntf, ids = stems)
+//         or "scenes" / "scenes_dir": the same for full scenes, which the
+//         chips stage cuts to the AOI polygon (aoi_lonlat or aoi_kml)
 //     "lidar": "lidar.tif",                      a DSM raster on a UTM grid or a LAS file
 //     "height_range_m": [MIN, MAX]  or  "dem": "dem.tif"   the scene's heights
 //     "aoi_lonlat": [[lon, lat], ...],           optional: the AOI polygon (its mean is the centre)
-//     "aoi_kml", "gsd_m", "utm_epsg", "truth":   recorded only (what synth writes beside them)
+//     "aoi_kml":                                 the polygon as a KML/GeoJSON file (the chips
+//                                                stage reads it when aoi_lonlat is not given)
+//     "gsd_m", "utm_epsg", "truth":              recorded only (what synth writes beside them)
+//     "chips":        {"margin_px", "partial"},  (with scenes)
+//     "toa":          {"enabled"},               top-of-atmosphere reflectance of every image
+//                                                (its .IMD) before the later stages; off by default
 //     "adjust":       {"enabled", "window", "max_keypoints", "gauge", "reference", "outlier_px",
 //                      "prior_threshold_px"},
 //     "pairs":        {"off_nadir_max_deg", "intersection_min_deg", "intersection_max_deg",
@@ -48,6 +55,7 @@
 
 #include "tessera/stereo/align.hpp"
 #include "tessera/stereo/bundle_adjust.hpp"
+#include "tessera/stereo/chips.hpp"
 #include "tessera/stereo/fuse.hpp"
 #include "tessera/stereo/ground_truth.hpp"
 #include "tessera/stereo/matcher.hpp"
@@ -62,6 +70,10 @@ struct PipelineConfig {
   std::string name;
   std::vector<AoiImage> images;
   std::filesystem::path images_dir;  // when the images came from a folder
+  // Full scenes instead of images: the chips stage cuts them to the AOI and
+  // its chips are the images of every later stage (images is then empty).
+  std::vector<AoiImage> scenes;
+  std::filesystem::path scenes_dir;
   std::filesystem::path lidar;
   std::optional<std::array<double, 2>> height_range_m;
   std::filesystem::path dem;
@@ -70,6 +82,13 @@ struct PipelineConfig {
   double gsd_m = 0;
   int utm_epsg = 0;
 
+  struct Chips {
+    i64 margin_px = ChipOptions{}.margin_px;
+    std::string partial = "clip";  // a scene covering the AOI in part: clip or skip
+  } chips;
+  struct Toa {
+    bool enabled = false;
+  } toa;
   // The bundle adjustment of the RPC biases (bundle_adjust.hpp); when
   // enabled, every later stage uses the corrected RPCs.
   struct Adjust {

@@ -24,6 +24,7 @@
 // below the horizon, a raster whose band count differs from the .IMD's.
 #pragma once
 
+#include <filesystem>
 #include <span>
 #include <string>
 #include <vector>
@@ -77,5 +78,17 @@ struct ToaResult {
 };
 ToaResult write_toa_reflectance(const RasterSource& dn, RasterSink& out, const std::vector<ReflectanceCoefficients>& bands,
                                 const StreamOptions& stream_options);
+
+// The reflectance of the image file `image` (DN, every band; calibrated by
+// the .IMD `imd`) as the float32 GeoTIFF `out`, with the image's
+// georeferencing and RPC: streamed through a scratch chip beside `out`, then
+// published atomically. What `tessera toa` and the run's toa stage write.
+struct ToaImageResult {
+  std::vector<ReflectanceCoefficients> bands;
+  ToaResult toa;
+  nlohmann::json to_json() const;  // the coefficients and the reflectance figures, per band
+};
+ToaImageResult write_toa_image(const std::filesystem::path& image, const std::filesystem::path& imd,
+                               const std::filesystem::path& out, const StreamOptions& stream_options);
 
 }  // namespace tessera::stereo

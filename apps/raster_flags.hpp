@@ -12,6 +12,7 @@
 #include <cctype>
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 
 namespace tessera::app {
@@ -25,7 +26,9 @@ inline bool is_geotiff_name(const std::filesystem::path& p) {
 struct TiffFlags {
   std::string compression = "zstd";
   bool cog = false;
-  bool predictor = false;
+  // Unset: raster::GeoTiffOptions' defaults (this header does not depend on GDAL).
+  std::optional<bool> predictor;
+  std::optional<int> level;
   std::int64_t block = 256;
   std::int64_t chip_block = 500;
 };
@@ -34,7 +37,8 @@ inline void add_tiff_flags(CLI::App& cmd, TiffFlags& f) {
   cmd.add_option("--compression", f.compression, "GeoTIFF compression: zstd, deflate, lzw, none")
       ->capture_default_str();
   cmd.add_flag("--cog", f.cog, "Write a Cloud Optimized GeoTIFF (with overviews)");
-  cmd.add_flag("--predictor", f.predictor, "Use the horizontal/floating-point predictor");
+  cmd.add_option("--level", f.level, "Compression level (0: GDAL's default; zstd 1..22, deflate 1..9; default 1)");
+  cmd.add_flag("--predictor,!--no-predictor", f.predictor, "The horizontal/floating-point predictor (default: on)");
   cmd.add_option("--block", f.block, "Tile size of a GeoTIFF output (multiple of 16)")->capture_default_str();
   cmd.add_option("--chip-block", f.chip_block, "Block size of a chip output")->capture_default_str();
 }

@@ -30,7 +30,8 @@ raster::GeoTiffOptions tiff_options(const TiffFlags& f, int threads) {
   raster::GeoTiffOptions o;
   o.compression = raster::parse_compression(f.compression);
   o.cog = f.cog;
-  o.predictor = f.predictor;
+  if (f.predictor) o.predictor = *f.predictor;
+  if (f.level) o.compression_level = *f.level;
   o.block_size = f.block;
   o.threads = threads > 0 ? threads : 1;
   o.validate();

@@ -9,8 +9,6 @@
 
 #include "commands.hpp"
 #include "tessera/core/atomic_file.hpp"
-#include "tessera/core/chip_file.hpp"
-#include "tessera/raster/gdal_io.hpp"
 #include "tessera/stereo/toa.hpp"
 
 namespace tessera::app {

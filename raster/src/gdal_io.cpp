@@ -490,9 +490,10 @@ ExportSummary export_geotiff(const RasterSource& src, const fs::path& out_path, 
     co.set("INTERLEAVE", "PIXEL");  // the most widely readable layout (vips, most viewers)
     co.set("BIGTIFF", "IF_SAFER");
     co.set("NUM_THREADS", std::to_string(options.threads));
-    if (options.compression_level > 0)
-      co.set(options.compression == Compression::Zstd ? "ZSTD_LEVEL" : "ZLEVEL",
-             std::to_string(options.compression_level));
+    if (options.compression_level > 0 && options.compression == Compression::Zstd)
+      co.set("ZSTD_LEVEL", std::to_string(options.compression_level));
+    if (options.compression_level > 0 && options.compression == Compression::Deflate)
+      co.set("ZLEVEL", std::to_string(options.compression_level));
     if (options.predictor && options.compression != Compression::None) co.set("PREDICTOR", floating ? "3" : "2");
     GDALDatasetH ds = GDALCreate(gtiff, tiled_path.c_str(), static_cast<int>(info.width),
                                  static_cast<int>(info.height), info.bands, gdal_type_of(info.type), co.list);
@@ -543,7 +544,9 @@ ExportSummary export_geotiff(const RasterSource& src, const fs::path& out_path, 
     co.set("COMPRESS", compression_name(options.compression));
     co.set("BIGTIFF", "IF_SAFER");
     co.set("NUM_THREADS", std::to_string(options.threads));
-    if (options.compression_level > 0) co.set("LEVEL", std::to_string(options.compression_level));
+    if (options.compression_level > 0 &&
+        (options.compression == Compression::Zstd || options.compression == Compression::Deflate))
+      co.set("LEVEL", std::to_string(options.compression_level));
     if (options.predictor && options.compression != Compression::None) co.set("PREDICTOR", "YES");
     GDALDatasetH tiled = GDALOpen(tiled_path.c_str(), GA_ReadOnly);
     if (!tiled) fail_input("cannot reopen '", tiled_path.string(), "'", GdalErrorScope::last());

@@ -169,7 +169,6 @@ ToaImageResult write_toa_image(const std::filesystem::path& image, const std::fi
   r.toa = write_toa_reflectance(*source, *chip, r.bands, stream_options);
   raster::GeoTiffOptions go;
   go.metadata = raster::metadata_of(*source);  // the image's georeferencing and RPC
-  go.predictor = true;
   go.threads = stream_options.resolved_threads();
   raster::export_geotiff(static_cast<const RasterSource&>(*chip), out, go);
   return r;

@@ -137,7 +137,6 @@ RenderedChip render_chip(const gs::Scene& scene, const gs::PushbroomCamera& came
 void export_points(const ChipFile& points, const gs::Scene& scene, const fs::path& path, int threads) {
   raster::GeoTiffOptions tiff;
   tiff.threads = threads;
-  tiff.predictor = true;
   tiff.metadata.emplace_back("points_bands", "easting northing height");
   tiff.metadata.emplace_back("points_crs", "EPSG:" + std::to_string(scene.projection().zone().epsg()));
   tiff.metadata.emplace_back("points_convention",

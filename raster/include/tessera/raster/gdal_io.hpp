@@ -213,8 +213,12 @@ Compression parse_compression(const std::string& name);
 
 struct GeoTiffOptions {
   Compression compression = Compression::Zstd;
-  int compression_level = 0;   // 0: GDAL's default; deflate 1..9, zstd 1..22
-  bool predictor = false;      // horizontal (integers) / floating-point predictor
+  // Fast, lossless and compact by default: zstd level 1 with the predictor.
+  // On the rectification's float32 x/y maps (5000^2, 2 bands) that writes
+  // 18 MB in 2.8 s against 185 MB in 7.7 s at GDAL's default level (9)
+  // without it; on a rectified image 77 MB in 1.6 s against 88 MB in 3.5 s.
+  int compression_level = 1;   // 0: GDAL's default; deflate 1..9, zstd 1..22
+  bool predictor = true;       // horizontal (integers) / floating-point predictor
   i64 block_size = 256;        // square tiles; multiple of 16 in 16 .. 4096
   // Cloud Optimized GeoTIFF (GDAL's COG driver: tiled, with overviews). The
   // tiled GeoTIFF is written first, then copied to COG layout.

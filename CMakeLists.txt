@@ -27,6 +27,9 @@ option(TESSERA_BUILD_BENCHMARKS "Build the Google Benchmark micro-benchmarks" ON
 # embed it without GDAL, OpenCV or Ceres on the machine.
 option(TESSERA_CORE_ONLY "Build only tessera::core and its tests" OFF)
 option(TESSERA_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+# libFuzzer targets (fuzz/README.md): clang only; the whole tree is then
+# instrumented for coverage and built with ASan and UBSan.
+option(TESSERA_FUZZ "Build the libFuzzer targets of fuzz/ (clang)" OFF)
 # SIMD dispatch of the hot kernels. AUTO picks AVX2/AVX-512 at run time when
 # the CPU has them; PORTABLE forces the plain C++ path everywhere (CI builds
 # both and checks that the results are bit-identical).
@@ -39,6 +42,15 @@ if(TESSERA_SANITIZE)
   # reports on every stream; the rest of UBSan stays on. Failures abort.
   add_compile_options(-fsanitize=address,undefined -fno-sanitize=vptr -fno-sanitize-recover=undefined
                       -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+if(TESSERA_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "TESSERA_FUZZ needs clang (libFuzzer): configure with CXX=clang++ (scripts/fuzz.sh does)")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize=vptr -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer -g)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
@@ -75,6 +87,9 @@ endif()
 if(TESSERA_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(NOT TESSERA_CORE_ONLY AND (TESSERA_BUILD_TESTS OR TESSERA_FUZZ))
+  add_subdirectory(fuzz)
 endif()
 if(TESSERA_BUILD_BENCHMARKS AND NOT TESSERA_CORE_ONLY)
   add_subdirectory(benchmarks)

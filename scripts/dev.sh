@@ -3,6 +3,7 @@
 #
 #   scripts/dev.sh demo [ARGS...]  install missing packages, build, run the main job
 #   scripts/dev.sh test            install missing packages, build, run the test suite
+#                                  and a short fixed run of the fuzz targets (scripts/fuzz.sh)
 #   scripts/dev.sh build           install missing packages and build only
 #
 # Package installation is idempotent and silent when everything is present.
@@ -16,8 +17,13 @@ cd "$here"
 packages=(cmake g++ make pkg-config libgdal-dev gdal-bin libeigen3-dev libopencv-dev libceres-dev
           libtbb-dev libboost-dev libzstd-dev libgtest-dev libbenchmark-dev libcli11-dev
           nlohmann-json3-dev libvips-tools python3-gdal time)
-# Only the tests need these: the report of `tessera run` is rendered in headless Chromium.
-test_packages=(chromium)
+# Only the tests need these: the report of `tessera run` is rendered in
+# headless Chromium; the fuzz targets are built with clang and libFuzzer.
+test_packages=(chromium clang libclang-rt-14-dev)
+# The fuzz targets the test command runs (scripts/fuzz.sh; fuzz/README.md),
+# a fixed number of inputs each: the parsers whose libraries build quickly.
+# pipeline_config needs the whole tree instrumented: scripts/fuzz.sh runs it.
+ci_fuzz_targets=(tile_store chip_header rpc_metadata rpc_xml imd aoi_polygon)
 
 install_missing() {  # [EXTRA_PACKAGES...]
   local missing=()
@@ -57,6 +63,7 @@ case "$cmd" in
     install_missing "${test_packages[@]}"
     build
     ctest --preset release -j "$jobs" "$@"
+    FUZZ_RUNS=5000 bash scripts/fuzz.sh 0 "${ci_fuzz_targets[@]}"
     ;;
   *)
     echo "usage: scripts/dev.sh demo|test|build [args]" >&2

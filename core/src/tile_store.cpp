@@ -105,6 +105,11 @@ struct TileStoreWriter::Impl {
   std::mutex mutex;
   std::uint64_t end = sizeof(FileHeader);
   std::map<std::int64_t, IndexEntry> index;
+  // Closed here, not in ~TileStoreWriter: a constructor that throws after
+  // the open (a full disk) never runs the writer's destructor.
+  ~Impl() {
+    if (fd >= 0) ::close(fd);
+  }
 };
 
 TileStoreWriter::TileStoreWriter(const fs::path& path, int level) : impl_(std::make_unique<Impl>(path)) {
@@ -119,9 +124,7 @@ TileStoreWriter::TileStoreWriter(const fs::path& path, int level) : impl_(std::m
   write_all(impl_->fd, &h, sizeof h, 0, impl_->out.temporary());
 }
 
-TileStoreWriter::~TileStoreWriter() {
-  if (impl_->fd >= 0) ::close(impl_->fd);
-}
+TileStoreWriter::~TileStoreWriter() = default;
 
 void TileStoreWriter::put(std::int64_t tile_id, std::span<const std::byte> data) {
   if (impl_->out.published()) fail_input(impl_->out.path().string(), ": tile store already finished");
@@ -170,6 +173,11 @@ struct TileStoreReader::Impl {
   fs::path path;
   int fd = -1;
   std::map<std::int64_t, IndexEntry> index;
+  // Here, not in ~TileStoreReader: a constructor that refuses the file
+  // destroys its Impl without ever running the reader's destructor.
+  ~Impl() {
+    if (fd >= 0) ::close(fd);
+  }
 };
 
 TileStoreReader::TileStoreReader(const fs::path& path) : impl_(std::make_unique<Impl>()) {
@@ -188,23 +196,24 @@ TileStoreReader::TileStoreReader(const fs::path& path) : impl_(std::make_unique<
       std::memcmp(f.magic, kEndMagic, sizeof kEndMagic) != 0)
     fail_input(name, ": tile store has no valid footer (truncated or never finished)");
   const std::uint64_t index_bytes = f.count * sizeof(IndexEntry);
-  if (f.count > (std::uint64_t{1} << 32) || f.index_offset < sizeof(FileHeader) ||
-      f.index_offset + index_bytes + sizeof f != static_cast<std::uint64_t>(size))
+  // Every sum below is checked without overflow: the footer's fields are untrusted.
+  const auto file_bytes = static_cast<std::uint64_t>(size);
+  if (f.count > (std::uint64_t{1} << 32) || f.index_offset < sizeof(FileHeader) || f.index_offset > file_bytes ||
+      file_bytes - f.index_offset != index_bytes + sizeof f)
     fail_input(name, ": corrupt tile store footer (index offset ", f.index_offset, ", ", f.count, " tiles)");
   std::vector<IndexEntry> entries(f.count);
   if (!read_all(impl_->fd, entries.data(), index_bytes, f.index_offset))
     fail_input(name, ": cannot read tile store index");
   if (crc32(entries.data(), index_bytes) != f.index_crc) fail_input(name, ": corrupt tile store index (CRC mismatch)");
   for (const auto& e : entries) {
-    if (e.offset + sizeof(RecordHeader) + e.compressed_bytes > f.index_offset || e.raw_bytes > kMaxRawBytes)
+    if (e.offset > f.index_offset || f.index_offset - e.offset < sizeof(RecordHeader) ||
+        e.compressed_bytes > f.index_offset - e.offset - sizeof(RecordHeader) || e.raw_bytes > kMaxRawBytes)
       fail_input(name, ": corrupt tile store index entry for tile ", e.tile_id);
     impl_->index[e.tile_id] = e;
   }
 }
 
-TileStoreReader::~TileStoreReader() {
-  if (impl_->fd >= 0) ::close(impl_->fd);
-}
+TileStoreReader::~TileStoreReader() = default;
 
 bool TileStoreReader::contains(std::int64_t tile_id) const { return impl_->index.count(tile_id) > 0; }
 

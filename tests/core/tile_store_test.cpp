@@ -92,4 +92,19 @@ TEST(TileStore, DetectsCorruption) {
   EXPECT_THROW(TileStoreReader{path}, InputError);
 }
 
+// Found by fuzz/tile_store_fuzz.cpp: each refused file left its descriptor
+// open (the reader's destructor never runs when its constructor throws),
+// until the process ran out of descriptors.
+TEST(TileStore, ARefusedFileLeavesNoDescriptorOpen) {
+  testing::TempDir dir("store");
+  const auto path = dir / "bad.tst";
+  std::ofstream(path, std::ios::binary) << std::string(200, 'x');
+  auto open_descriptors = [] {
+    return std::distance(std::filesystem::directory_iterator("/proc/self/fd"), std::filesystem::directory_iterator{});
+  };
+  const auto before = open_descriptors();
+  for (int i = 0; i < 100; ++i) EXPECT_THROW(TileStoreReader{path}, InputError);
+  EXPECT_EQ(open_descriptors(), before);
+}
+
 }  // namespace tessera

@@ -17,7 +17,7 @@
 #include <Eigen/Dense>
 
 #include "tessera/core/error.hpp"
-#include "tessera/geometry/local_frame.hpp"
+#include "rpc_jacobian.hpp"
 #include "test_data.hpp"
 
 namespace tessera::geometry {
@@ -62,19 +62,6 @@ KnownTracks known_tracks() {
 
 const std::vector<std::string> kNames = {"pleiades 1", "pleiades 2", "pleiades 1 shifted", "pleiades 2 shifted"};
 
-// d(project)/d(east, north, up) of `rpc` at (lon, lat, h), per metre.
-Eigen::Matrix<double, 2, 3> jacobian_enu(const RpcModel& rpc, double lon, double lat, double h) {
-  const LocalFrame frame(lon, lat, h);
-  Eigen::Matrix<double, 2, 3> j;
-  for (int c = 0; c < 3; ++c) {
-    Eigen::Vector3d e = Eigen::Vector3d::Zero();
-    e[c] = 1.0;
-    const Eigen::Vector3d plus = frame.to_geodetic(e), minus = frame.to_geodetic(-e);
-    j.col(c) = 0.5 * (rpc.project(plus.x(), plus.y(), plus.z()) - rpc.project(minus.x(), minus.y(), minus.z()));
-  }
-  return j;
-}
-
 // The largest |found_i - injected_i - J_i t| over the images, t the world
 // shift fitted by least squares: tie points cannot see a common shift of
 // the world (the header's gauge), so the biases are true up to one.
@@ -84,7 +71,7 @@ double largest_error(const BiasAdjustment& a, const KnownTracks& k) {
   Eigen::MatrixXd jac(2 * n, 3);
   Eigen::VectorXd c(2 * n);
   for (Eigen::Index i = 0; i < n; ++i) {
-    jac.block<2, 3>(2 * i, 0) = jacobian_enu(k.rpcs[static_cast<std::size_t>(i)], r.lon_off, r.lat_off, r.height_off);
+    jac.block<2, 3>(2 * i, 0) = testing::rpc_jacobian_enu(k.rpcs[static_cast<std::size_t>(i)], r.lon_off, r.lat_off, r.height_off);
     c.segment<2>(2 * i) = a.bias[static_cast<std::size_t>(i)] - k.injected[static_cast<std::size_t>(i)];
   }
   const Eigen::Vector3d t = jac.colPivHouseholderQr().solve(c);

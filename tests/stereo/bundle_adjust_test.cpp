@@ -18,9 +18,9 @@
 
 #include "cached_dir.hpp"
 #include "temp_dir.hpp"
+#include "rpc_jacobian.hpp"
 #include "test_data.hpp"
 #include "tessera/core/error.hpp"
-#include "tessera/geometry/local_frame.hpp"
 #include "tessera/geometry/rpc.hpp"
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/stereo/bundle_adjust.hpp"
@@ -72,19 +72,6 @@ BundleAdjustOptions options_for(const nlohmann::json& config) {
   return o;
 }
 
-// d(project)/d(east, north, up) of `rpc` at (lon, lat, h), per metre.
-Eigen::Matrix<double, 2, 3> jacobian_enu(const geometry::RpcModel& rpc, double lon, double lat, double h) {
-  const geometry::LocalFrame frame(lon, lat, h);
-  Eigen::Matrix<double, 2, 3> j;
-  for (int k = 0; k < 3; ++k) {
-    Eigen::Vector3d e = Eigen::Vector3d::Zero();
-    e[k] = 1.0;
-    const Eigen::Vector3d plus = frame.to_geodetic(e), minus = frame.to_geodetic(-e);
-    j.col(k) = 0.5 * (rpc.project(plus.x(), plus.y(), plus.z()) - rpc.project(minus.x(), minus.y(), minus.z()));
-  }
-  return j;
-}
-
 // The largest |c_i - J_i t| over the images, t fitted by least squares: c_i
 // the corrected RPC's constant offset from the true one (the injected bias
 // plus the found one, since written = true + injected).
@@ -97,7 +84,7 @@ double gauge_free_error(const BiasedAoi& aoi, const BundleAdjustResult& r, Eigen
   Eigen::MatrixXd a(2 * n, 3);
   Eigen::VectorXd c(2 * n);
   for (std::size_t i = 0; i < n; ++i) {
-    a.block<2, 3>(2 * static_cast<Eigen::Index>(i), 0) = jacobian_enu(aoi.images[i].rpc, lon, lat, h);
+    a.block<2, 3>(2 * static_cast<Eigen::Index>(i), 0) = testing::rpc_jacobian_enu(aoi.images[i].rpc, lon, lat, h);
     const auto& injected = aoi.truth["images"][i]["injected_bias_px"];
     c(2 * static_cast<Eigen::Index>(i)) = injected["dx"].get<double>() + r.images[i].dx;
     c(2 * static_cast<Eigen::Index>(i) + 1) = injected["dy"].get<double>() + r.images[i].dy;
@@ -135,7 +122,7 @@ TEST(BundleAdjust, RecoversTheSyntheticBiasesUpToTheGauge) {
       const auto& rpc = aoi.images[0].rpc;
       for (std::size_t i = 0; i < r.images.size(); ++i) {
         const auto k = 2 * static_cast<Eigen::Index>(i);
-        a.block<2, 3>(k, 0) = jacobian_enu(aoi.images[i].rpc, rpc.lon_off, rpc.lat_off, rpc.height_off);
+        a.block<2, 3>(k, 0) = testing::rpc_jacobian_enu(aoi.images[i].rpc, rpc.lon_off, rpc.lat_off, rpc.height_off);
         b(k) = r.images[i].dx, b(k + 1) = r.images[i].dy;
       }
       const Eigen::Vector3d shift = a.colPivHouseholderQr().solve(b);

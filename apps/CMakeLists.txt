@@ -71,6 +71,7 @@ tessera_add_plugin(gdal
   export_commands.cpp
   eval_commands.cpp
   lidar_commands.cpp
+  output_folder.cpp
   bench_dsm.cpp
 )
 target_compile_definitions(tessera_plugin_gdal PRIVATE TESSERA_VERSION="${PROJECT_VERSION}")

@@ -9,6 +9,7 @@
 
 #include "aoi_arguments.hpp"
 #include "commands.hpp"
+#include "output_folder.hpp"
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/geometry/rpc.hpp"
 #include "tessera/stereo/bundle_adjust.hpp"
@@ -67,8 +68,9 @@ void register_adjust_commands(CLI::App& app) {
     a->options.memory_budget = so.memory_budget;
     const stereo::BundleAdjustResult r = stereo::bundle_adjust(images, a->options);
     std::filesystem::create_directories(a->out);
-    remove_stale_temporaries(a->out);
+    OutputFolder folder(a->out, in_names);
     stereo::write_adjustment(a->out, images, a->options, r);
+    folder.commit();
     std::cerr << r.brief() << "\n";
     nlohmann::json summary = r.to_json();
     add_process_figures(summary, a->engine, watch);

@@ -1,5 +1,6 @@
 #include "aoi_arguments.hpp"
 
+#include <cmath>
 #include <filesystem>
 
 #include "tessera/core/error.hpp"
@@ -29,7 +30,11 @@ void add_height_options(CLI::App& cmd, std::vector<double>& range, std::string& 
 std::pair<double, double> scene_heights(const std::string& command, const std::vector<double>& range,
                                         const std::string& dem) {
   if (!dem.empty()) return stereo::dem_height_range(dem);
-  if (range.size() == 2) return {range[0], range[1]};
+  if (range.size() == 2) {
+    if (!std::isfinite(range[0]) || !std::isfinite(range[1]) || !(range[0] < range[1]))
+      fail_input(command, ": --height-range ", range[0], " ", range[1], ": MIN and MAX must be finite numbers with MIN < MAX");
+    return {range[0], range[1]};
+  }
   fail_input(command, ": give the scene's heights with --height-range MIN MAX or --dem DEM.tif");
 }
 

@@ -21,7 +21,8 @@ std::vector<stereo::AoiImage> aoi_images(const std::vector<std::string>& argumen
 void add_height_options(CLI::App& cmd, std::vector<double>& range, std::string& dem);
 
 // (min, max) from the DEM when one is named, else from `range` (two values);
-// InputError "COMMAND: give the scene's heights ..." when neither is given.
+// InputError "COMMAND: give the scene's heights ..." when neither is given,
+// naming --height-range when its values are not finite with MIN < MAX.
 std::pair<double, double> scene_heights(const std::string& command, const std::vector<double>& range,
                                         const std::string& dem);
 

@@ -8,6 +8,7 @@
 
 #include "aoi_arguments.hpp"
 #include "commands.hpp"
+#include "output_folder.hpp"
 #include "tessera/raster/aoi_polygon.hpp"
 #include "tessera/stereo/chips.hpp"
 
@@ -27,7 +28,9 @@ void register_chips_commands(CLI::App& app) {
   cmd->add_option("--aoi", a->aoi, "The AOI polygon (KML, GeoJSON, any OGR vector format)")->required();
   cmd->add_option("--out", a->out, "Output folder")->required()->check(non_empty_path());
   add_height_options(*cmd, a->height_range, a->dem);
-  cmd->add_option("--margin", a->options.margin_px, "Pixels around the projected AOI")->capture_default_str();
+  cmd->add_option("--margin", a->options.margin_px, "Pixels around the projected AOI")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   cmd->add_option("--partial", a->partial, "An image covering the AOI in part: clip or skip")->capture_default_str();
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {
@@ -46,7 +49,7 @@ void register_chips_commands(CLI::App& app) {
     check_outputs(in_names, out_names);
     const auto polygon = raster::read_aoi_polygon(a->aoi);
     std::filesystem::create_directories(a->out);
-    remove_stale_temporaries(a->out);
+    OutputFolder folder(a->out, in_names);
     const auto results = stereo::cut_chips(images, polygon, a->out, a->options);
     int cut = 0;
     for (const auto& r : results) {
@@ -58,6 +61,7 @@ void register_chips_commands(CLI::App& app) {
         std::cout << "  " << r.id << ": skipped, " << r.skipped << "\n";
       }
     }
+    folder.commit();
     std::cout << cut << " chips of " << results.size() << " images -> " << a->out << "\n";
   });
 }

@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "commands.hpp"
+#include "output_folder.hpp"
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/core/timer.hpp"
@@ -38,7 +39,9 @@ void register_eval_commands(CLI::App& app) {
       ->capture_default_str();
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {
-    remove_stale_temporaries(a->out);  // what a killed run of this command left
+    std::vector<std::string> inputs{a->dataset};
+    inputs.insert(inputs.end(), a->submissions.begin(), a->submissions.end());
+    OutputFolder folder(a->out, inputs);
     const Stopwatch watch;
     apply_gdal_process_settings(a->engine);
     if (a->sign != 1 && a->sign != -1) fail_input("tessera eval: --submission-sign must be 1 or -1, got ", a->sign);
@@ -54,6 +57,7 @@ void register_eval_commands(CLI::App& app) {
     const stereo::DatasetEvalSummary s = stereo::evaluate_dataset(a->dataset, a->out, o);
     nlohmann::json j = {{"by_time_difference", s.report["by_time_difference"]}, {"seconds", s.seconds}};
     add_process_figures(j, a->engine, watch);
+    folder.commit();
     std::cout << j.dump() << "\n";
   });
 }

@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "commands.hpp"
+#include "output_folder.hpp"
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/core/timer.hpp"
@@ -30,7 +31,7 @@ void register_export_commands(CLI::App& app) {
   cmd->add_flag("--float", a->float_pixels, "Rectified chips as float32 (reflectance images) instead of UInt16 (DN)");
   add_engine_flags(*cmd, a->engine);
   cmd->callback([a] {
-    remove_stale_temporaries(a->out);  // what a killed run of this command left
+    OutputFolder folder(a->out, a->folders);
     const Stopwatch watch;
     apply_gdal_process_settings(a->engine);
     if (a->folders.size() % 2 != 0)
@@ -44,6 +45,7 @@ void register_export_commands(CLI::App& app) {
     const stereo::DatasetSummary s = stereo::export_dataset(pairs, a->out, o);
     nlohmann::json j = {{"pairs", s.pair_ids}, {"dataset", a->out}, {"seconds", s.seconds}};
     add_process_figures(j, a->engine, watch);
+    folder.commit();
     std::cout << j.dump() << "\n";
   });
 }

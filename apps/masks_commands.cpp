@@ -7,6 +7,7 @@
 #include <iostream>
 
 #include "commands.hpp"
+#include "output_folder.hpp"
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/core/timer.hpp"
 #include "tessera/stereo/rectified_pair.hpp"
@@ -46,7 +47,7 @@ void register_masks_commands(CLI::App& app) {
         outputs.push_back((std::filesystem::path(a->out) / name).string());
       check_outputs({a->lidar, a->user_mask}, outputs);
     }
-    remove_stale_temporaries(a->out);  // what a killed run of this command left
+    OutputFolder folder(a->out, {a->rect_dir, a->lidar, a->user_mask});
     const Stopwatch watch;
     apply_gdal_process_settings(a->engine);
     stereo::MaskOptions o = a->options;
@@ -56,6 +57,7 @@ void register_masks_commands(CLI::App& app) {
     std::cerr << s.brief() << "\n";
     nlohmann::json j = s.to_json();
     add_process_figures(j, a->engine, watch);
+    folder.commit();
     std::cout << j.dump() << "\n";
   });
 }

@@ -4,7 +4,9 @@
 #include <filesystem>
 #include <iostream>
 
+#include "aoi_arguments.hpp"
 #include "commands.hpp"
+#include "output_folder.hpp"
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/geometry/rpc.hpp"
@@ -50,7 +52,7 @@ void register_rectify_commands(CLI::App& app) {
       for (const auto& f : stereo::rectify_outputs(a->out)) outputs.push_back(f.string());
       check_outputs({a->ref, a->sec, a->dem}, outputs);
     }
-    remove_stale_temporaries(a->out);  // what a killed run of this command left
+    OutputFolder folder(a->out, {a->ref, a->sec, a->dem});
     stereo::RectifyOptions o;
     o.tile = a->tile;
     o.overlap = a->overlap;
@@ -60,11 +62,8 @@ void register_rectify_commands(CLI::App& app) {
       const auto [lo, hi] = stereo::dem_height_range(a->dem);
       o.height_min = lo - a->dem_margin;
       o.height_max = hi + a->dem_margin;
-    } else if (a->height_range.size() == 2) {
-      o.height_min = a->height_range[0];
-      o.height_max = a->height_range[1];
     } else {
-      fail_input("rectify: give the scene's heights with --height-range MIN MAX or --dem DEM.tif");
+      std::tie(o.height_min, o.height_max) = scene_heights("rectify", a->height_range, a->dem);
     }
     o.min_matches = a->min_matches;
     o.interpolation = raster::parse_interpolation(a->interp);
@@ -72,10 +71,20 @@ void register_rectify_commands(CLI::App& app) {
     o.stream = a->engine.stream(/*uses_gdal=*/true);
     auto ref_pixels = raster::GdalSource::open(a->ref);
     auto sec_pixels = raster::GdalSource::open(a->sec);
+    for (const auto& [name, pixels] : {std::pair{a->ref, ref_pixels.get()}, std::pair{a->sec, sec_pixels.get()}}) {
+      const RasterInfo info = pixels->info();
+      if (info.bands != 1)
+        fail_input(name, ": has ", info.bands, " bands; rectify reads single-band (panchromatic) images: take one "
+                   "band first, e.g. gdal_translate -b 1 ", name, " band1.tif");
+      if (info.width < kMinTileSide || info.height < kMinTileSide)
+        fail_input(name, ": is ", info.width, " x ", info.height, " pixels; rectify needs at least ", kMinTileSide,
+                   " x ", kMinTileSide);
+    }
     // pair.json records the images by absolute path: later stages find their .IMD beside them.
     stereo::StereoImage ref{ref_pixels.get(), geometry::read_rpc(a->ref), std::filesystem::absolute(a->ref).string()};
     stereo::StereoImage sec{sec_pixels.get(), geometry::read_rpc(a->sec), std::filesystem::absolute(a->sec).string()};
     const stereo::RectifySummary s = stereo::rectify_pair(ref, sec, o, a->out);
+    folder.commit();
     std::cout << s.brief() << "\n";
   });
 }

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "commands.hpp"
+#include "output_folder.hpp"
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/stereo/synthetic_aoi.hpp"
 
@@ -43,13 +44,14 @@ void register_synth_commands(CLI::App& app) {
   cmd->add_option("--tile", args->tile, "Tile side in pixels")->check(tile_side())->capture_default_str();
   add_engine_flags(*cmd, args->engine);
   cmd->callback([args] {
-    remove_stale_temporaries(args->out);  // what a killed run of this command left
+    OutputFolder folder(args->out, {});
     stereo::SyntheticAoiOptions o = args->options;
     o.out_dir = args->out;
     apply_gdal_process_settings(args->engine);
     o.stream = args->engine.stream(/*uses_gdal=*/true);
     o.stream.tile_width = o.stream.tile_height = args->tile;
     const stereo::SyntheticAoiSummary s = stereo::write_synthetic_aoi(o);
+    folder.commit();
     std::printf("%s\n", s.brief().c_str());
   });
 }

@@ -8,6 +8,7 @@
 #include <iostream>
 
 #include "commands.hpp"
+#include "output_folder.hpp"
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/core/timer.hpp"
 #include "tessera/stereo/ground_truth.hpp"
@@ -48,7 +49,7 @@ void register_truth_commands(CLI::App& app) {
         outputs.push_back((std::filesystem::path(a->out) / name).string());
       check_outputs({a->lidar, a->points}, outputs);
     }
-    remove_stale_temporaries(a->out);  // what a killed run of this command left
+    OutputFolder folder(a->out, {a->rect_dir, a->lidar, a->points});
     const Stopwatch watch;
     apply_gdal_process_settings(a->engine);
     stereo::GroundTruthOptions o = a->options;
@@ -65,6 +66,7 @@ void register_truth_commands(CLI::App& app) {
       write_file_atomically(std::filesystem::path(a->out) / "tie_points.json", c.to_json().dump(2) + "\n");
     }
     add_process_figures(j, a->engine, watch);
+    folder.commit();
     std::cout << j.dump() << "\n";
   });
 }

@@ -5,7 +5,7 @@
 # symbolic link, a FIFO or a device, stdout on a full device, an empty
 # --out, --threads beyond the bound, --tile below it, heights far outside
 # the RPCs' domain, non-finite or impossible ground points, an unknown
-# command asked for its help. Each must exit
+# command asked for its help; an output folder's manifest. Each must exit
 # non-zero with a message naming the file or option, and leave the input
 # byte for byte as it was.
 #   cli_safety_test.sh TESSERA_BINARY
@@ -44,6 +44,22 @@ if printf '%s\n' "-81.66 30.32 10" | "$bin" rpc project "$a" > /dev/full 2> err.
 fi
 grep -q "stdout" err.txt || fail "rpc project > /dev/full: $(cat err.txt)"
 refused "leave the RPC's domain" rectify "$a" "$b" --out far --height-range -1e6 1e6
+# An output folder's manifest (tessera.json) lists what the command wrote;
+# a rerun into the folder removes it first (a failed or killed rerun leaves
+# none), and files the rerun did not write are listed apart.
+python3 - rect/tessera.json "$PWD/$a" <<'PY' || fail "rect/tessera.json"
+import json, sys
+m = json.load(open(sys.argv[1]))
+names = {f["path"] for f in m["files"]}
+assert {"ref_map.tif", "pair.json"} <= names and m["older_files"] == [], m
+assert m["command"][1] == "rectify" and m["inputs"][0]["digest"], m
+PY
+echo junk > rect/left_by_someone.txt
+refused "leave the RPC's domain" rectify "$a" "$b" --out rect --height-range -1e6 1e6
+[ ! -e rect/tessera.json ] || fail "a failed rerun into rect/ left its old manifest"
+"$bin" rectify "$a" "$b" --out rect --height-range "$hmin" "$hmax" --threads 2 > /dev/null
+python3 -c 'import json,sys; m=json.load(open(sys.argv[1])); assert m["older_files"] == ["left_by_someone.txt"], m' rect/tessera.json ||
+  fail "the rerun's manifest: $(cat rect/tessera.json)"
 printf '%s\n' "nan 30.32 10" > nan.txt
 if "$bin" rpc project "$a" < nan.txt > /dev/null 2> err.txt; then fail "rpc project accepted NaN"; fi
 grep -q "must be finite" err.txt || fail "rpc project NaN: $(cat err.txt)"

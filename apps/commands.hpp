@@ -38,12 +38,17 @@ struct EngineFlags {
 };
 void add_engine_flags(CLI::App& cmd, EngineFlags& flags);
 
-// The bounds every command puts on its options: --threads 0 (all cores) up
+// The bounds every command puts on its options: --memory at least 1 MiB;
+// --threads 0 (all cores) up
 // to max_threads() (4 x this machine's hardware threads, at least 16: more
 // only costs memory, and TBB fails beyond 65536); --tile from 16 to 65536
 // pixels (smaller tiles are all halo and take hours); --out never empty
 // (it would write into the current folder).
 int max_threads();
+// --memory: a byte size (parse_byte_size) of at least kMinMemoryBudget;
+// whether a command fits in it is the engine's plan's to say.
+inline constexpr std::int64_t kMinMemoryBudget = 1024 * 1024;
+CLI::Validator memory_size();
 inline constexpr std::int64_t kMinTileSide = 16, kMaxTileSide = 65536;
 CLI::Validator thread_count();
 CLI::Validator tile_side();

@@ -108,8 +108,26 @@ void add_process_figures(nlohmann::json& summary, const EngineFlags& flags, cons
   summary["command_seconds"] = watch.seconds();
 }
 
+CLI::Validator memory_size() {
+  return CLI::Validator(
+      [](std::string& text) -> std::string {
+        std::int64_t bytes = 0;
+        try {
+          bytes = parse_byte_size(text);
+        } catch (const std::exception&) {
+          return "memory '" + text + "': a size such as 512M or 2G (K, M, G, T)";
+        }
+        if (bytes < kMinMemoryBudget)
+          return "memory " + text + ": at least " + format_byte_size(kMinMemoryBudget) +
+                 " (the smallest budget a command can run in)";
+        return "";
+      },
+      "SIZE");
+}
+
 void add_engine_flags(CLI::App& cmd, EngineFlags& flags) {
   cmd.add_option("--memory", flags.memory, "Memory budget for tiles in flight (e.g. 256M, 2G)")
+      ->check(memory_size())
       ->capture_default_str();
   cmd.add_option("--threads", flags.threads, "Worker threads (0 = all cores)")
       ->check(thread_count())

@@ -23,7 +23,9 @@ void register_lidar_commands(CLI::App& app) {
   cmd->add_option("POINTS", a->points, "LAS 1.2-1.4 point cloud (LAZ: decompress it first)")->required()->check(CLI::ExistingFile);
   cmd->add_option("--out", a->out, "Output DSM GeoTIFF (float32, NaN nodata)")->required()->check(non_empty_path());
   auto* like = cmd->add_option("--like", a->like, "Use the grid of this raster (e.g. the fused DSM)")->check(CLI::ExistingFile);
-  cmd->add_option("--gsd", a->gsd, "Or: cells of this size (m) over the cloud's bounds")->excludes(like);
+  cmd->add_option("--gsd", a->gsd, "Or: cells of this size (m) over the cloud's bounds")
+      ->check(CLI::PositiveNumber)
+      ->excludes(like);
   cmd->add_option("--exclude-classes", a->options.exclude_classes, "Classes left out (default: 7,18, noise)")->delimiter(',');
   cmd->add_option("--rows", a->band_rows, "Grid rows per band (the file is read once per band)")->capture_default_str();
   add_engine_flags(*cmd, a->engine);

@@ -141,7 +141,7 @@ void register_match_commands(CLI::App& app) {
   auto f = std::make_shared<MatchFlags>();
   cmd->add_option("LEFT", f->left, "Rectified reference image (GDAL raster or chip)")->required();
   cmd->add_option("RIGHT", f->right, "Rectified secondary image, same rows")->required();
-  cmd->add_option("OUT", f->out, "Output disparity GeoTIFF: D = x_right - x_left")->required();
+  cmd->add_option("OUT", f->out, "Output disparity GeoTIFF: D = x_right - x_left")->required()->check(non_empty_path());
   auto* dmin = cmd->add_option("--dmin", f->dmin, "Smallest disparity (may be negative); optional with --ranges");
   auto* dmax = cmd->add_option("--dmax", f->dmax, "Largest disparity; optional with --ranges");
   cmd->add_option("--ranges", f->ranges,

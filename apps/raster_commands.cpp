@@ -62,7 +62,9 @@ void register_raster_commands(CLI::App& app) {
   auto tiff = std::make_shared<TiffFlags>();
   cmd->add_option("SRC", *src_path, "Source raster (chip or GDAL)")->required();
   cmd->add_option("MAP", *map_path, "x/y map: 2 bands (x, y) of the output's size, NaN = invalid")->required();
-  cmd->add_option("OUT", *out_path, "Output (float32): .tif/.tiff = GeoTIFF, else chip file")->required();
+  cmd->add_option("OUT", *out_path, "Output (float32): .tif/.tiff = GeoTIFF, else chip file")
+      ->required()
+      ->check(non_empty_path());
   cmd->add_option("--interp", *interp, "bilinear or bicubic")->capture_default_str();
   cmd->add_option("--cubic-a", opt->cubic_a, "Keys' bicubic parameter, in [-1, 0)")->capture_default_str();
   cmd->add_option("--tile", *tile, "Output tile side in pixels")->check(tile_side())->capture_default_str();

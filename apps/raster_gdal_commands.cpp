@@ -31,7 +31,15 @@ raster::GeoTiffOptions tiff_options(const TiffFlags& f, int threads) {
   o.compression = raster::parse_compression(f.compression);
   o.cog = f.cog;
   if (f.predictor) o.predictor = *f.predictor;
-  if (f.level) o.compression_level = *f.level;
+  if (f.level) {
+    const int top = raster::max_compression_level(o.compression);
+    if (*f.level < 0 || *f.level > top)
+      fail_input("--level ", *f.level, ": --compression ", f.compression, " takes ",
+                 top == 0 ? std::string("no level (0 only)") : "0 (GDAL's default) to " + std::to_string(top));
+    o.compression_level = *f.level;
+  }
+  if (f.block < 16 || f.block > 4096 || f.block % 16 != 0)
+    fail_input("--block ", f.block, ": a multiple of 16 from 16 to 4096");
   o.block_size = f.block;
   o.threads = threads > 0 ? threads : 1;
   o.validate();
@@ -48,7 +56,9 @@ void register_raster_gdal_commands(CLI::App& app) {
     auto engine = std::make_shared<EngineFlags>();
     auto tiff = std::make_shared<TiffFlags>();
     cmd->add_option("IN", *in, "Input raster (anything GDAL reads, or a chip file)")->required();
-    cmd->add_option("OUT", *out, "Output: .tif/.tiff = GeoTIFF, anything else = chip file")->required();
+    cmd->add_option("OUT", *out, "Output: .tif/.tiff = GeoTIFF, anything else = chip file")
+        ->required()
+        ->check(non_empty_path());
     add_tiff_flags(*cmd, *tiff);
     add_engine_flags(*cmd, *engine);
     cmd->callback([in, out, engine, tiff] {
@@ -80,7 +90,7 @@ void register_raster_gdal_commands(CLI::App& app) {
     auto no_legend = std::make_shared<bool>(false);
     auto engine = std::make_shared<EngineFlags>();
     cmd->add_option("IN", *in, "Input raster (anything GDAL reads, or a chip file)")->required();
-    cmd->add_option("OUT", *out, "Output PNG")->required();
+    cmd->add_option("OUT", *out, "Output PNG")->required()->check(non_empty_path());
     cmd->add_option("--colormap", *colormap, "gray, viridis, turbo, jet, magma, inferno, plasma")
         ->capture_default_str();
     cmd->add_option("--band", opt->band, "Band (0-based)")->capture_default_str();

@@ -42,3 +42,9 @@ set_tests_properties(install_consumer PROPERTIES TIMEOUT 600)
 if(TARGET tessera)
   add_test(NAME cli_safety COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_safety_test.sh $<TARGET_FILE:tessera>)
 endif()
+# The bad-input table: every reader's spoiled files, every command's
+# nonsense options (issue 19).
+if(TARGET tessera)
+  add_test(NAME bad_input COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/bad_input_test.sh $<TARGET_FILE:tessera>)
+  set_tests_properties(bad_input PROPERTIES TIMEOUT 600)
+endif()

@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <iomanip>
 #include <limits>
+#include <optional>
 #include <sstream>
 
 #include <oneapi/tbb/parallel_for.h>
@@ -689,12 +690,33 @@ Metadata rpc_to_metadata(const RpcModel& r) {
           {"SAMP_DEN_COEFF", join_coefficients(r.samp_den)}};
 }
 
+namespace {
+
+// The RPC sidecar GDAL would read beside `image` (IMAGE.RPB, IMAGE_RPC.TXT,
+// either case), if there is one: named in messages, since GDAL silently
+// skips a sidecar it cannot parse.
+std::optional<std::filesystem::path> rpc_sidecar(const std::filesystem::path& image) {
+  const std::filesystem::path stem = image.parent_path() / image.stem();
+  for (const char* suffix : {".RPB", ".rpb", "_RPC.TXT", "_rpc.txt"}) {
+    std::filesystem::path candidate = stem;
+    candidate += suffix;
+    if (std::filesystem::is_regular_file(candidate)) return candidate;
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
 RpcModel read_rpc(const std::filesystem::path& image) {
   if (!std::filesystem::exists(image)) fail_input(image.string(), ": no such file (reading its RPC)");
   const Metadata md = raster::read_metadata_domain(image, "RPC");
+  const std::optional<std::filesystem::path> sidecar = rpc_sidecar(image);
+  if (md.empty() && sidecar)
+    fail_input(image.string(), ": no RPC metadata: GDAL read no RPC from the sidecar '", sidecar->string(),
+               "' beside it (empty, truncated or not an RPC file?)");
   if (md.empty())
     fail_input(image.string(), ": no RPC metadata (GeoTIFF RPC tags, .RPB, _RPC.TXT or NITF RPC00B expected)");
-  return rpc_from_metadata(md, image.string());
+  return rpc_from_metadata(md, sidecar ? image.string() + " (or its sidecar " + sidecar->string() + ")" : image.string());
 }
 
 RpcModel read_rpc_digitalglobe_xml(const std::filesystem::path& xml) {

@@ -397,13 +397,22 @@ Compression parse_compression(const std::string& name) {
   fail_input("unknown compression '", name, "': expected none, deflate, zstd or lzw");
 }
 
+int max_compression_level(Compression c) {
+  switch (c) {
+    case Compression::Deflate: return 9;
+    case Compression::Zstd: return 22;
+    default: return 0;
+  }
+}
+
 void GeoTiffOptions::validate() const {
   if (block_size < 16 || block_size > 4096 || block_size % 16 != 0)
     fail_input("geotiff option block_size = ", block_size, ": must be a multiple of 16 in 16 .. 4096");
-  if (compression_level < 0 || (compression == Compression::Deflate && compression_level > 9) ||
-      (compression == Compression::Zstd && compression_level > 22))
-    fail_input("geotiff option compression_level = ", compression_level,
-               ": allowed are 0 (GDAL's default), deflate 1..9, zstd 1..22");
+  // Compressions without levels (none, LZW) ignore the level.
+  const int top = max_compression_level(compression);
+  if (compression_level < 0 || (top > 0 && compression_level > top))
+    fail_input("geotiff option compression_level = ", compression_level, ": allowed are 0 (GDAL's default) to ", top,
+               compression == Compression::Deflate ? " for deflate" : " for zstd");
   if (rows_per_write < 0) fail_input("geotiff option rows_per_write = ", rows_per_write, ": must be >= 0");
   if (threads < 1) fail_input("geotiff option threads = ", threads, ": must be >= 1");
 }

@@ -232,7 +232,10 @@ TEST(GdalIo, ClearErrors) {
   };
   EXPECT_EQ(message(bad), "geotiff option block_size = 100: must be a multiple of 16 in 16 .. 4096");
   EXPECT_EQ(message(GeoTiffOptions{.compression = Compression::Deflate, .compression_level = 10}),
-            "geotiff option compression_level = 10: allowed are 0 (GDAL's default), deflate 1..9, zstd 1..22");
+            "geotiff option compression_level = 10: allowed are 0 (GDAL's default) to 9 for deflate");
+  EXPECT_EQ(message(GeoTiffOptions{.compression = Compression::Zstd, .compression_level = 23}),
+            "geotiff option compression_level = 23: allowed are 0 (GDAL's default) to 22 for zstd");
+  EXPECT_EQ(message(GeoTiffOptions{.compression = Compression::None, .compression_level = 5}), "no error");
   EXPECT_EQ(message(GeoTiffOptions{.rows_per_write = -1}), "geotiff option rows_per_write = -1: must be >= 0");
   EXPECT_EQ(message(GeoTiffOptions{.threads = 0}), "geotiff option threads = 0: must be >= 1");
   EXPECT_EQ(message(GeoTiffOptions{}), "no error");

@@ -1007,6 +1007,14 @@ RectifySummary rectify_pair(const StereoImage& ref, const StereoImage& sec, cons
   std::error_code ec;
   fs::create_directories(out_dir / "work", ec);
   if (ec) fail_input(out_dir.string(), ": cannot create the output folder: ", ec.message());
+  // A run that fails before its first scratch file leaves no empty work/.
+  struct RemoveIfEmpty {
+    fs::path folder;
+    ~RemoveIfEmpty() {
+      std::error_code ignored;
+      if (fs::is_empty(folder, ignored)) fs::remove(folder, ignored);
+    }
+  } work_guard{out_dir / "work"};
   RectifySummary s;
   s.plan = plan_rectification(ref, sec, options);
   s.plan_seconds = s.plan.seconds;

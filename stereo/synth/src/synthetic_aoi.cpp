@@ -485,7 +485,8 @@ void SyntheticAoiOptions::validate() const {
   if (static_cast<double>(size) * gsd_m < 16)
     fail_input("synthetic AOI options size x gsd_m = ", size, " x ", gsd_m, " = ", static_cast<double>(size) * gsd_m,
                " m: the AOI must be at least 16 m on a side");
-  if (!std::isfinite(centre_lon_deg)) fail_input(what, "centre_lon_deg = ", centre_lon_deg, ": must be finite");
+  if (!(centre_lon_deg >= -180 && centre_lon_deg <= 180))
+    fail_input(what, "centre_lon_deg = ", centre_lon_deg, ": must lie in [-180, 180] deg");
   if (!(centre_lat_deg > -70 && centre_lat_deg < 70))
     fail_input(what, "centre_lat_deg = ", centre_lat_deg, ": must lie in (-70, 70) deg");
   if (!(lidar_noise_m >= 0 && lidar_noise_m <= 5))

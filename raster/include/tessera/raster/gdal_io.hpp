@@ -210,6 +210,9 @@ bool is_chip_file(const std::filesystem::path& path);
 enum class Compression { None, Deflate, Zstd, Lzw };
 // "none", "deflate", "zstd", "lzw" (case-insensitive); InputError otherwise.
 Compression parse_compression(const std::string& name);
+// The highest compression level of `c` (deflate 9, zstd 22; 0 for none and
+// LZW, which have no levels); level 0 always means GDAL's default.
+int max_compression_level(Compression c);
 
 struct GeoTiffOptions {
   Compression compression = Compression::Zstd;

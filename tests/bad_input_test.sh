@@ -7,6 +7,8 @@
 # name) or the option, every input byte for byte as it was, and no output
 # under its final name. A new reader or command adds rows, not code.
 #   bad_input_test.sh TESSERA_BINARY
+# BAD_INPUT_TABLE=FILE: the cases tried, as TSV (case, exit status,
+# command, first line of the message), for reports.
 #
 # Readers: GeoTIFF (pixels and RPC tags), PNG, chip, the RPC sidecars
 # (.RPB, _RPC.TXT) and DigitalGlobe XML, the .IMD, KML and GeoJSON, the run
@@ -126,7 +128,7 @@ expect_error() {
   if [ -n "$output" ] && compgen -G "$output*" > /dev/null && [ -n "$(find $output* -type f)" ]; then
     fail "tessera $*: left $(find $output* -type f)"
   fi
-  printf '%s\t%s\t%s\n' "$status" "$*" "$(head -1 .state/case.err)" >> .state/table.tsv
+  printf '%s\t%s\t%s\t%s\n' "$case_label" "$status" "$*" "$(head -1 .state/case.err)" >> .state/table.tsv
 }
 : > .state/table.tsv
 
@@ -147,6 +149,7 @@ while IFS='|' read -r reader kinds good bad command; do
       *.RPB) cp plain_rpb.tif "bad/${bad%.RPB}.tif" ;;
       *_RPC.TXT) cp plain_txt.tif "bad/${bad%_RPC.TXT}.tif" ;;
     esac
+    case_label="$reader $kind"
     # shellcheck disable=SC2086
     expect_error "$bad" "out_$reader" ${command//\{\}/bad/$bad}
   done
@@ -175,6 +178,7 @@ while IFS='|' read -r want command; do
   [ -n "$want" ] || continue
   read -r -a words <<< "$command"
   for i in "${!words[@]}"; do [ "${words[$i]}" != "{empty}" ] || words[i]=""; done  # an empty argument
+  case_label="option"
   expect_error "$want" "" "${words[@]}"
 done <<EOF
 --threads|remap $img aoi/images/synth_02.tif o.tif --threads -1
@@ -206,4 +210,4 @@ must not be empty|quicklook $img {empty}
 --threads|match $img $sec o.tif --dmin -4 --dmax 4 --threads 100000
 EOF
 echo "bad input: $cases cases, every one a clear error with its inputs unchanged"
-[ -z "${BAD_INPUT_TABLE:-}" ] || cp .state/table.tsv "$BAD_INPUT_TABLE"
+[ -z "${BAD_INPUT_TABLE:-}" ] || cp .state/table.tsv "$BAD_INPUT_TABLE"  # case, status, command, first line of the message

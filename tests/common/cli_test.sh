@@ -4,6 +4,9 @@
 # a fresh work folder (removed on exit, with any background job of the test
 # killed first) as the current folder; fail MESSAGE exits 1 with FAIL: MESSAGE.
 set -euo pipefail
+# The folder of this file and its helpers (compare_runs.py), absolute: the
+# tests change folder.
+test_common="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 fail() { echo "FAIL: $*" >&2; exit 1; }
 cli_test_init() {
   local tag="$1"

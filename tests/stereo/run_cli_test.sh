@@ -108,40 +108,8 @@ kill_during export ""
 python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert 0 < j["ran"] < 31 and j["skipped"] > 0, j' resumed.json ||
   fail "the resumed run: $(cat resumed.json)"
 ls run/manifests | grep -q partial && fail "a temporary file survived in run/manifests"
-python3 - reference run <<'PY' || fail "the resumed run's files differ from an uninterrupted run's"
-import json, os, re, sys
-a, b = sys.argv[1], sys.argv[2]
-def files(root):
-    out = set()
-    for d, _, names in os.walk(root):
-        for n in names:
-            rel = os.path.relpath(os.path.join(d, n), root)
-            # Timings by nature: the log, the manifests, the report page's time and memory table.
-            if rel.startswith("manifests/") or rel in ("log.jsonl", "report/index.html"):
-                continue
-            out.add(rel)
-    return out
-timing = re.compile(r"seconds|per_s$|per_second|rss|^time$|^stream$|_pass$")  # timings, memory, stream lines
-def strip(v):
-    if isinstance(v, dict):
-        return {k: strip(x) for k, x in v.items() if not timing.search(k)}
-    if isinstance(v, list):
-        return [strip(x) for x in v]
-    return v
-fa, fb = files(a), files(b)
-assert fa == fb, ("only in one:", sorted(fa ^ fb))
-assert any(re.search(r"\.partial-\d+$", f) for f in fa) is False
-bad = []
-for rel in sorted(fa):
-    pa, pb = os.path.join(a, rel), os.path.join(b, rel)
-    if rel.endswith(".json"):
-        if strip(json.load(open(pa))) != strip(json.load(open(pb))):
-            bad.append(rel)
-    elif open(pa, "rb").read() != open(pb, "rb").read():
-        bad.append(rel)
-assert not bad, bad
-print(len(fa), "files identical")
-PY
+python3 "$test_common/compare_runs.py" reference run ||
+  fail "the resumed run's files differ from an uninterrupted run's"
 
 # --from and --to.
 "$bin" run aoi/aoi.json --out run --threads 2 --quiet --from truth --to export > from.json

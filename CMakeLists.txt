@@ -26,7 +26,10 @@ option(TESSERA_BUILD_BENCHMARKS "Build the Google Benchmark micro-benchmarks" ON
 # Core only: the streaming engine alone (TBB, Boost, zstd), for projects that
 # embed it without GDAL, OpenCV or Ceres on the machine.
 option(TESSERA_CORE_ONLY "Build only tessera::core and its tests" OFF)
-option(TESSERA_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+# Sanitizers: "address" (ASan + UBSan; ON means the same) or "thread"
+# (TSan). scripts/sanitize.sh builds and runs the test suite under them.
+set(TESSERA_SANITIZE "OFF" CACHE STRING "Sanitizers: OFF, address (ASan + UBSan) or thread (TSan)")
+set_property(CACHE TESSERA_SANITIZE PROPERTY STRINGS OFF address thread)
 # libFuzzer targets (fuzz/README.md): clang only; the whole tree is then
 # instrumented for coverage and built with ASan and UBSan.
 option(TESSERA_FUZZ "Build the libFuzzer targets of fuzz/ (clang)" OFF)
@@ -36,13 +39,18 @@ option(TESSERA_FUZZ "Build the libFuzzer targets of fuzz/ (clang)" OFF)
 set(TESSERA_SIMD "AUTO" CACHE STRING "SIMD dispatch: AUTO or PORTABLE")
 set_property(CACHE TESSERA_SIMD PROPERTY STRINGS AUTO PORTABLE)
 
-if(TESSERA_SANITIZE)
+if(TESSERA_SANITIZE MATCHES "^(ON|address)$")
   # -fno-sanitize=vptr: oneTBB's flow graph (graph_task::destruct_and_deallocate,
   # Debian's 2021.8) destroys its tasks through a downcast the vptr check
   # reports on every stream; the rest of UBSan stays on. Failures abort.
   add_compile_options(-fsanitize=address,undefined -fno-sanitize=vptr -fno-sanitize-recover=undefined
                       -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
+elseif(TESSERA_SANITIZE STREQUAL "thread")
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
+elseif(NOT TESSERA_SANITIZE MATCHES "^(OFF|)$")
+  message(FATAL_ERROR "TESSERA_SANITIZE is '${TESSERA_SANITIZE}': OFF, address or thread")
 endif()
 
 if(TESSERA_FUZZ)

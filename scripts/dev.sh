@@ -2,8 +2,10 @@
 # Tessera's one entry point for a fresh Debian 12 machine.
 #
 #   scripts/dev.sh demo [ARGS...]  install missing packages, build, run the main job
-#   scripts/dev.sh test            install missing packages, build, run the test suite
-#                                  and a short fixed run of the fuzz targets (scripts/fuzz.sh)
+#   scripts/dev.sh test            install missing packages, build, run the test suite,
+#                                  a short fixed run of the fuzz targets (scripts/fuzz.sh)
+#                                  and the engine's tests under ThreadSanitizer
+#                                  (scripts/sanitize.sh thread)
 #   scripts/dev.sh build           install missing packages and build only
 #
 # Package installation is idempotent and silent when everything is present.
@@ -64,6 +66,7 @@ case "$cmd" in
     build
     ctest --preset release -j "$jobs" "$@"
     FUZZ_RUNS=5000 bash scripts/fuzz.sh 0 "${ci_fuzz_targets[@]}"
+    bash scripts/sanitize.sh thread
     ;;
   *)
     echo "usage: scripts/dev.sh demo|test|build [args]" >&2

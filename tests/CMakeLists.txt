@@ -33,10 +33,14 @@ foreach(_module IN LISTS _modules)
 endforeach()
 
 # find_package(Tessera) from an outside project against the install tree.
-add_test(NAME install_consumer
-         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install_consumer/run.sh ${CMAKE_BINARY_DIR}
-                 ${CMAKE_CURRENT_SOURCE_DIR}/install_consumer)
-set_tests_properties(install_consumer PROPERTIES TIMEOUT 600)
+# Not under the sanitizers: the consumer links the installed libraries
+# without the sanitizer runtimes they were built for.
+if(TESSERA_SANITIZE MATCHES "^(OFF|)$")
+  add_test(NAME install_consumer
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install_consumer/run.sh ${CMAKE_BINARY_DIR}
+                   ${CMAKE_CURRENT_SOURCE_DIR}/install_consumer)
+  set_tests_properties(install_consumer PROPERTIES TIMEOUT 600)
+endif()
 
 # What no command may do to its inputs and outputs (needs the tessera command).
 if(TARGET tessera)

@@ -6,10 +6,11 @@
 // allowance for the test binary itself.
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <chrono>
-#include <thread>
 #include <fstream>
 #include <string>
+#include <thread>
 
 #include "temp_dir.hpp"
 #include "tessera/core/budget.hpp"
@@ -73,21 +74,32 @@ TEST(MemoryBudget, HugeChipStreamsWithinBudget) {
   EXPECT_LE(written.accounted_peak, budget);
 
   // Read everything back with a halo, summing per tile. Summaries are
-  // combined in tile order, so while the first tile is slow every later tile
-  // finishes and waits, holding its memory: the budget, not the default cap,
-  // bounds how many tiles are in flight, and the test can tell.
+  // combined in tile order, so while the first tile is held back every later
+  // tile finishes and waits, holding its memory: the budget, not the default
+  // cap, bounds how many tiles are in flight, and the test can tell. The
+  // first tile waits until the others stop finishing (the budget is full),
+  // not for a fixed time: a slow machine or a sanitizer must not change what
+  // the test sees.
   struct Sum {
     std::int64_t total = 0;
     void operator+=(const Sum& o) { total += o.total; }
   };
+  std::atomic<int> finished{0};
   const Kernel<Sum> sum{.spec = {.name = "checksum", .halo = 8, .inputs = {{.name = "in"}}},
-                        .run = [](const auto& ctx, const TileInputs& in, const TileOutputs&) {
-                          if (ctx.tile.id == 0) std::this_thread::sleep_for(std::chrono::milliseconds(500));
+                        .run = [&finished](const auto& ctx, const TileInputs& in, const TileOutputs&) {
+                          if (ctx.tile.id == 0) {
+                            int seen = -1;
+                            for (int i = 0; i < 100 && (finished.load() != seen || seen <= 0); ++i) {  // at most 25 s
+                              seen = finished.load();
+                              std::this_thread::sleep_for(std::chrono::milliseconds(250));
+                            }
+                          }
                           const View<const float> v = in.get<float>(0);
                           Sum s;
                           for (i64 y = ctx.tile.core.y; y < ctx.tile.core.bottom(); ++y)
                             for (i64 x = ctx.tile.core.x; x < ctx.tile.core.right(); ++x)
                               s.total += static_cast<std::int64_t>(v(x, y));
+                          ++finished;
                           return s;
                         }};
   const auto read = stream(sum, {chip.get()}, {}, opt);
@@ -111,8 +123,10 @@ TEST(MemoryBudget, HugeChipStreamsWithinBudget) {
   // The process had rss_before resident at the start (test binary, TBB);
   // the job may add at most the budget plus a 64 MiB allowance for
   // allocator slack and the page tables of the mappings.
+#if !defined(__SANITIZE_THREAD__)  // TSan's shadow memory is resident too: several bytes per byte touched
   EXPECT_LE(rss - rss_before, budget + 64 * MiB)
       << "peak RSS " << format_byte_size(rss) << " (before: " << format_byte_size(rss_before) << ")";
+#endif
   std::cout << "peak RSS " << format_byte_size(rss) << ", before the job " << format_byte_size(rss_before)
             << "; accounted peaks " << format_byte_size(written.accounted_peak) << " / "
             << format_byte_size(read.stream.accounted_peak) << "\n";

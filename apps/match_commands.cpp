@@ -117,6 +117,9 @@ void run_match(const MatchFlags& f) {
   options.validate();
   const auto left = raster::open_raster(f.left);
   const auto right = raster::open_raster(f.right);
+  for (const auto& [name, raster] : {std::pair{&f.left, left.get()}, std::pair{&f.right, right.get()}})
+    if (raster->info().bands > 1)
+      std::cerr << "match: " << *name << " has " << raster->info().bands << " bands; band 1 is matched\n";
   apply_gdal_process_settings(f.engine);
   StreamOptions so = f.engine.stream(/*uses_gdal=*/true);
   so.tile_width = so.tile_height = f.tile;

@@ -5,7 +5,8 @@
 # symbolic link, a FIFO or a device, stdout on a full device, an empty
 # --out, --threads beyond the bound, --tile below it, heights far outside
 # the RPCs' domain, non-finite or impossible ground points, an unknown
-# command asked for its help; an output folder's manifest. Each must exit
+# command asked for its help; an output folder's manifest; multi-band
+# images. Each must exit
 # non-zero with a message naming the file or option, and leave the input
 # byte for byte as it was.
 #   cli_safety_test.sh TESSERA_BINARY
@@ -68,4 +69,9 @@ if "$bin" rpc project "$a" < lat.txt > /dev/null 2> err.txt; then fail "rpc proj
 grep -q "latitude must lie in" err.txt || fail "rpc project lat 95: $(cat err.txt)"
 if "$bin" nosuch --help > /dev/null 2> err.txt; then fail "tessera nosuch --help exited 0"; fi
 grep -q "no command 'nosuch'" err.txt || fail "unknown command: $(cat err.txt)"
+# Multi-band images: match uses band 1 and says so; rectify refuses them.
+gdal_translate -q -b 1 -b 1 -b 1 "$b" rgb.tif
+"$bin" match rgb.tif "$a" d_rgb.tif --dmin -8 --dmax 8 > /dev/null 2> err.txt || fail "match of an RGB image: $(cat err.txt)"
+grep -q "rgb.tif has 3 bands; band 1 is matched" err.txt || fail "match did not say which band: $(cat err.txt)"
+refused "has 3 bands" rectify "$a" rgb.tif --out rgb_rect --height-range "$hmin" "$hmax"
 echo "cli safety: ok"

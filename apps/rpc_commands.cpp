@@ -57,7 +57,7 @@ void for_each_line(int count, const char* what, F&& f) {
       char* end = nullptr;
       const double d = std::strtod(token.c_str(), &end);
       if (end == token.c_str() || *end != '\0')
-        fail_input("stdin line ", number, ": '", token, "' is not a number (expected '", what, "')");
+        fail_input("stdin line ", number, ": '", printable(token), "' is not a number (expected '", what, "')");
       v.push_back(d);
     }
     if (static_cast<int>(v.size()) != count)

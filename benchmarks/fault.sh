@@ -41,7 +41,7 @@ wall=$(python3 -c "import sys; print(float(sys.argv[2]) - float(sys.argv[1]))" "
 mv run reference
 # Starts a run in run/, SIGKILLs it after SECONDS; prints where it was.
 kill_after() {
-  local logged pid where="(it had ended)"
+  local logged pid where="it had ended"
   logged=$( (wc -l < run/log.jsonl) 2> /dev/null || echo 0)  # earlier runs' lines
   "$bin" run aoi/aoi.json --out run --threads "$threads" --quiet > /dev/null 2>&1 &
   pid=$!

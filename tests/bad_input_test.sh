@@ -3,8 +3,8 @@
 # truncated, wrong-type and corrupt files, and every command gets nonsense
 # options. Each row must end in a clear error: exit status 1 (an input
 # error: not 0, not 2 "internal error", not a signal) or CLI11's usage
-# status (103-114) for options, a message that names the bad file (its base
-# name) or the option, every input byte for byte as it was, and no output
+# status (103-114) for options, a message of at most 3 lines, without raw
+# bytes of the input, that names the bad file (its base name) or the option, every input byte for byte as it was, and no output
 # under its final name. A new reader or command adds rows, not code.
 #   bad_input_test.sh TESSERA_BINARY
 # BAD_INPUT_TABLE=FILE: the cases tried, as TSV (case, exit status,
@@ -124,6 +124,9 @@ expect_error() {
   fi
   grep -qF -- "$want" .state/case.err || fail "tessera $*: the message does not name '$want': $(cat .state/case.err)"
   [ "$(grep -c . .state/case.err)" -le 3 ] || fail "tessera $*: more than 3 lines of error: $(cat .state/case.err)"
+  if LC_ALL=C grep -q '[^[:print:][:space:]]' .state/case.err; then
+    fail "tessera $*: raw bytes of the input in the message: $(cat -v .state/case.err)"
+  fi
   unchanged || fail "tessera $*: changed an input"
   if [ -n "$output" ] && compgen -G "$output*" > /dev/null && [ -n "$(find $output* -type f)" ]; then
     fail "tessera $*: left $(find $output* -type f)"

@@ -215,7 +215,7 @@ double parse_number(const std::string& text, const std::string& source, const st
   errno = 0;
   const double v = std::strtod(begin, &end);
   if (end == begin || errno == ERANGE)
-    fail_input(source, ": RPC field ", key, " = '", text, "' is not a number");
+    fail_input(source, ": RPC field ", key, " = '", printable(text), "' is not a number");
   for (const char* p = end; *p; ++p) {
     if (std::isdigit(static_cast<unsigned char>(*p)))
       fail_input(source, ": RPC field ", key, " = '", text, "' holds more than one number");
@@ -241,7 +241,7 @@ std::array<double, 20> parse_coefficients(const std::string& text, const std::st
     errno = 0;
     c[n] = std::strtod(begin, &end);
     if (end == begin || *end != '\0' || errno == ERANGE)
-      fail_input(source, ": RPC field ", key, " coefficient ", n + 1, " = '", token, "' is not a number");
+      fail_input(source, ": RPC field ", key, " coefficient ", n + 1, " = '", printable(token), "' is not a number");
     ++n;
   }
   if (n != 20) fail_input(source, ": RPC field ", key, " has ", n, " coefficients, 20 are required");

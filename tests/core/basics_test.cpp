@@ -1,6 +1,7 @@
 // Rect arithmetic, views in global coordinates, pixel types, byte sizes.
 #include <gtest/gtest.h>
 
+#include "tessera/core/error.hpp"
 #include "tessera/core/image.hpp"
 #include "tessera/core/rect.hpp"
 #include "tessera/core/units.hpp"
@@ -49,6 +50,14 @@ TEST(PixelType, NamesAndSizes) {
   EXPECT_EQ(parse_pixel_type("Float32"), PixelType::F32);
   EXPECT_EQ(parse_pixel_type("u8"), PixelType::U8);
   EXPECT_THROW(parse_pixel_type("complex64"), InputError);
+}
+
+TEST(Error, PrintableQuotesRawBytesAndCutsLongValues) {
+  EXPECT_EQ(printable("1.25e-3"), "1.25e-3");
+  EXPECT_EQ(printable(std::string_view("-5.8\xff\x01x", 7)), "-5.8\\xff\\x01x");
+  EXPECT_EQ(printable(std::string(100, '7'), 10), "7777777777...");
+  EXPECT_EQ(printable(std::string(10, '7'), 10), "7777777777");
+  EXPECT_EQ(printable(""), "");
 }
 
 TEST(Units, ParseByteSize) {

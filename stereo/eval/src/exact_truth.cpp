@@ -94,7 +94,7 @@ SyntheticTruth read_synthetic_truth(const fs::path& truth_json) {
       t.true_rpcs[image.at("id").get<std::string>()] = geometry::rpc_from_metadata(md, truth_json.string());
     }
   } catch (const json::exception& e) {
-    fail_input(truth_json.string(), ": not a synthetic AOI's truth.json (", e.what(), ")");
+    fail_input(truth_json.string(), ": not a synthetic AOI's truth.json (", printable(e.what(), 200), ")");
   }
   return t;
 }

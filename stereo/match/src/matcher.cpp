@@ -513,7 +513,7 @@ DisparityRangeGrid read_plan_disparity_ranges(const std::filesystem::path& path,
   try {
     j = nlohmann::json::parse(in);
   } catch (const nlohmann::json::exception& e) {
-    fail_input(file, ": not valid JSON (", e.what(), ")");
+    fail_input(file, ": not valid JSON (", printable(e.what(), 200), ")");
   }
   // Each access names the key and the tile, so a broken manifest says where.
   auto number = [&](const nlohmann::json& v, const std::string& where) -> double {

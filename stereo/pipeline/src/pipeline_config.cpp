@@ -342,7 +342,7 @@ PipelineConfig read_pipeline_config(const fs::path& path) {
   try {
     j = json::parse(in);
   } catch (const json::exception& e) {
-    fail_input(path.string(), ": not JSON (", e.what(), ")");
+    fail_input(path.string(), ": not JSON (", printable(e.what(), 200), ")");
   }
   PipelineConfig c = parse_pipeline_config(j, fs::absolute(path).parent_path(), path.string());
   c.source = fs::absolute(path);

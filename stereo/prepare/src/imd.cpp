@@ -41,7 +41,7 @@ std::optional<double> ImdMetadata::number(const std::string& key) const {
   const auto t = text(key);
   if (!t) return std::nullopt;
   double v = 0;
-  if (!parse_double(*t, v)) fail_input("IMD '", source, "': ", key, " = '", *t, "' is not a number");
+  if (!parse_double(*t, v)) fail_input("IMD '", source, "': ", key, " = '", printable(*t), "' is not a number");
   return v;
 }
 
@@ -57,7 +57,7 @@ std::optional<double> ImdMetadata::image_number(const std::string& key) const {
   const auto t = image_text(key);
   if (!t) return std::nullopt;
   double v = 0;
-  if (!parse_double(*t, v)) fail_input("IMD '", source, "': IMAGE_*.", key, " = '", *t, "' is not a number");
+  if (!parse_double(*t, v)) fail_input("IMD '", source, "': IMAGE_*.", key, " = '", printable(*t), "' is not a number");
   return v;
 }
 
@@ -128,7 +128,7 @@ ImdMetadata parse_imd(std::string_view text, const std::string& source) {
     const std::string name = k.substr(5, dot - 5), field = k.substr(dot + 1);
     double x = 0;
     if (field == "absCalFactor" || field == "effectiveBandwidth") {
-      if (!parse_double(v, x)) fail_input("IMD '", source, "': ", k, " = '", v, "' is not a number");
+      if (!parse_double(v, x)) fail_input("IMD '", source, "': ", k, " = '", printable(v), "' is not a number");
       ImdBand& b = bands[name];
       b.name = name;
       (field == "absCalFactor" ? b.abs_cal_factor : b.effective_bandwidth) = x;

@@ -76,7 +76,7 @@ json read_json_file(const fs::path& path, const std::string& hint) {
   try {
     return json::parse(in);
   } catch (const json::exception& e) {
-    fail_input(path.string(), ": not valid JSON (", e.what(), ")");
+    fail_input(path.string(), ": not valid JSON (", printable(e.what(), 200), ")");
   }
   return {};
 }

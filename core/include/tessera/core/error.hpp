@@ -27,6 +27,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 
 #include "tessera/core/rect.hpp"
 
@@ -85,6 +86,11 @@ std::string format_message(const Parts&... parts) {
   return out.str();
 }
 }  // namespace detail
+
+// A value taken from an input file, fit to quote in a message: bytes outside
+// printable ASCII as \xNN, and at most `max_chars` of it (then "...").
+// Corrupt files must not write raw bytes or whole lines to a terminal.
+std::string printable(std::string_view text, std::size_t max_chars = 48);
 
 // Throws InputError with a message built from the parts.
 template <class... Parts>

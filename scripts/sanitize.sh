@@ -18,7 +18,9 @@
 # (apt-get source, with private package lists: the machine's apt
 # configuration is not touched), builds it with TBB_SANITIZE=thread once
 # into build-tsan-tbb/ (about 1.5 minutes on 2 cores), and points the tsan
-# preset at it.
+# preset at it. TESSERA_DEBIAN_MIRROR (default http://deb.debian.org) names
+# the mirror; when the source cannot be fetched the step warns and is
+# skipped (exit 0): only a sanitizer report or a failing test fails it.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 kind="${1:-}"
@@ -43,12 +45,14 @@ instrumented_tbb() {
   fi
   echo "building oneTBB $version with ThreadSanitizer (build-tsan-tbb/) ..." >&2
   rm -rf "$dir" && mkdir -p "$dir/lists/partial" "$dir/cache/archives/partial"
-  printf 'Types: deb-src\nURIs: http://deb.debian.org/debian\nSuites: bookworm bookworm-updates\nComponents: main\nSigned-By: /usr/share/keyrings/debian-archive-keyring.gpg\n\nTypes: deb-src\nURIs: http://deb.debian.org/debian-security\nSuites: bookworm-security\nComponents: main\nSigned-By: /usr/share/keyrings/debian-archive-keyring.gpg\n' > "$dir/src.sources"
+  local mirror="${TESSERA_DEBIAN_MIRROR:-http://deb.debian.org}"
+  printf 'Types: deb-src\nURIs: %s/debian\nSuites: bookworm bookworm-updates\nComponents: main\nSigned-By: /usr/share/keyrings/debian-archive-keyring.gpg\n\nTypes: deb-src\nURIs: %s/debian-security\nSuites: bookworm-security\nComponents: main\nSigned-By: /usr/share/keyrings/debian-archive-keyring.gpg\n' "$mirror" "$mirror" > "$dir/src.sources"
   local apt=(apt-get -qq -o Dir::Etc::SourceList="$dir/src.sources" -o Dir::Etc::SourceParts=/dev/null
              -o Dir::State::Lists="$dir/lists" -o Dir::Cache="$dir/cache" -o APT::Sandbox::User=root)
-  if ! { "${apt[@]}" update && (cd "$dir" && "${apt[@]}" source --download-only "onetbb=$version"); } > "$log" 2>&1; then
+  if ! { "${apt[@]}" update && (cd "$dir" && "${apt[@]}" source --download-only "onetbb=$version") &&
+         compgen -G "$dir/onetbb_$upstream.orig.tar.*" > /dev/null; } > "$log" 2>&1; then
     show_log
-    exit 1
+    return 1
   fi
   tar -xf "$dir"/onetbb_"$upstream".orig.tar.* -C "$dir"
   if ! { cmake -S "$dir/oneTBB-$upstream" -B "$dir/build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DTBB_SANITIZE=thread \
@@ -62,7 +66,13 @@ instrumented_tbb() {
 
 configure=(cmake --preset "$preset")
 if [ "$preset" = tsan ]; then
-  instrumented_tbb
+  # Without the source (no network, no mirror) there is nothing TSan can
+  # check: say so loudly and stop without failing the caller.
+  if ! instrumented_tbb; then
+    echo "sanitize: WARNING: the ThreadSanitizer step did not run: the oneTBB source could not be fetched" \
+         "(no network? set TESSERA_DEBIAN_MIRROR to a Debian mirror)" >&2
+    exit 0
+  fi
   configure+=(-DTBB_DIR="$PWD/build-tsan-tbb/prefix/lib/cmake/TBB")
 fi
 echo "building the $preset preset (build-$preset/) ..." >&2

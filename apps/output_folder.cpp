@@ -12,6 +12,7 @@
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/core/file_digest.hpp"
+#include "tessera/core/timer.hpp"
 
 namespace tessera::app {
 namespace fs = std::filesystem;
@@ -36,15 +37,6 @@ std::vector<std::string> process_command_line() {
 
 bool not_before(const std::timespec& t, const std::timespec& start) {
   return t.tv_sec > start.tv_sec || (t.tv_sec == start.tv_sec && t.tv_nsec >= start.tv_nsec);
-}
-
-std::string utc_now() {
-  const std::time_t now = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&now, &tm);
-  char text[32];
-  std::strftime(text, sizeof text, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return text;
 }
 
 nlohmann::json file_entry(const fs::path& path, const std::string& shown) {
@@ -75,7 +67,11 @@ void OutputFolder::commit() {
     if (fs::is_directory(input)) {
       inputs.push_back({{"path", input}, {"folder", true}});
     } else {
-      inputs.push_back(file_entry(input, input));
+      // Size and time, not a digest: an input may be a whole scene that the
+      // command read only a window of.
+      struct stat st {};
+      if (::stat(input.c_str(), &st) != 0) fail_input("cannot read '", input, "' for the manifest");
+      inputs.push_back({{"path", input}, {"bytes", st.st_size}, {"modified_unix_s", st.st_mtim.tv_sec}});
     }
   }
   std::vector<std::pair<std::string, fs::path>> written;
@@ -107,7 +103,7 @@ void OutputFolder::commit() {
                                    {"inputs", inputs},
                                    {"files", files},
                                    {"older_files", older},
-                                   {"completed_utc", utc_now()}};
+                                   {"completed_utc", utc_timestamp()}};
   write_file_atomically(folder_ / kFolderManifest, manifest.dump(2) + "\n");
 }
 

@@ -12,7 +12,8 @@
 // (remove_stale_temporaries). commit() publishes (write_file_atomically)
 //   {"tool": "tessera", "version": tool_version(),
 //    "command": the process's command line (argv), "cwd": its folder,
-//    "inputs": [{"path", "bytes", "digest"}, ...]   (a folder: {"path", "folder": true}),
+//    "inputs": [{"path", "bytes", "modified_unix_s"}, ...]   (a folder: {"path", "folder": true};
+//              no digests: an input may be a whole scene the command read a window of),
 //    "files": [{"path", "bytes", "digest"}, ...]    every regular file under the folder
 //                                                   written since the constructor,
 //    "older_files": [path, ...]                     files under it this command did not

@@ -42,16 +42,14 @@ inline std::filesystem::path scratch_file(const std::string& name, const std::ui
 
 template <class F>
 void expect_refusal_or_success(F&& parse) {
+  // TESSERA_FUZZ_VERBOSE=1 says which inputs parse (to check the seeds).
+  static const bool verbose = std::getenv("TESSERA_FUZZ_VERBOSE") != nullptr;
   try {
     parse();
-  } catch (const InputError& e) {
-    // A clear refusal: what bad input must get. TESSERA_FUZZ_VERBOSE=1
-    // prints it (to see which seeds parse).
-    static const bool verbose = std::getenv("TESSERA_FUZZ_VERBOSE") != nullptr;
+  } catch (const InputError& e) {  // a clear refusal: what bad input must get
     if (verbose) std::fprintf(stderr, "refused: %s\n", e.what());
     return;
   }
-  static const bool verbose = std::getenv("TESSERA_FUZZ_VERBOSE") != nullptr;
   if (verbose) std::fprintf(stderr, "parsed\n");
 }
 

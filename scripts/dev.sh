@@ -20,8 +20,9 @@ packages=(cmake g++ make pkg-config libgdal-dev gdal-bin libeigen3-dev libopencv
           libtbb-dev libboost-dev libzstd-dev libgtest-dev libbenchmark-dev libcli11-dev
           nlohmann-json3-dev libvips-tools python3-gdal time)
 # Only the tests need these: the report of `tessera run` is rendered in
-# headless Chromium; the fuzz targets are built with clang and libFuzzer.
-test_packages=(chromium clang libclang-rt-14-dev)
+# headless Chromium; the fuzz targets are built with clang and libFuzzer;
+# the TSan step unpacks oneTBB's .tar.xz source (scripts/sanitize.sh).
+test_packages=(chromium clang libclang-rt-14-dev xz-utils)
 # The fuzz targets the test command runs (scripts/fuzz.sh; fuzz/README.md),
 # a fixed number of inputs each: the parsers whose libraries build quickly.
 # pipeline_config needs the whole tree instrumented: scripts/fuzz.sh runs it.

@@ -53,7 +53,8 @@ import json, sys
 m = json.load(open(sys.argv[1]))
 names = {f["path"] for f in m["files"]}
 assert {"ref_map.tif", "pair.json"} <= names and m["older_files"] == [], m
-assert m["command"][1] == "rectify" and m["inputs"][0]["digest"], m
+assert m["command"][1] == "rectify" and m["inputs"][0]["bytes"] > 0, m
+assert all(f["digest"] for f in m["files"]), m
 PY
 echo junk > rect/left_by_someone.txt
 refused "leave the RPC's domain" rectify "$a" "$b" --out rect --height-range -1e6 1e6

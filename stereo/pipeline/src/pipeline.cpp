@@ -52,15 +52,6 @@ struct PairJob {
   fs::path dir;  // pairs/<id>
 };
 
-std::string utc_now() {
-  const std::time_t t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  std::ostringstream s;
-  s << std::put_time(&tm, "%Y-%m-%dT%H:%M:%SZ");
-  return s.str();
-}
-
 // What one stage of one item needs from the runner.
 struct StageCall {
   std::string stage, item;
@@ -159,7 +150,7 @@ class Runner {
   bool enabled(const std::string& stage) const { return index_of(stage) <= to_; }
 
   void log(json j) {
-    j["time"] = utc_now();
+    j["time"] = utc_timestamp();
     log_ << j.dump() << "\n" << std::flush;
   }
   void emit(const PipelineEvent& e) {

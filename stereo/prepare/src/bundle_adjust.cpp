@@ -31,6 +31,7 @@ geometry::BiasAdjustmentOptions BundleAdjustOptions::solver_options() const {
   o.height_min = height_min, o.height_max = height_max;
   o.loss_px = loss_px, o.outlier_px = outlier_px, o.outlier_sigmas = outlier_sigmas;
   o.gauge = gauge, o.reference = reference, o.max_iterations = max_iterations;
+  o.memory_budget = memory_budget;  // the keypoints are freed before the solve: it gets the whole budget
   return o;
 }
 
@@ -367,9 +368,7 @@ BundleAdjustResult bundle_adjust(const std::vector<AdjustImage>& images, const B
   std::vector<RpcModel> rpcs;
   std::vector<std::string> names;
   for (const AdjustImage& image : images) rpcs.push_back(image.rpc), names.push_back(image.image.string() + " (image '" + image.id + "')");
-  geometry::BiasAdjustmentOptions solver = o.solver_options();
-  solver.memory_budget = o.memory_budget;
-  const geometry::BiasAdjustment a = geometry::adjust_rpc_biases(rpcs, std::move(tracks), solver, names);
+  const geometry::BiasAdjustment a = geometry::adjust_rpc_biases(rpcs, std::move(tracks), o.solver_options(), names);
   result.solve_seconds = step.seconds();
   result.before = a.before, result.after = a.after;
   result.tracks = a.tracks, result.observations = a.observations, result.outliers = a.outliers;

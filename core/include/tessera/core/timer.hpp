@@ -11,6 +11,7 @@
 #pragma once
 
 #include <chrono>
+#include <string>
 
 namespace tessera {
 
@@ -40,5 +41,9 @@ double current_rss_mib();
 // would otherwise run on top of it. Costs a walk of the heap: call it
 // between steps, not per tile.
 void release_freed_memory();
+
+// The current time in UTC as ISO 8601 to the second ("2026-12-18T13:20:05Z"),
+// for logs and manifests.
+std::string utc_timestamp();
 
 }  // namespace tessera

@@ -65,6 +65,7 @@ tessera_add_plugin(gdal
   adjust_commands.cpp
   aoi_arguments.cpp
   toa_commands.cpp
+  keypoints_commands.cpp
   chips_commands.cpp
   run_commands.cpp
   masks_commands.cpp

@@ -31,8 +31,8 @@ void register_adjust_commands(CLI::App& app) {
   add_height_options(*cmd, a->height_range, a->dem);
   cmd->add_option("--gauge", a->gauge, "reference (one image's bias held at 0) or zero-mean")->capture_default_str();
   cmd->add_option("--reference", a->reference, "Id of the reference image (default: the first)");
-  cmd->add_option("--window", a->options.window, "Side of the keypoint windows (px)")->capture_default_str();
-  cmd->add_option("--keypoints", a->options.sift.max_keypoints, "Keypoints per window, strongest kept")
+  cmd->add_option("--window", a->options.keypoints.window, "Side of the keypoint windows (px)")->capture_default_str();
+  cmd->add_option("--keypoints", a->options.keypoints.sift.max_keypoints, "Keypoints per window, strongest kept")
       ->capture_default_str();
   cmd->add_option("--prior-threshold", a->options.prior_threshold_px,
                   "Epipolar band around the RPCs' prediction (px; must cover the biases)")

@@ -132,6 +132,8 @@ void register_run_commands(CLI::App& app);
 void register_pairs_commands(CLI::App& app);
 // tessera adjust: bundle adjustment of RPC biases (adjust_commands.cpp)
 void register_adjust_commands(CLI::App& app);
+// tessera keypoints: an image's keypoint grid (keypoints_commands.cpp)
+void register_keypoints_commands(CLI::App& app);
 // tessera toa: top-of-atmosphere reflectance (toa_commands.cpp)
 void register_toa_commands(CLI::App& app);
 // tessera chips: AOI chips from full scenes (chips_commands.cpp)

@@ -53,6 +53,7 @@ void tessera_gdal_register_commands(CLI::App& app) {
   register_pairs_commands(app);
   register_adjust_commands(app);
   register_toa_commands(app);
+  register_keypoints_commands(app);
   register_chips_commands(app);
   register_run_commands(app);
   register_masks_commands(app);

@@ -50,7 +50,7 @@ struct PluginCommand {
 };
 
 // The top-level commands libtessera-gdal.so registers, as --help lists them.
-inline constexpr std::array<PluginCommand, 20> kGdalCommands{{
+inline constexpr std::array<PluginCommand, 21> kGdalCommands{{
     {"convert", "Convert a raster (GDAL formats, chips) to a chip or a GeoTIFF"},
     {"quicklook", "Write an 8-bit PNG preview of a raster band (+ a JSON legend)"},
     {"match", "Dense stereo matching of a rectified pair (float32 disparity, NaN invalid)"},
@@ -58,6 +58,7 @@ inline constexpr std::array<PluginCommand, 20> kGdalCommands{{
     {"pairs", "Select the stereo pairs of an AOI (viewing angles, time difference)"},
     {"adjust", "Bundle adjustment of the images' RPC biases from tie points (Ceres)"},
     {"toa", "Top-of-atmosphere reflectance of a WorldView-2/3 image (from its .IMD)"},
+    {"keypoints", "SIFT keypoints of an image window by window, for every pair it is in"},
     {"chips", "Cut AOI chips from full scenes (windowed reads, RPC moved to the chip)"},
     {"rectify", "Stereo-rectify a pair of images with RPCs (tile-to-chip)"},
     {"synth", "Write a synthetic AOI (images, RPCs, IMD, KML, LiDAR, truth, config)"},

@@ -4,7 +4,7 @@
 #    a ctest test, so a fixed finding stays fixed.
 #  * -DTESSERA_FUZZ=ON (clang): <target>_fuzz, a libFuzzer executable with
 #    ASan and UBSan (scripts/fuzz.sh builds and runs them).
-set(TESSERA_FUZZ_TARGETS imd rpc_metadata rpc_xml chip_header tile_store aoi_polygon pipeline_config)
+set(TESSERA_FUZZ_TARGETS imd rpc_metadata rpc_xml chip_header tile_store aoi_polygon pipeline_config keypoint_grid)
 set(fuzz_libs_imd tessera::stereo_prepare)
 set(fuzz_libs_rpc_metadata tessera::geometry)
 set(fuzz_libs_rpc_xml tessera::geometry)
@@ -12,6 +12,7 @@ set(fuzz_libs_chip_header tessera::core)
 set(fuzz_libs_tile_store tessera::core)
 set(fuzz_libs_aoi_polygon tessera::raster)
 set(fuzz_libs_pipeline_config tessera::stereo_pipeline)
+set(fuzz_libs_keypoint_grid tessera::geometry)
 
 add_custom_target(fuzz_targets)
 foreach(target ${TESSERA_FUZZ_TARGETS})

@@ -11,6 +11,7 @@ tessera_add_module(geometry SOURCES
   src/crs.cpp
   src/dsm_grid.cpp
   src/features.cpp
+  src/keypoint_grid.cpp
   src/fundamental.cpp
   src/local_frame.cpp
   src/raycast.cpp

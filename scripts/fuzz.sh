@@ -14,7 +14,7 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 seconds="${1:-60}"
 shift || true
 targets=("$@")
-[ "${#targets[@]}" -gt 0 ] || targets=(imd rpc_metadata rpc_xml chip_header tile_store aoi_polygon pipeline_config)
+[ "${#targets[@]}" -gt 0 ] || targets=(imd rpc_metadata rpc_xml chip_header tile_store aoi_polygon pipeline_config keypoint_grid)
 jobs="$(nproc 2>/dev/null || echo 2)"
 
 mkdir -p build-fuzz

@@ -75,6 +75,8 @@ las=good.las
 "$bin" rpc project plain_txt.tif < point.txt > /dev/null || fail "the _RPC.TXT sidecar does not load"
 "$bin" rpc project good.XML < point.txt > /dev/null || fail "the XML does not load"
 "$bin" lidar good.las --out good_las.tif --gsd 1 > /dev/null || fail "the LAS file does not load"
+"$bin" keypoints "$img" --out good.kp > /dev/null || fail "the keypoint file is not written"
+"$bin" keypoints good.kp --info > /dev/null || fail "the keypoint file does not load"
 
 # --- the ways a file goes bad ----------------------------------------------
 # spoil KIND GOOD BAD: BAD made from GOOD (BAD keeps its name: the reader sees
@@ -172,6 +174,7 @@ kml|empty text truncated corrupt|$kml|a.kml|chips $img --aoi {} --out out_kml --
 geojson|empty text truncated|empty.geojson|a.geojson|chips $img --aoi {} --out out_geojson --height-range $hmin $hmax
 config|empty text truncated wrong-type|aoi/aoi.json|c.json|run {} --out out_config
 las|empty text truncated header@96|$las|p.las|lidar {} --out out_las.tif --gsd 1
+kp|empty text truncated wrong-type corrupt header@8|good.kp|k.kp|keypoints {} --info
 EOF
 
 # --- nonsense options --------------------------------------------------------
@@ -198,6 +201,10 @@ size = 0|synth --out o --size 0
 images = 1|synth --out o --size 96 --images 1
 centre_lon_deg = 1000|synth --out o --size 96 --lon 1000
 --gsd|lidar $las --out o.tif --gsd 0
+--window|keypoints $img --out o.kp --window 10
+--margin|keypoints $img --out o.kp --margin -1
+--max-keypoints|keypoints $img --out o.kp --max-keypoints 0
+--info|keypoints $img
 --gsd|lidar $las --out o.tif --gsd -2
 no stage 'nosuch'|run aoi/aoi.json --out o --to nosuch
 --from|run aoi/aoi.json --out o --from eval --to chips

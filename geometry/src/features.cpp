@@ -116,14 +116,22 @@ std::int64_t sift_detect_bytes(i64 width, i64 height, const SiftOptions& options
   return static_cast<std::int64_t>(pixels * (pyramid + doubling + ours + raw_keypoints) + kept);
 }
 
+namespace {
+// A detected set of max_keypoints: descriptors and positions.
+std::int64_t kept_set_bytes(const SiftMatchOptions& options) { return std::int64_t{options.sift.max_keypoints} * (128 + 64); }
+}  // namespace
+
+std::int64_t keypoint_match_bytes(const SiftMatchOptions& options) {
+  // Both sets, a nearest-pair record per keypoint each way and the candidate matches.
+  const std::int64_t matching = std::int64_t{options.sift.max_keypoints} * (2 * 32 + sizeof(Match));
+  return 2 * kept_set_bytes(options) + matching;
+}
+
 std::int64_t sift_match_bytes(const Rect& window1, const Rect& window2, const SiftMatchOptions& options) {
   const std::int64_t one = sift_detect_bytes(window1.width, window1.height, options.sift);
   const std::int64_t two = sift_detect_bytes(window2.width, window2.height, options.sift);
-  // The first set is kept while the second is detected; matching keeps a
-  // nearest-pair record per keypoint each way and the candidate matches.
-  const std::int64_t kept = std::int64_t{options.sift.max_keypoints} * (128 + 64);
-  const std::int64_t matching = std::int64_t{options.sift.max_keypoints} * (2 * 32 + sizeof(Match));
-  return std::max({one, two + kept, 2 * kept + matching});
+  // The first set is kept while the second is detected, then the matching.
+  return std::max({one, two + kept_set_bytes(options), keypoint_match_bytes(options)});
 }
 
 namespace {
@@ -274,17 +282,24 @@ std::vector<KeypointMatch> match_keypoints(const KeypointSet& k1, const Keypoint
 SiftMatchSummary match_sift(View<const float> window1, View<const float> window2, const SiftMatchOptions& options) {
   options.validate();
   const Stopwatch total;
-  Stopwatch step;
   const KeypointSet k1 = detect_sift(window1, options.sift), k2 = detect_sift(window2, options.sift);
+  const double detect_seconds = total.seconds();
+  SiftMatchSummary s = match_keypoint_sets(k1, k2, options);
+  s.detect_seconds = detect_seconds;
+  s.seconds = total.seconds();
+  return s;
+}
+
+SiftMatchSummary match_keypoint_sets(const KeypointSet& k1, const KeypointSet& k2, const SiftMatchOptions& options) {
+  options.validate();
+  const Stopwatch total;
   SiftMatchSummary s;
-  s.detect_seconds = step.seconds();
-  step.restart();
   s.keypoints1 = static_cast<i64>(k1.keypoints.size());
   s.keypoints2 = static_cast<i64>(k2.keypoints.size());
   std::vector<Match> candidates;
   for (const KeypointMatch& m : match_keypoints(k1, k2, options))
     candidates.push_back({k1.keypoints[static_cast<std::size_t>(m.i1)].p, k2.keypoints[static_cast<std::size_t>(m.i2)].p});
-  s.match_seconds = step.seconds();
+  s.match_seconds = total.seconds();
   s.ratio_matches = static_cast<i64>(candidates.size());
   if (options.prior_F) {
     std::vector<Match> kept;

@@ -5,6 +5,7 @@ tessera_add_test(geometry_tests
     disparity_range_test.cpp
     crs_test.cpp
     features_test.cpp
+    keypoint_grid_test.cpp
     fundamental_test.cpp
     local_frame_test.cpp
     raycast_test.cpp

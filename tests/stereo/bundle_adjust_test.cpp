@@ -206,7 +206,7 @@ TEST(BundleAdjust, RealPleiadesPairRowErrorBelowAFifthOfAPixel) {
   BundleAdjustOptions o;
   o.height_min = 2100;
   o.height_max = 2500;
-  o.window = 512;
+  o.keypoints.window = 512;
   o.threads = 2;
   const BundleAdjustResult r = bundle_adjust(images, o);
   std::cout << r.brief() << "\n";

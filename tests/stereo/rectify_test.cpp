@@ -237,6 +237,31 @@ TEST(Rectify, UntexturedTilesFallBackToTheRpcsAndAreFlagged) {
   EXPECT_LT(s.evaluation.p95_dy, 0.3);
 }
 
+// Keypoints detected once per image (keypoint_grid.hpp), as `tessera run`
+// shares them between pairs, rectify as well as SIFT detected per tile, and
+// every tile's matches come from them.
+TEST(Rectify, SharedKeypointGridsRectifyAsWellAsPerTileDetection) {
+  const SyntheticPair& pair = synthetic_pair();
+  geometry::KeypointGridOptions ko;
+  ko.sift.max_keypoints = 1500;
+  const geometry::KeypointGrid ref_kp = geometry::detect_keypoint_grid(*pair.ref.pixels, ko);
+  const geometry::KeypointGrid sec_kp = geometry::detect_keypoint_grid(*pair.sec.pixels, ko);
+  const StereoImage ref{pair.ref.pixels.get(), pair.ref.rpc, "synthetic ref", &ref_kp};
+  const StereoImage sec{pair.sec.pixels.get(), pair.sec.rpc, "synthetic sec", &sec_kp};
+  testing::TempDir dir("rectify-shared");
+  const RectifySummary s = rectify_pair(ref, sec, synthetic_options(300), dir.path());
+  std::cout << "shared keypoints: " << s.brief() << "\n";
+  EXPECT_EQ(s.plan.fallback_tiles, 0);
+  for (const TileRectification& t : s.plan.tiles) EXPECT_GE(t.matches, 20) << "tile " << t.id;
+  // The tolerances of the per-tile detection (SyntheticPushbroomPair...).
+  EXPECT_GT(s.evaluation.points, 3000);
+  EXPECT_LT(s.evaluation.mean_dy, 0.1);
+  EXPECT_LT(s.evaluation.p95_dy, 0.3);
+  EXPECT_GT(s.evaluation.refined_matches, 100);
+  EXPECT_LT(s.evaluation.refined_mean_dy, 0.1);
+  EXPECT_LT(s.evaluation.max_seam_jump_px, 0.05);
+}
+
 TEST(Rectify, NearlyIndependentOfTheTileSize) {
   const SyntheticPair& pair = synthetic_pair();
   const StereoImage ref{pair.ref.pixels.get(), pair.ref.rpc, "synthetic ref"};

@@ -37,8 +37,8 @@ using pipeline_detail::FileRecord;
 using pipeline_detail::StageManifest;
 
 const std::vector<std::string>& pipeline_stages() {
-  static const std::vector<std::string> all = {"chips", "toa",   "adjust", "pairs", "rectify", "match", "dsm",
-                                               "fuse",  "align", "truth",  "export", "eval",  "report"};
+  static const std::vector<std::string> all = {"chips", "toa",   "keypoints", "adjust", "pairs", "rectify", "match",
+                                               "dsm",   "fuse",  "align",     "truth",  "export", "eval",  "report"};
   return all;
 }
 
@@ -101,6 +101,8 @@ class Runner {
       for (std::size_t i = 0; i < images_.size(); ++i) stage_toa(images_[i], int(i), int(images_.size()));
     if (config_.toa.enabled)
       for (AoiImage& image : images_) image.image = toa_path(image);
+    if (enabled("keypoints"))
+      for (std::size_t i = 0; i < images_.size(); ++i) stage_keypoints(images_[i], int(i), int(images_.size()));
     if (enabled("adjust") && config_.adjust.enabled) stage_adjust();
     if (enabled("pairs")) stage_pairs();
     const std::vector<PairJob> pairs = read_pairs();
@@ -357,6 +359,31 @@ class Runner {
     run_stage(std::move(c));
   }
 
+  fs::path keypoints_path(const AoiImage& image) const { return out_ / "keypoints" / (image.id + ".kp"); }
+
+  // Every image's keypoints, once for all the pairs it is in.
+  void stage_keypoints(const AoiImage& image, int index, int count) {
+    StageCall c;
+    c.stage = "keypoints", c.item = image.id, c.index = index, c.count = count;
+    c.options = {{"keypoints", config_.stage_options("keypoints")}, {"image", image.image.string()}};
+    c.inputs = {image.image};
+    c.owned = {keypoints_path(image)};
+    c.body = [this, image, index, count] {
+      fs::create_directories(keypoints_path(image).parent_path());
+      const geometry::KeypointGrid g = geometry::detect_keypoint_grid(
+          *raster::GdalSource::open(image.image), config_.keypoints, stream("keypoints", image.id, index, count));
+      write_keypoint_grid(g, keypoints_path(image));
+      return json{{"windows", g.windows.size()}, {"keypoints", g.set.keypoints.size()}, {"window_px", g.options.window}};
+    };
+    run_stage(std::move(c));
+  }
+  // An image's keypoint file, which must exist (the keypoints stage writes it).
+  fs::path keypoints_of(const AoiImage& image) const {
+    const fs::path f = keypoints_path(image);
+    if (!fs::exists(f)) fail_input(f.string(), " does not exist: run the keypoints stage (without --from)");
+    return f;
+  }
+
   fs::path adjust_json() const { return out_ / "adjust" / "rpcs.json"; }
   // The files the corrected RPCs come from (none when the adjustment is off).
   std::vector<fs::path> rpc_inputs() const {
@@ -383,14 +410,14 @@ class Runner {
     for (const AoiImage& image : images_) {
       c.options["images"].push_back({{"id", image.id}, {"image", image.image.string()}});
       c.inputs.push_back(image.image);
+      c.inputs.push_back(keypoints_path(image));
     }
     for (const fs::path& d : dem_inputs()) c.inputs.push_back(d);
     c.owned = {out_ / "adjust"};
     c.body = [this] {
       BundleAdjustOptions o;
       std::tie(o.height_min, o.height_max) = height_range();
-      o.window = config_.adjust.window;
-      o.sift.max_keypoints = config_.adjust.max_keypoints;
+      o.keypoints = config_.keypoints;
       o.gauge = geometry::parse_bias_gauge(config_.adjust.gauge);
       o.outlier_px = config_.adjust.outlier_px;
       o.prior_threshold_px = config_.adjust.prior_threshold_px;
@@ -399,7 +426,7 @@ class Runner {
       std::vector<AdjustImage> images;
       for (const AoiImage& image : images_) {
         if (image.id == config_.adjust.reference) o.reference = int(images.size());
-        images.push_back({image.id, image.image, geometry::read_rpc(image.image)});
+        images.push_back({image.id, image.image, geometry::read_rpc(image.image), keypoints_of(image)});
       }
       const BundleAdjustResult r = bundle_adjust(images, o);
       write_adjustment(out_ / "adjust", images, o, r);
@@ -492,7 +519,7 @@ class Runner {
     c.stage = "rectify", c.item = p.id, c.index = index, c.count = count;
     c.options = {{"rectify", config_.stage_options("rectify")}, {"heights", heights_options()},
                  {"reference", p.reference->image.string()}, {"secondary", p.secondary->image.string()}};
-    c.inputs = {p.reference->image, p.secondary->image};
+    c.inputs = {p.reference->image, p.secondary->image, keypoints_path(*p.reference), keypoints_path(*p.secondary)};
     for (const fs::path& d : dem_inputs()) c.inputs.push_back(d);
     for (const fs::path& f : rpc_inputs()) c.inputs.push_back(f);
     c.owned = {p.dir / "rect"};
@@ -512,8 +539,19 @@ class Runner {
       o.stream = stream("rectify", p.id, index, count);
       auto ref_pixels = raster::GdalSource::open(p.reference->image);
       auto sec_pixels = raster::GdalSource::open(p.secondary->image);
-      const StereoImage ref{ref_pixels.get(), rpc_of(*p.reference), p.reference->image.string()};
-      const StereoImage sec{sec_pixels.get(), rpc_of(*p.secondary), p.secondary->image.string()};
+      // Both images' keypoints are held through the rectification: what
+      // they take is not the stream's.
+      const geometry::KeypointGrid ref_keypoints = geometry::read_keypoint_grid(keypoints_of(*p.reference));
+      const geometry::KeypointGrid sec_keypoints = geometry::read_keypoint_grid(keypoints_of(*p.secondary));
+      check_keypoints_fit(ref_keypoints, *ref_pixels, keypoints_path(*p.reference), p.reference->image);
+      check_keypoints_fit(sec_keypoints, *sec_pixels, keypoints_path(*p.secondary), p.secondary->image);
+      const std::int64_t held = ref_keypoints.bytes() + sec_keypoints.bytes();
+      if (held > o.stream.memory_budget / 2)
+        fail_input("rectify ", p.id, ": the two images' keypoints take ", held >> 20, " MiB, more than half of --memory (",
+                   o.stream.memory_budget >> 20, " MiB): give more memory or fewer keypoints.max_keypoints");
+      o.stream.memory_budget -= held;
+      const StereoImage ref{ref_pixels.get(), rpc_of(*p.reference), p.reference->image.string(), &ref_keypoints};
+      const StereoImage sec{sec_pixels.get(), rpc_of(*p.secondary), p.secondary->image.string(), &sec_keypoints};
       const RectifySummary s = rectify_pair(ref, sec, o, p.dir / "rect");
       const RectificationEvaluation& ev = s.evaluation;
       return json{{"width", s.plan.width},
@@ -523,6 +561,14 @@ class Runner {
                    {{"points", ev.points}, {"mean", ev.mean_dy}, {"median", ev.median_dy}, {"max", ev.max_dy}}}};
     };
     run_stage(std::move(c));
+  }
+
+  // A keypoint file must be of the image it is used with.
+  static void check_keypoints_fit(const geometry::KeypointGrid& k, const RasterSource& image, const fs::path& file,
+                                  const fs::path& image_path) {
+    if (k.width != image.info().width || k.height != image.info().height)
+      fail_input(file.string(), ": keypoints of a ", k.width, " x ", k.height, " image, but ", image_path.string(), " is ",
+                 image.info().width, " x ", image.info().height, " (rerun the keypoints stage)");
   }
 
   void stage_match(const PairJob& p, int index, int count) {
@@ -728,7 +774,7 @@ class Runner {
           (stage == "chips" && config_.scenes.empty()) || (stage == "toa" && !config_.toa.enabled))
         continue;
       const bool per_pair = stage == "rectify" || stage == "match" || stage == "dsm" || stage == "truth";
-      if (stage == "toa")
+      if (stage == "toa" || stage == "keypoints")
         for (const AoiImage& image : images_) manifests.push_back(manifest_path(stage, image.id));
       else if (per_pair)
         for (const PairJob& p : pairs) manifests.push_back(manifest_path(stage, p.id));
@@ -757,7 +803,7 @@ class Runner {
         peak = std::max(peak, m->peak_rss_mib);
         if (at == std::string::npos)
           s["summary"] = m->summary;
-        else if (stage == "toa")
+        else if (stage == "toa" || stage == "keypoints")
           s["per_image"][m->stage.substr(at + 1)] = m->summary;
         else
           per_pair[m->stage.substr(at + 1)][stage] = m->summary;

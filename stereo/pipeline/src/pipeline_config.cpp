@@ -209,17 +209,23 @@ PipelineConfig parse_pipeline_config(const json& j, const fs::path& base_dir, co
     r.finish();
   }
   {
+    ObjectReader r = top.child("keypoints");
+    r.integer("window", c.keypoints.window);
+    r.integer("margin", c.keypoints.margin);
+    r.integer("max_keypoints", c.keypoints.sift.max_keypoints);
+    require(c.keypoints.window >= 64, r, "window", "must be >= 64 px");
+    require(c.keypoints.margin >= 0, r, "margin", "must be >= 0 px");
+    require(c.keypoints.sift.max_keypoints >= 1, r, "max_keypoints", "must be >= 1");
+    r.finish();
+  }
+  {
     ObjectReader r = top.child("adjust");
     r.boolean("enabled", c.adjust.enabled);
-    r.integer("window", c.adjust.window);
-    r.integer("max_keypoints", c.adjust.max_keypoints);
     r.text("gauge", c.adjust.gauge);
     r.text("reference", c.adjust.reference);
     r.number("outlier_px", c.adjust.outlier_px);
     r.number("prior_threshold_px", c.adjust.prior_threshold_px);
     r.check("gauge", [&] { geometry::parse_bias_gauge(c.adjust.gauge); });
-    require(c.adjust.window >= 64, r, "window", "must be >= 64 px");
-    require(c.adjust.max_keypoints >= 1, r, "max_keypoints", "must be >= 1");
     require(c.adjust.outlier_px > 0, r, "outlier_px", "must be > 0");
     require(c.adjust.prior_threshold_px > 0, r, "prior_threshold_px", "must be > 0");
     if (!c.adjust.reference.empty()) {
@@ -378,9 +384,10 @@ json PipelineConfig::to_json() const {
   const PairSelectionOptions& s = pairs.selection;
   j["chips"] = {{"margin_px", chips.margin_px}, {"partial", chips.partial}};
   j["toa"] = {{"enabled", toa.enabled}};
+  j["keypoints"] = {{"window", keypoints.window},
+                    {"margin", keypoints.margin},
+                    {"max_keypoints", keypoints.sift.max_keypoints}};
   j["adjust"] = {{"enabled", adjust.enabled},
-                 {"window", adjust.window},
-                 {"max_keypoints", adjust.max_keypoints},
                  {"gauge", adjust.gauge},
                  {"reference", adjust.reference},
                  {"outlier_px", adjust.outlier_px},

@@ -15,6 +15,7 @@
 #include "tessera/core/image.hpp"
 #include "tessera/core/timer.hpp"
 #include "tessera/geometry/affine.hpp"
+#include "tessera/geometry/keypoint_grid.hpp"
 #include "tessera/geometry/local_frame.hpp"
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/stereo/rectified_pair.hpp"
@@ -39,8 +40,7 @@ void BundleAdjustOptions::validate(std::size_t images) const {
   const char* what = "bundle adjustment option ";
   if (!(std::isfinite(height_min) && std::isfinite(height_max) && height_min < height_max))
     fail_input(what, "height range [", height_min, ", ", height_max, "]: needs min < max (metres above the ellipsoid)");
-  if (window < 64) fail_input(what, "window = ", window, ": must be >= 64 px");
-  sift.validate();
+  keypoints.validate();
   if (!(ratio > 0 && ratio <= 1)) fail_input(what, "ratio = ", ratio, ": must lie in (0, 1]");
   if (!(prior_threshold_px > 0 && std::isfinite(prior_threshold_px)))
     fail_input(what, "prior_threshold_px = ", prior_threshold_px, ": must be > 0");
@@ -54,9 +54,10 @@ void BundleAdjustOptions::validate(std::size_t images) const {
 
 nlohmann::json BundleAdjustOptions::to_json() const {
   return {{"height_range_m", {height_min, height_max}},
-          {"window_px", window},
-          {"max_keypoints_per_window", sift.max_keypoints},
-          {"contrast_threshold", sift.contrast_threshold},
+          {"window_px", keypoints.window},
+          {"margin_px", keypoints.margin},
+          {"max_keypoints_per_window", keypoints.sift.max_keypoints},
+          {"contrast_threshold", keypoints.sift.contrast_threshold},
           {"ratio", ratio},
           {"prior_threshold_px", prior_threshold_px},
           {"ransac_threshold_px", ransac_threshold_px},
@@ -121,61 +122,12 @@ nlohmann::json BundleAdjustResult::to_json() const {
 
 namespace {
 
-// One image's keypoints, window by window: window k's are
-// [first[k], first[k + 1]) of the set.
-struct ImageKeypoints {
-  KeypointSet set;
-  std::vector<Rect> windows;
-  std::vector<std::size_t> first;
-};
-
-std::vector<Rect> windows_of(const Rect& extent, i64 side) {
-  std::vector<Rect> out;
-  for (i64 y = 0; y < extent.height; y += side)
-    for (i64 x = 0; x < extent.width; x += side) out.push_back(Rect{x, y, side, side}.intersect(extent));
-  return out;
-}
-
-KeypointSet subset(const KeypointSet& k, std::size_t begin, std::size_t end) {
-  KeypointSet out;
-  out.keypoints.assign(k.keypoints.begin() + static_cast<std::ptrdiff_t>(begin), k.keypoints.begin() + static_cast<std::ptrdiff_t>(end));
-  out.descriptors.assign(k.descriptors.begin() + static_cast<std::ptrdiff_t>(128 * begin),
-                         k.descriptors.begin() + static_cast<std::ptrdiff_t>(128 * end));
-  return out;
-}
-
-// Every image's keypoints are held until the tracks are made: a keypoint's
-// descriptor (128 bytes) and position.
-constexpr std::int64_t kKeypointBytes = 128 + sizeof(geometry::Keypoint);
+// Every image's keypoints are held until the tracks are made.
+using geometry::kGridKeypointBytes;
+using ImageKeypoints = geometry::KeypointGrid;
 // Windows matched per batch before their tie points join the tracks: enough
 // to keep every thread busy, few enough that the batch's tie points are small.
 constexpr std::size_t kJobsPerBatch = 1024;
-
-ImageKeypoints detect_keypoints(const AdjustImage& image, const geometry::SiftOptions& sift, i64 window,
-                                tbb::task_arena& arena) {
-  const auto source = raster::GdalSource::open(image.image);
-  ImageKeypoints k;
-  k.windows = windows_of(source->info().extent(), window);
-  std::vector<KeypointSet> per(k.windows.size());
-  arena.execute([&] {
-    tbb::parallel_for(std::size_t{0}, k.windows.size(), [&](std::size_t w) {
-      Image<float> pixels(k.windows[w]);
-      source->read_as(0, k.windows[w], AnyView::of(pixels.view()));
-      try {
-        per[w] = geometry::detect_sift(pixels.cview(), sift);
-      } catch (const InputError&) {
-        // A window without valid pixels has no keypoints.
-      }
-    });
-  });
-  for (const KeypointSet& s : per) {
-    k.first.push_back(k.set.keypoints.size());
-    k.set.keypoints.insert(k.set.keypoints.end(), s.keypoints.begin(), s.keypoints.end());
-    k.set.descriptors.insert(k.set.descriptors.end(), s.descriptors.begin(), s.descriptors.end());
-  }
-  k.first.push_back(k.set.keypoints.size());
-  return k;
-}
 
 // A tie point: keypoint ka of image a and kb of image b (indices into their sets).
 struct Tie {
@@ -223,7 +175,7 @@ std::vector<Tie> window_ties(int a, int b, std::size_t w, const std::vector<Adju
     const std::uint8_t* d = B.set.descriptors.data() + 128 * static_cast<std::size_t>(k);
     kb.descriptors.insert(kb.descriptors.end(), d, d + 128);
   }
-  const KeypointSet ka = subset(A.set, a0, a1);
+  const KeypointSet ka = A.window_keypoints(w);
   // The epipolar prior: both RPCs' affine approximations at the window's centre.
   const geometry::Localization c =
       geometry::localize(ra, double(win.x) + 0.5 * double(win.width - 1), double(win.y) + 0.5 * double(win.height - 1), hm);
@@ -277,23 +229,36 @@ BundleAdjustResult bundle_adjust(const std::vector<AdjustImage>& images, const B
   BundleAdjustResult result;
   result.gauge = o.gauge == AdjustGauge::Reference ? "reference image " + images[static_cast<std::size_t>(o.reference)].id
                                                     : std::string("zero-mean biases");
-  // 1. Keypoints, one image at a time, as many windows at once as the budget holds.
-  // Half the budget holds the keypoints of every image (fewer per window on
-  // large AOIs), the other half the windows being detected.
+  // 1. Keypoints, one image at a time (or read from the images' keypoint
+  // files). Half the budget holds the keypoints of every image (fewer per
+  // window on large AOIs), the other half the windows being detected.
   std::int64_t windows = 0;
-  for (const AdjustImage& image : images)
-    windows += static_cast<std::int64_t>(windows_of(raster::GdalSource::open(image.image)->info().extent(), o.window).size());
-  geometry::SiftOptions sift = o.sift;
-  sift.max_keypoints = static_cast<int>(std::clamp<std::int64_t>(o.memory_budget / 2 / (windows * kKeypointBytes), 1, o.sift.max_keypoints));
-  result.keypoints_per_window = sift.max_keypoints;
-  const std::int64_t window_bytes = geometry::sift_detect_bytes(o.window, o.window, sift);
-  const int threads = o.threads > 0 ? o.threads : tbb::this_task_arena::max_concurrency();
-  const int concurrency =
-      static_cast<int>(std::clamp<std::int64_t>(o.memory_budget / 2 / std::max<std::int64_t>(1, window_bytes), 1, threads));
-  tbb::task_arena arena(concurrency);
+  for (const AdjustImage& image : images) {
+    const RasterInfo info = raster::GdalSource::open(image.image)->info();
+    const i64 side = o.keypoints.window;
+    windows += ((info.width + side - 1) / side) * ((info.height + side - 1) / side);
+  }
+  geometry::KeypointGridOptions detect = o.keypoints;
+  detect.sift.max_keypoints = static_cast<int>(
+      std::clamp<std::int64_t>(o.memory_budget / 2 / (windows * kGridKeypointBytes), 1, o.keypoints.sift.max_keypoints));
+  result.keypoints_per_window = detect.sift.max_keypoints;
+  StreamOptions stream;
+  stream.threads = o.threads;
+  stream.memory_budget = o.memory_budget / 2;
   Stopwatch step;
   std::vector<ImageKeypoints> kps;
-  for (const AdjustImage& image : images) kps.push_back(detect_keypoints(image, sift, o.window, arena));
+  for (const AdjustImage& image : images) {
+    if (image.keypoints.empty()) {
+      kps.push_back(geometry::detect_keypoint_grid(*raster::GdalSource::open(image.image), detect, stream));
+      continue;
+    }
+    kps.push_back(geometry::read_keypoint_grid(image.keypoints, detect.sift.max_keypoints));
+    const ImageKeypoints& k = kps.back();
+    const RasterInfo info = raster::GdalSource::open(image.image)->info();
+    if (k.width != info.width || k.height != info.height)
+      fail_input(image.keypoints.string(), ": keypoints of a ", k.width, " x ", k.height, " image, but ",
+                 image.image.string(), " is ", info.width, " x ", info.height);
+  }
   result.detect_seconds = step.seconds();
 
   // 2. Tie points of every pair, window by window of its first image, joined
@@ -314,6 +279,7 @@ BundleAdjustResult bundle_adjust(const std::vector<AdjustImage>& images, const B
   UnionFind uf(static_cast<std::size_t>(offset[n]));
   std::vector<bool> tied(static_cast<std::size_t>(offset[n]), false);
   std::map<std::pair<int, int>, i64> ties_per_pair;
+  const int threads = o.threads > 0 ? o.threads : tbb::this_task_arena::max_concurrency();
   tbb::task_arena match_arena(threads);
   std::vector<std::vector<Tie>> found(std::min<std::size_t>(jobs.size(), kJobsPerBatch));
   for (std::size_t first = 0; first < jobs.size(); first += kJobsPerBatch) {

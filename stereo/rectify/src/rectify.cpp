@@ -308,6 +308,12 @@ struct TileGeometry {
   std::string problem;  // why the tile's own geometry is unusable
 };
 
+// A tile's plan: the window of the secondary it is matched with (read
+// only when keypoints are detected per tile).
+struct RectTilePlan : TilePlan {
+  Rect secondary_window;
+};
+
 struct TileGeometries {
   std::vector<TileGeometry> tiles;  // in tile order
   void operator+=(const TileGeometries& o) { tiles.insert(tiles.end(), o.tiles.begin(), o.tiles.end()); }
@@ -345,7 +351,11 @@ std::vector<TileGeometry> tile_geometries(const StereoImage& ref, const StereoIm
   const Rect sec_extent = sec.pixels->info().extent();
   const TileHeights scene{options.height_min, options.height_max};
   auto heights_of = [dem_heights, scene](const Tile& t) { return dem_heights ? dem_heights->over(t.read) : scene; };
-  const Kernel<TileGeometries> kernel{
+  // With both images' keypoint grids the tile matches keypoints already
+  // detected (no pixels of the secondary are read); without, it detects
+  // them in the reference tile and the secondary window.
+  const bool shared = ref.keypoints != nullptr && sec.keypoints != nullptr;
+  const Kernel<TileGeometries, NoState, RectTilePlan> kernel{
       // Smaller tiles rectify as well (a finer piecewise approximation),
       // so the engine may shrink them to fit the budget, down to twice the
       // overlap.
@@ -355,7 +365,7 @@ std::vector<TileGeometry> tile_geometries(const StereoImage& ref, const StereoIm
                           {.name = "secondary", .edge = EdgePolicy::Nodata, .window = Window::Planned}},
                .min_tile = std::max<i64>(64, 2 * options.overlap)},
       .plan =
-          [&ref, &sec, options, heights_of, sec_extent](const PlanContext& p) {
+          [&ref, &sec, options, heights_of, sec_extent, shared](const PlanContext& p) {
             // Where the tile is searched for in the secondary: its read rect
             // through the RPCs at both ends of its heights, plus the prior's margin.
             std::vector<Vector2d> pts;
@@ -367,16 +377,21 @@ std::vector<TileGeometry> tile_geometries(const StereoImage& ref, const StereoIm
               }
             const Rect w = bounding_rect(pts, options.sift_prior_px + 8).intersect(sec_extent);
             const Rect padded = p.tile.core.expanded(options.overlap);
-            return TilePlan{.windows = {Rect{}, w},
-                            .tile_bytes = w.empty() ? 0 : geometry::sift_match_bytes(padded, w, options.sift)};
+            RectTilePlan plan;
+            plan.secondary_window = w;
+            plan.windows = {Rect{}, shared ? Rect{} : w};
+            plan.tile_bytes = w.empty()  ? 0
+                              : shared ? geometry::keypoint_match_bytes(options.sift)
+                                       : geometry::sift_match_bytes(padded, w, options.sift);
+            return plan;
           },
       .run =
-          [&ref, &sec, options, heights_of, h_mid](const auto& ctx, const TileInputs& in, const TileOutputs&) {
+          [&ref, &sec, options, heights_of, h_mid, shared](const auto& ctx, const TileInputs& in, const TileOutputs&) {
             const Tile& t = ctx.tile;
             TileGeometry g;
             g.tile = t;
             g.heights = heights_of(t);
-            g.secondary_window = ctx.plan.windows[1];
+            g.secondary_window = ctx.plan.secondary_window;
             const double h_tile = g.heights.mid();
             g.centre = Vector2d(0.5 * double(t.core.x + t.core.right() - 1), 0.5 * double(t.core.y + t.core.bottom() - 1));
             double lon, lat;
@@ -406,7 +421,10 @@ std::vector<TileGeometry> tile_geometries(const StereoImage& ref, const StereoIm
             geometry::SiftMatchOptions so = options.sift;
             so.prior_F = F;
             so.prior_threshold_px = options.sift_prior_px;
-            const auto m = geometry::match_sift(in.get<float>(0), in.get<float>(1), so);
+            const int cap = options.sift.sift.max_keypoints;
+            const auto m = shared ? geometry::match_keypoint_sets(ref.keypoints->inside(t.read, cap),
+                                                                  sec.keypoints->inside(g.secondary_window, cap), so)
+                                  : geometry::match_sift(in.get<float>(0), in.get<float>(1), so);
             keep_explained_matches(ref, sec, m.matches, g.heights, options.sift_prior_px, g);
             return TileGeometries{{std::move(g)}};
           }};

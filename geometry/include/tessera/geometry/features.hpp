@@ -128,8 +128,13 @@ std::vector<KeypointMatch> match_keypoints(const KeypointSet& k1, const Keypoint
 
 SiftMatchSummary match_sift(View<const float> window1, View<const float> window2,
                             const SiftMatchOptions& options = {});
+// Steps 3 and 4 of match_sift on keypoints already detected (keypoint_grid.hpp):
+// the ratio test, the prior filter and RANSAC; detect_seconds is 0.
+SiftMatchSummary match_keypoint_sets(const KeypointSet& k1, const KeypointSet& k2, const SiftMatchOptions& options);
 // The same for match_sift on two windows: one detection at a time, then
 // both kept sets and the matching.
 std::int64_t sift_match_bytes(const Rect& window1, const Rect& window2, const SiftMatchOptions& options = {});
+// The same for match_keypoint_sets on two sets of at most max_keypoints.
+std::int64_t keypoint_match_bytes(const SiftMatchOptions& options = {});
 
 }  // namespace tessera::geometry

@@ -17,8 +17,9 @@
 //     "chips":        {"margin_px", "partial"},  (with scenes)
 //     "toa":          {"enabled"},               top-of-atmosphere reflectance of every image
 //                                                (its .IMD) before the later stages; off by default
-//     "adjust":       {"enabled", "window", "max_keypoints", "gauge", "reference", "outlier_px",
-//                      "prior_threshold_px"},
+//     "keypoints":    {"window", "margin", "max_keypoints"}, every image's SIFT keypoints, detected
+//                                                once and used by adjust and rectify
+//     "adjust":       {"enabled", "gauge", "reference", "outlier_px", "prior_threshold_px"},
 //     "pairs":        {"off_nadir_max_deg", "intersection_min_deg", "intersection_max_deg",
 //                      "max_time_difference_days", "max_pairs_per_image", "max_pairs"},
 //     "rectify":      {"tile", "overlap", "interpolation", "min_matches", "dem_margin_m"},
@@ -91,10 +92,11 @@ struct PipelineConfig {
   } toa;
   // The bundle adjustment of the RPC biases (bundle_adjust.hpp); when
   // enabled, every later stage uses the corrected RPCs.
+  // Every image's keypoint grid (geometry/keypoint_grid.hpp), shared by
+  // the adjustment's tie points and the rectification's tile matches.
+  geometry::KeypointGridOptions keypoints;
   struct Adjust {
     bool enabled = true;
-    i64 window = BundleAdjustOptions{}.window;
-    int max_keypoints = BundleAdjustOptions{}.sift.max_keypoints;
     std::string gauge = "reference";
     std::string reference;  // image id; empty: the first image
     double outlier_px = BundleAdjustOptions{}.outlier_px;

@@ -4,9 +4,9 @@
 // RPCs, RPC(X) + (dx, dy), agree with each other to a fraction of a pixel.
 //
 // Method:
-//  1. Keypoints: each image is cut into square windows of `window` pixels,
-//     read one at a time, and SIFT keypoints with descriptors are detected
-//     in each (geometry/features.hpp), once per image for every pair it is in.
+//  1. Keypoints: each image's keypoint grid (geometry/keypoint_grid.hpp:
+//     square windows, SIFT keypoints with descriptors in each), once per
+//     image for every pair it is in, detected here or read from its file.
 //     Every image's keypoints are held until the tracks are made: at most
 //     half the memory budget, so a large AOI keeps fewer (the strongest) per
 //     window (result.keypoints_per_window).
@@ -46,6 +46,7 @@
 #include "tessera/core/rect.hpp"
 #include "tessera/geometry/bias_adjustment.hpp"
 #include "tessera/geometry/features.hpp"
+#include "tessera/geometry/keypoint_grid.hpp"
 #include "tessera/geometry/rpc.hpp"
 
 namespace tessera::stereo {
@@ -54,6 +55,9 @@ struct AdjustImage {
   std::string id;
   std::filesystem::path image;  // band 0 is read
   geometry::RpcModel rpc;
+  // The image's keypoint file (keypoint_grid.hpp, detected once for the
+  // AOI); empty: its keypoints are detected here with options.keypoints.
+  std::filesystem::path keypoints;
 };
 
 using AdjustGauge = geometry::BiasGauge;
@@ -61,8 +65,7 @@ using geometry::ResidualStats;
 
 struct BundleAdjustOptions {
   double height_min = 0, height_max = 0;  // the AOI's heights above the ellipsoid (required, min < max)
-  i64 window = 500;                       // side of the keypoint windows (>= 64 px)
-  geometry::SiftOptions sift{.max_keypoints = 2000};
+  geometry::KeypointGridOptions keypoints;  // the windows and SIFT options of step 1 (keypoint_grid.hpp)
   double ratio = 0.8;                     // Lowe's ratio test (0, 1]
   double prior_threshold_px = 30;         // epipolar band around the RPCs' prediction (> 0)
   double ransac_threshold_px = 1.0;       // affine F inliers (> 0)

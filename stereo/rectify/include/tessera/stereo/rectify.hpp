@@ -57,6 +57,7 @@
 #include "tessera/core/raster_source.hpp"
 #include "tessera/core/stream.hpp"
 #include "tessera/geometry/features.hpp"
+#include "tessera/geometry/keypoint_grid.hpp"
 #include "tessera/geometry/rpc.hpp"
 #include "tessera/raster/remap.hpp"
 #include "tessera/raster/xy_map.hpp"
@@ -68,6 +69,12 @@ struct StereoImage {
   const RasterSource* pixels = nullptr;
   geometry::RpcModel rpc;
   std::string name;  // for messages and manifests (a path)
+  // The image's keypoints, detected once for every pair it is in
+  // (keypoint_grid.hpp). When both images have them, the plan matches them
+  // instead of detecting SIFT per tile: each tile takes the strongest
+  // sift.sift.max_keypoints of its reference tile and of its secondary
+  // window. The caller holds them (and counts them against its memory).
+  const geometry::KeypointGrid* keypoints = nullptr;
 };
 
 struct RectifyOptions {

@@ -14,6 +14,7 @@
 #include <fstream>
 
 #include "tessera/core/error.hpp"
+#include "sanitizers.hpp"
 #include "test_data.hpp"
 
 namespace tessera::geometry {
@@ -221,6 +222,7 @@ TEST(Features, DeclaredSiftMemoryBoundsTheMeasuredPeak) {
   SiftOptions o;
   o.max_keypoints = 2000;
   const std::int64_t declared = sift_detect_bytes(1000, 1000, o);
+  if (testing::under_sanitizer()) GTEST_SKIP() << "a sanitizer's own memory is in the peak RSS";
   int fds[2];
   ASSERT_EQ(pipe(fds), 0);
   const pid_t pid = fork();

@@ -96,7 +96,9 @@ TEST_F(PairSelectionTest, AnglesAndSpansAgreeWithTheCameras) {
     const auto& cs = *views[static_cast<std::size_t>(c.secondary)].camera;
     const double truth = std::acos(std::clamp(camera_ray(cr).dot(camera_ray(cs)), -1.0, 1.0)) * 180 / M_PI;
     EXPECT_NEAR(c.intersection_angle_deg, truth, 0.02) << c.id(s.images);
-    const auto motion = [&](const synth::PushbroomCamera& cam) {
+    // An Eigen::Vector2d, not `auto`: the difference expression would refer
+    // to the two projections after they are gone.
+    const auto motion = [&](const synth::PushbroomCamera& cam) -> Eigen::Vector2d {
       return cam.project(kTarget.lon_deg, kTarget.lat_deg, kGround + 30) -
              cam.project(kTarget.lon_deg, kTarget.lat_deg, kGround - 30);
     };

@@ -135,17 +135,9 @@ nlohmann::json read_json(const std::filesystem::path& p) {
   return nlohmann::json::parse(in);
 }
 
-TEST(Rectify, SyntheticPushbroomPairIsRectifiedToSubTenthPixel) {
-  const SyntheticPair& pair = synthetic_pair();
-  ASSERT_LT(pair.ref.fit_check_rms, 0.01);
-  ASSERT_LT(pair.sec.fit_check_rms, 0.01);
-  testing::TempDir dir("rectify");
-  const StereoImage ref{pair.ref.pixels.get(), pair.ref.rpc, "synthetic ref"};
-  const StereoImage sec{pair.sec.pixels.get(), pair.sec.rpc, "synthetic sec"};
-  const RectifySummary s = rectify_pair(ref, sec, synthetic_options(300), dir.path());
-  std::cout << s.brief() << "\n";
-
-  // The paper's figure with exact RPCs: no bias hides in it.
+// The synthetic pair's figures, with exact RPCs: no bias hides in them.
+void expect_synthetic_pair_rectified(const RectifySummary& s) {
+  // The paper's rectification error.
   EXPECT_GT(s.evaluation.points, 3000);
   EXPECT_LT(s.evaluation.mean_dy, 0.1);
   EXPECT_LT(s.evaluation.p95_dy, 0.3);
@@ -158,6 +150,19 @@ TEST(Rectify, SyntheticPushbroomPairIsRectifiedToSubTenthPixel) {
   // Seams: the stitched maps are smooth (a second difference of a smooth map
   // is ~0; a seam would show the tiles' disagreement), and the tiles agree.
   EXPECT_LT(s.evaluation.max_seam_jump_px, 0.05);
+}
+
+TEST(Rectify, SyntheticPushbroomPairIsRectifiedToSubTenthPixel) {
+  const SyntheticPair& pair = synthetic_pair();
+  ASSERT_LT(pair.ref.fit_check_rms, 0.01);
+  ASSERT_LT(pair.sec.fit_check_rms, 0.01);
+  testing::TempDir dir("rectify");
+  const StereoImage ref{pair.ref.pixels.get(), pair.ref.rpc, "synthetic ref"};
+  const StereoImage sec{pair.sec.pixels.get(), pair.sec.rpc, "synthetic sec"};
+  const RectifySummary s = rectify_pair(ref, sec, synthetic_options(300), dir.path());
+  std::cout << s.brief() << "\n";
+
+  expect_synthetic_pair_rectified(s);
   EXPECT_LT(s.evaluation.max_tile_disagreement_px, 1.0);
   EXPECT_EQ(s.plan.fallback_tiles, 0);
   // Files.
@@ -253,13 +258,7 @@ TEST(Rectify, SharedKeypointGridsRectifyAsWellAsPerTileDetection) {
   std::cout << "shared keypoints: " << s.brief() << "\n";
   EXPECT_EQ(s.plan.fallback_tiles, 0);
   for (const TileRectification& t : s.plan.tiles) EXPECT_GE(t.matches, 20) << "tile " << t.id;
-  // The tolerances of the per-tile detection (SyntheticPushbroomPair...).
-  EXPECT_GT(s.evaluation.points, 3000);
-  EXPECT_LT(s.evaluation.mean_dy, 0.1);
-  EXPECT_LT(s.evaluation.p95_dy, 0.3);
-  EXPECT_GT(s.evaluation.refined_matches, 100);
-  EXPECT_LT(s.evaluation.refined_mean_dy, 0.1);
-  EXPECT_LT(s.evaluation.max_seam_jump_px, 0.05);
+  expect_synthetic_pair_rectified(s);
 }
 
 TEST(Rectify, NearlyIndependentOfTheTileSize) {

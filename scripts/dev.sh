@@ -4,8 +4,10 @@
 #   scripts/dev.sh demo [ARGS...]  install missing packages, build, run the main job
 #   scripts/dev.sh test            install missing packages, build, run the test suite,
 #                                  a short fixed run of the fuzz targets (scripts/fuzz.sh)
-#                                  and the engine's tests under ThreadSanitizer
-#                                  (scripts/sanitize.sh thread)
+#                                  the engine's tests under ThreadSanitizer
+#                                  (scripts/sanitize.sh thread) and the test suite
+#                                  under ASan + UBSan but its slowest tests
+#                                  (scripts/sanitize.sh address)
 #   scripts/dev.sh build           install missing packages and build only
 #
 # Package installation is idempotent and silent when everything is present.
@@ -26,7 +28,16 @@ test_packages=(chromium clang libclang-rt-14-dev xz-utils)
 # The fuzz targets the test command runs (scripts/fuzz.sh; fuzz/README.md),
 # a fixed number of inputs each: the parsers whose libraries build quickly.
 # pipeline_config needs the whole tree instrumented: scripts/fuzz.sh runs it.
-ci_fuzz_targets=(tile_store chip_header rpc_metadata rpc_xml imd aoi_polygon)
+ci_fuzz_targets=(tile_store chip_header rpc_metadata rpc_xml imd aoi_polygon keypoint_grid)
+# The test command runs the suite under ASan + UBSan (scripts/sanitize.sh
+# address) less these tests, which take over 40 s each there (10 to 15
+# times their release time: whole rectifications, DSMs, adjustments and
+# end-to-end CLI runs); `scripts/sanitize.sh address` alone runs them all.
+asan_ci_skip='^(PairwiseDsm[.](LidarShiftRecoveredByAlignment|FusionOfFourImagesBeatsTheBestPair|MatchesTheTruthOverRoofsAndGround|RealPleiadesPairGivesASeamlessDsm)'
+asan_ci_skip+='|Rectify[.](NearlyIndependentOfTheTileSize|SyntheticPushbroomPairIsRectifiedToSubTenthPixel|PerTileHeightsFromADem|RealPleiadesPair)'
+asan_ci_skip+='|BundleAdjust[.](RealPleiadesPairRowErrorBelowAFifthOfAPixel|TheSameResultWithOneThreadOrTwo|RecoversTheSyntheticBiasesUpToTheGauge)'
+asan_ci_skip+='|Sgm[.]SimdPathsAreBitIdentical|GroundTruth[.]FromTheAlignedLidarItMeetsTheTargets'
+asan_ci_skip+='|bad_input|stereo_benchmark_cli|stereo_run_cli)$'
 
 install_missing() {  # [EXTRA_PACKAGES...]
   local missing=()
@@ -68,6 +79,7 @@ case "$cmd" in
     ctest --preset release -j "$jobs" "$@"
     FUZZ_RUNS=5000 bash scripts/fuzz.sh 0 "${ci_fuzz_targets[@]}"
     bash scripts/sanitize.sh thread
+    bash scripts/sanitize.sh address -E "$asan_ci_skip"
     ;;
   *)
     echo "usage: scripts/dev.sh demo|test|build [args]" >&2

@@ -240,7 +240,9 @@ TEST(Cli, DsmNeedsOnlyTheRectifyFolderAndTheDisparityAndFuses) {
   const nlohmann::json line = nlohmann::json::parse(r.out);
   EXPECT_GT(line["points"].get<long long>(), 10000);
   EXPECT_GT(line["completeness"].get<double>(), 0.3);
-  if (!tessera::testing::under_sanitizer()) EXPECT_LE(line["peak_rss_mb"].get<double>(), 64 + 200);
+  if (!tessera::testing::under_sanitizer()) {
+    EXPECT_LE(line["peak_rss_mb"].get<double>(), 64 + 200);
+  }
   EXPECT_EQ(line["grid"]["utm_epsg"].get<int>(), config["utm_epsg"].get<int>());
   for (const char* f : {"dsm.tif", "dsm.json", "counts.tif"}) EXPECT_TRUE(fs::exists(dir / f)) << f;
   // --cog: GDAL's own reader sees the COG layout.

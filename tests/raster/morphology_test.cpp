@@ -51,7 +51,9 @@ TEST(Morphology, MatchesTheBruteForceWindow) {
               EXPECT_EQ(out(x, y), want) << "r " << r << " max " << is_max << " at " << x << "," << y;
             }
           }
-        if (r == 1 && out_rect == in.rect()) EXPECT_GT(nans, 0);  // the hole block's interior
+        if (r == 1 && out_rect == in.rect()) {
+          EXPECT_GT(nans, 0);  // the hole block's interior
+        }
       }
 }
 

@@ -30,7 +30,7 @@ test_packages=(chromium clang libclang-rt-14-dev xz-utils)
 # pipeline_config needs the whole tree instrumented: scripts/fuzz.sh runs it.
 ci_fuzz_targets=(tile_store chip_header rpc_metadata rpc_xml imd aoi_polygon keypoint_grid)
 # The test command runs the suite under ASan + UBSan (scripts/sanitize.sh
-# address) less these tests, which take over 40 s each there (10 to 15
+# address) less these tests, which take over 40 s each there (4 to 11
 # times their release time: whole rectifications, DSMs, adjustments and
 # end-to-end CLI runs); `scripts/sanitize.sh address` alone runs them all.
 asan_ci_skip='^(PairwiseDsm[.](LidarShiftRecoveredByAlignment|FusionOfFourImagesBeatsTheBestPair|MatchesTheTruthOverRoofsAndGround|RealPleiadesPairGivesASeamlessDsm)'

@@ -5,7 +5,6 @@
 #include <cstring>
 #include <fstream>
 #include <iterator>
-#include <sstream>
 #include <string>
 #include <tuple>
 
@@ -139,10 +138,10 @@ std::int64_t KeypointGrid::bytes() const {
          static_cast<std::int64_t>(windows.size()) * static_cast<std::int64_t>(sizeof(Rect) + sizeof(std::size_t));
 }
 
-std::int64_t keypoint_grid_bytes(i64 width, i64 height, const KeypointGridOptions& options) {
-  const i64 windows = ((width + options.window - 1) / options.window) * ((height + options.window - 1) / options.window);
-  return windows * (std::int64_t{options.sift.max_keypoints} * kGridKeypointBytes +
-                    static_cast<std::int64_t>(sizeof(Rect) + sizeof(std::size_t)));
+void KeypointGrid::check_image(const RasterInfo& image, const std::string& grid_file, const std::string& image_file) const {
+  if (width != image.width || height != image.height)
+    fail_input(grid_file, ": keypoints of a ", width, " x ", height, " image, but ", image_file, " is ", image.width, " x ",
+               image.height, " (detect them again)");
 }
 
 KeypointGrid detect_keypoint_grid(const RasterSource& image, const KeypointGridOptions& options, StreamOptions stream) {

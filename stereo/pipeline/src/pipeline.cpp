@@ -543,8 +543,8 @@ class Runner {
       // they take is not the stream's.
       const geometry::KeypointGrid ref_keypoints = geometry::read_keypoint_grid(keypoints_of(*p.reference));
       const geometry::KeypointGrid sec_keypoints = geometry::read_keypoint_grid(keypoints_of(*p.secondary));
-      check_keypoints_fit(ref_keypoints, *ref_pixels, keypoints_path(*p.reference), p.reference->image);
-      check_keypoints_fit(sec_keypoints, *sec_pixels, keypoints_path(*p.secondary), p.secondary->image);
+      ref_keypoints.check_image(ref_pixels->info(), keypoints_path(*p.reference).string(), p.reference->image.string());
+      sec_keypoints.check_image(sec_pixels->info(), keypoints_path(*p.secondary).string(), p.secondary->image.string());
       const std::int64_t held = ref_keypoints.bytes() + sec_keypoints.bytes();
       if (held > o.stream.memory_budget / 2)
         fail_input("rectify ", p.id, ": the two images' keypoints take ", held >> 20, " MiB, more than half of --memory (",
@@ -561,14 +561,6 @@ class Runner {
                    {{"points", ev.points}, {"mean", ev.mean_dy}, {"median", ev.median_dy}, {"max", ev.max_dy}}}};
     };
     run_stage(std::move(c));
-  }
-
-  // A keypoint file must be of the image it is used with.
-  static void check_keypoints_fit(const geometry::KeypointGrid& k, const RasterSource& image, const fs::path& file,
-                                  const fs::path& image_path) {
-    if (k.width != image.info().width || k.height != image.info().height)
-      fail_input(file.string(), ": keypoints of a ", k.width, " x ", k.height, " image, but ", image_path.string(), " is ",
-                 image.info().width, " x ", image.info().height, " (rerun the keypoints stage)");
   }
 
   void stage_match(const PairJob& p, int index, int count) {

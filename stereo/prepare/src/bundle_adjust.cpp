@@ -233,10 +233,11 @@ BundleAdjustResult bundle_adjust(const std::vector<AdjustImage>& images, const B
   // files). Half the budget holds the keypoints of every image (fewer per
   // window on large AOIs), the other half the windows being detected.
   std::int64_t windows = 0;
+  std::vector<RasterInfo> infos;
   for (const AdjustImage& image : images) {
-    const RasterInfo info = raster::GdalSource::open(image.image)->info();
+    infos.push_back(raster::GdalSource::open(image.image)->info());
     const i64 side = o.keypoints.window;
-    windows += ((info.width + side - 1) / side) * ((info.height + side - 1) / side);
+    windows += ((infos.back().width + side - 1) / side) * ((infos.back().height + side - 1) / side);
   }
   geometry::KeypointGridOptions detect = o.keypoints;
   detect.sift.max_keypoints = static_cast<int>(
@@ -247,17 +248,14 @@ BundleAdjustResult bundle_adjust(const std::vector<AdjustImage>& images, const B
   stream.memory_budget = o.memory_budget / 2;
   Stopwatch step;
   std::vector<ImageKeypoints> kps;
-  for (const AdjustImage& image : images) {
+  for (std::size_t i = 0; i < n; ++i) {
+    const AdjustImage& image = images[i];
     if (image.keypoints.empty()) {
       kps.push_back(geometry::detect_keypoint_grid(*raster::GdalSource::open(image.image), detect, stream));
-      continue;
+    } else {
+      kps.push_back(geometry::read_keypoint_grid(image.keypoints, detect.sift.max_keypoints));
+      kps.back().check_image(infos[i], image.keypoints.string(), image.image.string());
     }
-    kps.push_back(geometry::read_keypoint_grid(image.keypoints, detect.sift.max_keypoints));
-    const ImageKeypoints& k = kps.back();
-    const RasterInfo info = raster::GdalSource::open(image.image)->info();
-    if (k.width != info.width || k.height != info.height)
-      fail_input(image.keypoints.string(), ": keypoints of a ", k.width, " x ", k.height, " image, but ",
-                 image.image.string(), " is ", info.width, " x ", info.height);
   }
   result.detect_seconds = step.seconds();
 

@@ -352,8 +352,8 @@ std::vector<TileGeometry> tile_geometries(const StereoImage& ref, const StereoIm
   const TileHeights scene{options.height_min, options.height_max};
   auto heights_of = [dem_heights, scene](const Tile& t) { return dem_heights ? dem_heights->over(t.read) : scene; };
   // With both images' keypoint grids the tile matches keypoints already
-  // detected (no pixels of the secondary are read); without, it detects
-  // them in the reference tile and the secondary window.
+  // detected (no pixels are read); without, it detects them in the
+  // reference tile (core + overlap) and the secondary window.
   const bool shared = ref.keypoints != nullptr && sec.keypoints != nullptr;
   const Kernel<TileGeometries, NoState, RectTilePlan> kernel{
       // Smaller tiles rectify as well (a finer piecewise approximation),
@@ -361,7 +361,7 @@ std::vector<TileGeometry> tile_geometries(const StereoImage& ref, const StereoIm
       // overlap.
       .spec = {.name = "tile_rectification",
                .halo = options.overlap,
-               .inputs = {{.name = "reference", .edge = EdgePolicy::Nodata},
+               .inputs = {{.name = "reference", .edge = EdgePolicy::Nodata, .window = Window::Planned},
                           {.name = "secondary", .edge = EdgePolicy::Nodata, .window = Window::Planned}},
                .min_tile = std::max<i64>(64, 2 * options.overlap)},
       .plan =
@@ -379,7 +379,7 @@ std::vector<TileGeometry> tile_geometries(const StereoImage& ref, const StereoIm
             const Rect padded = p.tile.core.expanded(options.overlap);
             RectTilePlan plan;
             plan.secondary_window = w;
-            plan.windows = {Rect{}, shared ? Rect{} : w};
+            plan.windows = {shared ? Rect{} : padded, shared ? Rect{} : w};
             plan.tile_bytes = w.empty()  ? 0
                               : shared ? geometry::keypoint_match_bytes(options.sift)
                                        : geometry::sift_match_bytes(padded, w, options.sift);
@@ -422,7 +422,7 @@ std::vector<TileGeometry> tile_geometries(const StereoImage& ref, const StereoIm
             so.prior_F = F;
             so.prior_threshold_px = options.sift_prior_px;
             const int cap = options.sift.sift.max_keypoints;
-            const auto m = shared ? geometry::match_keypoint_sets(ref.keypoints->inside(t.read, cap),
+            const auto m = shared ? geometry::match_keypoint_sets(ref.keypoints->inside(t.core.expanded(options.overlap), cap),
                                                                   sec.keypoints->inside(g.secondary_window, cap), so)
                                   : geometry::match_sift(in.get<float>(0), in.get<float>(1), so);
             keep_explained_matches(ref, sec, m.matches, g.heights, options.sift_prior_px, g);

@@ -67,12 +67,13 @@ struct KeypointGrid {
   // Keeps the strongest per_window keypoints of every window.
   void keep_strongest(int per_window);
   std::int64_t bytes() const;     // held in memory
+  // Throws InputError naming both files unless the grid is of an image of
+  // this size (a keypoint file left from another image).
+  void check_image(const RasterInfo& image, const std::string& grid_file, const std::string& image_file) const;
 };
 
 // Bytes a keypoint holds in a grid (position, size, angle, ... and its descriptor).
 constexpr std::int64_t kGridKeypointBytes = 128 + sizeof(Keypoint);
-// The most a grid of a width x height image can hold, to declare in a budget.
-std::int64_t keypoint_grid_bytes(i64 width, i64 height, const KeypointGridOptions& options);
 
 // Detects the grid of band 0 of `image` (streamed: stream.threads and
 // stream.memory_budget; its tile size is options.window).

@@ -246,6 +246,9 @@ void VerticalAlignmentOptions::validate() const {
   if (!(outlier_sigmas > 0)) fail_input("VerticalAlignmentOptions.outlier_sigmas = ", outlier_sigmas, ": must be > 0");
   if (!(min_sigma_px > 0)) fail_input("VerticalAlignmentOptions.min_sigma_px = ", min_sigma_px, ": must be > 0");
   if (rounds < 1) fail_input("VerticalAlignmentOptions.rounds = ", rounds, ": must be >= 1");
+  if (!(span_px >= 0)) fail_input("VerticalAlignmentOptions.span_px = ", span_px, ": must be >= 0");
+  if (!(max_shear_error_px > 0))
+    fail_input("VerticalAlignmentOptions.max_shear_error_px = ", max_shear_error_px, ": must be > 0");
 }
 
 VerticalAlignmentSummary refine_vertical_alignment(std::span<const Match> m, const VerticalAlignmentOptions& options) {
@@ -288,6 +291,26 @@ VerticalAlignmentSummary refine_vertical_alignment(std::span<const Match> m, con
     for (double v : in_res) dev.push_back(std::abs(v - med));
     const double sigma = std::max(1.4826 * median_of(dev), options.min_sigma_px);
     for (std::size_t i = 0; i < n; ++i) inlier[i] = std::abs(res[i] - med) <= options.outlier_sigmas * sigma;
+  }
+  if (options.span_px > 0 && s.shear != 0) {
+    // The shear's standard error: the residual sigma over the spread of the
+    // inliers' columns (ordinary least squares).
+    double mean_x = 0, mean_dy = 0, k = 0;
+    for (std::size_t i = 0; i < n; ++i)
+      if (inlier[i]) mean_x += m[i].p2.x(), mean_dy += m[i].p1.y() - m[i].p2.y(), k += 1;
+    mean_x /= k, mean_dy /= k;
+    double sxx = 0, sse = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!inlier[i]) continue;
+      const double e = m[i].p1.y() - m[i].p2.y() - (s.shear * m[i].p2.x() + s.translation);
+      sxx += (m[i].p2.x() - mean_x) * (m[i].p2.x() - mean_x), sse += e * e;
+    }
+    const double sigma = k > 2 ? std::max(std::sqrt(sse / (k - 2)), options.min_sigma_px) : HUGE_VAL;
+    const double shear_error = sxx > 0 ? sigma / std::sqrt(sxx) : HUGE_VAL;
+    if (!(shear_error * 0.5 * options.span_px <= options.max_shear_error_px)) {
+      s.shear = 0, s.translation = mean_dy;
+      s.shear_dropped = true;
+    }
   }
   double before = 0, after = 0;
   for (std::size_t i = 0; i < n; ++i) {

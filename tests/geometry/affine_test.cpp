@@ -166,6 +166,39 @@ TEST(Affine, VerticalRefinementRecoversShearAndIgnoresOutliers) {
   EXPECT_NEAR(fixed.y(), m[3].p1.y(), 0.2);
 }
 
+// Matches in a narrow band of columns fix the rows there, not a shear over
+// a whole tile: with the tile's width given, the translation is fitted alone.
+TEST(Affine, MatchesInANarrowBandGiveTheTranslationAlone) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::normal_distribution<double> noise(0, 0.2);
+  std::vector<Match> narrow, wide;
+  for (int k = 0; k < 25; ++k) {
+    const double y = 600 * u(rng);
+    const double xn = 370 + 20 * u(rng), xw = 600 * u(rng);
+    // Rows off by a constant 1.5 px (an RPC bias), no shear.
+    narrow.push_back({{xn, y}, {xn + 10, y - 1.5 + noise(rng)}});
+    wide.push_back({{xw, y}, {xw + 10, y - 1.5 + noise(rng)}});
+  }
+  VerticalAlignmentOptions o;
+  o.span_px = 600;
+  const VerticalAlignmentSummary free_fit = refine_vertical_alignment(narrow);
+  const VerticalAlignmentSummary n = refine_vertical_alignment(narrow, o);
+  EXPECT_FALSE(free_fit.shear_dropped);
+  EXPECT_TRUE(n.shear_dropped);
+  EXPECT_EQ(n.shear, 0);
+  EXPECT_NEAR(n.translation, 1.5, 0.15);
+  // Over the tile the free fit's correction strays from the constant 1.5 px
+  // more than the translation alone does.
+  const auto row_error = [](const VerticalAlignmentSummary& v, double x) { return std::abs(v.shear * x + v.translation - 1.5); };
+  EXPECT_LT(std::max(row_error(n, 0), row_error(n, 600)), 0.15);
+  const VerticalAlignmentSummary w = refine_vertical_alignment(wide, o);
+  EXPECT_FALSE(w.shear_dropped);  // spread matches keep their (small) shear
+  EXPECT_LT(std::max(row_error(w, 0), row_error(w, 600)), 0.3);
+  o.span_px = -1;
+  EXPECT_THROW(refine_vertical_alignment(narrow, o), InputError);
+}
+
 TEST(Affine, OneOutlierDoesNotBlowUpTheDisparityRange) {
   std::vector<Match> m;
   for (int k = 0; k < 50; ++k) m.push_back({{100.0 + k, 50}, {100.0 + k - 20 + 0.2 * (k % 11), 50}});

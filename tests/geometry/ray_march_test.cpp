@@ -101,6 +101,33 @@ TEST(RayMarch, MarchIsIndependentOfTheDsmWindow) {
       EXPECT_NEAR(ha.h, DsmSurface{a.view()}(ha.cx, ha.cy), 0.05) << i;  // on the surface
     }
   }
+
+  // Low ground with a few tall blocks: most of a ray's walk is skipped, and
+  // where a skip or the start lands depends on the window (its blocks'
+  // origin; a tower outside the rays' reach raises one window's highest
+  // surface and so its start). The hits are the same bits, every value.
+  const auto city = [](i64 x, i64 y) {
+    const double ground = 2.0 * hash_uniform(7, x, y);
+    const bool roof = hash_uniform(8, x / 9, y / 9) < 0.15;
+    return x >= 125 ? 80.0 : roof ? ground + 25.0 * hash_uniform(9, x / 9, y / 9) : ground;
+  };
+  const Image<float> near = hand_made_dsm(Rect{0, 0, 120, 120}, city);
+  const Image<float> wide = hand_made_dsm(Rect{-5, -13, 132, 145}, city);
+  const Image<float> odd = hand_made_dsm(Rect{3, 6, 114, 110}, city);
+  const BlockMax blocks_near(near.view()), blocks_wide(wide.view()), blocks_odd(odd.view());
+  ASSERT_GT(blocks_wide.highest(), blocks_near.highest());
+  int met = 0;
+  for (int i = 0; i < 2000; ++i) {
+    const Eigen::Vector4d ray(rng.uniform(10, 110), rng.uniform(10, 110), rng.uniform(10, 110), rng.uniform(10, 110));
+    const double h_top = rng.uniform(30, 60);
+    const SurfaceHit hn = march_to_surface(ray, DsmSurface{near.view()}, blocks_near, h_top, h_top + 5);
+    const SurfaceHit hw = march_to_surface(ray, DsmSurface{wide.view()}, blocks_wide, h_top, h_top + 5);
+    const SurfaceHit ho = march_to_surface(ray, DsmSurface{odd.view()}, blocks_odd, h_top, h_top + 5);
+    ASSERT_TRUE(hn.s == hw.s && hn.cx == hw.cx && hn.cy == hw.cy && hn.h == hw.h) << i;
+    ASSERT_TRUE(hn.s == ho.s && hn.cx == ho.cx && hn.cy == ho.cy && hn.h == ho.h) << i;
+    met += hn.met();
+  }
+  EXPECT_GT(met, 1900);  // the rays end below the ground: nearly all meet it
 }
 
 TEST(RayMarch, LatticeOverFractionalPositionsIsTheSameForAnyBox) {
@@ -124,6 +151,15 @@ TEST(RayMarch, LatticeOverFractionalPositionsIsTheSameForAnyBox) {
     const PixelRay<6> b = big.ray(big.locate_x(x), big.locate_y(y));
     ASSERT_TRUE(a.cells == b.cells) << x << ", " << y;
     EXPECT_LT((a.cells - curved(x, y)).norm(), 0.5);  // bilinear between nodes 8 apart
+  }
+  // A position on a node at the top of a box is interpolated in the cell
+  // that starts there, as in any larger box: the same ray and the same steps.
+  EXPECT_EQ(RayLattice<>::nodes_covering(13.0, 16.0), (std::vector<double>{8, 16, 24}));
+  for (const double x : {16.0, 64.0, 120.0}) {
+    const RayLattice<6> edge(RayLattice<6>::nodes_covering(x - 13, x), RayLattice<6>::nodes_covering(x - 5, x), curved);
+    const PixelRay<6> a = edge.ray(edge.locate_x(x), edge.locate_y(x));
+    const PixelRay<6> b = big.ray(big.locate_x(x), big.locate_y(x));
+    EXPECT_TRUE(a.cells == b.cells && a.step_x == b.step_x && a.step_y == b.step_y) << x;
   }
 }
 

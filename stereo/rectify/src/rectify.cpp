@@ -479,7 +479,10 @@ void place_tile(const CommonFrame& f, const TileGeometry& g, const std::vector<M
     std::vector<Match> rectified;
     rectified.reserve(used.size());
     for (const auto& m : used) rectified.push_back(Match{apply(tr.S1, m.p1), apply(tr.S2, m.p2)});
-    const auto va = geometry::refine_vertical_alignment(rectified);
+    geometry::VerticalAlignmentOptions vo;
+    vo.span_px = double(g.tile.read.width);
+    const auto va = geometry::refine_vertical_alignment(rectified, vo);
+    tr.shear_dropped = va.shear_dropped;
     tr.V = geometry::vertical_correction(va);
     tr.row_rms_before_px = va.rms_before_px;
     tr.row_rms_after_px = va.rms_after_px;
@@ -669,6 +672,7 @@ nlohmann::json RectificationPlan::to_json() const {
                           {"rpc_disparity_range", {t.rpc_disparity_min, t.rpc_disparity_max}},
                           {"row_rms_before_px", t.row_rms_before_px},
                           {"row_rms_after_px", t.row_rms_after_px},
+                          {"shear_dropped", t.shear_dropped},
                           {"affine_error_px", t.affine_error_px}});
   }
   return {{"rectified_width", width},

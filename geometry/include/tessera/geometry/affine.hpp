@@ -122,10 +122,19 @@ struct VerticalAlignmentOptions {
   double outlier_sigmas = 4.0;   // reject |residual - median| > this * 1.4826 MAD
   double min_sigma_px = 0.05;    // floor for the robust sigma
   int rounds = 3;                // refit rounds
+  // The width (px of x2) the correction is applied over, e.g. the tile's;
+  // 0: any fitted shear is kept. Matches in a narrow band of columns fix the
+  // rows there but not the shear: when the shear's standard error, carried
+  // half this width from the matches, exceeds max_shear_error_px, the
+  // translation is fitted alone (the affine similarities leave no shear the
+  // RPCs predict, so 0 is the prior).
+  double span_px = 0;
+  double max_shear_error_px = 0.1;
   void validate() const;
 };
 struct VerticalAlignmentSummary {
   double shear = 0, translation = 0;  // y2' = y2 + shear * x2 + translation
+  bool shear_dropped = false;         // the matches did not fix a shear over span_px
   i64 inliers = 0;
   double rms_before_px = 0;           // rms row error of inliers before
   double rms_after_px = 0;            // and after the correction

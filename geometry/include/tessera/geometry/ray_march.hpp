@@ -221,11 +221,13 @@ class RayLattice {
     return v;
   }
   // The nodes of one axis covering the positions [lo, hi] (any real values):
-  // the multiples of kSpacing from the one at or below lo to the one at or
-  // above hi, at least two.
+  // the multiples of kSpacing from the one at or below lo to the first one
+  // above hi. A position on a node is always interpolated in the cell that
+  // starts there (locate's floor), so every tile, whatever its extent, uses
+  // the same cell and the same rays for it.
   static std::vector<double> nodes_covering(double lo, double hi) {
     const auto first = static_cast<i64>(std::floor(lo / kSpacing));
-    const auto last = std::max(first + 1, static_cast<i64>(std::ceil(hi / kSpacing)));
+    const auto last = static_cast<i64>(std::floor(hi / kSpacing)) + 1;
     std::vector<double> v;
     for (i64 k = first; k <= last; ++k) v.push_back(static_cast<double>(k * kSpacing));
     return v;
@@ -298,9 +300,10 @@ struct SurfaceHit {
 // solved in closed form; no crossing is passed over, however thin (a roof
 // corner the ray clips). The walk starts where the ray comes down to the
 // view's highest surface, and super-blocks and blocks wholly below the ray
-// are skipped (they hold no root). The result depends on the cells along the ray only, not on the
-// DSM window or its blocks. A ray that never meets the surface ends at its
-// bottom point (s = 1).
+// are skipped (they hold no root); after each of these jumps the walk resumes
+// at the entry of the patch it landed in. The result depends on the cells
+// along the ray only, bit for bit, not on the DSM window or its blocks. A ray
+// that never meets the surface ends at its bottom point (s = 1).
 inline SurfaceHit march_to_surface(const Eigen::Vector4d& cells, const DsmSurface& dsm, const BlockMax& blocks,
                                    double h_top, double span) {
   const Eigen::Vector4d& r = cells;
@@ -317,27 +320,52 @@ inline SurfaceHit march_to_surface(const Eigen::Vector4d& cells, const DsmSurfac
     const double t = (line - p) / d;
     return t > s ? t : (line + step - p) / d;
   };
+  // The parameter at which the ray enters the patch holding the position at
+  // s: the last integer line of either axis crossed at or before s (or 0),
+  // by the same expression (line - p) / d the walk's next_line gives. A jump
+  // (the start, a skip) lands anywhere in a patch, and where depends on the
+  // DSM window (its blocks, its highest surface); the pieces after the first
+  // start on lines whatever the window, and a crossing found in the first is
+  // solved again from the patch's entry, so the hit is the same to the last
+  // bit for every tiling.
+  auto last_line = [](double p, double d, double s) {
+    if (d == 0) return 0.0;
+    double line = d > 0 ? std::floor(p + s * d) : std::ceil(p + s * d);
+    const double step = d > 0 ? 1.0 : -1.0;
+    while ((line + step - p) / d <= s) line += step;
+    while ((line - p) / d > s) line -= step;
+    return std::max(0.0, (line - p) / d);
+  };
+  auto patch_entry = [&](double s) { return std::max(last_line(r[0], dx, s), last_line(r[1], dy, s)); };
   bool gap = false;
+  // The super-block and the block last found not skippable: the ray leaves
+  // a block at one point, so from anywhere inside it the answer is the same
+  // and is not asked again.
+  i64 held_sx = -1, held_sy = -1, held_bx = -1, held_by = -1;
   // Above the view's highest surface the ray meets nothing (and no gap): start there.
   double s = std::clamp((h_top - blocks.highest()) / span, 0.0, 1.0);
+  bool jumped = true;      // s is where a jump landed, not a patch's entry
+  bool resolving = false;  // s went back to a patch's entry: solve that patch, no skip
   while (s < 1) {
     const double s_end = std::min({1.0, next_line(r[0], dx, s), next_line(r[1], dy, s)});
     const double s_mid = 0.5 * (s + s_end);
     const double mx = r[0] + s_mid * dx, my = r[1] + s_mid * dy;
     i64 bx, by;
-    if (blocks.super_block(mx, my, bx, by)) {
+    if (!resolving && blocks.super_block(mx, my, bx, by) && (bx != held_sx || by != held_sy)) {
       const double s_exit = std::min(1.0, s_mid + blocks.super_exit(mx, my, bx, by, dx, dy));
       if (s_exit > s_end && blocks.super_at(bx, by) < h_top - s_exit * span) {
-        s = s_exit;
+        s = s_exit, jumped = true;
         continue;
       }
+      held_sx = bx, held_sy = by;
     }
-    if (blocks.block(mx, my, bx, by)) {
+    if (!resolving && blocks.block(mx, my, bx, by) && (bx != held_bx || by != held_by)) {
       const double s_exit = std::min(1.0, s_mid + blocks.exit(mx, my, bx, by, dx, dy));
       if (s_exit > s_end && blocks.at(bx, by) < h_top - s_exit * span) {
-        s = s_exit;
+        s = s_exit, jumped = true;
         continue;
       }
+      held_bx = bx, held_by = by;
     }
     // The patch under the piece [s, s_end] and the surface along it:
     // z(t) = A + B t + C t^2 for s + t, t in [0, s_end - s].
@@ -345,10 +373,16 @@ inline SurfaceHit march_to_surface(const Eigen::Vector4d& cells, const DsmSurfac
     double z00, z10, z01, z11;
     dsm.corners(i, j, z00, z10, z01, z11);
     const double t1 = s_end - s;
+    const double h_end = h_top - s_end * span;
     if (std::isnan(z00) || std::isnan(z10) || std::isnan(z01) || std::isnan(z11)) {
-      const double h_end = h_top - s_end * span;
       if (h_end <= dsm.valid_max_around(r[0] + s_end * dx, r[1] + s_end * dy, kGapReach)) gap = true;
-      s = s_end;
+      s = s_end, jumped = resolving = false;
+      continue;
+    }
+    // A bilinear patch lies within its corners: below the piece's lowest
+    // point (its end) it holds no crossing.
+    if (std::max(std::max(z00, z10), std::max(z01, z11)) < h_end) {
+      s = s_end, jumped = resolving = false;
       continue;
     }
     const double u0 = r[0] + s * dx - static_cast<double>(i), v0 = r[1] + s * dy - static_cast<double>(j);
@@ -375,10 +409,14 @@ inline SurfaceHit march_to_surface(const Eigen::Vector4d& cells, const DsmSurfac
       }
     }
     if (root <= t1) {
+      if (jumped) {
+        s = patch_entry(s), jumped = false, resolving = true;
+        continue;
+      }
       const double hit_s = s + root;
       return SurfaceHit{hit_s, r[0] + hit_s * dx, r[1] + hit_s * dy, h_top - hit_s * span, gap};
     }
-    s = s_end;
+    s = s_end, jumped = resolving = false;
   }
   return SurfaceHit{1.0, r[2], r[3], h_top - span, gap};
 }

@@ -126,6 +126,7 @@ struct TileRectification {
   double disparity_min = 0, disparity_max = 0;          // from the matches, within the RPC bound
   double rpc_disparity_min = 0, rpc_disparity_max = 0;  // what the RPCs allow over the tile's heights
   double row_rms_before_px = 0, row_rms_after_px = 0;  // of the matches used, before/after V
+  bool shear_dropped = false;      // the matches did not fix V's shear over the tile: translation only
   double affine_error_px = 0;      // max affine-vs-RPC error over the tile (both views)
   std::vector<geometry::Match> sift_matches;  // the tile's own (unrectified coordinates)
 };

@@ -28,9 +28,9 @@
 //    between its two heights; its error against the RPC's curved ray is
 //    measured at every node's middle height and reported
 //    (max_chord_error_m).
-//  * The march onto the surface: geometry::march_to_surface (half-cell steps
-//    on the bilinear LiDAR surface, 8 x 8-cell blocks below the ray skipped,
-//    the first crossing refined by bisection): the highest intersection.
+//  * The march onto the surface: geometry::march_to_surface (the first
+//    crossing with the bilinear LiDAR surface, solved exactly patch by patch,
+//    blocks wholly below the ray skipped): the highest intersection.
 //  * The hit's lon/lat come from the ray's lon/lat at both heights, linear in
 //    the ray parameter; the point is projected with the other image's RPC
 //    (exact) and through its inverse map (bilinear between its pixels).

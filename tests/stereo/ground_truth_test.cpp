@@ -365,6 +365,46 @@ TEST(GroundTruth, BuildingMasksInEveryViewMatchTheLabels) {
   EXPECT_THROW(write_masks(pair, t.aligned, t.dir / "masks_bad", o), InputError);
 }
 
+// The truth stage's one pass (write_truth_and_masks: the rectified views'
+// masks from the ground truth's own rays, in tiles of 128) writes the files of
+// write_ground_truth and write_masks (tiles of 500), bit for bit, and the
+// same counts; options that bridge the LiDAR differently are refused.
+TEST(GroundTruth, TruthAndMasksInOnePassAreTheSeparateOnes) {
+  const TruthAoi& t = truth_aoi();
+  const RectifiedPair pair = read_rectified_pair(t.rect);
+  const fs::path apart = t.dir / "apart", together = t.dir / "together";
+  MaskOptions mo;
+  mo.stream = options(500).stream;
+  const GroundTruthSummary truth = write_ground_truth(pair, t.aligned, apart, options(500));
+  const MaskSummary masks = write_masks(pair, t.aligned, apart, mo);
+  mo.stream = options(128).stream;
+  const TruthAndMasks both = write_truth_and_masks(pair, t.aligned, together, options(128), mo);
+  for (const char* f : {"disp_ref.tif", "disp_sec.tif", "dy_ref.tif", "dy_sec.tif", "lrrl_ref.tif", "lrrl_sec.tif",
+                        "mask_ref.tif", "mask_sec.tif", "mask_ref_image.tif", "mask_sec_image.tif", "building_mask.tif"}) {
+    const Image<float> a = raster::read_image<float>(apart / f), b = raster::read_image<float>(together / f);
+    ASSERT_EQ(a.width(), b.width()) << f;
+    ASSERT_EQ(a.height(), b.height()) << f;
+    i64 differ = 0;
+    for (i64 y = 0; y < a.height(); ++y)
+      for (i64 x = 0; x < a.width(); ++x)
+        if (!(a(x, y) == b(x, y) || (std::isnan(a(x, y)) && std::isnan(b(x, y))))) ++differ;
+    EXPECT_EQ(differ, 0) << f;
+  }
+  EXPECT_EQ(both.truth.lrrl_ref.kept, truth.lrrl_ref.kept);
+  EXPECT_EQ(both.truth.sec.truths, truth.sec.truths);
+  for (const auto& [a, b] : {std::pair{both.masks.ref_pixels, masks.ref_pixels}, {both.masks.ref_buildings, masks.ref_buildings},
+                             {both.masks.sec_pixels, masks.sec_pixels}, {both.masks.sec_buildings, masks.sec_buildings},
+                             {both.masks.ref_image_buildings, masks.ref_image_buildings},
+                             {both.masks.sec_image_buildings, masks.sec_image_buildings},
+                             {both.masks.lidar_buildings, masks.lidar_buildings}})
+    EXPECT_EQ(a, b);
+  EXPECT_GT(masks.ref_buildings, 20000);
+  mo.height_margin_m = 3;
+  EXPECT_NE(testing::input_error([&] { write_truth_and_masks(pair, t.aligned, t.dir / "unlike", options(500), mo); })
+                .find("bridge the LiDAR alike"),
+            std::string::npos);
+}
+
 // The benchmark's purpose, on one pair: our SGM and OpenCV's StereoSGBM
 // scored against the ground truth (holes as errors), overall and on the
 // buildings the masks mark.

@@ -511,37 +511,33 @@ std::string GroundTruthSummary::brief() const {
   return buf;
 }
 
-GroundTruthSummary write_ground_truth(const RectifiedPair& pair, const fs::path& lidar, const fs::path& out_dir,
-                                      const GroundTruthOptions& options) {
-  const Stopwatch timer;
-  options.validate();
-  if (out_dir.empty()) fail_input("ground truth: the output folder is empty: name one");
-  const truth_files::PairMaps maps = truth_files::open_maps(pair);
+namespace truth_files {
+
+GroundTruthSummary ground_truth_on(const RectifiedPair& pair, const PairMaps& maps, const BridgedLidar& bridged,
+                                   const fs::path& out_dir, const GroundTruthOptions& options,
+                                   const RectViewMasks* masks) {
   const auto& ref_map = maps.ref_map;
   const auto& sec_map = maps.sec_map;
   const auto& ref_inv = maps.ref_inv;
   const auto& sec_inv = maps.sec_inv;
-  fs::create_directories(out_dir);
-
   GroundTruthSummary s;
-  const Stopwatch gaps_time;
-  const truth_files::BridgedLidar bridged =
-      truth_files::bridge_lidar(lidar, out_dir, "truth", options.gaps, options.height_margin_m, options.stream, "ground truth");
   const geometry::DsmGrid& grid = bridged.grid;
   const auto& filled = bridged.filled;
   s.lidar_cells_filled = bridged.gaps.filled;
   s.h_top = bridged.h_top;
   s.h_bottom = bridged.h_bottom;
-  s.gaps_seconds = gaps_time.seconds();
 
   const Stopwatch rays;
-  auto frame = [&](const char* tag, PixelType type) { return truth_files::frame_chip(out_dir, tag, pair, type); };
+  auto frame = [&](const char* tag, PixelType type) { return frame_chip(out_dir, tag, pair, type); };
   const auto raw_ref = frame("raw_ref", PixelType::F32), dy_ref = frame("dy_ref", PixelType::F32);
   const auto raw_sec = frame("raw_sec", PixelType::F32), dy_sec = frame("dy_sec", PixelType::F32);
+  const RasterSource* buildings = masks ? masks->buildings : nullptr;
   s.ref = truth_disparity(*ref_map, pair.reference.rpc, pair.reference.width, pair.reference.height, *filled, grid,
-                          pair.secondary.rpc, *sec_inv, true, s.h_bottom, s.h_top, *raw_ref, *dy_ref, options.stream);
+                          pair.secondary.rpc, *sec_inv, true, s.h_bottom, s.h_top, *raw_ref, *dy_ref, options.stream,
+                          buildings, masks ? masks->ref : nullptr);
   s.sec = truth_disparity(*sec_map, pair.secondary.rpc, pair.secondary.width, pair.secondary.height, *filled, grid,
-                          pair.reference.rpc, *ref_inv, false, s.h_bottom, s.h_top, *raw_sec, *dy_sec, options.stream);
+                          pair.reference.rpc, *ref_inv, false, s.h_bottom, s.h_top, *raw_sec, *dy_sec, options.stream,
+                          buildings, masks ? masks->sec : nullptr);
   s.rays_seconds = rays.seconds();
   if (options.exact_check_rays > 0)
     s.exact_check = check_against_exact(pair, *ref_map, *sec_inv, *filled, grid, *raw_ref, s.h_bottom, s.h_top,
@@ -559,14 +555,32 @@ GroundTruthSummary write_ground_truth(const RectifiedPair& pair, const fs::path&
   const Stopwatch export_time;
   const int threads = options.stream.resolved_threads();
   const std::string d_convention = "D = x_sec - x_ref (rectified frame, pixel centres at integers), after the LRRL check; NaN: none";
-  truth_files::export_frame(*kept_ref, out_dir / "disp_ref.tif", d_convention + "; at reference pixels", true, threads);
-  truth_files::export_frame(*kept_sec, out_dir / "disp_sec.tif", d_convention + "; at secondary pixels", true, threads);
-  truth_files::export_frame(*dy_ref, out_dir / "dy_ref.tif", "y_sec - y_ref at reference pixels (px); NaN: none", true, threads);
-  truth_files::export_frame(*dy_sec, out_dir / "dy_sec.tif", "y_sec - y_ref at secondary pixels (px); NaN: none", true, threads);
+  export_frame(*kept_ref, out_dir / "disp_ref.tif", d_convention + "; at reference pixels", true, threads);
+  export_frame(*kept_sec, out_dir / "disp_sec.tif", d_convention + "; at secondary pixels", true, threads);
+  export_frame(*dy_ref, out_dir / "dy_ref.tif", "y_sec - y_ref at reference pixels (px); NaN: none", true, threads);
+  export_frame(*dy_sec, out_dir / "dy_sec.tif", "y_sec - y_ref at secondary pixels (px); NaN: none", true, threads);
   const std::string codes = "LRRL: 0 no truth, 1 removed, 2 kept";
-  truth_files::export_frame(*code_ref, out_dir / "lrrl_ref.tif", codes, false, threads);
-  truth_files::export_frame(*code_sec, out_dir / "lrrl_sec.tif", codes, false, threads);
+  export_frame(*code_ref, out_dir / "lrrl_ref.tif", codes, false, threads);
+  export_frame(*code_sec, out_dir / "lrrl_sec.tif", codes, false, threads);
   s.export_seconds = export_time.seconds();
+  return s;
+}
+
+}  // namespace truth_files
+
+GroundTruthSummary write_ground_truth(const RectifiedPair& pair, const fs::path& lidar, const fs::path& out_dir,
+                                      const GroundTruthOptions& options) {
+  const Stopwatch timer;
+  options.validate();
+  if (out_dir.empty()) fail_input("ground truth: the output folder is empty: name one");
+  const truth_files::PairMaps maps = truth_files::open_maps(pair);
+  fs::create_directories(out_dir);
+  const Stopwatch gaps_time;
+  const truth_files::BridgedLidar bridged =
+      truth_files::bridge_lidar(lidar, out_dir, "truth", options.gaps, options.height_margin_m, options.stream, "ground truth");
+  const double gaps_seconds = gaps_time.seconds();
+  GroundTruthSummary s = truth_files::ground_truth_on(pair, maps, bridged, out_dir, options, nullptr);
+  s.gaps_seconds = gaps_seconds;
   s.seconds = timer.seconds();
   write_file_atomically(out_dir / "truth.json", s.to_json().dump(2) + "\n");
   return s;

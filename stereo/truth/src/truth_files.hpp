@@ -1,6 +1,7 @@
-// What the truth stage's file-level calls (write_ground_truth, write_masks)
-// share: scratch chips of the rectified frame in the output folder, the
-// checks of the pair's maps, the GeoTIFF export of a frame raster.
+// What the truth stage's file-level calls (write_ground_truth, write_masks,
+// write_truth_and_masks) share: scratch chips of the rectified frame in the
+// output folder, the checks of the pair's maps, the GeoTIFF export of a
+// frame raster, the bridged LiDAR, the ground truth's passes.
 #pragma once
 
 #include <algorithm>
@@ -89,5 +90,23 @@ inline BridgedLidar bridge_lidar(const fs::path& lidar, const fs::path& out_dir,
   b.h_bottom = b.gaps.h_min - margin_m;
   return b;
 }
+
+// The rectified views' building masks, made by the ground truth's own rays
+// (write_truth_and_masks): the buildings on the LiDAR's grid (nonzero =
+// building) and a U8 scratch chip of the frame per view.
+struct RectViewMasks {
+  const RasterSource* buildings = nullptr;
+  ChipFile* ref = nullptr;
+  ChipFile* sec = nullptr;
+};
+
+// write_ground_truth's work once the LiDAR is bridged: both directions'
+// rays, the exact check, the LRRL check and the frame rasters in out_dir;
+// with `masks`, the same rays fill the rectified views' masks (and count
+// building_pixels). Leaves seconds and gaps_seconds to the caller, and
+// truth.json. (ground_truth.cpp)
+GroundTruthSummary ground_truth_on(const RectifiedPair& pair, const PairMaps& maps, const BridgedLidar& bridged,
+                                   const fs::path& out_dir, const GroundTruthOptions& options,
+                                   const RectViewMasks* masks);
 
 }  // namespace tessera::stereo::truth_files

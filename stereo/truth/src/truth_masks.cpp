@@ -1,6 +1,7 @@
 #include "tessera/stereo/truth_masks.hpp"
 
 #include <cstdio>
+#include <initializer_list>
 
 #include "tessera/core/atomic_file.hpp"
 #include "tessera/core/error.hpp"
@@ -72,71 +73,75 @@ std::string MaskSummary::brief() const {
   return buf;
 }
 
-MaskSummary write_masks(const RectifiedPair& pair, const fs::path& lidar, const fs::path& out_dir,
-                        const MaskOptions& options) {
-  const Stopwatch timer;
-  options.validate();
-  if (out_dir.empty()) fail_input("building masks: the output folder is empty: name one");
-  options.buildings.validate(geometry::read_dsm_grid(lidar).dx);
-  const truth_files::PairMaps maps = truth_files::open_maps(pair);
-  const auto& ref_map = maps.ref_map;
-  const auto& sec_map = maps.sec_map;
-  const auto& ref_inv = maps.ref_inv;
-  const auto& sec_inv = maps.sec_inv;
-  fs::create_directories(out_dir);
+namespace {
 
-  MaskSummary s;
-  const truth_files::BridgedLidar bridged =
-      truth_files::bridge_lidar(lidar, out_dir, "masks", options.gaps, options.height_margin_m, options.stream, "building masks");
-  const geometry::DsmGrid& grid = bridged.grid;
-  const auto& filled = bridged.filled;
-  const double h_top = bridged.h_top, h_bottom = bridged.h_bottom;
-
-  // The buildings on the LiDAR's grid: the user's, or classified from the bridged LiDAR.
-  const auto classified = dsm_files::scratch_chip(out_dir / "masks", "buildings", grid, PixelType::U8);
+// The buildings on the LiDAR's grid: the user's mask, or classified from the
+// bridged LiDAR (a scratch chip in out_dir/masks); counted into `s`, and
+// written binarized as building_mask.tif.
+struct LidarBuildings {
+  std::unique_ptr<ChipFile> classified;
   std::unique_ptr<RasterSource> user;
-  const RasterSource* buildings = classified.get();
+  const RasterSource* source = nullptr;
+};
+LidarBuildings lidar_buildings(const truth_files::BridgedLidar& bridged, const fs::path& lidar, const fs::path& out_dir,
+                               const MaskOptions& options, MaskSummary& s) {
+  const geometry::DsmGrid& grid = bridged.grid;
+  LidarBuildings b;
+  b.classified = dsm_files::scratch_chip(out_dir / "masks", "buildings", grid, PixelType::U8);
+  b.source = b.classified.get();
   if (!options.user_mask.empty()) {
     const geometry::DsmGrid user_grid = geometry::read_dsm_grid(options.user_mask);
     if (!user_grid.same_as(grid))
       fail_input("building masks: the user mask '", options.user_mask.string(), "' is not on the LiDAR's grid (",
                  grid.width, " x ", grid.height, " cells of ", grid.dx, " m): resample it onto '", lidar.string(), "'");
-    user = raster::GdalSource::open(options.user_mask);
-    buildings = user.get();
+    b.user = raster::GdalSource::open(options.user_mask);
+    b.source = b.user.get();
     s.user_mask = true;
   } else {
-    write_building_mask(*filled, grid.dx, *classified, options.buildings, options.stream);
+    write_building_mask(*bridged.filled, grid.dx, *b.classified, options.buildings, options.stream);
   }
   // Counted on the grid (and, for a user mask, binarized for the export).
-  {
-    const auto binary = dsm_files::scratch_chip(out_dir / "masks", "binary", grid, PixelType::U8);
-    struct Counts {
-      i64 cells = 0, buildings = 0;
-      void operator+=(const Counts& o) { cells += o.cells, buildings += o.buildings; }
-    };
-    const Kernel<Counts> count{
-        .spec = {.name = "mask_count", .inputs = {{.name = "buildings", .type = PixelType::U8}},
-                 .outputs = {{.name = "binary", .type = PixelType::U8}}},
-        .run = [](const auto&, const TileInputs& in, const TileOutputs& out) {
-          const View<const std::uint8_t> b = in.get<std::uint8_t>(0);
-          const View<std::uint8_t> o = out.get<std::uint8_t>(0);
-          Counts t;
-          for (i64 y = o.y0(); y < o.rect().bottom(); ++y)
-            for (i64 x = o.x0(); x < o.rect().right(); ++x) {
-              o(x, y) = b(x, y) != 0 ? 1 : 0;
-              ++t.cells;
-              t.buildings += o(x, y);
-            }
-          return t;
-        }};
-    const auto r = stream(count, {buildings}, {binary.get()}, options.stream);
-    s.lidar_cells = r.summary.cells;
-    s.lidar_buildings = r.summary.buildings;
-    dsm_files::export_on_grid(*binary, grid, out_dir / "building_mask.tif",
-                              {{"convention", "1 building, 0 not"}}, std::nullopt, options.stream.resolved_threads());
-  }
+  const auto binary = dsm_files::scratch_chip(out_dir / "masks", "binary", grid, PixelType::U8);
+  struct Counts {
+    i64 cells = 0, buildings = 0;
+    void operator+=(const Counts& o) { cells += o.cells, buildings += o.buildings; }
+  };
+  const Kernel<Counts> count{
+      .spec = {.name = "mask_count", .inputs = {{.name = "buildings", .type = PixelType::U8}},
+               .outputs = {{.name = "binary", .type = PixelType::U8}}},
+      .run = [](const auto&, const TileInputs& in, const TileOutputs& out) {
+        const View<const std::uint8_t> b = in.get<std::uint8_t>(0);
+        const View<std::uint8_t> o = out.get<std::uint8_t>(0);
+        Counts t;
+        for (i64 y = o.y0(); y < o.rect().bottom(); ++y)
+          for (i64 x = o.x0(); x < o.rect().right(); ++x) {
+            o(x, y) = b(x, y) != 0 ? 1 : 0;
+            ++t.cells;
+            t.buildings += o(x, y);
+          }
+        return t;
+      }};
+  const auto r = stream(count, {b.source}, {binary.get()}, options.stream);
+  s.lidar_cells = r.summary.cells;
+  s.lidar_buildings = r.summary.buildings;
+  dsm_files::export_on_grid(*binary, grid, out_dir / "building_mask.tif", {{"convention", "1 building, 0 not"}},
+                            std::nullopt, options.stream.resolved_threads());
+  return b;
+}
 
-  // The four views, along the ground truth's rays.
+// The pixels of a view whose ray met the LiDAR (the masks' count).
+i64 met_pixels(const TruthDirectionSummary& t) { return t.pixels - t.gaps - t.misses - t.localization_failed; }
+
+void export_mask(const ChipFile& mask, const fs::path& path, const MaskOptions& options) {
+  truth_files::export_frame(mask, path, "255 building, 0 not", false, options.stream.resolved_threads());
+}
+
+// The masks of the views named in `which` (0 rectified reference, 1
+// rectified secondary, 2 reference image, 3 secondary image), each by its
+// own pass of rays.
+void mask_views(const RectifiedPair& pair, const truth_files::PairMaps& maps, const truth_files::BridgedLidar& bridged,
+                const RasterSource& buildings, const fs::path& out_dir, const MaskOptions& options,
+                std::initializer_list<int> which, MaskSummary& s) {
   struct View4 {
     const RasterSource* map;
     const PairImage& from;
@@ -150,29 +155,85 @@ MaskSummary write_masks(const RectifiedPair& pair, const fs::path& lidar, const 
   const PixelCoordinates ref_pixels(pair.reference.width, pair.reference.height);
   const PixelCoordinates sec_pixels(pair.secondary.width, pair.secondary.height);
   const View4 views[] = {
-      {ref_map.get(), pair.reference, pair.secondary, sec_inv.get(), true, pair.width, pair.height, "mask_ref.tif",
-       &s.ref_pixels, &s.ref_buildings},
-      {sec_map.get(), pair.secondary, pair.reference, ref_inv.get(), false, pair.width, pair.height, "mask_sec.tif",
-       &s.sec_pixels, &s.sec_buildings},
-      {&ref_pixels, pair.reference, pair.secondary, sec_inv.get(), true, pair.reference.width, pair.reference.height,
-       "mask_ref_image.tif", &s.ref_image_pixels, &s.ref_image_buildings},
-      {&sec_pixels, pair.secondary, pair.reference, ref_inv.get(), false, pair.secondary.width, pair.secondary.height,
-       "mask_sec_image.tif", &s.sec_image_pixels, &s.sec_image_buildings},
+      {maps.ref_map.get(), pair.reference, pair.secondary, maps.sec_inv.get(), true, pair.width, pair.height,
+       "mask_ref.tif", &s.ref_pixels, &s.ref_buildings},
+      {maps.sec_map.get(), pair.secondary, pair.reference, maps.ref_inv.get(), false, pair.width, pair.height,
+       "mask_sec.tif", &s.sec_pixels, &s.sec_buildings},
+      {&ref_pixels, pair.reference, pair.secondary, maps.sec_inv.get(), true, pair.reference.width,
+       pair.reference.height, "mask_ref_image.tif", &s.ref_image_pixels, &s.ref_image_buildings},
+      {&sec_pixels, pair.secondary, pair.reference, maps.ref_inv.get(), false, pair.secondary.width,
+       pair.secondary.height, "mask_sec_image.tif", &s.sec_image_pixels, &s.sec_image_buildings},
   };
-  for (const View4& v : views) {
+  for (const int k : which) {
+    const View4& v = views[k];
     const auto disparity = truth_files::scratch(out_dir, "disparity", v.width, v.height, PixelType::F32);
     const auto dy = truth_files::scratch(out_dir, "dy", v.width, v.height, PixelType::F32);
     const auto mask = truth_files::scratch(out_dir, "mask", v.width, v.height, PixelType::U8);
     const TruthDirectionSummary t =
-        truth_disparity(*v.map, v.from.rpc, v.from.width, v.from.height, *filled, grid, v.to.rpc, *v.to_inv, v.reference,
-                        h_bottom, h_top, *disparity, *dy, options.stream, buildings, mask.get());
-    *v.pixels = t.pixels - t.gaps - t.misses - t.localization_failed;
+        truth_disparity(*v.map, v.from.rpc, v.from.width, v.from.height, *bridged.filled, bridged.grid, v.to.rpc,
+                        *v.to_inv, v.reference, bridged.h_bottom, bridged.h_top, *disparity, *dy, options.stream,
+                        &buildings, mask.get());
+    *v.pixels = met_pixels(t);
     *v.building_pixels = t.building_pixels;
-    truth_files::export_frame(*mask, out_dir / v.file, "255 building, 0 not", false, options.stream.resolved_threads());
+    export_mask(*mask, out_dir / v.file, options);
   }
+}
+
+}  // namespace
+
+MaskSummary write_masks(const RectifiedPair& pair, const fs::path& lidar, const fs::path& out_dir,
+                        const MaskOptions& options) {
+  const Stopwatch timer;
+  options.validate();
+  if (out_dir.empty()) fail_input("building masks: the output folder is empty: name one");
+  options.buildings.validate(geometry::read_dsm_grid(lidar).dx);
+  const truth_files::PairMaps maps = truth_files::open_maps(pair);
+  fs::create_directories(out_dir);
+  MaskSummary s;
+  const truth_files::BridgedLidar bridged =
+      truth_files::bridge_lidar(lidar, out_dir, "masks", options.gaps, options.height_margin_m, options.stream, "building masks");
+  const LidarBuildings buildings = lidar_buildings(bridged, lidar, out_dir, options, s);
+  mask_views(pair, maps, bridged, *buildings.source, out_dir, options, {0, 1, 2, 3}, s);
   s.seconds = timer.seconds();
   write_file_atomically(out_dir / "masks.json", s.to_json().dump(2) + "\n");
   return s;
+}
+
+TruthAndMasks write_truth_and_masks(const RectifiedPair& pair, const fs::path& lidar, const fs::path& out_dir,
+                                    const GroundTruthOptions& truth_options, const MaskOptions& mask_options) {
+  const Stopwatch timer;
+  truth_options.validate();
+  mask_options.validate();
+  if (out_dir.empty()) fail_input("ground truth and masks: the output folder is empty: name one");
+  if (!(truth_options.gaps.max_gap_cells == mask_options.gaps.max_gap_cells) ||
+      truth_options.height_margin_m != mask_options.height_margin_m)
+    fail_input("ground truth and masks: the two must bridge the LiDAR alike (gaps.max_gap_cells ",
+               truth_options.gaps.max_gap_cells, " and ", mask_options.gaps.max_gap_cells, ", height_margin_m ",
+               truth_options.height_margin_m, " and ", mask_options.height_margin_m, ")");
+  mask_options.buildings.validate(geometry::read_dsm_grid(lidar).dx);
+  const truth_files::PairMaps maps = truth_files::open_maps(pair);
+  fs::create_directories(out_dir);
+  TruthAndMasks r;
+  const Stopwatch gaps_time;
+  const truth_files::BridgedLidar bridged = truth_files::bridge_lidar(
+      lidar, out_dir, "truth", truth_options.gaps, truth_options.height_margin_m, truth_options.stream, "ground truth");
+  const double gaps_seconds = gaps_time.seconds();
+  const LidarBuildings buildings = lidar_buildings(bridged, lidar, out_dir, mask_options, r.masks);
+  // The rectified views' masks from the ground truth's rays.
+  const auto mask_ref = truth_files::frame_chip(out_dir, "mask_ref", pair, PixelType::U8);
+  const auto mask_sec = truth_files::frame_chip(out_dir, "mask_sec", pair, PixelType::U8);
+  const truth_files::RectViewMasks rect{buildings.source, mask_ref.get(), mask_sec.get()};
+  r.truth = truth_files::ground_truth_on(pair, maps, bridged, out_dir, truth_options, &rect);
+  r.masks.ref_pixels = met_pixels(r.truth.ref), r.masks.ref_buildings = r.truth.ref.building_pixels;
+  r.masks.sec_pixels = met_pixels(r.truth.sec), r.masks.sec_buildings = r.truth.sec.building_pixels;
+  export_mask(*mask_ref, out_dir / "mask_ref.tif", mask_options);
+  export_mask(*mask_sec, out_dir / "mask_sec.tif", mask_options);
+  mask_views(pair, maps, bridged, *buildings.source, out_dir, mask_options, {2, 3}, r.masks);
+  r.truth.gaps_seconds = gaps_seconds;
+  r.truth.seconds = r.masks.seconds = timer.seconds();
+  write_file_atomically(out_dir / "truth.json", r.truth.to_json().dump(2) + "\n");
+  write_file_atomically(out_dir / "masks.json", r.masks.to_json().dump(2) + "\n");
+  return r;
 }
 
 }  // namespace tessera::stereo

@@ -27,6 +27,7 @@
 #include "tessera/core/stream.hpp"
 #include "tessera/geometry/raycast.hpp"
 #include "tessera/stereo/building_mask.hpp"
+#include "tessera/stereo/ground_truth.hpp"
 #include "tessera/stereo/rectified_pair.hpp"
 
 namespace tessera::stereo {
@@ -53,5 +54,18 @@ struct MaskSummary {
 
 MaskSummary write_masks(const RectifiedPair& pair, const std::filesystem::path& lidar,
                         const std::filesystem::path& out_dir, const MaskOptions& options);
+
+// write_ground_truth (ground_truth.hpp) and write_masks into one folder in
+// one pass: the LiDAR bridged once, and the rectified views' masks made by
+// the ground truth's own rays, so four passes of rays instead of six. The
+// files are theirs, byte for byte (the JSON timings aside). The two must
+// bridge the LiDAR alike (gaps, height_margin_m): InputError otherwise.
+struct TruthAndMasks {
+  GroundTruthSummary truth;
+  MaskSummary masks;
+};
+TruthAndMasks write_truth_and_masks(const RectifiedPair& pair, const std::filesystem::path& lidar,
+                                    const std::filesystem::path& out_dir, const GroundTruthOptions& truth_options,
+                                    const MaskOptions& mask_options);
 
 }  // namespace tessera::stereo

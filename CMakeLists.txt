@@ -33,6 +33,10 @@ set_property(CACHE TESSERA_SANITIZE PROPERTY STRINGS OFF address thread)
 # libFuzzer targets (fuzz/README.md): clang only; the whole tree is then
 # instrumented for coverage and built with ASan and UBSan.
 option(TESSERA_FUZZ "Build the libFuzzer targets of fuzz/ (clang)" OFF)
+# MPI for `mpirun -np N tessera run` (apps/mpi_session.hpp): a library of its
+# own, libtessera-mpi.so, built when MPI is found; OFF drops it (the rest of
+# the build is the same either way).
+option(TESSERA_WITH_MPI "Build the MPI library of tessera run when MPI is found" ON)
 # SIMD dispatch of the hot kernels. AUTO picks AVX2/AVX-512 at run time when
 # the CPU has them; PORTABLE forces the plain C++ path everywhere (CI builds
 # both and checks that the results are bit-identical).
@@ -79,6 +83,14 @@ if(NOT TESSERA_CORE_ONLY)
   find_package(Ceres REQUIRED)
   find_package(CLI11 REQUIRED)
   find_package(nlohmann_json 3 REQUIRED)
+  if(TESSERA_WITH_MPI)
+    # MPI's C API from C++ (the project has no C), without the old C++ bindings.
+    set(MPI_CXX_SKIP_MPICXX ON)
+    find_package(MPI COMPONENTS CXX)
+    if(NOT MPI_CXX_FOUND)
+      message(STATUS "MPI not found: tessera run works in one process only (libopenmpi-dev adds mpirun)")
+    endif()
+  endif()
 endif()
 
 # Warnings for our own code only.

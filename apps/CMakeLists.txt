@@ -1,4 +1,4 @@
-# The `tessera` command, in three binaries (apps/plugins.hpp says why):
+# The `tessera` command, in three binaries and an optional fourth (apps/plugins.hpp says why):
 #
 #   bin/tessera                       the executable: main, bench (engine,
 #       remap), remap on chip files. Links tessera::core,
@@ -7,6 +7,8 @@
 #   lib/tessera/libtessera-gdal.so    every command and bench case that needs
 #       GDAL (and with it OpenCV, Ceres, ...), dlopen'ed on first use.
 #   lib/tessera/libtessera-opencv.so  cv::remap for `bench remap --impl opencv`.
+#   lib/tessera/libtessera-mpi.so     MPI for `mpirun ... tessera run` (when
+#       MPI is found; apps/mpi_session.hpp), loaded by the GDAL library.
 #
 # The libraries sit at TESSERA_PLUGIN_RELDIR from the executable, in the build
 # tree as after `cmake --install` (both layouts are bin/ + lib.../tessera/).
@@ -74,10 +76,18 @@ tessera_add_plugin(gdal
   lidar_commands.cpp
   output_folder.cpp
   bench_dsm.cpp
+  mpi_session.cpp
 )
 target_compile_definitions(tessera_plugin_gdal PRIVATE TESSERA_VERSION="${PROJECT_VERSION}")
 target_link_libraries(tessera_plugin_gdal PRIVATE tessera::core tessera::raster tessera::stereo tessera::geometry
                                                   GDAL::GDAL opencv_core CLI11::CLI11 nlohmann_json::nlohmann_json)
+
+# libtessera-mpi.so: MPI for `mpirun ... tessera run` (apps/mpi_session.hpp),
+# loaded by the GDAL library only when an MPI launcher started the process.
+if(MPI_CXX_FOUND)
+  tessera_add_plugin(mpi mpi_plugin.cpp)
+  target_link_libraries(tessera_plugin_mpi PRIVATE tessera::core MPI::MPI_CXX)
+endif()
 
 tessera_add_plugin(opencv bench_remap_opencv.cpp)
 target_link_libraries(tessera_plugin_opencv PRIVATE tessera::core opencv_core opencv_imgproc

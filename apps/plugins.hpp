@@ -50,7 +50,7 @@ struct PluginCommand {
 };
 
 // The top-level commands libtessera-gdal.so registers, as --help lists them.
-inline constexpr std::array<PluginCommand, 21> kGdalCommands{{
+inline constexpr std::array<PluginCommand, 22> kGdalCommands{{
     {"convert", "Convert a raster (GDAL formats, chips) to a chip or a GeoTIFF"},
     {"quicklook", "Write an 8-bit PNG preview of a raster band (+ a JSON legend)"},
     {"match", "Dense stereo matching of a rectified pair (float32 disparity, NaN invalid)"},
@@ -70,6 +70,7 @@ inline constexpr std::array<PluginCommand, 21> kGdalCommands{{
     {"export", "Write the benchmark dataset from rectified pairs and their ground truth"},
     {"eval", "Score matchers and submissions on a benchmark dataset (bad-1, bad-2, density, MAE)"},
     {"lidar", "Rasterize a LAS point cloud: the highest point per cell of a UTM grid"},
+    {"plan", "Run the stages up to pairs, then write the job list for job arrays"},
     {"run", "The whole pipeline on one AOI configuration (resumable)"},
     {"demo", "The main job on a synthetic AOI: render, run the pipeline, report"},
 }};

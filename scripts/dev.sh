@@ -20,7 +20,7 @@ cd "$here"
 
 packages=(cmake g++ make pkg-config libgdal-dev gdal-bin libeigen3-dev libopencv-dev libceres-dev
           libtbb-dev libboost-dev libzstd-dev libgtest-dev libbenchmark-dev libcli11-dev
-          nlohmann-json3-dev libvips-tools python3-gdal time)
+          nlohmann-json3-dev libvips-tools python3-gdal time libopenmpi-dev openmpi-bin)
 # Only the tests need these: the report of `tessera run` is rendered in
 # headless Chromium; the fuzz targets are built with clang and libFuzzer;
 # the TSan step unpacks oneTBB's .tar.xz source (scripts/sanitize.sh).
@@ -32,12 +32,12 @@ ci_fuzz_targets=(tile_store chip_header rpc_metadata rpc_xml imd aoi_polygon key
 # The test command runs the suite under ASan + UBSan (scripts/sanitize.sh
 # address) less these tests, which take over 40 s each there (4 to 11
 # times their release time: whole rectifications, DSMs, adjustments and
-# end-to-end CLI runs); `scripts/sanitize.sh address` alone runs them all.
+# end-to-end CLI runs, the scale-out test's six runs); `scripts/sanitize.sh address` alone runs them all.
 asan_ci_skip='^(PairwiseDsm[.](LidarShiftRecoveredByAlignment|FusionOfFourImagesBeatsTheBestPair|MatchesTheTruthOverRoofsAndGround|RealPleiadesPairGivesASeamlessDsm)'
 asan_ci_skip+='|Rectify[.](NearlyIndependentOfTheTileSize|SyntheticPushbroomPairIsRectifiedToSubTenthPixel|PerTileHeightsFromADem|RealPleiadesPair)'
 asan_ci_skip+='|BundleAdjust[.](RealPleiadesPairRowErrorBelowAFifthOfAPixel|TheSameResultWithOneThreadOrTwo|RecoversTheSyntheticBiasesUpToTheGauge)'
-asan_ci_skip+='|Sgm[.]SimdPathsAreBitIdentical|GroundTruth[.]FromTheAlignedLidarItMeetsTheTargets'
-asan_ci_skip+='|bad_input|stereo_benchmark_cli|stereo_run_cli)$'
+asan_ci_skip+='|Sgm[.]SimdPathsAreBitIdentical|GroundTruth[.](FromTheAlignedLidarItMeetsTheTargets|TruthAndMasksInOnePassAreTheSeparateOnes)'
+asan_ci_skip+='|bad_input|stereo_benchmark_cli|stereo_run_cli|stereo_scale_out)$'
 
 install_missing() {  # [EXTRA_PACKAGES...]
   local missing=()

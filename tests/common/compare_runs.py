@@ -4,9 +4,11 @@
     compare_runs.py REFERENCE OTHER
 
 Exit 0 when both hold the same files and every file is byte-identical,
-except what is a timing by nature: the log (log.jsonl), the manifests, the
-report page (its time and memory table), and in JSON files the keys that are
-timings, memory or stream statistics (compared with those keys left out).
+except what is a timing by nature: the logs (log.jsonl, and logs/ of MPI
+ranks and jobs), the manifests, the report page (its time and memory table),
+and in JSON files the keys that are timings, memory or stream statistics
+(compared with those keys left out); and the job list of `tessera plan`
+(jobs.jsonl), which only a run driven by jobs has.
 Prints "N files identical"; otherwise names what differs and exits 1.
 Both runs must have run in the same folder (some files record absolute
 paths): move the first aside before the second starts.
@@ -24,7 +26,7 @@ def files(root):
     for folder, _, names in os.walk(root):
         for name in names:
             rel = os.path.relpath(os.path.join(folder, name), root)
-            if rel.startswith("manifests/") or rel in ("log.jsonl", "report/index.html"):
+            if rel.startswith(("manifests/", "logs/")) or rel in ("log.jsonl", "jobs.jsonl", "report/index.html"):
                 continue
             out.add(rel)
     return out

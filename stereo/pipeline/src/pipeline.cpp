@@ -50,7 +50,10 @@ struct PairJob {
   const AoiImage* reference = nullptr;
   const AoiImage* secondary = nullptr;
   fs::path dir;  // pairs/<id>
+  double expected_span_px = 0;  // the pair selection's expected disparity span
 };
+
+fs::path jobs_path(const fs::path& out_dir) { return out_dir / "jobs.jsonl"; }
 
 // What one stage of one item needs from the runner.
 struct StageCall {
@@ -85,47 +88,191 @@ class Runner {
 
   PipelineSummary run() {
     const Stopwatch watch;
+    const bool lead = options_.share.rank == 0;
     check_inputs_exist();
-    fs::create_directories(out_ / "manifests");
-    remove_stale_temporaries(out_);
-    write_file_atomically(out_ / "config.json", config_.to_json().dump(2) + "\n");
-    log_.open(out_ / "log.jsonl", std::ios::app);
-    log({{"event", "run"}, {"config", config_.source.string()}, {"out", out_.string()}});
+    if (lead) {
+      fs::create_directories(out_ / "manifests");
+      // Before any other rank starts (the barrier below): a temporary file
+      // of a process on another machine would look stale here.
+      remove_stale_temporaries(out_);
+      write_file_atomically(out_ / "config.json", config_.to_json().dump(2) + "\n");
+    }
+    open_log(lead ? out_ / "log.jsonl" : out_ / "logs" / ("rank-" + std::to_string(options_.share.rank) + ".jsonl"));
+    barrier();
 
     images_ = config_.images;
     if (!config_.scenes.empty()) {
-      if (enabled("chips")) stage_chips();
+      if (lead && enabled("chips")) stage_chips();
+      barrier();
       images_ = read_chips();
     }
-    if (config_.toa.enabled && enabled("toa"))
-      for (std::size_t i = 0; i < images_.size(); ++i) stage_toa(images_[i], int(i), int(images_.size()));
+    const int n_images = int(images_.size());
+    if (config_.toa.enabled && enabled("toa")) {
+      for_claimed(n_images, {}, [&](int i) { stage_toa(images_[std::size_t(i)], i, n_images); });
+      barrier();
+    }
     if (config_.toa.enabled)
       for (AoiImage& image : images_) image.image = toa_path(image);
-    if (enabled("keypoints"))
-      for (std::size_t i = 0; i < images_.size(); ++i) stage_keypoints(images_[i], int(i), int(images_.size()));
-    if (enabled("adjust") && config_.adjust.enabled) stage_adjust();
-    if (enabled("pairs")) stage_pairs();
+    if (enabled("keypoints")) {
+      for_claimed(n_images, {}, [&](int i) { stage_keypoints(images_[std::size_t(i)], i, n_images); });
+      barrier();
+    }
+    if (lead && enabled("adjust") && config_.adjust.enabled) stage_adjust();
+    if (lead && enabled("pairs")) stage_pairs();
+    barrier();
     const std::vector<PairJob> pairs = read_pairs();
-    if (enabled("rectify"))
-      for (std::size_t i = 0; i < pairs.size(); ++i) stage_rectify(pairs[i], int(i), int(pairs.size()));
-    if (enabled("match"))
-      for (std::size_t i = 0; i < pairs.size(); ++i) stage_match(pairs[i], int(i), int(pairs.size()));
-    if (enabled("dsm"))
-      for (std::size_t i = 0; i < pairs.size(); ++i) stage_dsm(pairs[i], int(i), int(pairs.size()));
-    if (enabled("fuse")) stage_fuse(pairs);
-    if (enabled("align")) stage_align();
-    if (enabled("truth"))
-      for (std::size_t i = 0; i < pairs.size(); ++i) stage_truth(pairs[i], int(i), int(pairs.size()));
-    if (enabled("export")) stage_export(pairs);
-    if (enabled("eval")) stage_eval();
-    if (enabled("report")) stage_report(pairs);
+    const int n_pairs = int(pairs.size());
+    if (options_.share.ranks == 1) {
+      // One process: stage by stage (one progress bar per stage).
+      if (enabled("rectify"))
+        for (int i = 0; i < n_pairs; ++i) stage_rectify(pairs[std::size_t(i)], i, n_pairs);
+      if (enabled("match"))
+        for (int i = 0; i < n_pairs; ++i) stage_match(pairs[std::size_t(i)], i, n_pairs);
+      if (enabled("dsm"))
+        for (int i = 0; i < n_pairs; ++i) stage_dsm(pairs[std::size_t(i)], i, n_pairs);
+    } else if (enabled("rectify")) {
+      // Shared: a pair's three stages are one item (its files stay on one machine's cache).
+      for_claimed(n_pairs, by_cost(pairs), [&](int i) {
+        const PairJob& p = pairs[std::size_t(i)];
+        stage_rectify(p, i, n_pairs);
+        if (enabled("match")) stage_match(p, i, n_pairs);
+        if (enabled("dsm")) stage_dsm(p, i, n_pairs);
+      });
+      barrier();
+    }
+    if (lead && enabled("fuse")) stage_fuse(pairs);
+    if (lead && enabled("align")) stage_align();
+    barrier();
+    if (enabled("truth")) {
+      for_claimed(n_pairs, options_.share.ranks == 1 ? std::vector<int>{} : by_cost(pairs),
+                  [&](int i) { stage_truth(pairs[std::size_t(i)], i, n_pairs); });
+      barrier();
+    }
+    if (lead && enabled("export")) stage_export(pairs);
+    if (lead && enabled("eval")) stage_eval();
+    if (lead && enabled("report")) stage_report(pairs);
 
     summary_.seconds = watch.seconds();
     log({{"event", "end"}, {"ran", summary_.ran}, {"skipped", summary_.skipped}, {"seconds", summary_.seconds}});
     return summary_;
   }
 
+  // Job `k` of the job list alone (PipelineOptions::job): its prerequisites
+  // are checked, not run.
+  PipelineSummary run_job(int k) {
+    const Stopwatch watch;
+    const std::vector<PipelineJob> jobs = read_pipeline_jobs(out_);
+    if (k >= int(jobs.size()))
+      fail_input("run --job ", k, ": ", jobs_path(out_).string(), " lists ", jobs.size(), " jobs (0 to ",
+                 int(jobs.size()) - 1, ")");
+    const PipelineJob& job = jobs[std::size_t(k)];
+    check_inputs_exist();
+    open_log(out_ / "logs" / ("job-" + std::to_string(k) + ".jsonl"));
+    log({{"event", "job"}, {"job", k}, {"pair", job.pair}, {"stages", job.stages}});
+    images_ = config_.images;
+    if (!config_.scenes.empty()) images_ = read_chips();
+    if (config_.toa.enabled)
+      for (AoiImage& image : images_) image.image = toa_path(image);
+    std::ostringstream what;
+    what << "run --job " << k << " (";
+    for (std::size_t i = 0; i < job.stages.size(); ++i) what << (i ? ", " : "") << job.stages[i];
+    what << " of " << job.pair << ")";
+    const std::vector<PairJob> pairs = read_pairs();
+    const auto it = std::find_if(pairs.begin(), pairs.end(), [&](const PairJob& p) { return p.id == job.pair; });
+    if (it == pairs.end())
+      fail_input(what.str(), ": ", (out_ / "pairs.json").string(), " has no pair ", job.pair,
+                 ": the pairs changed after tessera plan wrote ", jobs_path(out_).string(), "; plan again");
+    const std::string config = config_.source.string(), out = options_.out_dir.string();
+    if (job.after == "pairs") {
+      require_ = what.str() + " needs the stages up to pairs up to date: run `tessera plan " + config + " --out " + out +
+                 "` first";
+      stage_pairs();
+    } else if (job.after == "align") {
+      require_ = what.str() + " needs fuse and align up to date: after every pair job, run `tessera run " + config +
+                 " --out " + out + " --to align`";
+      stage_fuse(pairs);
+      stage_align();
+    } else {
+      fail_input(jobs_path(out_).string(), ": job ", k, " comes after '", job.after, "' (pairs or align)");
+    }
+    require_.clear();
+    // Only this job writes in its pair's folder: what a killed job left there goes.
+    if (fs::exists(it->dir)) remove_stale_temporaries(it->dir);
+    const int index = int(it - pairs.begin()), count = int(pairs.size());
+    for (const std::string& stage : job.stages) {
+      if (stage == "rectify") stage_rectify(*it, index, count);
+      else if (stage == "match") stage_match(*it, index, count);
+      else if (stage == "dsm") stage_dsm(*it, index, count);
+      else if (stage == "truth") stage_truth(*it, index, count);
+      else fail_input(jobs_path(out_).string(), ": job ", k, " has stage '", stage, "', not a per-pair stage");
+    }
+    summary_.seconds = watch.seconds();
+    log({{"event", "end"}, {"ran", summary_.ran}, {"skipped", summary_.skipped}, {"seconds", summary_.seconds}});
+    return summary_;
+  }
+
+  // The job list after the stages up to pairs (plan_pipeline): every pair's
+  // rectify + match + dsm, then every pair's truth, largest first in each.
+  std::vector<PipelineJob> jobs() {
+    images_ = config_.images;
+    if (!config_.scenes.empty()) images_ = read_chips();
+    if (config_.toa.enabled)
+      for (AoiImage& image : images_) image.image = toa_path(image);
+    const std::vector<PairJob> pairs = read_pairs();
+    std::vector<PipelineJob> list;
+    for (const auto& [stages, after] : {std::pair<std::vector<std::string>, std::string>{{"rectify", "match", "dsm"}, "pairs"},
+                                        {{"truth"}, "align"}})
+      for (const int i : by_cost(pairs)) {
+        PipelineJob j;
+        j.job = int(list.size());
+        j.pair = pairs[std::size_t(i)].id;
+        j.stages = stages;
+        j.after = after;
+        j.cost = pair_cost(pairs[std::size_t(i)]);
+        list.push_back(j);
+      }
+    return list;
+  }
+
  private:
+  void open_log(const fs::path& path) {
+    fs::create_directories(path.parent_path());
+    log_.open(path, std::ios::app);
+    if (!log_) fail_input(path.string(), ": cannot open the run's log for appending");
+    log({{"event", "run"}, {"config", config_.source.string()}, {"out", out_.string()}, {"rank", options_.share.rank},
+         {"ranks", options_.share.ranks}});
+  }
+
+  void barrier() {
+    if (options_.share.barrier) options_.share.barrier();
+  }
+  // Calls each(i) for every item i of a new group of `count` that this
+  // process claims (PipelineShare::claim), taken in `order` (empty: 0, 1, ...).
+  void for_claimed(int count, const std::vector<int>& order, const std::function<void(int)>& each) {
+    const int group = groups_++;
+    int next = 0;
+    for (;;) {
+      const int k = options_.share.claim ? options_.share.claim(group, count) : (next < count ? next++ : -1);
+      if (k < 0) break;
+      each(order.empty() ? k : order[std::size_t(k)]);
+    }
+  }
+  // A pair's expected cost: its reference's pixels times the disparities a
+  // matcher searches (the selection's expected span and a margin).
+  double pair_cost(const PairJob& p) const {
+    const RasterInfo info = raster::GdalSource::open(p.reference->image)->info();
+    return double(info.width) * double(info.height) * (p.expected_span_px + 64);
+  }
+  // The pairs' indices, largest expected cost first (ties in pairs.json's order).
+  std::vector<int> by_cost(const std::vector<PairJob>& pairs) const {
+    std::vector<double> cost;
+    for (const PairJob& p : pairs) cost.push_back(pair_cost(p));
+    std::vector<int> order(pairs.size());
+    for (std::size_t i = 0; i < order.size(); ++i) order[i] = int(i);
+    std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return cost[std::size_t(a)] > cost[std::size_t(b)]; });
+    return order;
+  }
+
   // Before anything is written: every file the configuration names.
   void check_inputs_exist() const {
     const auto check = [&](const fs::path& f, const std::string& key) {
@@ -211,6 +358,11 @@ class Runner {
     PipelineEvent e;
     e.stage = call.stage, e.item = call.item, e.index = call.index, e.count = call.count;
     const bool forced = index_of(call.stage) >= from_;
+    if (!require_.empty()) {
+      // A job's prerequisite: checked, never run.
+      if (auto m = up_to_date(call)) return *m;
+      fail_input(require_, " (stage ", label(call), " is not)");
+    }
     if (auto m = up_to_date(call)) {
       if (!forced) {
         ++summary_.skipped;
@@ -244,6 +396,8 @@ class Runner {
       m.summary = call.body();
     } catch (const InputError& err) {
       fail_input(label(call), ": ", err.message());
+    } catch (const fs::filesystem_error& err) {
+      fail_input(label(call), ": ", err.what());
     }
     // What the stage freed (OpenCV's, GDAL's, ours) goes back to the system
     // before the next one runs.
@@ -506,6 +660,7 @@ class Runner {
       job.reference = ref->second;
       job.secondary = sec->second;
       job.dir = out_ / "pairs" / job.id;
+      job.expected_span_px = p.value("expected_disparity_span_px", 0.0);
       pairs.push_back(job);
     }
     return pairs;
@@ -676,13 +831,13 @@ class Runner {
       o.lrrl_threshold_px = config_.ground_truth.lrrl_threshold_px;
       o.gaps.max_gap_cells = config_.ground_truth.max_gap_cells;
       o.stream = stream("truth", p.id, index, count);
-      const GroundTruthSummary t = write_ground_truth(pair, lidar, p.dir / "truth", o);
       MaskOptions mo;
       mo.buildings.min_height_m = config_.masks.min_height_m;
       mo.buildings.max_building_m = config_.masks.max_building_m;
       mo.gaps = o.gaps;
+      mo.height_margin_m = o.height_margin_m;
       mo.stream = o.stream;
-      const MaskSummary m = write_masks(pair, lidar, p.dir / "truth", mo);
+      const auto [t, m] = write_truth_and_masks(pair, lidar, p.dir / "truth", o, mo);
       const json tj = t.to_json();
       json figures = {{"reference", tj.contains("reference") ? tj["reference"] : json(nullptr)},
                       {"ref_building_fraction", m.ref_pixels > 0 ? double(m.ref_buildings) / double(m.ref_pixels) : 0.0},
@@ -832,6 +987,8 @@ class Runner {
   fs::path out_;
   DigestCache digests_;
   int from_ = 0, to_ = 0;  // the first stage forced to run (past the last: none), the last stage run
+  int groups_ = 0;        // item groups shared out so far (for_claimed)
+  std::string require_;   // set: stages are prerequisites of a job, checked only (this says what to run)
   std::optional<std::pair<double, double>> dem_range_;
   std::vector<AoiImage> images_;  // the images of the stages from adjust on: the configuration's, the chips, or their reflectance
   std::optional<std::map<std::string, geometry::RpcModel>> adjusted_;  // rpcs.json, once read
@@ -841,9 +998,59 @@ class Runner {
 
 }  // namespace
 
+json PipelineJob::to_json() const {
+  return {{"job", job}, {"pair", pair}, {"stages", stages}, {"after", after}, {"cost", cost}};
+}
+
 PipelineSummary run_pipeline(const PipelineConfig& config, const PipelineOptions& options) {
   if (options.out_dir.empty()) fail_input("run: the output folder must not be empty");
+  if (options.share.ranks < 1 || options.share.rank < 0 || options.share.rank >= options.share.ranks)
+    fail_input("run: rank ", options.share.rank, " of ", options.share.ranks, " processes");
+  if (options.job >= 0) {
+    if (options.share.ranks > 1) fail_input("run: --job runs one job in one process, not under ", options.share.ranks, " ranks");
+    PipelineOptions o = options;
+    o.from.clear(), o.to.clear();
+    return Runner(config, o).run_job(options.job);
+  }
   return Runner(config, options).run();
+}
+
+std::vector<PipelineJob> plan_pipeline(const PipelineConfig& config, const PipelineOptions& options) {
+  if (options.out_dir.empty()) fail_input("plan: the output folder must not be empty");
+  PipelineOptions o = options;
+  o.from.clear(), o.to = "pairs", o.job = -1, o.share = {};
+  Runner runner(config, o);
+  runner.run();
+  const std::vector<PipelineJob> jobs = runner.jobs();
+  std::string lines;
+  for (const PipelineJob& j : jobs) lines += j.to_json().dump() + "\n";
+  write_file_atomically(jobs_path(fs::absolute(options.out_dir)), lines);
+  return jobs;
+}
+
+std::vector<PipelineJob> read_pipeline_jobs(const fs::path& out_dir) {
+  const fs::path path = jobs_path(out_dir);
+  std::ifstream in(path);
+  if (!in) fail_input(path.string(), " does not exist: run `tessera plan CONFIG --out ", out_dir.string(), "` first");
+  std::vector<PipelineJob> jobs;
+  std::string line;
+  for (int n = 1; std::getline(in, line); ++n) {
+    try {
+      const json j = json::parse(line);
+      PipelineJob job;
+      job.job = j.at("job").get<int>();
+      job.pair = j.at("pair").get<std::string>();
+      job.stages = j.at("stages").get<std::vector<std::string>>();
+      job.after = j.at("after").get<std::string>();
+      job.cost = j.at("cost").get<double>();
+      if (job.job != int(jobs.size())) fail_input(path.string(), ": line ", n, " is job ", job.job, ", not ", jobs.size());
+      jobs.push_back(job);
+    } catch (const json::exception& e) {
+      fail_input(path.string(), ": line ", n, ": not a job (", e.what(), "): run tessera plan again");
+    }
+  }
+  if (jobs.empty()) fail_input(path.string(), ": no jobs: run tessera plan again");
+  return jobs;
 }
 
 }  // namespace tessera::stereo

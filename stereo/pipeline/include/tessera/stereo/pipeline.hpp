@@ -46,6 +46,26 @@
 // one after another in this process. Results do not depend on the thread
 // count.
 //
+// Several processes (PipelineShare: the MPI ranks of `mpirun ... tessera
+// run`, apps/mpi_plugin.cpp) run one pipeline together on a shared folder:
+// the global stages (chips, adjust, pairs, fuse, align, export, eval,
+// report) run on rank 0 only; the per-image stages (toa, keypoints) and the
+// per-pair ones are shared out, each rank claiming the next item when it is
+// free, the pairs in order of their expected cost, largest first (a pair's
+// rectify, match and dsm are one item, its truth another); every rank waits
+// for all at the end of each group. Each rank keeps its own budget and
+// writes its own log (logs/rank-<r>.jsonl; rank 0 log.jsonl). The outputs
+// are those of a one-process run, byte for byte (timings aside).
+//
+// Job arrays without MPI: plan_pipeline (`tessera plan`) runs the stages up
+// to pairs and writes the job list (jobs.jsonl, one line per job: a pair's
+// rectify + match + dsm, then a pair's truth, largest first within each
+// group); options.job = K (`tessera run --job K`) runs job K alone. Jobs of
+// a group are independent; between the two groups `--to align` runs fuse and
+// align, after the second a plain run finishes (PipelineJob::after names what
+// each job needs, and a job whose prerequisites are not up to date is an
+// InputError saying which command to run first).
+//
 // Failure modes: every stage's own (InputError naming the file or option,
 // with the stage and pair in front: "rectify a_b: ..."); an unknown stage
 // name for --from/--to.
@@ -76,12 +96,35 @@ struct PipelineEvent {
   double seconds = 0;       // Done: of the item; Skip: as recorded
 };
 
+// Processes sharing one run (see the header comment). The default is one
+// process: claim hands out 0, 1, ... in turn, barrier does nothing.
+struct PipelineShare {
+  int rank = 0, ranks = 1;
+  // The next item of group `group` (0, 1, ...: the same sequence of groups on
+  // every rank) for this process to run, of `count` items, or -1 when all
+  // have been claimed. Every item goes to exactly one process.
+  std::function<int(int group, int count)> claim;
+  std::function<void()> barrier;  // returns when every process has called it
+};
+
 struct PipelineOptions {
   std::filesystem::path out_dir;
   std::string from, to;    // empty: first, last
   StreamOptions stream;    // budget and threads of every stage (its progress callback is the pipeline's)
   std::string tool_version = "unknown";  // recorded in manifests: another version reruns everything
   std::function<void(const PipelineEvent&)> on_event;  // may be empty
+  PipelineShare share;     // one process unless set
+  int job = -1;            // >= 0: run only this job of the job list (plan_pipeline); from/to unused
+};
+
+// One job of the job list: the per-pair stages of one pair.
+struct PipelineJob {
+  int job = 0;
+  std::string pair;                 // the pair id
+  std::vector<std::string> stages;  // {"rectify", "match", "dsm"} or {"truth"}
+  std::string after;                // the last stage it needs up to date: "pairs" or "align"
+  double cost = 0;                  // expected: reference pixels x (expected disparity span + 64)
+  nlohmann::json to_json() const;
 };
 
 struct PipelineSummary {
@@ -91,5 +134,13 @@ struct PipelineSummary {
 };
 
 PipelineSummary run_pipeline(const PipelineConfig& config, const PipelineOptions& options);
+
+// Runs the stages up to pairs (options.from/to/job unused) and writes the job
+// list, out_dir/jobs.jsonl; returns it.
+std::vector<PipelineJob> plan_pipeline(const PipelineConfig& config, const PipelineOptions& options);
+
+// The job list plan_pipeline wrote in `out_dir` (InputError naming the file
+// when it is missing or damaged).
+std::vector<PipelineJob> read_pipeline_jobs(const std::filesystem::path& out_dir);
 
 }  // namespace tessera::stereo

@@ -162,15 +162,16 @@ void register_plan_command(CLI::App& app) {
     ProgressView view(a->quiet);
     o.on_event = [&view](const stereo::PipelineEvent& e) { view(e); };
     const std::vector<stereo::PipelineJob> jobs = stereo::plan_pipeline(config, o);
-    int pair_jobs = 0;
-    for (const stereo::PipelineJob& j : jobs) pair_jobs += j.after == "pairs";
+    const std::size_t p = jobs.size() / 3;  // three groups of one job per pair
     const std::string run = "tessera run " + a->config + " --out " + a->out;
-    std::cout << jobs.size() << " jobs in " << (std::filesystem::path(a->out) / "jobs.jsonl").string() << ":\n"
-              << "  jobs 0-" << pair_jobs - 1 << ": rectify, match, dsm of one pair each   " << run << " --job K\n"
-              << "  then:                                           " << run << " --to align\n"
-              << "  jobs " << pair_jobs << "-" << jobs.size() - 1 << ": truth of one pair each                 " << run
-              << " --job K\n"
-              << "  then:                                           " << run << "\n";
+    std::cout << jobs.size() << " jobs in " << (std::filesystem::path(a->out) / "jobs.jsonl").string()
+              << ", each run as   " << run << " --job K\n"
+              << "  jobs 0-" << p - 1 << ":  rectify, match, dsm of one pair each\n"
+              << "  then          " << run << " --to align\n"
+              << "  jobs " << p << "-" << 2 * p - 1 << ":  truth of one pair each\n"
+              << "  then          " << run << " --to export\n"
+              << "  jobs " << 2 * p << "-" << 3 * p - 1 << ": score of one pair each\n"
+              << "  then          " << run << "\n";
   });
 }
 
@@ -189,7 +190,7 @@ void register_run_commands(CLI::App& app) {
       ->check(CLI::ExistingFile);
   cmd->add_option("--out", a->out, "Run folder (created if missing; a rerun resumes in it)");
   cmd->add_option("--from", a->from, "Rerun from this stage on (pairs, rectify, match, dsm, fuse, align, truth, export, "
-                                     "eval, report)");
+                                     "score, eval, report)");
   cmd->add_option("--to", a->to, "Stop after this stage");
   cmd->add_option("--job", a->job, "Run only job K of the job list tessera plan wrote (DIR/jobs.jsonl)")
       ->check(CLI::NonNegativeNumber);

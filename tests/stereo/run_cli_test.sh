@@ -28,7 +28,7 @@ cli_test_init run-cli "$1"
 python3 - first.json <<'PY' || fail "the first run's summary line"
 import json, sys
 j = json.load(open(sys.argv[1]))
-assert j["ran"] == 35 and j["skipped"] == 0 and j["pairs"] == 6, j
+assert j["ran"] == 41 and j["skipped"] == 0 and j["pairs"] == 6, j
 PY
 for f in adjust/rpcs.json adjust/adjust.json adjust/synth_01.RPB pairs.json config.json log.jsonl summary.json report/index.html fused/dsm.tif fused/hillshade.png aligned/lidar.tif \
          pairs/synth_01_synth_02/rect/pair.json pairs/synth_01_synth_02/disparity.tif pairs/synth_01_synth_02/dsm.tif \
@@ -56,7 +56,7 @@ rows = [r for r in j["evaluation"]["per_pair"] if r["matcher"] == "sgm"]
 assert len(rows) == 6 and all(0 < r["all"]["bad1"] < 1 for r in rows), rows
 PY
 "$bin" run aoi/aoi.json --out run --threads 2 --quiet > again.json
-python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 0 and j["skipped"] == 35, j' again.json ||
+python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 0 and j["skipped"] == 41, j' again.json ||
   fail "a rerun of a complete run redid stages: $(cat again.json)"
 # The report as a person sees it: headless Chromium renders it; every image
 # loads (the page's own check sets data-images-loaded / -failed on body) and
@@ -105,7 +105,7 @@ kill_during rectify synth_02_synth_03
 kill_during truth synth_01_synth_02
 kill_during export ""
 "$bin" run aoi/aoi.json --out run --threads 2 --quiet > resumed.json
-python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert 0 < j["ran"] < 35 and j["skipped"] > 0, j' resumed.json ||
+python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert 0 < j["ran"] < 41 and j["skipped"] > 0, j' resumed.json ||
   fail "the resumed run: $(cat resumed.json)"
 ls run/manifests | grep -q partial && fail "a temporary file survived in run/manifests"
 python3 "$test_common/compare_runs.py" reference run ||
@@ -133,7 +133,7 @@ PY
 python3 - scenes.json run_scenes <<'PY' || fail "the run from scenes"
 import json, os, sys
 j, run = json.load(open(sys.argv[1])), sys.argv[2]
-assert j["ran"] == 35 + 1 + 4 and j["pairs"] == 6, j  # the chips stage, and toa once per image
+assert j["ran"] == 41 + 1 + 4 and j["pairs"] == 6, j  # the chips stage, and toa once per image
 chips = json.load(open(os.path.join(run, "chips", "chips.json")))["chips"]
 assert len(chips) == 4 and all(c["window"]["width"] < 256 and c["window"]["height"] < 256 for c in chips), chips
 s = json.load(open(os.path.join(run, "summary.json")))
@@ -150,7 +150,7 @@ assert len(rows) == 6 and all(0 < r["all"]["bad1"] < 0.6 for r in rows), rows  #
 PY
 "$bin" rpc angles run_scenes/toa/synth_02.tif > /dev/null 2>&1 || fail "the toa stage's image has no usable RPC"
 "$bin" run aoi/scenes.json --out run_scenes --threads 2 --quiet > scenes_again.json
-python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 0 and j["skipped"] == 40, j' scenes_again.json ||
+python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 0 and j["skipped"] == 46, j' scenes_again.json ||
   fail "a rerun of the run from scenes redid stages: $(cat scenes_again.json)"
 
 # The resolved configuration, and errors.

@@ -6,9 +6,10 @@
 #  * mpirun -np 2 and -np 3 (--oversubscribe on this 2-core machine): the
 #    same files; rank 0 prints the summary, with every rank's stages counted;
 #  * job arrays: tessera plan, the pair jobs (two at a time, as an array
-#    would), --to align, the truth jobs, a plain run for the rest: the same
-#    files; a job run before its prerequisites is an error that says what to
-#    run; --job past the list is an error;
+#    would), --to align, the truth jobs, --to export, the score jobs, a plain
+#    run for the rest: the same files; a job run before its prerequisites is
+#    an error that says what to run; --job past the list and a damaged job
+#    list are errors;
 #  * a rank that fails (a pair whose folder cannot be made) stops the job
 #    with an error naming the rank and the pair, and a rerun resumes to the
 #    same files.
@@ -37,7 +38,7 @@ import json, sys
 lines = [l for l in open(sys.argv[1]) if l.strip()]
 assert len(lines) == 1, lines  # rank 0 only
 j = json.loads(lines[0])
-assert j["ranks"] == int(sys.argv[2]) and j["ran"] == 35 and j["skipped"] == 0 and j["pairs"] == 6, j
+assert j["ranks"] == int(sys.argv[2]) and j["ran"] == 41 and j["skipped"] == 0 and j["pairs"] == 6, j
 PY
   for r in $(seq 1 $((np - 1))); do
     grep -q "^rank $r: .*: done in" "mpi$np.err" || fail "rank $r printed no progress: $(head -3 "mpi$np.err")"
@@ -55,22 +56,23 @@ if "$bin" run aoi/aoi.json --out run --job 0 2> err.txt; then fail "--job before
 grep -q "tessera plan" err.txt || fail "--job before plan: $(cat err.txt)"
 "$bin" plan aoi/aoi.json --out run --threads 2 --quiet > plan.txt || fail "tessera plan"
 jobs=$(wc -l < run/jobs.jsonl)
-[ "$jobs" -eq 12 ] || fail "tessera plan listed $jobs jobs, not 12 (6 pairs x 2)"
+[ "$jobs" -eq 18 ] || fail "tessera plan listed $jobs jobs, not 18 (6 pairs x 3)"
 grep -q -- "--to align" plan.txt || fail "tessera plan did not say what to run: $(cat plan.txt)"
 python3 - run/jobs.jsonl <<'PY' || fail "the job list"
 import json, sys
 jobs = [json.loads(l) for l in open(sys.argv[1])]
-assert [j["job"] for j in jobs] == list(range(12))
-first, second = jobs[:6], jobs[6:]
+assert [j["job"] for j in jobs] == list(range(18))
+first, second, third = jobs[:6], jobs[6:12], jobs[12:]
 assert all(j["stages"] == ["rectify", "match", "dsm"] and j["after"] == "pairs" for j in first), first
 assert all(j["stages"] == ["truth"] and j["after"] == "align" for j in second), second
-assert sorted(j["pair"] for j in first) == sorted(j["pair"] for j in second) and len({j["pair"] for j in first}) == 6
+assert all(j["stages"] == ["score"] and j["after"] == "export" for j in third), third
+assert [j["pair"] for j in first] == [j["pair"] for j in second] == [j["pair"] for j in third] and len({j["pair"] for j in first}) == 6
 assert all(a["cost"] >= b["cost"] > 0 for a, b in zip(first, first[1:])), first  # largest first
 PY
 if "$bin" run aoi/aoi.json --out run --job 6 2> err.txt; then fail "a truth job before align was accepted"; fi
 grep -q -- "--to align" err.txt || fail "a truth job before align: $(cat err.txt)"
-if "$bin" run aoi/aoi.json --out run --job 12 2> err.txt; then fail "--job 12 of 12 was accepted"; fi
-grep -q "lists 12 jobs" err.txt || fail "--job 12: $(cat err.txt)"
+if "$bin" run aoi/aoi.json --out run --job 18 2> err.txt; then fail "--job 18 of 18 was accepted"; fi
+grep -q "lists 18 jobs" err.txt || fail "--job 18: $(cat err.txt)"
 seq 0 5 | xargs -P 2 -I K "$bin" run aoi/aoi.json --out run --job K --threads 1 --quiet > /dev/null ||
   fail "the pair jobs"
 "$bin" run aoi/aoi.json --out run --to align --threads 2 --quiet > align.json
@@ -78,9 +80,16 @@ python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 
   fail "--to align after the pair jobs ran other than fuse and align: $(cat align.json)"
 seq 6 11 | xargs -P 2 -I K "$bin" run aoi/aoi.json --out run --job K --threads 1 --quiet > /dev/null ||
   fail "the truth jobs"
+if "$bin" run aoi/aoi.json --out run --job 12 2> err.txt; then fail "a score job before the export was accepted"; fi
+grep -q -- "--to export" err.txt || fail "a score job before the export: $(cat err.txt)"
+"$bin" run aoi/aoi.json --out run --to export --threads 2 --quiet > export.json
+python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 1, j' export.json ||
+  fail "--to export after the truth jobs ran other than the export: $(cat export.json)"
+seq 12 17 | xargs -P 2 -I K "$bin" run aoi/aoi.json --out run --job K --threads 1 --quiet > /dev/null ||
+  fail "the score jobs"
 "$bin" run aoi/aoi.json --out run --threads 2 --quiet > rest.json
-python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 3 and j["skipped"] == 32, j' rest.json ||
-  fail "the run after the jobs ran other than export, eval and report: $(cat rest.json)"
+python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 2 and j["skipped"] == 39, j' rest.json ||
+  fail "the run after the jobs ran other than eval and report: $(cat rest.json)"
 python3 "$test_common/compare_runs.py" reference run || fail "the job array wrote other files than one process"
 # A damaged job list is an error naming it.
 head -c 40 run/jobs.jsonl > jobs.partial && mv jobs.partial run/jobs.jsonl

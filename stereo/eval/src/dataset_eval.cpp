@@ -114,73 +114,146 @@ std::string figure10(const std::vector<std::string>& matchers, const std::vector
   return o.str();
 }
 
+
+// The counts a bin pools, exactly (the JSON of DisparityScores gives ratios).
+json raw_counts(const DisparityScores& d) {
+  return {{"evaluated", d.evaluated}, {"valid", d.valid}, {"over_1", d.over_1}, {"over_2", d.over_2}, {"sum_abs", d.sum_abs}};
+}
+DisparityScores counts_from(const json& j) {
+  DisparityScores d;
+  d.evaluated = j.at("evaluated").get<i64>(), d.valid = j.at("valid").get<i64>();
+  d.over_1 = j.at("over_1").get<i64>(), d.over_2 = j.at("over_2").get<i64>();
+  d.sum_abs = j.at("sum_abs").get<double>();
+  return d;
+}
+
+// The pair's entry of the dataset's pairs.json.
+json pair_meta(const fs::path& dataset_dir, const std::string& pair_id) {
+  const json pairs = read_json_file(dataset_dir / "pairs.json", " (a tessera export dataset has it)");
+  for (const json& meta : pairs)
+    if (meta.value("id", std::string()) == pair_id) return meta;
+  fail_input("evaluation: ", (dataset_dir / "pairs.json").string(), " has no pair '", pair_id, "'");
+}
+
 }  // namespace
 
-DatasetEvalSummary evaluate_dataset(const fs::path& dataset_dir, const fs::path& out_dir,
-                                    const DatasetEvalOptions& options) {
+json PairEvaluation::to_json() const {
+  return {{"format", "tessera-pair-evaluation"}, {"version", 1}, {"pair", pair}, {"rows", rows},
+          {"csv", csv},                          {"pooled", pooled}, {"submission_missing", submission_missing}};
+}
+
+PairEvaluation PairEvaluation::from_json(const json& j) {
+  PairEvaluation e;
+  e.pair = j.at("pair").get<std::string>();
+  e.rows = j.at("rows");
+  e.csv = j.at("csv").get<std::string>();
+  e.pooled = j.at("pooled");
+  e.submission_missing = j.at("submission_missing").get<i64>();
+  return e;
+}
+
+PairEvaluation read_pair_evaluation(const fs::path& file) {
+  const json j = read_json_file(file, " (the evaluation of one pair writes it)");
+  try {
+    if (j.is_object() && j.value("format", std::string()) == "tessera-pair-evaluation") return PairEvaluation::from_json(j);
+  } catch (const json::exception&) {
+  }
+  fail_input("evaluation: ", file.string(), " is not a pair evaluation: evaluate the pair again");
+}
+
+PairEvaluation evaluate_dataset_pair(const fs::path& dataset_dir, const std::string& pair_id, const fs::path& scratch_dir,
+                                     const DatasetEvalOptions& options) {
+  for (const std::string& m : options.matchers) parse_matcher_algo(m);  // InputError naming the choices
+  const json meta = pair_meta(dataset_dir, pair_id);
+  const std::string id = pair_id;
+  const fs::path dir = dataset_dir / id;
+  const auto truth = raster::GdalSource::open(dir / "disp_ref.tif");
+  std::unique_ptr<RasterSource> mask;
+  if (fs::exists(dir / "mask_ref.png")) mask = raster::GdalSource::open(dir / "mask_ref.png");
+  const json days = meta["time_difference_days"];
+  const std::string bin = days.is_number() ? time_difference_bin(days.get<double>()) : "unknown";
+  PairEvaluation r;
+  r.pair = id;
+  r.rows = json::array();
+  r.pooled = json::array();
+  std::ostringstream csv;
+  DisparityEvalOptions eo;
+  eo.stream = options.stream;
+  auto score = [&](const std::string& name, const RasterSource& disparity, double sign) {
+    eo.sign = sign;
+    const DisparityEvaluation e = evaluate_disparity(disparity, *truth, mask.get(), eo);
+    r.pooled.push_back({{"matcher", name}, {"bin", bin}, {"all", raw_counts(e.all)}, {"buildings", raw_counts(e.buildings)}});
+    json row = {{"pair", id}, {"matcher", name}, {"time_difference_days", days}, {"bin", bin},
+                {"rectification_error_px", meta["rectification_error_px"]}};
+    row.update(scores_row(e));
+    r.rows.push_back(row);
+    csv << id << "," << name << "," << (days.is_number() ? std::to_string(days.get<double>()) : "") << "," << bin << ","
+        << e.all.bad(1) << "," << e.all.bad(2) << "," << e.all.density() << "," << e.all.mae() << ","
+        << (e.has_mask ? std::to_string(e.buildings.bad(1)) : "") << ","
+        << (e.has_mask ? std::to_string(e.buildings.density()) : "") << "," << e.all.evaluated << "\n";
+  };
+  if (!options.matchers.empty()) {
+    const auto left = raster::GdalSource::open(dir / "ref.tif"), right = raster::GdalSource::open(dir / "sec.tif");
+    const double dmin = meta["disparity_range_px"][0], dmax = meta["disparity_range_px"][1];
+    fs::create_directories(scratch_dir);
+    for (const std::string& m : options.matchers) {
+      MatcherOptions mo;
+      mo.algo = parse_matcher_algo(m);
+      mo.dmin = static_cast<int>(std::floor(dmin)) - options.range_margin_px;
+      mo.dmax = static_cast<int>(std::ceil(dmax)) + options.range_margin_px;
+      // On disk, not in memory: the matcher takes the whole budget, and a
+      // 5000^2 AOI's disparity is another 100+ MiB.
+      ChipInfo info;
+      info.width = left->info().width, info.height = left->info().height, info.type = PixelType::F32;
+      const auto disparity = ChipFile::create_scratch(scratch_dir / (id + ".json"), "disparity-" + m, info);
+      match_rasters(*left, *right, *disparity, nullptr, mo, options.stream);
+      score(m, *disparity, 1.0);
+    }
+  }
+  for (const Submission& s : options.submissions) {
+    Image<float> map = submission_map(s, id);
+    if (map.rect().empty()) {
+      ++r.submission_missing;
+      map = Image<float>(truth->info().width, truth->info().height, NAN);
+    }
+    std::vector<Image<float>> band;
+    band.push_back(std::move(map));
+    const ImageRaster<float> src(std::move(band));
+    score(s.name, src, s.sign);
+  }
+  r.csv = csv.str();
+  return r;
+}
+
+DatasetEvalSummary pool_dataset_evaluation(const fs::path& dataset_dir, const std::vector<PairEvaluation>& evaluated,
+                                           const fs::path& out_dir, const DatasetEvalOptions& options) {
   const Stopwatch timer;
   if (out_dir.empty()) fail_input("evaluation: the output folder is empty: name one");
-  for (const std::string& m : options.matchers) parse_matcher_algo(m);  // InputError naming the choices
   const json pairs = read_json_file(dataset_dir / "pairs.json", " (a tessera export dataset has it)");
   std::vector<std::string> names = options.matchers;
   for (const Submission& s : options.submissions) names.push_back(s.name);
   std::map<std::string, std::map<std::string, Pooled>> pooled;
   json rows = json::array();
-  std::ostringstream csv;
-  csv << "pair,matcher,time_difference_days,bin,bad1,bad2,density,mae,buildings_bad1,buildings_density,evaluated\n";
+  std::string csv = "pair,matcher,time_difference_days,bin,bad1,bad2,density,mae,buildings_bad1,buildings_density,evaluated\n";
   i64 missing = 0;
-  for (const json& meta : pairs) {
-    const std::string id = meta["id"];
-    const fs::path dir = dataset_dir / id;
-    const auto truth = raster::GdalSource::open(dir / "disp_ref.tif");
-    std::unique_ptr<RasterSource> mask;
-    if (fs::exists(dir / "mask_ref.png")) mask = raster::GdalSource::open(dir / "mask_ref.png");
-    const json days = meta["time_difference_days"];
-    const std::string bin = days.is_number() ? time_difference_bin(days.get<double>()) : "unknown";
-    DisparityEvalOptions eo;
-    eo.stream = options.stream;
-    auto score = [&](const std::string& name, const RasterSource& disparity, double sign) {
-      eo.sign = sign;
-      const DisparityEvaluation e = evaluate_disparity(disparity, *truth, mask.get(), eo);
-      Pooled& p = pooled[name][bin];
-      p.all += e.all, p.buildings += e.buildings, p.sum_pair_bad1 += e.all.bad(1), ++p.pairs;
-      json row = {{"pair", id}, {"matcher", name}, {"time_difference_days", days}, {"bin", bin},
-                  {"rectification_error_px", meta["rectification_error_px"]}};
-      row.update(scores_row(e));
-      rows.push_back(row);
-      csv << id << "," << name << "," << (days.is_number() ? std::to_string(days.get<double>()) : "") << "," << bin << ","
-          << e.all.bad(1) << "," << e.all.bad(2) << "," << e.all.density() << "," << e.all.mae() << ","
-          << (e.has_mask ? std::to_string(e.buildings.bad(1)) : "") << ","
-          << (e.has_mask ? std::to_string(e.buildings.density()) : "") << "," << e.all.evaluated << "\n";
-    };
-    if (!options.matchers.empty()) {
-      const auto left = raster::GdalSource::open(dir / "ref.tif"), right = raster::GdalSource::open(dir / "sec.tif");
-      const double dmin = meta["disparity_range_px"][0], dmax = meta["disparity_range_px"][1];
-      for (const std::string& m : options.matchers) {
-        MatcherOptions mo;
-        mo.algo = parse_matcher_algo(m);
-        mo.dmin = static_cast<int>(std::floor(dmin)) - options.range_margin_px;
-        mo.dmax = static_cast<int>(std::ceil(dmax)) + options.range_margin_px;
-        // On disk, not in memory: the matcher takes the whole budget, and a
-        // 5000^2 AOI's disparity is another 100+ MiB.
-        ChipInfo info;
-        info.width = left->info().width, info.height = left->info().height, info.type = PixelType::F32;
-        const auto disparity = ChipFile::create_scratch(out_dir / "eval.json", "disparity-" + m, info);
-        match_rasters(*left, *right, *disparity, nullptr, mo, options.stream);
-        score(m, *disparity, 1.0);
-      }
+  if (evaluated.size() != pairs.size())
+    fail_input("evaluation: ", evaluated.size(), " pairs evaluated, the dataset ", (dataset_dir / "pairs.json").string(),
+               " has ", pairs.size());
+  for (std::size_t k = 0; k < evaluated.size(); ++k) {
+    const PairEvaluation& e = evaluated[k];
+    if (e.pair != pairs[k].value("id", std::string()))
+      fail_input("evaluation: pair ", k, " evaluated is '", e.pair, "', the dataset's is '", pairs[k].value("id", std::string()), "'");
+    for (const json& p : e.pooled) {
+      const std::string name = p.at("matcher").get<std::string>();
+      if (std::find(names.begin(), names.end(), name) == names.end())
+        fail_input("evaluation: pair ", e.pair, " was evaluated with '", name, "', not one of these options' matchers");
+      Pooled& bin = pooled[name][p.at("bin").get<std::string>()];
+      const DisparityScores all = counts_from(p.at("all"));
+      bin.all += all, bin.buildings += counts_from(p.at("buildings")), bin.sum_pair_bad1 += all.bad(1), ++bin.pairs;
     }
-    for (const Submission& s : options.submissions) {
-      Image<float> map = submission_map(s, id);
-      if (map.rect().empty()) {
-        ++missing;
-        map = Image<float>(truth->info().width, truth->info().height, NAN);
-      }
-      std::vector<Image<float>> band;
-      band.push_back(std::move(map));
-      const ImageRaster<float> src(std::move(band));
-      score(s.name, src, s.sign);
-    }
+    for (const json& row : e.rows) rows.push_back(row);
+    csv += e.csv;
+    missing += e.submission_missing;
   }
   std::vector<std::string> bins = {"<25", "25-100", "100-250", ">250", "unknown"};
   json by_bin = json::object();
@@ -214,8 +287,21 @@ DatasetEvalSummary evaluate_dataset(const fs::path& dataset_dir, const fs::path&
               {"by_time_difference", by_bin},
               {"convention", "holes count as errors in bad1/bad2 (density beside); pooled over a bin's truth pixels"}};
   write_file_atomically(out_dir / "eval.json", s.report.dump(2) + "\n");
-  write_file_atomically(out_dir / "eval.csv", csv.str());
+  write_file_atomically(out_dir / "eval.csv", csv);
   write_file_atomically(out_dir / "figure10.svg", figure10(names, used_bins, pooled));
+  s.seconds = timer.seconds();
+  return s;
+}
+
+DatasetEvalSummary evaluate_dataset(const fs::path& dataset_dir, const fs::path& out_dir,
+                                    const DatasetEvalOptions& options) {
+  const Stopwatch timer;
+  if (out_dir.empty()) fail_input("evaluation: the output folder is empty: name one");
+  for (const std::string& m : options.matchers) parse_matcher_algo(m);
+  const json pairs = read_json_file(dataset_dir / "pairs.json", " (a tessera export dataset has it)");
+  std::vector<PairEvaluation> evaluated;
+  for (const json& meta : pairs) evaluated.push_back(evaluate_dataset_pair(dataset_dir, meta["id"], out_dir, options));
+  DatasetEvalSummary s = pool_dataset_evaluation(dataset_dir, evaluated, out_dir, options);
   s.seconds = timer.seconds();
   return s;
 }

@@ -38,7 +38,8 @@ using pipeline_detail::StageManifest;
 
 const std::vector<std::string>& pipeline_stages() {
   static const std::vector<std::string> all = {"chips", "toa",   "keypoints", "adjust", "pairs", "rectify", "match",
-                                               "dsm",   "fuse",  "align",     "truth",  "export", "eval",  "report"};
+                                               "dsm",   "fuse",  "align",     "truth",  "export", "score", "eval",
+                                               "report"};
   return all;
 }
 
@@ -149,7 +150,13 @@ class Runner {
       barrier();
     }
     if (lead && enabled("export")) stage_export(pairs);
-    if (lead && enabled("eval")) stage_eval();
+    barrier();
+    if (enabled("score")) {
+      for_claimed(n_pairs, options_.share.ranks == 1 ? std::vector<int>{} : by_cost(pairs),
+                  [&](int i) { stage_score(pairs[std::size_t(i)], i, n_pairs); });
+      barrier();
+    }
+    if (lead && enabled("eval")) stage_eval(pairs);
     if (lead && enabled("report")) stage_report(pairs);
 
     summary_.seconds = watch.seconds();
@@ -192,8 +199,12 @@ class Runner {
                  " --out " + out + " --to align`";
       stage_fuse(pairs);
       stage_align();
+    } else if (job.after == "export") {
+      require_ = what.str() + " needs the export up to date: after every truth job, run `tessera run " + config +
+                 " --out " + out + " --to export`";
+      stage_export(pairs);
     } else {
-      fail_input(jobs_path(out_).string(), ": job ", k, " comes after '", job.after, "' (pairs or align)");
+      fail_input(jobs_path(out_).string(), ": job ", k, " comes after '", job.after, "' (pairs, align or export)");
     }
     require_.clear();
     // Only this job writes in its pair's folder: what a killed job left there goes.
@@ -204,6 +215,7 @@ class Runner {
       else if (stage == "match") stage_match(*it, index, count);
       else if (stage == "dsm") stage_dsm(*it, index, count);
       else if (stage == "truth") stage_truth(*it, index, count);
+      else if (stage == "score") stage_score(*it, index, count);
       else fail_input(jobs_path(out_).string(), ": job ", k, " has stage '", stage, "', not a per-pair stage");
     }
     summary_.seconds = watch.seconds();
@@ -212,7 +224,8 @@ class Runner {
   }
 
   // The job list after the stages up to pairs (plan_pipeline): every pair's
-  // rectify + match + dsm, then every pair's truth, largest first in each.
+  // rectify + match + dsm, then every pair's truth, then every pair's score,
+  // largest first in each.
   std::vector<PipelineJob> jobs() {
     images_ = config_.images;
     if (!config_.scenes.empty()) images_ = read_chips();
@@ -221,7 +234,8 @@ class Runner {
     const std::vector<PairJob> pairs = read_pairs();
     std::vector<PipelineJob> list;
     for (const auto& [stages, after] : {std::pair<std::vector<std::string>, std::string>{{"rectify", "match", "dsm"}, "pairs"},
-                                        {{"truth"}, "align"}})
+                                        {{"truth"}, "align"},
+                                        {{"score"}, "export"}})
       for (const int i : by_cost(pairs)) {
         PipelineJob j;
         j.job = int(list.size());
@@ -892,17 +906,46 @@ class Runner {
     run_stage(std::move(c));
   }
 
-  void stage_eval() {
+  fs::path score_path(const PairJob& p) const { return out_ / "scores" / (p.id + ".json"); }
+  DatasetEvalOptions eval_options(StreamOptions stream) const {
+    DatasetEvalOptions o;
+    o.matchers = config_.eval.matchers;
+    o.stream = std::move(stream);
+    return o;
+  }
+
+  // One pair of the dataset scored: the matchers run on its chips, against its truth.
+  void stage_score(const PairJob& p, int index, int count) {
+    StageCall c;
+    c.stage = "score", c.item = p.id, c.index = index, c.count = count;
+    c.options = {{"eval", config_.stage_options("eval")}};
+    c.inputs = {out_ / "dataset" / "pairs.json"};
+    for (const fs::path& f : pipeline_detail::files_under(out_ / "dataset" / p.id)) c.inputs.push_back(f);
+    c.owned = {score_path(p)};
+    c.body = [this, p, index, count] {
+      const PairEvaluation e = evaluate_dataset_pair(out_ / "dataset", p.id, out_ / "scores",
+                                                     eval_options(stream("score", p.id, index, count)));
+      write_file_atomically(score_path(p), e.to_json().dump(2) + "\n");
+      json bad1 = json::object();
+      for (const json& row : e.rows) bad1[row["matcher"].get<std::string>()] = row["all"]["bad1"];
+      return json{{"bad1", bad1}};
+    };
+    run_stage(std::move(c));
+  }
+
+  // The pairs' scores pooled: eval.json, eval.csv, figure10.svg.
+  void stage_eval(const std::vector<PairJob>& pairs) {
     StageCall c;
     c.stage = "eval";
     c.options = {{"eval", config_.stage_options("eval")}};
-    c.inputs = pipeline_detail::files_under(out_ / "dataset");
+    c.inputs = {out_ / "dataset" / "pairs.json"};
+    for (const PairJob& p : pairs) c.inputs.push_back(score_path(p));
     c.owned = {out_ / "eval"};
-    c.body = [this] {
-      DatasetEvalOptions o;
-      o.matchers = config_.eval.matchers;
-      o.stream = stream("eval", "", 0, 1);
-      const DatasetEvalSummary s = evaluate_dataset(out_ / "dataset", out_ / "eval", o);
+    c.body = [this, pairs] {
+      std::vector<PairEvaluation> scored;
+      for (const PairJob& p : pairs) scored.push_back(read_pair_evaluation(score_path(p)));
+      const DatasetEvalSummary s =
+          pool_dataset_evaluation(out_ / "dataset", scored, out_ / "eval", eval_options(stream("eval", "", 0, 1)));
       json j = json::object();
       if (s.report.contains("by_time_difference")) j["by_time_difference"] = s.report["by_time_difference"];
       return j;
@@ -920,7 +963,7 @@ class Runner {
       if (stage == "report" || (stage == "adjust" && !config_.adjust.enabled) ||
           (stage == "chips" && config_.scenes.empty()) || (stage == "toa" && !config_.toa.enabled))
         continue;
-      const bool per_pair = stage == "rectify" || stage == "match" || stage == "dsm" || stage == "truth";
+      const bool per_pair = stage == "rectify" || stage == "match" || stage == "dsm" || stage == "truth" || stage == "score";
       if (stage == "toa" || stage == "keypoints")
         for (const AoiImage& image : images_) manifests.push_back(manifest_path(stage, image.id));
       else if (per_pair)

@@ -54,4 +54,26 @@ struct DatasetEvalSummary {
 DatasetEvalSummary evaluate_dataset(const std::filesystem::path& dataset_dir, const std::filesystem::path& out_dir,
                                     const DatasetEvalOptions& options);
 
+// The same in two steps, so that pairs can be evaluated apart (tessera run
+// shares them among processes): evaluate_dataset_pair scores one pair (its
+// matchers' scratch disparities in scratch_dir), pool_dataset_evaluation pools
+// every pair's, in the dataset's pair order, into the files above, the bytes
+// evaluate_dataset writes.
+struct PairEvaluation {
+  std::string pair;
+  nlohmann::json rows;         // the pair's rows of eval.json's per_pair
+  std::string csv;             // its lines of eval.csv
+  nlohmann::json pooled;       // per matcher: its bin and the exact counts the bins pool
+  i64 submission_missing = 0;  // submissions without a map of this pair
+  nlohmann::json to_json() const;
+  static PairEvaluation from_json(const nlohmann::json& j);  // throws json exceptions
+};
+PairEvaluation evaluate_dataset_pair(const std::filesystem::path& dataset_dir, const std::string& pair_id,
+                                     const std::filesystem::path& scratch_dir, const DatasetEvalOptions& options);
+// The file form (tessera run's scores/<pair>.json): InputError naming a file that is not one.
+PairEvaluation read_pair_evaluation(const std::filesystem::path& file);
+DatasetEvalSummary pool_dataset_evaluation(const std::filesystem::path& dataset_dir,
+                                           const std::vector<PairEvaluation>& evaluated,
+                                           const std::filesystem::path& out_dir, const DatasetEvalOptions& options);
+
 }  // namespace tessera::stereo

@@ -20,7 +20,9 @@
 //   truth    per pair, ground truth both ways and the
 //            building masks from the aligned LiDAR            -> pairs/<id>/truth/
 //   export   the benchmark dataset                           -> dataset/
-//   eval     the matchers scored on it                       -> eval/
+//   score    per pair, the matchers run and scored on the
+//            dataset's pair (dataset_eval.hpp)               -> scores/<id>.json
+//   eval     the scores pooled (by time difference, ...)     -> eval/
 //   report   every stage's figures, time and memory          -> summary.json
 // (The same chips and reflectance are commands of their own too, `tessera
 // chips` and `tessera toa`.)
@@ -52,19 +54,20 @@
 // report) run on rank 0 only; the per-image stages (toa, keypoints) and the
 // per-pair ones are shared out, each rank claiming the next item when it is
 // free, the pairs in order of their expected cost, largest first (a pair's
-// rectify, match and dsm are one item, its truth another); every rank waits
-// for all at the end of each group. Each rank keeps its own budget and
+// rectify, match and dsm are one item, its truth another, its score a
+// third); every rank waits for all at the end of each group. Each rank keeps its own budget and
 // writes its own log (logs/rank-<r>.jsonl; rank 0 log.jsonl). The outputs
 // are those of a one-process run, byte for byte (timings aside).
 //
 // Job arrays without MPI: plan_pipeline (`tessera plan`) runs the stages up
 // to pairs and writes the job list (jobs.jsonl, one line per job: a pair's
-// rectify + match + dsm, then a pair's truth, largest first within each
-// group); options.job = K (`tessera run --job K`) runs job K alone. Jobs of
-// a group are independent; between the two groups `--to align` runs fuse and
-// align, after the second a plain run finishes (PipelineJob::after names what
-// each job needs, and a job whose prerequisites are not up to date is an
-// InputError saying which command to run first).
+// rectify + match + dsm, then a pair's truth, then a pair's score, largest
+// first within each group); options.job = K (`tessera run --job K`) runs job
+// K alone. Jobs of a group are independent; between the groups `--to align`
+// (fuse, align) and `--to export` run the global stages, after the last a
+// plain run finishes (PipelineJob::after names what each job needs, and a
+// job whose prerequisites are not up to date is an InputError saying which
+// command to run first).
 //
 // Failure modes: every stage's own (InputError naming the file or option,
 // with the stage and pair in front: "rectify a_b: ..."); an unknown stage
@@ -121,8 +124,8 @@ struct PipelineOptions {
 struct PipelineJob {
   int job = 0;
   std::string pair;                 // the pair id
-  std::vector<std::string> stages;  // {"rectify", "match", "dsm"} or {"truth"}
-  std::string after;                // the last stage it needs up to date: "pairs" or "align"
+  std::vector<std::string> stages;  // {"rectify", "match", "dsm"}, {"truth"} or {"score"}
+  std::string after;                // the last stage it needs up to date: "pairs", "align" or "export"
   double cost = 0;                  // expected: reference pixels x (expected disparity span + 64)
   nlohmann::json to_json() const;
 };

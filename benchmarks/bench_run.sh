@@ -38,7 +38,7 @@ size, images, memory, threads, cpu, simd = sys.argv[5:]
 pairs = len(s["pairs"])
 print(f"# tessera run, {size}^2 AOI, {images} images, {pairs} pairs, --memory {memory}, {threads} threads; {cpu}, {simd} path")
 print(f"wall {secs:.1f} s ({secs / pairs:.1f} s per pair), peak RSS {rss:.0f} MiB")
-for stage in ("keypoints", "adjust", "pairs", "rectify", "match", "dsm", "fuse", "align", "truth", "export", "eval", "report"):
+for stage in ("keypoints", "adjust", "pairs", "rectify", "match", "dsm", "fuse", "align", "truth", "export", "score", "eval", "report"):
     st = s["stages"].get(stage)
     if st:
         print(f"  {stage:8s} {st['seconds']:8.1f} s  {st['items']:3d} items  peak RSS so far {st['peak_rss_mib']:5.0f} MiB")

@@ -55,6 +55,12 @@ for pair, figures in j["per_pair"].items():
 rows = [r for r in j["evaluation"]["per_pair"] if r["matcher"] == "sgm"]
 assert len(rows) == 6 and all(0 < r["all"]["bad1"] < 1 for r in rows), rows
 PY
+# The run's scores, evaluated pair by pair and pooled, are what tessera eval
+# writes for its dataset in one go.
+"$bin" eval run/dataset --out eval_whole --matchers sgm --threads 2 > /dev/null || fail "tessera eval on the run's dataset"
+for f in eval.csv figure10.svg; do
+  cmp -s run/eval/$f eval_whole/$f || fail "the run's pooled $f differs from tessera eval's"
+done
 "$bin" run aoi/aoi.json --out run --threads 2 --quiet > again.json
 python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["ran"] == 0 and j["skipped"] == 41, j' again.json ||
   fail "a rerun of a complete run redid stages: $(cat again.json)"

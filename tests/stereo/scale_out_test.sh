@@ -12,7 +12,8 @@
 #    list are errors;
 #  * a rank that fails (a pair whose folder cannot be made) stops the job
 #    with an error naming the rank and the pair, and a rerun resumes to the
-#    same files.
+#    same files;
+#  * a tessera without its MPI library refuses to run under mpirun.
 # Skipped (exit 77) when this tessera was built without MPI
 # (libtessera-mpi.so missing) or mpirun is absent.
 #   scale_out_test.sh TESSERA_BINARY
@@ -112,4 +113,15 @@ rm "run/pairs/$pair"
 python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); assert j["skipped"] > 0, j' resumed.json ||
   fail "the rerun redid everything: $(cat resumed.json)"
 python3 "$test_common/compare_runs.py" reference run || fail "the resumed MPI run wrote other files than one process"
+
+# A tessera built without MPI refuses to run under mpirun (N copies of one
+# run would collide in one folder), saying why.
+mkdir -p no_mpi/bin no_mpi/lib/tessera
+cp "$bin" no_mpi/bin/
+cp "$plugin_dir/libtessera-gdal.so" no_mpi/lib/tessera/
+if "${mpi[@]}" -np 2 no_mpi/bin/tessera run aoi/aoi.json --out run_no_mpi --quiet > /dev/null 2> no_mpi.err; then
+  fail "a tessera without its MPI library ran under mpirun"
+fi
+grep -q "built without MPI" no_mpi.err || fail "without the MPI library: $(head -3 no_mpi.err)"
+[ ! -e run_no_mpi/manifests ] || fail "a tessera without its MPI library started the run"
 echo "PASS"

@@ -2,11 +2,15 @@
 
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <cstring>
+#include <fstream>
+#include <optional>
 #include <regex>
+#include <sstream>
 #include <vector>
 #include <string>
 
@@ -97,6 +101,49 @@ long temporary_file_pid(const std::string& filename) {
   return 0;
 }
 
+namespace {
+
+// When process `pid` started (seconds since the epoch, to the second), or
+// nullopt when /proc does not say (then it is taken to be the writer).
+std::optional<double> process_start_time(long pid) {
+  std::ifstream stat("/proc/" + std::to_string(pid) + "/stat");
+  std::string line;
+  if (!std::getline(stat, line)) return std::nullopt;
+  // Fields after the command name (in parentheses, which may hold spaces):
+  // the 20th is the start time in clock ticks after boot.
+  const std::size_t close = line.rfind(')');
+  if (close == std::string::npos) return std::nullopt;
+  std::istringstream fields(line.substr(close + 1));
+  std::string field;
+  for (int k = 0; k < 20 && fields >> field; ++k) {
+  }
+  if (!fields) return std::nullopt;
+  std::ifstream proc_stat("/proc/stat");
+  for (std::string key; proc_stat >> key;) {
+    if (key == "btime") {
+      double boot = 0;
+      if (!(proc_stat >> boot)) return std::nullopt;
+      return boot + std::stod(field) / static_cast<double>(::sysconf(_SC_CLK_TCK));
+    }
+    std::getline(proc_stat, key);
+  }
+  return std::nullopt;
+}
+
+// Whether the process named in a temporary file's name may still write it:
+// it runs, and it started before the file was last written (a pid of a dead
+// writer reused by a newer process does not keep the file).
+bool writer_may_run(long pid, const fs::path& file) {
+  if (::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH) return false;
+  struct stat st {};
+  if (::stat(file.c_str(), &st) != 0) return true;
+  const std::optional<double> started = process_start_time(pid);
+  const double written = static_cast<double>(st.st_mtim.tv_sec) + 1e-9 * static_cast<double>(st.st_mtim.tv_nsec);
+  return !started || *started <= written + 2.0;  // the boot time is to the second
+}
+
+}  // namespace
+
 int remove_stale_temporaries(const fs::path& dir) {
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) return 0;
@@ -105,7 +152,7 @@ int remove_stale_temporaries(const fs::path& dir) {
        it.increment(ec)) {
     if (!it->is_regular_file(ec)) continue;
     const long pid = temporary_file_pid(it->path().filename().string());
-    if (pid > 0 && ::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH) stale.push_back(it->path());
+    if (pid > 0 && !writer_may_run(pid, it->path())) stale.push_back(it->path());
   }
   int removed = 0;
   for (const fs::path& p : stale) removed += fs::remove(p, ec) ? 1 : 0;

@@ -4,6 +4,7 @@
 
 #include <fcntl.h>
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -197,6 +198,16 @@ TEST(StaleTemporaries, OnlyDeadWritersFilesGo) {
   EXPECT_EQ(entries(dir.path()), (std::vector<std::string>{"c.tif.partial-" + alive, "d.tif", "sub"}));
   EXPECT_EQ(entries(dir.path() / "sub"), std::vector<std::string>{"e.json"});
   EXPECT_EQ(remove_stale_temporaries(dir / "missing"), 0);
+
+  // A running pid reused after its file's writer died: the file was last
+  // written before the process holding the pid now started.
+  const fs::path reused = dir.path() / ("f.tif.partial-" + alive);
+  std::ofstream(reused) << "x";
+  const struct timespec long_ago[2] = {{946684800, 0}, {946684800, 0}};  // 2000-01-01
+  ASSERT_EQ(::utimensat(AT_FDCWD, reused.c_str(), long_ago, 0), 0);
+  EXPECT_EQ(remove_stale_temporaries(dir.path()), 1);
+  EXPECT_FALSE(fs::exists(reused));
+  EXPECT_TRUE(fs::exists(dir.path() / ("c.tif.partial-" + alive)));  // written since this process started
 }
 
 }  // namespace tessera

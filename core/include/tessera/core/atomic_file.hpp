@@ -68,8 +68,10 @@ long temporary_file_pid(const std::string& filename);
 
 // Removes, under `dir` (recursively), the temporary and scratch files of
 // processes that are no longer running: what a killed run leaves. Files of
-// running processes (this one included) are kept; errors are ignored.
-// Returns how many were removed.
+// running processes (this one included) are kept, unless the process started
+// after the file was last written (its pid, a dead writer's, was reused:
+// /proc/<pid>/stat says when it started); errors are ignored. Returns how
+// many were removed.
 int remove_stale_temporaries(const std::filesystem::path& dir);
 
 // Copies the file `from` to `to` through an AtomicFile (InputError naming

@@ -15,7 +15,8 @@
 #    same files;
 #  * a tessera without its MPI library refuses to run under mpirun.
 # Skipped (exit 77) when this tessera was built without MPI
-# (libtessera-mpi.so missing) or mpirun is absent.
+# (libtessera-mpi.so missing), mpirun is absent, or mpirun cannot start two
+# processes of `true` here (the machine's MPI, not tessera).
 #   scale_out_test.sh TESSERA_BINARY
 source "$(dirname "${BASH_SOURCE[0]}")/../common/cli_test.sh"
 cli_test_init scale-out "$1"
@@ -26,6 +27,10 @@ if [ ! -f "$plugin_dir/libtessera-mpi.so" ] || ! command -v mpirun > /dev/null; 
 fi
 # Root in CI containers; more ranks than cores.
 mpi=(mpirun --allow-run-as-root --oversubscribe)
+if ! "${mpi[@]}" -np 2 true > mpi_probe.txt 2>&1; then
+  echo "SKIP: mpirun cannot start two processes on this machine: $(head -3 mpi_probe.txt)"
+  exit 77
+fi
 
 "$bin" synth --out aoi --size 256 --images 4 --seed 7 --threads 2 > /dev/null
 "$bin" run aoi/aoi.json --out run --threads 2 --quiet > /dev/null

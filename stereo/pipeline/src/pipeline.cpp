@@ -144,18 +144,17 @@ class Runner {
     if (lead && enabled("fuse")) stage_fuse(pairs);
     if (lead && enabled("align")) stage_align();
     barrier();
-    if (enabled("truth")) {
+    // A per-pair stage of one item per pair, shared out (largest first when shared).
+    const auto each_pair = [&](const char* stage, void (Runner::*run_one)(const PairJob&, int, int)) {
+      if (!enabled(stage)) return;
       for_claimed(n_pairs, options_.share.ranks == 1 ? std::vector<int>{} : by_cost(pairs),
-                  [&](int i) { stage_truth(pairs[std::size_t(i)], i, n_pairs); });
+                  [&](int i) { (this->*run_one)(pairs[std::size_t(i)], i, n_pairs); });
       barrier();
-    }
+    };
+    each_pair("truth", &Runner::stage_truth);
     if (lead && enabled("export")) stage_export(pairs);
     barrier();
-    if (enabled("score")) {
-      for_claimed(n_pairs, options_.share.ranks == 1 ? std::vector<int>{} : by_cost(pairs),
-                  [&](int i) { stage_score(pairs[std::size_t(i)], i, n_pairs); });
-      barrier();
-    }
+    each_pair("score", &Runner::stage_score);
     if (lead && enabled("eval")) stage_eval(pairs);
     if (lead && enabled("report")) stage_report(pairs);
 

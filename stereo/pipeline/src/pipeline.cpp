@@ -157,6 +157,10 @@ class Runner {
     each_pair("score", &Runner::stage_score);
     if (lead && enabled("eval")) stage_eval(pairs);
     if (lead && enabled("report")) stage_report(pairs);
+    // Again at the end: a process of an earlier run that was still dying when
+    // this one started (an MPI job's killed ranks can outlive mpirun) has
+    // gone by now; every rank has finished its items.
+    if (lead) remove_stale_temporaries(out_);
 
     summary_.seconds = watch.seconds();
     log({{"event", "end"}, {"ran", summary_.ran}, {"skipped", summary_.skipped}, {"seconds", summary_.seconds}});

@@ -34,7 +34,7 @@
 // manifest, then its old outputs. So a run killed at any point and run again
 // ends with the outputs an uninterrupted run writes (the JSON figures that
 // are timings aside). Temporary files of dead processes are removed at the
-// start of a run.
+// start and at the end of a run.
 //
 // --from STAGE reruns STAGE and every later one even when up to date (the
 // earlier ones must be up to date: InputError naming the first that is

@@ -123,6 +123,8 @@ class Runner {
     barrier();
     const std::vector<PairJob> pairs = read_pairs();
     const int n_pairs = int(pairs.size());
+    // Shared out: the pairs largest first (one process: in pairs.json's order).
+    const std::vector<int> order = options_.share.ranks == 1 ? std::vector<int>{} : by_cost(pair_costs(pairs));
     if (options_.share.ranks == 1) {
       // One process: stage by stage (one progress bar per stage).
       if (enabled("rectify"))
@@ -133,7 +135,7 @@ class Runner {
         for (int i = 0; i < n_pairs; ++i) stage_dsm(pairs[std::size_t(i)], i, n_pairs);
     } else if (enabled("rectify")) {
       // Shared: a pair's three stages are one item (its files stay on one machine's cache).
-      for_claimed(n_pairs, by_cost(pairs), [&](int i) {
+      for_claimed(n_pairs, order, [&](int i) {
         const PairJob& p = pairs[std::size_t(i)];
         stage_rectify(p, i, n_pairs);
         if (enabled("match")) stage_match(p, i, n_pairs);
@@ -147,8 +149,7 @@ class Runner {
     // A per-pair stage of one item per pair, shared out (largest first when shared).
     const auto each_pair = [&](const char* stage, void (Runner::*run_one)(const PairJob&, int, int)) {
       if (!enabled(stage)) return;
-      for_claimed(n_pairs, options_.share.ranks == 1 ? std::vector<int>{} : by_cost(pairs),
-                  [&](int i) { (this->*run_one)(pairs[std::size_t(i)], i, n_pairs); });
+      for_claimed(n_pairs, order, [&](int i) { (this->*run_one)(pairs[std::size_t(i)], i, n_pairs); });
       barrier();
     };
     each_pair("truth", &Runner::stage_truth);
@@ -235,17 +236,19 @@ class Runner {
     if (config_.toa.enabled)
       for (AoiImage& image : images_) image.image = toa_path(image);
     const std::vector<PairJob> pairs = read_pairs();
+    const std::vector<double> costs = pair_costs(pairs);
+    const std::vector<int> order = by_cost(costs);
     std::vector<PipelineJob> list;
     for (const auto& [stages, after] : {std::pair<std::vector<std::string>, std::string>{{"rectify", "match", "dsm"}, "pairs"},
                                         {{"truth"}, "align"},
                                         {{"score"}, "export"}})
-      for (const int i : by_cost(pairs)) {
+      for (const int i : order) {
         PipelineJob j;
         j.job = int(list.size());
         j.pair = pairs[std::size_t(i)].id;
         j.stages = stages;
         j.after = after;
-        j.cost = pair_cost(pairs[std::size_t(i)]);
+        j.cost = costs[std::size_t(i)];
         list.push_back(j);
       }
     return list;
@@ -280,11 +283,14 @@ class Runner {
     const RasterInfo info = raster::GdalSource::open(p.reference->image)->info();
     return double(info.width) * double(info.height) * (p.expected_span_px + 64);
   }
-  // The pairs' indices, largest expected cost first (ties in pairs.json's order).
-  std::vector<int> by_cost(const std::vector<PairJob>& pairs) const {
+  std::vector<double> pair_costs(const std::vector<PairJob>& pairs) const {
     std::vector<double> cost;
     for (const PairJob& p : pairs) cost.push_back(pair_cost(p));
-    std::vector<int> order(pairs.size());
+    return cost;
+  }
+  // The pairs' indices, largest expected cost first (ties in pairs.json's order).
+  static std::vector<int> by_cost(const std::vector<double>& cost) {
+    std::vector<int> order(cost.size());
     for (std::size_t i = 0; i < order.size(); ++i) order[i] = int(i);
     std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return cost[std::size_t(a)] > cost[std::size_t(b)]; });
     return order;

@@ -4,6 +4,7 @@
 tessera_add_module(stereo_rectify SOURCES
   src/rectify.cpp
   src/rectified_pair.cpp
+  src/vertical_consistency.cpp
 )
 target_link_libraries(tessera_stereo_rectify
   PUBLIC tessera::core tessera::raster tessera::geometry nlohmann_json::nlohmann_json

@@ -25,6 +25,7 @@
 #include "tessera/raster/xy_map.hpp"
 #include "tessera/stereo/rectify.hpp"
 #include "tessera/stereo/rectified_pair.hpp"
+#include "../../stereo/rectify/src/vertical_consistency.hpp"
 
 namespace tessera::stereo {
 namespace {
@@ -344,6 +345,14 @@ TEST(Rectify, RejectsBadOptions) {
   o = synthetic_options(300);
   o.overlap = 300;
   EXPECT_THROW(plan_rectification(ref, sec, o), InputError);
+  o = synthetic_options(300);
+  o.max_v_departure_px = 0;
+  try {
+    plan_rectification(ref, sec, o);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("max_v_departure_px = 0"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Rectify, AFolderWithoutItsManifestIsAnInputErrorThatSaysSo) {
@@ -393,6 +402,78 @@ TEST(Rectify, RealPleiadesPair) {
   EXPECT_GT(s.evaluation.mean_dy, 0.4);
   EXPECT_LT(s.evaluation.mean_dy, 1.0);
   EXPECT_LT(s.evaluation.p95_dy - s.evaluation.median_dy, 0.3);
+}
+
+// The pair-level check of the tiles' vertical corrections
+// (stereo/rectify/src/vertical_consistency.hpp), on hand-made tiles of 500
+// px whose secondary pixels are the tiles' own (probes at the corners).
+detail::TileRowCorrection tile_correction(i64 col, i64 row, double shear, double translation,
+                                          const Eigen::Matrix3d& S2 = Eigen::Matrix3d::Identity()) {
+  detail::TileRowCorrection t;
+  t.col = col;
+  t.row = row;
+  t.fitted = true;
+  t.S2 = S2;
+  t.V = Eigen::Matrix3d::Identity();
+  t.V(1, 0) = shear;
+  t.V(1, 2) = translation;
+  const double x0 = 500.0 * double(col), y0 = 500.0 * double(row);
+  t.probes = {{x0, y0}, {x0 + 499, y0}, {x0, y0 + 499}, {x0 + 499, y0 + 499}};
+  return t;
+}
+
+TEST(VerticalConsistency, ATileFittedToConsistentlyWrongMatchesTakesItsNeighboursShift) {
+  // As seen on a synthetic AOI with exact RPCs: three tiles' V near
+  // identity, one fitted to 26 matches a pattern's period off (shear -0.0114,
+  // translation 4.36), in a rotated tile frame.
+  Eigen::Matrix3d S2 = Eigen::Matrix3d::Identity();
+  const double a = 0.3;
+  S2 << std::cos(a), -std::sin(a), 40, std::sin(a), std::cos(a), -25, 0, 0, 1;
+  std::vector<detail::TileRowCorrection> tiles = {tile_correction(0, 0, 0, 0.01, S2), tile_correction(1, 0, -0.0114, 4.36, S2),
+                                                  tile_correction(0, 1, 0, 0.02, S2), tile_correction(1, 1, 0, 0.015, S2)};
+  const auto d = detail::find_vertical_departures(tiles, 0.5);
+  ASSERT_EQ(d.size(), 1u);
+  EXPECT_EQ(d[0].tile, 1u);
+  EXPECT_NEAR(d[0].translation_px, 0.015, 1e-12);  // the median of 0.01, 0.02, 0.015
+  double expected = 0;
+  for (const auto& q : tiles[1].probes) expected = std::max(expected, std::abs(detail::row_shift(tiles[1], q) - 0.015));
+  EXPECT_NEAR(d[0].departure_px, expected, 1e-9);
+  EXPECT_GT(d[0].departure_px, 2.0);
+}
+
+TEST(VerticalConsistency, ASmoothBiasAcrossTheChipIsNotADeparture) {
+  // A relative bias that grows by 0.3 px per tile eastwards and 0.2 px per
+  // tile southwards, each tile's V the bias's own linear fit over it: no
+  // tile departs (neighbours' shifts extrapolated one tile stay within
+  // 0.5 px of each other), even 6 px from the chip's first tile.
+  std::vector<detail::TileRowCorrection> tiles;
+  for (i64 r = 0; r < 4; ++r)
+    for (i64 c = 0; c < 4; ++c) {
+      // bias(x, y) = 0.3 x / 500 + 0.2 y / 500 + 1.5, fitted over the tile: V's shear is d bias / dx (the y term
+      // is constant over a tile's rows to within 0.2 px: the translation takes the tile's mean)
+      const double y_mid = 500.0 * double(r) + 249.5;
+      tiles.push_back(tile_correction(c, r, 0.3 / 500, 0.2 * y_mid / 500 + 1.5));
+    }
+  EXPECT_TRUE(detail::find_vertical_departures(tiles, 0.5).empty());
+}
+
+TEST(VerticalConsistency, TilesWithoutThreeFittedNeighboursAreNotJudged) {
+  // A row of three tiles (at most two neighbours each), then a 2 x 2 grid
+  // with one RPC-only tile: the odd one stays. With all four fitted, only it
+  // departs (each other tile's three neighbours hold it once).
+  std::vector<detail::TileRowCorrection> row = {tile_correction(0, 0, 0, 0), tile_correction(1, 0, 0, 3),
+                                                tile_correction(2, 0, 0, 0)};
+  EXPECT_TRUE(detail::find_vertical_departures(row, 0.5).empty());
+  std::vector<detail::TileRowCorrection> grid = {tile_correction(0, 0, 0, 0), tile_correction(1, 0, 0, 3),
+                                                 tile_correction(0, 1, 0, 0), tile_correction(1, 1, 0, 0)};
+  grid[2].fitted = false;
+  EXPECT_TRUE(detail::find_vertical_departures(grid, 0.5).empty());
+  grid[2].fitted = true;
+  const auto d = detail::find_vertical_departures(grid, 0.5);
+  ASSERT_EQ(d.size(), 1u);
+  EXPECT_EQ(d[0].tile, 1u);
+  EXPECT_NEAR(d[0].departure_px, 3.0, 1e-12);
+  EXPECT_NEAR(d[0].translation_px, 0.0, 1e-12);
 }
 
 }  // namespace

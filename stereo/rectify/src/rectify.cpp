@@ -21,6 +21,7 @@
 #include "tessera/raster/crs.hpp"
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/raster/quicklook.hpp"
+#include "vertical_consistency.hpp"
 
 namespace tessera::stereo {
 
@@ -255,6 +256,8 @@ void RectifyOptions::validate() const {
     fail_input("rectify options height_min, height_max = [", height_min, ", ", height_max,
                "]: the height range must be finite with min < max");
   if (min_matches < 3) fail_input("rectify option min_matches = ", min_matches, ": must be >= 3");
+  if (!(max_v_departure_px > 0))
+    fail_input("rectify option max_v_departure_px = ", max_v_departure_px, ": must be > 0");
   if (!(sift_prior_px > 0)) fail_input("rectify option sift_prior_px = ", sift_prior_px, ": must be > 0");
   sift.validate();
   stream.validate();
@@ -471,23 +474,58 @@ std::vector<Match> matches_to_use(const std::vector<TileGeometry>& geo, std::siz
   return used;
 }
 
-// Fits the tile's vertical correction V from its matches and places the
-// tile in the common frame: its centre where G1 puts it, rows shared
-// between the views, the centre's mid-height disparity as G1/G2 give it.
-void place_tile(const CommonFrame& f, const TileGeometry& g, const std::vector<Match>& used, TileRectification& tr) {
-  if (!tr.fallback) {
-    std::vector<Match> rectified;
-    rectified.reserve(used.size());
-    for (const auto& m : used) rectified.push_back(Match{apply(tr.S1, m.p1), apply(tr.S2, m.p2)});
-    geometry::VerticalAlignmentOptions vo;
-    vo.span_px = double(g.tile.read.width);
-    const auto va = geometry::refine_vertical_alignment(rectified, vo);
-    tr.shear_dropped = va.shear_dropped;
-    tr.V = geometry::vertical_correction(va);
-    tr.row_rms_before_px = va.rms_before_px;
-    tr.row_rms_after_px = va.rms_after_px;
-    tr.matches_used = static_cast<i64>(used.size());
+// Fits the tile's vertical correction V from its matches (RPC-only tiles
+// keep the identity).
+void fit_vertical_correction(const TileGeometry& g, const std::vector<Match>& used, TileRectification& tr) {
+  if (tr.fallback) return;
+  std::vector<Match> rectified;
+  rectified.reserve(used.size());
+  for (const auto& m : used) rectified.push_back(Match{apply(tr.S1, m.p1), apply(tr.S2, m.p2)});
+  geometry::VerticalAlignmentOptions vo;
+  vo.span_px = double(g.tile.read.width);
+  const auto va = geometry::refine_vertical_alignment(rectified, vo);
+  tr.shear_dropped = va.shear_dropped;
+  tr.V = geometry::vertical_correction(va);
+  tr.row_rms_before_px = va.rms_before_px;
+  tr.row_rms_after_px = va.rms_after_px;
+  tr.matches_used = static_cast<i64>(used.size());
+}
+
+// Replaces the V of every tile that departs from its neighbours'
+// (vertical_consistency.hpp), probing each tile at the secondary pixels of
+// its core's corners at mid height.
+void replace_departing_corrections(const StereoImage& ref, const StereoImage& sec, double h_mid,
+                                   const RectifyOptions& options, const std::vector<TileGeometry>& geo,
+                                   const std::vector<std::vector<Match>>& used, std::vector<TileRectification>& tiles) {
+  std::vector<detail::TileRowCorrection> corrections(tiles.size());
+  for (std::size_t k = 0; k < tiles.size(); ++k) {
+    const TileRectification& tr = tiles[k];
+    auto& c = corrections[k];
+    c.col = geo[k].tile.col;
+    c.row = geo[k].tile.row;
+    c.fitted = !tr.fallback;
+    c.S2 = tr.S2;
+    c.V = tr.V;
+    for (const auto& p : corners(tr.core)) c.probes.push_back(transfer(ref, sec, p, h_mid));
   }
+  for (const auto& d : detail::find_vertical_departures(corrections, options.max_v_departure_px)) {
+    TileRectification& tr = tiles[d.tile];
+    tr.v_departed = true;
+    tr.v_departure_px = d.departure_px;
+    tr.V = translation(0, d.translation_px);
+    double sum = 0;
+    for (const auto& m : used[d.tile]) {
+      const double dy = apply(tr.S1, m.p1).y() - apply(tr.V * tr.S2, m.p2).y();
+      sum += dy * dy;
+    }
+    tr.row_rms_after_px = used[d.tile].empty() ? 0 : std::sqrt(sum / double(used[d.tile].size()));
+  }
+}
+
+// Places the tile in the common frame: its centre where G1 puts it, rows
+// shared between the views, the centre's mid-height disparity as G1/G2 give
+// it.
+void place_tile(const CommonFrame& f, const TileGeometry& g, TileRectification& tr) {
   const Vector2d a = apply(f.G1, g.centre) - apply(tr.S1, g.centre);
   const double a2x = apply(f.G2, g.centre_secondary).x() - apply(tr.V * tr.S2, g.centre_secondary).x();
   tr.H1 = translation(a.x(), a.y()) * tr.S1;
@@ -586,6 +624,7 @@ void frame_and_footprints(const std::vector<TileGeometry>& geo, RectificationPla
     plan.rpc_disparity_max = std::max(plan.rpc_disparity_max, tr.rpc_disparity_max);
     plan.fallback_tiles += tr.fallback;
     plan.borrowed_tiles += tr.borrowed;
+    plan.v_departed_tiles += tr.v_departed;
   }
 }
 
@@ -639,8 +678,10 @@ RectificationPlan plan_rectification(const StereoImage& ref, const StereoImage& 
     tr.matches = static_cast<i64>(g.matches.size());
     tr.rejected_matches = g.rejected;
     used[id] = matches_to_use(geo, id, options, tr);
-    place_tile(f, g, used[id], tr);
+    fit_vertical_correction(g, used[id], tr);
   }
+  replace_departing_corrections(ref, sec, f.h_mid, options, geo, used, plan.tiles);
+  for (std::size_t id = 0; id < geo.size(); ++id) place_tile(f, geo[id], plan.tiles[id]);
   flatten_mid_height_disparity(ref, sec, f.h_mid, plan.tiles);
   for (std::size_t id = 0; id < geo.size(); ++id) tile_disparity_range(ref, sec, options, geo[id], used[id], plan.tiles[id]);
   frame_and_footprints(geo, plan);
@@ -673,6 +714,8 @@ nlohmann::json RectificationPlan::to_json() const {
                           {"row_rms_before_px", t.row_rms_before_px},
                           {"row_rms_after_px", t.row_rms_after_px},
                           {"shear_dropped", t.shear_dropped},
+                          {"v_departed", t.v_departed},
+                          {"v_departure_px", t.v_departure_px},
                           {"affine_error_px", t.affine_error_px}});
   }
   return {{"rectified_width", width},
@@ -682,6 +725,7 @@ nlohmann::json RectificationPlan::to_json() const {
           {"rpc_disparity_range", {rpc_disparity_min, rpc_disparity_max}},
           {"fallback_tiles", fallback_tiles},
           {"borrowed_tiles", borrowed_tiles},
+          {"v_departed_tiles", v_departed_tiles},
           {"tile_size", {stream.tile_width, stream.tile_height}},
           {"fit", stream.fit},
           {"convention",
@@ -990,7 +1034,8 @@ nlohmann::json RectificationEvaluation::to_json() const {
 std::string RectifySummary::brief() const {
   std::ostringstream out;
   out << "rectified " << plan.width << " x " << plan.height << " from " << plan.tiles.size() << " tiles ("
-      << plan.fallback_tiles << " RPC-only, " << plan.borrowed_tiles << " with neighbours' matches); "
+      << plan.fallback_tiles << " RPC-only, " << plan.borrowed_tiles << " with neighbours' matches, "
+      << plan.v_departed_tiles << " with their neighbours' vertical correction); "
       << "row error mean " << evaluation.mean_dy << " px, p95 " << evaluation.p95_dy << " px over "
       << evaluation.points << " points; SIFT rows " << evaluation.sift_mean_dy << " px over " << evaluation.sift_matches
       << " matches (NCC-refined " << evaluation.refined_mean_dy << " px over " << evaluation.refined_matches
@@ -1003,6 +1048,7 @@ nlohmann::json RectifySummary::to_json() const {
           {"rectified_height", plan.height},
           {"tiles", plan.tiles.size()},
           {"fallback_tiles", plan.fallback_tiles},
+          {"v_departed_tiles", plan.v_departed_tiles},
           {"disparity_range", {plan.disparity_min, plan.disparity_max}},
           {"evaluation", evaluation.to_json()},
           {"seconds",

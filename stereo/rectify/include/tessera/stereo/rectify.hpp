@@ -99,6 +99,11 @@ struct RectifyOptions {
   std::filesystem::path dem;
   double dem_margin_m = 10;
   int min_matches = 20;            // fewer: borrow the neighbours', then fall back to RPCs
+  // A tile whose vertical correction V moves a corner's rows by more than
+  // this (px) away from its neighbours' corrections there fitted wrong
+  // matches: it takes its neighbours' (median) row shift instead, as a
+  // translation (> 0).
+  double max_v_departure_px = 0.5;
   geometry::SiftMatchOptions sift; // per-tile SIFT (the prior F is set per tile)
   double sift_prior_px = 30;       // distance to the RPC epipolar lines allowed for matches
   raster::MapWeight map_weight = raster::MapWeight::Uniform;  // the paper averages plainly
@@ -127,6 +132,11 @@ struct TileRectification {
   double rpc_disparity_min = 0, rpc_disparity_max = 0;  // what the RPCs allow over the tile's heights
   double row_rms_before_px = 0, row_rms_after_px = 0;  // of the matches used, before/after V
   bool shear_dropped = false;      // the matches did not fix V's shear over the tile: translation only
+  // V departed from the neighbours' corrections by v_departure_px (>
+  // max_v_departure_px) and was replaced by their row shift; row_rms_after_px
+  // is then over every match used, under the replacement.
+  bool v_departed = false;
+  double v_departure_px = 0;
   double affine_error_px = 0;      // max affine-vs-RPC error over the tile (both views)
   std::vector<geometry::Match> sift_matches;  // the tile's own (unrectified coordinates)
 };
@@ -138,6 +148,7 @@ struct RectificationPlan {
   double disparity_min = 0, disparity_max = 0;  // over all tiles
   double rpc_disparity_min = 0, rpc_disparity_max = 0;  // the RPC bounds over all tiles
   i64 fallback_tiles = 0, borrowed_tiles = 0;
+  i64 v_departed_tiles = 0;        // tiles whose V was replaced by their neighbours'
   StreamSummary stream;            // the tile pass: the tile size it ran with, and what fitting the budget changed
   double seconds = 0;
   nlohmann::json to_json() const;  // the tiles.json manifest

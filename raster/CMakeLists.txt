@@ -18,6 +18,7 @@ tessera_add_module(raster_kernels SOURCES
   src/remap.cpp
   src/xy_map.cpp
   src/morphology.cpp
+  src/downsample.cpp
 )
 target_link_libraries(tessera_raster_kernels
   PUBLIC tessera::core

@@ -1,5 +1,5 @@
 tessera_add_test(raster_tests
-  SOURCES gdal_io_test.cpp metadata_test.cpp crs_test.cpp remap_test.cpp xy_map_test.cpp quicklook_test.cpp morphology_test.cpp
+  SOURCES gdal_io_test.cpp metadata_test.cpp crs_test.cpp remap_test.cpp xy_map_test.cpp quicklook_test.cpp morphology_test.cpp downsample_test.cpp
   LIBS tessera::raster GDAL::GDAL nlohmann_json::nlohmann_json)
 target_include_directories(raster_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../common)
 

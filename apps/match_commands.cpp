@@ -5,14 +5,18 @@
 //       [--paths 8] [--cost census|ad-grad] [--lr-check 1] [--tile 500]
 //       [--memory 512M] [--threads N] [--right OUT_R.tif] [--quicklook OUT.png]
 //   tessera match LEFT RIGHT OUT.tif --ranges RECT/tiles.json
-//       [--range-source matches|rpc] [--range-cell 50] [--range-margin 2] ...
+//       [--range-source coarse|matches|rpc] [--range-cell 50] [--range-margin 2] ...
+//   tessera match LEFT RIGHT OUT.tif --dmin A --dmax B --range-source coarse ...
 //
 // With --ranges, each tile matches over its own range taken from the
 // rectification plan that `tessera rectify` wrote next to the rectified
-// chips (tiles.json; LEFT must be its ref_rect.tif frame): the SIFT matches'
-// ranges or the RPC bounds, painted onto a grid over the rectified frame.
-// --dmin/--dmax are then optional: the range of tiles the plan says nothing
-// about (with the plan's nearest-cell fill, none).
+// chips (tiles.json; LEFT must be its ref_rect.tif frame): measured by a
+// coarse matching pass over the plan's RPC envelope (coarse, the default;
+// stereo/coarse_ranges.hpp), or the SIFT matches' ranges, or the RPC
+// bounds, painted onto a grid over the rectified frame. --dmin/--dmax are
+// then optional: the range of tiles the grid says nothing about (with the
+// nearest-cell fill, none). Without --ranges, --range-source coarse runs the
+// coarse pass over [--dmin, --dmax] (which short cells then keep).
 //
 // Inputs: anything GDAL reads, or chip files (band 1 is matched). The
 // disparity D = q_x - p_x (left = reference) is written as float32, NaN =
@@ -27,6 +31,7 @@
 #include "commands.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/raster/gdal_io.hpp"
+#include "tessera/stereo/coarse_ranges.hpp"
 #include "tessera/stereo/matcher.hpp"
 
 namespace tessera::app {
@@ -41,7 +46,7 @@ struct MatchFlags {
   int dmin = 0, dmax = 0;
   bool has_dmin = false, has_dmax = false;
   std::string ranges;                     // tiles.json of a rectification
-  std::string range_source = "matches";
+  std::string range_source;  // empty: coarse with --ranges, one range without
   i64 range_cell = 50;
   int range_margin = 2;
   std::string algo = "sgm";
@@ -73,24 +78,19 @@ std::pair<int, int> parse_window(const std::string& text) {
   fail_input("--census '", text, "': expected WIDTHxHEIGHT, e.g. 9x7 (odd, width 3..9, height 3..7)");
 }
 
+// The matcher's options but its per-tile ranges (set_ranges()).
 stereo::MatcherOptions matcher_options(const MatchFlags& f) {
   stereo::MatcherOptions o;
   o.algo = stereo::parse_matcher_algo(f.algo);
   o.dmin = f.dmin;
   o.dmax = f.dmax;
   o.range_margin = f.range_margin;
-  if (!f.ranges.empty()) {
-    stereo::PlanRangeOptions pro;
-    pro.source = stereo::parse_range_source(f.range_source);
-    pro.cell = f.range_cell;
-    o.ranges = stereo::read_plan_disparity_ranges(f.ranges, pro);
-    // Without an explicit fallback range, the plan's own envelope.
-    const stereo::DisparityRange all = o.ranges.overall();
-    if (!f.has_dmin) o.dmin = all.min;
-    if (!f.has_dmax) o.dmax = all.max;
-  } else if (!f.has_dmin || !f.has_dmax) {
-    fail_input("match: give the disparity range with --dmin A --dmax B, or per-tile ranges with --ranges "
-               "RECT/tiles.json");
+  if (f.ranges.empty()) {
+    if (!f.has_dmin || !f.has_dmax)
+      fail_input("match: give the disparity range with --dmin A --dmax B, or per-tile ranges with --ranges "
+                 "RECT/tiles.json");
+    if (!f.range_source.empty() && stereo::parse_range_source(f.range_source) != stereo::RangeSource::Coarse)
+      fail_input("match: --range-source ", f.range_source, " reads a rectification plan: give --ranges RECT/tiles.json");
   }
   o.path_margin = f.margin;
   o.sgm.paths = f.paths;
@@ -110,10 +110,30 @@ stereo::MatcherOptions matcher_options(const MatchFlags& f) {
   return o;
 }
 
+// The per-tile ranges: from the plan (--ranges, coarse by default), or the
+// coarse pass over [--dmin, --dmax]; explicit --dmin/--dmax stay the range
+// of tiles the grid says nothing about.
+void set_ranges(const MatchFlags& f, stereo::MatcherOptions& o, const RasterSource& left, const RasterSource& right,
+                const StreamOptions& so) {
+  const auto source = stereo::parse_range_source(f.range_source.empty() ? "coarse" : f.range_source);
+  stereo::CoarseRangeSummary coarse;
+  if (!f.ranges.empty()) {
+    stereo::PlanRangeOptions pro;
+    pro.source = source;
+    pro.cell = f.range_cell;
+    coarse = stereo::plan_match_ranges(o, f.ranges, pro, stereo::CoarseRangeOptions{}, left, right, so, f.out);
+    if (f.has_dmin) o.dmin = f.dmin;
+    if (f.has_dmax) o.dmax = f.dmax;
+  } else if (!f.range_source.empty()) {
+    o.ranges = stereo::coarse_disparity_ranges(left, right, o, stereo::CoarseRangeOptions{}, so, f.out, &coarse);
+  }
+  if (coarse.cells > 0) std::cerr << "match: " << coarse.brief() << "\n";
+}
+
 void run_match(const MatchFlags& f) {
   check_outputs({f.left, f.right, f.ranges},
                 {f.out, f.right_out, f.quicklook, f.quicklook.empty() ? std::string() : f.quicklook + ".json"});
-  const stereo::MatcherOptions options = matcher_options(f);
+  stereo::MatcherOptions options = matcher_options(f);
   options.validate();
   const auto left = raster::open_raster(f.left);
   const auto right = raster::open_raster(f.right);
@@ -123,6 +143,7 @@ void run_match(const MatchFlags& f) {
   apply_gdal_process_settings(f.engine);
   StreamOptions so = f.engine.stream(/*uses_gdal=*/true);
   so.tile_width = so.tile_height = f.tile;
+  set_ranges(f, options, *left, *right, so);
   i64 last_percent = -1;
   so.progress = [&last_percent](i64 done, i64 total) {
     const i64 percent = total > 0 ? 100 * done / total : 100;
@@ -150,8 +171,8 @@ void register_match_commands(CLI::App& app) {
   cmd->add_option("--ranges", f->ranges,
                   "Per-tile disparity ranges from a rectification plan (the tiles.json tessera rectify writes)");
   cmd->add_option("--range-source", f->range_source,
-                  "With --ranges: the plan's SIFT-match ranges (matches) or its RPC bounds (rpc)")
-      ->capture_default_str();
+                  "Per-tile ranges measured by a coarse matching pass (coarse: the default with --ranges; "
+                  "without, over --dmin..--dmax), or the plan's SIFT-match ranges (matches) or RPC bounds (rpc)");
   cmd->add_option("--range-cell", f->range_cell, "With --ranges: grid cell side, rectified pixels")
       ->capture_default_str();
   cmd->add_option("--range-margin", f->range_margin, "Disparities added on both sides of each tile's range")

@@ -23,3 +23,11 @@ target_compile_options(sgm_golden PRIVATE ${TESSERA_WARNINGS})
 target_compile_definitions(sgm_golden PRIVATE
   TESSERA_SGM_GOLDEN_CONES_DIR="${PROJECT_SOURCE_DIR}/tests/data/middlebury-cones")
 set_target_properties(sgm_golden PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/benchmarks)
+
+# range_bench: per-tile disparity ranges of a finished run's pairs, source
+# against source (widths, time, density, bad-1 and truth outside the
+# ranges); see the comment at the top of range_bench.cpp. Not a test.
+add_executable(range_bench range_bench.cpp)
+target_link_libraries(range_bench PRIVATE tessera::stereo tessera::raster nlohmann_json::nlohmann_json)
+target_compile_options(range_bench PRIVATE ${TESSERA_WARNINGS})
+set_target_properties(range_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/benchmarks)

@@ -12,6 +12,7 @@ tessera_add_module(stereo_match SOURCES
   src/sgm_avx512.cpp
   src/opencv_sgbm.cpp
   src/matcher.cpp
+  src/coarse_ranges.cpp
 )
 target_link_libraries(tessera_stereo_match
   PUBLIC tessera::core tessera::geometry

@@ -5,6 +5,7 @@ tessera_add_test(stereo_tests
     matcher_tile_test.cpp
     matcher_ranges_test.cpp
     matcher_options_test.cpp
+    coarse_ranges_test.cpp
   LIBS tessera::stereo opencv_core opencv_imgcodecs)
 
 tessera_add_test(synthetic_aoi_tests

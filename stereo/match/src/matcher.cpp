@@ -384,12 +384,20 @@ MatchSummary write_disparity(const RasterSource& left, const RasterSource& right
   return s;
 }
 
-std::string range_source_name(RangeSource s) { return s == RangeSource::Matches ? "matches" : "rpc"; }
+std::string range_source_name(RangeSource s) {
+  switch (s) {
+    case RangeSource::Matches: return "matches";
+    case RangeSource::Rpc: return "rpc";
+    case RangeSource::Coarse: return "coarse";
+  }
+  return "?";
+}
 
 RangeSource parse_range_source(const std::string& name) {
   if (name == "matches") return RangeSource::Matches;
   if (name == "rpc") return RangeSource::Rpc;
-  fail_input("unknown disparity range source '", name, "': allowed are matches, rpc");
+  if (name == "coarse") return RangeSource::Coarse;
+  fail_input("unknown disparity range source '", name, "': allowed are matches, rpc, coarse");
 }
 
 void PlanRangeOptions::validate() const {

@@ -20,6 +20,7 @@
 #include "tessera/raster/aoi_polygon.hpp"
 #include "tessera/raster/gdal_io.hpp"
 #include "tessera/raster/remap.hpp"
+#include "tessera/stereo/coarse_ranges.hpp"
 #include "tessera/stereo/dataset.hpp"
 #include "tessera/stereo/dataset_eval.hpp"
 #include "tessera/stereo/exact_truth.hpp"
@@ -751,12 +752,6 @@ class Runner {
       MatcherOptions o;
       o.algo = parse_matcher_algo(config_.match.algo);
       o.range_margin = config_.match.range_margin;
-      PlanRangeOptions pro;
-      pro.source = parse_range_source(config_.match.range_source);
-      o.ranges = read_plan_disparity_ranges(p.dir / "rect" / "tiles.json", pro);
-      const DisparityRange all = o.ranges.overall();
-      o.dmin = all.min;
-      o.dmax = all.max;
       o.sgm.paths = config_.match.paths;
       o.sgm.cost = parse_sgm_cost(config_.match.cost);
       o.sgm.lr_max_diff = config_.match.lr_check;
@@ -765,11 +760,26 @@ class Runner {
       so.tile_width = so.tile_height = config_.match.tile;
       const auto left = raster::open_raster(p.dir / "rect" / "ref_rect.tif");
       const auto right = raster::open_raster(p.dir / "rect" / "sec_rect.tif");
+      PlanRangeOptions pro;
+      pro.source = parse_range_source(config_.match.range_source);
+      const CoarseRangeSummary coarse = plan_match_ranges(o, p.dir / "rect" / "tiles.json", pro, CoarseRangeOptions{},
+                                                          *left, *right, so, p.dir / "disparity.tif");
       const MatchSummary s = write_disparity(*left, *right, {p.dir / "disparity.tif", {}, p.dir / "disparity.png"}, o, so);
-      return json{{"valid", s.valid},
-                  {"density", s.width * s.height > 0 ? double(s.valid) / double(s.width * s.height) : 0.0},
-                  {"disparities_widest_tile", s.disparities},
-                  {"mde_per_s", s.mde_per_s()}};
+      json figures = {{"valid", s.valid},
+                      {"density", s.width * s.height > 0 ? double(s.valid) / double(s.width * s.height) : 0.0},
+                      {"disparities_widest_tile", s.disparities},
+                      {"disparities_mean_tile", s.ranges.mean},
+                      {"mde_per_s", s.mde_per_s()},
+                      {"range_source", range_source_name(pro.source)}};
+      if (coarse.cells > 0)
+        figures["coarse_ranges"] = {{"factor", coarse.factor},
+                                    {"cells", coarse.cells},
+                                    {"measured", coarse.measured},
+                                    {"fallback", coarse.fallback},
+                                    {"no_image", coarse.no_image},
+                                    {"mean_cell_width", coarse.mean_cell_width},
+                                    {"seconds", coarse.seconds}};
+      return figures;
     };
     run_stage(std::move(c));
   }

@@ -241,12 +241,18 @@ struct DisparityOutputs {
 MatchSummary write_disparity(const RasterSource& left, const RasterSource& right, const DisparityOutputs& outputs,
                              const MatcherOptions& options, const StreamOptions& stream_options);
 
-// Where per-tile disparity ranges come from in a rectification plan: the
-// SIFT matches (clamped by the RPC bound; narrow, but can miss what SIFT
-// did not see, e.g. tall roofs) or the RPC bound over the tile's heights
-// (covers every height of the range; wider).
-enum class RangeSource { Matches, Rpc };
-// "matches", "rpc"; parse throws InputError naming the choices.
+// Where per-tile disparity ranges come from: a rectification plan's SIFT
+// matches (clamped by the RPC bound; narrow, but can miss what SIFT did not
+// see, e.g. tall roofs), its RPC bound over the tile's heights (covers every
+// height of the range; without a DEM, the whole scene's: as wide as the
+// chip's), or a coarse matching pass over the plan's RPC envelope
+// (coarse_ranges.hpp: measured from the pixels, with the plan's SIFT-match
+// ranges where the coarse pass measures too little). For Coarse,
+// plan_disparity_ranges() and read_plan_disparity_ranges() give the plan's
+// Matches ranges (the coarse pass's fallback); plan_match_ranges() in
+// coarse_ranges.hpp runs the whole of it.
+enum class RangeSource { Matches, Rpc, Coarse };
+// "matches", "rpc", "coarse"; parse throws InputError naming the choices.
 std::string range_source_name(RangeSource s);
 RangeSource parse_range_source(const std::string& name);
 

@@ -117,7 +117,7 @@ struct PipelineConfig {
     int paths = SgmOptions{}.paths;
     std::string cost = "census";
     double lr_check = SgmOptions{}.lr_max_diff;
-    std::string range_source = "matches";
+    std::string range_source = "coarse";  // coarse, matches or rpc (matcher.hpp RangeSource)
     int range_margin = MatcherOptions{}.range_margin;
     i64 tile = 500;
   } match;

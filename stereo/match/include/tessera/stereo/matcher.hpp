@@ -12,10 +12,11 @@
 // the left raster, each with its own [min, max] or no information. A tile
 // then matches over the union of the known cells its left window (core +
 // halo) touches, widened by range_margin on both sides; a tile touching no
-// known cell uses [dmin, dmax]. The grid usually comes from a rectification
-// plan (plan_disparity_ranges(), read_plan_disparity_ranges()): per tile of
-// the plan, its range from the SIFT matches or its RPC bound, painted onto
-// the cells its footprint in the rectified frame covers.
+// known cell uses [dmin, dmax]. The grid comes from a coarse matching pass
+// (coarse_ranges.hpp: measured per cell from the pair itself), or from a
+// rectification plan (plan_disparity_ranges(), read_plan_disparity_ranges()):
+// per tile of the plan, its range from the SIFT matches or its RPC bound,
+// painted onto the cells its footprint in the rectified frame covers.
 //
 // Tiling: the left input of a tile is its core grown by `path_margin` on
 // every side (plus the largest |D| any tile may use when the right-view

@@ -5,8 +5,9 @@
 //    gets it wrong; the coarse ranges hold every true disparity of the pair
 //    in its cell's range, the fine pass then finds the block, and the
 //    ground's tiles stay far narrower than the search range;
-//  * the fallback rules: cells with too few coarse disparities take the
-//    caller's ranges (or [dmin, dmax]), cells without image the nearest
+//  * the fallback rules: cells with too few coarse disparities take their
+//    measured neighbours' and the caller's ranges, else the nearest measured
+//    cell's, else [dmin, dmax]; cells without image the nearest measured
 //    cell's;
 //  * plan_match_ranges(): the plan's sources as read_plan_disparity_ranges()
 //    gives them, and the coarse one searching the plan's RPC envelope;
@@ -266,6 +267,33 @@ TEST(CoarseRanges, FallbackRules) {
   for (i64 row = 0; row < 4; ++row)  // cells 0..1 of the plan: [-51, -30]
     EXPECT_EQ(g.at(0, row), neighbours(g, row).unite(plan.over(Rect{0, row * 64, 64, 64}))) << row;
   EXPECT_EQ(g.at(0, 0).min, -51);
+}
+
+// A uniform disparity of -100: columns 0 and 1 of cells (x 0..127) are
+// short; column 0 has no measured neighbour and takes the nearest measured
+// cell's range (column 2's), column 1 its measured neighbours'.
+TEST(CoarseRanges, ShortCellsFarFromMeasuredOnesTakeTheNearest) {
+  constexpr i64 kW = 320, kH = 192;
+  constexpr int kD = -100;
+  const Image<float> l = texture(kW, kH, 31), other = texture(kW, kH, 32);
+  Image<float> r(kW, kH);
+  for (i64 y = 0; y < kH; ++y)
+    for (i64 q = 0; q < kW; ++q) r(q, y) = q - kD < kW ? l(q - kD, y) : other(q, y);
+  ScratchDir scratch;
+  CoarseRangeOptions co;
+  co.min_valid = 0.5;
+  CoarseRangeSummary s;
+  const DisparityRangeGrid g =
+      coarse_disparity_ranges(*raster_of(l), *raster_of(r), matcher(-140, 20), co, stream_options(), scratch.dir / "d.tif", &s);
+  EXPECT_EQ(s.fallback, 6) << s.brief();
+  for (i64 row = 0; row < 3; ++row) {
+    EXPECT_EQ(g.at(0, row), g.at(2, row)) << row;
+    DisparityRange u;
+    for (i64 rr = std::max<i64>(0, row - 1); rr <= std::min<i64>(2, row + 1); ++rr) u = u.unite(g.at(2, rr));
+    EXPECT_EQ(g.at(1, row), u) << row;
+    EXPECT_LE(g.at(2, row).min, kD);
+    EXPECT_GE(g.at(2, row).max, kD);
+  }
 }
 
 TEST(CoarseRanges, PlanMatchRangesReadsThePlanOrMeasures) {

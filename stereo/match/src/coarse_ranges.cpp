@@ -176,7 +176,7 @@ DisparityRangeGrid coarse_disparity_ranges(const RasterSource& left, const Raste
   double width_sum = 0;
   const DisparityRange search{matcher.dmin, matcher.dmax};
   const auto clip = [&](double v) { return std::clamp(v, double(search.min), double(search.max)); };
-  // Measured cells first: a short cell takes its measured neighbours' ranges.
+  // Measured cells first: the others take theirs.
   for (const CellMeasure& m : measures.cells) {
     TESSERA_ASSERT(m.col < grid.cols() && m.row < grid.rows(), "coarse cell (", m.col, ", ", m.row, ") outside ",
                    grid.cols(), " x ", grid.rows());
@@ -187,20 +187,29 @@ DisparityRangeGrid coarse_disparity_ranges(const RasterSource& left, const Raste
     ++s.measured;
     width_sum += r.width();
   }
+  // The nearest measured cell's range, for cells without image and short
+  // cells with nothing else to go by (none when nothing was measured).
   const DisparityRangeGrid measured = grid;
+  DisparityRangeGrid nearest = grid;
+  nearest.fill_unknown_from_nearest();
   for (const CellMeasure& m : measures.cells) {
-    if (m.kind == CellMeasure::NoImage) ++s.no_image;
-    if (m.kind != CellMeasure::Short) continue;
+    if (m.kind == CellMeasure::Measured) continue;
     DisparityRange r;
-    for (i64 row = std::max<i64>(0, m.row - 1); row <= std::min(grid.rows() - 1, m.row + 1); ++row)
-      for (i64 col = std::max<i64>(0, m.col - 1); col <= std::min(grid.cols() - 1, m.col + 1); ++col)
-        r = r.unite(measured.at(col, row));
-    const Rect fine{m.col * options.cell, m.row * options.cell, options.cell, options.cell};
-    if (matcher.ranges.is_set()) r = r.unite(matcher.ranges.over(fine));
-    if (r.empty()) r = search;
+    if (m.kind == CellMeasure::Short) {
+      for (i64 row = std::max<i64>(0, m.row - 1); row <= std::min(grid.rows() - 1, m.row + 1); ++row)
+        for (i64 col = std::max<i64>(0, m.col - 1); col <= std::min(grid.cols() - 1, m.col + 1); ++col)
+          r = r.unite(measured.at(col, row));
+      const Rect fine{m.col * options.cell, m.row * options.cell, options.cell, options.cell};
+      if (matcher.ranges.is_set()) r = r.unite(matcher.ranges.over(fine));
+      ++s.fallback;
+    } else {
+      ++s.no_image;
+    }
+    if (r.empty()) r = nearest.at(m.col, m.row);
+    if (r.empty() && m.kind == CellMeasure::Short) r = search;
     grid.set(m.col, m.row, r);
-    ++s.fallback;
   }
+  // Nothing measured anywhere: the cells without image take the short ones'.
   grid.fill_unknown_from_nearest();
   s.mean_cell_width = s.measured ? width_sum / double(s.measured) : 0.0;
   s.seconds = watch.seconds();

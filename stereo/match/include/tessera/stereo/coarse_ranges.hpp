@@ -26,10 +26,13 @@
 //    at the frame's edge): the union of its measured neighbours' ranges (the
 //    8 cells around it) and of the range the caller's
 //    MatcherOptions::ranges give over the cell (a rectification plan's
-//    SIFT-match ranges); [dmin, dmax] when both are empty;
+//    SIFT-match ranges); when both are empty, the nearest measured cell's
+//    range (a textureless region wider than a cell: what its shores say);
+//    [dmin, dmax] when no cell was measured;
 //  * no image (the corners of a rotated rectified frame): nothing to match;
-//    the nearest cell's range (DisparityRangeGrid::fill_unknown_from_nearest),
-//    so that no tile falls back to [dmin, dmax] for lack of information.
+//    the nearest measured cell's range (DisparityRangeGrid::
+//    fill_unknown_from_nearest), so that no tile falls back to [dmin, dmax]
+//    for lack of information.
 // A structure narrower than about 2 coarse pixels (2 factor fine pixels)
 // can vanish in the downsampling; the matcher's range_margin and this
 // margin are all that covers it.
@@ -73,7 +76,7 @@ struct CoarseRangeSummary {
   MatchSummary coarse;       // the coarse pass's matcher run
   i64 cells = 0;             // of the grid
   i64 measured = 0;          // ranges from the coarse disparities
-  i64 fallback = 0;          // too few coarse disparities: the neighbours' and the caller's ranges, or [dmin, dmax]
+  i64 fallback = 0;          // too few coarse disparities (short): see the fallback rules above
   i64 no_image = 0;          // no image pixel: the nearest cell's range
   double mean_cell_width = 0;  // disparities per measured cell, mean
   double seconds = 0;        // downsampling, coarse matching and the cell ranges

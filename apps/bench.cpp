@@ -53,6 +53,7 @@ void register_bench_command(CLI::App& app) {
   cmd->add_flag("--files", args->files, "Stream from and to files rather than memory");
   cmd->add_option("--disparities", args->disparities, "Disparity range (matchers)")
       ->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--simd", args->simd, "SGM SIMD path (sgm): auto, portable, avx2, avx512")->capture_default_str();
   cmd->add_option("--work-dir", args->work_dir, "Folder for the benchmark's files (default: a temporary folder)");
 
   cmd->callback([args, budget]() {

@@ -31,6 +31,7 @@ struct BenchArgs {
   std::int64_t budget_bytes = 256LL << 20;
   bool files = false;             // stream from and to files instead of memory
   int disparities = 128;          // matchers
+  std::string simd = "auto";      // SGM SIMD path (auto, portable, avx2, avx512)
   std::string work_dir;           // scratch folder for file benchmarks
 };
 

@@ -2,7 +2,11 @@
 //
 //   --impl tessera      our SGM (8 paths, census 9x7) as a tile kernel
 //                       streamed by core::stream() with --threads, --tile and
-//                       --budget (chip files with --files, else memory);
+//                       --budget (chip files with --files, else memory), on
+//                       the SIMD path of --simd (auto: the best this CPU
+//                       has; a path the CPU lacks is an input error), so
+//                       that one machine can time its AVX2 and AVX-512 paths
+//                       side by side;
 //   --impl opencv-hh    OpenCV StereoSGBM MODE_HH (8 paths), whole image;
 //   --impl opencv-sgbm  MODE_SGBM (5 paths, single pass), whole image;
 //   --impl opencv-3way  MODE_SGBM_3WAY (3 paths), whole image.
@@ -14,7 +18,7 @@
 // from a smooth disparity field (a tilted plane plus a raised square), so
 // the paths see real disparity changes. Extra JSON fields: "disparities",
 // "mde_per_s" (width * height * D / seconds / 1e6), "valid_fraction",
-// "simd" (tessera) and the stream's tile figures.
+// "simd" (tessera: the path that ran) and the stream's tile figures.
 #include <opencv2/core.hpp>
 
 #include <cmath>
@@ -98,6 +102,9 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
                "about ", (4.0 * n * n * D) / double(1 << 30), " GiB here)");
   Pair pair = make_pair(n, dmin, dmax);
   stereo::MatcherOptions options = bench_options(dmin, dmax);
+  options.sgm.simd = stereo::parse_simd_path(a.simd);
+  if (a.impl == "tessera" && !stereo::simd_path_supported(options.sgm.simd))
+    fail_input("bench sgm --simd ", a.simd, ": this CPU does not support that path");
   BenchResult r;
   r.megapixels = double(n) * double(n) / 1e6;
   i64 valid = 0;
@@ -129,7 +136,8 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
     const stereo::MatchSummary s = stereo::match_rasters(left, right, *out, nullptr, options, so);
     r.seconds = timer.seconds();
     valid = s.valid;
-    r.extra["simd"] = stereo::simd_path_name(stereo::best_simd_path());
+    r.extra["simd"] = stereo::simd_path_name(options.sgm.simd == stereo::SimdPath::Auto ? stereo::best_simd_path()
+                                                                                        : options.sgm.simd);
     r.extra["tiles"] = s.stream.tiles;
     r.extra["tokens"] = s.stream.tokens;
     r.extra["scratch_mb"] = double(s.stream.worker_bytes) / double(1 << 20);

@@ -188,7 +188,7 @@ struct Buffers {
   u8 *inten_row, *grad_row;
   u16 *sum, *sum_row, *cost, *floor, *lane_pad;
   RowPathBuffers rows[detail::kMaxRowPaths];
-  u16 *horizontal[2], *zero, *h_p2;
+  u16 *horizontal[2], *zero, *h_p2, *partial;
   u16 *best, *best_cost, *second, *below, *above, *right_min, *right_best, *window_min, *window_best;
   u8* winner_valid;
   u16 *right_below, *right_above, *match_floor;
@@ -246,6 +246,7 @@ Buffers carve(Arena& arena, i64 W, i64 H, i64 Wr, i64 Hr, int dp, const SgmOptio
   }
   b.horizontal[0] = arena.take<u16>(stride);
   b.horizontal[1] = arena.take<u16>(stride);
+  b.partial = arena.take<u16>(stride);
   b.zero = arena.take<u16>(stride);
   b.h_p2 = arena.take<u16>(static_cast<std::size_t>(W));
   b.best = arena.take<u16>(W);
@@ -576,6 +577,7 @@ detail::AggregateArgs pass_args(int pass, const Shape& s, const Buffers& b, cons
   a.horizontal[0] = b.horizontal[0];
   a.horizontal[1] = b.horizontal[1];
   a.zero = b.zero;
+  a.partial = b.partial;
   a.sum = pass == 0 ? nullptr : b.sum_row;
   return a;
 }

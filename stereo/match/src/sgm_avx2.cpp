@@ -71,12 +71,24 @@ struct V {
     return static_cast<std::uint32_t>(_mm_cvtsi128_si32(h));
   }
   static u16 first(reg a) { return static_cast<u16>(_mm_cvtsi128_si32(_mm256_castsi256_si128(a)) & 0xFFFF); }
-  static reg shift_up(reg cur, reg prev) {
-    return _mm256_alignr_epi8(cur, _mm256_permute2x128_si256(prev, cur, 0x21), 14);
-  }
   static reg shift_down(reg cur, reg next) {
     return _mm256_alignr_epi8(_mm256_permute2x128_si256(cur, next, 0x21), cur, 2);
   }
+  // A row sweep's carry is [the previous chunk's high half | this chunk's
+  // low half]: the cross-lane input of both shifts, so one vperm2i128 per
+  // chunk serves its d + 1 neighbours and the next chunk's d - 1 ones
+  // (vpalignr shifts within 128-bit halves only).
+  static reg edge_carry(reg cur, reg inf) { return _mm256_permute2x128_si256(inf, cur, 0x21); }
+  static void neighbours(reg* carry, reg cur, reg next, reg* below, reg* above) {
+    const reg mid = _mm256_permute2x128_si256(cur, next, 0x21);
+    *below = _mm256_alignr_epi8(cur, *carry, 14);
+    *above = _mm256_alignr_epi8(mid, cur, 2);
+    *carry = mid;
+  }
+  // Two paths per group: their chunks, carries and minima with the cost,
+  // the sum and the temporaries fit 16 ymm registers; the 4 paths of a pass
+  // of 8 at once spilled the loop-carried ones to the stack every chunk.
+  static constexpr int kSweepGroup = 2;
   static reg iota(u16 d0) {
     return _mm256_add_epi16(_mm256_set1_epi16(static_cast<short>(d0)),
                             _mm256_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15));

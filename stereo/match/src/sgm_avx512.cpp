@@ -2,9 +2,12 @@
 // bit-identical to sgm_portable.cpp. The census cost uses VPOPCNTW when the
 // CPU has AVX512_BITALG and a nibble-table popcount otherwise. Compiled
 // with target pragmas; selected at run time only on CPUs that have them.
-// GCC 12 warns about _mm512_undefined_* inside its own intrinsic headers
-// (a known false positive); silence it for this unit only.
+// GCC 12 warns about _mm512_undefined_* and _mm256_undefined_* inside its
+// own intrinsic headers (a known false positive, as -Wmaybe-uninitialized
+// or, once inlined deep enough, -Wuninitialized); silence it for this unit
+// only.
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #include <immintrin.h>
 
 #include <cstddef>
@@ -95,6 +98,16 @@ struct V {
                                      12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1);
     return _mm512_permutex2var_epi16(cur, idx, next);
   }
+  // A row sweep's carry is the previous chunk (0xFFFF before the first).
+  static reg edge_carry(reg, reg inf) { return inf; }
+  static void neighbours(reg* carry, reg cur, reg next, reg* below, reg* above) {
+    *below = shift_up(cur, *carry);
+    *above = shift_down(cur, next);
+    *carry = cur;
+  }
+  // Every path of a pixel in one group: 32 registers hold the chunk, carry
+  // and minimum of the 4 paths of a pass of 8 (16 paths spill some).
+  static constexpr int kSweepGroup = 8;
   static reg iota(u16 d0) {
     return _mm512_add_epi16(
         _mm512_set1_epi16(static_cast<short>(d0)),

@@ -116,6 +116,14 @@ struct V {
     r.v[N - 1] = next.v[0];
     return r;
   }
+  // A row sweep's carry is the previous chunk (0xFFFF before the first).
+  static reg edge_carry(const reg&, const reg& inf) { return inf; }
+  static void neighbours(reg* carry, const reg& cur, const reg& next, reg* below, reg* above) {
+    *below = shift_up(cur, *carry);
+    *above = shift_down(cur, next);
+    *carry = cur;
+  }
+  static constexpr int kSweepGroup = 8;  // every path of a pixel at once
   static void lt_update(const reg& s, reg* min, reg* arg, u16 d0) {
     for (int i = 0; i < N; ++i) {
       if (s.v[i] < min->v[i]) {

@@ -8,8 +8,13 @@
 // subs (saturating u16), add, sub (wrapping u16), min, max, bxor, hmin, first
 // (lane 0), iota(d0) (lane i = d0 + i), popcnt16 (per lane; not used by
 // units that write their own census cost), shift_down(cur, next)
-// (lane i = cur[i + 1], lane N - 1 = next[0]), shift_up(cur, prev) (lane i =
-// cur[i - 1], lane 0 = prev[N - 1]), lt_update(s, &min, &arg, d0) (where s <
+// (lane i = cur[i + 1], lane N - 1 = next[0]), the d -+ 1 neighbours of the
+// chunks of a row sweep, chunk after chunk: carry = edge_carry(first, inf)
+// before the first chunk, then neighbours(&carry, cur, next, &below, &above)
+// for each (below: lane i = cur[i - 1], lane 0 = the previous chunk's
+// lane N - 1 or 0xFFFF before the first; above: lane i = cur[i + 1], lane
+// N - 1 = next[0]), kSweepGroup (how many paths a row sweep keeps in
+// registers at once), lt_update(s, &min, &arg, d0) (where s <
 // min: min = s, arg = d0 + lane), hmin_key(m, arg) (the least of the
 // lanes' m << 16 | arg, as u32), select_le(a, b, x, y) (x where a <= b as
 // u16, else y), store_stream (a store that may bypass the caches, 64-byte
@@ -224,6 +229,88 @@ void prepare_row(const AggregateArgs& a) {
   }
 }
 
+// The paths of one pixel of a row's sweep: path 0 is the horizontal one,
+// path 1 + k the row-to-row path k.
+template <int P>
+struct PixelPaths {
+  const u16* prev[P];  // the predecessor's costs, dp lanes
+  u16* out[P];         // where this pixel's costs go (dp lanes)
+  u16* save[P];        // row-to-row paths with dx > 0: the ring slot that keeps out's old value
+  u16 min[P];          // the predecessor's min over d
+  u16 min_p2[P];       // that + P2 (saturated)
+  u16 new_min[P];      // written: this pixel's min over d
+};
+
+// dx of path p of a PixelPaths (0 for the horizontal path).
+constexpr int path_dx(int set, int p) { return p == 0 ? 0 : kRowDx[set][p - 1]; }
+
+// Paths P0 <= p < P1 of one pixel, over every chunk of disparities: the new
+// costs into px.out (after saving the old ones of a dx > 0 path into its
+// ring slot) and their minima into px.new_min. Their sum goes to `partial`
+// (dp lanes) when later paths follow (P1 < P), and is added to it when
+// earlier ones came first (P0 > 0); the last group completes the row of S:
+// S = the sum (first pass, a streaming store) or sum = sum_in + the sum.
+// Every path keeps its predecessor's chunk and the neighbours' carry in
+// registers (V::neighbours), and loads the next chunk one ahead, before
+// this chunk's store (in place, dx = 0 overwrites it).
+template <class V, int Set, bool Accumulate, int Chunks, int P0, int P1, int P>
+inline void sweep_group(PixelPaths<P>& px, const u16* cost, u16* partial, u16* sum, const u16* sum_in, int dp,
+                        typename V::reg p1) {
+  using reg = typename V::reg;
+  constexpr int G = P1 - P0;
+  const reg inf = V::set1(0xFFFF);
+  // Local copies: the stores may alias anything, px's fields included.
+  const u16* prev[G];
+  u16* out[G];
+  u16* save[G];
+  reg cur[G], carry[G], acc[G], pmin[G], pmin_p2[G];
+  for (int g = 0; g < G; ++g) {
+    prev[g] = px.prev[P0 + g];
+    out[g] = px.out[P0 + g];
+    save[g] = px.save[P0 + g];
+    cur[g] = V::load(prev[g]);
+    carry[g] = V::edge_carry(cur[g], inf);
+    acc[g] = inf;
+    pmin[g] = V::set1(px.min[P0 + g]);
+    pmin_p2[g] = V::set1(px.min_p2[P0 + g]);
+  }
+  const auto chunk = [&](int d, bool more) {
+    const reg c = V::load(cost + d);
+    reg s = P0 > 0 ? V::load(partial + d) : V::set1(0);
+    for (int g = 0; g < G; ++g) {
+      const reg next = more ? V::load(prev[g] + d + V::N) : inf;
+      reg below, above;
+      V::neighbours(&carry[g], cur[g], next, &below, &above);
+      const reg l = path_step<V>(c, cur[g], below, above, p1, pmin[g], pmin_p2[g]);
+      cur[g] = next;
+      if (path_dx(Set, P0 + g) > 0) V::store(save[g] + d, V::load(out[g] + d));  // the old value, read dx pixels later
+      V::store(out[g] + d, l);
+      acc[g] = V::min(acc[g], l);
+      s = P0 == 0 && g == 0 ? l : V::add(s, l);  // at most 16 x 4072: no wrap
+    }
+    if (P1 < P) V::store(partial + d, s);
+    else if (Accumulate) V::store(sum + d, V::add(s, V::load(sum_in + d)));
+    else V::store_stream(sum + d, s);  // S of pass 1 is read again only a pass later
+  };
+  if constexpr (Chunks > 0) {
+#pragma GCC unroll 16
+    for (int j = 0; j < Chunks; ++j) chunk(j * V::N, j + 1 < Chunks);
+  } else {
+    for (int d = 0; d < dp; d += V::N) chunk(d, d + V::N < dp);
+  }
+  for (int g = 0; g < G; ++g) px.new_min[P0 + g] = V::hmin(acc[g]);
+}
+
+// The paths of a pixel in groups of at most V::kSweepGroup, one group after
+// the other (each group's registers fit the ISA's register file).
+template <class V, int Set, bool Accumulate, int Chunks, int P0, int P>
+inline void sweep_groups(PixelPaths<P>& px, const u16* cost, u16* partial, u16* sum, const u16* sum_in, int dp,
+                         typename V::reg p1) {
+  constexpr int P1 = P0 + V::kSweepGroup < P ? P0 + V::kSweepGroup : P;
+  sweep_group<V, Set, Accumulate, Chunks, P0, P1, P>(px, cost, partial, sum, sum_in, dp, p1);
+  if constexpr (P1 < P) sweep_groups<V, Set, Accumulate, Chunks, P1, P>(px, cost, partial, sum, sum_in, dp, p1);
+}
+
 // One row of one pass: for each pixel in pass order, the horizontal path and
 // the row-to-row paths of path set `Set`, summed into (Accumulate: added to)
 // the row of S. The row-to-row path buffers are updated in place (one row
@@ -241,14 +328,13 @@ void prepare_row(const AggregateArgs& a) {
 // about 5 % faster on a 500² tile at D = 128); 0: any dp.
 template <class V, int Set, bool Accumulate, int Chunks>
 void aggregate_row_chunks(const AggregateArgs& a) {
-  using reg = typename V::reg;
   constexpr int K = kRowPathCount[Set];
   const int width = a.width, dp = Chunks > 0 ? Chunks * V::N : a.dp, stride = Chunks > 0 ? dp : a.stride;
   const int dir = a.dir;
-  const reg p1 = V::set1(a.p1);
-  const reg inf = V::set1(0xFFFF);
-  const reg zeros = V::set1(0);
+  const typename V::reg p1 = V::set1(a.p1);
+  const typename V::reg zeros = V::set1(0);
   const u16* zero = a.zero;
+  u16* const partial = a.partial;
   prepare_row<V, Set>(a);
   // Ring slots: pixel n of the sweep saves into slot n mod (dx + 1) and
   // reads its predecessor's old value from slot (n + 1) mod (dx + 1).
@@ -276,78 +362,32 @@ void aggregate_row_chunks(const AggregateArgs& a) {
       const u16* ahead = sum_in + static_cast<std::ptrdiff_t>(kAhead) * dir * dp;
       for (int d = 0; d < dp; d += 32) V::prefetch(ahead + d);
     }
-    const u16* hprev = n > 0 ? a.horizontal[hsel] : zero;
-    const u16 hmin = n > 0 ? hmin_prev : u16(0);
-    u16* hcur = a.horizontal[hsel ^ 1];
-
+    PixelPaths<K + 1> px;
+    px.prev[0] = n > 0 ? a.horizontal[hsel] : zero;
+    px.out[0] = a.horizontal[hsel ^ 1];
+    px.save[0] = nullptr;
+    px.min[0] = n > 0 ? hmin_prev : u16(0);
+    px.min_p2[0] = sat_add(px.min[0], a.h_p2[x]);
     // Predecessors of the row-to-row paths and where their new costs go.
-    const u16* vprev[K];
-    u16* vcur[K];
-    u16* save[K];
-    reg v_min[K], v_min_p2[K];
     for (int k = 0; k < K; ++k) {
       const RowPath& r = a.rows[k];
-      vcur[k] = r.path + static_cast<std::size_t>(x) * stride;
+      u16* out = r.path + static_cast<std::size_t>(x) * stride;
+      px.out[1 + k] = out;
       if (kRowDx[Set][k] > 0) {
         const int s = save_slot[k];
-        save[k] = r.ring + static_cast<std::size_t>(s) * stride;
-        vprev[k] = r.ring + static_cast<std::size_t>(s == kRowDx[Set][k] ? 0 : s + 1) * stride;
+        px.save[1 + k] = r.ring + static_cast<std::size_t>(s) * stride;
+        px.prev[1 + k] = r.ring + static_cast<std::size_t>(s == kRowDx[Set][k] ? 0 : s + 1) * stride;
         save_slot[k] = s == kRowDx[Set][k] ? 0 : s + 1;
       } else {
-        save[k] = nullptr;
-        vprev[k] = vcur[k] + pred_offset[k];
+        px.save[1 + k] = nullptr;
+        px.prev[1 + k] = out + pred_offset[k];
       }
-      v_min[k] = V::set1(r.pred_min[x]);
-      v_min_p2[k] = V::set1(r.pred_min_p2[x]);
+      px.min[1 + k] = r.pred_min[x];
+      px.min_p2[1 + k] = r.pred_min_p2[x];
     }
-
-    const reg h_min = V::set1(hmin), h_min_p2 = V::set1(sat_add(hmin, a.h_p2[x]));
-    reg h_acc = inf;
-    reg v_acc[K];
-    // Row-to-row paths: v_cur holds the predecessor's chunk at d, v_last the
-    // one before (0xFFFF before the first); the next one is loaded one chunk
-    // ahead, before this chunk's store (in place, dx = 0 overwrites it).
-    reg v_cur[K], v_last[K];
-    // The horizontal path: the previous, current and next chunk of the
-    // predecessor.
-    reg h_last = inf, h_cur = V::load(hprev);
-    for (int k = 0; k < K; ++k) {
-      v_acc[k] = inf;
-      v_cur[k] = V::load(vprev[k]);
-      v_last[k] = inf;
-    }
-
-    for (int d = 0; d < dp; d += V::N) {
-      const bool more = d + V::N < dp;
-      const reg c = V::load(cost + d);
-      const reg h_next = more ? V::load(hprev + d + V::N) : inf;
-      reg l = path_step<V>(c, h_cur, V::shift_up(h_cur, h_last), V::shift_down(h_cur, h_next), p1, h_min,
-                           h_min_p2);
-      h_last = h_cur;
-      h_cur = h_next;
-      V::store(hcur + d, l);
-      h_acc = V::min(h_acc, l);
-      reg s = l;
-      for (int k = 0; k < K; ++k) {
-        const reg prev = v_cur[k];
-        const reg next = more ? V::load(vprev[k] + d + V::N) : inf;
-        l = path_step<V>(c, prev, V::shift_up(prev, v_last[k]), V::shift_down(prev, next), p1, v_min[k],
-                         v_min_p2[k]);
-        v_last[k] = prev;
-        v_cur[k] = next;
-        if (kRowDx[Set][k] > 0) V::store(save[k] + d, V::load(vcur[k] + d));  // the old value, read dx pixels later
-        V::store(vcur[k] + d, l);
-        v_acc[k] = V::min(v_acc[k], l);
-        s = V::add(s, l);  // at most 16 x 4072: no wrap
-      }
-      if (Accumulate) {
-        V::store(sum + d, V::add(s, V::load(sum_in + d)));
-      } else {
-        V::store_stream(sum + d, s);  // S of pass 1 is read again only a pass later
-      }
-    }
-    hmin_prev = V::hmin(h_acc);
-    for (int k = 0; k < K; ++k) a.rows[k].path_min[x] = V::hmin(v_acc[k]);
+    sweep_groups<V, Set, Accumulate, Chunks, 0, K + 1>(px, cost, partial, sum, sum_in, dp, p1);
+    hmin_prev = px.new_min[0];
+    for (int k = 0; k < K; ++k) a.rows[k].path_min[x] = px.new_min[1 + k];
     hsel ^= 1;
   }
   if (!Accumulate) V::fence();

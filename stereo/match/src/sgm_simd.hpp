@@ -104,6 +104,9 @@ struct AggregateArgs {
   // being a row buffer that stays in cache.
   std::uint16_t* sum = nullptr;                              // width * dp, 64-byte aligned
   const std::uint16_t* sum_in = nullptr;                     // width * dp (second pass)
+  // Scratch, dp: the partial sum of a pixel's paths when the ISA sweeps
+  // them in more than one group (V::kSweepGroup in sgm_rows.inc).
+  std::uint16_t* partial = nullptr;
 };
 
 // Rejections counted by the winner-takes-all of a row (added to).

@@ -18,10 +18,15 @@
 // from a smooth disparity field (a tilted plane plus a raised square), so
 // the paths see real disparity changes. Extra JSON fields: "disparities",
 // "mde_per_s" (width * height * D / seconds / 1e6), "valid_fraction",
-// "simd" (tessera: the path that ran) and the stream's tile figures.
+// "simd" (tessera: the path that ran), the stream's tile figures, and
+// "cpu_seconds" with "cpu_ns_per_de": the CPU time of the process's threads
+// over the timed part (std::clock), which other processes on a shared
+// machine inflate far less than the wall-clock time, and that time per
+// disparity evaluation (on one thread it times the matching itself).
 #include <opencv2/core.hpp>
 
 #include <cmath>
+#include <ctime>
 #include <filesystem>
 #include <random>
 
@@ -108,6 +113,7 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
   BenchResult r;
   r.megapixels = double(n) * double(n) / 1e6;
   i64 valid = 0;
+  double cpu_seconds = 0;
 
   if (a.impl == "tessera") {
     std::vector<Image<std::uint8_t>> lb, rb;
@@ -132,9 +138,11 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
       mem_out = std::make_unique<ImageRaster<float>>(n, n, 1, 0.0f);
       out = mem_out.get();
     }
+    const std::clock_t cpu_start = std::clock();
     const Stopwatch timer;
     const stereo::MatchSummary s = stereo::match_rasters(left, right, *out, nullptr, options, so);
     r.seconds = timer.seconds();
+    cpu_seconds = double(std::clock() - cpu_start) / CLOCKS_PER_SEC;
     valid = s.valid;
     r.extra["simd"] = stereo::simd_path_name(options.sgm.simd == stereo::SimdPath::Auto ? stereo::best_simd_path()
                                                                                         : options.sgm.simd);
@@ -148,14 +156,18 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
                                                     : stereo::OpenCvSgbmMode::ThreeWay;
     cv::setNumThreads(a.threads);
     Image<float> disp(n, n);
+    const std::clock_t cpu_start = std::clock();
     const Stopwatch timer;
     const stereo::OpenCvSgbmSummary s = stereo::opencv_sgbm_match<std::uint8_t>(
         pair.left.view(), pair.right.view(), disp.view(), options.opencv_options());
     r.seconds = timer.seconds();
+    cpu_seconds = double(std::clock() - cpu_start) / CLOCKS_PER_SEC;
     valid = s.valid;
   }
   r.extra["disparities"] = D;
   r.extra["mde_per_s"] = r.seconds > 0 ? double(n) * double(n) * D / r.seconds / 1e6 : 0.0;
+  r.extra["cpu_seconds"] = cpu_seconds;
+  r.extra["cpu_ns_per_de"] = cpu_seconds * 1e9 / (double(n) * double(n) * D);
   r.extra["valid_fraction"] = double(valid) / (double(n) * double(n));
   return r;
 }

@@ -9,7 +9,8 @@
 //   * the GDAL library registers exactly the commands and bench kernels the
 //     executable announces (kGdalCommands, kGdalBenchKernels), with the
 //     same descriptions;
-//   * a missing library is a clear error naming its path.
+//   * a missing library is a clear error naming its path;
+//   * bench sgm runs the SIMD path of --simd and reports it.
 #include <dlfcn.h>
 #include <gtest/gtest.h>
 #include <sys/wait.h>
@@ -179,6 +180,24 @@ TEST(Cli, GdalCommandsLoadTheLibraryWhenTheyRun) {
   r = run(dir, "quicklook --help");
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_TRUE(mentions(r.out, "--colormap"));
+}
+
+// `tessera bench sgm --simd PATH` times our matcher on the path asked for
+// and says which ran; an unknown path is an input error naming the option.
+TEST(Cli, BenchSgmRunsTheSimdPathAskedFor) {
+  TempDir dir("cli");
+  for (const char* path : {"portable", "avx2"}) {
+    if (std::string(path) == "avx2" && !__builtin_cpu_supports("avx2")) continue;
+    const RunResult r = run(dir, std::string("bench sgm --size 64 --disparities 16 --threads 1 --simd ") + path);
+    ASSERT_EQ(r.code, 0) << r.err;
+    const nlohmann::json j = nlohmann::json::parse(r.out);
+    EXPECT_EQ(j["simd"], path) << r.out;
+    EXPECT_GT(j["cpu_seconds"].get<double>(), 0.0) << r.out;
+    EXPECT_GT(j["cpu_ns_per_de"].get<double>(), 0.0) << r.out;
+  }
+  const RunResult bad = run(dir, "bench sgm --size 64 --disparities 16 --threads 1 --simd sse9");
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_TRUE(mentions(bad.err, "unknown SIMD path 'sse9'")) << bad.err;
 }
 
 TEST(Cli, MissingFilesAreClearErrors) {

@@ -49,15 +49,16 @@ struct V {
     for (int k = 0; k < N; ++k) r[k] = t.t[i[k]];
     return _mm256_load_si256(reinterpret_cast<const __m256i*>(r));
   }
-  // Nibble-table popcount of each byte, then the two bytes of each lane.
-  static reg popcnt16(reg v) {
+  // Nibble-table popcount of each byte.
+  static reg popcnt8(reg v) {
     const reg table = _mm256_setr_epi8(0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4, 0, 1, 1, 2, 1, 2, 2, 3, 1, 2,
                                        2, 3, 2, 3, 3, 4);
     const reg nibble = _mm256_set1_epi8(0x0F);
     const reg lo = _mm256_shuffle_epi8(table, _mm256_and_si256(v, nibble));
     const reg hi = _mm256_shuffle_epi8(table, _mm256_and_si256(_mm256_srli_epi16(v, 4), nibble));
-    return _mm256_maddubs_epi16(_mm256_add_epi8(lo, hi), _mm256_set1_epi8(1));
+    return _mm256_add_epi8(lo, hi);
   }
+  static reg sum_bytes(reg v) { return _mm256_maddubs_epi16(v, _mm256_set1_epi8(1)); }
   static u16 hmin(reg a) {
     const __m128i m = _mm_min_epu16(_mm256_castsi256_si128(a), _mm256_extracti128_si256(a, 1));
     return static_cast<u16>(_mm_cvtsi128_si32(_mm_minpos_epu16(m)) & 0xFFFF);
@@ -104,6 +105,90 @@ struct V {
   }
 };
 
+// CensusRowFn with the bits of each plane in a register: for 16 pixels at a
+// time, every offset of the plane is one compare (all ones where neighbour
+// < centre) and one shift-in (acc = 2 acc - mask), and each plane is stored
+// once (the generic census_row reads and writes the plane once per offset).
+// u8 and u16 compare as signed 16-bit lanes (u8 zero-extended; u16 with the
+// sign bit flipped); floats compare ordered and quiet (false for NaN, as the
+// scalar <), 8 per register, and pack to 16-bit lanes in the order
+// 0-3, 8-11, 4-7, 12-15, which the store puts back. The remaining pixels of
+// the row go through census_row.
+template <class T>
+struct CensusLanes;
+template <>
+struct CensusLanes<std::uint8_t> {
+  __m256i c;
+  explicit CensusLanes(const std::uint8_t* centre)
+      : c(_mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(centre)))) {}
+  __m256i less(const std::uint8_t* p) const {
+    return _mm256_cmpgt_epi16(c, _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p))));
+  }
+  static __m256i ordered(__m256i acc) { return acc; }
+};
+template <>
+struct CensusLanes<std::uint16_t> {
+  __m256i c;
+  explicit CensusLanes(const std::uint16_t* centre) : c(flip(centre)) {}
+  static __m256i flip(const std::uint16_t* p) {
+    return _mm256_xor_si256(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)), _mm256_set1_epi16(-0x8000));
+  }
+  __m256i less(const std::uint16_t* p) const { return _mm256_cmpgt_epi16(c, flip(p)); }
+  static __m256i ordered(__m256i acc) { return acc; }
+};
+template <>
+struct CensusLanes<float> {
+  __m256 lo, hi;
+  explicit CensusLanes(const float* centre) : lo(_mm256_loadu_ps(centre)), hi(_mm256_loadu_ps(centre + 8)) {}
+  __m256i less(const float* p) const {
+    const __m256 a = _mm256_cmp_ps(_mm256_loadu_ps(p), lo, _CMP_LT_OQ);
+    const __m256 b = _mm256_cmp_ps(_mm256_loadu_ps(p + 8), hi, _CMP_LT_OQ);
+    return _mm256_packs_epi32(_mm256_castps_si256(a), _mm256_castps_si256(b));
+  }
+  static __m256i ordered(__m256i acc) { return _mm256_permute4x64_epi64(acc, 0xD8); }
+};
+
+template <class T, int CW>
+void census_row_avx2_cw(const T* rows, std::size_t padded_width, int ch, int n, u16* const* planes) {
+  constexpr int cw = CW;
+  const int rw = cw / 2, rh = ch / 2, offsets = cw * ch - 1;
+  const T* centre = rows + static_cast<std::size_t>(rh) * padded_width + rw;
+  const int blocks = n / 16 * 16;
+  for (int x = 0; x < blocks; x += 16) {
+    const CensusLanes<T> lanes(centre + x);
+    __m256i acc = _mm256_setzero_si256();
+    int j = 0;
+    for (int dy = 0; dy < ch; ++dy) {
+      const T* row = rows + static_cast<std::size_t>(dy) * padded_width + x;
+#pragma GCC unroll 9
+      for (int dx = 0; dx < cw; ++dx) {
+        if (dy == rh && dx == rw) continue;
+        acc = _mm256_sub_epi16(_mm256_add_epi16(acc, acc), lanes.less(row + dx));
+        ++j;
+        if (j % 16 == 0 || j == offsets) {
+          _mm256_storeu_si256(reinterpret_cast<__m256i*>(planes[(j - 1) / 16] + x), CensusLanes<T>::ordered(acc));
+          acc = _mm256_setzero_si256();
+        }
+      }
+    }
+  }
+  if (blocks < n) {
+    u16* tail[kMaxCensusPlanes];
+    for (int k = 0; k * 16 < offsets; ++k) tail[k] = planes[k] + blocks;
+    census_row(rows + blocks, padded_width, cw, ch, n - blocks, tail);
+  }
+}
+
+template <class T>
+void census_row_avx2(const T* rows, std::size_t padded_width, int cw, int ch, int n, u16* const* planes) {
+  switch (cw) {
+    case 3: return census_row_avx2_cw<T, 3>(rows, padded_width, ch, n, planes);
+    case 5: return census_row_avx2_cw<T, 5>(rows, padded_width, ch, n, planes);
+    case 7: return census_row_avx2_cw<T, 7>(rows, padded_width, ch, n, planes);
+    default: return census_row_avx2_cw<T, 9>(rows, padded_width, ch, n, planes);
+  }
+}
+
 }  // namespace avx2_isa
 }  // namespace tessera::stereo::detail
 
@@ -117,9 +202,9 @@ const SgmKernels& avx2_kernels() {
                              {&avx2_isa::aggregate_row<V, 1, false>, &avx2_isa::aggregate_row<V, 1, true>},
                              {&avx2_isa::aggregate_row<V, 2, false>, &avx2_isa::aggregate_row<V, 2, true>}},
                             &avx2_isa::wta_row<V>,
-                            &avx2_isa::census_row<std::uint8_t>,
-                            &avx2_isa::census_row<std::uint16_t>,
-                            &avx2_isa::census_row<float>,
+                            &avx2_isa::census_row_avx2<std::uint8_t>,
+                            &avx2_isa::census_row_avx2<std::uint16_t>,
+                            &avx2_isa::census_row_avx2<float>,
                             &avx2_isa::normalize_f32_row,
                             &avx2_isa::disparity_fixed_point_row};
   return k;

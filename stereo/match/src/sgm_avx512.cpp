@@ -64,14 +64,15 @@ struct V {
     const __mmask32 b7 = _mm512_test_epi16_mask(idx, _mm512_set1_epi16(128));
     return _mm512_mask_mov_epi16(_mm512_mask_mov_epi16(r0, b6, r1), b7, _mm512_mask_mov_epi16(r2, b6, r3));
   }
-  // Nibble-table popcount of each byte, then the two bytes of each lane.
-  static reg popcnt16(reg v) {
+  // Nibble-table popcount of each byte.
+  static reg popcnt8(reg v) {
     const reg table = _mm512_broadcast_i32x4(_mm_setr_epi8(0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4));
     const reg nibble = _mm512_set1_epi8(0x0F);
     const reg lo = _mm512_shuffle_epi8(table, _mm512_and_si512(v, nibble));
     const reg hi = _mm512_shuffle_epi8(table, _mm512_and_si512(_mm512_srli_epi16(v, 4), nibble));
-    return _mm512_maddubs_epi16(_mm512_add_epi8(lo, hi), _mm512_set1_epi8(1));
+    return _mm512_add_epi8(lo, hi);
   }
+  static reg sum_bytes(reg v) { return _mm512_maddubs_epi16(v, _mm512_set1_epi8(1)); }
   static u16 hmin(reg a) {
     const __m256i h = _mm256_min_epu16(_mm512_castsi512_si256(a), _mm512_extracti64x4_epi64(a, 1));
     const __m128i m = _mm_min_epu16(_mm256_castsi256_si128(h), _mm256_extracti128_si256(h, 1));

@@ -80,9 +80,15 @@ struct V {
     for (int i = 0; i < N; ++i) r.v[i] = t.t[idx.v[i]];
     return r;
   }
-  static reg popcnt16(const reg& a) {
+  static reg popcnt8(const reg& a) {
     reg r;
-    for (int i = 0; i < N; ++i) r.v[i] = static_cast<u16>(std::popcount(a.v[i]));
+    for (int i = 0; i < N; ++i)
+      r.v[i] = static_cast<u16>(std::popcount(unsigned(a.v[i] & 0xFF)) | std::popcount(unsigned(a.v[i] >> 8)) << 8);
+    return r;
+  }
+  static reg sum_bytes(const reg& a) {
+    reg r;
+    for (int i = 0; i < N; ++i) r.v[i] = static_cast<u16>((a.v[i] & 0xFF) + (a.v[i] >> 8));
     return r;
   }
   static u16 hmin(const reg& a) {

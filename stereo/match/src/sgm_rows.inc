@@ -6,8 +6,9 @@
 //
 // V provides: reg, N (lanes of u16), load/store (unaligned), set1, adds,
 // subs (saturating u16), add, sub (wrapping u16), min, max, bxor, hmin, first
-// (lane 0), iota(d0) (lane i = d0 + i), popcnt16 (per lane; not used by
-// units that write their own census cost), shift_down(cur, next)
+// (lane 0), iota(d0) (lane i = d0 + i), popcnt8 (the popcount of each byte,
+// in that byte) and sum_bytes (lane = its low byte + its high byte) for the
+// census cost (not used by units that write their own), shift_down(cur, next)
 // (lane i = cur[i + 1], lane N - 1 = next[0]), the d -+ 1 neighbours of the
 // chunks of a row sweep, chunk after chunk: carry = edge_carry(first, inf)
 // before the first chunk, then neighbours(&carry, cur, next, &below, &above)
@@ -142,8 +143,11 @@ void census_cost_row_planes(const CensusCostArgs& a) {
     const u16* floor = a.floor + x;
     const bool valid = a.left_valid[x] != 0;
     for (int d = 0; d < dp; d += V::N) {
-      reg c = V::popcnt16(V::bxor(l[0], V::load(right[0] + x + d)));
-      for (int k = 1; k < Planes; ++k) c = V::add(c, V::popcnt16(V::bxor(l[k], V::load(right[k] + x + d))));  // <= 64
+      // Byte popcounts summed over the planes (at most 4 x 8 per byte, so
+      // u16 adds never carry across bytes), then the two bytes of each lane.
+      reg bytes = V::popcnt8(V::bxor(l[0], V::load(right[0] + x + d)));
+      for (int k = 1; k < Planes; ++k) bytes = V::add(bytes, V::popcnt8(V::bxor(l[k], V::load(right[k] + x + d))));
+      reg c = V::sum_bytes(bytes);  // <= 64
       c = V::max(c, V::load(floor + d));
       if (!valid) c = cmax;
       if (d >= full) c = V::max(c, V::load(lane_pad + d));  // kPadCost in lanes d >= D
@@ -253,8 +257,10 @@ constexpr int path_dx(int set, int p) { return p == 0 ? 0 : kRowDx[set][p - 1]; 
 // Every path keeps its predecessor's chunk and the neighbours' carry in
 // registers (V::neighbours), and loads the next chunk one ahead, before
 // this chunk's store (in place, dx = 0 overwrites it).
+// Always inlined into the pixel loop: a call per pixel and group would
+// pass px through memory.
 template <class V, int Set, bool Accumulate, int Chunks, int P0, int P1, int P>
-inline void sweep_group(PixelPaths<P>& px, const u16* cost, u16* partial, u16* sum, const u16* sum_in, int dp,
+[[gnu::always_inline]] inline void sweep_group(PixelPaths<P>& px, const u16* cost, u16* partial, u16* sum, const u16* sum_in, int dp,
                         typename V::reg p1) {
   using reg = typename V::reg;
   constexpr int G = P1 - P0;
@@ -292,7 +298,7 @@ inline void sweep_group(PixelPaths<P>& px, const u16* cost, u16* partial, u16* s
     else if (Accumulate) V::store(sum + d, V::add(s, V::load(sum_in + d)));
     else V::store_stream(sum + d, s);  // S of pass 1 is read again only a pass later
   };
-  if constexpr (Chunks > 0) {
+  if constexpr (Chunks > 0) {  // unrolled: `more` and the offsets are constants
 #pragma GCC unroll 16
     for (int j = 0; j < Chunks; ++j) chunk(j * V::N, j + 1 < Chunks);
   } else {
@@ -304,7 +310,7 @@ inline void sweep_group(PixelPaths<P>& px, const u16* cost, u16* partial, u16* s
 // The paths of a pixel in groups of at most V::kSweepGroup, one group after
 // the other (each group's registers fit the ISA's register file).
 template <class V, int Set, bool Accumulate, int Chunks, int P0, int P>
-inline void sweep_groups(PixelPaths<P>& px, const u16* cost, u16* partial, u16* sum, const u16* sum_in, int dp,
+[[gnu::always_inline]] inline void sweep_groups(PixelPaths<P>& px, const u16* cost, u16* partial, u16* sum, const u16* sum_in, int dp,
                          typename V::reg p1) {
   constexpr int P1 = P0 + V::kSweepGroup < P ? P0 + V::kSweepGroup : P;
   sweep_group<V, Set, Accumulate, Chunks, P0, P1, P>(px, cost, partial, sum, sum_in, dp, p1);
@@ -337,12 +343,13 @@ void aggregate_row_chunks(const AggregateArgs& a) {
   u16* const partial = a.partial;
   prepare_row<V, Set>(a);
   // Ring slots: pixel n of the sweep saves into slot n mod (dx + 1) and
-  // reads its predecessor's old value from slot (n + 1) mod (dx + 1).
-  int save_slot[K];
+  // reads its predecessor's old value from slot (n + 1) mod (dx + 1), both
+  // computed from n: a slot counter kept in an array made the compiler move
+  // its stores out of the pixel loop and, since any vector store of the
+  // sweep might alias it, keep a stack copy of every one of them.
   std::ptrdiff_t pred_offset[K];  // dx <= 0: predecessor - current, in u16
   for (int k = 0; k < K; ++k) {
     const int dx = kRowDx[Set][k];
-    save_slot[k] = 0;
     pred_offset[k] = -static_cast<std::ptrdiff_t>(dx) * dir * stride;
     if (dx > 0)
       for (int s = 1; s <= dx; ++s)
@@ -374,10 +381,9 @@ void aggregate_row_chunks(const AggregateArgs& a) {
       u16* out = r.path + static_cast<std::size_t>(x) * stride;
       px.out[1 + k] = out;
       if (kRowDx[Set][k] > 0) {
-        const int s = save_slot[k];
-        px.save[1 + k] = r.ring + static_cast<std::size_t>(s) * stride;
-        px.prev[1 + k] = r.ring + static_cast<std::size_t>(s == kRowDx[Set][k] ? 0 : s + 1) * stride;
-        save_slot[k] = s == kRowDx[Set][k] ? 0 : s + 1;
+        const unsigned slots = kRowDx[Set][k] + 1;
+        px.save[1 + k] = r.ring + static_cast<std::size_t>(unsigned(n) % slots) * stride;
+        px.prev[1 + k] = r.ring + static_cast<std::size_t>((unsigned(n) + 1) % slots) * stride;
       } else {
         px.save[1 + k] = nullptr;
         px.prev[1 + k] = out + pred_offset[k];

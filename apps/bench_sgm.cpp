@@ -19,14 +19,16 @@
 // the paths see real disparity changes. Extra JSON fields: "disparities",
 // "mde_per_s" (width * height * D / seconds / 1e6), "valid_fraction",
 // "simd" (tessera: the path that ran), the stream's tile figures, and
-// "cpu_seconds" with "cpu_ns_per_de": the CPU time of the process's threads
-// over the timed part (std::clock), which other processes on a shared
-// machine inflate far less than the wall-clock time, and that time per
-// disparity evaluation (on one thread it times the matching itself).
+// "cpu_seconds" with "cpu_ns_per_de": the user-mode CPU time of the
+// process's threads over the timed part (getrusage; the kernel's page
+// faults and zeroing are left out, as perf's cycles:u leaves them out),
+// which other processes on a shared machine inflate far less than the
+// wall-clock time, and that time per disparity evaluation (on one thread
+// it times the matching itself).
 #include <opencv2/core.hpp>
+#include <sys/resource.h>
 
 #include <cmath>
-#include <ctime>
 #include <filesystem>
 #include <random>
 
@@ -47,6 +49,13 @@ double synthetic_disparity(i64 x, i64 y, i64 size, int dmin, int dmax) {
   const i64 a = size / 3, b = 2 * size / 3;
   if (x >= a && x < b && y >= a && y < b) d += 0.3 * span;
   return d;
+}
+
+// User-mode CPU seconds of the process so far (every thread).
+double user_cpu_seconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return double(u.ru_utime.tv_sec) + double(u.ru_utime.tv_usec) * 1e-6;
 }
 
 struct Pair {
@@ -138,11 +147,11 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
       mem_out = std::make_unique<ImageRaster<float>>(n, n, 1, 0.0f);
       out = mem_out.get();
     }
-    const std::clock_t cpu_start = std::clock();
+    const double cpu_start = user_cpu_seconds();
     const Stopwatch timer;
     const stereo::MatchSummary s = stereo::match_rasters(left, right, *out, nullptr, options, so);
     r.seconds = timer.seconds();
-    cpu_seconds = double(std::clock() - cpu_start) / CLOCKS_PER_SEC;
+    cpu_seconds = user_cpu_seconds() - cpu_start;
     valid = s.valid;
     r.extra["simd"] = stereo::simd_path_name(options.sgm.simd == stereo::SimdPath::Auto ? stereo::best_simd_path()
                                                                                         : options.sgm.simd);
@@ -156,12 +165,12 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
                                                     : stereo::OpenCvSgbmMode::ThreeWay;
     cv::setNumThreads(a.threads);
     Image<float> disp(n, n);
-    const std::clock_t cpu_start = std::clock();
+    const double cpu_start = user_cpu_seconds();
     const Stopwatch timer;
     const stereo::OpenCvSgbmSummary s = stereo::opencv_sgbm_match<std::uint8_t>(
         pair.left.view(), pair.right.view(), disp.view(), options.opencv_options());
     r.seconds = timer.seconds();
-    cpu_seconds = double(std::clock() - cpu_start) / CLOCKS_PER_SEC;
+    cpu_seconds = user_cpu_seconds() - cpu_start;
     valid = s.valid;
   }
   r.extra["disparities"] = D;

@@ -80,10 +80,17 @@ struct V {
     for (int i = 0; i < N; ++i) r.v[i] = t.t[idx.v[i]];
     return r;
   }
+  // Bit-parallel counts in pairs, nibbles, then bytes: plain u16 arithmetic
+  // that the compiler vectorizes (the baseline instruction set has no
+  // POPCNT: std::popcount would call libgcc once per lane).
   static reg popcnt8(const reg& a) {
     reg r;
-    for (int i = 0; i < N; ++i)
-      r.v[i] = static_cast<u16>(std::popcount(unsigned(a.v[i] & 0xFF)) | std::popcount(unsigned(a.v[i] >> 8)) << 8);
+    for (int i = 0; i < N; ++i) {
+      unsigned v = a.v[i];
+      v = v - ((v >> 1) & 0x5555u);
+      v = (v & 0x3333u) + ((v >> 2) & 0x3333u);
+      r.v[i] = static_cast<u16>((v + (v >> 4)) & 0x0F0Fu);
+    }
     return r;
   }
   static reg sum_bytes(const reg& a) {

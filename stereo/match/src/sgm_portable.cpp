@@ -1,6 +1,5 @@
 // Portable (plain C++) SGM row loops: the reference the SIMD paths must
 // match bit for bit. See sgm_simd.hpp for the layouts.
-#include <bit>
 #include <cstdint>
 
 #include "sgm_simd.hpp"

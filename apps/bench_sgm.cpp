@@ -2,7 +2,11 @@
 //
 //   --impl tessera      our SGM (8 paths, census 9x7) as a tile kernel
 //                       streamed by core::stream() with --threads, --tile and
-//                       --budget (chip files with --files, else memory);
+//                       --budget (chip files with --files, else memory), on
+//                       the SIMD path of --simd (auto: the best this CPU
+//                       has; a path the CPU lacks is an input error), so
+//                       that one machine can time its AVX2 and AVX-512 paths
+//                       side by side;
 //   --impl opencv-hh    OpenCV StereoSGBM MODE_HH (8 paths), whole image;
 //   --impl opencv-sgbm  MODE_SGBM (5 paths, single pass), whole image;
 //   --impl opencv-3way  MODE_SGBM_3WAY (3 paths), whole image.
@@ -14,8 +18,15 @@
 // from a smooth disparity field (a tilted plane plus a raised square), so
 // the paths see real disparity changes. Extra JSON fields: "disparities",
 // "mde_per_s" (width * height * D / seconds / 1e6), "valid_fraction",
-// "simd" (tessera) and the stream's tile figures.
+// "simd" (tessera: the path that ran), the stream's tile figures, and
+// "cpu_seconds" with "cpu_ns_per_de": the user-mode CPU time of the
+// process's threads over the timed part (getrusage; the kernel's page
+// faults and zeroing are left out, as perf's cycles:u leaves them out),
+// which other processes on a shared machine inflate far less than the
+// wall-clock time, and that time per disparity evaluation (on one thread
+// it times the matching itself).
 #include <opencv2/core.hpp>
+#include <sys/resource.h>
 
 #include <cmath>
 #include <filesystem>
@@ -38,6 +49,13 @@ double synthetic_disparity(i64 x, i64 y, i64 size, int dmin, int dmax) {
   const i64 a = size / 3, b = 2 * size / 3;
   if (x >= a && x < b && y >= a && y < b) d += 0.3 * span;
   return d;
+}
+
+// User-mode CPU seconds of the process so far (every thread).
+double user_cpu_seconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return double(u.ru_utime.tv_sec) + double(u.ru_utime.tv_usec) * 1e-6;
 }
 
 struct Pair {
@@ -98,9 +116,13 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
                "about ", (4.0 * n * n * D) / double(1 << 30), " GiB here)");
   Pair pair = make_pair(n, dmin, dmax);
   stereo::MatcherOptions options = bench_options(dmin, dmax);
+  options.sgm.simd = stereo::parse_simd_path(a.simd);
+  if (a.impl == "tessera" && !stereo::simd_path_supported(options.sgm.simd))
+    fail_input("bench sgm --simd ", a.simd, ": this CPU does not support that path");
   BenchResult r;
   r.megapixels = double(n) * double(n) / 1e6;
   i64 valid = 0;
+  double cpu_seconds = 0;
 
   if (a.impl == "tessera") {
     std::vector<Image<std::uint8_t>> lb, rb;
@@ -125,11 +147,14 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
       mem_out = std::make_unique<ImageRaster<float>>(n, n, 1, 0.0f);
       out = mem_out.get();
     }
+    const double cpu_start = user_cpu_seconds();
     const Stopwatch timer;
     const stereo::MatchSummary s = stereo::match_rasters(left, right, *out, nullptr, options, so);
     r.seconds = timer.seconds();
+    cpu_seconds = user_cpu_seconds() - cpu_start;
     valid = s.valid;
-    r.extra["simd"] = stereo::simd_path_name(stereo::best_simd_path());
+    r.extra["simd"] = stereo::simd_path_name(options.sgm.simd == stereo::SimdPath::Auto ? stereo::best_simd_path()
+                                                                                        : options.sgm.simd);
     r.extra["tiles"] = s.stream.tiles;
     r.extra["tokens"] = s.stream.tokens;
     r.extra["scratch_mb"] = double(s.stream.worker_bytes) / double(1 << 20);
@@ -140,14 +165,18 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
                                                     : stereo::OpenCvSgbmMode::ThreeWay;
     cv::setNumThreads(a.threads);
     Image<float> disp(n, n);
+    const double cpu_start = user_cpu_seconds();
     const Stopwatch timer;
     const stereo::OpenCvSgbmSummary s = stereo::opencv_sgbm_match<std::uint8_t>(
         pair.left.view(), pair.right.view(), disp.view(), options.opencv_options());
     r.seconds = timer.seconds();
+    cpu_seconds = user_cpu_seconds() - cpu_start;
     valid = s.valid;
   }
   r.extra["disparities"] = D;
   r.extra["mde_per_s"] = r.seconds > 0 ? double(n) * double(n) * D / r.seconds / 1e6 : 0.0;
+  r.extra["cpu_seconds"] = cpu_seconds;
+  r.extra["cpu_ns_per_de"] = cpu_seconds * 1e9 / (double(n) * double(n) * D);
   r.extra["valid_fraction"] = double(valid) / (double(n) * double(n));
   return r;
 }

@@ -2,9 +2,12 @@
 // bit-identical to sgm_portable.cpp. The census cost uses VPOPCNTW when the
 // CPU has AVX512_BITALG and a nibble-table popcount otherwise. Compiled
 // with target pragmas; selected at run time only on CPUs that have them.
-// GCC 12 warns about _mm512_undefined_* inside its own intrinsic headers
-// (a known false positive); silence it for this unit only.
+// GCC 12 warns about _mm512_undefined_* and _mm256_undefined_* inside its
+// own intrinsic headers (a known false positive, as -Wmaybe-uninitialized
+// or, once inlined deep enough, -Wuninitialized); silence it for this unit
+// only.
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #include <immintrin.h>
 
 #include <cstddef>
@@ -61,14 +64,15 @@ struct V {
     const __mmask32 b7 = _mm512_test_epi16_mask(idx, _mm512_set1_epi16(128));
     return _mm512_mask_mov_epi16(_mm512_mask_mov_epi16(r0, b6, r1), b7, _mm512_mask_mov_epi16(r2, b6, r3));
   }
-  // Nibble-table popcount of each byte, then the two bytes of each lane.
-  static reg popcnt16(reg v) {
+  // Nibble-table popcount of each byte.
+  static reg popcnt8(reg v) {
     const reg table = _mm512_broadcast_i32x4(_mm_setr_epi8(0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4));
     const reg nibble = _mm512_set1_epi8(0x0F);
     const reg lo = _mm512_shuffle_epi8(table, _mm512_and_si512(v, nibble));
     const reg hi = _mm512_shuffle_epi8(table, _mm512_and_si512(_mm512_srli_epi16(v, 4), nibble));
-    return _mm512_maddubs_epi16(_mm512_add_epi8(lo, hi), _mm512_set1_epi8(1));
+    return _mm512_add_epi8(lo, hi);
   }
+  static reg sum_bytes(reg v) { return _mm512_maddubs_epi16(v, _mm512_set1_epi8(1)); }
   static u16 hmin(reg a) {
     const __m256i h = _mm256_min_epu16(_mm512_castsi512_si256(a), _mm512_extracti64x4_epi64(a, 1));
     const __m128i m = _mm_min_epu16(_mm256_castsi256_si128(h), _mm256_extracti128_si256(h, 1));
@@ -95,6 +99,16 @@ struct V {
                                      12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1);
     return _mm512_permutex2var_epi16(cur, idx, next);
   }
+  // A row sweep's carry is the previous chunk (0xFFFF before the first).
+  static reg edge_carry(reg, reg inf) { return inf; }
+  static void neighbours(reg* carry, reg cur, reg next, reg* below, reg* above) {
+    *below = shift_up(cur, *carry);
+    *above = shift_down(cur, next);
+    *carry = cur;
+  }
+  // Every path of a pixel in one group: 32 registers hold the chunk, carry
+  // and minimum of the 4 paths of a pass of 8 (16 paths spill some).
+  static constexpr int kSweepGroup = 8;
   static reg iota(u16 d0) {
     return _mm512_add_epi16(
         _mm512_set1_epi16(static_cast<short>(d0)),

@@ -1,6 +1,5 @@
 // Portable (plain C++) SGM row loops: the reference the SIMD paths must
 // match bit for bit. See sgm_simd.hpp for the layouts.
-#include <bit>
 #include <cstdint>
 
 #include "sgm_simd.hpp"
@@ -80,9 +79,22 @@ struct V {
     for (int i = 0; i < N; ++i) r.v[i] = t.t[idx.v[i]];
     return r;
   }
-  static reg popcnt16(const reg& a) {
+  // Bit-parallel counts in pairs, nibbles, then bytes: plain u16 arithmetic
+  // that the compiler vectorizes (the baseline instruction set has no
+  // POPCNT: std::popcount would call libgcc once per lane).
+  static reg popcnt8(const reg& a) {
     reg r;
-    for (int i = 0; i < N; ++i) r.v[i] = static_cast<u16>(std::popcount(a.v[i]));
+    for (int i = 0; i < N; ++i) {
+      unsigned v = a.v[i];
+      v = v - ((v >> 1) & 0x5555u);
+      v = (v & 0x3333u) + ((v >> 2) & 0x3333u);
+      r.v[i] = static_cast<u16>((v + (v >> 4)) & 0x0F0Fu);
+    }
+    return r;
+  }
+  static reg sum_bytes(const reg& a) {
+    reg r;
+    for (int i = 0; i < N; ++i) r.v[i] = static_cast<u16>((a.v[i] & 0xFF) + (a.v[i] >> 8));
     return r;
   }
   static u16 hmin(const reg& a) {
@@ -116,6 +128,14 @@ struct V {
     r.v[N - 1] = next.v[0];
     return r;
   }
+  // A row sweep's carry is the previous chunk (0xFFFF before the first).
+  static reg edge_carry(const reg&, const reg& inf) { return inf; }
+  static void neighbours(reg* carry, const reg& cur, const reg& next, reg* below, reg* above) {
+    *below = shift_up(cur, *carry);
+    *above = shift_down(cur, next);
+    *carry = cur;
+  }
+  static constexpr int kSweepGroup = 8;  // every path of a pixel at once
   static void lt_update(const reg& s, reg* min, reg* arg, u16 d0) {
     for (int i = 0; i < N; ++i) {
       if (s.v[i] < min->v[i]) {

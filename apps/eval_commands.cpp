@@ -1,4 +1,4 @@
-// tessera eval DATASET --out DIR [--matchers sgm,opencv-sgbm] [--submission
+// tessera eval DATASET --out DIR [--matchers sgm,mgm,opencv-sgbm] [--submission
 // DIR ...] [--submission-sign -1]: matchers and submissions scored against a
 // tessera export dataset's ground truth, by pair and by time-difference bin
 // (thin front end over tessera::stereo::evaluate_dataset, dataset_eval.hpp):
@@ -28,7 +28,7 @@ void register_eval_commands(CLI::App& app) {
   auto a = std::make_shared<Args>();
   cmd->add_option("DATASET", a->dataset, "A `tessera export` dataset folder")->required()->check(CLI::ExistingDirectory);
   cmd->add_option("--out", a->out, "Output folder (created if missing)")->required()->check(non_empty_path());
-  cmd->add_option("--matchers", a->matchers, "Matchers run here, comma-separated (sgm, opencv-sgbm; empty: none)")
+  cmd->add_option("--matchers", a->matchers, "Matchers run here, comma-separated (sgm, mgm, opencv-sgbm; empty: none)")
       ->capture_default_str();
   cmd->add_option("--submission", a->submissions,
                   "A folder of disparity maps from any matcher, <pair id>.pfm|.tif|.png (repeatable; named by the folder)")

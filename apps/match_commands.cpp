@@ -1,7 +1,7 @@
 // tessera match LEFT RIGHT OUT.tif: stereo matching of a rectified pair
 // (thin front end over tessera::stereo::match_rasters).
 //
-//   tessera match LEFT RIGHT OUT.tif --dmin A --dmax B [--algo sgm|opencv-sgbm]
+//   tessera match LEFT RIGHT OUT.tif --dmin A --dmax B [--algo sgm|mgm|opencv-sgbm]
 //       [--paths 8] [--cost census|ad-grad] [--lr-check 1] [--tile 500]
 //       [--memory 512M] [--threads N] [--right OUT_R.tif] [--quicklook OUT.png]
 //   tessera match LEFT RIGHT OUT.tif --ranges RECT/tiles.json
@@ -93,20 +93,24 @@ stereo::MatcherOptions matcher_options(const MatchFlags& f) {
                "RECT/tiles.json");
   }
   o.path_margin = f.margin;
-  o.sgm.paths = f.paths;
-  o.sgm.cost = stereo::parse_sgm_cost(f.cost);
-  std::tie(o.sgm.census_width, o.sgm.census_height) = parse_window(f.census);
-  o.sgm.lr_max_diff = f.lr_check;
-  o.sgm.simd = stereo::parse_simd_path(f.simd);
+  // SGM and MGM share these flags; each keeps its own defaults otherwise.
+  for (stereo::SgmOptions* so : {&o.sgm, &o.mgm}) {
+    so->paths = f.paths;
+    so->cost = stereo::parse_sgm_cost(f.cost);
+    std::tie(so->census_width, so->census_height) = parse_window(f.census);
+    so->lr_max_diff = f.lr_check;
+    so->simd = stereo::parse_simd_path(f.simd);
+    if (f.p1 > 0) so->p1 = f.p1;
+    if (f.p2 > 0) so->p2 = f.p2;
+    if (f.uniqueness >= 0) so->uniqueness_ratio = f.uniqueness;
+    if (f.speckle >= 0) so->speckle_max_size = f.speckle;
+  }
   o.opencv.mode = stereo::parse_opencv_sgbm_mode(f.mode);
   o.opencv.lr_max_diff = f.lr_check < 0 ? -1 : static_cast<int>(std::lround(f.lr_check));
-  if (f.p1 > 0) o.sgm.p1 = o.opencv.p1 = f.p1;
-  if (f.p2 > 0) o.sgm.p2 = o.opencv.p2 = f.p2;
-  if (f.uniqueness >= 0) {
-    o.sgm.uniqueness_ratio = f.uniqueness;
-    o.opencv.uniqueness_ratio = static_cast<int>(std::lround(100 * f.uniqueness));
-  }
-  if (f.speckle >= 0) o.sgm.speckle_max_size = o.opencv.speckle_window = f.speckle;
+  if (f.p1 > 0) o.opencv.p1 = f.p1;
+  if (f.p2 > 0) o.opencv.p2 = f.p2;
+  if (f.uniqueness >= 0) o.opencv.uniqueness_ratio = static_cast<int>(std::lround(100 * f.uniqueness));
+  if (f.speckle >= 0) o.opencv.speckle_window = f.speckle;
   return o;
 }
 
@@ -156,9 +160,9 @@ void register_match_commands(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--range-margin", f->range_margin, "Disparities added on both sides of each tile's range")
       ->capture_default_str();
-  cmd->add_option("--algo", f->algo, "Matcher: sgm or opencv-sgbm")->capture_default_str();
+  cmd->add_option("--algo", f->algo, "Matcher: sgm, mgm (SGM's cost with MGM's aggregation, 8 paths) or opencv-sgbm")->capture_default_str();
   cmd->add_option("--mode", f->mode, "OpenCV StereoSGBM mode: hh, sgbm, 3way, hh4")->capture_default_str();
-  cmd->add_option("--paths", f->paths, "SGM paths: 4 or 8")->capture_default_str();
+  cmd->add_option("--paths", f->paths, "SGM paths: 4, 8 or 16 (mgm: 8)")->capture_default_str();
   cmd->add_option("--cost", f->cost, "SGM matching cost: census or ad-grad")->capture_default_str();
   cmd->add_option("--census", f->census, "Census window WIDTHxHEIGHT (odd, up to 9x7)")->capture_default_str();
   cmd->add_option("--p1", f->p1, "Small-jump penalty (0: the matcher's default)");
@@ -170,7 +174,7 @@ void register_match_commands(CLI::App& app) {
   cmd->add_option("--simd", f->simd, "SGM SIMD path: auto, portable, avx2, avx512")->capture_default_str();
   cmd->add_option("--tile", f->tile, "Tile side in pixels")->check(tile_side())->capture_default_str();
   cmd->add_option("--margin", f->margin, "Tile halo for path truncation, pixels")->capture_default_str();
-  cmd->add_option("--right", f->right_out, "Also write the right-view disparity here (sgm)");
+  cmd->add_option("--right", f->right_out, "Also write the right-view disparity here (sgm, mgm)");
   cmd->add_option("--quicklook", f->quicklook, "Also write a colour PNG quicklook of the disparity");
   add_engine_flags(*cmd, f->engine);
   cmd->callback([f, dmin, dmax] {

@@ -65,7 +65,35 @@ TEST(MatcherOptions, MessagesNameTheOption) {
   EXPECT_EQ(validation_message(MatcherOptions{.path_margin = 5000}),
             "matcher option path_margin = 5000: must lie in 0..4096");
   EXPECT_EQ(validation_message(MatcherOptions{.algo = MatcherAlgo::OpenCvSgbm, .right_disparity = true}),
-            "matcher option right_disparity = true: needs algo = sgm (algo = opencv-sgbm)");
+            "matcher option right_disparity = true: needs algo = sgm or mgm (algo = opencv-sgbm)");
+}
+
+// MGM runs sgm_match with MatcherOptions::mgm (MGM's aggregation and
+// penalties), validated as the algorithm in use; its range is the matcher's.
+TEST(MatcherOptions, MgmUsesItsOwnNestedOptions) {
+  MatcherOptions o{.algo = MatcherAlgo::Mgm, .dmin = -20, .dmax = 9};
+  EXPECT_EQ(parse_matcher_algo("mgm"), MatcherAlgo::Mgm);
+  EXPECT_EQ(matcher_algo_name(MatcherAlgo::Mgm), "mgm");
+  EXPECT_TRUE(runs_sgm_match(MatcherAlgo::Mgm));
+  EXPECT_FALSE(runs_sgm_match(MatcherAlgo::OpenCvSgbm));
+  const SgmOptions s = o.sgm_options();
+  EXPECT_EQ(s.aggregation, SgmAggregation::Mgm);
+  EXPECT_EQ(s.p1, mgm_default_options().p1);
+  EXPECT_EQ(s.p2, mgm_default_options().p2);
+  EXPECT_EQ(s.dmin, -20);
+  EXPECT_EQ(s.dmax, 9);
+  o.right_disparity = true;
+  EXPECT_EQ(validation_message(o), "no error");
+  o.mgm.paths = 4;
+  EXPECT_EQ(validation_message(o), "sgm option paths = 4: must be 8 with aggregation = mgm");
+  o.algo = MatcherAlgo::Sgm;  // the SGM options are the ones in use now
+  EXPECT_EQ(validation_message(o), "no error");
+  EXPECT_EQ(o.sgm_options().aggregation, SgmAggregation::Sgm);
+  o.mgm.paths = 8;
+  o.mgm.dmin = -5;
+  o.algo = MatcherAlgo::Mgm;
+  EXPECT_NE(validation_message(o).find("mgm.dmin, mgm.dmax = [-5, 63]"), std::string::npos) << validation_message(o);
+  EXPECT_THROW(parse_matcher_algo("msmw"), InputError);
 }
 
 TEST(MatcherOptions, ValidatesTheOptionsOfItsAlgorithm) {

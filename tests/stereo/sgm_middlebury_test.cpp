@@ -1,4 +1,4 @@
-// Accuracy of sgm_match() and of the OpenCV StereoSGBM wrapper on the
+// Accuracy of sgm_match() (SGM and MGM aggregation) and of the OpenCV StereoSGBM wrapper on the
 // Middlebury 2003 Cones pair (tests/data/middlebury-cones; see
 // tests/data/README.md). Middlebury's disparity d >= 0 means x_right = x_left - d, so the
 // ground truth in this project's convention is D = -d. Figures: over the
@@ -185,5 +185,42 @@ TEST_F(Middlebury, SgmNotWorseThanOpenCvHHOnBad2) {
   EXPECT_LE(ours.bad2, theirs.bad2);
 }
 
+
+// MGM with its defaults (mgm_default_options(): census 9x7, P1 18, P2 120,
+// uniqueness 0.05, speckles of 100 px removed), the Cones range.
+Figures run_mgm(const Cones& c, SgmAggregation aggregation) {
+  Image<float> disp(c.left.cols, c.left.rows);
+  SgmOptions o = mgm_default_options();
+  o.dmin = -64;
+  o.dmax = 0;
+  o.aggregation = aggregation;
+  const SgmSummary s = sgm_match<std::uint8_t>(view_of(c.left), view_of(c.right), disp.view(), o);
+  const Figures f = evaluate(disp, c);
+  std::printf("tessera %s, MGM's defaults: bad-1 %.2f%% bad-2 %.2f%% MAE %.3f density %.1f%% (%s)\n",
+              sgm_aggregation_name(aggregation).c_str(), f.bad1, f.bad2, f.mae, f.density, s.brief().c_str());
+  return f;
+}
+
+// Measured: bad-1 5.79 %, bad-2 5.14 %, MAE 0.356 px, density 96.9 %.
+TEST_F(Middlebury, MgmDefaultsAccuracy) {
+  const Figures f = run_mgm(cones, SgmAggregation::Mgm);
+  EXPECT_GT(f.bad1, 5.3);
+  EXPECT_LT(f.bad1, 6.3);
+  EXPECT_GT(f.bad2, 4.7);
+  EXPECT_LT(f.bad2, 5.6);
+  EXPECT_GT(f.mae, 0.31);
+  EXPECT_LT(f.mae, 0.40);
+  EXPECT_GT(f.density, 96.0);
+  EXPECT_LT(f.density, 97.8);
+}
+
+// The same options with SGM's aggregation: measured bad-2 5.49 % against
+// MGM's 5.14 %, density 96.4 % against 96.9 %.
+TEST_F(Middlebury, MgmBeatsSgmWithTheSameOptions) {
+  const Figures mgm = run_mgm(cones, SgmAggregation::Mgm);
+  const Figures sgm = run_mgm(cones, SgmAggregation::Sgm);
+  EXPECT_LT(mgm.bad2, sgm.bad2 - 0.15);
+  EXPECT_GT(mgm.density, sgm.density);
+}
 }  // namespace
 }  // namespace tessera::stereo

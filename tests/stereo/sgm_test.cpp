@@ -694,5 +694,296 @@ TEST(SgmSteps, WinnerTakesAllRowFollowsItsTieRulesAndChecks) {
     }
   }
 }
+
+// --- MGM aggregation ---------------------------------------------------------
+
+SgmOptions mgm_options(int dmin, int dmax) {
+  SgmOptions o = base_options(dmin, dmax);
+  o.aggregation = SgmAggregation::Mgm;
+  return o;
+}
+
+// MGM's recursion computed naively over a whole cost volume (every path's
+// costs of every pixel kept), in the first pass's frame: rows top-down,
+// left to right, predecessors by kMgmSteps, a missing one replaced by the
+// other, none: L = C. Returns S = the sum of the 4 paths, W x H x dp.
+std::vector<std::uint16_t> naive_mgm_pass(const std::vector<std::uint16_t>& cost, const std::vector<std::uint8_t>& inten,
+                                          int W, int H, int dp, int p1, const detail::P2Table& p2) {
+  const std::size_t n = static_cast<std::size_t>(W) * H * dp;
+  std::vector<std::vector<int>> L(detail::kMgmPaths, std::vector<int>(n));
+  std::vector<std::uint16_t> S(n, 0);
+  auto at = [&](int x, int y) { return (static_cast<std::size_t>(y) * W + x) * dp; };
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x)
+      for (int k = 0; k < detail::kMgmPaths; ++k) {
+        std::vector<int> t[2];
+        bool exists[2];
+        for (int j = 0; j < 2; ++j) {
+          const detail::MgmStep st = detail::kMgmSteps[k][j];
+          const int qx = x - st.dx, qy = y - st.dy;
+          exists[j] = qx >= 0 && qx < W && qy >= 0;
+          if (!exists[j]) continue;
+          const int* q = &L[k][at(qx, qy)];
+          const int qmin = *std::min_element(q, q + dp);
+          const int pen2 = p2.p2[std::abs(int(inten[y * W + x]) - int(inten[qy * W + qx]))];
+          t[j].resize(dp);
+          for (int d = 0; d < dp; ++d) {
+            int m = std::min(q[d], qmin + pen2);
+            if (d > 0) m = std::min(m, q[d - 1] + p1);
+            if (d + 1 < dp) m = std::min(m, q[d + 1] + p1);
+            t[j][d] = m - qmin;
+          }
+        }
+        if (!exists[0] && !exists[1]) t[0] = t[1] = std::vector<int>(dp, 0);
+        else if (!exists[0]) t[0] = t[1];
+        else if (!exists[1]) t[1] = t[0];
+        for (int d = 0; d < dp; ++d) {
+          const std::size_t i = at(x, y) + d;
+          L[k][i] = cost[i] + (t[0][d] + t[1][d] + 1) / 2;
+          S[i] = static_cast<std::uint16_t>(S[i] + L[k][i]);
+        }
+      }
+  return S;
+}
+
+// The MGM row sweep of each SIMD path (both passes) against the naive
+// recursion on a random cost volume with padded lanes, random intensities
+// and an adapted P2: pass 2 runs bottom-up, right to left, so it equals the
+// naive pass on the volume turned by 180 degrees.
+TEST(SgmSteps, MgmRowSweepEqualsTheNaiveRecursion) {
+  const int W = 37, H = 9, D = 45, dp = 64;
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<int> cdist(0, 63), idist(0, 255);
+  std::vector<std::uint16_t> cost(static_cast<std::size_t>(W) * H * dp);
+  std::vector<std::uint8_t> inten(static_cast<std::size_t>(W) * H);
+  for (std::size_t i = 0; i < cost.size(); ++i) cost[i] = i % dp < D ? static_cast<std::uint16_t>(cdist(rng)) : detail::kPadCost;
+  for (auto& v : inten) v = static_cast<std::uint8_t>(idist(rng));
+  SgmOptions o = mgm_options(0, D - 1);
+  o.p1 = 9;
+  o.p2 = 70;
+  o.p2_gradient_scale = 16;
+  const detail::P2Table p2 = detail::p2_table(o);
+  // The volume turned by 180 degrees: pixel (x, y) -> (W - 1 - x, H - 1 - y).
+  std::vector<std::uint16_t> cost_r(cost.size());
+  std::vector<std::uint8_t> inten_r(inten.size());
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      const std::size_t a = static_cast<std::size_t>(y) * W + x, b = static_cast<std::size_t>(H - 1 - y) * W + (W - 1 - x);
+      inten_r[b] = inten[a];
+      std::copy_n(&cost[a * dp], dp, &cost_r[b * dp]);
+    }
+  const std::vector<std::uint16_t> want1 = naive_mgm_pass(cost, inten, W, H, dp, o.p1, p2);
+  const std::vector<std::uint16_t> want2_turned = naive_mgm_pass(cost_r, inten_r, W, H, dp, o.p1, p2);
+  for (SimdPath simd : {SimdPath::Portable, SimdPath::Avx2, SimdPath::Avx512}) {
+    if (!simd_path_supported(simd)) continue;
+    const detail::SgmKernels& k = simd == SimdPath::Avx512 ? detail::avx512_kernels()
+                                  : simd == SimdPath::Avx2 ? detail::avx2_kernels()
+                                                           : detail::portable_kernels();
+    const std::size_t row = static_cast<std::size_t>(W) * dp;
+    PageBuffer block(i64{1} << 22);
+    Arena arena(block.data(), block.size());
+    detail::MgmArgs a;
+    a.width = W;
+    a.dp = dp;
+    a.stride = dp;
+    a.p1 = static_cast<std::uint16_t>(o.p1);
+    a.p2_table = p2.p2;
+    a.h_p2 = arena.take<std::uint16_t>(W);
+    std::uint16_t* zero = arena.take<std::uint16_t>(dp);
+    std::fill_n(zero, dp, std::uint16_t{0});
+    a.zero = zero;
+    for (detail::MgmPath& m : a.paths) {
+      m.path = arena.take<std::uint16_t>(row);
+      m.path_min = arena.take<std::uint16_t>(W);
+      m.ring = arena.take<std::uint16_t>(2 * dp);
+      for (int j = 0; j < 2; ++j) {
+        m.pred_min[j] = arena.take<std::uint16_t>(W);
+        m.pred_min_p2[j] = arena.take<std::uint16_t>(W);
+      }
+    }
+    std::uint16_t* sum = arena.take<std::uint16_t>(cost.size());
+    std::uint16_t* sum_row = arena.take<std::uint16_t>(row);
+    std::vector<std::uint16_t> zeros(row, 0);
+    for (int pass = 0; pass < 2; ++pass) {
+      a.dir = pass == 0 ? 1 : -1;
+      a.accumulate = pass == 1;
+      for (int n = 0; n < H; ++n) {
+        const int y = pass == 0 ? n : H - 1 - n;
+        a.cost = &cost[static_cast<std::size_t>(y) * row];
+        a.intensity = &inten[static_cast<std::size_t>(y) * W];
+        a.intensity_prev = n == 0 ? nullptr : &inten[static_cast<std::size_t>(y - a.dir) * W];
+        if (pass == 0) {
+          a.sum = sum + static_cast<std::size_t>(y) * row;
+          k.mgm[0](a);
+        } else {
+          a.sum = sum_row;
+          a.sum_in = zeros.data();
+          k.mgm[1](a);
+          for (int x = 0; x < W; ++x)
+            for (int d = 0; d < dp; ++d) {
+              const std::size_t turned = (static_cast<std::size_t>(H - 1 - y) * W + (W - 1 - x)) * dp + d;
+              ASSERT_EQ(sum_row[static_cast<std::size_t>(x) * dp + d], want2_turned[turned])
+                  << simd_path_name(simd) << " pass 2 at x " << x << " y " << y << " d " << d;
+            }
+        }
+      }
+      if (pass == 0)
+        for (std::size_t i = 0; i < cost.size(); ++i)
+          ASSERT_EQ(sum[i], want1[i]) << simd_path_name(simd) << " pass 1 at " << i / dp << " d " << i % dp;
+    }
+  }
+}
+
+// On a whole-pixel shift every non-border pixel gets the shift, both costs.
+TEST(Mgm, IntegerShiftGivesExactDisparity) {
+  const i64 w = 160, h = 96;
+  const Image<std::uint8_t> left = random_texture(w, h, 17);
+  for (int shift : {7, -5, 0}) {
+    const Image<std::uint8_t> right = shifted(left, shift, std::uint8_t{0});
+    for (SgmCost cost : {SgmCost::Census, SgmCost::AdGradient}) {
+      SgmOptions o = mgm_options(-16, 15);
+      o.cost = cost;
+      o.subpixel = false;
+      Image<float> disp(w, h);
+      const SgmSummary s = sgm_match<std::uint8_t>(left.view(), right.view(), disp.view(), o);
+      EXPECT_EQ(s.aggregation, SgmAggregation::Mgm);
+      const auto [checked, exact] = exact_shift_pixels(disp, shift);
+      EXPECT_EQ(exact, checked) << "shift " << shift << " cost " << sgm_cost_name(cost) << ": " << s.brief();
+    }
+  }
+}
+
+// MGM's result differs from SGM's (same penalties), and is as accurate on a
+// square of another disparity.
+TEST(Mgm, DiffersFromSgmButAgreesOnTheSquare) {
+  const i64 w = 160, h = 100;
+  const Image<std::uint8_t> left = random_texture(w, h, 31);
+  Image<std::uint8_t> right = shifted(left, -4, std::uint8_t{0});
+  for (i64 y = 30; y < 70; ++y)
+    for (i64 x = 50; x < 110; ++x) right(x, y) = left(x + 9, y);  // D = -9 inside
+  SgmOptions o = base_options(-16, 8);
+  Image<float> sgm(w, h), mgm(w, h);
+  sgm_match<std::uint8_t>(left.view(), right.view(), sgm.view(), o);
+  o.aggregation = SgmAggregation::Mgm;
+  sgm_match<std::uint8_t>(left.view(), right.view(), mgm.view(), o);
+  EXPECT_NE(std::memcmp(sgm.data(), mgm.data(), sizeof(float) * w * h), 0) << "MGM gave SGM's result";
+  i64 inside = 0, right_mgm = 0;
+  for (i64 y = 34; y < 66; ++y)
+    for (i64 x = 63; x < 105; ++x) {
+      ++inside;
+      right_mgm += std::abs(mgm(x, y) + 9.0f) <= 0.5f;
+    }
+  EXPECT_GE(double(right_mgm) / inside, 0.98);
+}
+
+TEST(Mgm, SimdPathsAreBitIdentical) {
+  const i64 w = 150, h = 70;
+  const Image<std::uint8_t> left = random_texture(w, h, 21);
+  Image<std::uint8_t> right = shifted(left, -6, std::uint8_t{17});
+  for (i64 y = 20; y < 50; ++y)
+    for (i64 x = 40; x < 90; ++x) right(x, y) = left(std::min<i64>(x + 11, w - 1), y);
+  int compared = 0;
+  for (SimdPath simd : {SimdPath::Avx2, SimdPath::Avx512}) {
+    if (!simd_path_supported(simd)) continue;
+    for (SgmCost cost : {SgmCost::Census, SgmCost::AdGradient})
+      // 32, 64, 96, 128 and 256 padded lanes: compiled chunk counts and the
+      // general loop.
+      for (auto range : {std::pair{-24, 20}, std::pair{-40, 23}, std::pair{-10, 5}, std::pair{-50, 40},
+                         std::pair{-64, 63}, std::pair{-130, 125}}) {
+        SgmOptions o = mgm_default_options();
+        o.dmin = range.first;
+        o.dmax = range.second;
+        o.cost = cost;
+        o.speckle_max_size = 20;
+        Image<float> ref(w, h), out(w, h), ref_r(w, h), out_r(w, h);
+        o.simd = SimdPath::Portable;
+        sgm_match<std::uint8_t>(left.view(), right.view(), ref.view(), o, ref_r.view());
+        o.simd = simd;
+        const SgmSummary s = sgm_match<std::uint8_t>(left.view(), right.view(), out.view(), o, out_r.view());
+        EXPECT_EQ(s.simd, simd);
+        EXPECT_EQ(std::memcmp(ref.data(), out.data(), sizeof(float) * w * h), 0)
+            << simd_path_name(simd) << " " << sgm_cost_name(cost) << " D " << o.disparities();
+        EXPECT_EQ(std::memcmp(ref_r.data(), out_r.data(), sizeof(float) * w * h), 0)
+            << "right view, " << simd_path_name(simd) << " " << sgm_cost_name(cost) << " D " << o.disparities();
+        ++compared;
+      }
+  }
+  EXPECT_GT(compared, 0) << "no SIMD path on this CPU to compare with the portable one";
+}
+
+// The occlusion of LeftRightCheckRejectsOccludedPixels, matched with MGM's
+// defaults: the hidden columns are rejected, the visible ones keep their
+// disparity.
+TEST(Mgm, LeftRightCheckRejectsOccludedPixels) {
+  const i64 w = 200, h = 120;
+  const Image<std::uint8_t> background = random_texture(w + 20, h, 7);
+  const Image<std::uint8_t> foreground = random_texture(w + 20, h, 8);
+  const i64 fx0 = 80, fx1 = 140, fy0 = 30, fy1 = 90;
+  auto in_square = [&](i64 x, i64 y) { return x >= fx0 && x < fx1 && y >= fy0 && y < fy1; };
+  Image<std::uint8_t> left(w, h), right(w, h);
+  for (i64 y = 0; y < h; ++y)
+    for (i64 x = 0; x < w; ++x) {
+      left(x, y) = in_square(x, y) ? foreground(x, y) : background(x, y);
+      right(x, y) = in_square(x + 10, y) ? foreground(x + 10, y) : background(x + 2, y);
+    }
+  SgmOptions o = mgm_default_options();
+  o.dmin = -20;
+  o.dmax = 4;
+  o.speckle_max_size = 0;
+  Image<float> disp(w, h);
+  const SgmSummary s = sgm_match<std::uint8_t>(left.view(), right.view(), disp.view(), o);
+  i64 occluded = 0, rejected = 0;
+  for (i64 y = fy0 + 4; y < fy1 - 4; ++y)
+    for (i64 x = fx0 - 8; x < fx0; ++x) {
+      ++occluded;
+      rejected += std::isnan(disp(x, y));
+    }
+  EXPECT_GE(double(rejected) / occluded, 0.9) << s.brief();
+  i64 visible = 0, right_disp = 0;
+  for (i64 y = fy0 + 4; y < fy1 - 4; ++y) {
+    for (i64 x = 20; x < fx0 - 12; ++x) {
+      ++visible;
+      right_disp += std::abs(disp(x, y) + 2.0f) <= 0.5f;
+    }
+    for (i64 x = fx0 + 4; x < fx1 - 4; ++x) {
+      ++visible;
+      right_disp += std::abs(disp(x, y) + 10.0f) <= 0.5f;
+    }
+  }
+  EXPECT_GE(double(right_disp) / visible, 0.99) << s.brief();
+}
+
+// MGM needs its own path buffers: sgm_scratch_bytes counts them, a scratch
+// of exactly that size works and one byte less is an input error; MGM runs
+// with 8 paths only.
+TEST(Mgm, ScratchBytesAndOptions) {
+  const i64 w = 90, h = 40;
+  const Image<std::uint8_t> left = random_texture(w, h, 3);
+  const Image<std::uint8_t> right = shifted(left, -3, std::uint8_t{0});
+  SgmOptions o = mgm_options(-8, 7);
+  const std::int64_t bytes = sgm_scratch_bytes(w, h, w, h, o);
+  EXPECT_GT(bytes, sgm_scratch_bytes(w, h, w, h, base_options(-8, 7)));
+  PageBuffer scratch(bytes);
+  Image<float> a(w, h), b(w, h);
+  sgm_match<std::uint8_t>(left.view(), right.view(), a.view(), o, {},
+                          std::span<std::byte>(scratch.data(), static_cast<std::size_t>(bytes)));
+  sgm_match<std::uint8_t>(left.view(), right.view(), b.view(), o);
+  EXPECT_EQ(std::memcmp(a.data(), b.data(), sizeof(float) * w * h), 0);
+  EXPECT_THROW(sgm_match<std::uint8_t>(left.view(), right.view(), a.view(), o, {},
+                                       std::span<std::byte>(scratch.data(), static_cast<std::size_t>(bytes - 1))),
+               InputError);
+  for (int paths : {4, 16}) {
+    o.paths = paths;
+    try {
+      o.validate();
+      ADD_FAILURE() << paths << " paths accepted with MGM";
+    } catch (const InputError& e) {
+      EXPECT_EQ(std::string(e.what()), "sgm option paths = " + std::to_string(paths) + ": must be 8 with aggregation = mgm");
+    }
+  }
+  EXPECT_EQ(parse_sgm_aggregation("mgm"), SgmAggregation::Mgm);
+  EXPECT_EQ(sgm_aggregation_name(SgmAggregation::Sgm), "sgm");
+  EXPECT_THROW(parse_sgm_aggregation("sgm2"), InputError);
+}
 }  // namespace
 }  // namespace tessera::stereo

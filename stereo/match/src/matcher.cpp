@@ -83,18 +83,28 @@ void DisparityRangeGrid::fill_unknown_from_nearest() {
   }
 }
 
-std::string matcher_algo_name(MatcherAlgo a) { return a == MatcherAlgo::Sgm ? "sgm" : "opencv-sgbm"; }
+std::string matcher_algo_name(MatcherAlgo a) {
+  switch (a) {
+    case MatcherAlgo::Sgm: return "sgm";
+    case MatcherAlgo::Mgm: return "mgm";
+    case MatcherAlgo::OpenCvSgbm: return "opencv-sgbm";
+  }
+  return "?";
+}
 
 MatcherAlgo parse_matcher_algo(const std::string& name) {
   if (name == "sgm") return MatcherAlgo::Sgm;
+  if (name == "mgm") return MatcherAlgo::Mgm;
   if (name == "opencv-sgbm") return MatcherAlgo::OpenCvSgbm;
-  fail_input("unknown matcher '", name, "': allowed are sgm, opencv-sgbm");
+  fail_input("unknown matcher '", name, "': allowed are sgm, mgm, opencv-sgbm");
 }
+
+bool runs_sgm_match(MatcherAlgo a) { return a != MatcherAlgo::OpenCvSgbm; }
 
 SgmOptions MatcherOptions::sgm_options() const { return sgm_options(DisparityRange{dmin, dmax}); }
 
 SgmOptions MatcherOptions::sgm_options(const DisparityRange& r) const {
-  SgmOptions o = sgm;
+  SgmOptions o = algo == MatcherAlgo::Mgm ? mgm : sgm;
   o.dmin = r.min;
   o.dmax = r.max;
   return o;
@@ -147,13 +157,14 @@ void MatcherOptions::validate() const {
   const SgmOptions sgm_default;
   const OpenCvSgbmOptions opencv_default;
   validate_nested_range("sgm", {sgm.dmin, sgm.dmax}, {sgm_default.dmin, sgm_default.dmax}, {dmin, dmax});
+  validate_nested_range("mgm", {mgm.dmin, mgm.dmax}, {sgm_default.dmin, sgm_default.dmax}, {dmin, dmax});
   validate_nested_range("opencv", {opencv.dmin, opencv.dmax}, {opencv_default.dmin, opencv_default.dmax},
                         {dmin, dmax});
   if (path_margin < 0 || path_margin > 4096)
     fail_input("matcher option path_margin = ", path_margin, ": must lie in 0..4096");
-  if (right_disparity && algo != MatcherAlgo::Sgm)
-    fail_input("matcher option right_disparity = true: needs algo = sgm (algo = ", matcher_algo_name(algo), ")");
-  if (algo == MatcherAlgo::Sgm)
+  if (right_disparity && !runs_sgm_match(algo))
+    fail_input("matcher option right_disparity = true: needs algo = sgm or mgm (algo = ", matcher_algo_name(algo), ")");
+  if (runs_sgm_match(algo))
     sgm_options().validate();
   else
     opencv_options().validate();
@@ -229,8 +240,8 @@ i64 min_tile_side(const MatcherOptions& options) { return std::max<i64>(64, 2 * 
 
 MatcherKernel matcher_kernel(const MatcherOptions& options) {
   options.validate();
-  const bool sgm = options.algo == MatcherAlgo::Sgm;
-  const double lo = sgm ? options.sgm.intensity_min : options.opencv.intensity_min;
+  const bool sgm = runs_sgm_match(options.algo);
+  const double lo = sgm ? options.sgm_options().intensity_min : options.opencv.intensity_min;
   if (std::isnan(lo))
     fail_input("matcher tile kernel: the intensity range must be set (the same for every tile); "
                "match_rasters() computes it from the left raster");
@@ -242,7 +253,7 @@ MatcherKernel matcher_kernel(const MatcherOptions& options) {
       // paths then start at the raster's edges exactly as in a whole-image
       // run, and edge tiles do not match replicated pixels. The right window
       // follows the tile's own range (NaN outside the raster: no match).
-      .spec = {.name = sgm ? "sgm" : "opencv-sgbm",
+      .spec = {.name = matcher_algo_name(options.algo),
                .halo = halo,
                .inputs = {{.name = "left", .window = Window::Clipped},
                           {.name = "right", .edge = EdgePolicy::Nodata, .window = Window::Planned}},
@@ -275,7 +286,7 @@ MatcherKernel matcher_kernel(const MatcherOptions& options) {
             const View<float> disp = out.get<float>(0);
             const DisparityRange& r = ctx.plan.range;
             MatcherTileSummary s;
-            if (options.algo == MatcherAlgo::Sgm) {
+            if (runs_sgm_match(options.algo)) {
               const View<float> rdisp = options.right_disparity ? out.get<float>(1) : View<float>{};
               PageBuffer& scratch = ctx.state.scratch;
               s.valid = sgm_match<float>(left, right, disp, options.sgm_options(r), rdisp,
@@ -323,8 +334,9 @@ MatchSummary match_rasters(const RasterSource& left, const RasterSource& right, 
   if (options.ranges.is_set() && (options.ranges.width() != li.width || options.ranges.height() != li.height))
     fail_input("match: the disparity range grid covers ", options.ranges.width(), " x ", options.ranges.height(),
                " pixels, the left raster ", left.describe(), " is ", li.width, " x ", li.height);
-  double& lo = options.algo == MatcherAlgo::Sgm ? options.sgm.intensity_min : options.opencv.intensity_min;
-  double& hi = options.algo == MatcherAlgo::Sgm ? options.sgm.intensity_max : options.opencv.intensity_max;
+  SgmOptions& sgm_family = options.algo == MatcherAlgo::Mgm ? options.mgm : options.sgm;
+  double& lo = runs_sgm_match(options.algo) ? sgm_family.intensity_min : options.opencv.intensity_min;
+  double& hi = runs_sgm_match(options.algo) ? sgm_family.intensity_max : options.opencv.intensity_max;
   if (std::isnan(lo)) std::tie(lo, hi) = intensity_range(left, stream_options);
 
   MatchSummary summary;

@@ -42,6 +42,24 @@ SgmCost parse_sgm_cost(const std::string& name) {
   fail_input("unknown SGM cost '", name, "': allowed are census, ad-grad");
 }
 
+std::string sgm_aggregation_name(SgmAggregation a) { return a == SgmAggregation::Sgm ? "sgm" : "mgm"; }
+
+SgmAggregation parse_sgm_aggregation(const std::string& name) {
+  if (name == "sgm") return SgmAggregation::Sgm;
+  if (name == "mgm") return SgmAggregation::Mgm;
+  fail_input("unknown SGM aggregation '", name, "': allowed are sgm, mgm");
+}
+
+SgmOptions mgm_default_options() {
+  SgmOptions o;
+  o.aggregation = SgmAggregation::Mgm;
+  // Swept P1 4..40 x P2 60..320 (g 0..64) on Cones, Reindeer and Wood2
+  // (bad-2, holes as errors): 18 / 120 had the least sum.
+  o.p1 = 18;
+  o.p2 = 120;
+  return o;
+}
+
 std::string simd_path_name(SimdPath p) {
   switch (p) {
     case SimdPath::Auto: return "auto";
@@ -91,6 +109,8 @@ void SgmOptions::validate() const {
   if (census_height < 3 || census_height > 7 || census_height % 2 == 0)
     fail_input("sgm option census_height = ", census_height, ": must be odd, 3..7");
   if (paths != 4 && paths != 8 && paths != 16) fail_input("sgm option paths = ", paths, ": must be 4, 8 or 16");
+  if (aggregation == SgmAggregation::Mgm && paths != 8)
+    fail_input("sgm option paths = ", paths, ": must be 8 with aggregation = mgm");
   if (p1 < 1) fail_input("sgm option p1 = ", p1, ": must be >= 1");
   if (p2 <= p1 || p2 > 1000) fail_input("sgm option p2 = ", p2, ": must be > p1 = ", p1, " and <= 1000");
   if (!(p2_gradient_scale >= 0 && p2_gradient_scale <= 255))
@@ -114,7 +134,7 @@ void SgmOptions::validate() const {
 std::string SgmSummary::brief() const {
   std::ostringstream o;
   const double mde = seconds_total > 0 ? double(width) * double(height) * disparities / seconds_total / 1e6 : 0;
-  o << "SGM " << width << "x" << height << " D=" << disparities << " paths=" << paths << " simd=" << simd_path_name(simd)
+  o << (aggregation == SgmAggregation::Mgm ? "MGM " : "SGM ") << width << "x" << height << " D=" << disparities << " paths=" << paths << " simd=" << simd_path_name(simd)
     << ": valid " << valid << ", rejected border " << rejected_border << " uniqueness " << rejected_uniqueness
     << " lr " << rejected_lr << " speckle " << rejected_speckle << " input " << rejected_input << "; " << seconds_total
     << " s (" << mde << " MDE/s)";
@@ -188,6 +208,7 @@ struct Buffers {
   u8 *inten_row, *grad_row;
   u16 *sum, *sum_row, *cost, *floor, *lane_pad;
   RowPathBuffers rows[detail::kMaxRowPaths];
+  detail::MgmPath mgm[detail::kMgmPaths];  // MGM aggregation: instead of rows and horizontal
   u16 *horizontal[2], *zero, *h_p2;
   u16 *best, *best_cost, *second, *below, *above, *right_min, *right_best, *window_min, *window_best;
   u8* winner_valid;
@@ -234,7 +255,18 @@ Buffers carve(Arena& arena, i64 W, i64 H, i64 Wr, i64 Hr, int dp, const SgmOptio
   // Path rows have kPadPixels slots before and after the row.
   const std::size_t path_stride = stride;
   const int set = path_set(o.paths);
-  for (int k = 0; k < detail::kRowPathCount[set]; ++k) {
+  if (o.aggregation == SgmAggregation::Mgm) {
+    for (detail::MgmPath& m : b.mgm) {
+      m.path = arena.take<u16>(path_row_size(W, path_stride)) + detail::kPadPixels * path_stride;
+      m.path_min = arena.take<u16>(static_cast<std::size_t>(W));
+      m.ring = arena.take<u16>(2 * path_stride);
+      for (int j = 0; j < 2; ++j) {
+        m.pred_min[j] = arena.take<u16>(static_cast<std::size_t>(W));
+        m.pred_min_p2[j] = arena.take<u16>(static_cast<std::size_t>(W));
+      }
+    }
+  }
+  for (int k = 0; o.aggregation == SgmAggregation::Sgm && k < detail::kRowPathCount[set]; ++k) {
     for (int parity = 0; parity < detail::kRowDy[set][k]; ++parity) {
       b.rows[k].path[parity] = arena.take<u16>(path_row_size(W, path_stride));
       b.rows[k].path_min[parity] = arena.take<u16>(static_cast<std::size_t>(W));
@@ -599,6 +631,38 @@ void set_pass_row(detail::AggregateArgs& a, int n, int y, const Shape& s, const 
   else a.sum = s_row;
 }
 
+// The arguments of an MGM pass that stay the same for every row (as
+// pass_args), and their row fields for left row y, the n-th of the pass
+// (the previous row of the pass is y - dir; none for n = 0). MGM reads no
+// path row before writing it in a pass (the first row has no previous-row
+// predecessor), so the rows need no reset.
+detail::MgmArgs mgm_pass_args(int pass, const Shape& s, const Buffers& b, const SgmOptions& o,
+                              const detail::P2Table& p2) {
+  detail::MgmArgs a;
+  a.width = s.W;
+  a.dp = s.dp;
+  a.dir = pass == 0 ? 1 : -1;
+  a.accumulate = pass == 1;
+  a.cost = b.cost;
+  a.p1 = static_cast<u16>(o.p1);
+  a.p2_table = p2.p2;
+  a.h_p2 = b.h_p2;
+  a.stride = s.dp;
+  for (int k = 0; k < detail::kMgmPaths; ++k) a.paths[k] = b.mgm[k];
+  a.zero = b.zero;
+  a.sum = pass == 0 ? nullptr : b.sum_row;
+  return a;
+}
+
+void set_mgm_row(detail::MgmArgs& a, int n, int y, const Shape& s, const Buffers& b) {
+  const std::size_t W = static_cast<std::size_t>(s.W);
+  a.intensity = b.inten_l + static_cast<std::size_t>(y) * W;
+  a.intensity_prev = n == 0 ? nullptr : b.inten_l + static_cast<std::size_t>(y - a.dir) * W;
+  u16* s_row = b.sum + static_cast<std::size_t>(y) * W * s.dp;
+  if (a.accumulate) a.sum_in = s_row;
+  else a.sum = s_row;
+}
+
 // The arguments of the per-row winner-takes-all that stay the same for every
 // row; counts receives the rejections.
 detail::WtaArgs wta_args(const Shape& s, const Buffers& b, const SgmOptions& o, detail::WtaCounts* counts) {
@@ -647,6 +711,15 @@ void set_wta_row(detail::WtaArgs& w, int y, const detail::RightSpan& span, const
 // only W x H x dp buffer).
 void first_pass(const Shape& s, const Buffers& b, const detail::SgmKernels& kern, const SgmOptions& o,
                 const detail::P2Table& p2) {
+  if (o.aggregation == SgmAggregation::Mgm) {
+    detail::MgmArgs a = mgm_pass_args(0, s, b, o, p2);
+    for (int y = 0; y < s.H; ++y) {
+      cost_row(s, b, kern, row_span(s, y), y);
+      set_mgm_row(a, y, y, s, b);
+      kern.mgm[0](a);
+    }
+    return;
+  }
   reset_path_rows(s, b);
   detail::AggregateArgs a = pass_args(0, s, b, o, p2);
   for (int y = 0; y < s.H; ++y) {
@@ -665,16 +738,23 @@ void first_pass(const Shape& s, const Buffers& b, const detail::SgmKernels& kern
 // the rejections.
 detail::WtaCounts second_pass(const Shape& s, const Buffers& b, const detail::SgmKernels& kern, const SgmOptions& o,
                               const detail::P2Table& p2) {
-  reset_path_rows(s, b);
+  const bool mgm = o.aggregation == SgmAggregation::Mgm;
+  if (!mgm) reset_path_rows(s, b);
   detail::AggregateArgs a = pass_args(1, s, b, o, p2);
+  detail::MgmArgs ma = mgm_pass_args(1, s, b, o, p2);
   detail::WtaCounts counts;
   detail::WtaArgs w = wta_args(s, b, o, &counts);
   for (int n = 0; n < s.H; ++n) {
     const int y = s.H - 1 - n;
     const detail::RightSpan span = row_span(s, y);
     cost_row(s, b, kern, span, y);
-    set_pass_row(a, n, y, s, b);
-    kern.aggregate[s.set][1](a);
+    if (mgm) {
+      set_mgm_row(ma, n, y, s, b);
+      kern.mgm[1](ma);
+    } else {
+      set_pass_row(a, n, y, s, b);
+      kern.aggregate[s.set][1](a);
+    }
     set_wta_row(w, y, span, s, b);
     kern.wta(w);
   }
@@ -708,6 +788,7 @@ SgmSummary summarize(const Shape& s, const SgmOptions& o, SimdPath path, const d
   summary.height = s.H;
   summary.disparities = s.D;
   summary.paths = o.paths;
+  summary.aggregation = o.aggregation;
   summary.simd = path;
   summary.valid = valid;
   summary.rejected_input = counts.input;

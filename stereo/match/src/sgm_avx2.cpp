@@ -16,6 +16,7 @@ namespace tessera::stereo::detail {
 namespace avx2_isa {
 
 #include "sgm_rows.inc"
+#include "mgm_rows.inc"
 
 struct V {
   static constexpr int N = 16;
@@ -33,6 +34,7 @@ struct V {
   static reg min(reg a, reg b) { return _mm256_min_epu16(a, b); }
   static reg max(reg a, reg b) { return _mm256_max_epu16(a, b); }
   static reg bxor(reg a, reg b) { return _mm256_xor_si256(a, b); }
+  static reg avg(reg a, reg b) { return _mm256_avg_epu16(a, b); }
   // N bytes zero-extended to u16 lanes.
   static reg load_u8(const std::uint8_t* p) {
     return _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
@@ -109,7 +111,8 @@ const SgmKernels& avx2_kernels() {
                             &avx2_isa::census_row<std::uint16_t>,
                             &avx2_isa::census_row<float>,
                             &avx2_isa::normalize_f32_row,
-                            &avx2_isa::disparity_fixed_point_row};
+                            &avx2_isa::disparity_fixed_point_row,
+                            {&avx2_isa::mgm_row<V, false>, &avx2_isa::mgm_row<V, true>}};
   return k;
 }
 }  // namespace tessera::stereo::detail

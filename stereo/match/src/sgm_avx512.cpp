@@ -20,6 +20,7 @@ namespace tessera::stereo::detail {
 namespace avx512_isa {
 
 #include "sgm_rows.inc"
+#include "mgm_rows.inc"
 
 struct V {
   static constexpr int N = 32;
@@ -37,6 +38,7 @@ struct V {
   static reg min(reg a, reg b) { return _mm512_min_epu16(a, b); }
   static reg max(reg a, reg b) { return _mm512_max_epu16(a, b); }
   static reg bxor(reg a, reg b) { return _mm512_xor_si512(a, b); }
+  static reg avg(reg a, reg b) { return _mm512_avg_epu16(a, b); }
   // N bytes zero-extended to u16 lanes.
   static reg load_u8(const std::uint8_t* p) {
     return _mm512_cvtepu8_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)));
@@ -360,7 +362,8 @@ const SgmKernels& avx512_kernels() {
                             &avx512_isa::census_row_avx512<std::uint16_t>,
                             &avx512_isa::census_row_avx512<float>,
                             &avx512_isa::normalize_f32_avx512,
-                            &avx512_isa::disparity_fixed_point_row};
+                            &avx512_isa::disparity_fixed_point_row,
+                            {&avx512_isa::mgm_row<V, false>, &avx512_isa::mgm_row<V, true>}};
   return k;
 }
 }  // namespace tessera::stereo::detail

@@ -9,6 +9,7 @@ namespace tessera::stereo::detail {
 namespace portable_isa {
 
 #include "sgm_rows.inc"
+#include "mgm_rows.inc"
 
 struct V {
   static constexpr int N = 16;
@@ -59,6 +60,11 @@ struct V {
   static reg max(const reg& a, const reg& b) {
     reg r;
     for (int i = 0; i < N; ++i) r.v[i] = a.v[i] > b.v[i] ? a.v[i] : b.v[i];
+    return r;
+  }
+  static reg avg(const reg& a, const reg& b) {
+    reg r;
+    for (int i = 0; i < N; ++i) r.v[i] = static_cast<u16>((unsigned(a.v[i]) + unsigned(b.v[i]) + 1u) >> 1);
     return r;
   }
   static reg bxor(const reg& a, const reg& b) {
@@ -144,7 +150,8 @@ const SgmKernels& portable_kernels() {
                             &portable_isa::census_row<std::uint16_t>,
                             &portable_isa::census_row<float>,
                             &portable_isa::normalize_f32_row,
-                            &portable_isa::disparity_fixed_point_row};
+                            &portable_isa::disparity_fixed_point_row,
+                            {&portable_isa::mgm_row<V, false>, &portable_isa::mgm_row<V, true>}};
   return k;
 }
 

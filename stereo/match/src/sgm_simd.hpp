@@ -106,6 +106,63 @@ struct AggregateArgs {
   const std::uint16_t* sum_in = nullptr;                     // width * dp (second pass)
 };
 
+// MGM (Facciolo, de Franchis, Meinhardt 2015): each path's cost at p is
+// C(p, d) plus the mean of the SGM terms of TWO predecessors of p along the
+// same path's costs, so that a path gathers a 2D cone of the image instead
+// of a line. Per pass 4 paths, each with two predecessor steps (dx, dy) in
+// the pass's own frame (mirrored by dir as kRowDx): dy = 1 is the previous
+// row at x - dx * dir (dx in -1..1), dy = 0 is the previous pixel of the
+// sweep (dx = 1). These are the four causal neighbours of a top-down,
+// left-to-right sweep (left 0 deg, upper-left 45, up 90, upper-right 135),
+// paired so that each path keeps its SGM step and every 45-degree sector of
+// the causal half-plane lies in exactly two cones: {0, 45}, {45, 135},
+// {90, 0}, {135, 90} (the paper's r-perpendicular pairs {0, 90} and {45,
+// 135}; the other two perpendiculars, right and lower neighbours, are not
+// computed yet in this sweep, and repeating a pair would give a path equal
+// to another).
+inline constexpr int kMgmPaths = 4;
+struct MgmStep {
+  int dx = 0, dy = 0;
+};
+inline constexpr MgmStep kMgmSteps[kMgmPaths][2] = {
+    {{1, 0}, {1, 1}}, {{1, 1}, {-1, 1}}, {{0, 1}, {1, 0}}, {{-1, 1}, {0, 1}}};
+
+// One MGM path of a pass: its row buffer (updated in place as RowPath's),
+// the min over d of each pixel's costs (the previous row until the sweep
+// passes the pixel), two ring slots for a predecessor at dx = 1 of the
+// previous row (overwritten before it is read), and per row-predecessor j
+// the predecessor's min and min + P2 by pixel (filled before each sweep).
+struct MgmPath {
+  std::uint16_t* path = nullptr;      // lane 0 of pixel 0; width * stride
+  std::uint16_t* path_min = nullptr;  // width
+  std::uint16_t* ring = nullptr;      // 2 * stride
+  std::uint16_t* pred_min[2] = {nullptr, nullptr};     // width each
+  std::uint16_t* pred_min_p2[2] = {nullptr, nullptr};  // width each
+};
+
+// The arguments of one row of an MGM pass (see AggregateArgs for the shared
+// fields). A predecessor outside the view (or the previous row of the
+// pass's first row) is replaced by the path's other predecessor, so that a
+// path along the border is SGM's 1D path; with neither, the path starts
+// afresh (L = C).
+struct MgmArgs {
+  int width = 0;
+  int dp = 0;
+  int dir = 1;
+  bool accumulate = false;
+  const std::uint16_t* cost = nullptr;        // width * dp
+  const std::uint8_t* intensity = nullptr;    // this row, width
+  const std::uint8_t* intensity_prev = nullptr;  // the previous row of the pass; null for its first row
+  std::uint16_t p1 = 0;
+  const std::uint16_t* p2_table = nullptr;    // 256 entries: P2 by |dI|
+  std::uint16_t* h_p2 = nullptr;              // scratch, width: P2 towards the previous pixel of the sweep
+  int stride = 0;                             // dp
+  MgmPath paths[kMgmPaths];
+  const std::uint16_t* zero = nullptr;        // dp zeros
+  std::uint16_t* sum = nullptr;               // as AggregateArgs
+  const std::uint16_t* sum_in = nullptr;
+};
+
 // Rejections counted by the winner-takes-all of a row (added to).
 struct WtaCounts {
   std::int64_t input = 0;       // invalid left pixel
@@ -175,6 +232,7 @@ template <class T>
 using CensusRowFn = void (*)(const T* rows, std::size_t padded_width, int cw, int ch, int n,
                              std::uint16_t* const* planes);
 using AggregateFn = void (*)(const AggregateArgs&);
+using MgmFn = void (*)(const MgmArgs&);
 using WtaFn = void (*)(const WtaArgs&);
 // Normalized intensity (0..255, lround((v - lo) * scale) clamped, 0 for
 // t >= 2^63 as lround's overflow gave) and validity (not NaN) of n floats.
@@ -195,6 +253,8 @@ struct SgmKernels {
   CensusRowFn<float> census_row_f32;
   NormalizeFn normalize_f32;
   FixedPointFn disparity_fixed_point;
+  // MGM's row sweep by pass (first: S = paths, second: S += paths).
+  MgmFn mgm[2];
 };
 
 const SgmKernels& portable_kernels();

@@ -757,9 +757,11 @@ class Runner {
       const DisparityRange all = o.ranges.overall();
       o.dmin = all.min;
       o.dmax = all.max;
-      o.sgm.paths = config_.match.paths;
-      o.sgm.cost = parse_sgm_cost(config_.match.cost);
-      o.sgm.lr_max_diff = config_.match.lr_check;
+      for (SgmOptions* so : {&o.sgm, &o.mgm}) {  // the one in use by algo
+        so->paths = config_.match.paths;
+        so->cost = parse_sgm_cost(config_.match.cost);
+        so->lr_max_diff = config_.match.lr_check;
+      }
       o.opencv.lr_max_diff = config_.match.lr_check < 0 ? -1 : int(std::lround(config_.match.lr_check));
       StreamOptions so = stream("match", p.id, index, count);
       so.tile_width = so.tile_height = config_.match.tile;

@@ -275,6 +275,7 @@ PipelineConfig parse_pipeline_config(const json& j, const fs::path& base_dir, co
     r.check("cost", [&] { parse_sgm_cost(c.match.cost); });
     r.check("range_source", [&] { parse_range_source(c.match.range_source); });
     require(c.match.paths == 4 || c.match.paths == 8, r, "paths", "must be 4 or 8");
+    require(c.match.algo != "mgm" || c.match.paths == 8, r, "paths", "must be 8 with algo = mgm");
     require(c.match.tile >= 64, r, "tile", "must be >= 64 pixels");
     require(c.match.range_margin >= 0 && c.match.range_margin <= 500, r, "range_margin", "must lie in 0..500");
     r.finish();

@@ -3,7 +3,7 @@
 // against the ground truth D_b, overall and inside the building mask; across
 // pairs, per matcher and per time-difference bin (the paper's figure 10).
 //
-// Matchers: ours ("sgm") and OpenCV's StereoSGBM ("opencv-sgbm") run here on
+// Matchers: ours ("sgm", "mgm") and OpenCV's StereoSGBM ("opencv-sgbm") run here on
 // the dataset's rectified chips, over the pair's disparity range (meta.json)
 // widened by range_margin_px on both sides, the range a benchmark states as
 // Middlebury states ndisp; and any number of submissions: a folder of

@@ -1,4 +1,4 @@
-// Stereo matchers as streaming tile kernels: our SGM (sgm.hpp) or OpenCV's
+// Stereo matchers as streaming tile kernels: our SGM or MGM (sgm.hpp) or OpenCV's
 // StereoSGBM (matcher_opencv.hpp), behind one set of options, so that the
 // CLI, the benchmarks and the dataset evaluation run either on any raster
 // pair with bounded memory.
@@ -107,10 +107,14 @@ class DisparityRangeGrid {
   std::vector<DisparityRange> cells_;
 };
 
-enum class MatcherAlgo { Sgm, OpenCvSgbm };
-// "sgm", "opencv-sgbm"; parse throws InputError naming the choices.
+// Sgm and Mgm both run sgm_match (sgm.hpp), with MatcherOptions::sgm and
+// MatcherOptions::mgm (aggregation = Mgm, its own penalties) respectively.
+enum class MatcherAlgo { Sgm, Mgm, OpenCvSgbm };
+// "sgm", "mgm", "opencv-sgbm"; parse throws InputError naming the choices.
 std::string matcher_algo_name(MatcherAlgo a);
 MatcherAlgo parse_matcher_algo(const std::string& name);
+// True for the algorithms that run sgm_match (Sgm, Mgm).
+bool runs_sgm_match(MatcherAlgo a);
 
 struct MatcherOptions {
   MatcherAlgo algo = MatcherAlgo::Sgm;
@@ -135,14 +139,16 @@ struct MatcherOptions {
   // silently ignored (one set to exactly [0, 63] cannot be told from the
   // default).
   SgmOptions sgm;
+  SgmOptions mgm = mgm_default_options();  // algo = mgm; keep aggregation = Mgm
   OpenCvSgbmOptions opencv;
   // Halo on every side of a tile, for path truncation and the census
   // window; 0..4096.
   i64 path_margin = 24;
-  bool right_disparity = false;  // SGM only
+  bool right_disparity = false;  // SGM and MGM only
 
   // The options sgm_match / opencv_sgbm_match get for a tile of range r:
-  // sgm (opencv) with its range replaced by r; without r, by [dmin, dmax].
+  // sgm (mgm when algo = mgm; opencv) with its range replaced by r; without
+  // r, by [dmin, dmax].
   SgmOptions sgm_options() const;
   SgmOptions sgm_options(const DisparityRange& r) const;
   OpenCvSgbmOptions opencv_options() const;

@@ -32,6 +32,26 @@
 //     of pass 1 (W x H x Dp x 2 bytes) is stored, then read back (with
 //     software prefetch) and completed by pass 2 row by row; the matching
 //     cost is recomputed per row in each pass instead of being stored.
+//     MGM aggregation (SgmOptions::aggregation = Mgm; Facciolo, de
+//     Franchis, Meinhardt, BMVC 2015) replaces each path's recursion
+//     L_r(p, d) = C(p, d) + min_d' (L_r(p - r, d') + V(d, d')) - min L_r(p - r)
+//     by C(p, d) + avg(t(q1), t(q2)) over TWO predecessors q1, q2 of p on
+//     the same path's costs, t(q) = min_d' (L_r(q, d') + V(d, d')) - min
+//     L_r(q) (V: 0, P1, P2 as above, P2 adapted to the intensity step from q
+//     to p), avg(a, b) = (a + b + 1) / 2 in integers (rounding half up; the
+//     same on every SIMD path), so that each path collects a 2D cone of the
+//     image and SGM's streaks along the path directions fade. The two
+//     predecessors must be computed earlier in the sweep, which in our two
+//     passes leaves the four causal neighbours of each sweep (pass 1: left,
+//     upper-left, up, upper-right; pass 2 the opposites); the 8 paths take
+//     the pairs {left, upper-left}, {upper-left, upper-right}, {up, left},
+//     {upper-right, up} and their opposites: the paper's perpendicular pairs
+//     where both lie in the sweep, 45-degree pairs otherwise, so that every
+//     45-degree sector of each pass's half-plane lies in two cones
+//     (sgm_simd.hpp: kMgmSteps). At the view's border a missing predecessor
+//     is replaced by the other one (the path is then SGM's 1D path). MGM
+//     runs with 8 paths only; it keeps one more row buffer per pass than SGM
+//     (sgm_scratch_bytes counts it) and costs about twice SGM's aggregation.
 //  3. Winner-takes-all on S, sub-pixel refinement by a parabola through
 //     S(d-1), S(d), S(d+1), uniqueness test (the best cost must be at most
 //     (1 - uniqueness_ratio) times the best cost outside d-1..d+1).
@@ -76,10 +96,15 @@ namespace tessera::stereo {
 enum class SgmCost { Census, AdGradient };
 enum class SimdPath { Auto, Portable, Avx2, Avx512 };
 enum class SubpixelFit { Parabola, Equiangular };
+// How step 2 aggregates: SGM's 1D paths or MGM's two-predecessor paths.
+enum class SgmAggregation { Sgm, Mgm };
 
 // "census" / "ad-grad"; parse_sgm_cost throws InputError naming the choices.
 std::string sgm_cost_name(SgmCost c);
 SgmCost parse_sgm_cost(const std::string& name);
+// "sgm", "mgm"; parse throws InputError naming the choices.
+std::string sgm_aggregation_name(SgmAggregation a);
+SgmAggregation parse_sgm_aggregation(const std::string& name);
 // "auto", "portable", "avx2", "avx512".
 std::string simd_path_name(SimdPath p);
 SimdPath parse_simd_path(const std::string& name);
@@ -101,6 +126,8 @@ struct SgmOptions {
   // 4 (horizontal and vertical), 8 (plus the diagonals) or 16 (plus the
   // knight moves, steps (+-2, +-1) and (+-1, +-2)).
   int paths = 8;
+  // Mgm requires paths = 8.
+  SgmAggregation aggregation = SgmAggregation::Sgm;
   // Penalties, in cost units (the matching cost lies in [0, 63]):
   // 1 <= p1 < p2 <= 1000.
   int p1 = 7;
@@ -131,11 +158,17 @@ struct SgmOptions {
   void validate() const;
 };
 
+// The defaults of MGM (MatcherAlgo::Mgm): aggregation = Mgm, with P1 and P2
+// tuned on the Middlebury pairs (MGM's averaged terms smooth twice as much
+// as SGM's per unit of penalty), the rest as SgmOptions{}.
+SgmOptions mgm_default_options();
+
 struct SgmSummary {
   i64 width = 0;        // of the left view
   i64 height = 0;
   int disparities = 0;
   int paths = 0;
+  SgmAggregation aggregation = SgmAggregation::Sgm;
   SimdPath simd = SimdPath::Portable;  // the path that ran
   i64 valid = 0;                  // pixels of the output with a disparity
   i64 rejected_border = 0;        // best match outside the right view

@@ -3,6 +3,7 @@
 //   --impl tessera      our SGM (8 paths, census 9x7) as a tile kernel
 //                       streamed by core::stream() with --threads, --tile and
 //                       --budget (chip files with --files, else memory);
+//   --impl tessera-mgm  the same with MGM's aggregation and defaults (8 paths);
 //   --impl opencv-hh    OpenCV StereoSGBM MODE_HH (8 paths), whole image;
 //   --impl opencv-sgbm  MODE_SGBM (5 paths, single pass), whole image;
 //   --impl opencv-3way  MODE_SGBM_3WAY (3 paths), whole image.
@@ -102,7 +103,12 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
   r.megapixels = double(n) * double(n) / 1e6;
   i64 valid = 0;
 
-  if (a.impl == "tessera") {
+  if (a.impl == "tessera" || a.impl == "tessera-mgm") {
+    if (a.impl == "tessera-mgm") {
+      options.algo = stereo::MatcherAlgo::Mgm;
+      options.mgm.intensity_min = 0;
+      options.mgm.intensity_max = 255;
+    }
     std::vector<Image<std::uint8_t>> lb, rb;
     lb.push_back(std::move(pair.left));
     rb.push_back(std::move(pair.right));
@@ -156,7 +162,7 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
 
 void register_sgm_bench_cases() {
   register_bench_case(BenchCase{"sgm",
-                                {"tessera", "opencv-hh", "opencv-sgbm", "opencv-3way"},
+                                {"tessera", "tessera-mgm", "opencv-hh", "opencv-sgbm", "opencv-3way"},
                                 "Dense stereo matching of a synthetic textured pair (MDE/s)",
                                 run_sgm_bench});
 }

@@ -3,6 +3,7 @@
 # `tessera bench sgm` on the synthetic textured pair, D = 128, in
 #   tessera      our SGM (8 paths, census 9x7) streamed by the engine in
 #                tiles of 500 under --budget 512M;
+#   tessera-mgm  the same with MGM's aggregation (8 paths, two predecessors each);
 #   opencv-sgbm  OpenCV StereoSGBM MODE_SGBM (5 paths, single pass);
 #   opencv-3way  MODE_SGBM_3WAY (3 paths);
 #   opencv-hh    MODE_HH (8 paths; whole cost volume, so sizes <= 1000 only);
@@ -23,7 +24,7 @@ bench_init "$@"
 for ((rep = 0; rep < repeats; ++rep)); do
   for size in "${sizes[@]}"; do
     for threads in 1 2; do
-      for impl in tessera opencv-sgbm opencv-3way opencv-hh; do
+      for impl in tessera tessera-mgm opencv-sgbm opencv-3way opencv-hh; do
         [ "$impl" = opencv-hh ] && [ "$size" -gt 1000 ] && continue
         bench_run "$impl" sgm --disparities 128 --impl "$impl" --size "$size" --threads "$threads" --budget 512M
       done
@@ -36,7 +37,7 @@ done
 python3 - "$results" <<'PY'
 import json, statistics, sys
 from collections import defaultdict
-paths = {"tessera": 8, "opencv-sgbm": 5, "opencv-3way": 3, "opencv-hh": 8}
+paths = {"tessera": 8, "tessera-mgm": 8, "opencv-sgbm": 5, "opencv-3way": 3, "opencv-hh": 8}
 runs = defaultdict(list)
 for line in open(sys.argv[1]):
     r = json.loads(line)

@@ -35,6 +35,8 @@ tessera_add_test(pipeline_tests
 if(TARGET tessera)
   add_test(NAME stereo_benchmark_cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/benchmark_cli_test.sh $<TARGET_FILE:tessera>)
   add_test(NAME stereo_run_cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/run_cli_test.sh $<TARGET_FILE:tessera>)
+  add_test(NAME stereo_match_cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/match_cli_test.sh $<TARGET_FILE:tessera>
+                                         ${TESSERA_TEST_DATA_DIR})
   # mpirun and job arrays (skipped without MPI).
   add_test(NAME stereo_scale_out COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scale_out_test.sh $<TARGET_FILE:tessera>)
   set_tests_properties(stereo_scale_out PROPERTIES SKIP_RETURN_CODE 77)

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The benchmark's commands as a user chains them on a small synthetic AOI of
 # 4 images: synth -> rectify (a close pair and a pair months apart) -> align
-# -> truth (--check-exact) -> masks -> export (--kitti) -> eval (our SGM and a
+# -> truth (--check-exact) -> masks -> export (--kitti) -> eval (our SGM, MGM and a
 # submission, both time bins), each exiting 0 with its files;
 # and the error paths: a missing LiDAR, an odd folder list for export, an
 # unknown matcher: non-zero exits with a message naming what is wrong.
@@ -48,7 +48,7 @@ done
 python3 -c 'import json,sys; m=json.load(open(sys.argv[1])); assert m["reference"]["angles_from"] == "imd", m["reference"]' \
   dataset/synth_01_synth_02/meta.json || fail "meta.json did not find the IMDs of relative image paths"
 mkdir sub && cp dataset/synth_01_synth_02/disp_ref.pfm sub/synth_01_synth_02.pfm
-"$bin" eval dataset --out scores --matchers sgm --submission sub --threads 2 > eval.json
+"$bin" eval dataset --out scores --matchers sgm,mgm --submission sub --threads 2 > eval.json
 python3 - scores/eval.json <<'PY' || fail "tessera eval's report"
 import json, sys
 j = json.load(open(sys.argv[1]))
@@ -57,7 +57,9 @@ sub = rows[("synth_01_synth_02", "sub")]["all"]
 assert sub["bad1"] == 0 and sub["density"] == 1, sub
 assert rows[("synth_01_synth_03", "sub")]["all"]["density"] == 0  # missing from the submission: all holes
 for pair in ("synth_01_synth_02", "synth_01_synth_03"):
-    assert 0 < rows[(pair, "sgm")]["all"]["bad1"] < 1, rows[(pair, "sgm")]
+    for matcher in ("sgm", "mgm"):
+        assert 0 < rows[(pair, matcher)]["all"]["bad1"] < 1, rows[(pair, matcher)]
+    assert rows[(pair, "sgm")]["all"] != rows[(pair, "mgm")]["all"], pair
 assert j["pairs"] == 2 and j["submission_pairs_missing"] == 1, j["submission_pairs_missing"]
 bins = j["by_time_difference"]["sgm"]
 assert "<25" in bins and "100-250" in bins, bins.keys()

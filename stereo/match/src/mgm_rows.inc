@@ -67,6 +67,8 @@ void mgm_row_chunks(const MgmArgs& a) {
     has_ring[k] = (kMgmSteps[k][0].dy == 1 && kMgmSteps[k][0].dx == 1) ||
                   (kMgmSteps[k][1].dy == 1 && kMgmSteps[k][1].dx == 1);
   u16 last_min[K] = {};  // min over d of each path at the previous pixel of the sweep
+  // The sum of the paths done so far at this pixel (dp <= 4032: D <= 4001).
+  alignas(64) u16 partial[4032];
   constexpr int kAhead = 6;
   int x = dir > 0 ? 0 : width - 1;
   for (int n = 0; n < width; ++n, x += dir) {
@@ -80,7 +82,7 @@ void mgm_row_chunks(const MgmArgs& a) {
     // Each path's two predecessors (pointer, min, min + P2), and where its
     // new costs go.
     const u16* pred[K][2];
-    reg pmin[K][2], pmin_p2[K][2];
+    u16 pmin[K][2], pmin_p2[K][2];
     u16* cur[K];
     u16* save[K];
     for (int k = 0; k < K; ++k) {
@@ -117,47 +119,56 @@ void mgm_row_chunks(const MgmArgs& a) {
       }
       for (int j = 0; j < 2; ++j) {
         pred[k][j] = p[j];
-        pmin[k][j] = V::set1(mn[j]);
-        pmin_p2[k][j] = V::set1(mp2[j]);
+        pmin[k][j] = mn[j];
+        pmin_p2[k][j] = mp2[j];
       }
     }
 
-    reg acc[K], pc[K][2], pl[K][2];
+    // One path at a time over all chunks, so that its predecessors' chunks
+    // and penalties stay in registers (all four paths at once need about 40
+    // vector registers: AVX2 has 16, AVX-512 32); the paths' sum of each
+    // chunk goes through `partial`, in L1.
     for (int k = 0; k < K; ++k) {
-      acc[k] = inf;
-      for (int j = 0; j < 2; ++j) {
-        pc[k][j] = V::load(pred[k][j]);
-        pl[k][j] = inf;
-      }
-    }
-    for (int d = 0; d < dp; d += V::N) {
-      const bool more = d + V::N < dp;
-      const reg c = V::load(cost + d);
-      reg s = V::set1(0);
-      for (int k = 0; k < K; ++k) {
-        reg t[2];
-        for (int j = 0; j < 2; ++j) {
-          const reg prev = pc[k][j];
-          const reg next = more ? V::load(pred[k][j] + d + V::N) : inf;
-          t[j] = mgm_term<V>(prev, V::shift_up(prev, pl[k][j]), V::shift_down(prev, next), p1, pmin[k][j],
-                             pmin_p2[k][j]);
-          pl[k][j] = prev;
-          pc[k][j] = next;
+      reg acc = inf;
+      reg pc[2], pl[2];
+      const reg m0 = V::set1(pmin[k][0]), m1 = V::set1(pmin[k][1]);
+      const reg mp0 = V::set1(pmin_p2[k][0]), mp1 = V::set1(pmin_p2[k][1]);
+      const u16* q0 = pred[k][0];
+      const u16* q1 = pred[k][1];
+      pc[0] = V::load(q0);
+      pc[1] = V::load(q1);
+      pl[0] = pl[1] = inf;
+      u16* out = cur[k];
+      u16* saved = has_ring[k] ? save[k] : nullptr;
+      for (int d = 0; d < dp; d += V::N) {
+        const bool more = d + V::N < dp;
+        const reg c = V::load(cost + d);
+        const reg n0 = more ? V::load(q0 + d + V::N) : inf;
+        const reg n1 = more ? V::load(q1 + d + V::N) : inf;
+        const reg t0 = mgm_term<V>(pc[0], V::shift_up(pc[0], pl[0]), V::shift_down(pc[0], n0), p1, m0, mp0);
+        const reg t1 = mgm_term<V>(pc[1], V::shift_up(pc[1], pl[1]), V::shift_down(pc[1], n1), p1, m1, mp1);
+        pl[0] = pc[0];
+        pl[1] = pc[1];
+        pc[0] = n0;
+        pc[1] = n1;
+        const reg l = V::add(c, V::avg(t0, t1));
+        if (saved) V::store(saved + d, V::load(out + d));  // the old value, read by the next pixel
+        V::store(out + d, l);
+        acc = V::min(acc, l);
+        if (k == 0) {
+          V::store(partial + d, l);
+        } else if (k + 1 < K) {
+          V::store(partial + d, V::add(V::load(partial + d), l));
+        } else {
+          const reg s = V::add(V::load(partial + d), l);
+          if (Accumulate) {
+            V::store(sum + d, V::add(s, V::load(sum_in + d)));
+          } else {
+            V::store_stream(sum + d, s);  // S of pass 1 is read again only a pass later
+          }
         }
-        const reg l = V::add(c, V::avg(t[0], t[1]));
-        if (has_ring[k]) V::store(save[k] + d, V::load(cur[k] + d));  // the old value, read by the next pixel
-        V::store(cur[k] + d, l);
-        acc[k] = V::min(acc[k], l);
-        s = V::add(s, l);
       }
-      if (Accumulate) {
-        V::store(sum + d, V::add(s, V::load(sum_in + d)));
-      } else {
-        V::store_stream(sum + d, s);
-      }
-    }
-    for (int k = 0; k < K; ++k) {
-      const u16 m = V::hmin(acc[k]);
+      const u16 m = V::hmin(acc);
       a.paths[k].path_min[x] = m;
       last_min[k] = m;
     }

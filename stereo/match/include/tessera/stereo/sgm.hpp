@@ -51,7 +51,8 @@
 //     (sgm_simd.hpp: kMgmSteps). At the view's border a missing predecessor
 //     is replaced by the other one (the path is then SGM's 1D path). MGM
 //     runs with 8 paths only; it keeps one more row buffer per pass than SGM
-//     (sgm_scratch_bytes counts it) and costs about twice SGM's aggregation.
+//     (sgm_scratch_bytes counts it) and its aggregation takes about 1.7-1.9
+//     times SGM's (two predecessors per path).
 //  3. Winner-takes-all on S, sub-pixel refinement by a parabola through
 //     S(d-1), S(d), S(d+1), uniqueness test (the best cost must be at most
 //     (1 - uniqueness_ratio) times the best cost outside d-1..d+1).

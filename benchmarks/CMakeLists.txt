@@ -23,3 +23,11 @@ target_compile_options(sgm_golden PRIVATE ${TESSERA_WARNINGS})
 target_compile_definitions(sgm_golden PRIVATE
   TESSERA_SGM_GOLDEN_CONES_DIR="${PROJECT_SOURCE_DIR}/tests/data/middlebury-cones")
 set_target_properties(sgm_golden PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/benchmarks)
+
+# middlebury_eval: matchers side by side on Middlebury pairs (bad-1, bad-2,
+# density, MAE, sub-pixel error on common pixels); bench_middlebury.sh runs
+# it over the shared data. Not a test.
+add_executable(middlebury_eval middlebury_eval.cpp)
+target_link_libraries(middlebury_eval PRIVATE tessera::stereo nlohmann_json::nlohmann_json)
+target_compile_options(middlebury_eval PRIVATE ${TESSERA_WARNINGS})
+set_target_properties(middlebury_eval PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/benchmarks)

@@ -7,75 +7,47 @@
 // mean absolute error over the pixels that have a disparity.
 #include <gtest/gtest.h>
 
-#include <opencv2/imgcodecs.hpp>
-
 #include <cmath>
 #include <filesystem>
 #include <string>
 
+#include "tessera/core/raster_source.hpp"
+#include "tessera/stereo/disparity_scores.hpp"
 #include "tessera/stereo/matcher_opencv.hpp"
+#include "tessera/stereo/middlebury.hpp"
 #include "tessera/stereo/sgm.hpp"
 #include "test_data.hpp"
 
 namespace tessera::stereo {
 namespace {
 
-struct Cones {
-  cv::Mat left, right, truth, visible;
-};
-
-// Fails the test when a file is missing (testing::test_data).
-Cones load_cones() {
-  const auto file = [](const char* name) { return testing::test_data(std::string("middlebury-cones/") + name).string(); };
-  Cones c;
-  c.left = cv::imread(file("left.png"), cv::IMREAD_GRAYSCALE);
-  c.right = cv::imread(file("right.png"), cv::IMREAD_GRAYSCALE);
-  c.truth = cv::imread(file("disp_left.tif"), cv::IMREAD_UNCHANGED);
-  c.visible = cv::imread(file("occlusion.png"), cv::IMREAD_GRAYSCALE);
-  return c;
+// The pair as middlebury.hpp reads it; the test data must be there
+// (testing::test_data fails the test naming a missing file).
+MiddleburyPair load_cones() {
+  for (const char* f : {"left.png", "right.png", "disp_left.tif", "occlusion.png"})
+    testing::test_data(std::string("middlebury-cones/") + f);
+  return read_middlebury_pair(testing::test_data_dir() / "middlebury-cones");
 }
 
 struct Figures {  // percentages, pixels
   double bad1 = 0, bad2 = 0, mae = 0, density = 0;
 };
 
-Figures evaluate(const Image<float>& disp, const Cones& c) {
-  i64 n = 0, bad1 = 0, bad2 = 0, valid = 0;
-  double abs_sum = 0;
-  for (int y = 0; y < c.truth.rows; ++y)
-    for (int x = 0; x < c.truth.cols; ++x) {
-      const float d = c.truth.at<float>(y, x);
-      if (!(d > 0) || c.visible.at<std::uint8_t>(y, x) == 0) continue;
-      ++n;
-      const float ours = disp(x, y);
-      if (std::isnan(ours)) {
-        ++bad1;
-        ++bad2;
-        continue;
-      }
-      const double e = std::abs(double(ours) + double(d));  // truth D = -d
-      ++valid;
-      abs_sum += e;
-      bad1 += e > 1.0;
-      bad2 += e > 2.0;
-    }
-  return Figures{100.0 * bad1 / n, 100.0 * bad2 / n, abs_sum / valid, 100.0 * valid / n};
-}
-
-View<const std::uint8_t> view_of(const cv::Mat& m) {
-  return View<const std::uint8_t>(m.ptr<std::uint8_t>(), Rect{0, 0, m.cols, m.rows}, static_cast<i64>(m.step));
+// The scores of disparity_scores.hpp on the pixels middlebury.hpp evaluates.
+Figures evaluate(Image<float> disp, const MiddleburyPair& c) {
+  std::vector<Image<float>> d, t;
+  d.push_back(std::move(disp));
+  t.push_back(Image<float>(c.truth.rect()));
+  copy_pixels(c.truth.cview(), t.back().view());
+  const DisparityScores s =
+      evaluate_disparity(ImageRaster<float>(std::move(d)), ImageRaster<float>(std::move(t)), nullptr, {}).all;
+  return Figures{100.0 * s.bad(1), 100.0 * s.bad(2), s.mae(), 100.0 * s.density()};
 }
 
 class Middlebury : public ::testing::Test {
  protected:
-  void SetUp() override {
-    cones = load_cones();
-    ASSERT_FALSE(cones.left.empty() || cones.right.empty() || cones.truth.empty() || cones.visible.empty())
-        << "Middlebury Cones data unreadable under " << testing::test_data_dir() / "middlebury-cones"
-        << " (left.png, right.png, disp_left.tif, occlusion.png; see tests/data/README.md)";
-    ASSERT_EQ(cones.truth.type(), CV_32FC1);
-  }
-  Cones cones;
+  void SetUp() override { cones = load_cones(); }
+  MiddleburyPair cones;
 };
 
 // Both matchers tuned by a small sweep on this pair, invalid counted as bad,
@@ -111,22 +83,22 @@ OpenCvSgbmOptions cones_opencv_options(OpenCvSgbmMode mode) {
   return o;
 }
 
-Figures run_sgm(const Cones& c, SgmCost cost, int paths = 8) {
-  Image<float> disp(c.left.cols, c.left.rows);
+Figures run_sgm(const MiddleburyPair& c, SgmCost cost, int paths = 8) {
+  Image<float> disp(c.left.width(), c.left.height());
   SgmOptions o = cones_sgm_options(cost);
   o.paths = paths;
-  const SgmSummary s = sgm_match<std::uint8_t>(view_of(c.left), view_of(c.right), disp.view(), o);
-  const Figures f = evaluate(disp, c);
+  const SgmSummary s = sgm_match<std::uint8_t>(c.left.cview(), c.right.cview(), disp.view(), o);
+  const Figures f = evaluate(std::move(disp), c);
   std::printf("tessera sgm %s %d paths: bad-1 %.2f%% bad-2 %.2f%% MAE %.3f density %.1f%% (%s)\n",
               sgm_cost_name(cost).c_str(), paths, f.bad1, f.bad2, f.mae, f.density, s.brief().c_str());
   return f;
 }
 
-Figures run_opencv(const Cones& c, OpenCvSgbmMode mode) {
-  Image<float> disp(c.left.cols, c.left.rows);
+Figures run_opencv(const MiddleburyPair& c, OpenCvSgbmMode mode) {
+  Image<float> disp(c.left.width(), c.left.height());
   const OpenCvSgbmSummary s =
-      opencv_sgbm_match<std::uint8_t>(view_of(c.left), view_of(c.right), disp.view(), cones_opencv_options(mode));
-  const Figures f = evaluate(disp, c);
+      opencv_sgbm_match<std::uint8_t>(c.left.cview(), c.right.cview(), disp.view(), cones_opencv_options(mode));
+  const Figures f = evaluate(std::move(disp), c);
   std::printf("opencv %s: bad-1 %.2f%% bad-2 %.2f%% MAE %.3f density %.1f%% (%s)\n",
               opencv_sgbm_mode_name(mode).c_str(), f.bad1, f.bad2, f.mae, f.density, s.brief().c_str());
   return f;

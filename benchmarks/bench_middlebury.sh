@@ -4,7 +4,7 @@
 # matcher, bad-1 and bad-2 with holes as errors, density, MAE and the median
 # sub-pixel error on the pixels every matcher gets within 1 px.
 #   benchmarks/bench_middlebury.sh [BUILD_DIR] [-- MIDDLEBURY_EVAL_ARGS...]
-# e.g. benchmarks/bench_middlebury.sh build -- --matcher sgm --matcher opencv-hh --matcher "sgm:p1=10"
+# e.g. benchmarks/bench_middlebury.sh build -- --matcher sgm --matcher mgm --matcher opencv-hh --matcher "sgm:p1=10"
 # Environment: DATA (default: ../shared/data beside the repository, i.e. the
 # team's shared data folder).
 set -euo pipefail

@@ -9,12 +9,13 @@
 // options: NAME or NAME:KEY=VALUE,KEY=VALUE (e.g. "sgm:p1=10,p2=120"). The
 // names:
 //   sgm        sgm_match() with SgmOptions' defaults (sgm.hpp);
+//   mgm        sgm_match() with mgm_default_options() (MGM's aggregation);
 //   opencv-hh  OpenCV's StereoSGBM through opencv_sgbm_match() with
 //              OpenCvSgbmOptions' defaults in MODE_HH (matcher_opencv.hpp:
 //              block 5, P1 = 8 * 25, P2 = 32 * 25, preFilterCap 63,
 //              uniqueness 10 %, disp12MaxDiff 1, speckle window 100, range 1);
 //   opencv-sgbm, opencv-3way  the same in MODE_SGBM / MODE_SGBM_3WAY.
-// Without --matcher: sgm and opencv-hh. Every matcher searches the pair's
+// Without --matcher: sgm, mgm and opencv-hh. Every matcher searches the pair's
 // range (D in [-R, 0], middlebury.hpp). The same name may appear several
 // times with different overrides (each is one column).
 //
@@ -81,6 +82,7 @@ bool to_bool(const std::string& key, const std::string& v) {
 // SgmOptions by field name.
 void apply(SgmOptions& o, const std::string& k, const std::string& v) {
   if (k == "cost") o.cost = parse_sgm_cost(v);
+  else if (k == "aggregation") o.aggregation = parse_sgm_aggregation(v);
   else if (k == "census_width") o.census_width = to_int(k, v);
   else if (k == "census_height") o.census_height = to_int(k, v);
   else if (k == "paths") o.paths = to_int(k, v);
@@ -130,8 +132,8 @@ Matcher make_matcher(const std::string& spec) {
     }
   }
   const auto view_of = [](const Image<std::uint8_t>& img) { return img.cview(); };
-  if (name == "sgm") {
-    SgmOptions base;
+  if (name == "sgm" || name == "mgm") {
+    SgmOptions base = name == "mgm" ? mgm_default_options() : SgmOptions{};
     for (const auto& [k, v] : overrides) apply(base, k, v);
     return {spec, [base, view_of](const MiddleburyPair& p) {
               SgmOptions o = base;
@@ -157,7 +159,7 @@ Matcher make_matcher(const std::string& spec) {
               return disp;
             }};
   }
-  fail_input("unknown matcher '", name, "': allowed are sgm, opencv-hh, opencv-sgbm, opencv-3way");
+  fail_input("unknown matcher '", name, "': allowed are sgm, mgm, opencv-hh, opencv-sgbm, opencv-3way");
 }
 
 int run(int argc, char** argv) {
@@ -174,7 +176,7 @@ int run(int argc, char** argv) {
     } else dirs.push_back(a);
   }
   if (dirs.empty()) fail_input("middlebury_eval: name at least one pair folder");
-  if (specs.empty()) specs = {"sgm", "opencv-hh"};
+  if (specs.empty()) specs = {"sgm", "mgm", "opencv-hh"};
   std::vector<Matcher> matchers;
   for (const auto& s : specs) matchers.push_back(make_matcher(s));
 

@@ -160,14 +160,14 @@ TEST_F(Middlebury, SgmNotWorseThanOpenCvHHOnBad2) {
 
 // MGM with its defaults (mgm_default_options(): census 9x7, P1 18, P2 120,
 // uniqueness 0.05, speckles of 100 px removed), the Cones range.
-Figures run_mgm(const Cones& c, SgmAggregation aggregation) {
-  Image<float> disp(c.left.cols, c.left.rows);
+Figures run_mgm(const MiddleburyPair& c, SgmAggregation aggregation) {
+  Image<float> disp(c.left.width(), c.left.height());
   SgmOptions o = mgm_default_options();
   o.dmin = -64;
   o.dmax = 0;
   o.aggregation = aggregation;
-  const SgmSummary s = sgm_match<std::uint8_t>(view_of(c.left), view_of(c.right), disp.view(), o);
-  const Figures f = evaluate(disp, c);
+  const SgmSummary s = sgm_match<std::uint8_t>(c.left.cview(), c.right.cview(), disp.view(), o);
+  const Figures f = evaluate(std::move(disp), c);
   std::printf("tessera %s, MGM's defaults: bad-1 %.2f%% bad-2 %.2f%% MAE %.3f density %.1f%% (%s)\n",
               sgm_aggregation_name(aggregation).c_str(), f.bad1, f.bad2, f.mae, f.density, s.brief().c_str());
   return f;

@@ -107,6 +107,26 @@ TEST_F(MatcherTiles, SgmTiledMatchesWholeImage) {
   EXPECT_GT(f0, 0.005);
 }
 
+// MGM (MatcherOptions::mgm, its defaults) as the same kernel: its paths gather 2D cones, whose
+// influence fades with distance as SGM's lines do, so the default margin
+// holds it too.
+TEST_F(MatcherTiles, MgmTiledMatchesWholeImage) {
+  MatcherOptions o = options(MatcherAlgo::Mgm);
+  MatchSummary whole_s, tiled_s;
+  const Image<float> whole = run(o, 1000, 2, &whole_s);
+  const Image<float> tiled = run(o, 128, 2, &tiled_s);
+  EXPECT_EQ(tiled_s.algo, MatcherAlgo::Mgm);
+  EXPECT_EQ(tiled_s.stream.tiles, 12);
+  const double f = fraction_differing(whole, tiled);
+  std::printf("MGM tiled (128, margin %lld) vs whole: %.4f %% of pixels differ by > 1 px; %s\n",
+              static_cast<long long>(o.path_margin), 100 * f, tiled_s.brief().c_str());
+  EXPECT_LT(f, 0.005);
+  EXPECT_GT(double(tiled_s.valid) / double(width * height), 0.8);
+  o.algo = MatcherAlgo::Sgm;  // MatcherOptions::sgm: another result
+  const Image<float> sgm = run(o, 1000, 2);
+  EXPECT_NE(std::memcmp(whole.data(), sgm.data(), sizeof(float) * width * height), 0);
+}
+
 TEST_F(MatcherTiles, SgmRightDisparityTiledMatchesWholeImage) {
   const MatcherOptions o = options(MatcherAlgo::Sgm);
   Image<float> whole_r, tiled_r;

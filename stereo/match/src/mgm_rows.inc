@@ -6,16 +6,16 @@
 
 namespace {
 
-// The SGM term of one predecessor q for a chunk of disparities, without
-// the matching cost: min(L(q, d), L(q, d -+ 1) + P1, min L(q) + P2) - min
-// L(q), in [0, P2] (see path_step for the bounds and the saturating add).
+// The part of the SGM term of a pixel q that does not depend on its
+// successor: N(q, d) = min(L(q, d), L(q, d -+ 1) + P1) (below / above are
+// L shifted by one lane, 0xFFFF beyond the ends, so the saturating add keeps
+// them out). A successor p then takes t(q) = min(N(q, d), min L(q) + P2(p,
+// q)) - min L(q), in [0, P2]: the same as path_step's min, regrouped (min is
+// associative), and min over d of N(q) is min L(q).
 template <class V>
-inline typename V::reg mgm_term(typename V::reg prev, typename V::reg below, typename V::reg above,
-                                typename V::reg p1, typename V::reg prev_min, typename V::reg prev_min_p2) {
-  typename V::reg t = V::adds(V::min(below, above), p1);
-  t = V::min(t, prev);
-  t = V::min(t, prev_min_p2);
-  return V::sub(t, prev_min);
+inline typename V::reg mgm_neighbours(typename V::reg l, typename V::reg below, typename V::reg above,
+                                      typename V::reg p1) {
+  return V::min(l, V::adds(V::min(below, above), p1));
 }
 
 // Per-row inputs of the sweep (as prepare_row): the P2 towards the previous
@@ -127,33 +127,32 @@ void mgm_row_chunks(const MgmArgs& a) {
     // One path at a time over all chunks, so that its predecessors' chunks
     // and penalties stay in registers (all four paths at once need about 40
     // vector registers: AVX2 has 16, AVX-512 32); the paths' sum of each
-    // chunk goes through `partial`, in L1.
+    // chunk goes through `partial`, in L1. The buffers hold each pixel's
+    // neighbour term (mgm_neighbours), computed once when the pixel is done
+    // rather than by each of its two successors; chunk d's needs chunk d + N
+    // of L, so the store lags one chunk behind.
     for (int k = 0; k < K; ++k) {
       reg acc = inf;
-      reg pc[2], pl[2];
       const reg m0 = V::set1(pmin[k][0]), m1 = V::set1(pmin[k][1]);
       const reg mp0 = V::set1(pmin_p2[k][0]), mp1 = V::set1(pmin_p2[k][1]);
       const u16* q0 = pred[k][0];
       const u16* q1 = pred[k][1];
-      pc[0] = V::load(q0);
-      pc[1] = V::load(q1);
-      pl[0] = pl[1] = inf;
       u16* out = cur[k];
       u16* saved = has_ring[k] ? save[k] : nullptr;
+      // L at chunk e: C + avg(t0, t1), t = min(N(q), min L(q) + P2) - min L(q).
+      const auto path_cost = [&](int e) {
+        const reg t0 = V::sub(V::min(V::load(q0 + e), mp0), m0);
+        const reg t1 = V::sub(V::min(V::load(q1 + e), mp1), m1);
+        return V::add(V::load(cost + e), V::avg(t0, t1));
+      };
+      reg l_last = inf, l = path_cost(0);
       for (int d = 0; d < dp; d += V::N) {
-        const bool more = d + V::N < dp;
-        const reg c = V::load(cost + d);
-        const reg n0 = more ? V::load(q0 + d + V::N) : inf;
-        const reg n1 = more ? V::load(q1 + d + V::N) : inf;
-        const reg t0 = mgm_term<V>(pc[0], V::shift_up(pc[0], pl[0]), V::shift_down(pc[0], n0), p1, m0, mp0);
-        const reg t1 = mgm_term<V>(pc[1], V::shift_up(pc[1], pl[1]), V::shift_down(pc[1], n1), p1, m1, mp1);
-        pl[0] = pc[0];
-        pl[1] = pc[1];
-        pc[0] = n0;
-        pc[1] = n1;
-        const reg l = V::add(c, V::avg(t0, t1));
+        // Loads chunk d + N of the predecessors before chunk d of `out` is
+        // stored (a predecessor at dx = 0 is `out` itself, one row back).
+        const reg l_next = d + V::N < dp ? path_cost(d + V::N) : inf;
+        const reg nb = mgm_neighbours<V>(l, V::shift_up(l, l_last), V::shift_down(l, l_next), p1);
         if (saved) V::store(saved + d, V::load(out + d));  // the old value, read by the next pixel
-        V::store(out + d, l);
+        V::store(out + d, nb);
         acc = V::min(acc, l);
         if (k == 0) {
           V::store(partial + d, l);
@@ -167,6 +166,8 @@ void mgm_row_chunks(const MgmArgs& a) {
             V::store_stream(sum + d, s);  // S of pass 1 is read again only a pass later
           }
         }
+        l_last = l;
+        l = l_next;
       }
       const u16 m = V::hmin(acc);
       a.paths[k].path_min[x] = m;

@@ -127,7 +127,9 @@ struct MgmStep {
 inline constexpr MgmStep kMgmSteps[kMgmPaths][2] = {
     {{1, 0}, {1, 1}}, {{1, 1}, {-1, 1}}, {{0, 1}, {1, 0}}, {{-1, 1}, {0, 1}}};
 
-// One MGM path of a pass: its row buffer (updated in place as RowPath's),
+// One MGM path of a pass: its row buffer (updated in place as RowPath's;
+// it holds each pixel's neighbour term min(L(d), L(d -+ 1) + P1), see
+// mgm_rows.inc),
 // the min over d of each pixel's costs (the previous row until the sweep
 // passes the pixel), two ring slots for a predecessor at dx = 1 of the
 // previous row (overwritten before it is read), and per row-predecessor j

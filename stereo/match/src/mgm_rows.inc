@@ -85,6 +85,10 @@ void mgm_row_chunks(const MgmArgs& a) {
     u16 pmin[K][2], pmin_p2[K][2];
     u16* cur[K];
     u16* save[K];
+    // Inside the row and below its first row every predecessor exists
+    // (unrolled, the steps are constants and these tests fold away).
+    const bool interior = has_prev_row && n > 0 && n + 1 < width;
+#pragma GCC unroll 4
     for (int k = 0; k < K; ++k) {
       const MgmPath& m = a.paths[k];
       cur[k] = m.path + static_cast<std::size_t>(x) * stride;
@@ -92,23 +96,25 @@ void mgm_row_chunks(const MgmArgs& a) {
       bool exists[2];
       const u16* p[2];
       u16 mn[2], mp2[2];
+#pragma GCC unroll 2
       for (int j = 0; j < 2; ++j) {
         const MgmStep st = kMgmSteps[k][j];
         if (st.dy == 0) {
-          exists[j] = n > 0;
+          exists[j] = interior || n > 0;
           p[j] = cur[k] - static_cast<std::ptrdiff_t>(dir) * stride;
           mn[j] = last_min[k];
           mp2[j] = sat_add(last_min[k], a.h_p2[x]);
         } else {
           const int xs = x - st.dx * dir;
-          exists[j] = has_prev_row && xs >= 0 && xs < width;
+          exists[j] = interior || (has_prev_row && xs >= 0 && xs < width);
           p[j] = st.dx > 0 ? m.ring + static_cast<std::size_t>((n + 1) & 1) * stride
                            : m.path + static_cast<std::ptrdiff_t>(xs) * stride;
           mn[j] = exists[j] ? m.pred_min[j][x] : u16(0);
           mp2[j] = exists[j] ? m.pred_min_p2[j][x] : u16(0);
         }
       }
-      if (!exists[0] && !exists[1]) {
+      if (interior) {
+      } else if (!exists[0] && !exists[1]) {
         p[0] = p[1] = a.zero;
         mn[0] = mn[1] = mp2[0] = mp2[1] = 0;
       } else if (!exists[0] || !exists[1]) {

@@ -108,6 +108,7 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
       options.algo = stereo::MatcherAlgo::Mgm;
       options.mgm.intensity_min = 0;
       options.mgm.intensity_max = 255;
+      options.mgm.simd = options.sgm.simd;
     }
     std::vector<Image<std::uint8_t>> lb, rb;
     lb.push_back(std::move(pair.left));

@@ -125,6 +125,9 @@ TEST(PipelineConfig, ErrorsNameTheFileAndTheKey) {
   j["match"] = {{"algo", "magic"}};
   EXPECT_THAT(error_of(j), HasSubstr("match.algo = \"magic\": "));
   j = minimal();
+  j["match"] = {{"algo", "mgm"}, {"paths", 4}};
+  EXPECT_THAT(error_of(j), HasSubstr("run.json: match.paths must be 8 with algo = mgm"));
+  j = minimal();
   j["images"][1]["imdd"] = "x";
   EXPECT_THAT(error_of(j), HasSubstr("unknown key 'images[1].imdd'"));
   j = minimal();

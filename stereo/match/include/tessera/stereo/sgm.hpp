@@ -1,4 +1,5 @@
-// Semi-global matching (Hirschmuller 2008) of a rectified stereo pair.
+// Semi-global matching (Hirschmuller 2008) of a rectified stereo pair, or
+// with MGM's aggregation (Facciolo et al. 2015, step 2 below).
 //
 // sgm_match() computes, for every pixel p of the reference (left) view, the
 // disparity D(p) = q_x - p_x of its match q = (p_x + D, p_y) in the secondary
@@ -80,8 +81,9 @@
 // option and what is allowed (before any pixel is touched); broken internal
 // invariants throw InternalError.
 // Tests: tests/stereo/sgm_test.cpp (exact shifts, SIMD identity, occlusion,
-// and the steps of sgm_match one by one),
-// tests/stereo/sgm_middlebury_test.cpp (Middlebury Cones accuracy).
+// for SGM and MGM, and the steps of sgm_match one by one, MGM's row sweep
+// against a naive recursion), tests/stereo/sgm_middlebury_test.cpp
+// (Middlebury Cones accuracy of both).
 #pragma once
 
 #include <cstddef>

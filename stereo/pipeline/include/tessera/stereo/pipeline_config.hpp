@@ -113,7 +113,7 @@ struct PipelineConfig {
     double dem_margin_m = RectifyOptions{}.dem_margin_m;
   } rectify;
   struct Match {
-    std::string algo = "sgm";
+    std::string algo = "sgm";  // or "mgm" (paths must be 8), "opencv-sgbm"
     int paths = SgmOptions{}.paths;
     std::string cost = "census";
     double lr_check = SgmOptions{}.lr_max_diff;

@@ -28,6 +28,7 @@ set_target_properties(sgm_golden PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BIN
 # density, MAE, sub-pixel error on common pixels); bench_middlebury.sh runs
 # it over the shared data. Not a test.
 add_executable(middlebury_eval middlebury_eval.cpp)
-target_link_libraries(middlebury_eval PRIVATE tessera::stereo nlohmann_json::nlohmann_json)
+target_link_libraries(middlebury_eval PRIVATE tessera::stereo tessera::raster nlohmann_json::nlohmann_json opencv_core
+  opencv_imgcodecs)
 target_compile_options(middlebury_eval PRIVATE ${TESSERA_WARNINGS})
 set_target_properties(middlebury_eval PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/benchmarks)

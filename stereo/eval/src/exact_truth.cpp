@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <optional>
 
 #include "tessera/core/error.hpp"
@@ -120,6 +121,14 @@ ExactTruthComparison compare_with_exact_truth(const RectifiedPair& pair, const f
                                               const geometry::RpcModel& sec_true_rpc, int utm_epsg,
                                               const ExactTruthOptions& options) {
   if (options.tile < 16) fail_input("exact truth option tile = ", options.tile, ": must be >= 16");
+  const Rect frame{0, 0, pair.width, pair.height};
+  if (!options.exact_disparity.empty() && options.exact_disparity.rect() != frame)
+    fail_input("exact truth option exact_disparity: a view of ", options.exact_disparity.rect(),
+               ", the rectified frame is ", frame);
+  if (!options.on_roof.empty() && options.on_roof.rect() != frame)
+    fail_input("exact truth option on_roof: a view of ", options.on_roof.rect(), ", the rectified frame is ", frame);
+  if (!options.exact_disparity.empty()) options.exact_disparity.fill(std::numeric_limits<float>::quiet_NaN());
+  if (!options.on_roof.empty()) options.on_roof.fill(0);
   const auto ref_map = raster::GdalSource::open(pair.ref_map());
   const auto sec_inv = raster::GdalSource::open(pair.sec_invmap());
   const auto disparity = raster::GdalSource::open(disp_ref);
@@ -198,6 +207,14 @@ ExactTruthComparison compare_with_exact_truth(const RectifiedPair& pair, const f
         const auto q = raster::sample_map_bilinear(inv[0].cview(), inv[1].cview(), h.q.x(), h.q.y());
         if (!std::isfinite(q[0])) continue;
         ++c.exact;
+        bool roof = false;
+        if (labels) {
+          const Eigen::Vector2d cell = label_grid.cell_of(h.p.x(), h.p.y());
+          const i64 ci = std::lround(cell.x()), cj = std::lround(cell.y());
+          roof = label_window.contains(ci, cj) && lab[0].cview()(ci, cj) == kLabelBuilding;
+        }
+        if (!options.exact_disparity.empty()) options.exact_disparity(h.x, h.y) = static_cast<float>(q[0] - double(h.x));
+        if (!options.on_roof.empty()) options.on_roof(h.x, h.y) = roof;
         const float db = d[0].cview()(h.x, h.y);
         if (!std::isfinite(db)) continue;
         ++c.with_truth;
@@ -207,11 +224,7 @@ ExactTruthComparison compare_with_exact_truth(const RectifiedPair& pair, const f
         if (err <= 0.5) ++c.within_half;
         if (err <= 1.0) ++c.within_one;
         ++c.histogram[std::min(kBins - 1, std::size_t(err / kBin))];
-        if (labels) {
-          const Eigen::Vector2d cell = label_grid.cell_of(h.p.x(), h.p.y());
-          const i64 ci = std::lround(cell.x()), cj = std::lround(cell.y());
-          if (label_window.contains(ci, cj) && lab[0].cview()(ci, cj) == kLabelBuilding) ++c.roofs, roofs_sum += err;
-        }
+        if (roof) ++c.roofs, roofs_sum += err;
       }
     }
   if (c.with_truth > 0) {

@@ -65,6 +65,21 @@ int range_for(float largest_d) { return std::max(64, static_cast<int>(std::ceil(
 
 }  // namespace
 
+Image<std::uint8_t> visible_in_right(View<const float> truth, double tolerance) {
+  Image<std::uint8_t> visible(truth.rect(), std::uint8_t{1});
+  for (i64 y = truth.y0(); y < truth.rect().bottom(); ++y) {
+    double least = std::numeric_limits<double>::infinity();  // min of x'_r over the known x' > x
+    for (i64 x = truth.rect().right() - 1; x >= truth.x0(); --x) {
+      const double d = truth(x, y);
+      if (!std::isfinite(d)) continue;
+      const double xr = double(x) + d;
+      if (least < xr - tolerance) visible.view()(x, y) = 0;
+      least = std::min(least, xr);
+    }
+  }
+  return visible;
+}
+
 i64 MiddleburyPair::evaluated() const {
   i64 n = 0;
   for (i64 y = 0; y < truth.height(); ++y)
@@ -94,9 +109,13 @@ MiddleburyPair read_middlebury_pair(const fs::path& dir) {
     p.right = grey_image(dir / "view5.png");
     const cv::Mat d = read_file(dir / "disp1.png", cv::IMREAD_GRAYSCALE);
     check_size(d, p.left, dir / "disp1.png");
+    const auto d_at = [&](i64 x, i64 y) { return 0.5f * float(d.at<std::uint8_t>(int(y), int(x))); };
+    Image<float> known(p.left.width(), p.left.height());
+    for (i64 y = 0; y < known.height(); ++y)
+      for (i64 x = 0; x < known.width(); ++x) known.view()(x, y) = d_at(x, y) > 0 ? -d_at(x, y) : NAN;
+    const Image<std::uint8_t> visible = visible_in_right(known.cview());
     p.truth = truth_image(
-        p.left.width(), p.left.height(), [&](i64 x, i64 y) { return 0.5f * float(d.at<std::uint8_t>(int(y), int(x))); },
-        [](i64, i64) { return true; }, &largest);
+        p.left.width(), p.left.height(), d_at, [&](i64 x, i64 y) { return visible.cview()(x, y) != 0; }, &largest);
   } else {
     fail_input("Middlebury pair: ", dir.string(),
                " holds neither layout (2003: left.png, right.png, disp_left.tif, occlusion.png; 2006: view1.png, "

@@ -30,6 +30,7 @@
 #include <string>
 #include <vector>
 
+#include "tessera/core/image.hpp"
 #include "tessera/geometry/rpc.hpp"
 #include "tessera/stereo/rectified_pair.hpp"
 
@@ -39,6 +40,14 @@ struct ExactTruthOptions {
   double surface_tolerance_m = 0.1;
   i64 tile = 256;
   std::filesystem::path labels;  // optional: the AOI's label raster (LAS codes; 6 = building) on a UTM grid
+  // Optional outputs over the rectified frame (empty: none; else of rect
+  // {0, 0, pair.width, pair.height}, InputError otherwise): D_exact of every
+  // pixel with an exact correspondence (NaN elsewhere), and 1 where that
+  // pixel's world point lies on a roof (needs labels; 0 elsewhere). The
+  // views cost a frame of memory: for evaluations that score matchers
+  // against D_exact (benchmarks/middlebury_eval.cpp --synthetic).
+  View<float> exact_disparity;
+  View<std::uint8_t> on_roof;
 };
 
 struct ExactTruthComparison {

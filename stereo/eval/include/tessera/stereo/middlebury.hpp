@@ -8,8 +8,9 @@
 //    where the left pixel is visible in the right image);
 //  * 2006 (Scharstein and Pal 2007; half size): view1.png (left), view5.png
 //    (right), disp1.png (8-bit disparity in half pixels, 0 = unknown); no
-//    occlusion mask ships, so a pixel is evaluated when its truth is known
-//    and its true match x - d lies inside the right image.
+//    occlusion mask ships: a pixel is evaluated when its truth is known, it
+//    is visible in the right image by its own truth (visible_in_right) and
+//    its true match x - d lies inside the right image.
 // Middlebury stores d >= 0 with x_right = x_left - d; the truth here is D =
 // q_x - p_x = -d (DESIGN.md section 3), NaN where a pixel is not evaluated
 // (unknown, occluded, or its match outside the right image), so that
@@ -46,6 +47,15 @@ struct MiddleburyPair {
 };
 
 MiddleburyPair read_middlebury_pair(const std::filesystem::path& dir);
+
+// Visibility in the right image from the left view's truth alone (D = q_x -
+// p_x, NaN unknown): pixel x of a row lands at x_r = x + D; it is hidden
+// (0) when a known pixel further right (x' > x) lands left of it by more
+// than `tolerance` px (x'_r < x_r - tolerance): that pixel lies in front and
+// covers it. The tolerance keeps the truth's quantization (half pixels in
+// 2006) from hiding pixels of slanted surfaces. Unknown pixels are left 1.
+// On Cones it agrees with the shipped occlusion mask (sgm_middlebury_test).
+Image<std::uint8_t> visible_in_right(View<const float> truth, double tolerance = 0.5);
 
 // The sub-pixel figure of several matchers on one pair: over the pixels
 // where every map of `maps` (same rect as `truth`) has a disparity within

@@ -17,8 +17,8 @@
 //
 // Cases: every scenario below runs on the portable, AVX2 and AVX-512 paths.
 // Scenarios: the Middlebury Cones pair (u8, 4 / 8 / 16 paths, census and
-// AD+gradient, three option sets); deterministic synthetic pairs (seeded
-// integer generator, no libm) as float with NaNs, as u16, in views offset in
+// AD+gradient, three option sets; MGM's aggregation on the three ranges);
+// deterministic synthetic pairs (seeded integer generator, no libm) as float with NaNs, as u16, in views offset in
 // global coordinates with the right view clipped, with the outputs written
 // into sub-rects of larger images, with +-inf values with and without an
 // explicit intensity range, and views 1 to 5 pixels wide.
@@ -277,6 +277,19 @@ int main(int argc, char** argv) {
                                       c.right ? cones_rect : Rect{});
                      }});
   }
+
+  // Cones with MGM's aggregation (8 paths), both costs, the three ranges.
+  for (const char set : {'a', 'b', 'c'})
+    for (const SgmCost cost : {SgmCost::Census, SgmCost::AdGradient}) {
+      const int dmin = set == 'a' ? -63 : set == 'b' ? -70 : -130;
+      const int dmax = set == 'a' ? 0 : set == 'b' ? 5 : 3;
+      cases.push_back({std::string("cones-mgm/") + cost_tag(cost) + "/p8/" + set + "/lr", [=](SimdPath simd) {
+                         SgmOptions o = option_set(set, dmin, dmax, cost, 8);
+                         o.aggregation = SgmAggregation::Mgm;
+                         o.simd = simd;
+                         return run<u8>(cones_l, cones_r, o, cones_rect, cones_rect, cones_rect, cones_rect);
+                       }});
+    }
 
   // Float with NaNs (both views; the range left unset: NaN is excluded by
   // every version of the code).

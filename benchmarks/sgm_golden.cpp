@@ -18,10 +18,11 @@
 // Cases: every scenario below runs on the portable, AVX2 and AVX-512 paths.
 // Scenarios: the Middlebury Cones pair (u8, 4 / 8 / 16 paths, census and
 // AD+gradient, three option sets; MGM's aggregation on the three ranges);
-// deterministic synthetic pairs (seeded integer generator, no libm) as float with NaNs, as u16, in views offset in
-// global coordinates with the right view clipped, with the outputs written
-// into sub-rects of larger images, with +-inf values with and without an
-// explicit intensity range, and views 1 to 5 pixels wide.
+// deterministic synthetic pairs (seeded integer generator, no libm) as
+// float with NaNs, as u16, in views offset in global coordinates with the
+// right view clipped, with the outputs written into sub-rects of larger
+// images, with +-inf values with and without an explicit intensity range,
+// and views 1 to 5 pixels wide.
 //
 // Usage: sgm_golden [--cones DIR] [--counts] [--only SUBSTRING]
 //   --cones DIR  the folder with the Cones left.png and right.png (else

@@ -911,6 +911,33 @@ TEST(Mgm, SimdPathsAreBitIdentical) {
   EXPECT_GT(compared, 0) << "no SIMD path on this CPU to compare with the portable one";
 }
 
+// Views 1 to 5 pixels wide (every pixel on the row's border: the
+// predecessors fall back to each other or to a fresh start) and 1 to 3 rows
+// high: no reads outside the buffers, and the same result on every path.
+TEST(Mgm, NarrowViewsAreBitIdentical) {
+  for (i64 w : {1, 2, 3, 5})
+    for (i64 h : {1, 3, 40}) {
+      const Image<std::uint8_t> left = random_texture(w, h, static_cast<unsigned>(10 * w + h));
+      const Image<std::uint8_t> right = random_texture(w, h, static_cast<unsigned>(10 * w + h + 1));
+      for (SgmCost cost : {SgmCost::Census, SgmCost::AdGradient}) {
+        SgmOptions o = mgm_options(-3, 3);
+        o.cost = cost;
+        Image<float> ref(w, h), ref_r(w, h);
+        o.simd = SimdPath::Portable;
+        sgm_match<std::uint8_t>(left.view(), right.view(), ref.view(), o, ref_r.view());
+        for (SimdPath simd : {SimdPath::Avx2, SimdPath::Avx512}) {
+          if (!simd_path_supported(simd)) continue;
+          Image<float> out(w, h), out_r(w, h);
+          o.simd = simd;
+          sgm_match<std::uint8_t>(left.view(), right.view(), out.view(), o, out_r.view());
+          EXPECT_EQ(std::memcmp(ref.data(), out.data(), sizeof(float) * w * h), 0) << simd_path_name(simd) << " " << w << "x" << h;
+          EXPECT_EQ(std::memcmp(ref_r.data(), out_r.data(), sizeof(float) * w * h), 0)
+              << "right, " << simd_path_name(simd) << " " << w << "x" << h;
+        }
+      }
+    }
+}
+
 // The occlusion of LeftRightCheckRejectsOccludedPixels, matched with MGM's
 // defaults: the hidden columns are rejected, the visible ones keep their
 // disparity.

@@ -42,16 +42,16 @@ void mgm_prepare_row(const MgmArgs& a) {
     }
 }
 
-// One row of an MGM pass: for each pixel in pass order and each path k, the
-// two predecessors' terms averaged (V::avg, rounding half up, the same on
-// every path) and added to the cost, L = C + avg(t0, t1) in [0, C + P2];
-// the paths summed into (Accumulate: added to) the row of S, at most 8 x
-// (kPadCost + 1000) over both passes, so u16 never wraps. The buffers are
-// updated in place: a previous-row predecessor at dx <= 0 is read before
-// its slot is overwritten (the next chunk is loaded before this chunk's
-// store), one at dx = 1 from the ring (the old value of the previous pixel,
-// saved just before it was overwritten), and the previous pixel of the
-// sweep from the buffer (already this row's). Chunks as aggregate_row_chunks.
+// One row of an MGM pass: for each pixel in pass order and each path k,
+// L = C + avg(t0, t1) over its two predecessors (V::avg rounds half up, the
+// same on every path), in [0, C + P2]; the paths summed into (Accumulate:
+// added to) the row of S, at most 8 x (kPadCost + 1000) over both passes,
+// so u16 never wraps. The path buffers hold N (mgm_neighbours), updated in
+// place: a previous-row predecessor at dx <= 0 is read before its slot is
+// overwritten (chunk d + N is read before chunk d is stored), one at dx = 1
+// from the ring (the old value of the previous pixel, saved just before it
+// was overwritten), and the previous pixel of the sweep from the buffer
+// (already this row's). Chunks as aggregate_row_chunks.
 template <class V, bool Accumulate, int Chunks>
 void mgm_row_chunks(const MgmArgs& a) {
   using reg = typename V::reg;

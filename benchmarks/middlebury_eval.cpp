@@ -103,6 +103,7 @@ void apply(SgmOptions& o, const std::string& k, const std::string& v) {
   else if (k == "subpixel_fit") o.subpixel_fit = v == "equiangular" ? SubpixelFit::Equiangular : v == "parabola" ? SubpixelFit::Parabola : (fail_input("sgm option subpixel_fit = '", v, "': parabola or equiangular"), SubpixelFit::Parabola);
   else if (k == "uniqueness_ratio") o.uniqueness_ratio = to_double(k, v);
   else if (k == "lr_max_diff") o.lr_max_diff = to_double(k, v);
+  else if (k == "median_filter") o.median_filter = to_bool(k, v);
   else if (k == "speckle_max_size") o.speckle_max_size = to_int(k, v);
   else if (k == "speckle_max_diff") o.speckle_max_diff = to_double(k, v);
   else if (k == "simd") o.simd = parse_simd_path(v);
@@ -268,7 +269,7 @@ i64 finite_pixels(const Image<float>& img) {
 void print_histograms(const std::vector<Image<float>>& maps, const std::vector<Matcher>& matchers,
                       const Image<float>& truth) {
   std::vector<std::array<double, 20>> err(maps.size());
-  std::vector<std::array<double, 10>> frac(maps.size());
+  std::vector<std::array<double, 10>> frac(maps.size() + 1);  // the last: the truth's
   for (auto& e : err) e.fill(0);
   for (auto& f : frac) f.fill(0);
   double n = 0;
@@ -280,6 +281,7 @@ void print_histograms(const std::vector<Image<float>>& maps, const std::vector<M
       for (const auto& m : maps) all = all && std::abs(double(m.cview()(x, y)) - t) <= 1.0;
       if (!all) continue;
       ++n;
+      frac.back()[std::clamp(static_cast<int>(std::floor((t - std::floor(t)) * 10)), 0, 9)] += 1;
       for (std::size_t k = 0; k < maps.size(); ++k) {
         const double d = maps[k].cview()(x, y);
         err[k][std::clamp(static_cast<int>(std::floor((d - t + 1.0) * 10)), 0, 19)] += 1;
@@ -294,8 +296,8 @@ void print_histograms(const std::vector<Image<float>>& maps, const std::vector<M
     std::printf("\n");
   }
   std::printf("  fractional part of D on the common pixels, %% per 0.1 bin from 0 to 1 (pixel-locking: peaks at 0):\n");
-  for (std::size_t k = 0; k < maps.size(); ++k) {
-    std::printf("    %-28s", matchers[k].label.substr(0, 28).c_str());
+  for (std::size_t k = 0; k <= maps.size(); ++k) {
+    std::printf("    %-28s", k < maps.size() ? matchers[k].label.substr(0, 28).c_str() : "(truth)");
     for (double v : frac[k]) std::printf(" %4.1f", 100 * v / n);
     std::printf("\n");
   }

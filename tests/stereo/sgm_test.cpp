@@ -147,10 +147,12 @@ TEST(Sgm, IntegerShiftWithSubpixelStaysClose) {
       ++n;
     }
   // The census cost curve around an exact match is not symmetric on random
-  // texture, so the parabola moves off the integer a little.
-  EXPECT_LT(worst, 0.45);       // measured 0.39
-  EXPECT_LT(sum_abs / n, 0.1);  // measured 0.075
-  EXPECT_GT(sum_abs / n, 0.05);
+  // texture, so the sub-pixel fit moves off the integer a little; the 3 x 3
+  // median of the disparities removes most of that (without it: worst
+  // 0.39, mean 0.075 with the parabola).
+  EXPECT_LT(worst, 0.25);        // measured 0.18
+  EXPECT_LT(sum_abs / n, 0.04);  // measured 0.026
+  EXPECT_GT(sum_abs / n, 0.015);
 }
 
 struct SubpixelCase {
@@ -193,12 +195,14 @@ TEST_P(SgmSubpixel, ShiftOfSmoothTexture) {
   EXPECT_LT(mean, GetParam().mean_hi);
 }
 
-// Measured (max, p99, mean): -3.5: 0.65, 0.46, 0.000; -3.25: 0.50, 0.40,
-// 0.160; -3.0: 0.30, 0.22, 0.000.
+// Measured (max, p99, mean) with the equiangular fit and the 3 x 3 median:
+// -3.5: 0.28, 0.17, 0.008; -3.25: 0.33, 0.27, 0.162; -3.0: 0.13, 0.10, 0.000
+// (with the parabola and no median: 0.65, 0.46, 0.000; 0.50, 0.40, 0.160;
+// 0.30, 0.22, 0.000): less noise, the same locking of quarter shifts.
 INSTANTIATE_TEST_SUITE_P(Shifts, SgmSubpixel,
-                         ::testing::Values(SubpixelCase{-3.5, 0.75, 0.55, -0.05, 0.05},
-                                           SubpixelCase{-3.25, 0.6, 0.5, 0.08, 0.24},
-                                           SubpixelCase{-3.0, 0.4, 0.3, -0.05, 0.05}));
+                         ::testing::Values(SubpixelCase{-3.5, 0.4, 0.25, -0.05, 0.05},
+                                           SubpixelCase{-3.25, 0.45, 0.35, 0.08, 0.24},
+                                           SubpixelCase{-3.0, 0.2, 0.15, -0.05, 0.05}));
 
 TEST(Sgm, SimdPathsAreBitIdentical) {
   const i64 w = 150, h = 70;
@@ -424,7 +428,7 @@ TEST(Sgm, RejectsBadOptionsAndViews) {
   EXPECT_EQ(message(o), "sgm option dmin = 5: must be <= dmax = 4");
   o = SgmOptions{};
   o.p2 = o.p1;
-  EXPECT_EQ(message(o), "sgm option p2 = 7: must be > p1 = 7 and <= 1000");
+  EXPECT_EQ(message(o), "sgm option p2 = 20: must be > p1 = 20 and <= 1000");
   EXPECT_EQ(message(SgmOptions{.census_width = 8}), "sgm option census_width = 8: must be odd, 3..9");
   EXPECT_NE(message(SgmOptions{.paths = 12}).find("paths = 12"), std::string::npos);
   EXPECT_NE(message(SgmOptions{.dmin = -2001}).find("dmin = -2001"), std::string::npos);
@@ -528,6 +532,31 @@ TEST(SgmSteps, RightSpanIsTheIndicesWithARightPixel) {
 // Regions of at most max_size pixels go (cv::filterSpeckles' rule), larger
 // ones stay; neighbours within max_diff join a region; NaN pixels are no
 // region and are not counted.
+// Step 5: the 3 x 3 median of the valid values where more than half of the
+// (clipped) neighbourhood is valid, the mean of the two middle values for an
+// even count, NaN elsewhere; the counts of filled holes and removed values.
+TEST(SgmSteps, MedianFilterTakesTheMedianOfTheValidNeighbours) {
+  const float n = kNaN;
+  constexpr int W = 4, H = 3;
+  std::vector<float> d = {1, 2, 3, n,   //
+                          4, n, 6, n,   //
+                          7, 8, 100, n};
+  std::vector<float> scratch(detail::median_scratch_floats(W));
+  const detail::MedianCounts c = detail::median_filter_3x3(d.data(), W, H, scratch.data());
+  // (0, 0): {1, 2, 4} of 4 present; (1, 1): {1, 2, 3, 4, 6, 7, 8, 100} of 9:
+  // (4 + 6) / 2; (2, 0): {2, 3, 6} of 6: not more than half, NaN; (3, 1):
+  // {3, 6, 100} of 6: NaN; (2, 2): {6, 8, 100} of 6: NaN.
+  const std::vector<float> want = {2, 3, n, n,  //
+                                   4, 5, 6, n,  //
+                                   7, 7, n, n};
+  for (int i = 0; i < W * H; ++i) {
+    if (std::isnan(want[i])) EXPECT_TRUE(std::isnan(d[i])) << i << ": " << d[i];
+    else EXPECT_EQ(d[i], want[i]) << i;
+  }
+  EXPECT_EQ(c.filled, 1);   // (1, 1)
+  EXPECT_EQ(c.removed, 2);  // (2, 0) and (2, 2)
+}
+
 TEST(SgmSteps, RemoveSpecklesDropsRegionsOfAtMostMaxSizePixels) {
   const int w = 12, h = 8, max_size = 4;
   Image<float> disp(w, h, 3.0f);  // the background: one region of its own
@@ -613,8 +642,6 @@ struct WtaRow {
     a.right_below = arena.take<std::uint16_t>(row_len);
     a.right_above = arena.take<std::uint16_t>(row_len);
     a.match_floor = arena.take<std::uint16_t>(W);
-    a.lr_index = arena.take<int>(W);
-    a.lr_right = arena.take<float>(W);
     a.disparity = arena.take<float>(W);
     a.right_disparity = arena.take<float>(row_len);
     a.counts = &counts;
@@ -641,11 +668,12 @@ TEST(SgmSteps, WinnerTakesAllRowFollowsItsTieRulesAndChecks) {
       // x = 0: d = 1 and 2 tie, the first wins; x = 2: its best (2) ties with
       // a lane outside best - 1..best + 1: not unique; x = 3: D = 1 points at
       // index 5, whose winner is x = 4 (D_R = 0): |1 + 0| > 0.5, rejected.
-      // Right index 1: (x, d) = (0, 1) and (1, 0) tie, the first x wins.
+      // Right index 1: (x, d) = (0, 1) and (1, 0) tie, the first x wins;
+      // index 2: x = 2 (not unique) offers no candidate, so (0, 2) wins.
       WtaRow r;
       k.wta(r.a);
       expect_disparities(r.a.disparity, {0, 1, n, n, 0}, path + " left");
-      std::vector<float> right = {1, 0, 1, -1, -2, 0, -2, -2};
+      std::vector<float> right = {1, 0, -1, -1, -2, 0, -2, -2};
       right.resize(WtaRow::row_len, n);  // beyond: only padded lanes or no candidate
       expect_disparities(r.a.right_disparity, right, path + " right");
       EXPECT_EQ(r.counts.input, 0) << path;
@@ -663,13 +691,30 @@ TEST(SgmSteps, WinnerTakesAllRowFollowsItsTieRulesAndChecks) {
       r.a.right_end = 7;
       k.wta(r.a);
       expect_disparities(r.a.disparity, {0, n, n, n, n}, path + " left, checks");
-      std::vector<float> right = {1, 0, 1, -1, -2, n, -2, n};
+      std::vector<float> right = {1, 0, -1, -1, -2, n, -2, n};
       right.resize(WtaRow::row_len, n);
       expect_disparities(r.a.right_disparity, right, path + " right, checks");
       EXPECT_EQ(r.counts.input, 1) << path;
       EXPECT_EQ(r.counts.border, 1) << path;
       EXPECT_EQ(r.counts.uniqueness, 1) << path;
       EXPECT_EQ(r.counts.lr, 1) << path;  // x = 3: D_R at index 5 is unknown
+    }
+    {
+      // The left-right check tries both integers around a sub-pixel D: with
+      // S(3, 3) = 3, x = 3 has D = 1 + 4 / 12; index 5 (its winner d = 2)
+      // belongs to x = 4 (d_R = 1, |1 - 2| > 0.5), but index 6 (d = 3, the
+      // side of the offset) is x = 3's own: confirmed, kept.
+      WtaRow r;
+      r.sum[3 * WtaRow::dp + 3] = 3;
+      r.a.subpixel = true;
+      r.a.equiangular = true;
+      k.wta(r.a);
+      expect_disparities(r.a.disparity,
+                         {static_cast<float>(0 + 4.0 / 8), static_cast<float>(1 + 4.0 / 14), n,
+                          static_cast<float>(1 + 4.0 / 12), static_cast<float>(0 - 2.0 / 18)},
+                         path + " left-right on both integers");
+      EXPECT_EQ(r.counts.lr, 0) << path;
+      EXPECT_EQ(r.counts.uniqueness, 1) << path;
     }
     {
       // Sub-pixel fits without the left-right check: a parabola through

@@ -116,7 +116,8 @@ std::string SgmSummary::brief() const {
   const double mde = seconds_total > 0 ? double(width) * double(height) * disparities / seconds_total / 1e6 : 0;
   o << "SGM " << width << "x" << height << " D=" << disparities << " paths=" << paths << " simd=" << simd_path_name(simd)
     << ": valid " << valid << ", rejected border " << rejected_border << " uniqueness " << rejected_uniqueness
-    << " lr " << rejected_lr << " speckle " << rejected_speckle << " input " << rejected_input << "; " << seconds_total
+    << " lr " << rejected_lr << " speckle " << rejected_speckle << " input " << rejected_input << ", median filled "
+    << median_filled << " removed " << median_removed << "; " << seconds_total
     << " s (" << mde << " MDE/s)";
   return o.str();
 }
@@ -192,11 +193,10 @@ struct Buffers {
   u16 *best, *best_cost, *second, *below, *above, *right_min, *right_best, *window_min, *window_best;
   u8* winner_valid;
   u16 *right_below, *right_above, *match_floor;
-  int* lr_index;
-  float* lr_right;
   float *disp, *rdisp;
   u8* speckle_buf;
   short* speckle_img;
+  float* median_out;
 };
 
 // u16 entries of a path row buffer: W + 2 * kPadPixels slots of dp lanes.
@@ -261,10 +261,9 @@ Buffers carve(Arena& arena, i64 W, i64 H, i64 Wr, i64 Hr, int dp, const SgmOptio
   b.right_below = arena.take<u16>(row);
   b.right_above = arena.take<u16>(row);
   b.match_floor = arena.take<u16>(W);
-  b.lr_index = arena.take<int>(W);
-  b.lr_right = arena.take<float>(W);
   b.disp = arena.take<float>(n);
   b.rdisp = arena.take<float>(row * static_cast<std::size_t>(H));
+  if (o.median_filter) b.median_out = arena.take<float>(detail::median_scratch_floats(W));
   if (o.speckle_max_size > 0) {
     b.speckle_img = arena.take<short>(n);
     b.speckle_buf = arena.take<u8>(detail::speckle_buffer_bytes(W, H));
@@ -626,8 +625,6 @@ detail::WtaArgs wta_args(const Shape& s, const Buffers& b, const SgmOptions& o, 
   w.right_below = b.right_below;
   w.right_above = b.right_above;
   w.match_floor = b.match_floor;
-  w.lr_index = b.lr_index;
-  w.lr_right = b.lr_right;
   w.counts = counts;
   return w;
 }
@@ -784,6 +781,73 @@ i64 remove_speckles(float* disparity, int width, int height, int max_size, doubl
   return removed;
 }
 
+std::size_t median_scratch_floats(i64 width) { return static_cast<std::size_t>(width) * 13; }
+
+// Per output row: the 9 neighbours of every pixel in 9 rows of scratch
+// (+inf for NaN and for neighbours outside the view), sorted element-wise
+// by a sorting network of min/max steps (loops over x that vectorize), so
+// that the valid values of pixel x are the first n of its 9; then the
+// median of those n. The same arithmetic in any build: the result does not
+// depend on the SIMD path.
+MedianCounts median_filter_3x3(float* disparity, int width, int height, float* scratch) {
+  MedianCounts counts;
+  constexpr float inf = std::numeric_limits<float>::infinity();
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const std::size_t W = static_cast<std::size_t>(width);
+  float* v[9];
+  for (int k = 0; k < 9; ++k) v[k] = scratch + k * W;
+  float* valid = scratch + 9 * W;     // valid neighbours, as float
+  float* present = scratch + 10 * W;  // neighbours inside the view
+  // The previous input row, kept before the row is overwritten.
+  float* above = scratch + 11 * W;
+  float* here = scratch + 12 * W;
+  for (int y = 0; y < height; ++y) {
+    float* row = disparity + y * W;
+    std::copy_n(row, W, here);
+    const float* rows[3] = {y > 0 ? above : nullptr, here, y + 1 < height ? row + W : nullptr};
+    std::fill_n(valid, W, 0.0f);
+    std::fill_n(present, W, 0.0f);
+    for (int r = 0; r < 3; ++r)
+      for (int dx = -1; dx <= 1; ++dx) {
+        float* out = v[r * 3 + dx + 1];
+        const float* in = rows[r];
+        for (std::size_t x = 0; x < W; ++x) {
+          const std::ptrdiff_t xx = static_cast<std::ptrdiff_t>(x) + dx;
+          const bool inside = in != nullptr && xx >= 0 && xx < static_cast<std::ptrdiff_t>(W);
+          const float d = inside ? in[xx] : nan;
+          out[x] = d == d ? d : inf;
+          valid[x] += d == d ? 1.0f : 0.0f;
+          present[x] += inside ? 1.0f : 0.0f;
+        }
+      }
+    // The insertion-sort network (exchanges (j - 1, j) for j = i .. 1, i =
+    // 1 .. 8): 36 exchanges, sorted by construction.
+    for (int i = 1; i < 9; ++i)
+      for (int j = i; j > 0; --j) {
+        float *a = v[j - 1], *b = v[j];
+        for (std::size_t x = 0; x < W; ++x) {
+          const float lo = std::min(a[x], b[x]), hi = std::max(a[x], b[x]);
+          a[x] = lo;
+          b[x] = hi;
+        }
+      }
+    for (std::size_t x = 0; x < W; ++x) {
+      const int n = static_cast<int>(valid[x]);
+      float lo = 0, hi = 0;
+      for (int k = 0; k < 9; ++k) {
+        lo = k == (n - 1) / 2 ? v[k][x] : lo;
+        hi = k == n / 2 ? v[k][x] : hi;
+      }
+      const float was = here[x];
+      row[x] = 2.0f * valid[x] > present[x] ? 0.5f * (lo + hi) : nan;
+      counts.filled += (was != was) & (row[x] == row[x]);
+      counts.removed += (was == was) & (row[x] != row[x]);
+    }
+    std::swap(above, here);
+  }
+  return counts;
+}
+
 void write_right_disparity(const float* rows, const Rect& left, i64 first_rx, int row_len, View<float> out) {
   for (i64 y = out.y0(); y < out.rect().bottom(); ++y) {
     float* dst = out.row(y);
@@ -829,6 +893,8 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
   init_constant_rows(s, b);
   first_pass(s, b, kern, options, p2);
   const detail::WtaCounts counts = second_pass(s, b, kern, options, p2);
+  const detail::MedianCounts median = options.median_filter ? detail::median_filter_3x3(b.disp, s.W, s.H, b.median_out)
+                                                            : detail::MedianCounts{};
   const i64 speckles = options.speckle_max_size > 0
                            ? detail::remove_speckles(b.disp, s.W, s.H, options.speckle_max_size,
                                                      options.speckle_max_diff, kern.disparity_fixed_point,
@@ -838,6 +904,8 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
   if (!right_disparity.empty()) detail::write_right_disparity(b.rdisp, s.left, s.first_rx, s.row_len, right_disparity);
 
   SgmSummary summary = summarize(s, options, path, counts, speckles, valid);
+  summary.median_filled = median.filled;
+  summary.median_removed = median.removed;
   summary.seconds_cost = seconds_cost;
   summary.seconds_aggregation = aggregation.seconds();
   summary.seconds_total = total.seconds();

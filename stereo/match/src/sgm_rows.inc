@@ -366,31 +366,42 @@ void aggregate_row(const AggregateArgs& a) {
   }
 }
 
+// The uniqueness test of a left pixel: its best cost is at most
+// unique_factor times the least cost outside best-1..best+1 (none: unique).
+inline bool is_unique(u16 best_cost, u16 second_cost, double unique_factor) {
+  return (second_cost == 0xFFFF) | !(double(best_cost) > unique_factor * double(second_cost));
+}
+
 // Winner-takes-all costs of one row of S, for the left view (per pixel) and
-// the right view: S(x, d) is a candidate of right index i = x + d. One pass over
-// the pixel's S: per lane, the least S with its first d (lt_update; later
-// chunks only replace it when strictly less) and the second least S of the
-// lane (the least of the others, ties included). The pixel's best cost is
-// the least lane minimum and its d the least d of the lanes that reach it:
-// one horizontal min of the keys S << 16 | d.
+// the right view: S(x, d) is a candidate of right index i = x + d. Per
+// pixel, one pass over its S: per lane, the least S with its first d
+// (lt_update; later chunks only replace it when strictly less) and the
+// second least S of the lane (the least of the others, ties included). The
+// pixel's best cost is the least lane minimum and its d the least d of the
+// lanes that reach it: one horizontal min of the keys S << 16 | d.
 // Best-1..best+1 fall in three different lanes, so the least S outside them
 // is the lane minimum where the lane's own d lies outside that range and the
 // lane's second least where it lies inside.
-// The right candidates of indices x .. x + dp - 1 live in a sliding window,
-// updated with the same loads; index x is final after pixel x and leaves
-// the window (every chunk shifts down by one lane). With Chunks > 0 (dp =
-// Chunks * N, few enough to fit) the window stays in registers; with
-// Chunks = 0 it lives in the window buffers, reloaded at the same addresses
-// every pixel so that store forwarding works. Both do the same operations
-// in the same order, so they give the same results.
+// Then a second pass over the same S (in L1 by now) offers the pixel's
+// candidates to the right view, only when the pixel passes the uniqueness
+// test (an ambiguous left pixel's flat S would otherwise win the right
+// winners of many indices and fail good pixels in the left-right check).
+// The right candidates of indices x .. x + dp - 1 live in a sliding window;
+// index x is final after pixel x and leaves the window (every chunk shifts
+// down by one lane). With Chunks > 0 (dp = Chunks * N, few enough to fit)
+// the window stays in registers; with Chunks = 0 it lives in the window
+// buffers, reloaded at the same addresses every pixel so that store
+// forwarding works. Both do the same operations in the same order, so they
+// give the same results.
 template <class V, int Chunks>
 void wta_costs(const WtaArgs& a) {
   using reg = typename V::reg;
   const int width = a.width, dp = Chunks > 0 ? Chunks * V::N : a.dp;
+  const double unique_factor = a.unique_factor;
   // Local copies: the vector stores may alias anything, a's fields included.
   u16* const window_min = a.window_min;
   u16* const window_best = a.window_best;
-  const reg inf = V::set1(0xFFFF), two = V::set1(2);
+  const reg inf = V::set1(0xFFFF), two = V::set1(2), zeros = V::set1(0);
   constexpr int kRegs = Chunks > 0 ? Chunks : 1;
   reg wmin[kRegs], wbest[kRegs];
   for (int k = 0; k < kRegs; ++k) wmin[k] = wbest[k] = inf;
@@ -403,15 +414,31 @@ void wta_costs(const WtaArgs& a) {
     const u16* s = a.sum + static_cast<std::size_t>(x) * dp;
     reg c = V::load(s);
     reg m = c, arg = V::iota(0), m2 = inf;
-    // Right view: update the window with S(x, .), emit index x, slide.
+    for (int d = V::N; d < dp; d += V::N) {
+      c = V::load(s + d);
+      m2 = V::min(m2, V::max(m, c));
+      V::lt_update(c, &m, &arg, static_cast<u16>(d));
+    }
+    const std::uint32_t key = V::hmin_key(m, arg);
+    const u16 best_cost = static_cast<u16>(key >> 16), best = static_cast<u16>(key);
+    const reg near = V::sub(arg, V::set1(static_cast<u16>(best - 1)));  // 0..2 inside best-1..best+1
+    const u16 second = V::hmin(V::select_le(near, two, m2, m));
+    a.best[x] = best;
+    a.best_cost[x] = best_cost;
+    a.second_cost[x] = second;
+    a.cost_below[x] = best > 0 ? s[best - 1] : u16(0xFFFF);
+    a.cost_above[x] = best + 1 < dp ? s[best + 1] : u16(0xFFFF);
+
+    // Right view: update the window with S(x, .) (0xFFFF, no candidate, for
+    // an ambiguous pixel), emit index x, slide.
+    const reg offer = is_unique(best_cost, second, unique_factor) ? zeros : inf;
+    c = V::max(V::load(s), offer);
     reg wm = Chunks > 0 ? wmin[0] : V::load(window_min), wb = Chunks > 0 ? wbest[0] : V::load(window_best);
     V::lt_update(c, &wm, &wb, 0);
     a.right_min[x] = V::first(wm);
     a.right_best[x] = V::first(wb);
     for (int d = V::N, k = 1; d < dp; d += V::N, ++k) {
-      c = V::load(s + d);
-      m2 = V::min(m2, V::max(m, c));
-      V::lt_update(c, &m, &arg, static_cast<u16>(d));
+      c = V::max(V::load(s + d), offer);
       if constexpr (Chunks > 0) {
         V::lt_update(c, &wmin[k], &wbest[k], static_cast<u16>(d));
         wmin[k - 1] = V::shift_down(wm, wmin[k]);
@@ -434,14 +461,6 @@ void wta_costs(const WtaArgs& a) {
       V::store(window_min + dp - V::N, V::shift_down(wm, inf));
       V::store(window_best + dp - V::N, V::shift_down(wb, inf));
     }
-    const std::uint32_t key = V::hmin_key(m, arg);
-    const u16 best_cost = static_cast<u16>(key >> 16), best = static_cast<u16>(key);
-    const reg near = V::sub(arg, V::set1(static_cast<u16>(best - 1)));  // 0..2 inside best-1..best+1
-    a.best[x] = best;
-    a.best_cost[x] = best_cost;
-    a.second_cost[x] = V::hmin(V::select_le(near, two, m2, m));
-    a.cost_below[x] = best > 0 ? s[best - 1] : u16(0xFFFF);
-    a.cost_above[x] = best + 1 < dp ? s[best + 1] : u16(0xFFFF);
   }
   // The window now holds indices width .. width + dp - 1.
   if constexpr (Chunks > 0)
@@ -500,7 +519,7 @@ inline void left_disparities(const WtaArgs& a) {
     const bool valid = left_valid[x] != 0;
     const bool inside = (best < D) & (match_floor[x] == 0);
     const u16 second = second_cost[x];
-    const bool unique = (second == 0xFFFF) | !(double(best_cost[x]) > unique_factor * double(second));
+    const bool unique = is_unique(best_cost[x], second, unique_factor);
     input += !valid;
     border += valid & !inside;
     uniqueness += valid & inside & !unique;
@@ -553,33 +572,37 @@ inline void right_disparities(const WtaArgs& a) {
   }
 }
 
-// Left-right check: a left disparity D survives when the right disparity at
-// q = p + round(D) (index x + round(D) - dmin, round = lround) exists and
-// |D + D_R(q)| <= lr_max_diff. The index of q for every pixel, the
-// scattered reads, then the test.
+// Left-right check on integer disparities (comparing the sub-pixel values
+// of both views would add the noise of two fits to the difference and
+// reject good pixels): a left disparity D survives when one of the two
+// integer disparities around it (its winner d and the neighbour on the side
+// of its sub-pixel offset, i.e. floor(D) and ceil(D) in index units) is
+// confirmed by the right view: the right winner at index i = x + c has a
+// valid right disparity and |d_R - c| <= lr_max_diff.
 inline void lr_check(const WtaArgs& a) {
   const int width = a.width, row_len = width + a.dp, dmin = a.dmin;
   const double lr_max_diff = a.lr_max_diff;
+  const u16* best = a.best;
+  const u16* right_best = a.right_best;
+  const float* right_disparity = a.right_disparity;
   float* disparity = a.disparity;
-  int* index = a.lr_index;
-  float* right = a.lr_right;
-  for (int x = 0; x < width; ++x) {
-    const float d = disparity[x];
-    index[x] = round_half_away(static_cast<float>(x) + (d == d ? d : 0.0f)) - dmin;
-  }
-  for (int x = 0; x < width; ++x) {
-    const int i = index[x];
-    right[x] = a.right_disparity[(i >= 0) & (i < row_len) ? i : 0];
-  }
   const float nan = __builtin_nanf("");
   int rejected = 0;
   for (int x = 0; x < width; ++x) {
-    const float d = disparity[x], r = right[x];
-    const int i = index[x];
-    const double sum = double(d) + double(r);
-    const bool reject = (d == d) & ((i < 0) | (i >= row_len) | (r != r) | (__builtin_fabs(sum) > lr_max_diff));
-    rejected += reject;
-    disparity[x] = reject ? nan : d;
+    const float d = disparity[x];
+    if (d != d) continue;
+    const int b = best[x];
+    const float offset = d - static_cast<float>(dmin + b);
+    const int candidates[2] = {b, b + (offset > 0) - (offset < 0)};
+    bool confirmed = false;
+    for (const int c : candidates) {
+      const int i = x + c;
+      if (c < 0 || i < 0 || i >= row_len || right_disparity[i] != right_disparity[i]) continue;
+      const int diff = int(right_best[i]) - c;
+      confirmed = confirmed || double(diff < 0 ? -diff : diff) <= lr_max_diff;
+    }
+    rejected += !confirmed;
+    disparity[x] = confirmed ? d : nan;
   }
   a.counts->lr += rejected;
 }

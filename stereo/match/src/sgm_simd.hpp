@@ -147,16 +147,13 @@ struct WtaArgs {
   std::uint16_t* right_best = nullptr;
   // Scratch: dp entries each (the sliding window of right candidates);
   // width + dp each (per index: the left validity of the winner and its
-  // diagonal neighbours in S); width each (right_floor at each pixel's
-  // match; the index of q and D_R(q) of the left-right check).
+  // diagonal neighbours in S); width (right_floor at each pixel's match).
   std::uint16_t* window_min = nullptr;
   std::uint16_t* window_best = nullptr;
   std::uint8_t* winner_valid = nullptr;
   std::uint16_t* right_below = nullptr;
   std::uint16_t* right_above = nullptr;
   std::uint16_t* match_floor = nullptr;
-  int* lr_index = nullptr;
-  float* lr_right = nullptr;
   // Results: the disparity of each left pixel (width) and D_R of each
   // index (width + dp), NaN where invalid; the rejections.
   float* disparity = nullptr;

@@ -63,6 +63,19 @@ std::size_t speckle_buffer_bytes(i64 width, i64 height);
 i64 remove_speckles(float* disparity, int width, int height, int max_size, double max_diff,
                     FixedPointFn to_fixed_point, short* fixed, std::uint8_t* buffer);
 
+// Step 5a: replaces every disparity of `disparity` (width x height, row
+// major) by the median of the valid (not NaN) values of its 3 x 3
+// neighbourhood (clipped at the edges), the mean of the two middle ones
+// for an even count, when more than half of the neighbourhood's pixels are
+// valid, and by NaN otherwise; `scratch` holds median_scratch_floats(width)
+// floats.
+// Returns how many holes it filled and how many disparities it removed.
+struct MedianCounts {
+  i64 filled = 0, removed = 0;
+};
+std::size_t median_scratch_floats(i64 width);
+MedianCounts median_filter_3x3(float* disparity, int width, int height, float* scratch);
+
 // Writes the right-view disparities over out.rect(): D_R of the right pixel
 // (x, y) is entry i = x - first_rx of row y - left.y of `rows` (row_len
 // entries per left row, indexed as RightSpan's i), NaN where y is not a row

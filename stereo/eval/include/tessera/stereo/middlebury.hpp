@@ -52,10 +52,11 @@ MiddleburyPair read_middlebury_pair(const std::filesystem::path& dir);
 // p_x, NaN unknown): pixel x of a row lands at x_r = x + D; it is hidden
 // (0) when a known pixel further right (x' > x) lands left of it by more
 // than `tolerance` px (x'_r < x_r - tolerance): that pixel lies in front and
-// covers it. The tolerance keeps the truth's quantization (half pixels in
-// 2006) from hiding pixels of slanted surfaces. Unknown pixels are left 1.
-// On Cones it agrees with the shipped occlusion mask (sgm_middlebury_test).
-Image<std::uint8_t> visible_in_right(View<const float> truth, double tolerance = 0.5);
+// covers it. Unknown pixels are left 1. On Cones, whose mask ships, it
+// agrees with the shipped mask on 97 % of the pixels with a known truth and
+// finds 85 % of its occluded pixels (sgm_middlebury_test.cpp); a larger
+// tolerance finds fewer.
+Image<std::uint8_t> visible_in_right(View<const float> truth, double tolerance = 0.0);
 
 // The sub-pixel figure of several matchers on one pair: over the pixels
 // where every map of `maps` (same rect as `truth`) has a disparity within

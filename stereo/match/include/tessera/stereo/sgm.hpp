@@ -32,13 +32,25 @@
 //     of pass 1 (W x H x Dp x 2 bytes) is stored, then read back (with
 //     software prefetch) and completed by pass 2 row by row; the matching
 //     cost is recomputed per row in each pass instead of being stored.
-//  3. Winner-takes-all on S, sub-pixel refinement by a parabola through
-//     S(d-1), S(d), S(d+1), uniqueness test (the best cost must be at most
+//  3. Winner-takes-all on S, sub-pixel refinement of the winner d from
+//     S(d-1), S(d), S(d+1) (by default two lines of opposite slopes,
+//     "equiangular", which suits the V-shaped minima of census-based SGM
+//     costs; or a parabola), uniqueness test (the best cost must be at most
 //     (1 - uniqueness_ratio) times the best cost outside d-1..d+1).
 //  4. Right-view disparities by winner-takes-all along the diagonals of the
-//     same S (no second matching run) and a left-right consistency check:
-//     keep D(p) when |D(p) + D_R(q)| <= lr_max_diff with q = p + round(D(p)).
-//  5. Removal of speckles: connected regions (4-neighbours, disparity steps
+//     same S (no second matching run), among the left pixels that pass the
+//     uniqueness test (an ambiguous pixel's flat costs would otherwise win
+//     many right pixels), and a left-right consistency check on integer
+//     disparities: keep D(p) when floor(D) or ceil(D) is confirmed, i.e. the
+//     right winner d_R at q = p + c (c = floor(D) or ceil(D)) exists and
+//     |d_R - c| <= lr_max_diff (OpenCV's disp12MaxDiff rule). Comparing the
+//     sub-pixel values of both views would add the noise of two fits and
+//     reject good pixels.
+//  5. A 3 x 3 median of the valid disparities (median_filter): each pixel
+//     takes the median of the valid values of its neighbourhood when more
+//     than half of it is valid, NaN otherwise; it fills isolated holes,
+//     removes isolated values and halves the sub-pixel noise.
+//  6. Removal of speckles: connected regions (4-neighbours, disparity steps
 //     <= speckle_max_diff) of at most speckle_max_size pixels.
 //
 // SIMD: the census transform's inner loop, the cost, the aggregation and
@@ -102,9 +114,13 @@ struct SgmOptions {
   // knight moves, steps (+-2, +-1) and (+-1, +-2)).
   int paths = 8;
   // Penalties, in cost units (the matching cost lies in [0, 63]):
-  // 1 <= p1 < p2 <= 1000.
-  int p1 = 7;
-  int p2 = 100;
+  // 1 <= p1 < p2 <= 1000. The defaults were chosen on the Middlebury pairs
+  // Cones, Reindeer and Wood2 and the synthetic AOI (benchmarks/
+  // middlebury_eval.cpp): bad-2 with holes as errors, density and the
+  // sub-pixel error of the defaults change little between P1 14..24 and P2
+  // 80..120.
+  int p1 = 20;
+  int p2 = 120;
   // g of P2(dI) = max(P1, P2 * g / (g + dI)); 0 disables; 0..255.
   double p2_gradient_scale = 32.0;
   // Input intensities mapped to 0..255 for the AD cost and the P2 adaptation.
@@ -114,11 +130,14 @@ struct SgmOptions {
   double intensity_min = std::numeric_limits<double>::quiet_NaN();
   double intensity_max = std::numeric_limits<double>::quiet_NaN();
   bool subpixel = true;
-  SubpixelFit subpixel_fit = SubpixelFit::Parabola;
+  SubpixelFit subpixel_fit = SubpixelFit::Equiangular;
   // In [0, 1): 0 keeps every winner.
   double uniqueness_ratio = 0.05;
-  // Left-right check threshold in pixels; negative disables the check.
+  // Left-right check threshold on integer disparities (step 4), in pixels;
+  // negative disables the check.
   double lr_max_diff = 1.0;
+  // Step 5, the 3 x 3 median of the disparities.
+  bool median_filter = true;
   // Speckle filter: regions of at most speckle_max_size pixels (0 disables)
   // whose disparities differ by at most speckle_max_diff between neighbours.
   int speckle_max_size = 100;
@@ -142,6 +161,8 @@ struct SgmSummary {
   i64 rejected_uniqueness = 0;
   i64 rejected_lr = 0;
   i64 rejected_speckle = 0;
+  i64 median_filled = 0;          // holes the median filled (counted in `valid`)
+  i64 median_removed = 0;         // disparities the median removed
   i64 rejected_input = 0;         // NaN left pixel
   double seconds_cost = 0;        // census / gradients
   double seconds_aggregation = 0; // both passes incl. recomputed costs and WTA

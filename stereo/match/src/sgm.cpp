@@ -1,7 +1,7 @@
 // SGM driver: sgm_match() as a sequence of named steps (check the inputs
 // and choose the SIMD path; carve the workspace; normalize the intensities;
 // census or gradients; pass 1; pass 2 with the per-row winner-takes-all and
-// checks; speckle filter; outputs and summary). The steps run once per view,
+// checks; median and speckle filters; outputs and summary). The steps run once per view,
 // per row or per output pixel; the hot loops over pixels and disparities
 // live in the ISA units (sgm_rows.inc through sgm_<isa>.cpp). The steps with
 // logic of their own are declared in sgm_steps.hpp and tested one by one.

@@ -53,7 +53,7 @@ RightSpan right_span(i64 row, i64 first_rx, int row_len, const Rect& right);
 // Bytes of cv::filterSpeckles' work buffer for a width x height image.
 std::size_t speckle_buffer_bytes(i64 width, i64 height);
 
-// Step 5: sets to NaN every disparity of `disparity` (width x height, row
+// Step 6: sets to NaN every disparity of `disparity` (width x height, row
 // major) that lies in a region of at most max_size pixels (4-neighbours,
 // steps of at most max_diff between neighbours; NaN pixels belong to no
 // region), and returns how many it set. The regions are found by
@@ -63,7 +63,7 @@ std::size_t speckle_buffer_bytes(i64 width, i64 height);
 i64 remove_speckles(float* disparity, int width, int height, int max_size, double max_diff,
                     FixedPointFn to_fixed_point, short* fixed, std::uint8_t* buffer);
 
-// Step 5a: replaces every disparity of `disparity` (width x height, row
+// Step 5 (median_filter): replaces every disparity of `disparity` (width x height, row
 // major) by the median of the valid (not NaN) values of its 3 x 3
 // neighbourhood (clipped at the edges), the mean of the two middle ones
 // for an even count, when more than half of the neighbourhood's pixels are

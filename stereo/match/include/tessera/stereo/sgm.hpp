@@ -49,7 +49,8 @@
 //  5. A 3 x 3 median of the valid disparities (median_filter): each pixel
 //     takes the median of the valid values of its neighbourhood when more
 //     than half of it is valid, NaN otherwise; it fills isolated holes,
-//     removes isolated values and halves the sub-pixel noise.
+//     removes isolated values and reduces the noise of the sub-pixel
+//     estimates.
 //  6. Removal of speckles: connected regions (4-neighbours, disparity steps
 //     <= speckle_max_diff) of at most speckle_max_size pixels.
 //
@@ -72,7 +73,9 @@
 // invariants throw InternalError.
 // Tests: tests/stereo/sgm_test.cpp (exact shifts, SIMD identity, occlusion,
 // and the steps of sgm_match one by one),
-// tests/stereo/sgm_middlebury_test.cpp (Middlebury Cones accuracy).
+// tests/stereo/sgm_middlebury_test.cpp (Middlebury Cones, Reindeer and Wood2:
+// the defaults against OpenCV StereoSGBM MODE_HH), benchmarks/
+// middlebury_eval.cpp (the same and the synthetic AOI, side by side).
 #pragma once
 
 #include <cstddef>

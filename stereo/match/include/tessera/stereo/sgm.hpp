@@ -54,13 +54,26 @@
 //     runs with 8 paths only; it keeps one more row buffer per pass than SGM
 //     (sgm_scratch_bytes counts it) and its aggregation takes about 1.7-1.9
 //     times SGM's (two predecessors per path).
-//  3. Winner-takes-all on S, sub-pixel refinement by a parabola through
-//     S(d-1), S(d), S(d+1), uniqueness test (the best cost must be at most
+//  3. Winner-takes-all on S, sub-pixel refinement of the winner d from
+//     S(d-1), S(d), S(d+1) (by default two lines of opposite slopes,
+//     "equiangular", which suits the V-shaped minima of census-based SGM
+//     costs; or a parabola), uniqueness test (the best cost must be at most
 //     (1 - uniqueness_ratio) times the best cost outside d-1..d+1).
 //  4. Right-view disparities by winner-takes-all along the diagonals of the
-//     same S (no second matching run) and a left-right consistency check:
-//     keep D(p) when |D(p) + D_R(q)| <= lr_max_diff with q = p + round(D(p)).
-//  5. Removal of speckles: connected regions (4-neighbours, disparity steps
+//     same S (no second matching run), among the left pixels that pass the
+//     uniqueness test (an ambiguous pixel's flat costs would otherwise win
+//     many right pixels), and a left-right consistency check on integer
+//     disparities: keep D(p) when floor(D) or ceil(D) is confirmed, i.e. the
+//     right winner d_R at q = p + c (c = floor(D) or ceil(D)) exists and
+//     |d_R - c| <= lr_max_diff (OpenCV's disp12MaxDiff rule). Comparing the
+//     sub-pixel values of both views would add the noise of two fits and
+//     reject good pixels.
+//  5. A 3 x 3 median of the valid disparities (median_filter): each pixel
+//     takes the median of the valid values of its neighbourhood when more
+//     than half of it is valid, NaN otherwise; it fills isolated holes,
+//     removes isolated values and reduces the noise of the sub-pixel
+//     estimates.
+//  6. Removal of speckles: connected regions (4-neighbours, disparity steps
 //     <= speckle_max_diff) of at most speckle_max_size pixels.
 //
 // SIMD: the census transform's inner loop, the cost, the aggregation and
@@ -83,7 +96,9 @@
 // Tests: tests/stereo/sgm_test.cpp (exact shifts, SIMD identity, occlusion,
 // for SGM and MGM, and the steps of sgm_match one by one, MGM's row sweep
 // against a naive recursion), tests/stereo/sgm_middlebury_test.cpp
-// (Middlebury Cones accuracy of both).
+// (Middlebury Cones, Reindeer and Wood2: the defaults against OpenCV
+// StereoSGBM MODE_HH; MGM on Cones), benchmarks/middlebury_eval.cpp (the
+// same and the synthetic AOI, side by side).
 #pragma once
 
 #include <cstddef>
@@ -132,9 +147,13 @@ struct SgmOptions {
   // Mgm requires paths = 8.
   SgmAggregation aggregation = SgmAggregation::Sgm;
   // Penalties, in cost units (the matching cost lies in [0, 63]):
-  // 1 <= p1 < p2 <= 1000.
-  int p1 = 7;
-  int p2 = 100;
+  // 1 <= p1 < p2 <= 1000. The defaults were chosen on the Middlebury pairs
+  // Cones, Reindeer and Wood2 and the synthetic AOI (benchmarks/
+  // middlebury_eval.cpp): bad-2 with holes as errors, density and the
+  // sub-pixel error of the defaults change little between P1 14..24 and P2
+  // 80..120.
+  int p1 = 20;
+  int p2 = 120;
   // g of P2(dI) = max(P1, P2 * g / (g + dI)); 0 disables; 0..255.
   double p2_gradient_scale = 32.0;
   // Input intensities mapped to 0..255 for the AD cost and the P2 adaptation.
@@ -144,11 +163,14 @@ struct SgmOptions {
   double intensity_min = std::numeric_limits<double>::quiet_NaN();
   double intensity_max = std::numeric_limits<double>::quiet_NaN();
   bool subpixel = true;
-  SubpixelFit subpixel_fit = SubpixelFit::Parabola;
+  SubpixelFit subpixel_fit = SubpixelFit::Equiangular;
   // In [0, 1): 0 keeps every winner.
   double uniqueness_ratio = 0.05;
-  // Left-right check threshold in pixels; negative disables the check.
+  // Left-right check threshold on integer disparities (step 4), in pixels;
+  // negative disables the check.
   double lr_max_diff = 1.0;
+  // Step 5, the 3 x 3 median of the disparities.
+  bool median_filter = true;
   // Speckle filter: regions of at most speckle_max_size pixels (0 disables)
   // whose disparities differ by at most speckle_max_diff between neighbours.
   int speckle_max_size = 100;
@@ -178,6 +200,8 @@ struct SgmSummary {
   i64 rejected_uniqueness = 0;
   i64 rejected_lr = 0;
   i64 rejected_speckle = 0;
+  i64 median_filled = 0;          // holes the median filled (counted in `valid`)
+  i64 median_removed = 0;         // disparities the median removed
   i64 rejected_input = 0;         // NaN left pixel
   double seconds_cost = 0;        // census / gradients
   double seconds_aggregation = 0; // both passes incl. recomputed costs and WTA

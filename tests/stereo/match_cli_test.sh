@@ -2,7 +2,7 @@
 # tessera match on the Middlebury Cones pair (tests/data/middlebury-cones)
 # with each of our matchers: --algo mgm runs MGM (its summary says so, its
 # map differs from SGM's and scores as the library test does: bad-2 with
-# holes as errors within a band around 5.1 %), writes the right-view
+# holes as errors within a band around 4 %), writes the right-view
 # disparity too, and refuses a path count MGM does not have.
 #   match_cli_test.sh TESSERA_BINARY TEST_DATA_DIR
 source "$(dirname "${BASH_SOURCE[0]}")/../common/cli_test.sh"
@@ -39,10 +39,10 @@ for d, t, v in zip(mgm, truth, visible):
     valid += 1
     bad2 += abs(d + t) > 2  # truth D = -d
 bad2, density = 100.0 * bad2 / n, 100.0 * valid / n
-# sgm_middlebury_test measures 5.14 % and 96.9 % on a whole-image run; the
+# sgm_middlebury_test measures 3.96 % and 98.4 % on a whole-image run; the
 # CLI runs 500-pixel tiles with a 24-pixel halo (a few paths truncated):
-# measured 5.23 % and 96.8 %.
-assert 4.6 < bad2 < 5.7 and 96.0 < density < 97.8, (bad2, density)
+# measured 4.01 % and 98.4 %.
+assert 3.5 < bad2 < 4.5 and 97.8 < density < 99.0, (bad2, density)
 PY
 if "$bin" match "$cones/left.png" "$cones/right.png" d4.tif --algo mgm --paths 4 --dmin -64 --dmax 0 2> err.txt; then
   fail "match --algo mgm --paths 4 exited 0"

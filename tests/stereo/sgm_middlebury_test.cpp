@@ -288,8 +288,8 @@ TEST(MiddleburyTruth, OcclusionFromTheTruthAgreesWithConesMask) {
 }
 
 
-// MGM with its defaults (mgm_default_options(): census 9x7, P1 18, P2 120,
-// uniqueness 0.05, speckles of 100 px removed), the Cones range.
+// MGM with its defaults (mgm_default_options(): P1 12, P2 80, the rest as
+// SgmOptions{}), the Cones range.
 Figures run_mgm(const MiddleburyPair& c, SgmAggregation aggregation) {
   Image<float> disp(c.left.width(), c.left.height());
   SgmOptions o = mgm_default_options();
@@ -303,25 +303,25 @@ Figures run_mgm(const MiddleburyPair& c, SgmAggregation aggregation) {
   return f;
 }
 
-// Measured: bad-1 5.79 %, bad-2 5.14 %, MAE 0.356 px, density 96.9 %.
+// Measured: bad-1 4.73 %, bad-2 3.96 %, MAE 0.353 px, density 98.4 %.
 TEST_F(Middlebury, MgmDefaultsAccuracy) {
   const Figures f = run_mgm(cones, SgmAggregation::Mgm);
-  EXPECT_GT(f.bad1, 5.3);
-  EXPECT_LT(f.bad1, 6.3);
-  EXPECT_GT(f.bad2, 4.7);
-  EXPECT_LT(f.bad2, 5.6);
+  EXPECT_GT(f.bad1, 4.3);
+  EXPECT_LT(f.bad1, 5.2);
+  EXPECT_GT(f.bad2, 3.5);
+  EXPECT_LT(f.bad2, 4.4);
   EXPECT_GT(f.mae, 0.31);
   EXPECT_LT(f.mae, 0.40);
-  EXPECT_GT(f.density, 96.0);
-  EXPECT_LT(f.density, 97.8);
+  EXPECT_GT(f.density, 97.8);
+  EXPECT_LT(f.density, 99.0);
 }
 
-// The same options with SGM's aggregation: measured bad-2 5.49 % against
-// MGM's 5.14 %, density 96.4 % against 96.9 %.
+// The same options with SGM's aggregation: measured bad-2 4.12 % against
+// MGM's 3.96 %, density 98.1 % against 98.4 %.
 TEST_F(Middlebury, MgmBeatsSgmWithTheSameOptions) {
   const Figures mgm = run_mgm(cones, SgmAggregation::Mgm);
   const Figures sgm = run_mgm(cones, SgmAggregation::Sgm);
-  EXPECT_LT(mgm.bad2, sgm.bad2 - 0.15);
+  EXPECT_LT(mgm.bad2, sgm.bad2 - 0.08);
   EXPECT_GT(mgm.density, sgm.density);
 }
 }  // namespace

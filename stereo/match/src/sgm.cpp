@@ -53,10 +53,12 @@ SgmAggregation parse_sgm_aggregation(const std::string& name) {
 SgmOptions mgm_default_options() {
   SgmOptions o;
   o.aggregation = SgmAggregation::Mgm;
-  // Swept P1 4..40 x P2 60..320 (g 0..64) on Cones, Reindeer and Wood2
-  // (bad-2, holes as errors): 18 / 120 had the least sum.
-  o.p1 = 18;
-  o.p2 = 120;
+  // Swept P1 10..24 x P2 60..160 on Cones, Reindeer and Wood2 with the
+  // other defaults (bad-2, holes as errors, non-occluded pixels): 12 / 80
+  // had the least sum (3.96 + 5.61 + 2.22 %; SGM's defaults 4.34 + 5.67 +
+  // 2.43 %).
+  o.p1 = 12;
+  o.p2 = 80;
   return o;
 }
 

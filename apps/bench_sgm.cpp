@@ -7,6 +7,7 @@
 //                       has; a path the CPU lacks is an input error), so
 //                       that one machine can time its AVX2 and AVX-512 paths
 //                       side by side;
+//   --impl tessera-mgm  the same with MGM's aggregation and defaults (8 paths);
 //   --impl opencv-hh    OpenCV StereoSGBM MODE_HH (8 paths), whole image;
 //   --impl opencv-sgbm  MODE_SGBM (5 paths, single pass), whole image;
 //   --impl opencv-3way  MODE_SGBM_3WAY (3 paths), whole image.
@@ -117,14 +118,20 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
   Pair pair = make_pair(n, dmin, dmax);
   stereo::MatcherOptions options = bench_options(dmin, dmax);
   options.sgm.simd = stereo::parse_simd_path(a.simd);
-  if (a.impl == "tessera" && !stereo::simd_path_supported(options.sgm.simd))
+  if ((a.impl == "tessera" || a.impl == "tessera-mgm") && !stereo::simd_path_supported(options.sgm.simd))
     fail_input("bench sgm --simd ", a.simd, ": this CPU does not support that path");
   BenchResult r;
   r.megapixels = double(n) * double(n) / 1e6;
   i64 valid = 0;
   double cpu_seconds = 0;
 
-  if (a.impl == "tessera") {
+  if (a.impl == "tessera" || a.impl == "tessera-mgm") {
+    if (a.impl == "tessera-mgm") {
+      options.algo = stereo::MatcherAlgo::Mgm;
+      options.mgm.intensity_min = 0;
+      options.mgm.intensity_max = 255;
+      options.mgm.simd = options.sgm.simd;
+    }
     std::vector<Image<std::uint8_t>> lb, rb;
     lb.push_back(std::move(pair.left));
     rb.push_back(std::move(pair.right));
@@ -185,7 +192,7 @@ BenchResult run_sgm_bench(const BenchArgs& a) {
 
 void register_sgm_bench_cases() {
   register_bench_case(BenchCase{"sgm",
-                                {"tessera", "opencv-hh", "opencv-sgbm", "opencv-3way"},
+                                {"tessera", "tessera-mgm", "opencv-hh", "opencv-sgbm", "opencv-3way"},
                                 "Dense stereo matching of a synthetic textured pair (MDE/s)",
                                 run_sgm_bench});
 }

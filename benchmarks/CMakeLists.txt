@@ -31,3 +31,12 @@ add_executable(range_bench range_bench.cpp)
 target_link_libraries(range_bench PRIVATE tessera::stereo tessera::raster nlohmann_json::nlohmann_json)
 target_compile_options(range_bench PRIVATE ${TESSERA_WARNINGS})
 set_target_properties(range_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/benchmarks)
+
+# middlebury_eval: matchers side by side on Middlebury pairs (bad-1, bad-2,
+# density, MAE, sub-pixel error on common pixels); bench_middlebury.sh runs
+# it over the shared data. Not a test.
+add_executable(middlebury_eval middlebury_eval.cpp)
+target_link_libraries(middlebury_eval PRIVATE tessera::stereo tessera::raster nlohmann_json::nlohmann_json opencv_core
+  opencv_imgcodecs)
+target_compile_options(middlebury_eval PRIVATE ${TESSERA_WARNINGS})
+set_target_properties(middlebury_eval PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/benchmarks)

@@ -3,6 +3,7 @@
 # `tessera bench sgm` on the synthetic textured pair, D = 128, in
 #   tessera      our SGM (8 paths, census 9x7) streamed by the engine in
 #                tiles of 500 under --budget 512M;
+#   tessera-mgm  the same with MGM's aggregation (8 paths, two predecessors each);
 #   opencv-sgbm  OpenCV StereoSGBM MODE_SGBM (5 paths, single pass);
 #   opencv-3way  MODE_SGBM_3WAY (3 paths);
 #   opencv-hh    MODE_HH (8 paths; whole cost volume, so sizes <= 1000 only);
@@ -29,8 +30,10 @@ for ((rep = 0; rep < repeats; ++rep)); do
   for size in "${sizes[@]}"; do
     for threads in 1 2; do
       for simd in "${simd_paths[@]}"; do
-        bench_run "tessera $simd" sgm --disparities 128 --impl tessera --simd "$simd" --size "$size" \
-          --threads "$threads" --budget 512M
+        for impl in tessera tessera-mgm; do
+          bench_run "$impl $simd" sgm --disparities 128 --impl "$impl" --simd "$simd" --size "$size" \
+            --threads "$threads" --budget 512M
+        done
       done
       for impl in opencv-sgbm opencv-3way opencv-hh; do
         [ "$impl" = opencv-hh ] && [ "$size" -gt 1000 ] && continue
@@ -46,7 +49,7 @@ python3 - "$results" "${simd_paths[@]}" <<'PY'
 import json, statistics, sys
 from collections import defaultdict
 simd_paths = sys.argv[2:]
-paths = {"tessera": 8, "opencv-sgbm": 5, "opencv-3way": 3, "opencv-hh": 8}
+paths = {"tessera": 8, "tessera-mgm": 8, "opencv-sgbm": 5, "opencv-3way": 3, "opencv-hh": 8}
 runs = defaultdict(list)
 for line in open(sys.argv[1]):
     r = json.loads(line)
@@ -54,7 +57,7 @@ for line in open(sys.argv[1]):
 def med(key, field):
     return statistics.median(r[field] for r in runs[key])
 ours = [f"tessera {p}" for p in simd_paths]
-order = ours + ["opencv-sgbm", "opencv-3way", "opencv-hh", f"tessera {simd_paths[0]} files 256M"]
+order = ours + [f"tessera-mgm {p}" for p in simd_paths] + ["opencv-sgbm", "opencv-3way", "opencv-hh", f"tessera {simd_paths[0]} files 256M"]
 ratios = "".join(f" {p + '/x':>10}" for p in simd_paths)
 print(f"{'size':>6} {'thr':>3} {'impl':<26} {'seconds':>8} {'MDE/s':>7} {'per path':>8}{ratios} {'rss_mb':>7}")
 for key in sorted(runs, key=lambda k: (k[0], k[1], order.index(k[2]))):

@@ -147,10 +147,12 @@ TEST(Sgm, IntegerShiftWithSubpixelStaysClose) {
       ++n;
     }
   // The census cost curve around an exact match is not symmetric on random
-  // texture, so the parabola moves off the integer a little.
-  EXPECT_LT(worst, 0.45);       // measured 0.39
-  EXPECT_LT(sum_abs / n, 0.1);  // measured 0.075
-  EXPECT_GT(sum_abs / n, 0.05);
+  // texture, so the sub-pixel fit moves off the integer a little; the 3 x 3
+  // median of the disparities removes most of that (without it: worst
+  // 0.39, mean 0.075 with the parabola).
+  EXPECT_LT(worst, 0.25);        // measured 0.18
+  EXPECT_LT(sum_abs / n, 0.04);  // measured 0.026
+  EXPECT_GT(sum_abs / n, 0.015);
 }
 
 struct SubpixelCase {
@@ -193,12 +195,14 @@ TEST_P(SgmSubpixel, ShiftOfSmoothTexture) {
   EXPECT_LT(mean, GetParam().mean_hi);
 }
 
-// Measured (max, p99, mean): -3.5: 0.65, 0.46, 0.000; -3.25: 0.50, 0.40,
-// 0.160; -3.0: 0.30, 0.22, 0.000.
+// Measured (max, p99, mean) with the equiangular fit and the 3 x 3 median:
+// -3.5: 0.28, 0.17, 0.008; -3.25: 0.33, 0.27, 0.162; -3.0: 0.13, 0.10, 0.000
+// (with the parabola and no median: 0.65, 0.46, 0.000; 0.50, 0.40, 0.160;
+// 0.30, 0.22, 0.000): less noise, the same locking of quarter shifts.
 INSTANTIATE_TEST_SUITE_P(Shifts, SgmSubpixel,
-                         ::testing::Values(SubpixelCase{-3.5, 0.75, 0.55, -0.05, 0.05},
-                                           SubpixelCase{-3.25, 0.6, 0.5, 0.08, 0.24},
-                                           SubpixelCase{-3.0, 0.4, 0.3, -0.05, 0.05}));
+                         ::testing::Values(SubpixelCase{-3.5, 0.4, 0.25, -0.05, 0.05},
+                                           SubpixelCase{-3.25, 0.45, 0.35, 0.08, 0.24},
+                                           SubpixelCase{-3.0, 0.2, 0.15, -0.05, 0.05}));
 
 TEST(Sgm, SimdPathsAreBitIdentical) {
   const i64 w = 150, h = 70;
@@ -424,7 +428,7 @@ TEST(Sgm, RejectsBadOptionsAndViews) {
   EXPECT_EQ(message(o), "sgm option dmin = 5: must be <= dmax = 4");
   o = SgmOptions{};
   o.p2 = o.p1;
-  EXPECT_EQ(message(o), "sgm option p2 = 7: must be > p1 = 7 and <= 1000");
+  EXPECT_EQ(message(o), "sgm option p2 = 20: must be > p1 = 20 and <= 1000");
   EXPECT_EQ(message(SgmOptions{.census_width = 8}), "sgm option census_width = 8: must be odd, 3..9");
   EXPECT_NE(message(SgmOptions{.paths = 12}).find("paths = 12"), std::string::npos);
   EXPECT_NE(message(SgmOptions{.dmin = -2001}).find("dmin = -2001"), std::string::npos);
@@ -528,6 +532,31 @@ TEST(SgmSteps, RightSpanIsTheIndicesWithARightPixel) {
 // Regions of at most max_size pixels go (cv::filterSpeckles' rule), larger
 // ones stay; neighbours within max_diff join a region; NaN pixels are no
 // region and are not counted.
+// Step 5: the 3 x 3 median of the valid values where more than half of the
+// (clipped) neighbourhood is valid, the mean of the two middle values for an
+// even count, NaN elsewhere; the counts of filled holes and removed values.
+TEST(SgmSteps, MedianFilterTakesTheMedianOfTheValidNeighbours) {
+  const float n = kNaN;
+  constexpr int W = 4, H = 3;
+  std::vector<float> d = {1, 2, 3, n,   //
+                          4, n, 6, n,   //
+                          7, 8, 100, n};
+  std::vector<float> scratch(detail::median_scratch_floats(W));
+  const detail::MedianCounts c = detail::median_filter_3x3(d.data(), W, H, scratch.data());
+  // (0, 0): {1, 2, 4} of 4 present; (1, 1): {1, 2, 3, 4, 6, 7, 8, 100} of 9:
+  // (4 + 6) / 2; (2, 0): {2, 3, 6} of 6: not more than half, NaN; (3, 1):
+  // {3, 6, 100} of 6: NaN; (2, 2): {6, 8, 100} of 6: NaN.
+  const std::vector<float> want = {2, 3, n, n,  //
+                                   4, 5, 6, n,  //
+                                   7, 7, n, n};
+  for (int i = 0; i < W * H; ++i) {
+    if (std::isnan(want[i])) EXPECT_TRUE(std::isnan(d[i])) << i << ": " << d[i];
+    else EXPECT_EQ(d[i], want[i]) << i;
+  }
+  EXPECT_EQ(c.filled, 1);   // (1, 1)
+  EXPECT_EQ(c.removed, 2);  // (2, 0) and (2, 2)
+}
+
 TEST(SgmSteps, RemoveSpecklesDropsRegionsOfAtMostMaxSizePixels) {
   const int w = 12, h = 8, max_size = 4;
   Image<float> disp(w, h, 3.0f);  // the background: one region of its own
@@ -613,8 +642,6 @@ struct WtaRow {
     a.right_below = arena.take<std::uint16_t>(row_len);
     a.right_above = arena.take<std::uint16_t>(row_len);
     a.match_floor = arena.take<std::uint16_t>(W);
-    a.lr_index = arena.take<int>(W);
-    a.lr_right = arena.take<float>(W);
     a.disparity = arena.take<float>(W);
     a.right_disparity = arena.take<float>(row_len);
     a.counts = &counts;
@@ -641,11 +668,12 @@ TEST(SgmSteps, WinnerTakesAllRowFollowsItsTieRulesAndChecks) {
       // x = 0: d = 1 and 2 tie, the first wins; x = 2: its best (2) ties with
       // a lane outside best - 1..best + 1: not unique; x = 3: D = 1 points at
       // index 5, whose winner is x = 4 (D_R = 0): |1 + 0| > 0.5, rejected.
-      // Right index 1: (x, d) = (0, 1) and (1, 0) tie, the first x wins.
+      // Right index 1: (x, d) = (0, 1) and (1, 0) tie, the first x wins;
+      // index 2: x = 2 (not unique) offers no candidate, so (0, 2) wins.
       WtaRow r;
       k.wta(r.a);
       expect_disparities(r.a.disparity, {0, 1, n, n, 0}, path + " left");
-      std::vector<float> right = {1, 0, 1, -1, -2, 0, -2, -2};
+      std::vector<float> right = {1, 0, -1, -1, -2, 0, -2, -2};
       right.resize(WtaRow::row_len, n);  // beyond: only padded lanes or no candidate
       expect_disparities(r.a.right_disparity, right, path + " right");
       EXPECT_EQ(r.counts.input, 0) << path;
@@ -663,13 +691,30 @@ TEST(SgmSteps, WinnerTakesAllRowFollowsItsTieRulesAndChecks) {
       r.a.right_end = 7;
       k.wta(r.a);
       expect_disparities(r.a.disparity, {0, n, n, n, n}, path + " left, checks");
-      std::vector<float> right = {1, 0, 1, -1, -2, n, -2, n};
+      std::vector<float> right = {1, 0, -1, -1, -2, n, -2, n};
       right.resize(WtaRow::row_len, n);
       expect_disparities(r.a.right_disparity, right, path + " right, checks");
       EXPECT_EQ(r.counts.input, 1) << path;
       EXPECT_EQ(r.counts.border, 1) << path;
       EXPECT_EQ(r.counts.uniqueness, 1) << path;
       EXPECT_EQ(r.counts.lr, 1) << path;  // x = 3: D_R at index 5 is unknown
+    }
+    {
+      // The left-right check tries both integers around a sub-pixel D: with
+      // S(3, 3) = 3, x = 3 has D = 1 + 4 / 12; index 5 (its winner d = 2)
+      // belongs to x = 4 (d_R = 1, |1 - 2| > 0.5), but index 6 (d = 3, the
+      // side of the offset) is x = 3's own: confirmed, kept.
+      WtaRow r;
+      r.sum[3 * WtaRow::dp + 3] = 3;
+      r.a.subpixel = true;
+      r.a.equiangular = true;
+      k.wta(r.a);
+      expect_disparities(r.a.disparity,
+                         {static_cast<float>(0 + 4.0 / 8), static_cast<float>(1 + 4.0 / 14), n,
+                          static_cast<float>(1 + 4.0 / 12), static_cast<float>(0 - 2.0 / 18)},
+                         path + " left-right on both integers");
+      EXPECT_EQ(r.counts.lr, 0) << path;
+      EXPECT_EQ(r.counts.uniqueness, 1) << path;
     }
     {
       // Sub-pixel fits without the left-right check: a parabola through
@@ -693,6 +738,324 @@ TEST(SgmSteps, WinnerTakesAllRowFollowsItsTieRulesAndChecks) {
                          path + " equiangular");
     }
   }
+}
+
+// --- MGM aggregation ---------------------------------------------------------
+
+SgmOptions mgm_options(int dmin, int dmax) {
+  SgmOptions o = base_options(dmin, dmax);
+  o.aggregation = SgmAggregation::Mgm;
+  return o;
+}
+
+// MGM's recursion computed naively over a whole cost volume (every path's
+// costs of every pixel kept), in the first pass's frame: rows top-down,
+// left to right, predecessors by kMgmSteps, a missing one replaced by the
+// other, none: L = C. Returns S = the sum of the 4 paths, W x H x dp.
+std::vector<std::uint16_t> naive_mgm_pass(const std::vector<std::uint16_t>& cost, const std::vector<std::uint8_t>& inten,
+                                          int W, int H, int dp, int p1, const detail::P2Table& p2) {
+  const std::size_t n = static_cast<std::size_t>(W) * H * dp;
+  std::vector<std::vector<int>> L(detail::kMgmPaths, std::vector<int>(n));
+  std::vector<std::uint16_t> S(n, 0);
+  auto at = [&](int x, int y) { return (static_cast<std::size_t>(y) * W + x) * dp; };
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x)
+      for (int k = 0; k < detail::kMgmPaths; ++k) {
+        std::vector<int> t[2];
+        bool exists[2];
+        for (int j = 0; j < 2; ++j) {
+          const detail::MgmStep st = detail::kMgmSteps[k][j];
+          const int qx = x - st.dx, qy = y - st.dy;
+          exists[j] = qx >= 0 && qx < W && qy >= 0;
+          if (!exists[j]) continue;
+          const int* q = &L[k][at(qx, qy)];
+          const int qmin = *std::min_element(q, q + dp);
+          const int pen2 = p2.p2[std::abs(int(inten[y * W + x]) - int(inten[qy * W + qx]))];
+          t[j].resize(dp);
+          for (int d = 0; d < dp; ++d) {
+            int m = std::min(q[d], qmin + pen2);
+            if (d > 0) m = std::min(m, q[d - 1] + p1);
+            if (d + 1 < dp) m = std::min(m, q[d + 1] + p1);
+            t[j][d] = m - qmin;
+          }
+        }
+        if (!exists[0] && !exists[1]) t[0] = t[1] = std::vector<int>(dp, 0);
+        else if (!exists[0]) t[0] = t[1];
+        else if (!exists[1]) t[1] = t[0];
+        for (int d = 0; d < dp; ++d) {
+          const std::size_t i = at(x, y) + d;
+          L[k][i] = cost[i] + (t[0][d] + t[1][d] + 1) / 2;
+          S[i] = static_cast<std::uint16_t>(S[i] + L[k][i]);
+        }
+      }
+  return S;
+}
+
+// The MGM row sweep of each SIMD path (both passes) against the naive
+// recursion on a random cost volume with padded lanes, random intensities
+// and an adapted P2: pass 2 runs bottom-up, right to left, so it equals the
+// naive pass on the volume turned by 180 degrees.
+TEST(SgmSteps, MgmRowSweepEqualsTheNaiveRecursion) {
+  const int W = 37, H = 9, D = 45, dp = 64;
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<int> cdist(0, 63), idist(0, 255);
+  std::vector<std::uint16_t> cost(static_cast<std::size_t>(W) * H * dp);
+  std::vector<std::uint8_t> inten(static_cast<std::size_t>(W) * H);
+  for (std::size_t i = 0; i < cost.size(); ++i) cost[i] = i % dp < D ? static_cast<std::uint16_t>(cdist(rng)) : detail::kPadCost;
+  for (auto& v : inten) v = static_cast<std::uint8_t>(idist(rng));
+  SgmOptions o = mgm_options(0, D - 1);
+  o.p1 = 9;
+  o.p2 = 70;
+  o.p2_gradient_scale = 16;
+  const detail::P2Table p2 = detail::p2_table(o);
+  // The volume turned by 180 degrees: pixel (x, y) -> (W - 1 - x, H - 1 - y).
+  std::vector<std::uint16_t> cost_r(cost.size());
+  std::vector<std::uint8_t> inten_r(inten.size());
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      const std::size_t a = static_cast<std::size_t>(y) * W + x, b = static_cast<std::size_t>(H - 1 - y) * W + (W - 1 - x);
+      inten_r[b] = inten[a];
+      std::copy_n(&cost[a * dp], dp, &cost_r[b * dp]);
+    }
+  const std::vector<std::uint16_t> want1 = naive_mgm_pass(cost, inten, W, H, dp, o.p1, p2);
+  const std::vector<std::uint16_t> want2_turned = naive_mgm_pass(cost_r, inten_r, W, H, dp, o.p1, p2);
+  for (SimdPath simd : {SimdPath::Portable, SimdPath::Avx2, SimdPath::Avx512}) {
+    if (!simd_path_supported(simd)) continue;
+    const detail::SgmKernels& k = simd == SimdPath::Avx512 ? detail::avx512_kernels()
+                                  : simd == SimdPath::Avx2 ? detail::avx2_kernels()
+                                                           : detail::portable_kernels();
+    const std::size_t row = static_cast<std::size_t>(W) * dp;
+    PageBuffer block(i64{1} << 22);
+    Arena arena(block.data(), block.size());
+    detail::MgmArgs a;
+    a.width = W;
+    a.dp = dp;
+    a.stride = dp;
+    a.p1 = static_cast<std::uint16_t>(o.p1);
+    a.p2_table = p2.p2;
+    a.h_p2 = arena.take<std::uint16_t>(W);
+    std::uint16_t* zero = arena.take<std::uint16_t>(dp);
+    std::fill_n(zero, dp, std::uint16_t{0});
+    a.zero = zero;
+    for (detail::MgmPath& m : a.paths) {
+      m.path = arena.take<std::uint16_t>(row);
+      m.path_min = arena.take<std::uint16_t>(W);
+      m.ring = arena.take<std::uint16_t>(2 * dp);
+      for (int j = 0; j < 2; ++j) {
+        m.pred_min[j] = arena.take<std::uint16_t>(W);
+        m.pred_min_p2[j] = arena.take<std::uint16_t>(W);
+      }
+    }
+    std::uint16_t* sum = arena.take<std::uint16_t>(cost.size());
+    std::uint16_t* sum_row = arena.take<std::uint16_t>(row);
+    std::vector<std::uint16_t> zeros(row, 0);
+    for (int pass = 0; pass < 2; ++pass) {
+      a.dir = pass == 0 ? 1 : -1;
+      a.accumulate = pass == 1;
+      for (int n = 0; n < H; ++n) {
+        const int y = pass == 0 ? n : H - 1 - n;
+        a.cost = &cost[static_cast<std::size_t>(y) * row];
+        a.intensity = &inten[static_cast<std::size_t>(y) * W];
+        a.intensity_prev = n == 0 ? nullptr : &inten[static_cast<std::size_t>(y - a.dir) * W];
+        if (pass == 0) {
+          a.sum = sum + static_cast<std::size_t>(y) * row;
+          k.mgm[0](a);
+        } else {
+          a.sum = sum_row;
+          a.sum_in = zeros.data();
+          k.mgm[1](a);
+          for (int x = 0; x < W; ++x)
+            for (int d = 0; d < dp; ++d) {
+              const std::size_t turned = (static_cast<std::size_t>(H - 1 - y) * W + (W - 1 - x)) * dp + d;
+              ASSERT_EQ(sum_row[static_cast<std::size_t>(x) * dp + d], want2_turned[turned])
+                  << simd_path_name(simd) << " pass 2 at x " << x << " y " << y << " d " << d;
+            }
+        }
+      }
+      if (pass == 0)
+        for (std::size_t i = 0; i < cost.size(); ++i)
+          ASSERT_EQ(sum[i], want1[i]) << simd_path_name(simd) << " pass 1 at " << i / dp << " d " << i % dp;
+    }
+  }
+}
+
+// On a whole-pixel shift every non-border pixel gets the shift, both costs.
+TEST(Mgm, IntegerShiftGivesExactDisparity) {
+  const i64 w = 160, h = 96;
+  const Image<std::uint8_t> left = random_texture(w, h, 17);
+  for (int shift : {7, -5, 0}) {
+    const Image<std::uint8_t> right = shifted(left, shift, std::uint8_t{0});
+    for (SgmCost cost : {SgmCost::Census, SgmCost::AdGradient}) {
+      SgmOptions o = mgm_options(-16, 15);
+      o.cost = cost;
+      o.subpixel = false;
+      Image<float> disp(w, h);
+      const SgmSummary s = sgm_match<std::uint8_t>(left.view(), right.view(), disp.view(), o);
+      EXPECT_EQ(s.aggregation, SgmAggregation::Mgm);
+      const auto [checked, exact] = exact_shift_pixels(disp, shift);
+      EXPECT_EQ(exact, checked) << "shift " << shift << " cost " << sgm_cost_name(cost) << ": " << s.brief();
+    }
+  }
+}
+
+// MGM's result differs from SGM's (same penalties), and is as accurate on a
+// square of another disparity.
+TEST(Mgm, DiffersFromSgmButAgreesOnTheSquare) {
+  const i64 w = 160, h = 100;
+  const Image<std::uint8_t> left = random_texture(w, h, 31);
+  Image<std::uint8_t> right = shifted(left, -4, std::uint8_t{0});
+  for (i64 y = 30; y < 70; ++y)
+    for (i64 x = 50; x < 110; ++x) right(x, y) = left(x + 9, y);  // D = -9 inside
+  SgmOptions o = base_options(-16, 8);
+  Image<float> sgm(w, h), mgm(w, h);
+  sgm_match<std::uint8_t>(left.view(), right.view(), sgm.view(), o);
+  o.aggregation = SgmAggregation::Mgm;
+  sgm_match<std::uint8_t>(left.view(), right.view(), mgm.view(), o);
+  EXPECT_NE(std::memcmp(sgm.data(), mgm.data(), sizeof(float) * w * h), 0) << "MGM gave SGM's result";
+  i64 inside = 0, right_mgm = 0;
+  for (i64 y = 34; y < 66; ++y)
+    for (i64 x = 63; x < 105; ++x) {
+      ++inside;
+      right_mgm += std::abs(mgm(x, y) + 9.0f) <= 0.5f;
+    }
+  EXPECT_GE(double(right_mgm) / inside, 0.98);
+}
+
+TEST(Mgm, SimdPathsAreBitIdentical) {
+  const i64 w = 150, h = 70;
+  const Image<std::uint8_t> left = random_texture(w, h, 21);
+  Image<std::uint8_t> right = shifted(left, -6, std::uint8_t{17});
+  for (i64 y = 20; y < 50; ++y)
+    for (i64 x = 40; x < 90; ++x) right(x, y) = left(std::min<i64>(x + 11, w - 1), y);
+  int compared = 0;
+  for (SimdPath simd : {SimdPath::Avx2, SimdPath::Avx512}) {
+    if (!simd_path_supported(simd)) continue;
+    for (SgmCost cost : {SgmCost::Census, SgmCost::AdGradient})
+      // 32, 64, 96, 128 and 256 padded lanes: compiled chunk counts and the
+      // general loop.
+      for (auto range : {std::pair{-24, 20}, std::pair{-40, 23}, std::pair{-10, 5}, std::pair{-50, 40},
+                         std::pair{-64, 63}, std::pair{-130, 125}}) {
+        SgmOptions o = mgm_default_options();
+        o.dmin = range.first;
+        o.dmax = range.second;
+        o.cost = cost;
+        o.speckle_max_size = 20;
+        Image<float> ref(w, h), out(w, h), ref_r(w, h), out_r(w, h);
+        o.simd = SimdPath::Portable;
+        sgm_match<std::uint8_t>(left.view(), right.view(), ref.view(), o, ref_r.view());
+        o.simd = simd;
+        const SgmSummary s = sgm_match<std::uint8_t>(left.view(), right.view(), out.view(), o, out_r.view());
+        EXPECT_EQ(s.simd, simd);
+        EXPECT_EQ(std::memcmp(ref.data(), out.data(), sizeof(float) * w * h), 0)
+            << simd_path_name(simd) << " " << sgm_cost_name(cost) << " D " << o.disparities();
+        EXPECT_EQ(std::memcmp(ref_r.data(), out_r.data(), sizeof(float) * w * h), 0)
+            << "right view, " << simd_path_name(simd) << " " << sgm_cost_name(cost) << " D " << o.disparities();
+        ++compared;
+      }
+  }
+  EXPECT_GT(compared, 0) << "no SIMD path on this CPU to compare with the portable one";
+}
+
+// Views 1 to 5 pixels wide (every pixel on the row's border: the
+// predecessors fall back to each other or to a fresh start) and 1 to 3 rows
+// high: no reads outside the buffers, and the same result on every path.
+TEST(Mgm, NarrowViewsAreBitIdentical) {
+  for (i64 w : {1, 2, 3, 5})
+    for (i64 h : {1, 3, 40}) {
+      const Image<std::uint8_t> left = random_texture(w, h, static_cast<unsigned>(10 * w + h));
+      const Image<std::uint8_t> right = random_texture(w, h, static_cast<unsigned>(10 * w + h + 1));
+      for (SgmCost cost : {SgmCost::Census, SgmCost::AdGradient}) {
+        SgmOptions o = mgm_options(-3, 3);
+        o.cost = cost;
+        Image<float> ref(w, h), ref_r(w, h);
+        o.simd = SimdPath::Portable;
+        sgm_match<std::uint8_t>(left.view(), right.view(), ref.view(), o, ref_r.view());
+        for (SimdPath simd : {SimdPath::Avx2, SimdPath::Avx512}) {
+          if (!simd_path_supported(simd)) continue;
+          Image<float> out(w, h), out_r(w, h);
+          o.simd = simd;
+          sgm_match<std::uint8_t>(left.view(), right.view(), out.view(), o, out_r.view());
+          EXPECT_EQ(std::memcmp(ref.data(), out.data(), sizeof(float) * w * h), 0) << simd_path_name(simd) << " " << w << "x" << h;
+          EXPECT_EQ(std::memcmp(ref_r.data(), out_r.data(), sizeof(float) * w * h), 0)
+              << "right, " << simd_path_name(simd) << " " << w << "x" << h;
+        }
+      }
+    }
+}
+
+// The occlusion of LeftRightCheckRejectsOccludedPixels, matched with MGM's
+// defaults: the hidden columns are rejected, the visible ones keep their
+// disparity.
+TEST(Mgm, LeftRightCheckRejectsOccludedPixels) {
+  const i64 w = 200, h = 120;
+  const Image<std::uint8_t> background = random_texture(w + 20, h, 7);
+  const Image<std::uint8_t> foreground = random_texture(w + 20, h, 8);
+  const i64 fx0 = 80, fx1 = 140, fy0 = 30, fy1 = 90;
+  auto in_square = [&](i64 x, i64 y) { return x >= fx0 && x < fx1 && y >= fy0 && y < fy1; };
+  Image<std::uint8_t> left(w, h), right(w, h);
+  for (i64 y = 0; y < h; ++y)
+    for (i64 x = 0; x < w; ++x) {
+      left(x, y) = in_square(x, y) ? foreground(x, y) : background(x, y);
+      right(x, y) = in_square(x + 10, y) ? foreground(x + 10, y) : background(x + 2, y);
+    }
+  SgmOptions o = mgm_default_options();
+  o.dmin = -20;
+  o.dmax = 4;
+  o.speckle_max_size = 0;
+  Image<float> disp(w, h);
+  const SgmSummary s = sgm_match<std::uint8_t>(left.view(), right.view(), disp.view(), o);
+  i64 occluded = 0, rejected = 0;
+  for (i64 y = fy0 + 4; y < fy1 - 4; ++y)
+    for (i64 x = fx0 - 8; x < fx0; ++x) {
+      ++occluded;
+      rejected += std::isnan(disp(x, y));
+    }
+  EXPECT_GE(double(rejected) / occluded, 0.9) << s.brief();
+  i64 visible = 0, right_disp = 0;
+  for (i64 y = fy0 + 4; y < fy1 - 4; ++y) {
+    for (i64 x = 20; x < fx0 - 12; ++x) {
+      ++visible;
+      right_disp += std::abs(disp(x, y) + 2.0f) <= 0.5f;
+    }
+    for (i64 x = fx0 + 4; x < fx1 - 4; ++x) {
+      ++visible;
+      right_disp += std::abs(disp(x, y) + 10.0f) <= 0.5f;
+    }
+  }
+  EXPECT_GE(double(right_disp) / visible, 0.99) << s.brief();
+}
+
+// MGM needs its own path buffers: sgm_scratch_bytes counts them, a scratch
+// of exactly that size works and one byte less is an input error; MGM runs
+// with 8 paths only.
+TEST(Mgm, ScratchBytesAndOptions) {
+  const i64 w = 90, h = 40;
+  const Image<std::uint8_t> left = random_texture(w, h, 3);
+  const Image<std::uint8_t> right = shifted(left, -3, std::uint8_t{0});
+  SgmOptions o = mgm_options(-8, 7);
+  const std::int64_t bytes = sgm_scratch_bytes(w, h, w, h, o);
+  EXPECT_GT(bytes, sgm_scratch_bytes(w, h, w, h, base_options(-8, 7)));
+  PageBuffer scratch(bytes);
+  Image<float> a(w, h), b(w, h);
+  sgm_match<std::uint8_t>(left.view(), right.view(), a.view(), o, {},
+                          std::span<std::byte>(scratch.data(), static_cast<std::size_t>(bytes)));
+  sgm_match<std::uint8_t>(left.view(), right.view(), b.view(), o);
+  EXPECT_EQ(std::memcmp(a.data(), b.data(), sizeof(float) * w * h), 0);
+  EXPECT_THROW(sgm_match<std::uint8_t>(left.view(), right.view(), a.view(), o, {},
+                                       std::span<std::byte>(scratch.data(), static_cast<std::size_t>(bytes - 1))),
+               InputError);
+  for (int paths : {4, 16}) {
+    o.paths = paths;
+    try {
+      o.validate();
+      ADD_FAILURE() << paths << " paths accepted with MGM";
+    } catch (const InputError& e) {
+      EXPECT_EQ(std::string(e.what()), "sgm option paths = " + std::to_string(paths) + ": must be 8 with aggregation = mgm");
+    }
+  }
+  EXPECT_EQ(parse_sgm_aggregation("mgm"), SgmAggregation::Mgm);
+  EXPECT_EQ(sgm_aggregation_name(SgmAggregation::Sgm), "sgm");
+  EXPECT_THROW(parse_sgm_aggregation("sgm2"), InputError);
 }
 }  // namespace
 }  // namespace tessera::stereo

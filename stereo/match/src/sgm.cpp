@@ -1,7 +1,7 @@
 // SGM driver: sgm_match() as a sequence of named steps (check the inputs
 // and choose the SIMD path; carve the workspace; normalize the intensities;
 // census or gradients; pass 1; pass 2 with the per-row winner-takes-all and
-// checks; speckle filter; outputs and summary). The steps run once per view,
+// checks; median and speckle filters; outputs and summary). The steps run once per view,
 // per row or per output pixel; the hot loops over pixels and disparities
 // live in the ISA units (sgm_rows.inc through sgm_<isa>.cpp). The steps with
 // logic of their own are declared in sgm_steps.hpp and tested one by one.
@@ -40,6 +40,26 @@ SgmCost parse_sgm_cost(const std::string& name) {
   if (name == "census") return SgmCost::Census;
   if (name == "ad-grad") return SgmCost::AdGradient;
   fail_input("unknown SGM cost '", name, "': allowed are census, ad-grad");
+}
+
+std::string sgm_aggregation_name(SgmAggregation a) { return a == SgmAggregation::Sgm ? "sgm" : "mgm"; }
+
+SgmAggregation parse_sgm_aggregation(const std::string& name) {
+  if (name == "sgm") return SgmAggregation::Sgm;
+  if (name == "mgm") return SgmAggregation::Mgm;
+  fail_input("unknown SGM aggregation '", name, "': allowed are sgm, mgm");
+}
+
+SgmOptions mgm_default_options() {
+  SgmOptions o;
+  o.aggregation = SgmAggregation::Mgm;
+  // Swept P1 10..24 x P2 60..160 on Cones, Reindeer and Wood2 with the
+  // other defaults (bad-2, holes as errors, non-occluded pixels): 12 / 80
+  // had the least sum (3.96 + 5.61 + 2.22 %; SGM's defaults 4.34 + 5.67 +
+  // 2.43 %).
+  o.p1 = 12;
+  o.p2 = 80;
+  return o;
 }
 
 std::string simd_path_name(SimdPath p) {
@@ -91,6 +111,8 @@ void SgmOptions::validate() const {
   if (census_height < 3 || census_height > 7 || census_height % 2 == 0)
     fail_input("sgm option census_height = ", census_height, ": must be odd, 3..7");
   if (paths != 4 && paths != 8 && paths != 16) fail_input("sgm option paths = ", paths, ": must be 4, 8 or 16");
+  if (aggregation == SgmAggregation::Mgm && paths != 8)
+    fail_input("sgm option paths = ", paths, ": must be 8 with aggregation = mgm");
   if (p1 < 1) fail_input("sgm option p1 = ", p1, ": must be >= 1");
   if (p2 <= p1 || p2 > 1000) fail_input("sgm option p2 = ", p2, ": must be > p1 = ", p1, " and <= 1000");
   if (!(p2_gradient_scale >= 0 && p2_gradient_scale <= 255))
@@ -114,9 +136,10 @@ void SgmOptions::validate() const {
 std::string SgmSummary::brief() const {
   std::ostringstream o;
   const double mde = seconds_total > 0 ? double(width) * double(height) * disparities / seconds_total / 1e6 : 0;
-  o << "SGM " << width << "x" << height << " D=" << disparities << " paths=" << paths << " simd=" << simd_path_name(simd)
+  o << (aggregation == SgmAggregation::Mgm ? "MGM " : "SGM ") << width << "x" << height << " D=" << disparities << " paths=" << paths << " simd=" << simd_path_name(simd)
     << ": valid " << valid << ", rejected border " << rejected_border << " uniqueness " << rejected_uniqueness
-    << " lr " << rejected_lr << " speckle " << rejected_speckle << " input " << rejected_input << "; " << seconds_total
+    << " lr " << rejected_lr << " speckle " << rejected_speckle << " input " << rejected_input << ", median filled "
+    << median_filled << " removed " << median_removed << "; " << seconds_total
     << " s (" << mde << " MDE/s)";
   return o.str();
 }
@@ -188,15 +211,15 @@ struct Buffers {
   u8 *inten_row, *grad_row;
   u16 *sum, *sum_row, *cost, *floor, *lane_pad;
   RowPathBuffers rows[detail::kMaxRowPaths];
+  detail::MgmPath mgm[detail::kMgmPaths];  // MGM aggregation: instead of rows and horizontal
   u16 *horizontal[2], *zero, *h_p2, *partial;
   u16 *best, *best_cost, *second, *below, *above, *right_min, *right_best, *window_min, *window_best;
   u8* winner_valid;
   u16 *right_below, *right_above, *match_floor;
-  int* lr_index;
-  float* lr_right;
   float *disp, *rdisp;
   u8* speckle_buf;
   short* speckle_img;
+  float* median_out;
 };
 
 // u16 entries of a path row buffer: W + 2 * kPadPixels slots of dp lanes.
@@ -234,7 +257,18 @@ Buffers carve(Arena& arena, i64 W, i64 H, i64 Wr, i64 Hr, int dp, const SgmOptio
   // Path rows have kPadPixels slots before and after the row.
   const std::size_t path_stride = stride;
   const int set = path_set(o.paths);
-  for (int k = 0; k < detail::kRowPathCount[set]; ++k) {
+  if (o.aggregation == SgmAggregation::Mgm) {
+    for (detail::MgmPath& m : b.mgm) {
+      m.path = arena.take<u16>(path_row_size(W, path_stride)) + detail::kPadPixels * path_stride;
+      m.path_min = arena.take<u16>(static_cast<std::size_t>(W));
+      m.ring = arena.take<u16>(2 * path_stride);
+      for (int j = 0; j < 2; ++j) {
+        m.pred_min[j] = arena.take<u16>(static_cast<std::size_t>(W));
+        m.pred_min_p2[j] = arena.take<u16>(static_cast<std::size_t>(W));
+      }
+    }
+  }
+  for (int k = 0; o.aggregation == SgmAggregation::Sgm && k < detail::kRowPathCount[set]; ++k) {
     for (int parity = 0; parity < detail::kRowDy[set][k]; ++parity) {
       b.rows[k].path[parity] = arena.take<u16>(path_row_size(W, path_stride));
       b.rows[k].path_min[parity] = arena.take<u16>(static_cast<std::size_t>(W));
@@ -262,10 +296,9 @@ Buffers carve(Arena& arena, i64 W, i64 H, i64 Wr, i64 Hr, int dp, const SgmOptio
   b.right_below = arena.take<u16>(row);
   b.right_above = arena.take<u16>(row);
   b.match_floor = arena.take<u16>(W);
-  b.lr_index = arena.take<int>(W);
-  b.lr_right = arena.take<float>(W);
   b.disp = arena.take<float>(n);
   b.rdisp = arena.take<float>(row * static_cast<std::size_t>(H));
+  if (o.median_filter) b.median_out = arena.take<float>(detail::median_scratch_floats(W));
   if (o.speckle_max_size > 0) {
     b.speckle_img = arena.take<short>(n);
     b.speckle_buf = arena.take<u8>(detail::speckle_buffer_bytes(W, H));
@@ -601,6 +634,38 @@ void set_pass_row(detail::AggregateArgs& a, int n, int y, const Shape& s, const 
   else a.sum = s_row;
 }
 
+// The arguments of an MGM pass that stay the same for every row (as
+// pass_args), and their row fields for left row y, the n-th of the pass
+// (the previous row of the pass is y - dir; none for n = 0). MGM reads no
+// path row before writing it in a pass (the first row has no previous-row
+// predecessor), so the rows need no reset.
+detail::MgmArgs mgm_pass_args(int pass, const Shape& s, const Buffers& b, const SgmOptions& o,
+                              const detail::P2Table& p2) {
+  detail::MgmArgs a;
+  a.width = s.W;
+  a.dp = s.dp;
+  a.dir = pass == 0 ? 1 : -1;
+  a.accumulate = pass == 1;
+  a.cost = b.cost;
+  a.p1 = static_cast<u16>(o.p1);
+  a.p2_table = p2.p2;
+  a.h_p2 = b.h_p2;
+  a.stride = s.dp;
+  for (int k = 0; k < detail::kMgmPaths; ++k) a.paths[k] = b.mgm[k];
+  a.zero = b.zero;
+  a.sum = pass == 0 ? nullptr : b.sum_row;
+  return a;
+}
+
+void set_mgm_row(detail::MgmArgs& a, int n, int y, const Shape& s, const Buffers& b) {
+  const std::size_t W = static_cast<std::size_t>(s.W);
+  a.intensity = b.inten_l + static_cast<std::size_t>(y) * W;
+  a.intensity_prev = n == 0 ? nullptr : b.inten_l + static_cast<std::size_t>(y - a.dir) * W;
+  u16* s_row = b.sum + static_cast<std::size_t>(y) * W * s.dp;
+  if (a.accumulate) a.sum_in = s_row;
+  else a.sum = s_row;
+}
+
 // The arguments of the per-row winner-takes-all that stay the same for every
 // row; counts receives the rejections.
 detail::WtaArgs wta_args(const Shape& s, const Buffers& b, const SgmOptions& o, detail::WtaCounts* counts) {
@@ -628,8 +693,6 @@ detail::WtaArgs wta_args(const Shape& s, const Buffers& b, const SgmOptions& o, 
   w.right_below = b.right_below;
   w.right_above = b.right_above;
   w.match_floor = b.match_floor;
-  w.lr_index = b.lr_index;
-  w.lr_right = b.lr_right;
   w.counts = counts;
   return w;
 }
@@ -649,6 +712,15 @@ void set_wta_row(detail::WtaArgs& w, int y, const detail::RightSpan& span, const
 // only W x H x dp buffer).
 void first_pass(const Shape& s, const Buffers& b, const detail::SgmKernels& kern, const SgmOptions& o,
                 const detail::P2Table& p2) {
+  if (o.aggregation == SgmAggregation::Mgm) {
+    detail::MgmArgs a = mgm_pass_args(0, s, b, o, p2);
+    for (int y = 0; y < s.H; ++y) {
+      cost_row(s, b, kern, row_span(s, y), y);
+      set_mgm_row(a, y, y, s, b);
+      kern.mgm[0](a);
+    }
+    return;
+  }
   reset_path_rows(s, b);
   detail::AggregateArgs a = pass_args(0, s, b, o, p2);
   for (int y = 0; y < s.H; ++y) {
@@ -667,16 +739,23 @@ void first_pass(const Shape& s, const Buffers& b, const detail::SgmKernels& kern
 // the rejections.
 detail::WtaCounts second_pass(const Shape& s, const Buffers& b, const detail::SgmKernels& kern, const SgmOptions& o,
                               const detail::P2Table& p2) {
-  reset_path_rows(s, b);
+  const bool mgm = o.aggregation == SgmAggregation::Mgm;
+  if (!mgm) reset_path_rows(s, b);
   detail::AggregateArgs a = pass_args(1, s, b, o, p2);
+  detail::MgmArgs ma = mgm_pass_args(1, s, b, o, p2);
   detail::WtaCounts counts;
   detail::WtaArgs w = wta_args(s, b, o, &counts);
   for (int n = 0; n < s.H; ++n) {
     const int y = s.H - 1 - n;
     const detail::RightSpan span = row_span(s, y);
     cost_row(s, b, kern, span, y);
-    set_pass_row(a, n, y, s, b);
-    kern.aggregate[s.set][1](a);
+    if (mgm) {
+      set_mgm_row(ma, n, y, s, b);
+      kern.mgm[1](ma);
+    } else {
+      set_pass_row(a, n, y, s, b);
+      kern.aggregate[s.set][1](a);
+    }
     set_wta_row(w, y, span, s, b);
     kern.wta(w);
   }
@@ -710,6 +789,7 @@ SgmSummary summarize(const Shape& s, const SgmOptions& o, SimdPath path, const d
   summary.height = s.H;
   summary.disparities = s.D;
   summary.paths = o.paths;
+  summary.aggregation = o.aggregation;
   summary.simd = path;
   summary.valid = valid;
   summary.rejected_input = counts.input;
@@ -786,6 +866,73 @@ i64 remove_speckles(float* disparity, int width, int height, int max_size, doubl
   return removed;
 }
 
+std::size_t median_scratch_floats(i64 width) { return static_cast<std::size_t>(width) * 13; }
+
+// Per output row: the 9 neighbours of every pixel in 9 rows of scratch
+// (+inf for NaN and for neighbours outside the view), sorted element-wise
+// by a sorting network of min/max steps (loops over x that vectorize), so
+// that the valid values of pixel x are the first n of its 9; then the
+// median of those n. The same arithmetic in any build: the result does not
+// depend on the SIMD path.
+MedianCounts median_filter_3x3(float* disparity, int width, int height, float* scratch) {
+  MedianCounts counts;
+  constexpr float inf = std::numeric_limits<float>::infinity();
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const std::size_t W = static_cast<std::size_t>(width);
+  float* v[9];
+  for (int k = 0; k < 9; ++k) v[k] = scratch + k * W;
+  float* valid = scratch + 9 * W;     // valid neighbours, as float
+  float* present = scratch + 10 * W;  // neighbours inside the view
+  // The previous input row, kept before the row is overwritten.
+  float* above = scratch + 11 * W;
+  float* here = scratch + 12 * W;
+  for (int y = 0; y < height; ++y) {
+    float* row = disparity + y * W;
+    std::copy_n(row, W, here);
+    const float* rows[3] = {y > 0 ? above : nullptr, here, y + 1 < height ? row + W : nullptr};
+    std::fill_n(valid, W, 0.0f);
+    std::fill_n(present, W, 0.0f);
+    for (int r = 0; r < 3; ++r)
+      for (int dx = -1; dx <= 1; ++dx) {
+        float* out = v[r * 3 + dx + 1];
+        const float* in = rows[r];
+        for (std::size_t x = 0; x < W; ++x) {
+          const std::ptrdiff_t xx = static_cast<std::ptrdiff_t>(x) + dx;
+          const bool inside = in != nullptr && xx >= 0 && xx < static_cast<std::ptrdiff_t>(W);
+          const float d = inside ? in[xx] : nan;
+          out[x] = d == d ? d : inf;
+          valid[x] += d == d ? 1.0f : 0.0f;
+          present[x] += inside ? 1.0f : 0.0f;
+        }
+      }
+    // The insertion-sort network (exchanges (j - 1, j) for j = i .. 1, i =
+    // 1 .. 8): 36 exchanges, sorted by construction.
+    for (int i = 1; i < 9; ++i)
+      for (int j = i; j > 0; --j) {
+        float *a = v[j - 1], *b = v[j];
+        for (std::size_t x = 0; x < W; ++x) {
+          const float lo = std::min(a[x], b[x]), hi = std::max(a[x], b[x]);
+          a[x] = lo;
+          b[x] = hi;
+        }
+      }
+    for (std::size_t x = 0; x < W; ++x) {
+      const int n = static_cast<int>(valid[x]);
+      float lo = 0, hi = 0;
+      for (int k = 0; k < 9; ++k) {
+        lo = k == (n - 1) / 2 ? v[k][x] : lo;
+        hi = k == n / 2 ? v[k][x] : hi;
+      }
+      const float was = here[x];
+      row[x] = 2.0f * valid[x] > present[x] ? 0.5f * (lo + hi) : nan;
+      counts.filled += (was != was) & (row[x] == row[x]);
+      counts.removed += (was == was) & (row[x] != row[x]);
+    }
+    std::swap(above, here);
+  }
+  return counts;
+}
+
 void write_right_disparity(const float* rows, const Rect& left, i64 first_rx, int row_len, View<float> out) {
   for (i64 y = out.y0(); y < out.rect().bottom(); ++y) {
     float* dst = out.row(y);
@@ -831,6 +978,8 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
   init_constant_rows(s, b);
   first_pass(s, b, kern, options, p2);
   const detail::WtaCounts counts = second_pass(s, b, kern, options, p2);
+  const detail::MedianCounts median = options.median_filter ? detail::median_filter_3x3(b.disp, s.W, s.H, b.median_out)
+                                                            : detail::MedianCounts{};
   const i64 speckles = options.speckle_max_size > 0
                            ? detail::remove_speckles(b.disp, s.W, s.H, options.speckle_max_size,
                                                      options.speckle_max_diff, kern.disparity_fixed_point,
@@ -840,6 +989,8 @@ SgmSummary sgm_match(View<const T> left, View<const T> right, View<float> dispar
   if (!right_disparity.empty()) detail::write_right_disparity(b.rdisp, s.left, s.first_rx, s.row_len, right_disparity);
 
   SgmSummary summary = summarize(s, options, path, counts, speckles, valid);
+  summary.median_filled = median.filled;
+  summary.median_removed = median.removed;
   summary.seconds_cost = seconds_cost;
   summary.seconds_aggregation = aggregation.seconds();
   summary.seconds_total = total.seconds();

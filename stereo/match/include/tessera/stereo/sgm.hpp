@@ -1,4 +1,5 @@
-// Semi-global matching (Hirschmuller 2008) of a rectified stereo pair.
+// Semi-global matching (Hirschmuller 2008) of a rectified stereo pair, or
+// with MGM's aggregation (Facciolo et al. 2015, step 2 below).
 //
 // sgm_match() computes, for every pixel p of the reference (left) view, the
 // disparity D(p) = q_x - p_x of its match q = (p_x + D, p_y) in the secondary
@@ -32,13 +33,47 @@
 //     of pass 1 (W x H x Dp x 2 bytes) is stored, then read back (with
 //     software prefetch) and completed by pass 2 row by row; the matching
 //     cost is recomputed per row in each pass instead of being stored.
-//  3. Winner-takes-all on S, sub-pixel refinement by a parabola through
-//     S(d-1), S(d), S(d+1), uniqueness test (the best cost must be at most
+//     MGM aggregation (SgmOptions::aggregation = Mgm; Facciolo, de
+//     Franchis, Meinhardt, BMVC 2015) replaces each path's recursion
+//     L_r(p, d) = C(p, d) + min_d' (L_r(p - r, d') + V(d, d')) - min L_r(p - r)
+//     by C(p, d) + avg(t(q1), t(q2)) over TWO predecessors q1, q2 of p on
+//     the same path's costs, t(q) = min_d' (L_r(q, d') + V(d, d')) - min
+//     L_r(q) (V: 0, P1, P2 as above, P2 adapted to the intensity step from q
+//     to p), avg(a, b) = (a + b + 1) / 2 in integers (rounding half up; the
+//     same on every SIMD path), so that each path collects a 2D cone of the
+//     image and SGM's streaks along the path directions fade. The two
+//     predecessors must be computed earlier in the sweep, which in our two
+//     passes leaves the four causal neighbours of each sweep (pass 1: left,
+//     upper-left, up, upper-right; pass 2 the opposites); the 8 paths take
+//     the pairs {left, upper-left}, {upper-left, upper-right}, {up, left},
+//     {upper-right, up} and their opposites: the paper's perpendicular pairs
+//     where both lie in the sweep, 45-degree pairs otherwise, so that every
+//     45-degree sector of each pass's half-plane lies in two cones
+//     (sgm_simd.hpp: kMgmSteps). At the view's border a missing predecessor
+//     is replaced by the other one (the path is then SGM's 1D path). MGM
+//     runs with 8 paths only; it keeps one more row buffer per pass than SGM
+//     (sgm_scratch_bytes counts it) and its aggregation takes about 1.7-1.9
+//     times SGM's (two predecessors per path).
+//  3. Winner-takes-all on S, sub-pixel refinement of the winner d from
+//     S(d-1), S(d), S(d+1) (by default two lines of opposite slopes,
+//     "equiangular", which suits the V-shaped minima of census-based SGM
+//     costs; or a parabola), uniqueness test (the best cost must be at most
 //     (1 - uniqueness_ratio) times the best cost outside d-1..d+1).
 //  4. Right-view disparities by winner-takes-all along the diagonals of the
-//     same S (no second matching run) and a left-right consistency check:
-//     keep D(p) when |D(p) + D_R(q)| <= lr_max_diff with q = p + round(D(p)).
-//  5. Removal of speckles: connected regions (4-neighbours, disparity steps
+//     same S (no second matching run), among the left pixels that pass the
+//     uniqueness test (an ambiguous pixel's flat costs would otherwise win
+//     many right pixels), and a left-right consistency check on integer
+//     disparities: keep D(p) when floor(D) or ceil(D) is confirmed, i.e. the
+//     right winner d_R at q = p + c (c = floor(D) or ceil(D)) exists and
+//     |d_R - c| <= lr_max_diff (OpenCV's disp12MaxDiff rule). Comparing the
+//     sub-pixel values of both views would add the noise of two fits and
+//     reject good pixels.
+//  5. A 3 x 3 median of the valid disparities (median_filter): each pixel
+//     takes the median of the valid values of its neighbourhood when more
+//     than half of it is valid, NaN otherwise; it fills isolated holes,
+//     removes isolated values and reduces the noise of the sub-pixel
+//     estimates.
+//  6. Removal of speckles: connected regions (4-neighbours, disparity steps
 //     <= speckle_max_diff) of at most speckle_max_size pixels.
 //
 // SIMD: the census transform's inner loop, the cost, the aggregation and
@@ -59,8 +94,11 @@
 // option and what is allowed (before any pixel is touched); broken internal
 // invariants throw InternalError.
 // Tests: tests/stereo/sgm_test.cpp (exact shifts, SIMD identity, occlusion,
-// and the steps of sgm_match one by one),
-// tests/stereo/sgm_middlebury_test.cpp (Middlebury Cones accuracy).
+// for SGM and MGM, and the steps of sgm_match one by one, MGM's row sweep
+// against a naive recursion), tests/stereo/sgm_middlebury_test.cpp
+// (Middlebury Cones, Reindeer and Wood2: the defaults against OpenCV
+// StereoSGBM MODE_HH; MGM on Cones), benchmarks/middlebury_eval.cpp (the
+// same and the synthetic AOI, side by side).
 #pragma once
 
 #include <cstddef>
@@ -76,10 +114,15 @@ namespace tessera::stereo {
 enum class SgmCost { Census, AdGradient };
 enum class SimdPath { Auto, Portable, Avx2, Avx512 };
 enum class SubpixelFit { Parabola, Equiangular };
+// How step 2 aggregates: SGM's 1D paths or MGM's two-predecessor paths.
+enum class SgmAggregation { Sgm, Mgm };
 
 // "census" / "ad-grad"; parse_sgm_cost throws InputError naming the choices.
 std::string sgm_cost_name(SgmCost c);
 SgmCost parse_sgm_cost(const std::string& name);
+// "sgm", "mgm"; parse throws InputError naming the choices.
+std::string sgm_aggregation_name(SgmAggregation a);
+SgmAggregation parse_sgm_aggregation(const std::string& name);
 // "auto", "portable", "avx2", "avx512".
 std::string simd_path_name(SimdPath p);
 SimdPath parse_simd_path(const std::string& name);
@@ -101,10 +144,16 @@ struct SgmOptions {
   // 4 (horizontal and vertical), 8 (plus the diagonals) or 16 (plus the
   // knight moves, steps (+-2, +-1) and (+-1, +-2)).
   int paths = 8;
+  // Mgm requires paths = 8.
+  SgmAggregation aggregation = SgmAggregation::Sgm;
   // Penalties, in cost units (the matching cost lies in [0, 63]):
-  // 1 <= p1 < p2 <= 1000.
-  int p1 = 7;
-  int p2 = 100;
+  // 1 <= p1 < p2 <= 1000. The defaults were chosen on the Middlebury pairs
+  // Cones, Reindeer and Wood2 and the synthetic AOI (benchmarks/
+  // middlebury_eval.cpp): bad-2 with holes as errors, density and the
+  // sub-pixel error of the defaults change little between P1 14..24 and P2
+  // 80..120.
+  int p1 = 20;
+  int p2 = 120;
   // g of P2(dI) = max(P1, P2 * g / (g + dI)); 0 disables; 0..255.
   double p2_gradient_scale = 32.0;
   // Input intensities mapped to 0..255 for the AD cost and the P2 adaptation.
@@ -114,11 +163,14 @@ struct SgmOptions {
   double intensity_min = std::numeric_limits<double>::quiet_NaN();
   double intensity_max = std::numeric_limits<double>::quiet_NaN();
   bool subpixel = true;
-  SubpixelFit subpixel_fit = SubpixelFit::Parabola;
+  SubpixelFit subpixel_fit = SubpixelFit::Equiangular;
   // In [0, 1): 0 keeps every winner.
   double uniqueness_ratio = 0.05;
-  // Left-right check threshold in pixels; negative disables the check.
+  // Left-right check threshold on integer disparities (step 4), in pixels;
+  // negative disables the check.
   double lr_max_diff = 1.0;
+  // Step 5, the 3 x 3 median of the disparities.
+  bool median_filter = true;
   // Speckle filter: regions of at most speckle_max_size pixels (0 disables)
   // whose disparities differ by at most speckle_max_diff between neighbours.
   int speckle_max_size = 100;
@@ -131,17 +183,25 @@ struct SgmOptions {
   void validate() const;
 };
 
+// The defaults of MGM (MatcherAlgo::Mgm): aggregation = Mgm, with P1 and P2
+// tuned on the Middlebury pairs (MGM's averaged terms smooth twice as much
+// as SGM's per unit of penalty), the rest as SgmOptions{}.
+SgmOptions mgm_default_options();
+
 struct SgmSummary {
   i64 width = 0;        // of the left view
   i64 height = 0;
   int disparities = 0;
   int paths = 0;
+  SgmAggregation aggregation = SgmAggregation::Sgm;
   SimdPath simd = SimdPath::Portable;  // the path that ran
   i64 valid = 0;                  // pixels of the output with a disparity
   i64 rejected_border = 0;        // best match outside the right view
   i64 rejected_uniqueness = 0;
   i64 rejected_lr = 0;
   i64 rejected_speckle = 0;
+  i64 median_filled = 0;          // holes the median filled (counted in `valid`)
+  i64 median_removed = 0;         // disparities the median removed
   i64 rejected_input = 0;         // NaN left pixel
   double seconds_cost = 0;        // census / gradients
   double seconds_aggregation = 0; // both passes incl. recomputed costs and WTA

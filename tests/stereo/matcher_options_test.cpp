@@ -71,7 +71,7 @@ TEST(MatcherOptions, MessagesNameTheOption) {
 TEST(MatcherOptions, ValidatesTheOptionsOfItsAlgorithm) {
   MatcherOptions o;
   o.sgm.p2 = 3;
-  EXPECT_EQ(validation_message(o), "sgm option p2 = 3: must be > p1 = 20 and <= 1000");
+  EXPECT_EQ(validation_message(o), "sgm option p2 = 3: must be > p1 = 7 and <= 1000");
   // The other algorithm's options are not used, so not validated.
   o.algo = MatcherAlgo::OpenCvSgbm;
   EXPECT_EQ(validation_message(o), "no error");

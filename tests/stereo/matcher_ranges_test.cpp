@@ -159,8 +159,7 @@ TEST_F(MatcherRanges, PerTileRangesFindWhatOneNarrowRangeCannot) {
     }
   // The ranges differ here (17 vs 117 disparities on most pixels), so the
   // uniqueness and left-right checks decide a few pixels differently
-  // (measured 2.29 % of all pixels, 0.96 % of those with a true match: most
-  // differences lie on pixels without one, where either answer is wrong);
+  // (measured 1.24 % of all pixels, 0.71 % of those with a true match);
   // both are 98.5 % exact. Where the ranges agree the tiled result is the
   // chip-wide one bit for bit (next test), which matcher_tile_test.cpp
   // compares with a whole-image run (< 0.5 %).
@@ -168,7 +167,7 @@ TEST_F(MatcherRanges, PerTileRangesFindWhatOneNarrowRangeCannot) {
   std::printf("per-tile ranges (tiles of 100) vs whole image over [%d, %d]: %.3f %% of all pixels, %.3f %% of those "
               "with a true match differ by > 1 px\n",
               wide.dmin, wide.dmax, 100 * f, 100 * fm);
-  EXPECT_LT(f, 0.026);
+  EXPECT_LT(f, 0.02);
   EXPECT_LT(fm, 0.015);
 
   // One chip-wide range of the same width, around either disparity: the

@@ -161,7 +161,8 @@ struct SubpixelCase {
 };
 
 // Census costs lock towards integers: the mean error of a quarter-pixel
-// shift is biased by about 0.16 px towards the nearest integer (measured).
+// shift is biased by about 0.10 px towards the nearest integer (measured;
+// P1 adds a symmetric term to S around the winner, and larger P1 lock more).
 class SgmSubpixel : public ::testing::TestWithParam<SubpixelCase> {};
 
 TEST_P(SgmSubpixel, ShiftOfSmoothTexture) {
@@ -196,13 +197,13 @@ TEST_P(SgmSubpixel, ShiftOfSmoothTexture) {
 }
 
 // Measured (max, p99, mean) with the equiangular fit and the 3 x 3 median:
-// -3.5: 0.28, 0.17, 0.008; -3.25: 0.33, 0.27, 0.162; -3.0: 0.13, 0.10, 0.000
+// -3.5: 0.37, 0.20, 0.000; -3.25: 0.38, 0.28, 0.101; -3.0: 0.24, 0.17, 0.000
 // (with the parabola and no median: 0.65, 0.46, 0.000; 0.50, 0.40, 0.160;
-// 0.30, 0.22, 0.000): less noise, the same locking of quarter shifts.
+// 0.30, 0.22, 0.000): less noise, and less locking of quarter shifts.
 INSTANTIATE_TEST_SUITE_P(Shifts, SgmSubpixel,
-                         ::testing::Values(SubpixelCase{-3.5, 0.4, 0.25, -0.05, 0.05},
-                                           SubpixelCase{-3.25, 0.45, 0.35, 0.08, 0.24},
-                                           SubpixelCase{-3.0, 0.2, 0.15, -0.05, 0.05}));
+                         ::testing::Values(SubpixelCase{-3.5, 0.45, 0.27, -0.05, 0.05},
+                                           SubpixelCase{-3.25, 0.48, 0.36, 0.05, 0.16},
+                                           SubpixelCase{-3.0, 0.3, 0.22, -0.05, 0.05}));
 
 TEST(Sgm, SimdPathsAreBitIdentical) {
   const i64 w = 150, h = 70;
@@ -428,7 +429,7 @@ TEST(Sgm, RejectsBadOptionsAndViews) {
   EXPECT_EQ(message(o), "sgm option dmin = 5: must be <= dmax = 4");
   o = SgmOptions{};
   o.p2 = o.p1;
-  EXPECT_EQ(message(o), "sgm option p2 = 20: must be > p1 = 20 and <= 1000");
+  EXPECT_EQ(message(o), "sgm option p2 = 7: must be > p1 = 7 and <= 1000");
   EXPECT_EQ(message(SgmOptions{.census_width = 8}), "sgm option census_width = 8: must be odd, 3..9");
   EXPECT_NE(message(SgmOptions{.paths = 12}).find("paths = 12"), std::string::npos);
   EXPECT_NE(message(SgmOptions{.dmin = -2001}).find("dmin = -2001"), std::string::npos);

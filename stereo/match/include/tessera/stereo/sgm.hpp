@@ -117,13 +117,13 @@ struct SgmOptions {
   // knight moves, steps (+-2, +-1) and (+-1, +-2)).
   int paths = 8;
   // Penalties, in cost units (the matching cost lies in [0, 63]):
-  // 1 <= p1 < p2 <= 1000. The defaults were chosen on the Middlebury pairs
-  // Cones, Reindeer and Wood2 and the synthetic AOI (benchmarks/
-  // middlebury_eval.cpp): bad-2 with holes as errors, density and the
-  // sub-pixel error of the defaults change little between P1 14..24 and P2
-  // 80..120.
-  int p1 = 20;
-  int p2 = 120;
+  // 1 <= p1 < p2 <= 1000. On the Middlebury pairs a larger P1 (14..24)
+  // gives a little lower bad-2 and sub-pixel error (benchmarks/
+  // middlebury_eval.cpp), but it smooths across building edges: with P1 =
+  // 20 the fused DSM of the synthetic AOI pulls the LiDAR alignment 0.17 m
+  // east (tests/stereo/pairwise_dsm_test.cpp allows 0.1 m).
+  int p1 = 7;
+  int p2 = 100;
   // g of P2(dI) = max(P1, P2 * g / (g + dI)); 0 disables; 0..255.
   double p2_gradient_scale = 32.0;
   // Input intensities mapped to 0..255 for the AD cost and the P2 adaptation.

@@ -446,8 +446,9 @@ TEST(GroundTruth, MatchersScoredAgainstTheTruth) {
   EXPECT_GT(sgm.all.evaluated, 200000);
   EXPECT_GT(sgm.buildings.evaluated, 20000);
   // This pair's parallax is wide (2.4 px per metre of height, disparities
-  // over 140 px): today our SGM keeps 60% of the truth's pixels (holes count
-  // as errors), within half a pixel on average where it answers; OpenCV's
+  // over 140 px): today our SGM keeps 76% of the truth's pixels (holes count
+  // as errors; 60% before the left-right check on integers and the median),
+  // with a mean error of 0.73 px where it answers; OpenCV's
   // StereoSGBM keeps fewer and errs more. The bounds hold today's figures
   // with a margin; a matcher that loses its way fails them.
   EXPECT_LT(sgm.all.bad(2), 0.5);

@@ -192,8 +192,11 @@ TEST(Cli, BenchSgmRunsTheSimdPathAskedFor) {
     ASSERT_EQ(r.code, 0) << r.err;
     const nlohmann::json j = nlohmann::json::parse(r.out);
     EXPECT_EQ(j["simd"], path) << r.out;
-    EXPECT_GT(j["cpu_seconds"].get<double>(), 0.0) << r.out;
-    EXPECT_GT(j["cpu_ns_per_de"].get<double>(), 0.0) << r.out;
+    // getrusage counts CPU time in scheduler ticks on some kernels: a run
+    // this small may read 0, never less.
+    EXPECT_GE(j["cpu_seconds"].get<double>(), 0.0) << r.out;
+    EXPECT_GE(j["cpu_ns_per_de"].get<double>(), 0.0) << r.out;
+    EXPECT_GT(j["mde_per_s"].get<double>(), 0.0) << r.out;
   }
   const RunResult bad = run(dir, "bench sgm --size 64 --disparities 16 --threads 1 --simd sse9");
   EXPECT_EQ(bad.code, 1);

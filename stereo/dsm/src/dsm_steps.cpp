@@ -199,6 +199,19 @@ bool triangulate_pixel(const PairGeometry& geo, i64 x, i64 y, float disparity, V
 
 namespace {
 
+// Whether `cells` holds the DSM cell (rounded to the nearest) seen at
+// unrectified reference pixel (u, v) at the allowed height nearest h (false
+// when the pixel's map is unknown or the localization fails).
+bool cell_at_clamped_height_in(const PairGeometry& geo, float u, float v, double h, const Rect& cells) {
+  if (!std::isfinite(u) || !std::isfinite(v)) return false;
+  const double hc = h < geo.height_lo ? geo.height_lo : geo.height_hi;
+  const geometry::Localization loc = geometry::localize(geo.pair->reference.rpc, u, v, hc);
+  if (!loc.ok()) return false;
+  const Eigen::Vector2d en = geo.utm.to_grid(loc.lon, loc.lat);
+  const Eigen::Vector2d c = geo.grid.cell_of(en.x(), en.y());
+  return cells.contains(static_cast<i64>(std::floor(c.x() + 0.5)), static_cast<i64>(std::floor(c.y() + 0.5)));
+}
+
 constexpr double kResidualBinPx = 0.002;
 constexpr int kResidualBins = 2000;  // [0, 4) px, then one overflow bin
 constexpr i64 kResidualStride = 4;
@@ -396,13 +409,19 @@ StreamResult<GatherSummary> gather_dsm(const PairGeometry& geo, const RasterSour
               if (!std::isfinite(dv)) continue;
               ++sum.triangulated;
               if (!triangulate_pixel(geo, x, y, dv, rmx, rmy, smx, smy, pt)) continue;
+              if (!(pt.h >= geo.height_lo && pt.h <= geo.height_hi)) {
+                // Counted by the tile whose core holds the cell where the
+                // pixel's reference ray meets the nearest allowed height: a
+                // cell every tiling scans the pixel for (its own would be
+                // wherever the wild height puts it, often in a tile whose
+                // window does not reach the pixel, so the count would
+                // depend on the tiling).
+                if (cell_at_clamped_height_in(geo, rmx(x, y), rmy(x, y), pt.h, core)) ++sum.dropped_height;
+                continue;
+              }
               const Eigen::Vector2d c = geo.grid.cell_of(pt.easting, pt.northing);
               const i64 ci = static_cast<i64>(std::floor(c.x() + 0.5)), cj = static_cast<i64>(std::floor(c.y() + 0.5));
               if (!core.contains(ci, cj)) continue;
-              if (!(pt.h >= geo.height_lo && pt.h <= geo.height_hi)) {
-                ++sum.dropped_height;
-                continue;
-              }
               if (pt.residual_px > geo.max_residual_px) {
                 ++sum.dropped_residual;
                 continue;

@@ -98,7 +98,7 @@ struct PairwiseDsmSummary {
   i64 disparities = 0;              // finite disparities in the rectified frame
   i64 points = 0;                   // kept points (in the grid, residual, height and mask checks passed)
   i64 dropped_residual = 0;         // in the grid, residual above the threshold
-  i64 dropped_height = 0;           // in the grid, height outside the allowed range
+  i64 dropped_height = 0;           // height outside the allowed range (where the ray meets the nearest allowed height: in the grid)
   i64 dropped_mask = 0;             // in the grid, on a masked cell
   i64 outside_or_failed = 0;        // the rest: outside the grid, or triangulation failed
   i64 triangulations = 0;           // by the gather (pixels in more than one tile's window count more than once)

@@ -24,6 +24,7 @@
 #include "tessera/core/arena.hpp"
 #include "tessera/core/error.hpp"
 #include "tessera/core/reduce.hpp"
+#include "tessera/core/simd.hpp"
 #include "tessera/core/timer.hpp"
 
 
@@ -866,7 +867,7 @@ i64 remove_speckles(float* disparity, int width, int height, int max_size, doubl
   return removed;
 }
 
-std::size_t median_scratch_floats(i64 width) { return static_cast<std::size_t>(width) * 13; }
+std::size_t median_scratch_floats(i64 width) { return static_cast<std::size_t>(width) * 14 + 2; }
 
 // Per output row: the 9 neighbours of every pixel in 9 rows of scratch
 // (+inf for NaN and for neighbours outside the view), sorted element-wise
@@ -874,6 +875,11 @@ std::size_t median_scratch_floats(i64 width) { return static_cast<std::size_t>(w
 // that the valid values of pixel x are the first n of its 9; then the
 // median of those n. The same arithmetic in any build: the result does not
 // depend on the SIMD path.
+// Compiled for AVX-512 and AVX2 as well (chosen by the CPU, not by
+// SgmOptions::simd): min, max and the halved sum are exact, so every clone
+// gives the same bits, and the baseline build took a pass of the
+// aggregation's time here.
+TESSERA_SIMD_CLONES_AVX512
 MedianCounts median_filter_3x3(float* disparity, int width, int height, float* scratch) {
   MedianCounts counts;
   constexpr float inf = std::numeric_limits<float>::infinity();
@@ -886,25 +892,34 @@ MedianCounts median_filter_3x3(float* disparity, int width, int height, float* s
   // The previous input row, kept before the row is overwritten.
   float* above = scratch + 11 * W;
   float* here = scratch + 12 * W;
+  // One source row with a NaN on either side (W + 2 entries), so that the
+  // gathers below are plain loads and vectorize.
+  float* padded = scratch + 13 * W;
   for (int y = 0; y < height; ++y) {
     float* row = disparity + y * W;
     std::copy_n(row, W, here);
     const float* rows[3] = {y > 0 ? above : nullptr, here, y + 1 < height ? row + W : nullptr};
     std::fill_n(valid, W, 0.0f);
-    std::fill_n(present, W, 0.0f);
-    for (int r = 0; r < 3; ++r)
+    // Neighbours inside the view: 3 columns (2 at either end of the row)
+    // times the rows that exist.
+    const float rows_present = float((rows[0] != nullptr) + 1 + (rows[2] != nullptr));
+    for (std::size_t x = 0; x < W; ++x)
+      present[x] = rows_present * (3.0f - float(x == 0) - float(x + 1 == W));
+    padded[0] = nan;
+    for (int r = 0; r < 3; ++r) {
+      if (rows[r]) std::copy_n(rows[r], W, padded + 1);
+      else std::fill_n(padded + 1, W, nan);
+      padded[W + 1] = nan;
       for (int dx = -1; dx <= 1; ++dx) {
         float* out = v[r * 3 + dx + 1];
-        const float* in = rows[r];
+        const float* in = padded + 1 + dx;
         for (std::size_t x = 0; x < W; ++x) {
-          const std::ptrdiff_t xx = static_cast<std::ptrdiff_t>(x) + dx;
-          const bool inside = in != nullptr && xx >= 0 && xx < static_cast<std::ptrdiff_t>(W);
-          const float d = inside ? in[xx] : nan;
+          const float d = in[x];
           out[x] = d == d ? d : inf;
           valid[x] += d == d ? 1.0f : 0.0f;
-          present[x] += inside ? 1.0f : 0.0f;
         }
       }
+    }
     // The insertion-sort network (exchanges (j - 1, j) for j = i .. 1, i =
     // 1 .. 8): 36 exchanges, sorted by construction.
     for (int i = 1; i < 9; ++i)

@@ -201,6 +201,11 @@ TEST_F(TallBlock, ResultsDoNotDependOnTheThreadsOrTheCoarseTiles) {
   const DisparityRangeGrid gb = coarse_disparity_ranges(*left, *right, o, CoarseRangeOptions{}, b, scratch.dir / "b.tif");
   // The coarse chip (120 x 80) is one matcher tile in both.
   EXPECT_EQ(ga, gb);
+  // Nested ranges set to the fine range (which validate() accepts) are the
+  // coarse pass's business, not a reason to refuse: the same grid.
+  MatcherOptions nested = o;
+  for (SgmOptions* so : {&nested.sgm, &nested.mgm}) so->dmin = o.dmin, so->dmax = o.dmax;
+  EXPECT_EQ(coarse_disparity_ranges(*left, *right, nested, CoarseRangeOptions{}, a, scratch.dir / "c.tif"), ga);
   // Nothing is left beside the output.
   EXPECT_TRUE(std::filesystem::is_empty(scratch.dir));
 }

@@ -158,7 +158,9 @@ DisparityRangeGrid coarse_disparity_ranges(const RasterSource& left, const Raste
   co.right_disparity = false;
   co.dmin = static_cast<int>(floor_div(matcher.dmin, f) - 1);
   co.dmax = static_cast<int>(ceil_div(matcher.dmax, f) + 1);
-  co.sgm.dmin = SgmOptions{}.dmin, co.sgm.dmax = SgmOptions{}.dmax;
+  // The nested ranges back to their defaults: a nested range equal to the
+  // fine one would no longer equal the coarse one (MatcherOptions::validate).
+  for (SgmOptions* nested : {&co.sgm, &co.mgm}) nested->dmin = SgmOptions{}.dmin, nested->dmax = SgmOptions{}.dmax;
   co.opencv.dmin = OpenCvSgbmOptions{}.dmin, co.opencv.dmax = OpenCvSgbmOptions{}.dmax;
   const MatchSummary ms = match_rasters(*left_c, *right_c, *disp_c, nullptr, co, so);
 

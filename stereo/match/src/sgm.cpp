@@ -895,6 +895,7 @@ MedianCounts median_filter_3x3(float* disparity, int width, int height, float* s
   // One source row with a NaN on either side (W + 2 entries), so that the
   // gathers below are plain loads and vectorize.
   float* padded = scratch + 13 * W;
+  padded[0] = padded[W + 1] = nan;
   for (int y = 0; y < height; ++y) {
     float* row = disparity + y * W;
     std::copy_n(row, W, here);
@@ -905,11 +906,9 @@ MedianCounts median_filter_3x3(float* disparity, int width, int height, float* s
     const float rows_present = float((rows[0] != nullptr) + 1 + (rows[2] != nullptr));
     for (std::size_t x = 0; x < W; ++x)
       present[x] = rows_present * (3.0f - float(x == 0) - float(x + 1 == W));
-    padded[0] = nan;
     for (int r = 0; r < 3; ++r) {
       if (rows[r]) std::copy_n(rows[r], W, padded + 1);
       else std::fill_n(padded + 1, W, nan);
-      padded[W + 1] = nan;
       for (int dx = -1; dx <= 1; ++dx) {
         float* out = v[r * 3 + dx + 1];
         const float* in = padded + 1 + dx;
